@@ -1,0 +1,121 @@
+// The Bisk et al. (2016) end-to-end model as its public code defines it:
+//   words -> embedding E -> LSTM H -> last real hidden state -> dropout
+//     (a) softmax over the world's block slots, used as weights over their coordinates (reference)
+//     (b) softmax over D "directions" -> (3, D) linear map without bias (offset)
+//   prediction = reference + offset, squared-error loss.
+// Instructions of a batch are packed by length (no padding is computed) and each sequence's
+// hidden state is read at its true last word -- the equivalent of right padding with lengths.
+#pragma once
+
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "blocks/learn/data.h"
+#include "blocks/learn/layers.h"
+#include "blocks/learn/tokenizer.h"
+
+namespace blocks::learn {
+
+struct BaselineConfig {
+  int vocab = 0;
+  int embed = 256;
+  int hidden = 256;
+  int slots = kMaxBlocks;
+  int directions = 9;
+  double dropout = 0.5;
+  double embed_init = 1.0;  // embeddings start U(-embed_init, embed_init)
+};
+
+template <typename T>
+struct BaselineParams {
+  EmbeddingParams<T> embedding;  // table (E, V)
+  LstmParams<T> lstm;            // (4H, E), (4H, H), (4H, 1)
+  LinearParams<T> block;         // (slots, H)
+  LinearParams<T> direction;     // (D, H)
+  Mat<T> offsets;                // (3, D) m, no bias
+  void Resize(const BaselineConfig& config);
+  void Init(const BaselineConfig& config, Rng* rng);
+  TensorList<T> List();  // every tensor, named
+};
+
+// One minibatch, already encoded.
+template <typename T>
+struct BaselineBatch {
+  std::vector<std::vector<int>> tokens;  // B sequences of word ids, each non-empty
+  Mat<T> world;                          // (3, slots*B) m; example b is block b*slots..
+  Mat<T> slot_mask;                      // (slots, B) 1 for a real block, 0 for padding
+  Mat<T> gold;                           // (3, B) m
+  int size() const { return static_cast<int>(tokens.size()); }
+};
+
+template <typename T>
+struct BaselineCache {
+  std::vector<int> order;    // packed position j holds example order[j] (longest first)
+  std::vector<int> ids;      // (N) packed word ids
+  Mat<T> x;                  // (E, N) packed embeddings
+  LstmCache<T> lstm;
+  Mat<T> last;               // (H, B) hidden state at each sequence's last word
+  Mat<T> dropout_mask;       // (H, B)
+  Mat<T> dropped;            // (H, B)
+  Mat<T> block_logits;       // (slots, B)
+  Mat<T> block_probs;        // (slots, B)
+  Mat<T> dir_logits;         // (D, B)
+  Mat<T> dir_probs;          // (D, B)
+  Mat<T> prediction;         // (3, B) m
+};
+
+// Forward pass. `dropout_mask` (H, B) of {0, 1/(1-p)} or nullptr for no dropout (test time).
+// Returns the loss: mean over the batch of the squared Euclidean error (m^2).
+template <typename T>
+T BaselineForward(const BaselineConfig& config, const BaselineParams<T>& params,
+                  const BaselineBatch<T>& batch, const std::type_identity_t<Mat<T>>* dropout_mask,
+                  BaselineCache<T>* cache);
+
+// Adds d(loss)/d(params) into `grads`. `dprediction` overrides the loss gradient when not null
+// (gradient checks use a random upstream gradient).
+template <typename T>
+void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& params,
+                      const BaselineBatch<T>& batch, const BaselineCache<T>& cache,
+                      BaselineParams<T>* grads, const std::type_identity_t<Mat<T>>* dprediction = nullptr);
+
+// A trained model: what it predicts, its configuration, vocabulary and float parameters.
+struct BaselineModel {
+  std::string name = "M2";       // row label in evaluation tables
+  std::string predicts = "source";  // "source" or "target"
+  BaselineConfig config;
+  Vocabulary vocabulary;
+  BaselineParams<float> params;
+  int epoch = 0;                 // epoch that was selected on dev
+  double dev_mean = 0.0;         // its dev mean error (block lengths)
+};
+
+// Encodes examples into a batch for `predicts` = "source" | "target". Throws on an empty
+// instruction (naming it).
+BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
+                               const std::string& predicts, int slots);
+
+// Inference for a fixed model: tabulates the LSTM's input projection wx * embedding + b for every
+// vocabulary word once, so a prediction costs only the recurrent part. Holds a reference to the
+// model, which must outlive it.
+class BaselinePredictor {
+ public:
+  explicit BaselinePredictor(const BaselineModel& model);
+  // Predictions (3, N) m for the examples, no dropout.
+  Eigen::Matrix3Xd Predict(const std::vector<const Example*>& examples) const;
+  // One instruction on one world. Throws std::invalid_argument on an empty instruction or a
+  // non-finite block coordinate.
+  Eigen::Vector3d Predict(const World& world, const std::string& instruction) const;
+  const BaselineModel& model() const { return model_; }
+
+ private:
+  const BaselineModel& model_;
+  MatF word_gates_;  // (4H, V) wx * embedding.table + b
+};
+
+// Forward pass with input gates taken from a per-word table (see BaselinePredictor); no dropout.
+void BaselineForwardTabulated(const BaselineConfig& config, const BaselineParams<float>& params,
+                              const MatF& word_gates, const BaselineBatch<float>& batch,
+                              BaselineCache<float>* cache);
+
+}  // namespace blocks::learn

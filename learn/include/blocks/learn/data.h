@@ -1,0 +1,57 @@
+// The Bisk et al. (2016) blocks-world corpus: loading the published gzip'd JSON Lines and
+// deriving one example per instruction.
+#pragma once
+
+#include <array>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace blocks::learn {
+
+inline constexpr double kBlockSide = 0.1524;  // m, the cube's edge
+inline constexpr int kMaxBlocks = 20;          // world slots (the labelled data has 20 blocks)
+
+// One board state: up to kMaxBlocks block centres in metres. x right, y up, z towards the top
+// of the images.
+struct World {
+  int num_blocks = 0;
+  Eigen::Matrix<double, 3, kMaxBlocks> xyz = Eigen::Matrix<double, 3, kMaxBlocks>::Zero();  // (3, 20) m
+};
+
+struct Example {
+  World world;                     // states[start]
+  Eigen::Vector3d source;          // m, moved block's position in states[start]
+  Eigen::Vector3d target;          // m, its position in states[finish]
+  int moved_block = -1;            // index of the moved block in the state
+  std::string instruction;         // raw text
+  std::string task;                // the task's `filename`
+  int move = 0;                    // index of the move in the task's notes
+  int line = 0;                    // 1-based line of the task in the file
+};
+
+// A move groups the 9 instructions written for it; the baseline's minibatch is one move.
+struct Split {
+  std::string name;
+  std::filesystem::path file;
+  std::vector<Example> examples;
+  std::vector<std::pair<int, int>> moves;  // [begin, end) into examples
+};
+
+// Reads `<dir>/<split>set_blank.json.gz` (split = train|dev|test). Throws std::runtime_error naming
+// the file and line on malformed input (bad JSON, missing fields, NaN coordinates, empty
+// instructions, a move whose states do not differ).
+Split LoadSplit(const std::filesystem::path& dir, const std::string& split);
+
+// Reads any gzip'd (or plain) JSON Lines file of tasks.
+Split LoadSplitFile(const std::filesystem::path& file, const std::string& name);
+
+// The data directory: the explicit flag, then $BLOCKS_DATA, then ./data/, then
+// ../shared/data/bisk2016/. Returns the first that holds trainset_blank.json.gz, or throws
+// listing every place tried.
+std::filesystem::path FindDataDir(const std::optional<std::filesystem::path>& flag);
+
+}  // namespace blocks::learn

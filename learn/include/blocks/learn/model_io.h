@@ -1,0 +1,45 @@
+// Versioned binary tensor files for models and training checkpoints.
+//   magic "BLKSTNSR" | u32 version | str kind | str metadata (JSON) | u32 nwords, str... |
+//   u32 ntensors, (str name, u32 rows, u32 cols, f32 data[rows*cols] column-major)... | u32 CRC-32
+// Strings are u32 length + bytes; integers little-endian. Written to a temporary file and renamed,
+// so an interrupted write never leaves a partial file under the final name.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "blocks/learn/baseline.h"
+#include "blocks/learn/tensor.h"
+
+namespace blocks::learn {
+
+inline constexpr char kTensorFileMagic[8] = {'B', 'L', 'K', 'S', 'T', 'N', 'S', 'R'};
+inline constexpr uint32_t kTensorFileVersion = 1;
+
+struct NamedTensor {
+  std::string name;
+  MatF value;
+};
+
+struct TensorFile {
+  std::string kind;       // e.g. "baseline-model", "baseline-checkpoint"
+  std::string metadata;   // JSON text
+  std::vector<std::string> words;
+  std::vector<NamedTensor> tensors;
+  const MatF& Get(const std::string& name, const std::filesystem::path& file) const;  // throws
+};
+
+void WriteTensorFile(const std::filesystem::path& path, const TensorFile& file);
+// Throws std::runtime_error naming the file and the problem (missing, truncated, bad magic,
+// unsupported version, checksum mismatch).
+TensorFile ReadTensorFile(const std::filesystem::path& path);
+
+void SaveBaselineModel(const std::filesystem::path& path, const BaselineModel& model);
+// Also checks that every tensor has the shape the stored configuration implies.
+BaselineModel LoadBaselineModel(const std::filesystem::path& path);
+
+// Writes `bytes` to `path` atomically (temporary file in the same directory, then rename).
+void WriteFileAtomic(const std::filesystem::path& path, const std::string& bytes);
+
+}  // namespace blocks::learn

@@ -1,0 +1,64 @@
+// Matrix aliases, the deterministic random source, and named-tensor lists shared by layers,
+// optimisers, gradient checks and model files.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace blocks::learn {
+
+template <typename T>
+using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic>;
+using MatF = Mat<float>;
+using MatD = Mat<double>;
+
+// A parameter (or gradient, or optimiser moment) by name; the pointer is non-owning.
+template <typename T>
+struct TensorRef {
+  std::string name;
+  Mat<T>* tensor;
+};
+template <typename T>
+using TensorList = std::vector<TensorRef<T>>;
+
+// SplitMix64-seeded xoshiro256**: the same stream on every compiler and standard library, unlike
+// std::uniform_real_distribution, so committed golden losses hold everywhere.
+class Rng {
+ public:
+  explicit Rng(uint64_t seed);
+  uint64_t Next();
+  double Uniform();                     // [0, 1)
+  double Uniform(double lo, double hi);  // [lo, hi)
+  double Normal();                       // standard normal (Box-Muller)
+  int Below(int n);                      // [0, n)
+
+ private:
+  uint64_t s_[4];
+};
+
+// Mixes several integers into one seed (for per-epoch, per-model streams that make resuming exact).
+uint64_t MixSeed(std::initializer_list<uint64_t> parts);
+
+template <typename T>
+void FillUniform(Mat<T>* m, double lo, double hi, Rng* rng) {
+  for (Eigen::Index i = 0; i < m->size(); ++i) m->data()[i] = static_cast<T>(rng->Uniform(lo, hi));
+}
+
+// Zeroes every tensor in the list: backward passes add into gradients, so this is explicit.
+template <typename T>
+void ZeroAll(const TensorList<T>& list) {
+  for (const auto& t : list) t.tensor->setZero();
+}
+
+// Always-on internal invariant check (not for user input, which throws with its values).
+[[noreturn]] void CheckFailed(const char* expr, const char* file, int line, const std::string& msg);
+#define BLOCKS_CHECK(cond, msg)                                                   \
+  do {                                                                            \
+    if (!(cond)) ::blocks::learn::CheckFailed(#cond, __FILE__, __LINE__, (msg));  \
+  } while (0)
+
+}  // namespace blocks::learn

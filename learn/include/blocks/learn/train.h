@@ -1,0 +1,65 @@
+// Training the baseline (source and target models) with dev-set epoch selection, resumable
+// checkpoints and progress reporting.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "blocks/learn/baseline.h"
+#include "blocks/learn/optim.h"
+
+namespace blocks::learn {
+
+struct TrainConfig {
+  std::string name = "M2";
+  int epochs = 60;
+  uint64_t seed = 1;
+  int threads = 1;           // source and target models train concurrently when >= 2
+  int min_word_count = 2;    // train words seen fewer times map to <unk>
+  double clip_norm = 5.0;
+  bool shuffle = false;      // move order within an epoch
+  AdamConfig adam;
+  BaselineConfig model;      // vocab is filled in from the data
+  int max_train_moves = -1;  // for tiny runs: use only the first N training moves (-1 = all)
+};
+
+struct EpochRecord {
+  int epoch = 0;             // 1-based
+  double train_loss = 0.0;   // mean squared error, m^2
+  double dev_mean = 0.0;     // block lengths
+  double dev_median = 0.0;
+  double seconds = 0.0;
+};
+
+struct ProgressEvent {
+  std::string predicts;  // "source" / "target"
+  EpochRecord record;
+  int epochs = 0;
+  double eta_seconds = 0.0;
+  bool improved = false;
+};
+using ProgressFn = std::function<void(const ProgressEvent&)>;
+
+struct TrainResult {
+  std::vector<EpochRecord> source_history;
+  std::vector<EpochRecord> target_history;
+  int source_best_epoch = 0;
+  int target_best_epoch = 0;
+};
+
+// Trains both models. With `out_dir` set, writes `<out>/source.blkm`, `<out>/target.blkm` (the
+// dev-best epochs), `<out>/{source,target}.ckpt` after every epoch (resumed from when present and
+// compatible) and `<out>/train_log.json`. Throws if out_dir cannot be written.
+TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const Split& dev,
+                          const std::filesystem::path& out_dir, const ProgressFn& progress);
+
+// Trains one model in memory; the tiny golden run and the benchmark use it. Returns the mean
+// training loss of each epoch.
+std::vector<double> TrainBaselineInMemory(const TrainConfig& config, const std::string& predicts,
+                                          const Split& train, BaselineModel* model);
+
+Vocabulary BuildVocabulary(const Split& train, int min_count);
+
+}  // namespace blocks::learn

@@ -1,0 +1,224 @@
+#include "blocks/learn/baseline.h"
+
+#include <stdexcept>
+
+namespace blocks::learn {
+
+template <typename T>
+void BaselineParams<T>::Resize(const BaselineConfig& c) {
+  embedding.Resize(c.vocab, c.embed);
+  lstm.Resize(c.embed, c.hidden);
+  block.Resize(c.hidden, c.slots);
+  direction.Resize(c.hidden, c.directions);
+  offsets.setZero(3, c.directions);
+}
+
+template <typename T>
+void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
+  Resize(c);
+  FillUniform(&embedding.table, -c.embed_init, c.embed_init, rng);
+  lstm.InitUniform(rng);
+  block.InitUniform(rng);
+  direction.InitUniform(rng);
+  const double k = 1.0 / std::sqrt(static_cast<double>(c.directions));
+  FillUniform(&offsets, -k, k, rng);
+}
+
+template <typename T>
+TensorList<T> BaselineParams<T>::List() {
+  TensorList<T> list;
+  embedding.Append("embedding", &list);
+  lstm.Append("lstm", &list);
+  block.Append("block", &list);
+  direction.Append("direction", &list);
+  list.push_back({"offsets", &offsets});
+  return list;
+}
+
+namespace {
+
+// Sorts the batch longest first and packs its word ids time-major.
+template <typename T>
+void PackBatch(const BaselineBatch<T>& batch, BaselineCache<T>* c) {
+  const int nb = batch.size();
+  BLOCKS_CHECK(nb > 0, "empty batch");
+  c->order.resize(nb);
+  for (int b = 0; b < nb; ++b) {
+    BLOCKS_CHECK(!batch.tokens[b].empty(), "empty token sequence in batch");
+    c->order[b] = b;
+  }
+  std::stable_sort(c->order.begin(), c->order.end(),
+                   [&](int a, int b) { return batch.tokens[a].size() > batch.tokens[b].size(); });
+  std::vector<int> lengths;
+  for (int j : c->order) lengths.push_back(static_cast<int>(batch.tokens[j].size()));
+  c->lstm.layout = PackedLayout::FromSortedLengths(lengths);
+  const PackedLayout& l = c->lstm.layout;
+  c->ids.resize(l.total);
+  for (int t = 0; t < l.steps(); ++t)
+    for (int j = 0; j < l.batch_sizes[t]; ++j) c->ids[l.Column(t, j)] = batch.tokens[c->order[j]][t];
+}
+
+// Everything after the LSTM: last hidden state, dropout, the two softmax heads, the loss.
+template <typename T>
+T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
+               const Mat<T>* dropout_mask, BaselineCache<T>* cache) {
+  BaselineCache<T>& c = *cache;
+  const int nb = batch.size();
+  c.last.resize(config.hidden, nb);
+  for (int j = 0; j < nb; ++j) {
+    const int b = c.order[j];
+    c.last.col(b) = c.lstm.h.col(c.lstm.layout.Column(static_cast<int>(batch.tokens[b].size()) - 1, j));
+  }
+  if (dropout_mask != nullptr) {
+    c.dropout_mask = *dropout_mask;
+    DropoutForward(c.last, c.dropout_mask, &c.dropped);
+  } else {
+    c.dropout_mask.resize(0, 0);
+    c.dropped = c.last;
+  }
+  LinearForward(params.block, c.dropped, &c.block_logits);
+  SoftmaxForward(c.block_logits, &batch.slot_mask, &c.block_probs);
+  LinearForward(params.direction, c.dropped, &c.dir_logits);
+  SoftmaxForward(c.dir_logits, static_cast<const Mat<T>*>(nullptr), &c.dir_probs);
+  c.prediction.noalias() = params.offsets * c.dir_probs;
+  for (int b = 0; b < nb; ++b)
+    c.prediction.col(b).noalias() +=
+        batch.world.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots) * c.block_probs.col(b);
+  return (c.prediction - batch.gold).colwise().squaredNorm().sum() / static_cast<T>(nb);
+}
+
+}  // namespace
+
+template <typename T>
+T BaselineForward(const BaselineConfig& config, const BaselineParams<T>& params,
+                  const BaselineBatch<T>& batch, const std::type_identity_t<Mat<T>>* dropout_mask,
+                  BaselineCache<T>* cache) {
+  PackBatch(batch, cache);
+  EmbeddingForward(params.embedding, cache->ids, &cache->x);
+  LstmForward(params.lstm, cache->x, cache->lstm.layout, &cache->lstm);
+  return HeadsForward(config, params, batch, dropout_mask, cache);
+}
+
+void BaselineForwardTabulated(const BaselineConfig& config, const BaselineParams<float>& params,
+                              const MatF& word_gates, const BaselineBatch<float>& batch,
+                              BaselineCache<float>* cache) {
+  PackBatch(batch, cache);
+  MatF gates(word_gates.rows(), static_cast<Eigen::Index>(cache->ids.size()));
+  for (size_t i = 0; i < cache->ids.size(); ++i) gates.col(static_cast<Eigen::Index>(i)) = word_gates.col(cache->ids[i]);
+  const PackedLayout layout = cache->lstm.layout;
+  LstmForwardProjected(params.lstm, std::move(gates), layout, &cache->lstm);
+  HeadsForward(config, params, batch, static_cast<const MatF*>(nullptr), cache);
+}
+
+template <typename T>
+void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& params,
+                      const BaselineBatch<T>& batch, const BaselineCache<T>& c,
+                      BaselineParams<T>* grads, const std::type_identity_t<Mat<T>>* dprediction) {
+  const int nb = batch.size();
+  Mat<T> dpred = dprediction != nullptr ? *dprediction
+                                        : Mat<T>((T(2) / static_cast<T>(nb)) * (c.prediction - batch.gold));
+  // Offset branch.
+  grads->offsets.noalias() += dpred * c.dir_probs.transpose();
+  Mat<T> ddir_probs = params.offsets.transpose() * dpred;
+  Mat<T> ddir_logits = Mat<T>::Zero(config.directions, nb);
+  SoftmaxBackward(c.dir_probs, ddir_probs, &ddir_logits);
+  Mat<T> ddropped = Mat<T>::Zero(config.hidden, nb);
+  LinearBackward(params.direction, c.dropped, ddir_logits, &grads->direction, &ddropped);
+  // Reference branch: ref_b = world_b * p_b.
+  Mat<T> dblock_probs(config.slots, nb);
+  for (int b = 0; b < nb; ++b)
+    dblock_probs.col(b).noalias() =
+        batch.world.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).transpose() * dpred.col(b);
+  Mat<T> dblock_logits = Mat<T>::Zero(config.slots, nb);
+  SoftmaxBackward(c.block_probs, dblock_probs, &dblock_logits);
+  LinearBackward(params.block, c.dropped, dblock_logits, &grads->block, &ddropped);
+  Mat<T> dlast = Mat<T>::Zero(config.hidden, nb);
+  if (c.dropout_mask.size() > 0) {
+    DropoutBackward(c.dropout_mask, ddropped, &dlast);
+  } else {
+    dlast = ddropped;
+  }
+  const PackedLayout& l = c.lstm.layout;
+  Mat<T> dh = Mat<T>::Zero(config.hidden, l.total);
+  for (int j = 0; j < nb; ++j) {
+    const int b = c.order[j];
+    dh.col(l.Column(static_cast<int>(batch.tokens[b].size()) - 1, j)) = dlast.col(b);
+  }
+  Mat<T> dx = Mat<T>::Zero(config.embed, l.total);
+  LstmBackward(params.lstm, c.x, c.lstm, dh, &grads->lstm, &dx);
+  EmbeddingBackward(c.ids, dx, &grads->embedding);
+}
+
+template struct BaselineParams<float>;
+template struct BaselineParams<double>;
+template float BaselineForward(const BaselineConfig&, const BaselineParams<float>&,
+                               const BaselineBatch<float>&, const MatF*, BaselineCache<float>*);
+template double BaselineForward(const BaselineConfig&, const BaselineParams<double>&,
+                                const BaselineBatch<double>&, const MatD*, BaselineCache<double>*);
+template void BaselineBackward(const BaselineConfig&, const BaselineParams<float>&,
+                               const BaselineBatch<float>&, const BaselineCache<float>&,
+                               BaselineParams<float>*, const MatF*);
+template void BaselineBackward(const BaselineConfig&, const BaselineParams<double>&,
+                               const BaselineBatch<double>&, const BaselineCache<double>&,
+                               BaselineParams<double>*, const MatD*);
+
+BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
+                               const std::string& predicts, int slots) {
+  if (predicts != "source" && predicts != "target")
+    throw std::invalid_argument("model predicts '" + predicts + "' (source or target expected)");
+  BaselineBatch<float> batch;
+  const auto nb = static_cast<Eigen::Index>(examples.size());
+  batch.world.setZero(3, slots * nb);
+  batch.slot_mask.setZero(slots, nb);
+  batch.gold.resize(3, nb);
+  for (Eigen::Index b = 0; b < nb; ++b) {
+    const Example& ex = *examples[b];
+    auto ids = vocabulary.Encode(Tokenize(ex.instruction));
+    if (ids.empty())
+      throw std::invalid_argument("empty instruction (task " + ex.task + ", move " + std::to_string(ex.move) + ")");
+    batch.tokens.push_back(std::move(ids));
+    if (ex.world.num_blocks < 1 || ex.world.num_blocks > slots)
+      throw std::invalid_argument("world has " + std::to_string(ex.world.num_blocks) + " blocks; model has " +
+                                  std::to_string(slots) + " slots");
+    for (int k = 0; k < ex.world.num_blocks; ++k) {
+      batch.world.col(b * slots + k) = ex.world.xyz.col(k).cast<float>();
+      batch.slot_mask(k, b) = 1.0f;
+    }
+    batch.gold.col(b) = (predicts == "source" ? ex.source : ex.target).cast<float>();
+  }
+  return batch;
+}
+
+BaselinePredictor::BaselinePredictor(const BaselineModel& model) : model_(model) {
+  word_gates_.noalias() = model.params.lstm.wx * model.params.embedding.table;
+  word_gates_.colwise() += model.params.lstm.b.col(0);
+}
+
+Eigen::Matrix3Xd BaselinePredictor::Predict(const std::vector<const Example*>& examples) const {
+  Eigen::Matrix3Xd out(3, static_cast<Eigen::Index>(examples.size()));
+  BaselineCache<float> cache;
+  constexpr size_t kChunk = 64;
+  for (size_t i = 0; i < examples.size(); i += kChunk) {
+    const auto first = examples.begin() + static_cast<std::ptrdiff_t>(i);
+    const std::vector<const Example*> chunk(first, first + static_cast<std::ptrdiff_t>(std::min(kChunk, examples.size() - i)));
+    const auto batch = MakeBatch(model_.vocabulary, chunk, model_.predicts, model_.config.slots);
+    BaselineForwardTabulated(model_.config, model_.params, word_gates_, batch, &cache);
+    out.middleCols(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(chunk.size())) = cache.prediction.cast<double>();
+  }
+  return out;
+}
+
+Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string& instruction) const {
+  Example ex;
+  ex.world = world;
+  ex.instruction = instruction;
+  ex.task = "(interactive)";
+  ex.source.setZero();
+  ex.target.setZero();
+  for (int k = 0; k < world.num_blocks; ++k)
+    if (!world.xyz.col(k).allFinite())
+      throw std::invalid_argument("block " + std::to_string(k) + " has a non-finite coordinate");
+  return Predict(std::vector<const Example*>{&ex}).col(0);
+}
+
+}  // namespace blocks::learn

@@ -1,0 +1,256 @@
+#include "blocks/learn/model_io.h"
+
+#include <unistd.h>
+#include <zlib.h>
+
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+namespace blocks::learn {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+class Writer {
+ public:
+  void U32(uint32_t v) {
+    for (int i = 0; i < 4; ++i) out_.push_back(static_cast<char>((v >> (8 * i)) & 0xFF));
+  }
+  void Str(const std::string& s) {
+    U32(static_cast<uint32_t>(s.size()));
+    out_ += s;
+  }
+  void Raw(const void* p, size_t n) { out_.append(static_cast<const char*>(p), n); }
+  std::string& bytes() { return out_; }
+
+ private:
+  std::string out_;
+};
+
+class Reader {
+ public:
+  Reader(const std::string& bytes, size_t limit, const fs::path& file)
+      : bytes_(bytes), limit_(limit), file_(file) {}
+  void Need(size_t n, const char* what) const {
+    if (pos_ + n > limit_)
+      throw std::runtime_error(file_.string() + ": truncated while reading " + what + " (offset " +
+                               std::to_string(pos_) + ")");
+  }
+  uint32_t U32(const char* what) {
+    Need(4, what);
+    uint32_t v = 0;
+    for (int i = 0; i < 4; ++i) v |= static_cast<uint32_t>(static_cast<unsigned char>(bytes_[pos_ + i])) << (8 * i);
+    pos_ += 4;
+    return v;
+  }
+  std::string Str(const char* what) {
+    const uint32_t n = U32(what);
+    Need(n, what);
+    std::string s = bytes_.substr(pos_, n);
+    pos_ += n;
+    return s;
+  }
+  void Raw(void* p, size_t n, const char* what) {
+    Need(n, what);
+    std::memcpy(p, bytes_.data() + pos_, n);
+    pos_ += n;
+  }
+  size_t pos() const { return pos_; }
+
+ private:
+  const std::string& bytes_;
+  size_t limit_;
+  const fs::path& file_;
+  size_t pos_ = 0;
+};
+
+uint32_t Crc32(const char* data, size_t n) {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  // zlib takes uInt lengths; feed large buffers in pieces.
+  while (n > 0) {
+    const uInt piece = static_cast<uInt>(std::min<size_t>(n, 1u << 30));
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(data), piece);
+    data += piece;
+    n -= piece;
+  }
+  return static_cast<uint32_t>(crc);
+}
+
+}  // namespace
+
+const MatF& TensorFile::Get(const std::string& name, const fs::path& file) const {
+  for (const auto& t : tensors)
+    if (t.name == name) return t.value;
+  throw std::runtime_error(file.string() + ": tensor '" + name + "' missing");
+}
+
+void WriteFileAtomic(const fs::path& path, const std::string& bytes) {
+  const fs::path dir = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec))
+    throw std::runtime_error(path.string() + ": directory " + dir.string() + " does not exist");
+  const fs::path tmp = path.string() + ".tmp." + std::to_string(::getpid());
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw std::runtime_error(path.string() + ": cannot write (" + std::strerror(errno) + ")");
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    out.flush();
+    if (!out) {
+      out.close();
+      fs::remove(tmp, ec);
+      throw std::runtime_error(path.string() + ": write failed (disk full?)");
+    }
+  }
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw std::runtime_error(path.string() + ": cannot rename temporary file into place");
+  }
+}
+
+void WriteTensorFile(const fs::path& path, const TensorFile& file) {
+  Writer w;
+  w.Raw(kTensorFileMagic, sizeof kTensorFileMagic);
+  w.U32(kTensorFileVersion);
+  w.Str(file.kind);
+  w.Str(file.metadata);
+  w.U32(static_cast<uint32_t>(file.words.size()));
+  for (const auto& word : file.words) w.Str(word);
+  w.U32(static_cast<uint32_t>(file.tensors.size()));
+  for (const auto& t : file.tensors) {
+    w.Str(t.name);
+    w.U32(static_cast<uint32_t>(t.value.rows()));
+    w.U32(static_cast<uint32_t>(t.value.cols()));
+    w.Raw(t.value.data(), sizeof(float) * static_cast<size_t>(t.value.size()));
+  }
+  w.U32(Crc32(w.bytes().data(), w.bytes().size()));
+  WriteFileAtomic(path, w.bytes());
+}
+
+TensorFile ReadTensorFile(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path.string() + ": cannot open (" + std::strerror(errno) + ")");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  const std::string bytes = ss.str();
+  if (bytes.size() < sizeof kTensorFileMagic + 8)
+    throw std::runtime_error(path.string() + ": truncated (" + std::to_string(bytes.size()) + " bytes)");
+  if (std::memcmp(bytes.data(), kTensorFileMagic, sizeof kTensorFileMagic) != 0)
+    throw std::runtime_error(path.string() + ": not a blocks tensor file (bad magic number)");
+  const size_t body = bytes.size() - 4;
+  Reader r(bytes, body, path);
+  char magic[8];
+  r.Raw(magic, sizeof magic, "magic");
+  const uint32_t version = r.U32("version");
+  if (version != kTensorFileVersion)
+    throw std::runtime_error(path.string() + ": format version " + std::to_string(version) +
+                             " (this program reads version " + std::to_string(kTensorFileVersion) + ")");
+  {
+    uint32_t stored = 0;
+    for (int i = 0; i < 4; ++i)
+      stored |= static_cast<uint32_t>(static_cast<unsigned char>(bytes[body + i])) << (8 * i);
+    if (stored != Crc32(bytes.data(), body))
+      throw std::runtime_error(path.string() + ": checksum mismatch (file corrupted or truncated)");
+  }
+  TensorFile f;
+  f.kind = r.Str("kind");
+  f.metadata = r.Str("metadata");
+  const uint32_t nwords = r.U32("vocabulary size");
+  for (uint32_t i = 0; i < nwords; ++i) f.words.push_back(r.Str("vocabulary"));
+  const uint32_t ntensors = r.U32("tensor count");
+  for (uint32_t i = 0; i < ntensors; ++i) {
+    NamedTensor t;
+    t.name = r.Str("tensor name");
+    const uint32_t rows = r.U32("tensor rows");
+    const uint32_t cols = r.U32("tensor cols");
+    const size_t n = static_cast<size_t>(rows) * cols;
+    r.Need(n * sizeof(float), "tensor data");
+    t.value.resize(rows, cols);
+    r.Raw(t.value.data(), n * sizeof(float), "tensor data");
+    f.tensors.push_back(std::move(t));
+  }
+  if (r.pos() != body) throw std::runtime_error(path.string() + ": trailing bytes after the tensors");
+  return f;
+}
+
+namespace {
+
+json ConfigJson(const BaselineConfig& c) {
+  return {{"vocab", c.vocab},     {"embed", c.embed},           {"hidden", c.hidden},
+          {"slots", c.slots},     {"directions", c.directions}, {"dropout", c.dropout},
+          {"embed_init", c.embed_init}};
+}
+
+BaselineConfig ConfigFromJson(const json& j) {
+  BaselineConfig c;
+  c.vocab = j.at("vocab").get<int>();
+  c.embed = j.at("embed").get<int>();
+  c.hidden = j.at("hidden").get<int>();
+  c.slots = j.at("slots").get<int>();
+  c.directions = j.at("directions").get<int>();
+  c.dropout = j.at("dropout").get<double>();
+  c.embed_init = j.at("embed_init").get<double>();
+  return c;
+}
+
+}  // namespace
+
+void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {
+  TensorFile f;
+  f.kind = "baseline-model";
+  f.metadata = json{{"name", model.name},
+                    {"predicts", model.predicts},
+                    {"config", ConfigJson(model.config)},
+                    {"epoch", model.epoch},
+                    {"dev_mean", model.dev_mean}}
+                   .dump();
+  f.words = model.vocabulary.words();
+  auto params = model.params;  // List() needs non-const access
+  for (const auto& t : params.List()) f.tensors.push_back({t.name, *t.tensor});
+  WriteTensorFile(path, f);
+}
+
+BaselineModel LoadBaselineModel(const fs::path& path) {
+  const TensorFile f = ReadTensorFile(path);
+  if (f.kind != "baseline-model")
+    throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a baseline model");
+  BaselineModel m;
+  try {
+    const json meta = json::parse(f.metadata);
+    m.name = meta.at("name").get<std::string>();
+    m.predicts = meta.at("predicts").get<std::string>();
+    m.config = ConfigFromJson(meta.at("config"));
+    m.epoch = meta.at("epoch").get<int>();
+    m.dev_mean = meta.at("dev_mean").get<double>();
+  } catch (const json::exception& e) {
+    throw std::runtime_error(path.string() + ": bad metadata: " + e.what());
+  }
+  if (m.predicts != "source" && m.predicts != "target")
+    throw std::runtime_error(path.string() + ": predicts '" + m.predicts + "'");
+  try {
+    m.vocabulary = Vocabulary::FromWords(f.words);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(path.string() + ": " + e.what());
+  }
+  if (m.vocabulary.size() != m.config.vocab)
+    throw std::runtime_error(path.string() + ": vocabulary has " + std::to_string(m.vocabulary.size()) +
+                             " words but the configuration says " + std::to_string(m.config.vocab));
+  m.params.Resize(m.config);
+  for (const auto& t : m.params.List()) {
+    const MatF& stored = f.Get(t.name, path);
+    if (stored.rows() != t.tensor->rows() || stored.cols() != t.tensor->cols())
+      throw std::runtime_error(path.string() + ": tensor '" + t.name + "' is " + std::to_string(stored.rows()) + "x" +
+                               std::to_string(stored.cols()) + ", configuration implies " +
+                               std::to_string(t.tensor->rows()) + "x" + std::to_string(t.tensor->cols()));
+    *t.tensor = stored;
+  }
+  return m;
+}
+
+}  // namespace blocks::learn

@@ -1,0 +1,264 @@
+#include "blocks/learn/train.h"
+
+#include <chrono>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+#include <thread>
+
+#include "blocks/learn/metric.h"
+#include "blocks/learn/model_io.h"
+
+namespace blocks::learn {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+Vocabulary BuildVocabulary(const Split& train, int min_count) {
+  std::vector<std::vector<std::string>> sentences;
+  sentences.reserve(train.examples.size());
+  for (const auto& ex : train.examples) sentences.push_back(Tokenize(ex.instruction));
+  return Vocabulary::Build(sentences, min_count);
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+std::vector<BaselineBatch<float>> EncodeMoves(const Vocabulary& vocab, const Split& split,
+                                              const std::string& predicts, int slots, int max_moves) {
+  std::vector<BaselineBatch<float>> batches;
+  const size_t n = max_moves < 0 ? split.moves.size() : std::min(split.moves.size(), static_cast<size_t>(max_moves));
+  for (size_t m = 0; m < n; ++m) {
+    std::vector<const Example*> exs;
+    for (int i = split.moves[m].first; i < split.moves[m].second; ++i) exs.push_back(&split.examples[i]);
+    batches.push_back(MakeBatch(vocab, exs, predicts, slots));
+  }
+  return batches;
+}
+
+// One model's optimisation state: everything a checkpoint must hold to resume exactly.
+struct Trainer {
+  const TrainConfig& config;
+  std::string predicts;
+  BaselineModel model;
+  BaselineParams<float> grads;
+  AdamState adam;
+  std::vector<EpochRecord> history;
+  int best_epoch = 0;
+  double best_dev = std::numeric_limits<double>::infinity();
+
+  Trainer(const TrainConfig& c, std::string p, const Vocabulary& vocab) : config(c), predicts(std::move(p)) {
+    model.name = c.name;
+    model.predicts = predicts;
+    model.config = c.model;
+    model.config.vocab = vocab.size();
+    model.vocabulary = vocab;
+    Rng rng(MixSeed({c.seed, predicts == "source" ? 1u : 2u, 0xC0FFEEu}));
+    model.params.Init(model.config, &rng);
+    grads.Resize(model.config);
+    adam.Init(model.params.List());
+  }
+
+  double RunEpoch(const std::vector<BaselineBatch<float>>& batches, int epoch) {
+    // Per-epoch streams make a resumed run identical to an uninterrupted one.
+    Rng rng(MixSeed({config.seed, predicts == "source" ? 1u : 2u, static_cast<uint64_t>(epoch)}));
+    std::vector<size_t> order(batches.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    if (config.shuffle)
+      for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[static_cast<size_t>(rng.Below(static_cast<int>(i)))]);
+    auto params = model.params.List();
+    auto glist = grads.List();
+    BaselineCache<float> cache;
+    double loss_sum = 0.0;
+    for (size_t i : order) {
+      const auto& batch = batches[i];
+      const MatF mask = SampleDropoutMask<float>(model.config.hidden, batch.size(), model.config.dropout, &rng);
+      ZeroAll(glist);
+      loss_sum += BaselineForward(model.config, model.params, batch, &mask, &cache);
+      BaselineBackward(model.config, model.params, batch, cache, &grads);
+      ClipGlobalNorm(glist, config.clip_norm);
+      AdamStep(config.adam, params, glist, &adam);
+    }
+    return loss_sum / static_cast<double>(batches.size());
+  }
+
+  ErrorSummary Evaluate(const Split& split) const {
+    std::vector<const Example*> exs;
+    for (const auto& ex : split.examples) exs.push_back(&ex);
+    const Eigen::Matrix3Xd pred = BaselinePredictor(model).Predict(exs);
+    std::vector<double> err;
+    for (size_t i = 0; i < exs.size(); ++i)
+      err.push_back(BlockDistance(pred.col(static_cast<Eigen::Index>(i)),
+                                  predicts == "source" ? exs[i]->source : exs[i]->target));
+    return Summarize(err);
+  }
+
+  json Identity() const {
+    return {{"name", config.name},       {"seed", config.seed},
+            {"predicts", predicts},      {"min_word_count", config.min_word_count},
+            {"clip_norm", config.clip_norm}, {"shuffle", config.shuffle},
+            {"lr", config.adam.learning_rate}, {"vocab", model.config.vocab},
+            {"embed", model.config.embed}, {"hidden", model.config.hidden},
+            {"dropout", model.config.dropout}, {"embed_init", model.config.embed_init},
+            {"max_train_moves", config.max_train_moves}};
+  }
+
+  static json HistoryJson(const std::vector<EpochRecord>& h) {
+    json a = json::array();
+    for (const auto& r : h)
+      a.push_back({{"epoch", r.epoch}, {"train_loss", r.train_loss}, {"dev_mean", r.dev_mean},
+                   {"dev_median", r.dev_median}, {"seconds", r.seconds}});
+    return a;
+  }
+
+  void SaveCheckpoint(const fs::path& path) {
+    TensorFile f;
+    f.kind = "baseline-checkpoint";
+    f.metadata = json{{"identity", Identity()}, {"history", HistoryJson(history)}, {"best_epoch", best_epoch},
+                      {"best_dev", best_dev}, {"adam_step", adam.step}}
+                     .dump();
+    f.words = model.vocabulary.words();
+    auto list = model.params.List();
+    for (size_t i = 0; i < list.size(); ++i) {
+      f.tensors.push_back({list[i].name, *list[i].tensor});
+      f.tensors.push_back({"adam.m." + list[i].name, adam.m[i]});
+      f.tensors.push_back({"adam.v." + list[i].name, adam.v[i]});
+    }
+    WriteTensorFile(path, f);
+  }
+
+  // Returns false when there is no checkpoint; throws when it belongs to another configuration.
+  bool LoadCheckpoint(const fs::path& path) {
+    if (!fs::exists(path)) return false;
+    const TensorFile f = ReadTensorFile(path);
+    if (f.kind != "baseline-checkpoint") throw std::runtime_error(path.string() + ": not a training checkpoint");
+    const json meta = json::parse(f.metadata);
+    if (meta.at("identity") != Identity() || f.words != model.vocabulary.words())
+      throw std::runtime_error(path.string() + ": checkpoint of a different configuration (" +
+                               meta.at("identity").dump() + " vs " + Identity().dump() +
+                               "); use a fresh --out directory");
+    auto list = model.params.List();
+    for (size_t i = 0; i < list.size(); ++i) {
+      *list[i].tensor = f.Get(list[i].name, path);
+      adam.m[i] = f.Get("adam.m." + list[i].name, path);
+      adam.v[i] = f.Get("adam.v." + list[i].name, path);
+    }
+    adam.step = meta.at("adam_step").get<int64_t>();
+    best_epoch = meta.at("best_epoch").get<int>();
+    best_dev = meta.at("best_dev").is_null() ? std::numeric_limits<double>::infinity() : meta.at("best_dev").get<double>();
+    history.clear();
+    for (const auto& r : meta.at("history"))
+      history.push_back({r.at("epoch").get<int>(), r.at("train_loss").get<double>(), r.at("dev_mean").get<double>(),
+                         r.at("dev_median").get<double>(), r.at("seconds").get<double>()});
+    return true;
+  }
+};
+
+void TrainOne(const TrainConfig& config, const std::string& predicts, const Vocabulary& vocab,
+              const Split& train, const Split& dev, const fs::path& out_dir, const ProgressFn& progress,
+              std::mutex* progress_mutex, std::vector<EpochRecord>* history, int* best_epoch) {
+  Trainer tr(config, predicts, vocab);
+  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config.slots, config.max_train_moves);
+  const fs::path ckpt = out_dir / (predicts + ".ckpt");
+  const fs::path best_path = out_dir / (predicts + ".blkm");
+  tr.LoadCheckpoint(ckpt);
+  const int first = static_cast<int>(tr.history.size()) + 1;
+  BaselineModel best = tr.model;
+  if (tr.best_epoch > 0) best = LoadBaselineModel(best_path);
+  double spent = 0.0;
+  for (int epoch = first; epoch <= config.epochs; ++epoch) {
+    const auto t0 = Clock::now();
+    EpochRecord rec;
+    rec.epoch = epoch;
+    rec.train_loss = tr.RunEpoch(batches, epoch);
+    const ErrorSummary d = tr.Evaluate(dev);
+    rec.dev_mean = d.mean;
+    rec.dev_median = d.median;
+    rec.seconds = Seconds(t0, Clock::now());
+    spent += rec.seconds;
+    tr.history.push_back(rec);
+    const bool improved = d.mean < tr.best_dev;
+    if (improved) {
+      tr.best_dev = d.mean;
+      tr.best_epoch = epoch;
+      tr.model.epoch = epoch;
+      tr.model.dev_mean = d.mean;
+      SaveBaselineModel(best_path, tr.model);  // best model first, then the checkpoint naming it
+    }
+    tr.SaveCheckpoint(ckpt);
+    if (progress) {
+      ProgressEvent ev;
+      ev.predicts = predicts;
+      ev.record = rec;
+      ev.epochs = config.epochs;
+      ev.eta_seconds = spent / (epoch - first + 1) * (config.epochs - epoch);
+      ev.improved = improved;
+      std::lock_guard<std::mutex> lock(*progress_mutex);
+      progress(ev);
+    }
+  }
+  *history = tr.history;
+  *best_epoch = tr.best_epoch;
+}
+
+}  // namespace
+
+TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const Split& dev,
+                          const fs::path& out_dir, const ProgressFn& progress) {
+  if (config.epochs < 1) throw std::invalid_argument("--epochs must be at least 1 (got " + std::to_string(config.epochs) + ")");
+  if (config.threads < 1) throw std::invalid_argument("--threads must be at least 1 (got " + std::to_string(config.threads) + ")");
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (!fs::is_directory(out_dir)) throw std::runtime_error(out_dir.string() + ": cannot create output directory");
+  const Vocabulary vocab = BuildVocabulary(train, config.min_word_count);
+  TrainResult result;
+  std::mutex mu;
+  std::exception_ptr errors[2];
+  auto run = [&](int which) {
+    try {
+      if (which == 0)
+        TrainOne(config, "source", vocab, train, dev, out_dir, progress, &mu, &result.source_history, &result.source_best_epoch);
+      else
+        TrainOne(config, "target", vocab, train, dev, out_dir, progress, &mu, &result.target_history, &result.target_best_epoch);
+    } catch (...) {
+      errors[which] = std::current_exception();
+    }
+  };
+  if (config.threads >= 2) {
+    std::thread t(run, 1);
+    run(0);
+    t.join();
+  } else {
+    run(0);
+    run(1);
+  }
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
+  json log = {{"name", config.name},
+              {"seed", config.seed},
+              {"epochs", config.epochs},
+              {"threads", config.threads},
+              {"vocab", vocab.size()},
+              {"source", {{"best_epoch", result.source_best_epoch}, {"history", Trainer::HistoryJson(result.source_history)}}},
+              {"target", {{"best_epoch", result.target_best_epoch}, {"history", Trainer::HistoryJson(result.target_history)}}}};
+  WriteFileAtomic(out_dir / "train_log.json", log.dump(2) + "\n");
+  return result;
+}
+
+std::vector<double> TrainBaselineInMemory(const TrainConfig& config, const std::string& predicts,
+                                          const Split& train, BaselineModel* model) {
+  const Vocabulary vocab = BuildVocabulary(train, config.min_word_count);
+  Trainer tr(config, predicts, vocab);
+  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config.slots, config.max_train_moves);
+  std::vector<double> losses;
+  for (int epoch = 1; epoch <= config.epochs; ++epoch) losses.push_back(tr.RunEpoch(batches, epoch));
+  if (model != nullptr) *model = tr.model;
+  return losses;
+}
+
+}  // namespace blocks::learn

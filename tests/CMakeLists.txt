@@ -1,0 +1,15 @@
+# One executable per test file, each registered with gtest_discover_tests.
+function(blocks_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE GTest::gtest_main blocks_warnings ${BLOCKS_TEST_LIBS})
+  target_compile_definitions(${name} PRIVATE BLOCKS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+set(BLOCKS_TEST_LIBS blocks_learn)
+blocks_test(test_layers_gradcheck learn/test_layers_gradcheck.cpp)
+blocks_test(test_baseline learn/test_baseline.cpp)
+blocks_test(test_data learn/test_data.cpp)
+blocks_test(test_model_io learn/test_model_io.cpp)
+blocks_test(test_train_golden learn/test_train_golden.cpp)
+target_link_libraries(test_train_golden PRIVATE nlohmann_json::nlohmann_json)

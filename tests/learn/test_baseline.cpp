@@ -1,0 +1,135 @@
+// The whole Bisk baseline model: gradient check and forward-pass properties.
+#include <gtest/gtest.h>
+
+#include "blocks/learn/baseline.h"
+#include "gradcheck.h"
+
+namespace blocks::learn {
+namespace {
+
+using testing::ExpectGradientsMatch;
+using testing::RandomMat;
+
+BaselineConfig TinyConfig() {
+  BaselineConfig c;
+  c.vocab = 7;
+  c.embed = 4;
+  c.hidden = 5;
+  c.slots = 6;
+  c.directions = 3;
+  return c;
+}
+
+BaselineBatch<double> TinyBatch(const BaselineConfig& c, Rng* rng) {
+  BaselineBatch<double> b;
+  b.tokens = {{1, 2, 3, 4}, {5, 6}, {0, 2, 2, 1, 3}};  // unequal lengths: right padding is exercised
+  const int nb = b.size();
+  b.world = RandomMat(3, c.slots * nb, rng, 0.8);
+  b.slot_mask = MatD::Ones(c.slots, nb);
+  b.slot_mask.bottomRows(2).setZero();  // two padded slots per example
+  b.gold = RandomMat(3, nb, rng, 0.8);
+  return b;
+}
+
+class BaselineGrad : public ::testing::TestWithParam<bool> {};
+
+TEST_P(BaselineGrad, WholeModelMatchesFiniteDifferences) {
+  const bool random_upstream = GetParam();
+  const BaselineConfig c = TinyConfig();
+  Rng rng(11);
+  BaselineParams<double> p, g;
+  p.Init(c, &rng);
+  p.lstm.wx *= 2.0;
+  p.lstm.wh *= 2.0;
+  g.Resize(c);
+  const auto batch = TinyBatch(c, &rng);
+  const MatD mask = SampleDropoutMask<double>(c.hidden, batch.size(), 0.3, &rng);
+  const MatD up = RandomMat(3, batch.size(), &rng);
+  BaselineCache<double> cache;
+  BaselineForward(c, p, batch, &mask, &cache);
+  BaselineBackward(c, p, batch, cache, &g, random_upstream ? &up : nullptr);
+  ExpectGradientsMatch(p.List(), g.List(), [&] {
+    BaselineCache<double> cc;
+    const double loss = BaselineForward(c, p, batch, &mask, &cc);
+    return random_upstream ? (cc.prediction.array() * up.array()).sum() : loss;
+  });
+}
+INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, BaselineGrad, ::testing::Values(false, true));
+
+TEST(Baseline, PaddedSlotsGetNoWeightAndPredictionIsReferencePlusOffset) {
+  const BaselineConfig c = TinyConfig();
+  Rng rng(12);
+  BaselineParams<double> p;
+  p.Init(c, &rng);
+  const auto batch = TinyBatch(c, &rng);
+  BaselineCache<double> cache;
+  BaselineForward(c, p, batch, nullptr, &cache);
+  for (int b = 0; b < batch.size(); ++b) {
+    EXPECT_EQ(cache.block_probs(4, b), 0.0);
+    EXPECT_EQ(cache.block_probs(5, b), 0.0);
+    const Eigen::Vector3d ref = batch.world.middleCols(b * c.slots, c.slots) * cache.block_probs.col(b);
+    const Eigen::Vector3d off = p.offsets * cache.dir_probs.col(b);
+    EXPECT_LT((cache.prediction.col(b) - ref - off).norm(), 1e-12);
+  }
+}
+
+TEST(Baseline, PaddingDoesNotChangeAPrediction) {
+  // A sequence predicts the same alone as beside a longer one (right padding + true length).
+  const BaselineConfig c = TinyConfig();
+  Rng rng(13);
+  BaselineParams<double> p;
+  p.Init(c, &rng);
+  auto batch = TinyBatch(c, &rng);
+  BaselineCache<double> all, alone;
+  BaselineForward(c, p, batch, nullptr, &all);
+  BaselineBatch<double> one;
+  one.tokens = {batch.tokens[1]};
+  one.world = batch.world.middleCols(c.slots, c.slots);
+  one.slot_mask = batch.slot_mask.col(1);
+  one.gold = batch.gold.col(1);
+  BaselineForward(c, p, one, nullptr, &alone);
+  EXPECT_LT((all.prediction.col(1) - alone.prediction.col(0)).norm(), 1e-12);
+}
+
+TEST(Baseline, TabulatedInferenceEqualsTheTrainingForward) {
+  BaselineModel m;
+  m.config = TinyConfig();
+  Rng rng(15);
+  m.params.Init(m.config, &rng);
+  BaselineBatch<float> batch;
+  batch.tokens = {{1, 2, 3}, {4, 5, 6, 1, 2}, {3}};
+  batch.world = RandomMat(3, m.config.slots * 3, &rng, 0.8).cast<float>();
+  batch.slot_mask = MatF::Ones(m.config.slots, 3);
+  batch.gold = MatF::Zero(3, 3);
+  BaselineCache<float> a, b;
+  BaselineForward(m.config, m.params, batch, static_cast<const MatF*>(nullptr), &a);
+  MatF word_gates = m.params.lstm.wx * m.params.embedding.table;
+  word_gates.colwise() += m.params.lstm.b.col(0);
+  BaselineForwardTabulated(m.config, m.params, word_gates, batch, &b);
+  EXPECT_LT((a.prediction - b.prediction).cwiseAbs().maxCoeff(), 1e-5);
+}
+
+TEST(Baseline, EmptyInstructionIsRejectedWithAClearError) {
+  BaselineModel m;
+  m.config = TinyConfig();
+  m.config.vocab = m.vocabulary.size();
+  Rng rng(14);
+  m.params.Init(m.config, &rng);
+  const BaselinePredictor predictor(m);
+  World w;
+  w.num_blocks = 1;
+  try {
+    predictor.Predict(w, "   ");
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("empty instruction"), std::string::npos) << e.what();
+  }
+  // Unknown words are documented handling: they map to <unk> and predict normally.
+  const Eigen::Vector3d p = predictor.Predict(w, "zyzzyva quux");
+  EXPECT_TRUE(p.allFinite());
+  w.xyz(0, 0) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(predictor.Predict(w, "move it"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace blocks::learn

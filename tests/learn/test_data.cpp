@@ -1,0 +1,148 @@
+// Loading the real corpus, the tokenizer, the metric and malformed-input errors.
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "blocks/learn/data.h"
+#include "blocks/learn/metric.h"
+#include "blocks/learn/tokenizer.h"
+
+namespace blocks::learn {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path DataDir() { return fs::path(BLOCKS_SOURCE_DIR) / ".." / "shared" / "data" / "bisk2016"; }
+
+TEST(Data, SplitCountsAreThePublishedOnes) {
+  for (const auto& [name, n, moves] : std::vector<std::tuple<std::string, size_t, size_t>>{
+           {"train", 2493, 277}, {"dev", 360, 40}, {"test", 720, 80}}) {
+    const Split s = LoadSplit(DataDir(), name);
+    EXPECT_EQ(s.examples.size(), n) << name;
+    EXPECT_EQ(s.moves.size(), moves) << name;
+    for (const auto& [b, e] : s.moves) EXPECT_EQ(e - b, 9) << name;
+    for (const auto& ex : s.examples) {
+      EXPECT_EQ(ex.world.num_blocks, 10);
+      EXPECT_GT((ex.source - ex.target).norm(), 0.0);
+    }
+  }
+}
+
+TEST(Data, FarthestMovedBlockIsTakenInTheFinal13Quirk) {
+  const Split s = LoadSplit(DataDir(), "train");
+  int found = 0;
+  for (const auto& ex : s.examples) {
+    if (ex.task.find("final_13") != std::string::npos && ex.move == 2) {
+      EXPECT_EQ(ex.moved_block, 9);
+      EXPECT_GT(BlockDistance(ex.source, ex.target), 5.0);
+      ++found;
+    }
+  }
+  EXPECT_EQ(found, 9);
+}
+
+TEST(Data, BoardCentreBaselineOnTest) {
+  const Split s = LoadSplit(DataDir(), "test");
+  std::vector<double> es, et;
+  const Eigen::Vector3d centre(0, kBlockSide / 2, 0);
+  for (const auto& ex : s.examples) {
+    es.push_back(BlockDistance(centre, ex.source));
+    et.push_back(BlockDistance(centre, ex.target));
+  }
+  // Reference values computed independently (Python) from the same files.
+  EXPECT_NEAR(Summarize(es).mean, 4.0580, 1e-3);
+  EXPECT_NEAR(Summarize(es).median, 4.3090, 1e-3);
+  EXPECT_NEAR(Summarize(et).mean, 4.0717, 1e-3);
+  EXPECT_NEAR(Summarize(et).median, 4.0772, 1e-3);
+}
+
+TEST(Metric, MedianOfEvenCountIsMeanOfMiddlePair) {
+  const auto s = Summarize({4.0, 1.0, 3.0, 2.0});
+  EXPECT_DOUBLE_EQ(s.median, 2.5);
+  EXPECT_DOUBLE_EQ(s.mean, 2.5);
+  EXPECT_DOUBLE_EQ(Summarize({5.0, 1.0, 2.0}).median, 2.0);
+  EXPECT_THROW(Summarize({}), std::invalid_argument);
+  EXPECT_DOUBLE_EQ(BlockDistance({0, 0, 0}, {0.1524, 0, 0}), 1.0);
+}
+
+TEST(Tokenizer, LowerCasesAndSplitsPunctuation) {
+  EXPECT_EQ(Tokenize("Move the block's TOP, then stop."),
+            (std::vector<std::string>{"move", "the", "block", "'", "s", "top", ",", "then", "stop", "."}));
+  EXPECT_TRUE(Tokenize("  \t").empty());
+  const Vocabulary v = Vocabulary::Build({{"a", "b", "a"}, {"c", "a", "b"}}, 2);
+  EXPECT_EQ(v.size(), 3);  // <unk>, a, b
+  EXPECT_EQ(v.Id("c"), Vocabulary::kUnknown);
+  EXPECT_EQ(v.Id("never"), Vocabulary::kUnknown);
+  EXPECT_NE(v.Id("a"), Vocabulary::kUnknown);
+}
+
+class MalformedData : public ::testing::Test {
+ protected:
+  fs::path Write(const std::string& text) {
+    const fs::path p = fs::temp_directory_path() / ("blocks_test_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+                                                    "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name() + ".jsonl");
+    std::ofstream(p) << text;
+    return p;
+  }
+  std::string ErrorOf(const std::string& text) {
+    const fs::path p = Write(text);
+    try {
+      LoadSplitFile(p, "x");
+    } catch (const std::runtime_error& e) {
+      fs::remove(p);
+      return e.what();
+    }
+    fs::remove(p);
+    return "";
+  }
+  static std::string Task(const std::string& state0, const std::string& note) {
+    return R"({"states": [)" + state0 + R"(, [[0.5, 0.0762, 0.5]]], "notes": [{"start": 0, "finish": 1, "notes": [)" +
+           note + "]}]}";
+  }
+};
+
+TEST_F(MalformedData, ValidFileLoads) {
+  const fs::path p = Write(Task("[[0.0, 0.0762, 0.0]]", R"("move it")") + "\n");
+  EXPECT_EQ(LoadSplitFile(p, "x").examples.size(), 1u);
+  fs::remove(p);
+}
+
+TEST_F(MalformedData, BadJsonNamesFileAndLine) {
+  const std::string e = ErrorOf(Task("[[0.0, 0.0762, 0.0]]", R"("ok")") + "\n{not json\n");
+  EXPECT_NE(e.find(":2: malformed JSON"), std::string::npos) << e;
+}
+
+TEST_F(MalformedData, EmptyInstructionIsAnError) {
+  const std::string e = ErrorOf(Task("[[0.0, 0.0762, 0.0]]", R"("  ")") + "\n");
+  EXPECT_NE(e.find(":1: move 0: instruction 0 is empty"), std::string::npos) << e;
+}
+
+TEST_F(MalformedData, NonFiniteAndNonNumericCoordinatesAreErrors) {
+  // JSON has no NaN literal; an overflowing number is the way a non-finite value arrives.
+  const std::string e = ErrorOf(Task("[[1e999, 0.0762, 0.0]]", R"("a")"));
+  EXPECT_NE(e.find(":1: malformed JSON"), std::string::npos) << e;
+  EXPECT_NE(e.find("overflow"), std::string::npos) << e;
+  EXPECT_NE(ErrorOf(Task("[[\"x\", 0.0762, 0.0]]", R"("a")")).find("non-numeric"), std::string::npos);
+  EXPECT_NE(ErrorOf(Task("[[0.0, 0.0762]]", R"("a")")).find("not an [x, y, z]"), std::string::npos);
+}
+
+TEST_F(MalformedData, MissingFieldsAndBadIndicesAreErrors) {
+  EXPECT_NE(ErrorOf(R"({"states": []})").find("missing array field 'notes'"), std::string::npos);
+  EXPECT_NE(ErrorOf(R"({"states": [[[0,0.0762,0]]], "notes": [{"start": 0, "finish": 3, "notes": ["a"]}]})")
+                .find("outside the 1 states"),
+            std::string::npos);
+}
+
+TEST(DataDir, MissingDirectoryGivesAClearError) {
+  try {
+    FindDataDir(fs::path("/nonexistent/blocks"));
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/blocks"), std::string::npos);
+  }
+  EXPECT_THROW(LoadSplit("/nonexistent/blocks", "train"), std::runtime_error);
+  EXPECT_THROW(LoadSplit(DataDir(), "validation"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace blocks::learn

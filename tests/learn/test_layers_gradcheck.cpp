@@ -1,0 +1,197 @@
+// Every layer's backward pass against central finite differences (see gradcheck.h).
+#include <gtest/gtest.h>
+
+#include "blocks/learn/layers.h"
+#include "blocks/learn/optim.h"
+#include "gradcheck.h"
+
+namespace blocks::learn {
+namespace {
+
+using testing::ExpectGradientsMatch;
+using testing::RandomMat;
+
+double Dot(const MatD& a, const MatD& b) { return (a.array() * b.array()).sum(); }
+
+TEST(LinearGrad, MatchesFiniteDifferences) {
+  Rng rng(1);
+  LinearParams<double> p, g;
+  p.Resize(5, 4);
+  p.InitUniform(&rng);
+  g.Resize(5, 4);
+  MatD x = RandomMat(5, 3, &rng);
+  const MatD up = RandomMat(4, 3, &rng);
+  MatD y;
+  LinearForward(p, x, &y);
+  MatD dx = MatD::Zero(5, 3);
+  LinearBackward(p, x, up, &g, &dx);
+  TensorList<double> params, grads;
+  p.Append("lin", &params);
+  g.Append("lin", &grads);
+  MatD gx = dx;
+  params.push_back({"x", &x});
+  grads.push_back({"dx", &gx});
+  ExpectGradientsMatch(params, grads, [&] {
+    MatD yy;
+    LinearForward(p, x, &yy);
+    return Dot(yy, up);
+  });
+}
+
+TEST(LinearGrad, BackwardAccumulates) {
+  Rng rng(2);
+  LinearParams<double> p, g;
+  p.Resize(3, 2);
+  p.InitUniform(&rng);
+  g.Resize(3, 2);
+  const MatD x = RandomMat(3, 4, &rng), up = RandomMat(2, 4, &rng);
+  LinearBackward(p, x, up, &g, static_cast<MatD*>(nullptr));
+  const MatD once = g.w;
+  LinearBackward(p, x, up, &g, static_cast<MatD*>(nullptr));
+  EXPECT_TRUE(g.w.isApprox(2 * once, 1e-12));
+}
+
+TEST(EmbeddingGrad, MatchesFiniteDifferencesWithRepeatedIds) {
+  Rng rng(3);
+  EmbeddingParams<double> p, g;
+  p.Resize(6, 4);
+  FillUniform(&p.table, -1, 1, &rng);
+  g.Resize(6, 4);
+  const std::vector<int> ids = {1, 3, 1, 5, 0, 1};
+  const MatD up = RandomMat(4, static_cast<int>(ids.size()), &rng);
+  EmbeddingBackward(ids, up, &g);
+  TensorList<double> params, grads;
+  p.Append("emb", &params);
+  g.Append("emb", &grads);
+  ExpectGradientsMatch(params, grads, [&] {
+    MatD out;
+    EmbeddingForward(p, ids, &out);
+    return Dot(out, up);
+  });
+}
+
+// Packed sequences of unequal lengths, upstream gradient on every hidden output.
+void CheckLstm(const std::vector<int>& lengths, uint64_t seed) {
+  Rng rng(seed);
+  const int in = 3, hidden = 4;
+  const PackedLayout layout = PackedLayout::FromSortedLengths(lengths);
+  LstmParams<double> p, g;
+  p.Resize(in, hidden);
+  p.InitUniform(&rng);
+  p.wx *= 2.0;  // larger weights exercise the non-linear regime of the gates
+  p.wh *= 2.0;
+  g.Resize(in, hidden);
+  MatD x = RandomMat(in, layout.total, &rng);
+  const MatD up = RandomMat(hidden, layout.total, &rng);
+  LstmCache<double> cache;
+  LstmForward(p, x, layout, &cache);
+  MatD dx = MatD::Zero(in, layout.total);
+  LstmBackward(p, x, cache, up, &g, &dx);
+  TensorList<double> params, grads;
+  p.Append("lstm", &params);
+  g.Append("lstm", &grads);
+  params.push_back({"x", &x});
+  grads.push_back({"dx", &dx});
+  ExpectGradientsMatch(params, grads, [&] {
+    LstmCache<double> c;
+    LstmForward(p, x, layout, &c);
+    return Dot(c.h, up);
+  });
+}
+
+TEST(LstmGrad, EqualLengths) { CheckLstm({4, 4}, 4); }
+TEST(LstmGrad, UnequalLengthsPacked) { CheckLstm({5, 3, 3, 1}, 5); }
+TEST(LstmGrad, SingleStep) { CheckLstm({1}, 6); }
+
+TEST(PackedLayout, OffsetsAndBatchSizes) {
+  const PackedLayout l = PackedLayout::FromSortedLengths({3, 2, 2, 1});
+  EXPECT_EQ(l.batch_sizes, (std::vector<int>{4, 3, 1}));
+  EXPECT_EQ(l.offsets, (std::vector<int>{0, 4, 7}));
+  EXPECT_EQ(l.total, 8);
+  EXPECT_THROW(PackedLayout::FromSortedLengths({1, 2}), std::logic_error);
+}
+
+TEST(SoftmaxGrad, MatchesFiniteDifferencesWithMask) {
+  Rng rng(6);
+  MatD logits = RandomMat(5, 3, &rng, 3.0);
+  MatD mask = MatD::Ones(5, 3);
+  mask(4, 0) = 0;
+  mask(1, 2) = 0;
+  const MatD up = RandomMat(5, 3, &rng);
+  MatD probs;
+  SoftmaxForward(logits, &mask, &probs);
+  EXPECT_EQ(probs(4, 0), 0.0);
+  EXPECT_NEAR(probs.col(0).sum(), 1.0, 1e-12);
+  MatD dl = MatD::Zero(5, 3);
+  SoftmaxBackward(probs, up, &dl);
+  TensorList<double> params = {{"logits", &logits}}, grads = {{"dlogits", &dl}};
+  ExpectGradientsMatch(params, grads, [&] {
+    MatD pp;
+    SoftmaxForward(logits, &mask, &pp);
+    return Dot(pp, up);
+  });
+}
+
+TEST(DropoutGrad, MatchesFiniteDifferencesAndScales) {
+  Rng rng(7);
+  const MatD mask = SampleDropoutMask<double>(6, 4, 0.5, &rng);
+  for (Eigen::Index i = 0; i < mask.size(); ++i) EXPECT_TRUE(mask.data()[i] == 0.0 || mask.data()[i] == 2.0);
+  EXPECT_GT(mask.sum(), 0.0);
+  MatD x = RandomMat(6, 4, &rng);
+  const MatD up = RandomMat(6, 4, &rng);
+  MatD dx = MatD::Zero(6, 4);
+  DropoutBackward(mask, up, &dx);
+  TensorList<double> params = {{"x", &x}}, grads = {{"dx", &dx}};
+  ExpectGradientsMatch(params, grads, [&] {
+    MatD y;
+    DropoutForward(x, mask, &y);
+    return Dot(y, up);
+  });
+}
+
+class LeakyReluGrad : public ::testing::TestWithParam<double> {};
+TEST_P(LeakyReluGrad, MatchesFiniteDifferences) {
+  Rng rng(8);
+  MatD x = RandomMat(5, 4, &rng);
+  // Keep entries away from the kink at 0, where the derivative is undefined.
+  x = x.unaryExpr([](double v) { return v >= 0 ? v + 0.1 : v - 0.1; });
+  const MatD up = RandomMat(5, 4, &rng);
+  MatD dx = MatD::Zero(5, 4);
+  LeakyReluBackward(x, up, GetParam(), &dx);
+  TensorList<double> params = {{"x", &x}}, grads = {{"dx", &dx}};
+  ExpectGradientsMatch(params, grads, [&] {
+    MatD y;
+    LeakyReluForward(x, GetParam(), &y);
+    return Dot(y, up);
+  });
+}
+INSTANTIATE_TEST_SUITE_P(ReluAndLeaky, LeakyReluGrad, ::testing::Values(0.0, 0.01, 0.2));
+
+TEST(Adam, OneStepMatchesTheFormula) {
+  MatF p(1, 2), g(1, 2);
+  p << 1.0f, -2.0f;
+  g << 0.5f, -0.25f;
+  TensorList<float> params = {{"p", &p}}, grads = {{"g", &g}};
+  AdamState state;
+  state.Init(params);
+  AdamConfig cfg;
+  AdamStep(cfg, params, grads, &state);
+  // After one step with bias correction, the update is lr * g / (|g| + eps) ~ lr * sign(g).
+  EXPECT_NEAR(p(0, 0), 1.0 - 0.001, 1e-6);
+  EXPECT_NEAR(p(0, 1), -2.0 + 0.001, 1e-6);
+  EXPECT_EQ(state.step, 1);
+}
+
+TEST(ClipGlobalNorm, ScalesToTheLimitOnlyWhenAbove) {
+  MatF a(1, 2), b(1, 1);
+  a << 3.0f, 0.0f;
+  b << 4.0f;
+  TensorList<float> grads = {{"a", &a}, {"b", &b}};
+  EXPECT_NEAR(ClipGlobalNorm(grads, 10.0), 5.0, 1e-6);
+  EXPECT_FLOAT_EQ(b(0, 0), 4.0f);
+  EXPECT_NEAR(ClipGlobalNorm(grads, 1.0), 5.0, 1e-6);
+  EXPECT_NEAR(std::sqrt(a.squaredNorm() + b.squaredNorm()), 1.0, 1e-5);
+}
+
+}  // namespace
+}  // namespace blocks::learn

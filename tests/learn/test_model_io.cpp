@@ -1,0 +1,118 @@
+// Model files: round trip and every kind of damage gives an error naming the file and problem.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "blocks/learn/model_io.h"
+
+namespace blocks::learn {
+namespace {
+
+namespace fs = std::filesystem;
+
+class ModelFile : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("blocks_model_io_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    model_.vocabulary = Vocabulary::Build({{"move", "the", "block"}}, 1);
+    model_.config.vocab = model_.vocabulary.size();
+    model_.config.embed = 3;
+    model_.config.hidden = 4;
+    model_.predicts = "target";
+    model_.epoch = 7;
+    Rng rng(3);
+    model_.params.Init(model_.config, &rng);
+    path_ = dir_ / "m.blkm";
+    SaveBaselineModel(path_, model_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Bytes() {
+    std::ifstream in(path_, std::ios::binary);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  }
+  void Put(const std::string& b) { std::ofstream(path_, std::ios::binary | std::ios::trunc) << b; }
+  std::string LoadError() {
+    try {
+      LoadBaselineModel(path_);
+    } catch (const std::runtime_error& e) {
+      return e.what();
+    }
+    return "";
+  }
+  fs::path dir_, path_;
+  BaselineModel model_;
+};
+
+TEST_F(ModelFile, RoundTripsExactly) {
+  const BaselineModel m = LoadBaselineModel(path_);
+  EXPECT_EQ(m.predicts, "target");
+  EXPECT_EQ(m.epoch, 7);
+  EXPECT_EQ(m.vocabulary.words(), model_.vocabulary.words());
+  auto a = m.params;
+  auto b = model_.params;
+  const auto la = a.List(), lb = b.List();
+  ASSERT_EQ(la.size(), lb.size());
+  for (size_t i = 0; i < la.size(); ++i) EXPECT_EQ(*la[i].tensor, *lb[i].tensor) << la[i].name;
+  for (const auto& e : fs::directory_iterator(dir_)) EXPECT_EQ(e.path().filename(), "m.blkm") << "stray temp file";
+}
+
+TEST_F(ModelFile, TruncatedFileIsRejected) {
+  const std::string b = Bytes();
+  Put(b.substr(0, b.size() / 2));
+  const std::string e = LoadError();
+  EXPECT_NE(e.find(path_.string()), std::string::npos) << e;
+  EXPECT_TRUE(e.find("checksum") != std::string::npos || e.find("truncated") != std::string::npos) << e;
+  Put(b.substr(0, 10));
+  EXPECT_NE(LoadError().find("truncated"), std::string::npos);
+}
+
+TEST_F(ModelFile, FlippedByteFailsTheChecksum) {
+  std::string b = Bytes();
+  b[b.size() / 2] ^= 0x40;
+  Put(b);
+  EXPECT_NE(LoadError().find("checksum mismatch"), std::string::npos);
+}
+
+TEST_F(ModelFile, WrongMagicAndVersionAreNamed) {
+  std::string b = Bytes();
+  b[0] = 'X';
+  Put(b);
+  EXPECT_NE(LoadError().find("bad magic"), std::string::npos);
+  b = Bytes();
+  b[0] = 'B';
+  b[8] = 99;  // version field
+  Put(b);
+  EXPECT_NE(LoadError().find("format version 99"), std::string::npos);
+}
+
+TEST_F(ModelFile, ShapeMismatchIsNamed) {
+  TensorFile f = ReadTensorFile(path_);
+  for (auto& t : f.tensors)
+    if (t.name == "lstm.wh") t.value = MatF::Zero(2, 2);
+  WriteTensorFile(path_, f);
+  const std::string e = LoadError();
+  EXPECT_NE(e.find("'lstm.wh' is 2x2"), std::string::npos) << e;
+}
+
+TEST_F(ModelFile, MissingFileAndUnwritableDirectory) {
+  EXPECT_NE(std::string([&] {
+              try {
+                LoadBaselineModel(dir_ / "absent.blkm");
+              } catch (const std::runtime_error& e) {
+                return std::string(e.what());
+              }
+              return std::string();
+            }())
+                .find("absent.blkm"),
+            std::string::npos);
+  EXPECT_THROW(SaveBaselineModel("/nonexistent/dir/m.blkm", model_), std::runtime_error);
+}
+
+}  // namespace
+}  // namespace blocks::learn

@@ -1,0 +1,75 @@
+// A fixed-seed tiny training run against committed losses, resume == uninterrupted, and thread
+// count independence.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "blocks/learn/train.h"
+
+namespace blocks::learn {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path DataDir() { return fs::path(BLOCKS_SOURCE_DIR) / ".." / "shared" / "data" / "bisk2016"; }
+
+TrainConfig TinyConfig() {
+  TrainConfig c;
+  c.epochs = 3;
+  c.seed = 42;
+  c.model.embed = 16;
+  c.model.hidden = 16;
+  c.max_train_moves = 6;
+  return c;
+}
+
+TEST(TrainGolden, TinyRunMatchesCommittedLosses) {
+  const Split train = LoadSplit(DataDir(), "train");
+  const auto a = TrainBaselineInMemory(TinyConfig(), "source", train, nullptr);
+  const auto b = TrainBaselineInMemory(TinyConfig(), "source", train, nullptr);
+  ASSERT_EQ(a.size(), 3u);
+  EXPECT_EQ(a, b) << "same seed, same thread count must give identical losses";
+  // Committed from the first run of this build (m^2). A change to the data pipeline,
+  // initialisation, dropout stream, layers or optimiser moves these.
+  const std::vector<double> golden = {0.58857473979393637, 0.57723999271790183, 0.57514294981956482};
+  ASSERT_EQ(golden.size(), a.size());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], golden[i], 1e-5 * golden[i]) << "epoch " << i + 1;
+  EXPECT_LT(a.back(), a.front()) << "tiny run should reduce its training loss";
+}
+
+std::string HistoryOf(const fs::path& dir, const char* which) {
+  std::ifstream in(dir / "train_log.json");
+  const auto j = nlohmann::json::parse(in);
+  auto h = j[which]["history"];
+  for (auto& r : h) r.erase("seconds");
+  return h.dump();
+}
+
+TEST(TrainGolden, ResumedRunEqualsUninterruptedAndThreadsDoNotMatter) {
+  const Split train = LoadSplit(DataDir(), "train");
+  Split dev = LoadSplit(DataDir(), "dev");
+  dev.examples.resize(18);
+  const fs::path base = fs::temp_directory_path() / "blocks_train_resume";
+  fs::remove_all(base);
+  TrainConfig c = TinyConfig();
+  c.threads = 1;
+  TrainBaseline(c, train, dev, base / "full", nullptr);
+  c.threads = 2;
+  TrainBaseline(c, train, dev, base / "full2", nullptr);
+  c.epochs = 1;
+  TrainBaseline(c, train, dev, base / "resumed", nullptr);
+  c.epochs = 3;
+  TrainBaseline(c, train, dev, base / "resumed", nullptr);
+  for (const char* which : {"source", "target"}) {
+    EXPECT_EQ(HistoryOf(base / "full", which), HistoryOf(base / "resumed", which)) << which;
+    EXPECT_EQ(HistoryOf(base / "full", which), HistoryOf(base / "full2", which)) << which;
+  }
+  // A checkpoint of another configuration is refused, not silently mixed in.
+  c.seed = 43;
+  EXPECT_THROW(TrainBaseline(c, train, dev, base / "full", nullptr), std::runtime_error);
+  fs::remove_all(base);
+}
+
+}  // namespace
+}  // namespace blocks::learn

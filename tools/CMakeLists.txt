@@ -1,0 +1,10 @@
+add_executable(blocks
+  blocks_main.cpp
+  cmd_data.cpp
+  cmd_train.cpp
+  cmd_eval.cpp
+  cmd_bench.cpp
+  cmd_demo.cpp
+  cli_util.cpp
+)
+target_link_libraries(blocks PRIVATE blocks_learn nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)

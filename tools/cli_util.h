@@ -1,0 +1,41 @@
+// Small helpers shared by the subcommands.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "blocks/learn/baseline.h"
+#include "blocks/learn/data.h"
+#include "blocks/learn/metric.h"
+
+namespace blocks::tools {
+
+// "--data" as given (empty = not given) resolved through FindDataDir.
+std::filesystem::path ResolveData(const std::string& flag);
+
+std::string FormatDuration(double seconds);  // "1m05s"
+
+// Source and target models of one trained set (`DIR/source.blkm`, `DIR/target.blkm`).
+struct ModelPair {
+  std::filesystem::path dir;
+  learn::BaselineModel source;
+  learn::BaselineModel target;
+};
+ModelPair LoadModelPair(const std::filesystem::path& dir);
+
+struct PairScore {
+  learn::ErrorSummary source;
+  learn::ErrorSummary target;
+};
+PairScore ScorePair(const ModelPair& models, const learn::Split& split);
+
+// Published numbers of the paper's Table 1, for reference rows.
+struct PaperRow {
+  const char* id;
+  const char* label;
+  double source_median, source_mean, target_median, target_mean;
+};
+const std::optional<PaperRow> FindPaperRow(const std::string& id);
+
+}  // namespace blocks::tools

@@ -1,0 +1,128 @@
+// `blocks bench train`: seconds per training epoch, prediction latency, and a large-GEMM
+// throughput measured in the same run for scale.
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "blocks/learn/model_io.h"
+#include "blocks/learn/train.h"
+#include "cli_util.h"
+#include "commands.h"
+
+namespace blocks::tools {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+struct BenchOptions {
+  std::string data;
+  std::string json_file;
+  int epochs = 2;
+};
+
+std::string CpuModel() {
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown";
+}
+
+// GFLOP/s of an n x n x n float GEMM on one core (Eigen's threading is off in this build).
+double GemmGflops(int n) {
+  learn::Rng rng(7);
+  learn::MatF a(n, n), b(n, n), c(n, n);
+  learn::FillUniform(&a, -1, 1, &rng);
+  learn::FillUniform(&b, -1, 1, &rng);
+  c.noalias() = a * b;  // warm-up
+  int reps = 0;
+  const auto t0 = Clock::now();
+  while (Since(t0) < 1.0 || reps < 3) {
+    c.noalias() = a * b;
+    ++reps;
+  }
+  return 2.0 * n * n * n * reps / Since(t0) / 1e9;
+}
+
+void RunBench(const BenchOptions& o) {
+  const auto dir = ResolveData(o.data);
+  const learn::Split train = learn::LoadSplit(dir, "train");
+  const learn::Split dev = learn::LoadSplit(dir, "dev");
+  long tokens = 0;
+  for (const auto& ex : train.examples) tokens += static_cast<long>(learn::Tokenize(ex.instruction).size());
+  learn::TrainConfig cfg;
+  cfg.epochs = o.epochs;
+  std::printf("machine: %u hardware threads, %s\n", std::thread::hardware_concurrency(), CpuModel().c_str());
+  const double gemm1 = GemmGflops(1024);
+  double gemm2 = 0.0;
+  {
+    double other = 0.0;
+    std::thread t([&] { other = GemmGflops(1024); });
+    gemm2 = GemmGflops(1024);
+    t.join();
+    gemm2 += other;
+  }
+  std::printf("GEMM 1024^3 float: %.1f GFLOP/s on 1 core, %.1f GFLOP/s on 2 cores together\n", gemm1, gemm2);
+
+  // One model, one thread.
+  learn::BaselineModel model;
+  auto t0 = Clock::now();
+  learn::TrainBaselineInMemory(cfg, "source", train, &model);
+  const double one = Since(t0) / o.epochs;
+  // Both models of the baseline concurrently, one per core: the way `train baseline --threads 2` runs.
+  t0 = Clock::now();
+  std::thread tt([&] { learn::TrainBaselineInMemory(cfg, "target", train, nullptr); });
+  learn::TrainBaselineInMemory(cfg, "source", train, nullptr);
+  tt.join();
+  const double pair = Since(t0) / o.epochs;
+  // The LSTM's forward+backward work: per token 3 GEMV-like products of (4H x (E+H)), 2 FLOP each.
+  const double flop_per_epoch = 3.0 * 2.0 * 4 * cfg.model.hidden * (cfg.model.embed + cfg.model.hidden) * tokens;
+  std::printf("train epoch (%ld tokens, %.0f GFLOP of LSTM work): %.2f s for one model on 1 core (%.1f GFLOP/s = "
+              "%.0f%% of the 1-core GEMM); %.2f s per epoch of both models on 2 cores (%.2f s per model-epoch)\n",
+              tokens, flop_per_epoch / 1e9, one, flop_per_epoch / one / 1e9, 100 * flop_per_epoch / one / 1e9 / gemm1,
+              pair, pair / 2);
+  // Prediction latency: one instruction at a time, as an interactive session runs it.
+  const learn::BaselinePredictor predictor(model);
+  int n = 0;
+  t0 = Clock::now();
+  while (Since(t0) < 1.0 || n < 100) {
+    const auto& ex = dev.examples[static_cast<size_t>(n) % dev.examples.size()];
+    volatile double sink = predictor.Predict(ex.world, ex.instruction)[0];
+    (void)sink;
+    ++n;
+  }
+  const double latency_ms = Since(t0) / n * 1e3;
+  std::printf("prediction latency: %.3f ms per instruction (single instruction, 1 core)\n", latency_ms);
+  nlohmann::json j = {{"cpu", CpuModel()},
+                      {"hardware_threads", std::thread::hardware_concurrency()},
+                      {"gemm_gflops_1core", gemm1},
+                      {"gemm_gflops_2cores", gemm2},
+                      {"train_tokens", tokens},
+                      {"lstm_gflop_per_epoch", flop_per_epoch / 1e9},
+                      {"epoch_seconds_one_model_1core", one},
+                      {"epoch_seconds_both_models_2cores", pair},
+                      {"model_epoch_seconds_2cores", pair / 2},
+                      {"lstm_gflops_1core", flop_per_epoch / one / 1e9},
+                      {"fraction_of_gemm_1core", flop_per_epoch / one / 1e9 / gemm1},
+                      {"predict_ms_per_instruction", latency_ms}};
+  if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+}
+
+}  // namespace
+
+void RegisterBench(CLI::App* app) {
+  auto* bench = app->add_subcommand("bench", "Benchmarks");
+  bench->require_subcommand(1);
+  auto* train = bench->add_subcommand("train", "Training epoch time and prediction latency of the baseline");
+  auto o = std::make_shared<BenchOptions>();
+  train->add_option("--data", o->data, "Data directory");
+  train->add_option("--epochs", o->epochs, "Epochs to time")->check(CLI::PositiveNumber);
+  train->add_option("--json", o->json_file, "Write the figures as JSON");
+  train->callback([o] { RunBench(*o); });
+}
+
+}  // namespace blocks::tools

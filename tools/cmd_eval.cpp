@@ -1,0 +1,61 @@
+// `blocks eval`: the paper-shaped table of source/target median and mean errors.
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
+#include "blocks/learn/model_io.h"
+#include "cli_util.h"
+#include "commands.h"
+
+namespace blocks::tools {
+
+namespace {
+
+struct EvalOptions {
+  std::vector<std::string> models;
+  std::string split = "test";
+  std::string data;
+  std::string json_file;
+};
+
+void RunEval(const EvalOptions& o) {
+  const auto dir = ResolveData(o.data);
+  const learn::Split split = learn::LoadSplit(dir, o.split);
+  nlohmann::json rows = nlohmann::json::array();
+  std::printf("%s split, %zu instructions; error in block lengths (0.1524 m)\n", o.split.c_str(), split.examples.size());
+  std::printf("%-34s %8s %8s   %8s %8s\n", "", "Source", "", "Target", "");
+  std::printf("%-34s %8s %8s   %8s %8s\n", "Model", "Median", "Mean", "Median", "Mean");
+  for (const char* id : {"M1", "M2"}) {
+    const auto r = FindPaperRow(id);
+    std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", (std::string(r->id) + " (paper)").c_str(), r->source_median,
+                r->source_mean, r->target_median, r->target_mean);
+  }
+  for (const auto& m : o.models) {
+    const ModelPair pair = LoadModelPair(m);
+    const PairScore s = ScorePair(pair, split);
+    const std::string label = pair.source.name + " (" + std::filesystem::path(m).filename().string() + ")";
+    std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", label.c_str(), s.source.median, s.source.mean, s.target.median,
+                s.target.mean);
+    rows.push_back({{"model", pair.source.name},
+                    {"dir", m},
+                    {"source", {{"median", s.source.median}, {"mean", s.source.mean}, {"epoch", pair.source.epoch}}},
+                    {"target", {{"median", s.target.median}, {"mean", s.target.mean}, {"epoch", pair.target.epoch}}}});
+  }
+  if (!o.json_file.empty()) {
+    const nlohmann::json j = {{"split", o.split}, {"n", split.examples.size()}, {"rows", rows}};
+    learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+  }
+}
+
+}  // namespace
+
+void RegisterEval(CLI::App* app) {
+  auto* eval = app->add_subcommand("eval", "Evaluate trained models on a split");
+  auto o = std::make_shared<EvalOptions>();
+  eval->add_option("--models", o->models, "Model directories (each with source.blkm and target.blkm)")->required();
+  eval->add_option("--split", o->split, "dev or test")->check(CLI::IsMember({"dev", "test"}));
+  eval->add_option("--data", o->data, "Data directory");
+  eval->add_option("--json", o->json_file, "Write the rows as JSON to this file");
+  eval->callback([o] { RunEval(*o); });
+}
+
+}  // namespace blocks::tools

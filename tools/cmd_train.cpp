@@ -1,0 +1,66 @@
+// `blocks train baseline`: trains the source and target models with dev-set epoch selection.
+#include <cstdio>
+
+#include "blocks/learn/train.h"
+#include "cli_util.h"
+#include "commands.h"
+
+namespace blocks::tools {
+
+namespace {
+
+struct TrainOptions {
+  std::string out;
+  std::string data;
+  learn::TrainConfig config;
+};
+
+void RunTrainBaseline(const TrainOptions& o) {
+  const auto dir = ResolveData(o.data);
+  const learn::Split train = learn::LoadSplit(dir, "train");
+  const learn::Split dev = learn::LoadSplit(dir, "dev");
+  std::printf("training %s (source and target models): %zu train / %zu dev instructions, %d epochs, seed %llu, "
+              "%d thread(s) -> %s\n",
+              o.config.name.c_str(), train.examples.size(), dev.examples.size(), o.config.epochs,
+              static_cast<unsigned long long>(o.config.seed), o.config.threads, o.out.c_str());
+  std::fflush(stdout);
+  const auto result = learn::TrainBaseline(o.config, train, dev, o.out, [](const learn::ProgressEvent& ev) {
+    std::printf("[%s] epoch %3d/%d  loss %.5f  dev mean %.3f median %.3f%s  %.1fs/epoch  ETA %s\n",
+                ev.predicts.c_str(), ev.record.epoch, ev.epochs, ev.record.train_loss, ev.record.dev_mean,
+                ev.record.dev_median, ev.improved ? " *" : "  ", ev.record.seconds, FormatDuration(ev.eta_seconds).c_str());
+    std::fflush(stdout);
+  });
+  auto best = [](const std::vector<learn::EpochRecord>& h, int epoch) {
+    for (const auto& r : h)
+      if (r.epoch == epoch) return r;
+    return learn::EpochRecord{};
+  };
+  const auto s = best(result.source_history, result.source_best_epoch);
+  const auto t = best(result.target_history, result.target_best_epoch);
+  std::printf("selected on dev: source epoch %d (dev mean %.3f), target epoch %d (dev mean %.3f)\n",
+              result.source_best_epoch, s.dev_mean, result.target_best_epoch, t.dev_mean);
+  std::printf("wrote %s/source.blkm, %s/target.blkm, %s/train_log.json\n", o.out.c_str(), o.out.c_str(), o.out.c_str());
+}
+
+}  // namespace
+
+void RegisterTrain(CLI::App* app) {
+  auto* train = app->add_subcommand("train", "Train models");
+  train->require_subcommand(1);
+  auto* base = train->add_subcommand("baseline", "The Bisk et al. (2016) end-to-end model (paper row M2)");
+  auto o = std::make_shared<TrainOptions>();
+  base->add_option("--out", o->out, "Output directory (resumes from its checkpoints)")->required();
+  base->add_option("--data", o->data, "Data directory");
+  base->add_option("--epochs", o->config.epochs, "Epochs")->check(CLI::PositiveNumber);
+  base->add_option("--seed", o->config.seed, "Random seed");
+  base->add_option("--threads", o->config.threads, "Threads (2: source and target models train concurrently)")
+      ->check(CLI::Range(1, 64));
+  base->add_option("--name", o->config.name, "Row label of the model in evaluation tables");
+  base->add_option("--min-count", o->config.min_word_count, "Train words seen fewer times map to <unk>")
+      ->check(CLI::PositiveNumber);
+  base->add_flag("--shuffle", o->config.shuffle, "Shuffle the move order every epoch");
+  base->add_option("--lr", o->config.adam.learning_rate, "Adam learning rate")->check(CLI::PositiveNumber);
+  base->callback([o] { RunTrainBaseline(*o); });
+}
+
+}  // namespace blocks::tools

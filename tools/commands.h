@@ -1,0 +1,15 @@
+// The `blocks` program's subcommands. Each Register* adds its subcommand to the app; the handler
+// runs from the callback and throws on user error (main prints the message and exits 2).
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace blocks::tools {
+
+void RegisterData(CLI::App* app);
+void RegisterTrain(CLI::App* app);
+void RegisterEval(CLI::App* app);
+void RegisterBench(CLI::App* app);
+void RegisterDemo(CLI::App* app);
+
+}  // namespace blocks::tools

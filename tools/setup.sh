@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages advice-blocks needs and builds it into build/.
+# Usage: tools/setup.sh            (run as root or with sudo available)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PACKAGES=(build-essential cmake pkg-config libbullet-dev libeigen3-dev libosmesa6-dev libpng-dev
+          libgtest-dev nlohmann-json3-dev libcli11-dev zlib1g-dev libfreetype-dev fonts-dejavu-core
+          curl ca-certificates)
+missing=()
+for p in "${PACKAGES[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
+if [ ${#missing[@]} -gt 0 ]; then
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y "${missing[@]}"
+fi
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release ${BLOCKS_CMAKE_ARGS:-}
+cmake --build build -j"$(nproc)"
