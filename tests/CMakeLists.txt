@@ -13,3 +13,6 @@ blocks_test(test_data learn/test_data.cpp)
 blocks_test(test_model_io learn/test_model_io.cpp)
 blocks_test(test_train_golden learn/test_train_golden.cpp)
 target_link_libraries(test_train_golden PRIVATE nlohmann_json::nlohmann_json)
+
+set(BLOCKS_TEST_LIBS blocks_sim)
+blocks_test(test_simulator sim/test_simulator.cpp)

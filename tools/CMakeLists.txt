@@ -5,6 +5,7 @@ add_executable(blocks
   cmd_eval.cpp
   cmd_bench.cpp
   cmd_demo.cpp
+  cmd_replay.cpp
   cli_util.cpp
 )
-target_link_libraries(blocks PRIVATE blocks_learn nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
+target_link_libraries(blocks PRIVATE blocks_learn blocks_sim nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)

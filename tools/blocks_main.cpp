@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterEval(&app);
   blocks::tools::RegisterBench(&app);
   blocks::tools::RegisterDemo(&app);
+  blocks::tools::RegisterReplay(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -11,5 +11,6 @@ void RegisterTrain(CLI::App* app);
 void RegisterEval(CLI::App* app);
 void RegisterBench(CLI::App* app);
 void RegisterDemo(CLI::App* app);
+void RegisterReplay(CLI::App* app);
 
 }  // namespace blocks::tools

@@ -1,0 +1,77 @@
+// Plain data shared between sim/ and its users: positions, poses, the static world description
+// (WorldModel) beside the dynamic state (WorldState), and move requests and results. SI units
+// throughout: metres, kilograms, seconds, radians. Axes: x right, y up, z towards the top of the
+// images; the table top is the plane y = 0, centred at the origin.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace blocks::sim {
+
+struct Vec3 {
+  double x = 0, y = 0, z = 0;  // m
+};
+
+struct Quat {
+  double w = 1, x = 0, y = 0, z = 0;  // unit quaternion
+};
+
+struct BlockPose {
+  Vec3 position;     // m, centre of the cube
+  Quat orientation;
+};
+
+// The static description of the world. Defaults are documented in scenes/README.md.
+struct WorldModel {
+  double table_half_extent = 1.0;    // m; the table is 2 m x 2 m
+  double table_thickness = 0.1;      // m
+  double block_side = 0.1524;        // m
+  double block_mass = 0.2;           // kg (a wooden cube of this size weighs ~2 kg; lighter settles faster, same statics)
+  double friction = 0.8;             // Coulomb coefficient, blocks and table
+  double restitution = 0.0;          // no bounce
+  double time_step = 1.0 / 240.0;    // s, fixed
+  int solver_iterations = 20;
+  // Gripper path (kinematic): lift to clearance above the tallest stack, transfer, lower.
+  double clearance = 0.05;           // m above the highest block top during transfer
+  double lift_speed = 1.0;           // m/s
+  double transfer_speed = 2.0;       // m/s
+  double lower_speed = 0.5;          // m/s
+  double release_gap = 0.001;        // m above the support when the gripper lets go
+  // Rest: every block's speeds under these for rest_time, or give up after max_settle_time.
+  double rest_linear_speed = 0.005;  // m/s
+  double rest_angular_speed = 0.05;  // rad/s
+  double rest_time = 0.1;            // s
+  double max_settle_time = 4.0;      // s
+};
+
+// The dynamic state: every block's pose and the simulation clock.
+struct WorldState {
+  std::vector<BlockPose> blocks;
+  double time = 0.0;  // s simulated
+  int64_t steps = 0;
+};
+
+struct MoveRequest {
+  Vec3 source;  // m, predicted source point: the top block of the stack nearest to it in x-z is taken
+  Vec3 target;  // m, predicted target point: the block is lowered at its x-z
+};
+
+struct MoveResult {
+  int moved_block = -1;             // index of the grasped block
+  Vec3 grasp_point;                 // m, its position when grasped
+  Vec3 release_point;               // m, where the gripper let go
+  Vec3 rest_position;               // m, where it came to rest
+  bool target_clamped = false;      // the target was off the table and clamped onto it
+  Vec3 clamped_target;              // m, the x-z actually used
+  std::vector<double> displacement; // m, every block's rest displacement from its start (moved block too)
+  double max_other_displacement = 0.0;  // m, largest among the other blocks
+  int fallen = 0;                   // blocks that toppled (tilt > 30 degrees) or left their stack
+  bool settled = false;             // came to rest before max_settle_time
+  double sim_seconds = 0.0;         // s simulated by this move
+  int64_t steps = 0;
+  double wall_seconds = 0.0;
+};
+
+}  // namespace blocks::sim

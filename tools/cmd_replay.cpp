@@ -1,0 +1,160 @@
+// `blocks replay`: executes every gold move of the corpus in the physics simulator and checks
+// where the block comes to rest against the recorded next state.
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "blocks/learn/data.h"
+#include "blocks/learn/model_io.h"
+#include "blocks/sim/simulator.h"
+#include "cli_util.h"
+#include "commands.h"
+#include "convert.h"
+
+namespace blocks::tools {
+
+namespace {
+
+struct ReplayOptions {
+  std::string data;
+  std::string split = "all";
+  std::string json_file;
+  int jobs = 1;
+};
+
+struct ReplayRecord {
+  std::string split, task;
+  int move = 0;
+  double rest_error = 0;         // block lengths, rest position vs recorded target
+  double max_other = 0;          // block lengths, other blocks vs recorded positions
+  double initial_settle = 0;     // block lengths, largest move while settling the recorded scene
+  int fallen = 0;
+  bool settled = false;
+  bool picked_right = false;     // grasped the block the data says moved
+  double sim_seconds = 0, wall_seconds = 0;
+  std::string error;             // scene rejected
+};
+
+ReplayRecord ReplayOne(const learn::Split& split, int move_index) {
+  const learn::Example& ex = split.examples[static_cast<size_t>(split.moves[static_cast<size_t>(move_index)].first)];
+  ReplayRecord r;
+  r.split = split.name;
+  r.task = ex.task;
+  r.move = ex.move;
+  const sim::WorldModel model;
+  const auto positions = ToSimPositions(ex.world);
+  try {
+    sim::Simulator s(model, positions);
+    s.Settle();
+    const sim::WorldState settled = s.State();
+    for (size_t i = 0; i < positions.size(); ++i)
+      r.initial_settle = std::max(r.initial_settle, sim::Distance(positions[i], settled.blocks[i].position) / learn::kBlockSide);
+    const sim::MoveResult m = s.ExecuteMove({ToSim(ex.source), ToSim(ex.target)});
+    const sim::WorldState end = s.State();
+    r.picked_right = m.moved_block == ex.moved_block;
+    r.rest_error = sim::Distance(m.rest_position, ToSim(ex.target)) / learn::kBlockSide;
+    for (size_t i = 0; i < positions.size(); ++i)
+      if (static_cast<int>(i) != m.moved_block)
+        r.max_other = std::max(r.max_other, sim::Distance(positions[i], end.blocks[i].position) / learn::kBlockSide);
+    r.fallen = m.fallen;
+    r.settled = m.settled;
+    r.sim_seconds = m.sim_seconds;
+    r.wall_seconds = m.wall_seconds;
+  } catch (const std::invalid_argument& e) {
+    r.error = e.what();
+  }
+  return r;
+}
+
+std::string Reason(const ReplayRecord& r) {
+  if (!r.error.empty()) return "scene rejected: " + r.error;
+  std::string why;
+  char buf[160];
+  if (!r.picked_right) why += "grasped another block than the recorded one; ";
+  if (r.rest_error > 0.25) {
+    std::snprintf(buf, sizeof buf, "came to rest %.2f block lengths from the recorded target; ", r.rest_error);
+    why += buf;
+  }
+  if (r.max_other > 0.1) {
+    std::snprintf(buf, sizeof buf, "another block moved %.2f block lengths (%d fell); ", r.max_other, r.fallen);
+    why += buf;
+  }
+  if (!r.settled) why += "did not come to rest in time; ";
+  if (r.initial_settle > 0.01) {
+    std::snprintf(buf, sizeof buf, "the recorded scene itself moved %.3f block lengths while settling; ", r.initial_settle);
+    why += buf;
+  }
+  if (!why.empty()) why.resize(why.size() - 2);
+  return why;
+}
+
+void RunReplay(const ReplayOptions& o) {
+  const auto dir = ResolveData(o.data);
+  std::vector<learn::Split> splits;
+  for (const char* s : {"train", "dev", "test"})
+    if (o.split == "all" || o.split == s) splits.push_back(learn::LoadSplit(dir, s));
+  std::vector<std::pair<int, int>> work;  // (split, move)
+  for (int s = 0; s < static_cast<int>(splits.size()); ++s)
+    for (int m = 0; m < static_cast<int>(splits[s].moves.size()); ++m) work.emplace_back(s, m);
+  std::vector<ReplayRecord> records(work.size());
+  std::atomic<size_t> next{0};
+  const auto t0 = std::chrono::steady_clock::now();
+  auto worker = [&] {
+    for (size_t i = next++; i < work.size(); i = next++) records[i] = ReplayOne(splits[work[i].first], work[i].second);
+  };
+  std::vector<std::thread> threads;
+  for (int j = 1; j < o.jobs; ++j) threads.emplace_back(worker);
+  worker();
+  for (auto& t : threads) t.join();
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  int within = 0, undisturbed = 0, picked = 0, settle_ok = 0;
+  double sim_wall = 0;
+  nlohmann::json failures = nlohmann::json::array();
+  for (const auto& r : records) {
+    const bool ok_rest = r.error.empty() && r.rest_error <= 0.25;
+    const bool ok_others = r.error.empty() && r.max_other <= 0.1;
+    within += ok_rest;
+    undisturbed += ok_others;
+    picked += r.picked_right;
+    settle_ok += r.error.empty() && r.initial_settle <= 0.01;
+    sim_wall += r.wall_seconds;
+    const std::string why = Reason(r);
+    if (!why.empty())
+      failures.push_back({{"split", r.split}, {"task", r.task}, {"move", r.move}, {"rest_error", r.rest_error},
+                          {"max_other_displacement", r.max_other}, {"fallen", r.fallen}, {"reason", why}});
+  }
+  const double n = static_cast<double>(records.size());
+  std::printf("replayed %zu gold moves (%s) with %d job(s) in %.2f s: %.1f episodes/s (%.1f per core-second of episode work)\n",
+              records.size(), o.split.c_str(), o.jobs, wall, n / wall, n / sim_wall);
+  std::printf("  at rest within 0.25 block lengths of the recorded target: %d (%.2f%%)\n", within, 100 * within / n);
+  std::printf("  no other block displaced more than 0.1 block lengths:    %d (%.2f%%)\n", undisturbed, 100 * undisturbed / n);
+  std::printf("  grasped the recorded block: %d; recorded scene settled within 0.01 block lengths: %d\n", picked, settle_ok);
+  for (const auto& f : failures)
+    std::printf("  %s %s move %d: %s\n", f["split"].get<std::string>().c_str(), f["task"].get<std::string>().c_str(),
+                f["move"].get<int>(), f["reason"].get<std::string>().c_str());
+  if (!o.json_file.empty()) {
+    const nlohmann::json j = {{"moves", records.size()},       {"within_0_25", within},
+                              {"undisturbed", undisturbed},    {"picked_recorded_block", picked},
+                              {"initial_settle_ok", settle_ok}, {"episodes_per_s", n / wall},
+                              {"episodes_per_core_s", n / sim_wall}, {"jobs", o.jobs},
+                              {"failures", failures}};
+    learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+  }
+}
+
+}  // namespace
+
+void RegisterReplay(CLI::App* app) {
+  auto* replay = app->add_subcommand("replay", "Execute every gold move in physics and compare with the data");
+  auto o = std::make_shared<ReplayOptions>();
+  replay->add_option("--data", o->data, "Data directory");
+  replay->add_option("--split", o->split, "train, dev, test or all")->check(CLI::IsMember({"train", "dev", "test", "all"}));
+  replay->add_option("--json", o->json_file, "Write the summary and failures as JSON");
+  replay->add_option("--jobs", o->jobs, "Parallel episodes")->check(CLI::Range(1, 64));
+  replay->callback([o] { RunReplay(*o); });
+}
+
+}  // namespace blocks::tools

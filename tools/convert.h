@@ -1,0 +1,21 @@
+// Plain-data conversions between learn/ and sim/ types: the two libraries never see each other.
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "blocks/learn/data.h"
+#include "blocks/sim/types.h"
+
+namespace blocks::tools {
+
+inline sim::Vec3 ToSim(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+inline std::vector<sim::Vec3> ToSimPositions(const learn::World& w) {
+  std::vector<sim::Vec3> out;
+  for (int k = 0; k < w.num_blocks; ++k) out.push_back(ToSim(w.xyz.col(k)));
+  return out;
+}
+
+}  // namespace blocks::tools
