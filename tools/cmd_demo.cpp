@@ -2,7 +2,11 @@
 #include <cstdio>
 #include <filesystem>
 
+#include <nlohmann/json.hpp>
+
 #include "blocks/learn/model_io.h"
+#include "blocks/sim/simulator.h"
+#include "convert.h"
 #include "blocks/learn/train.h"
 #include "cli_util.h"
 #include "commands.h"
@@ -17,7 +21,41 @@ struct DemoOptions {
   std::string cache = "out/models/demo-baseline";
   int epochs = 60;
   int threads = 2;
+  int episodes = 6;
 };
+
+// Predicted moves of a few test instructions executed in physics.
+void RunEpisodes(const DemoOptions& o, const ModelPair& models, const learn::Split& test) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(o.out, ec);
+  const learn::BaselinePredictor ps(models.source), pt(models.target);
+  nlohmann::json rows = nlohmann::json::array();
+  std::printf("\nphysics episodes (first instruction of the first %d test moves; errors in block lengths):\n", o.episodes);
+  std::printf("%-4s %-60s %7s %7s %9s %9s %5s\n", "#", "instruction", "src err", "tgt err", "rest-pred", "rest-gold", "fell");
+  for (int i = 0; i < o.episodes && i < static_cast<int>(test.moves.size()); ++i) {
+    const learn::Example& ex = test.examples[static_cast<size_t>(test.moves[static_cast<size_t>(i)].first)];
+    const Eigen::Vector3d src = ps.Predict(ex.world, ex.instruction);
+    const Eigen::Vector3d tgt = pt.Predict(ex.world, ex.instruction);
+    sim::Simulator s(sim::WorldModel{}, ToSimPositions(ex.world));
+    s.Settle();
+    const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(tgt)});
+    const double rest_pred = sim::Distance(m.rest_position, ToSim(tgt)) / learn::kBlockSide;
+    const double rest_gold = sim::Distance(m.rest_position, ToSim(ex.target)) / learn::kBlockSide;
+    std::string text = ex.instruction.substr(0, 60);
+    std::printf("%-4d %-60s %7.2f %7.2f %9.2f %9.2f %5d%s\n", i, text.c_str(), learn::BlockDistance(src, ex.source),
+                learn::BlockDistance(tgt, ex.target), rest_pred, rest_gold, m.fallen, m.target_clamped ? " (clamped)" : "");
+    rows.push_back({{"instruction", ex.instruction}, {"task", ex.task}, {"move", ex.move},
+                    {"predicted_source", {src.x(), src.y(), src.z()}}, {"predicted_target", {tgt.x(), tgt.y(), tgt.z()}},
+                    {"source_error", learn::BlockDistance(src, ex.source)}, {"target_error", learn::BlockDistance(tgt, ex.target)},
+                    {"grasped_block", m.moved_block}, {"gold_block", ex.moved_block},
+                    {"rest_position", {m.rest_position.x, m.rest_position.y, m.rest_position.z}},
+                    {"placement_error_vs_prediction", rest_pred}, {"placement_error_vs_gold", rest_gold},
+                    {"fallen", m.fallen}, {"target_clamped", m.target_clamped}});
+  }
+  learn::WriteFileAtomic(fs::path(o.out) / "episodes.json", rows.dump(2) + "\n");
+  std::printf("wrote %s/episodes.json (images arrive with the renderer, issue 4)\n", o.out.c_str());
+}
 
 void RunDemo(const DemoOptions& o) {
   const auto dir = ResolveData(o.data);
@@ -54,18 +92,20 @@ void RunDemo(const DemoOptions& o) {
     std::printf("%-28s %8.2f %8.2f   %8.2f %8.2f\n", ("M2 ours, " + s->name).c_str(), sc.source.median, sc.source.mean,
                 sc.target.median, sc.target.mean);
   }
+  RunEpisodes(o, models, test);
 }
 
 }  // namespace
 
 void RegisterDemo(CLI::App* app) {
-  auto* demo = app->add_subcommand("demo", "The main job: data, a cached baseline, evaluation");
+  auto* demo = app->add_subcommand("demo", "The main job: data, a cached baseline, evaluation, physics episodes");
   auto o = std::make_shared<DemoOptions>();
   demo->add_option("--data", o->data, "Data directory");
   demo->add_option("--out", o->out, "Output directory");
   demo->add_option("--cache", o->cache, "Model cache directory");
   demo->add_option("--epochs", o->epochs, "Epochs when training the cached baseline")->check(CLI::PositiveNumber);
   demo->add_option("--threads", o->threads, "Threads")->check(CLI::Range(1, 64));
+  demo->add_option("--episodes", o->episodes, "Physics episodes to run")->check(CLI::NonNegativeNumber);
   demo->callback([o] { RunDemo(*o); });
 }
 

@@ -23,6 +23,7 @@ struct ReplayOptions {
   std::string split = "all";
   std::string json_file;
   int jobs = 1;
+  bool per_instruction = false;
 };
 
 struct ReplayRecord {
@@ -38,8 +39,8 @@ struct ReplayRecord {
   std::string error;             // scene rejected
 };
 
-ReplayRecord ReplayOne(const learn::Split& split, int move_index) {
-  const learn::Example& ex = split.examples[static_cast<size_t>(split.moves[static_cast<size_t>(move_index)].first)];
+ReplayRecord ReplayOne(const learn::Split& split, int example_index) {
+  const learn::Example& ex = split.examples[static_cast<size_t>(example_index)];
   ReplayRecord r;
   r.split = split.name;
   r.task = ex.task;
@@ -98,7 +99,12 @@ void RunReplay(const ReplayOptions& o) {
     if (o.split == "all" || o.split == s) splits.push_back(learn::LoadSplit(dir, s));
   std::vector<std::pair<int, int>> work;  // (split, move)
   for (int s = 0; s < static_cast<int>(splits.size()); ++s)
-    for (int m = 0; m < static_cast<int>(splits[s].moves.size()); ++m) work.emplace_back(s, m);
+    if (o.per_instruction) {
+      // One episode per instruction, as `simulate` runs them (the 9 of a move share the gold move).
+      for (int i = 0; i < static_cast<int>(splits[s].examples.size()); ++i) work.emplace_back(s, i);
+    } else {
+      for (const auto& m : splits[s].moves) work.emplace_back(s, m.first);
+    }
   std::vector<ReplayRecord> records(work.size());
   std::atomic<size_t> next{0};
   const auto t0 = std::chrono::steady_clock::now();
@@ -127,8 +133,9 @@ void RunReplay(const ReplayOptions& o) {
                           {"max_other_displacement", r.max_other}, {"fallen", r.fallen}, {"reason", why}});
   }
   const double n = static_cast<double>(records.size());
-  std::printf("replayed %zu gold moves (%s) with %d job(s) in %.2f s: %.1f episodes/s (%.1f per core-second of episode work)\n",
-              records.size(), o.split.c_str(), o.jobs, wall, n / wall, n / sim_wall);
+  std::printf("replayed %zu gold %s (%s) with %d job(s) in %.2f s: %.1f episodes/s (%.1f per core-second of episode work)\n",
+              records.size(), o.per_instruction ? "episodes, one per instruction" : "moves", o.split.c_str(), o.jobs,
+              wall, n / wall, n / sim_wall);
   std::printf("  at rest within 0.25 block lengths of the recorded target: %d (%.2f%%)\n", within, 100 * within / n);
   std::printf("  no other block displaced more than 0.1 block lengths:    %d (%.2f%%)\n", undisturbed, 100 * undisturbed / n);
   std::printf("  grasped the recorded block: %d; recorded scene settled within 0.01 block lengths: %d\n", picked, settle_ok);
@@ -154,6 +161,7 @@ void RegisterReplay(CLI::App* app) {
   replay->add_option("--split", o->split, "train, dev, test or all")->check(CLI::IsMember({"train", "dev", "test", "all"}));
   replay->add_option("--json", o->json_file, "Write the summary and failures as JSON");
   replay->add_option("--jobs", o->jobs, "Parallel episodes")->check(CLI::Range(1, 64));
+  replay->add_flag("--per-instruction", o->per_instruction, "One episode per instruction instead of per move (benchmark)");
   replay->callback([o] { RunReplay(*o); });
 }
 

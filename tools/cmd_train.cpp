@@ -58,6 +58,10 @@ void RegisterTrain(CLI::App* app) {
   base->add_option("--name", o->config.name, "Row label of the model in evaluation tables");
   base->add_option("--min-count", o->config.min_word_count, "Train words seen fewer times map to <unk>")
       ->check(CLI::PositiveNumber);
+  base->add_option("--board-features", o->config.model.board_features,
+                   "0: the faithful Bisk model; P > 0: the board-aware variant (block logits from a "
+                   "P-dimensional embedding of each block's board features)")
+      ->check(CLI::NonNegativeNumber);
   base->add_flag("--shuffle", o->config.shuffle, "Shuffle the move order every epoch");
   base->add_option("--lr", o->config.adam.learning_rate, "Adam learning rate")->check(CLI::PositiveNumber);
   base->callback([o] { RunTrainBaseline(*o); });

@@ -11,6 +11,8 @@ void BaselineParams<T>::Resize(const BaselineConfig& c) {
   block.Resize(c.hidden, c.slots);
   direction.Resize(c.hidden, c.directions);
   offsets.setZero(3, c.directions);
+  feature.Resize(kBlockFeatureDim, c.board_features);
+  query.Resize(c.hidden, c.board_features);
 }
 
 template <typename T>
@@ -22,6 +24,10 @@ void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
   direction.InitUniform(rng);
   const double k = 1.0 / std::sqrt(static_cast<double>(c.directions));
   FillUniform(&offsets, -k, k, rng);
+  if (c.board_features > 0) {
+    feature.InitUniform(rng);
+    query.InitUniform(rng);
+  }
 }
 
 template <typename T>
@@ -32,10 +38,14 @@ TensorList<T> BaselineParams<T>::List() {
   block.Append("block", &list);
   direction.Append("direction", &list);
   list.push_back({"offsets", &offsets});
+  feature.Append("feature", &list);
+  query.Append("query", &list);
   return list;
 }
 
 namespace {
+
+constexpr double kFeatureSlope = 0.01;  // leaky ReLU of the block embeddings
 
 // Sorts the batch longest first and packs its word ids time-major.
 template <typename T>
@@ -76,7 +86,17 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
     c.dropout_mask.resize(0, 0);
     c.dropped = c.last;
   }
-  LinearForward(params.block, c.dropped, &c.block_logits);
+  if (config.board_features > 0) {
+    LinearForward(params.feature, batch.features, &c.feat_pre);
+    LeakyReluForward(c.feat_pre, kFeatureSlope, &c.feat);
+    LinearForward(params.query, c.dropped, &c.query);
+    c.block_logits.resize(config.slots, nb);
+    for (int b = 0; b < nb; ++b)
+      c.block_logits.col(b).noalias() =
+          c.feat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).transpose() * c.query.col(b);
+  } else {
+    LinearForward(params.block, c.dropped, &c.block_logits);
+  }
   SoftmaxForward(c.block_logits, &batch.slot_mask, &c.block_probs);
   LinearForward(params.direction, c.dropped, &c.dir_logits);
   SoftmaxForward(c.dir_logits, static_cast<const Mat<T>*>(nullptr), &c.dir_probs);
@@ -131,7 +151,22 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
         batch.world.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).transpose() * dpred.col(b);
   Mat<T> dblock_logits = Mat<T>::Zero(config.slots, nb);
   SoftmaxBackward(c.block_probs, dblock_probs, &dblock_logits);
-  LinearBackward(params.block, c.dropped, dblock_logits, &grads->block, &ddropped);
+  if (config.board_features > 0) {
+    Mat<T> dquery(config.board_features, nb);
+    Mat<T> dfeat(config.board_features, static_cast<Eigen::Index>(config.slots) * nb);
+    for (int b = 0; b < nb; ++b) {
+      const auto f = c.feat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots);
+      dquery.col(b).noalias() = f * dblock_logits.col(b);
+      dfeat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).noalias() =
+          c.query.col(b) * dblock_logits.col(b).transpose();
+    }
+    Mat<T> dfeat_pre = Mat<T>::Zero(dfeat.rows(), dfeat.cols());
+    LeakyReluBackward(c.feat_pre, dfeat, kFeatureSlope, &dfeat_pre);
+    LinearBackward(params.feature, batch.features, dfeat_pre, &grads->feature, static_cast<Mat<T>*>(nullptr));
+    LinearBackward(params.query, c.dropped, dquery, &grads->query, &ddropped);
+  } else {
+    LinearBackward(params.block, c.dropped, dblock_logits, &grads->block, &ddropped);
+  }
   Mat<T> dlast = Mat<T>::Zero(config.hidden, nb);
   if (c.dropout_mask.size() > 0) {
     DropoutBackward(c.dropout_mask, ddropped, &dlast);
@@ -162,6 +197,41 @@ template void BaselineBackward(const BaselineConfig&, const BaselineParams<doubl
                                const BaselineBatch<double>&, const BaselineCache<double>&,
                                BaselineParams<double>*, const MatD*);
 
+Eigen::MatrixXf BlockFeatures(const World& w, int slots) {
+  Eigen::MatrixXf f = Eigen::MatrixXf::Zero(kBlockFeatureDim, slots);
+  const int n = w.num_blocks;
+  const double s = kBlockSide;
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector3d p = w.xyz.col(k);
+    int above = 0, stack = 0, left = 0, below_z = 0, row = 0, column = 0;
+    for (int j = 0; j < n; ++j) {
+      if (j == k) continue;
+      const Eigen::Vector3d q = w.xyz.col(j);
+      const bool same_xz = std::abs(q.x() - p.x()) < s / 2 && std::abs(q.z() - p.z()) < s / 2;
+      if (same_xz) {
+        ++stack;
+        if (q.y() > p.y()) ++above;
+      }
+      left += q.x() < p.x();
+      below_z += q.z() < p.z();
+      row += std::abs(q.z() - p.z()) < s / 2;
+      column += std::abs(q.x() - p.x()) < s / 2;
+    }
+    const double denom = std::max(1, n - 1);
+    f(0, k) = static_cast<float>(p.x() / 0.8);
+    f(1, k) = static_cast<float>(p.z() / 0.8);
+    f(2, k) = static_cast<float>((p.y() - s / 2) / s);
+    f(3, k) = above == 0 ? 1.0f : 0.0f;
+    f(4, k) = static_cast<float>((stack + 1) / 5.0);
+    f(5, k) = static_cast<float>(left / denom);
+    f(6, k) = static_cast<float>(below_z / denom);
+    f(7, k) = static_cast<float>(row / 10.0);
+    f(8, k) = static_cast<float>(column / 10.0);
+    f(9, k) = 1.0f;
+  }
+  return f;
+}
+
 BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
                                const std::string& predicts, int slots) {
   if (predicts != "source" && predicts != "target")
@@ -171,6 +241,7 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
   batch.world.setZero(3, slots * nb);
   batch.slot_mask.setZero(slots, nb);
   batch.gold.resize(3, nb);
+  batch.features.resize(kBlockFeatureDim, slots * nb);
   for (Eigen::Index b = 0; b < nb; ++b) {
     const Example& ex = *examples[b];
     auto ids = vocabulary.Encode(Tokenize(ex.instruction));
@@ -185,6 +256,7 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
       batch.slot_mask(k, b) = 1.0f;
     }
     batch.gold.col(b) = (predicts == "source" ? ex.source : ex.target).cast<float>();
+    batch.features.middleCols(b * slots, slots) = BlockFeatures(ex.world, slots);
   }
   return batch;
 }

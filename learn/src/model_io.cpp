@@ -3,6 +3,7 @@
 #include <unistd.h>
 #include <zlib.h>
 
+#include <algorithm>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -184,7 +185,7 @@ namespace {
 json ConfigJson(const BaselineConfig& c) {
   return {{"vocab", c.vocab},     {"embed", c.embed},           {"hidden", c.hidden},
           {"slots", c.slots},     {"directions", c.directions}, {"dropout", c.dropout},
-          {"embed_init", c.embed_init}};
+          {"embed_init", c.embed_init}, {"board_features", c.board_features}};
 }
 
 BaselineConfig ConfigFromJson(const json& j) {
@@ -196,6 +197,7 @@ BaselineConfig ConfigFromJson(const json& j) {
   c.directions = j.at("directions").get<int>();
   c.dropout = j.at("dropout").get<double>();
   c.embed_init = j.at("embed_init").get<double>();
+  c.board_features = j.value("board_features", 0);
   return c;
 }
 
@@ -243,6 +245,10 @@ BaselineModel LoadBaselineModel(const fs::path& path) {
                              " words but the configuration says " + std::to_string(m.config.vocab));
   m.params.Resize(m.config);
   for (const auto& t : m.params.List()) {
+    // Files written before the board-aware variant existed lack its (then empty) tensors.
+    if (t.tensor->size() == 0 && std::none_of(f.tensors.begin(), f.tensors.end(),
+                                              [&](const NamedTensor& n) { return n.name == t.name; }))
+      continue;
     const MatF& stored = f.Get(t.name, path);
     if (stored.rows() != t.tensor->rows() || stored.cols() != t.tensor->cols())
       throw std::runtime_error(path.string() + ": tensor '" + t.name + "' is " + std::to_string(stored.rows()) + "x" +

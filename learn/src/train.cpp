@@ -105,6 +105,7 @@ struct Trainer {
             {"lr", config.adam.learning_rate}, {"vocab", model.config.vocab},
             {"embed", model.config.embed}, {"hidden", model.config.hidden},
             {"dropout", model.config.dropout}, {"embed_init", model.config.embed_init},
+            {"board_features", model.config.board_features},
             {"max_train_moves", config.max_train_moves}};
   }
 

@@ -28,14 +28,17 @@ BaselineBatch<double> TinyBatch(const BaselineConfig& c, Rng* rng) {
   b.slot_mask = MatD::Ones(c.slots, nb);
   b.slot_mask.bottomRows(2).setZero();  // two padded slots per example
   b.gold = RandomMat(3, nb, rng, 0.8);
+  b.features = RandomMat(kBlockFeatureDim, c.slots * nb, rng);
   return b;
 }
 
-class BaselineGrad : public ::testing::TestWithParam<bool> {};
+// (random upstream gradient instead of the loss, board-aware variant)
+class BaselineGrad : public ::testing::TestWithParam<std::tuple<bool, bool>> {};
 
 TEST_P(BaselineGrad, WholeModelMatchesFiniteDifferences) {
-  const bool random_upstream = GetParam();
-  const BaselineConfig c = TinyConfig();
+  const bool random_upstream = std::get<0>(GetParam());
+  BaselineConfig c = TinyConfig();
+  if (std::get<1>(GetParam())) c.board_features = 4;
   Rng rng(11);
   BaselineParams<double> p, g;
   p.Init(c, &rng);
@@ -54,7 +57,23 @@ TEST_P(BaselineGrad, WholeModelMatchesFiniteDifferences) {
     return random_upstream ? (cc.prediction.array() * up.array()).sum() : loss;
   });
 }
-INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, BaselineGrad, ::testing::Values(false, true));
+INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, BaselineGrad,
+                         ::testing::Combine(::testing::Bool(), ::testing::Bool()));
+
+TEST(BlockFeatures, DescribeStacksAndRanks) {
+  World w;
+  w.num_blocks = 3;
+  w.xyz.col(0) << -0.4, 0.0762, 0.0;
+  w.xyz.col(1) << 0.4, 0.0762, 0.0;
+  w.xyz.col(2) << 0.4, 0.2286, 0.0;  // on block 1
+  const Eigen::MatrixXf f = BlockFeatures(w, 5);
+  EXPECT_FLOAT_EQ(f(3, 1), 0.0f) << "block 1 is covered";
+  EXPECT_FLOAT_EQ(f(3, 2), 1.0f);
+  EXPECT_FLOAT_EQ(f(2, 2), 1.0f) << "level 1";
+  EXPECT_FLOAT_EQ(f(5, 0), 0.0f) << "leftmost";
+  EXPECT_FLOAT_EQ(f(4, 1), 2.0f / 5.0f) << "stack of 2";
+  EXPECT_EQ(f.col(4).norm(), 0.0f) << "empty slot";
+}
 
 TEST(Baseline, PaddedSlotsGetNoWeightAndPredictionIsReferencePlusOffset) {
   const BaselineConfig c = TinyConfig();

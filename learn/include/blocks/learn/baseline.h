@@ -25,7 +25,18 @@ struct BaselineConfig {
   int directions = 9;
   double dropout = 0.5;
   double embed_init = 1.0;  // embeddings start U(-embed_init, embed_init)
+  // 0: the faithful model (block logits from the instruction alone, one per slot). > 0: the
+  // board-aware variant "M2-board" of this project: each block's logit is the dot product of a
+  // query from the instruction with a (board_features)-dimensional embedding of that block's
+  // board features (BlockFeatures), so the choice can depend on where the blocks are.
+  int board_features = 0;
 };
+
+inline constexpr int kBlockFeatureDim = 10;
+// Per-slot board features (kBlockFeatureDim, slots), zero for empty slots: x/0.8, z/0.8, level
+// (0 = on the table), is the top of its stack, stack height/5, rank in x and in z among the blocks
+// (0..1), blocks in the same row and in the same column (/10), and a constant 1.
+Eigen::MatrixXf BlockFeatures(const World& world, int slots);
 
 template <typename T>
 struct BaselineParams {
@@ -34,6 +45,8 @@ struct BaselineParams {
   LinearParams<T> block;         // (slots, H)
   LinearParams<T> direction;     // (D, H)
   Mat<T> offsets;                // (3, D) m, no bias
+  LinearParams<T> feature;       // (P, kBlockFeatureDim), P = board_features (0 rows when off)
+  LinearParams<T> query;         // (P, H)
   void Resize(const BaselineConfig& config);
   void Init(const BaselineConfig& config, Rng* rng);
   TensorList<T> List();  // every tensor, named
@@ -46,6 +59,7 @@ struct BaselineBatch {
   Mat<T> world;                          // (3, slots*B) m; example b is block b*slots..
   Mat<T> slot_mask;                      // (slots, B) 1 for a real block, 0 for padding
   Mat<T> gold;                           // (3, B) m
+  Mat<T> features;                       // (kBlockFeatureDim, slots*B), board-aware variant only
   int size() const { return static_cast<int>(tokens.size()); }
 };
 
@@ -58,6 +72,9 @@ struct BaselineCache {
   Mat<T> last;               // (H, B) hidden state at each sequence's last word
   Mat<T> dropout_mask;       // (H, B)
   Mat<T> dropped;            // (H, B)
+  Mat<T> feat_pre;           // (P, slots*B) board-aware variant: block embeddings before/after
+  Mat<T> feat;               // (P, slots*B)   the leaky ReLU
+  Mat<T> query;              // (P, B)
   Mat<T> block_logits;       // (slots, B)
   Mat<T> block_probs;        // (slots, B)
   Mat<T> dir_logits;         // (D, B)
