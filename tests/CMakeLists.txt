@@ -16,3 +16,6 @@ target_link_libraries(test_train_golden PRIVATE nlohmann_json::nlohmann_json)
 
 set(BLOCKS_TEST_LIBS blocks_sim)
 blocks_test(test_simulator sim/test_simulator.cpp)
+
+set(BLOCKS_TEST_LIBS blocks_sim blocks_learn)
+blocks_test(test_replay_dev sim/test_replay_dev.cpp)

@@ -1,5 +1,7 @@
 // `blocks eval`: the paper-shaped table of source/target median and mean errors.
+#include <cmath>
 #include <cstdio>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "blocks/learn/model_io.h"
@@ -26,12 +28,16 @@ void RunEval(const EvalOptions& o) {
   std::printf("%-34s %8s %8s   %8s %8s\n", "Model", "Median", "Mean", "Median", "Mean");
   for (const char* id : {"M1", "M2"}) {
     const auto r = FindPaperRow(id);
-    std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", (std::string(r->id) + " (paper)").c_str(), r->source_median,
+    std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", (std::string(r->id) + " (paper, test)").c_str(), r->source_median,
                 r->source_mean, r->target_median, r->target_mean);
   }
+  std::map<std::string, std::vector<PairScore>> by_name;  // seeds of one model, for mean +- sd
+  std::vector<std::string> names;
   for (const auto& m : o.models) {
     const ModelPair pair = LoadModelPair(m);
     const PairScore s = ScorePair(pair, split);
+    if (by_name[pair.source.name].empty()) names.push_back(pair.source.name);
+    by_name[pair.source.name].push_back(s);
     const std::string label = pair.source.name + " (" + std::filesystem::path(m).filename().string() + ")";
     std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", label.c_str(), s.source.median, s.source.mean, s.target.median,
                 s.target.mean);
@@ -40,8 +46,30 @@ void RunEval(const EvalOptions& o) {
                     {"source", {{"median", s.source.median}, {"mean", s.source.mean}, {"epoch", pair.source.epoch}}},
                     {"target", {{"median", s.target.median}, {"mean", s.target.mean}, {"epoch", pair.target.epoch}}}});
   }
+  nlohmann::json aggregates = nlohmann::json::array();
+  for (const auto& name : names) {
+    const auto& v = by_name[name];
+    if (v.size() < 2) continue;
+    auto stat = [&](auto get) {
+      double mean = 0, sq = 0;
+      for (const auto& s : v) mean += get(s);
+      mean /= static_cast<double>(v.size());
+      for (const auto& s : v) sq += (get(s) - mean) * (get(s) - mean);
+      return std::pair<double, double>(mean, std::sqrt(sq / static_cast<double>(v.size() - 1)));  // sample sd
+    };
+    const auto sm = stat([](const PairScore& s) { return s.source.median; });
+    const auto sa = stat([](const PairScore& s) { return s.source.mean; });
+    const auto tm = stat([](const PairScore& s) { return s.target.median; });
+    const auto ta = stat([](const PairScore& s) { return s.target.mean; });
+    const std::string label = name + " (" + std::to_string(v.size()) + " seeds, mean+-sd)";
+    std::printf("%-34s %4.2f+-%.2f %4.2f+-%.2f   %4.2f+-%.2f %4.2f+-%.2f\n", label.c_str(), sm.first, sm.second, sa.first,
+                sa.second, tm.first, tm.second, ta.first, ta.second);
+    aggregates.push_back({{"model", name}, {"seeds", v.size()},
+                          {"source", {{"median", {{"mean", sm.first}, {"sd", sm.second}}}, {"mean", {{"mean", sa.first}, {"sd", sa.second}}}}},
+                          {"target", {{"median", {{"mean", tm.first}, {"sd", tm.second}}}, {"mean", {{"mean", ta.first}, {"sd", ta.second}}}}}});
+  }
   if (!o.json_file.empty()) {
-    const nlohmann::json j = {{"split", o.split}, {"n", split.examples.size()}, {"rows", rows}};
+    const nlohmann::json j = {{"split", o.split}, {"n", split.examples.size()}, {"rows", rows}, {"aggregates", aggregates}};
     learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
   }
 }
