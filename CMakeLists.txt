@@ -43,6 +43,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(BULLET REQUIRED IMPORTED_TARGET bullet)
 
 add_subdirectory(learn)
+add_subdirectory(render)
 add_subdirectory(sim)
 add_subdirectory(tools)
 add_subdirectory(bench)

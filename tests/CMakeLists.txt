@@ -19,3 +19,6 @@ blocks_test(test_simulator sim/test_simulator.cpp)
 
 set(BLOCKS_TEST_LIBS blocks_sim blocks_learn)
 blocks_test(test_replay_dev sim/test_replay_dev.cpp)
+
+set(BLOCKS_TEST_LIBS blocks_render)
+blocks_test(test_renderer render/test_renderer.cpp)

@@ -6,6 +6,8 @@ add_executable(blocks
   cmd_bench.cpp
   cmd_demo.cpp
   cmd_replay.cpp
+  cmd_render.cpp
+  scene_file.cpp
   cli_util.cpp
 )
-target_link_libraries(blocks PRIVATE blocks_learn blocks_sim nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
+target_link_libraries(blocks PRIVATE blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterBench(&app);
   blocks::tools::RegisterDemo(&app);
   blocks::tools::RegisterReplay(&app);
+  blocks::tools::RegisterRender(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

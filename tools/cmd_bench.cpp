@@ -123,6 +123,7 @@ void RegisterBench(CLI::App* app) {
   train->add_option("--epochs", o->epochs, "Epochs to time")->check(CLI::PositiveNumber);
   train->add_option("--json", o->json_file, "Write the figures as JSON");
   train->callback([o] { RunBench(*o); });
+  RegisterBenchRender(bench);
 }
 
 }  // namespace blocks::tools

@@ -12,5 +12,7 @@ void RegisterEval(CLI::App* app);
 void RegisterBench(CLI::App* app);
 void RegisterDemo(CLI::App* app);
 void RegisterReplay(CLI::App* app);
+void RegisterRender(CLI::App* app);
+void RegisterBenchRender(CLI::App* bench);  // adds `bench render` to the bench command
 
 }  // namespace blocks::tools

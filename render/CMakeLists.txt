@@ -1,0 +1,20 @@
+# The plain scene description: data only, no GL. sim/ links it to fill scenes (MuJoCo's
+# mjv_updateScene); the renderer draws them (mjr_render).
+add_library(blocks_render_scene INTERFACE)
+target_include_directories(blocks_render_scene INTERFACE include)
+
+pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+find_package(PNG REQUIRED)
+find_package(Freetype REQUIRED)
+
+add_library(blocks_render
+  src/renderer.cpp
+  src/png_io.cpp
+  src/text.cpp
+)
+target_include_directories(blocks_render PUBLIC include PRIVATE src)
+target_link_libraries(blocks_render
+  PUBLIC blocks_render_scene
+  PRIVATE PkgConfig::OSMESA PNG::PNG Freetype::Freetype blocks_warnings)
+target_compile_definitions(blocks_render PRIVATE
+  BLOCKS_DEFAULT_FONT="/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf")

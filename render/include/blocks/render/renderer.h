@@ -1,0 +1,51 @@
+// Offscreen OpenGL through OSMesa (Mesa's software rasteriser; no display, no GPU). One Renderer
+// owns one GL context, reused for every image.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "blocks/render/scene.h"
+
+namespace blocks::render {
+
+struct Image {
+  int width = 0, height = 0;
+  std::vector<uint8_t> rgba;  // row-major, top row first, 4 bytes per pixel
+  std::array<uint8_t, 4> At(int x, int y) const;
+};
+
+inline constexpr int kMaxImageSide = 8192;  // px
+
+class Renderer {
+ public:
+  // Throws std::runtime_error if no OSMesa context can be made or the font cannot be loaded.
+  explicit Renderer(const std::string& font_path = "");
+  ~Renderer();
+  Renderer(const Renderer&) = delete;
+  Renderer& operator=(const Renderer&) = delete;
+
+  // Throws std::invalid_argument for sizes outside 1..kMaxImageSide or a scene without blocks.
+  Image Render(const Scene& scene, const RenderOptions& options);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Places images left to right on a white background (heights may differ).
+Image SideBySide(const std::vector<Image>& images, int gap = 8);
+
+// Writes a PNG with tEXt chunks (key -> value), atomically: a temporary file in the same
+// directory, then rename. Throws std::runtime_error naming the path when it cannot be written.
+void WritePng(const std::filesystem::path& path, const Image& image,
+              const std::map<std::string, std::string>& text = {});
+
+// Reads a PNG (RGBA8) and its text chunks; used by tests and validation.
+Image ReadPng(const std::filesystem::path& path, std::map<std::string, std::string>* text = nullptr);
+
+}  // namespace blocks::render

@@ -1,0 +1,122 @@
+#include <png.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <stdexcept>
+
+#include "blocks/render/renderer.h"
+
+namespace blocks::render {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct FileCloser {
+  void operator()(FILE* f) const {
+    if (f != nullptr) std::fclose(f);
+  }
+};
+
+}  // namespace
+
+void WritePng(const fs::path& path, const Image& image, const std::map<std::string, std::string>& text) {
+  if (image.width < 1 || image.height < 1 || image.rgba.size() != static_cast<size_t>(image.width) * image.height * 4)
+    throw std::invalid_argument(path.string() + ": image has inconsistent size");
+  const fs::path dir = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) throw std::runtime_error(path.string() + ": directory " + dir.string() + " does not exist");
+  const fs::path tmp = path.string() + ".tmp." + std::to_string(::getpid());
+  std::unique_ptr<FILE, FileCloser> f(std::fopen(tmp.c_str(), "wb"));
+  if (!f) throw std::runtime_error(path.string() + ": cannot write (" + std::strerror(errno) + ")");
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png != nullptr ? png_create_info_struct(png) : nullptr;
+  if (png == nullptr || info == nullptr) {
+    png_destroy_write_struct(&png, &info);
+    f.reset();
+    fs::remove(tmp, ec);
+    throw std::runtime_error("libpng: out of memory");
+  }
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    f.reset();
+    fs::remove(tmp, ec);
+    throw std::runtime_error(path.string() + ": PNG write failed (disk full?)");
+  }
+  png_init_io(png, f.get());
+  png_set_IHDR(png, info, static_cast<png_uint_32>(image.width), static_cast<png_uint_32>(image.height), 8,
+               PNG_COLOR_TYPE_RGBA, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_set_compression_level(png, 3);  // fast; images are small
+  std::vector<png_text> chunks;
+  for (const auto& [k, v] : text) {
+    png_text t{};
+    t.compression = PNG_TEXT_COMPRESSION_NONE;
+    t.key = const_cast<char*>(k.c_str());
+    t.text = const_cast<char*>(v.c_str());
+    t.text_length = v.size();
+    chunks.push_back(t);
+  }
+  if (!chunks.empty()) png_set_text(png, info, chunks.data(), static_cast<int>(chunks.size()));
+  png_write_info(png, info);
+  for (int y = 0; y < image.height; ++y)
+    png_write_row(png, const_cast<png_bytep>(image.rgba.data() + static_cast<size_t>(y) * image.width * 4));
+  png_write_end(png, info);
+  png_destroy_write_struct(&png, &info);
+  if (std::fflush(f.get()) != 0) {
+    f.reset();
+    fs::remove(tmp, ec);
+    throw std::runtime_error(path.string() + ": write failed");
+  }
+  f.reset();
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw std::runtime_error(path.string() + ": cannot rename the temporary file into place");
+  }
+}
+
+Image ReadPng(const fs::path& path, std::map<std::string, std::string>* text) {
+  std::unique_ptr<FILE, FileCloser> f(std::fopen(path.c_str(), "rb"));
+  if (!f) throw std::runtime_error(path.string() + ": cannot open");
+  unsigned char sig[8];
+  if (std::fread(sig, 1, 8, f.get()) != 8 || png_sig_cmp(sig, 0, 8) != 0)
+    throw std::runtime_error(path.string() + ": not a PNG file");
+  png_structp png = png_create_read_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png != nullptr ? png_create_info_struct(png) : nullptr;
+  if (png == nullptr || info == nullptr) {
+    png_destroy_read_struct(&png, &info, nullptr);
+    throw std::runtime_error("libpng: out of memory");
+  }
+  Image img;
+  if (setjmp(png_jmpbuf(png))) {
+    png_destroy_read_struct(&png, &info, nullptr);
+    throw std::runtime_error(path.string() + ": corrupt PNG");
+  }
+  png_init_io(png, f.get());
+  png_set_sig_bytes(png, 8);
+  png_read_info(png, info);
+  png_set_expand(png);
+  png_set_strip_16(png);
+  png_set_gray_to_rgb(png);
+  png_set_add_alpha(png, 0xFF, PNG_FILLER_AFTER);
+  png_read_update_info(png, info);
+  img.width = static_cast<int>(png_get_image_width(png, info));
+  img.height = static_cast<int>(png_get_image_height(png, info));
+  img.rgba.resize(static_cast<size_t>(img.width) * img.height * 4);
+  std::vector<png_bytep> rows(static_cast<size_t>(img.height));
+  for (int y = 0; y < img.height; ++y) rows[static_cast<size_t>(y)] = img.rgba.data() + static_cast<size_t>(y) * img.width * 4;
+  png_read_image(png, rows.data());
+  png_read_end(png, info);
+  if (text != nullptr) {
+    png_textp t = nullptr;
+    int n = 0;
+    png_get_text(png, info, &t, &n);
+    for (int i = 0; i < n; ++i) (*text)[t[i].key] = std::string(t[i].text, t[i].text_length);
+  }
+  png_destroy_read_struct(&png, &info, nullptr);
+  return img;
+}
+
+}  // namespace blocks::render

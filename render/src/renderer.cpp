@@ -1,0 +1,278 @@
+#include "blocks/render/renderer.h"
+
+#include <GL/gl.h>
+#include <GL/osmesa.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "text.h"
+
+namespace blocks::render {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Column-major 4x4 of a look-at camera (gluLookAt without GLU).
+void LookAt(double ex, double ey, double ez, double cx, double cy, double cz, double ux, double uy, double uz) {
+  double f[3] = {cx - ex, cy - ey, cz - ez};
+  const double fn = std::sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+  for (double& v : f) v /= fn;
+  double s[3] = {f[1] * uz - f[2] * uy, f[2] * ux - f[0] * uz, f[0] * uy - f[1] * ux};
+  const double sn = std::sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+  for (double& v : s) v /= sn;
+  const double u[3] = {s[1] * f[2] - s[2] * f[1], s[2] * f[0] - s[0] * f[2], s[0] * f[1] - s[1] * f[0]};
+  const double m[16] = {s[0], u[0], -f[0], 0, s[1], u[1], -f[1], 0, s[2], u[2], -f[2], 0, 0, 0, 0, 1};
+  glMultMatrixd(m);
+  glTranslated(-ex, -ey, -ez);
+}
+
+void Vertex(const std::array<double, 3>& p) { glVertex3d(p[0], p[1], p[2]); }
+
+// Rotates v by the unit quaternion q = (w, x, y, z).
+std::array<double, 3> Rotate(const std::array<double, 4>& q, const std::array<double, 3>& v) {
+  const double w = q[0], x = q[1], y = q[2], z = q[3];
+  const double tx = 2 * (y * v[2] - z * v[1]), ty = 2 * (z * v[0] - x * v[2]), tz = 2 * (x * v[1] - y * v[0]);
+  return {v[0] + w * tx + (y * tz - z * ty), v[1] + w * ty + (z * tx - x * tz), v[2] + w * tz + (x * ty - y * tx)};
+}
+
+std::array<double, 3> Corner(const SceneBlock& b, double h, int i) {
+  const std::array<double, 3> local = {(i & 1) ? h : -h, (i & 2) ? h : -h, (i & 4) ? h : -h};
+  const auto r = Rotate(b.orientation, local);
+  return {b.position[0] + r[0], b.position[1] + r[1], b.position[2] + r[2]};
+}
+
+void DrawBlock(const SceneBlock& b, double side) {
+  const double h = side / 2;
+  // Faces as corner indices (bit 0: +x, bit 1: +y, bit 2: +z) with their outward normals.
+  static const int kFaces[6][4] = {{1, 3, 7, 5}, {0, 4, 6, 2}, {2, 6, 7, 3}, {0, 1, 5, 4}, {4, 5, 7, 6}, {0, 2, 3, 1}};
+  static const double kNormals[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  glColor3f(b.colour[0], b.colour[1], b.colour[2]);
+  glBegin(GL_QUADS);
+  for (int f = 0; f < 6; ++f) {
+    const auto n = Rotate(b.orientation, {kNormals[f][0], kNormals[f][1], kNormals[f][2]});
+    glNormal3d(n[0], n[1], n[2]);
+    for (int k = 0; k < 4; ++k) Vertex(Corner(b, h, kFaces[f][k]));
+  }
+  glEnd();
+  // Edges, darker; the highlighted block gets a thick bright outline.
+  static const int kEdges[12][2] = {{0, 1}, {2, 3}, {4, 5}, {6, 7}, {0, 2}, {1, 3}, {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
+  glDisable(GL_LIGHTING);
+  glLineWidth(b.highlighted ? 4.0f : 1.0f);
+  if (b.highlighted)
+    glColor3f(1.0f, 0.85f, 0.0f);
+  else
+    glColor3f(b.colour[0] * 0.5f, b.colour[1] * 0.5f, b.colour[2] * 0.5f);
+  glBegin(GL_LINES);
+  for (const auto& e : kEdges) {
+    Vertex(Corner(b, h * 1.001, e[0]));
+    Vertex(Corner(b, h * 1.001, e[1]));
+  }
+  glEnd();
+  glEnable(GL_LIGHTING);
+}
+
+void DrawTable(const Scene& s) {
+  const double t = s.table_half_extent;
+  glDisable(GL_LIGHTING);
+  glColor3f(0.93f, 0.91f, 0.86f);
+  glBegin(GL_QUADS);
+  glVertex3d(-t, 0, -t);
+  glVertex3d(t, 0, -t);
+  glVertex3d(t, 0, t);
+  glVertex3d(-t, 0, t);
+  glEnd();
+  // Faint grid, one block side apart, centred on the origin; lifted a little above the table.
+  glLineWidth(1.0f);
+  glColor3f(0.85f, 0.83f, 0.78f);
+  glBegin(GL_LINES);
+  const int n = static_cast<int>(std::floor(t / s.block_side));
+  for (int i = -n; i <= n; ++i) {
+    const double v = i * s.block_side;
+    glVertex3d(v, 0.0005, -t);
+    glVertex3d(v, 0.0005, t);
+    glVertex3d(-t, 0.0005, v);
+    glVertex3d(t, 0.0005, v);
+  }
+  glEnd();
+  const double b = s.board_half_extent;
+  glLineWidth(2.0f);
+  glColor3f(0.45f, 0.42f, 0.38f);
+  glBegin(GL_LINE_LOOP);
+  glVertex3d(-b, 0.001, -b);
+  glVertex3d(b, 0.001, -b);
+  glVertex3d(b, 0.001, b);
+  glVertex3d(-b, 0.001, b);
+  glEnd();
+  glEnable(GL_LIGHTING);
+}
+
+void DrawMarker(const Marker& m, double y) {
+  const double h = m.size / 2, x = m.position[0], z = m.position[2];
+  glColor3f(m.colour[0], m.colour[1], m.colour[2]);
+  glLineWidth(3.0f);
+  switch (m.shape) {
+    case MarkerShape::kCross:
+      glBegin(GL_LINES);
+      glVertex3d(x - h, y, z - h);
+      glVertex3d(x + h, y, z + h);
+      glVertex3d(x - h, y, z + h);
+      glVertex3d(x + h, y, z - h);
+      glEnd();
+      break;
+    case MarkerShape::kCircle:
+      glBegin(GL_LINE_LOOP);
+      for (int i = 0; i < 48; ++i) {
+        const double a = 2 * kPi * i / 48;
+        glVertex3d(x + h * std::cos(a), y, z + h * std::sin(a));
+      }
+      glEnd();
+      break;
+    case MarkerShape::kSquare:
+      glBegin(GL_LINE_LOOP);
+      glVertex3d(x - h, y, z - h);
+      glVertex3d(x + h, y, z - h);
+      glVertex3d(x + h, y, z + h);
+      glVertex3d(x - h, y, z + h);
+      glEnd();
+      break;
+  }
+}
+
+}  // namespace
+
+std::array<uint8_t, 4> Image::At(int x, int y) const {
+  if (x < 0 || y < 0 || x >= width || y >= height) throw std::out_of_range("pixel outside the image");
+  const size_t i = (static_cast<size_t>(y) * static_cast<size_t>(width) + static_cast<size_t>(x)) * 4;
+  return {rgba[i], rgba[i + 1], rgba[i + 2], rgba[i + 3]};
+}
+
+struct Renderer::Impl {
+  OSMesaContext context = nullptr;
+  std::vector<uint8_t> buffer;
+  TextRenderer text;
+  explicit Impl(const std::string& font) : text(font) {}
+  ~Impl() {
+    if (context != nullptr) OSMesaDestroyContext(context);
+  }
+};
+
+Renderer::Renderer(const std::string& font_path)
+    : impl_(std::make_unique<Impl>(font_path.empty() ? std::string(BLOCKS_DEFAULT_FONT) : font_path)) {
+  impl_->context = OSMesaCreateContextExt(OSMESA_RGBA, 24, 0, 0, nullptr);
+  if (impl_->context == nullptr) throw std::runtime_error("OSMesa: cannot create an offscreen GL context");
+}
+
+Renderer::~Renderer() = default;
+
+Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
+  if (o.width < 1 || o.height < 1 || o.width > kMaxImageSide || o.height > kMaxImageSide)
+    throw std::invalid_argument("image size " + std::to_string(o.width) + "x" + std::to_string(o.height) +
+                                " outside 1.." + std::to_string(kMaxImageSide) + " px");
+  if (scene.blocks.empty()) throw std::invalid_argument("scene has no blocks to render");
+  for (size_t i = 0; i < scene.blocks.size(); ++i)
+    for (double v : scene.blocks[i].position)
+      if (!std::isfinite(v)) throw std::invalid_argument("block " + std::to_string(i) + " has a non-finite position");
+  Impl& im = *impl_;
+  im.buffer.assign(static_cast<size_t>(o.width) * static_cast<size_t>(o.height) * 4, 0);
+  if (!OSMesaMakeCurrent(im.context, im.buffer.data(), GL_UNSIGNED_BYTE, o.width, o.height))
+    throw std::runtime_error("OSMesa: cannot make the context current");
+  OSMesaPixelStore(OSMESA_Y_UP, 0);  // row 0 is the top row, as in PNG
+  glViewport(0, 0, o.width, o.height);
+  glClearColor(1, 1, 1, 1);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  glEnable(GL_DEPTH_TEST);
+  glDisable(GL_CULL_FACE);
+  glEnable(GL_NORMALIZE);
+  glShadeModel(GL_FLAT);
+  glMatrixMode(GL_PROJECTION);
+  glLoadIdentity();
+  const double aspect = static_cast<double>(o.width) / o.height;
+  const double e = scene.table_half_extent * 1.02;
+  if (o.view == View::kTop) {
+    glOrtho(-e * std::max(1.0, aspect), e * std::max(1.0, aspect), -e / std::min(1.0, aspect), e / std::min(1.0, aspect), 0.1, 20);
+  } else {
+    const double n = 0.1, fovy = 40.0 * kPi / 180;
+    const double top = n * std::tan(fovy / 2);
+    glFrustum(-top * aspect, top * aspect, -top, top, n, 20);
+  }
+  glMatrixMode(GL_MODELVIEW);
+  glLoadIdentity();
+  // The data's frame is left-handed (x right, y up, +z to the top of the images); GL's is
+  // right-handed, so z is mirrored and the cameras are placed in the mirrored frame.
+  if (o.view == View::kTop)
+    LookAt(0, 10, 0, 0, 0, 0, 0, 0, -1);
+  else
+    LookAt(0, 1.85, 2.05, 0, 0, -0.08, 0, 1, 0);
+  // Light fixed in the scene (set before the mirror so it is not mirrored twice).
+  glEnable(GL_LIGHTING);
+  glEnable(GL_LIGHT0);
+  glEnable(GL_COLOR_MATERIAL);
+  glColorMaterial(GL_FRONT_AND_BACK, GL_AMBIENT_AND_DIFFUSE);
+  // One-sided lighting: the mirror reverses winding, and two-sided lighting would flip the
+  // explicit normals of faces it then takes for back faces.
+  glLightModeli(GL_LIGHT_MODEL_TWO_SIDE, GL_FALSE);
+  const GLfloat no_global_ambient[4] = {0, 0, 0, 1};
+  glLightModelfv(GL_LIGHT_MODEL_AMBIENT, no_global_ambient);
+  const GLfloat light_dir[4] = {0.3f, 1.0f, 0.5f, 0.0f};  // directional, from above and in front
+  const GLfloat ambient[4] = {0.45f, 0.45f, 0.45f, 1.0f};
+  const GLfloat diffuse[4] = {0.6f, 0.6f, 0.6f, 1.0f};
+  glLightfv(GL_LIGHT0, GL_POSITION, light_dir);
+  glLightfv(GL_LIGHT0, GL_AMBIENT, ambient);
+  glLightfv(GL_LIGHT0, GL_DIFFUSE, diffuse);
+  glScaled(1, 1, -1);
+  DrawTable(scene);
+  for (const auto& b : scene.blocks) DrawBlock(b, scene.block_side);
+  // Overlays: drawn last, over everything, so they stay visible.
+  glDisable(GL_LIGHTING);
+  glDisable(GL_DEPTH_TEST);
+  glEnable(GL_BLEND);
+  glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA);
+  for (const auto& r : scene.regions) {
+    glColor4f(r.colour[0], r.colour[1], r.colour[2], r.colour[3]);
+    glBegin(GL_QUADS);
+    glVertex3d(r.x_min, 0.002, r.z_min);
+    glVertex3d(r.x_max, 0.002, r.z_min);
+    glVertex3d(r.x_max, 0.002, r.z_max);
+    glVertex3d(r.x_min, 0.002, r.z_max);
+    glEnd();
+  }
+  glDisable(GL_BLEND);
+  for (const auto& m : scene.markers) DrawMarker(m, o.view == View::kTop ? 5.0 : m.position[1]);
+  glFinish();
+
+  Image img;
+  img.width = o.width;
+  const int lines = static_cast<int>(scene.caption.size());
+  const int strip = lines > 0 ? lines * o.caption_line_height + 8 : 0;
+  img.height = o.height + strip;
+  img.rgba.assign(static_cast<size_t>(img.width) * static_cast<size_t>(img.height) * 4, 255);
+  std::copy(im.buffer.begin(), im.buffer.end(), img.rgba.begin());
+  for (int i = 0; i < lines; ++i)
+    im.text.Draw(scene.caption[static_cast<size_t>(i)], 6, o.height + 4 + i * o.caption_line_height,
+                 o.caption_line_height, &img.rgba, img.width, img.height);
+  return img;
+}
+
+Image SideBySide(const std::vector<Image>& images, int gap) {
+  if (images.empty()) throw std::invalid_argument("SideBySide: no images");
+  Image out;
+  for (const auto& im : images) {
+    out.width += im.width;
+    out.height = std::max(out.height, im.height);
+  }
+  out.width += gap * static_cast<int>(images.size() - 1);
+  out.rgba.assign(static_cast<size_t>(out.width) * static_cast<size_t>(out.height) * 4, 255);
+  int x0 = 0;
+  for (const auto& im : images) {
+    for (int y = 0; y < im.height; ++y)
+      std::copy_n(im.rgba.begin() + static_cast<std::ptrdiff_t>(y) * im.width * 4, im.width * 4,
+                  out.rgba.begin() + (static_cast<std::ptrdiff_t>(y) * out.width + x0) * 4);
+    x0 += im.width + gap;
+  }
+  return out;
+}
+
+}  // namespace blocks::render

@@ -1,0 +1,24 @@
+// Caption text through FreeType, composited on the CPU into an RGBA buffer.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace blocks::render {
+
+class TextRenderer {
+ public:
+  explicit TextRenderer(const std::string& font_path);  // throws naming the font file
+  ~TextRenderer();
+  TextRenderer(const TextRenderer&) = delete;
+  TextRenderer& operator=(const TextRenderer&) = delete;
+  // Draws one UTF-8 line in dark grey with its top-left at (x, y); clipped to the buffer.
+  void Draw(const std::string& utf8, int x, int y, int line_height, std::vector<uint8_t>* rgba, int width, int height);
+
+ private:
+  void* library_ = nullptr;  // FT_Library
+  void* face_ = nullptr;     // FT_Face
+};
+
+}  // namespace blocks::render

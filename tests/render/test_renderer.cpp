@@ -1,0 +1,180 @@
+// The renderer, read back pixel by pixel.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+
+#include "blocks/render/renderer.h"
+
+namespace blocks::render {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr double kS = 0.1524;
+
+// The top view maps x in [-e, e] to columns and z in [e, -e] to rows, e = 1.02 * table half extent.
+std::pair<int, int> TopPixel(double x, double z, int w = 512, int h = 512) {
+  const double e = 1.02;
+  return {static_cast<int>((x + e) / (2 * e) * w), static_cast<int>((e - z) / (2 * e) * h)};
+}
+
+Scene OneBlock(double x, double z, Rgb colour) {
+  Scene s;
+  SceneBlock b;
+  b.position = {x, kS / 2, z};
+  b.colour = colour;
+  s.blocks.push_back(b);
+  return s;
+}
+
+class RendererTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    ::unsetenv("DISPLAY");  // offscreen: no X server is ever needed
+    renderer_ = new Renderer();
+  }
+  static void TearDownTestSuite() {
+    delete renderer_;
+    renderer_ = nullptr;
+  }
+  static Renderer* renderer_;
+};
+Renderer* RendererTest::renderer_ = nullptr;
+
+TEST_F(RendererTest, BlockColourAppearsAtItsProjectedPixelWithNoDisplay) {
+  ASSERT_EQ(std::getenv("DISPLAY"), nullptr);
+  const Image img = renderer_->Render(OneBlock(0.5, -0.3, {1.0f, 0.0f, 0.0f}), RenderOptions{});
+  ASSERT_EQ(img.width, 512);
+  ASSERT_EQ(img.height, 512);
+  const auto [px, py] = TopPixel(0.5, -0.3);
+  const auto c = img.At(px, py);
+  EXPECT_GT(c[0], 180) << "red top face expected at (" << px << "," << py << ")";
+  EXPECT_LT(c[1], 40);
+  EXPECT_LT(c[2], 40);
+  // The mirrored spot (x and z negated) shows the table, not the block.
+  const auto [qx, qy] = TopPixel(-0.5, 0.3);
+  const auto t = img.At(qx, qy);
+  EXPECT_GT(t[0], 200);
+  EXPECT_GT(t[1], 200);
+}
+
+TEST_F(RendererTest, TopOfTheImageIsPositiveZAndRightIsPositiveX) {
+  Scene s = OneBlock(0.0, 0.7, {0.0f, 0.0f, 1.0f});  // "top row"
+  SceneBlock b;
+  b.position = {0.7, kS / 2, 0.0};  // right
+  b.colour = {0.0f, 1.0f, 0.0f};
+  s.blocks.push_back(b);
+  const Image img = renderer_->Render(s, RenderOptions{});
+  const auto top = img.At(256, TopPixel(0, 0.7).second);
+  EXPECT_GT(top[2], 180);
+  EXPECT_LT(top[0], 40);
+  const auto right = img.At(TopPixel(0.7, 0).first, 256);
+  EXPECT_GT(right[1], 180);
+  EXPECT_LT(right[0], 40);
+}
+
+TEST_F(RendererTest, AdviceRegionTintsExactlyItsRectangle) {
+  Scene s = OneBlock(-0.5, -0.5, {0.9f, 0.9f, 0.1f});
+  const Image plain = renderer_->Render(s, RenderOptions{});
+  Region r;
+  r.x_min = 0.0;
+  r.x_max = 0.8;
+  r.z_min = 0.0;
+  r.z_max = 0.8;
+  s.regions.push_back(r);
+  const Image tinted = renderer_->Render(s, RenderOptions{});
+  const auto [x0, y1] = TopPixel(r.x_min, r.z_min);
+  const auto [x1, y0] = TopPixel(r.x_max, r.z_max);
+  int inside_changed = 0, inside = 0, outside_changed = 0;
+  for (int y = 0; y < 512; ++y)
+    for (int x = 0; x < 512; ++x) {
+      const auto a = plain.At(x, y), b = tinted.At(x, y);
+      const bool changed = a != b;
+      const bool strictly_in = x > x0 + 1 && x < x1 - 1 && y > y0 + 1 && y < y1 - 1;
+      const bool near_edge = x >= x0 - 1 && x <= x1 + 1 && y >= y0 - 1 && y <= y1 + 1;
+      if (strictly_in) {
+        ++inside;
+        inside_changed += changed && b[2] > a[2] - 1 && b[0] < a[0];  // bluer
+      } else if (!near_edge) {
+        outside_changed += changed;
+      }
+    }
+  EXPECT_EQ(inside_changed, inside) << "every pixel inside the region is tinted blue";
+  EXPECT_EQ(outside_changed, 0) << "no pixel outside the region changes";
+}
+
+std::string Bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+TEST_F(RendererTest, SameSceneGivesByteIdenticalPngsAndTextChunks) {
+  const fs::path dir = fs::temp_directory_path() / "blocks_render_test";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  Scene s = OneBlock(0.1, 0.2, PaletteColour(3));
+  s.markers.push_back({MarkerShape::kCross, {0.3, 0.0, 0.3}, {0, 0, 0}, kS});
+  s.markers.push_back({MarkerShape::kCircle, {-0.3, 0.0, 0.3}, {1, 0, 0}, kS});
+  s.caption = {"Move the block to the upper left.", "advice: the target is in the lower left"};
+  RenderOptions o;
+  o.view = View::kPerspective;
+  WritePng(dir / "a.png", renderer_->Render(s, o), {{"Instruction", s.caption[0]}});
+  WritePng(dir / "b.png", renderer_->Render(s, o), {{"Instruction", s.caption[0]}});
+  EXPECT_EQ(Bytes(dir / "a.png"), Bytes(dir / "b.png"));
+  std::map<std::string, std::string> text;
+  const Image back = ReadPng(dir / "a.png", &text);
+  EXPECT_EQ(back.height, 512 + 2 * o.caption_line_height + 8) << "caption strip below the board";
+  EXPECT_EQ(text["Instruction"], s.caption[0]);
+  // The caption strip holds dark text pixels.
+  int dark = 0;
+  for (int y = 512; y < back.height; ++y)
+    for (int x = 0; x < back.width; ++x) dark += back.At(x, y)[0] < 100;
+  EXPECT_GT(dark, 100);
+  fs::remove_all(dir);
+}
+
+TEST_F(RendererTest, BadInputGetsClearErrorsAndNoPartialFile) {
+  const Scene s = OneBlock(0, 0, {1, 1, 1});
+  RenderOptions o;
+  o.width = 0;
+  EXPECT_THROW(renderer_->Render(s, o), std::invalid_argument);
+  o.width = 100000;
+  EXPECT_THROW(renderer_->Render(s, o), std::invalid_argument);
+  EXPECT_THROW(renderer_->Render(Scene{}, RenderOptions{}), std::invalid_argument);
+  const Image img = renderer_->Render(s, RenderOptions{});
+  try {
+    WritePng("/nonexistent/dir/x.png", img);
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/dir/x.png"), std::string::npos);
+  }
+  const fs::path ro = fs::temp_directory_path() / "blocks_render_readonly";
+  fs::remove_all(ro);
+  fs::create_directories(ro);
+  fs::permissions(ro, fs::perms::owner_read | fs::perms::owner_exec);
+  if (::geteuid() != 0) {  // root ignores directory permissions
+    EXPECT_THROW(WritePng(ro / "x.png", img), std::runtime_error);
+  }
+  fs::permissions(ro, fs::perms::owner_all);
+  EXPECT_TRUE(fs::is_empty(ro)) << "no partial or temporary file left behind";
+  fs::remove_all(ro);
+}
+
+TEST(SideBySide, PlacesImagesLeftToRight) {
+  Image a{2, 1, std::vector<uint8_t>(8, 0)}, b{1, 2, std::vector<uint8_t>(8, 100)};
+  const Image c = SideBySide({a, b}, 1);
+  EXPECT_EQ(c.width, 4);
+  EXPECT_EQ(c.height, 2);
+  EXPECT_EQ(c.At(0, 0)[0], 0);
+  EXPECT_EQ(c.At(2, 0)[0], 255) << "gap";
+  EXPECT_EQ(c.At(3, 1)[0], 100);
+}
+
+}  // namespace
+}  // namespace blocks::render
