@@ -97,6 +97,18 @@ void RunBench(const BenchOptions& o) {
   }
   const double latency_ms = Since(t0) / n * 1e3;
   std::printf("prediction latency: %.3f ms per instruction (single instruction, 1 core)\n", latency_ms);
+  // Batched: the whole dev split at once, as eval and simulate run it.
+  std::vector<const learn::Example*> all;
+  for (const auto& ex : dev.examples) all.push_back(&ex);
+  int reps = 0;
+  t0 = Clock::now();
+  while (Since(t0) < 1.0 || reps < 3) {
+    volatile double sink = predictor.Predict(all)(0, 0);
+    (void)sink;
+    ++reps;
+  }
+  const double batched_ms = Since(t0) / (reps * static_cast<double>(all.size())) * 1e3;
+  std::printf("batched prediction: %.3f ms per instruction (%zu instructions per call, 1 core)\n", batched_ms, all.size());
   nlohmann::json j = {{"cpu", CpuModel()},
                       {"hardware_threads", std::thread::hardware_concurrency()},
                       {"gemm_gflops_1core", gemm1},
@@ -108,7 +120,8 @@ void RunBench(const BenchOptions& o) {
                       {"model_epoch_seconds_2cores", pair / 2},
                       {"lstm_gflops_1core", flop_per_epoch / one / 1e9},
                       {"fraction_of_gemm_1core", flop_per_epoch / one / 1e9 / gemm1},
-                      {"predict_ms_per_instruction", latency_ms}};
+                      {"predict_ms_per_instruction", latency_ms},
+                      {"batched_predict_ms_per_instruction", batched_ms}};
   if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
 }
 
