@@ -7,6 +7,9 @@ add_library(blocks_learn
   src/baseline.cpp
   src/model_io.cpp
   src/train.cpp
+  src/advice.cpp
+  src/grounding.cpp
+  src/advice_model.cpp
   src/rng.cpp
 )
 target_include_directories(blocks_learn PUBLIC include PRIVATE src)

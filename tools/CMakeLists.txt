@@ -7,6 +7,7 @@ add_executable(blocks
   cmd_demo.cpp
   cmd_replay.cpp
   cmd_render.cpp
+  cmd_advice.cpp
   scene_file.cpp
   cli_util.cpp
 )

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterDemo(&app);
   blocks::tools::RegisterReplay(&app);
   blocks::tools::RegisterRender(&app);
+  blocks::tools::RegisterAdvice(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -38,6 +38,27 @@ ModelPair LoadModelPair(const fs::path& dir) {
   return p;
 }
 
+AdviceContext LoadAdvice(const ModelPair& models) {
+  AdviceContext a;
+  const std::string& kind = models.source.advice;
+  if (kind == "none") return a;
+  if (models.target.advice != kind)
+    throw std::runtime_error(models.dir.string() + ": source and target models use different advice protocols");
+  if (kind == "M5") {
+    const fs::path g = models.dir / "restrictive.blkm";
+    a.grounding = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(g));
+    const uint32_t fp = learn::GroundingFingerprint(*a.grounding);
+    for (const auto* m : {&models.source, &models.target})
+      if (m->grounding_fingerprint != fp || m->config.advice_dim != a.grounding->config.fc)
+        throw std::runtime_error(g.string() + ": grounding model does not match the end-to-end " + m->predicts +
+                                 " model (fingerprint " + std::to_string(fp) + ", trained with " +
+                                 std::to_string(m->grounding_fingerprint) + ")");
+  }
+  a.setup = std::make_unique<learn::AdviceSetup>(kind == "M5" ? learn::AdviceProtocol::kM5 : learn::AdviceProtocol::kM4,
+                                                 a.grounding.get());
+  return a;
+}
+
 PairScore ScorePair(const ModelPair& models, const learn::Split& split) {
   std::vector<const learn::Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);

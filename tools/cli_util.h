@@ -5,6 +5,7 @@
 #include <optional>
 #include <string>
 
+#include "blocks/learn/advice_model.h"
 #include "blocks/learn/baseline.h"
 #include "blocks/learn/data.h"
 #include "blocks/learn/metric.h"
@@ -23,6 +24,15 @@ struct ModelPair {
   learn::BaselineModel target;
 };
 ModelPair LoadModelPair(const std::filesystem::path& dir);
+
+// The advice machinery of an advice model pair (M4, M5); null setup for a plain baseline. For M5
+// the frozen grounding model is `DIR/restrictive.blkm`, checked against the fingerprint the
+// end-to-end models were trained with.
+struct AdviceContext {
+  std::unique_ptr<learn::GroundingModel> grounding;
+  std::unique_ptr<learn::AdviceSetup> setup;
+};
+AdviceContext LoadAdvice(const ModelPair& models);
 
 struct PairScore {
   learn::ErrorSummary source;

@@ -17,6 +17,7 @@ struct EvalOptions {
   std::string split = "test";
   std::string data;
   std::string json_file;
+  uint64_t seed = 1;  // advice sentence choice
 };
 
 void RunEval(const EvalOptions& o) {
@@ -26,7 +27,7 @@ void RunEval(const EvalOptions& o) {
   std::printf("%s split, %zu instructions; error in block lengths (0.1524 m)\n", o.split.c_str(), split.examples.size());
   std::printf("%-34s %8s %8s   %8s %8s\n", "", "Source", "", "Target", "");
   std::printf("%-34s %8s %8s   %8s %8s\n", "Model", "Median", "Mean", "Median", "Mean");
-  for (const char* id : {"M1", "M2"}) {
+  for (const char* id : {"M1", "M2", "M4", "M5"}) {
     const auto r = FindPaperRow(id);
     std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", (std::string(r->id) + " (paper, test)").c_str(), r->source_median,
                 r->source_mean, r->target_median, r->target_mean);
@@ -35,6 +36,41 @@ void RunEval(const EvalOptions& o) {
   std::vector<std::string> names;
   for (const auto& m : o.models) {
     const ModelPair pair = LoadModelPair(m);
+    const AdviceContext advice = LoadAdvice(pair);
+    if (advice.setup) {
+      // Advice models: the protocol a person follows (advice only where the unadvised prediction is
+      // in the wrong quadrant), and advice always given.
+      for (const auto mode : {learn::AdviceMode::kWhenWrong, learn::AdviceMode::kAlways}) {
+        const auto rs = learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed);
+        const auto rt = learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1);
+        int any = 0;
+        for (size_t i = 0; i < rs.advised_mask.size(); ++i) any += rs.advised_mask[i] || rt.advised_mask[i];
+        const bool always = mode == learn::AdviceMode::kAlways;
+        const std::string label = pair.source.name + (always ? " always" : "") + " (" +
+                                  std::filesystem::path(m).filename().string() + ")";
+        std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n",
+                    label.c_str(), rs.error.median, rs.error.mean, rt.error.median, rt.error.mean, rs.advised, rt.advised,
+                    any, 100 * rs.inside_rate(), 100 * rt.inside_rate());
+        if (!always) {
+          std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", ("  (" + pair.source.name + " before advice)").c_str(),
+                      rs.without.median, rs.without.mean, rt.without.median, rt.without.mean);
+          PairScore sc{rs.error, rt.error};
+          if (by_name[pair.source.name].empty()) names.push_back(pair.source.name);
+          by_name[pair.source.name].push_back(sc);
+        }
+        rows.push_back({{"model", pair.source.name + (always ? "-always" : "")},
+                        {"dir", m},
+                        {"mode", always ? "always" : "when-wrong"},
+                        {"advised", any},
+                        {"source", {{"median", rs.error.median}, {"mean", rs.error.mean}, {"advised", rs.advised},
+                                    {"inside_advised_quadrant", rs.inside_rate()}, {"epoch", pair.source.epoch},
+                                    {"before_advice", {{"median", rs.without.median}, {"mean", rs.without.mean}}}}},
+                        {"target", {{"median", rt.error.median}, {"mean", rt.error.mean}, {"advised", rt.advised},
+                                    {"inside_advised_quadrant", rt.inside_rate()}, {"epoch", pair.target.epoch},
+                                    {"before_advice", {{"median", rt.without.median}, {"mean", rt.without.mean}}}}}});
+      }
+      continue;
+    }
     const PairScore s = ScorePair(pair, split);
     if (by_name[pair.source.name].empty()) names.push_back(pair.source.name);
     by_name[pair.source.name].push_back(s);
@@ -83,6 +119,7 @@ void RegisterEval(CLI::App* app) {
   eval->add_option("--split", o->split, "dev or test")->check(CLI::IsMember({"dev", "test"}));
   eval->add_option("--data", o->data, "Data directory");
   eval->add_option("--json", o->json_file, "Write the rows as JSON to this file");
+  eval->add_option("--seed", o->seed, "Seed of the advice paraphrase choice");
   eval->callback([o] { RunEval(*o); });
 }
 

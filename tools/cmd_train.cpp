@@ -1,6 +1,7 @@
 // `blocks train baseline`: trains the source and target models with dev-set epoch selection.
 #include <cstdio>
 
+#include "blocks/learn/grounding.h"
 #include "blocks/learn/train.h"
 #include "cli_util.h"
 #include "commands.h"
@@ -13,18 +14,35 @@ struct TrainOptions {
   std::string out;
   std::string data;
   learn::TrainConfig config;
+  std::string protocol;   // advice models: M4 or M5
+  std::string grounding;  // M5: restrictive grounding model file
 };
 
 void RunTrainBaseline(const TrainOptions& o) {
   const auto dir = ResolveData(o.data);
   const learn::Split train = learn::LoadSplit(dir, "train");
   const learn::Split dev = learn::LoadSplit(dir, "dev");
+  learn::TrainConfig config = o.config;
+  std::unique_ptr<learn::GroundingModel> grounding;
+  std::unique_ptr<learn::AdviceSetup> advice;
+  if (!o.protocol.empty()) {
+    std::filesystem::create_directories(o.out);
+    if (o.protocol == "M5") {
+      if (o.grounding.empty()) throw std::invalid_argument("M5 needs --grounding FILE (a restrictive grounding model)");
+      grounding = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(o.grounding));
+      // The frozen grounding model travels with the end-to-end model.
+      learn::SaveGroundingModel(std::filesystem::path(o.out) / "restrictive.blkm", *grounding);
+    }
+    advice = std::make_unique<learn::AdviceSetup>(o.protocol == "M5" ? learn::AdviceProtocol::kM5 : learn::AdviceProtocol::kM4,
+                                                  grounding.get());
+    config.advice = advice.get();
+  }
   std::printf("training %s (source and target models): %zu train / %zu dev instructions, %d epochs, seed %llu, "
               "%d thread(s) -> %s\n",
-              o.config.name.c_str(), train.examples.size(), dev.examples.size(), o.config.epochs,
-              static_cast<unsigned long long>(o.config.seed), o.config.threads, o.out.c_str());
+              config.name.c_str(), train.examples.size(), dev.examples.size(), config.epochs,
+              static_cast<unsigned long long>(config.seed), config.threads, o.out.c_str());
   std::fflush(stdout);
-  const auto result = learn::TrainBaseline(o.config, train, dev, o.out, [](const learn::ProgressEvent& ev) {
+  const auto result = learn::TrainBaseline(config, train, dev, o.out, [](const learn::ProgressEvent& ev) {
     std::printf("[%s] epoch %3d/%d  loss %.5f  dev mean %.3f median %.3f%s  %.1fs/epoch  ETA %s\n",
                 ev.predicts.c_str(), ev.record.epoch, ev.epochs, ev.record.train_loss, ev.record.dev_mean,
                 ev.record.dev_median, ev.improved ? " *" : "  ", ev.record.seconds, FormatDuration(ev.eta_seconds).c_str());
@@ -42,13 +60,7 @@ void RunTrainBaseline(const TrainOptions& o) {
   std::printf("wrote %s/source.blkm, %s/target.blkm, %s/train_log.json\n", o.out.c_str(), o.out.c_str(), o.out.c_str());
 }
 
-}  // namespace
-
-void RegisterTrain(CLI::App* app) {
-  auto* train = app->add_subcommand("train", "Train models");
-  train->require_subcommand(1);
-  auto* base = train->add_subcommand("baseline", "The Bisk et al. (2016) end-to-end model (paper row M2)");
-  auto o = std::make_shared<TrainOptions>();
+void AddCommonOptions(CLI::App* base, TrainOptions* o) {
   base->add_option("--out", o->out, "Output directory (resumes from its checkpoints)")->required();
   base->add_option("--data", o->data, "Data directory");
   base->add_option("--epochs", o->config.epochs, "Epochs")->check(CLI::PositiveNumber);
@@ -64,7 +76,31 @@ void RegisterTrain(CLI::App* app) {
       ->check(CLI::NonNegativeNumber);
   base->add_flag("--shuffle", o->config.shuffle, "Shuffle the move order every epoch");
   base->add_option("--lr", o->config.adam.learning_rate, "Adam learning rate")->check(CLI::PositiveNumber);
+}
+
+}  // namespace
+
+void RegisterTrain(CLI::App* app) {
+  auto* train = app->add_subcommand("train", "Train models");
+  train->require_subcommand(1);
+  auto* base = train->add_subcommand("baseline", "The Bisk et al. (2016) end-to-end model (paper row M2)");
+  auto o = std::make_shared<TrainOptions>();
+  AddCommonOptions(base, o.get());
   base->callback([o] { RunTrainBaseline(*o); });
+
+  auto* adv = train->add_subcommand("advice", "End-to-end restrictive-advice models (paper rows M4, M5)");
+  auto a = std::make_shared<TrainOptions>();
+  AddCommonOptions(adv, a.get());
+  adv->add_option("--protocol", a->protocol, "M4 (advice tokens, no pre-training) or M5 (pre-trained grounding)")
+      ->required()
+      ->check(CLI::IsMember({"M4", "M5"}));
+  adv->add_option("--grounding", a->grounding, "M5: restrictive grounding model file (blocks train grounding)");
+  adv->add_option("--advice-fraction", a->config.advice_fraction, "Fraction of training examples advised per epoch")
+      ->check(CLI::Range(0.0, 1.0));
+  adv->callback([a] {
+    if (a->config.name == "M2") a->config.name = a->protocol + (a->config.model.board_features > 0 ? "-board" : "");
+    RunTrainBaseline(*a);
+  });
 }
 
 }  // namespace blocks::tools

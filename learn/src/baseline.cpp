@@ -13,6 +13,7 @@ void BaselineParams<T>::Resize(const BaselineConfig& c) {
   offsets.setZero(3, c.directions);
   feature.Resize(kBlockFeatureDim, c.board_features);
   query.Resize(c.hidden, c.board_features);
+  advice.Resize(c.advice_dim, c.advice_dim > 0 ? c.hidden : 0);
 }
 
 template <typename T>
@@ -28,6 +29,7 @@ void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
     feature.InitUniform(rng);
     query.InitUniform(rng);
   }
+  if (c.advice_dim > 0) advice.InitUniform(rng);
 }
 
 template <typename T>
@@ -40,6 +42,7 @@ TensorList<T> BaselineParams<T>::List() {
   list.push_back({"offsets", &offsets});
   feature.Append("feature", &list);
   query.Append("query", &list);
+  advice.Append("advice", &list);
   return list;
 }
 
@@ -47,25 +50,9 @@ namespace {
 
 constexpr double kFeatureSlope = 0.01;  // leaky ReLU of the block embeddings
 
-// Sorts the batch longest first and packs its word ids time-major.
 template <typename T>
 void PackBatch(const BaselineBatch<T>& batch, BaselineCache<T>* c) {
-  const int nb = batch.size();
-  BLOCKS_CHECK(nb > 0, "empty batch");
-  c->order.resize(nb);
-  for (int b = 0; b < nb; ++b) {
-    BLOCKS_CHECK(!batch.tokens[b].empty(), "empty token sequence in batch");
-    c->order[b] = b;
-  }
-  std::stable_sort(c->order.begin(), c->order.end(),
-                   [&](int a, int b) { return batch.tokens[a].size() > batch.tokens[b].size(); });
-  std::vector<int> lengths;
-  for (int j : c->order) lengths.push_back(static_cast<int>(batch.tokens[j].size()));
-  c->lstm.layout = PackedLayout::FromSortedLengths(lengths);
-  const PackedLayout& l = c->lstm.layout;
-  c->ids.resize(l.total);
-  for (int t = 0; t < l.steps(); ++t)
-    for (int j = 0; j < l.batch_sizes[t]; ++j) c->ids[l.Column(t, j)] = batch.tokens[c->order[j]][t];
+  c->lstm.layout = PackSequences(batch.tokens, &c->order, &c->ids);
 }
 
 // Everything after the LSTM: last hidden state, dropout, the two softmax heads, the loss.
@@ -74,10 +61,12 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
                const Mat<T>* dropout_mask, BaselineCache<T>* cache) {
   BaselineCache<T>& c = *cache;
   const int nb = batch.size();
-  c.last.resize(config.hidden, nb);
-  for (int j = 0; j < nb; ++j) {
-    const int b = c.order[j];
-    c.last.col(b) = c.lstm.h.col(c.lstm.layout.Column(static_cast<int>(batch.tokens[b].size()) - 1, j));
+  GatherLastHidden(c.lstm, c.order, batch.tokens, &c.last);
+  if (config.advice_dim > 0 && !batch.has_advice.empty()) {
+    BLOCKS_CHECK(batch.advice.rows() == config.advice_dim && batch.advice.cols() == nb, "advice features shape");
+    for (int b = 0; b < nb; ++b)
+      if (batch.has_advice[static_cast<size_t>(b)])
+        c.last.col(b).noalias() += params.advice.w * batch.advice.col(b) + params.advice.b;
   }
   if (dropout_mask != nullptr) {
     c.dropout_mask = *dropout_mask;
@@ -173,13 +162,16 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
   } else {
     dlast = ddropped;
   }
-  const PackedLayout& l = c.lstm.layout;
-  Mat<T> dh = Mat<T>::Zero(config.hidden, l.total);
-  for (int j = 0; j < nb; ++j) {
-    const int b = c.order[j];
-    dh.col(l.Column(static_cast<int>(batch.tokens[b].size()) - 1, j)) = dlast.col(b);
+  if (config.advice_dim > 0 && !batch.has_advice.empty()) {
+    for (int b = 0; b < nb; ++b)
+      if (batch.has_advice[static_cast<size_t>(b)]) {
+        grads->advice.w.noalias() += dlast.col(b) * batch.advice.col(b).transpose();
+        grads->advice.b += dlast.col(b);
+      }
   }
-  Mat<T> dx = Mat<T>::Zero(config.embed, l.total);
+  Mat<T> dh = Mat<T>::Zero(config.hidden, c.lstm.layout.total);
+  ScatterLastHidden(c.lstm, c.order, batch.tokens, dlast, &dh);
+  Mat<T> dx = Mat<T>::Zero(config.embed, c.lstm.layout.total);
   LstmBackward(params.lstm, c.x, c.lstm, dh, &grads->lstm, &dx);
   EmbeddingBackward(c.ids, dx, &grads->embedding);
 }
@@ -266,14 +258,15 @@ BaselinePredictor::BaselinePredictor(const BaselineModel& model) : model_(model)
   word_gates_.colwise() += model.params.lstm.b.col(0);
 }
 
-Eigen::Matrix3Xd BaselinePredictor::Predict(const std::vector<const Example*>& examples) const {
+Eigen::Matrix3Xd BaselinePredictor::Predict(const std::vector<const Example*>& examples, const Decorator& decorate) const {
   Eigen::Matrix3Xd out(3, static_cast<Eigen::Index>(examples.size()));
   BaselineCache<float> cache;
   constexpr size_t kChunk = 64;
   for (size_t i = 0; i < examples.size(); i += kChunk) {
     const auto first = examples.begin() + static_cast<std::ptrdiff_t>(i);
     const std::vector<const Example*> chunk(first, first + static_cast<std::ptrdiff_t>(std::min(kChunk, examples.size() - i)));
-    const auto batch = MakeBatch(model_.vocabulary, chunk, model_.predicts, model_.config.slots);
+    auto batch = MakeBatch(model_.vocabulary, chunk, model_.predicts, model_.config.slots);
+    if (decorate) decorate(&batch, i);
     BaselineForwardTabulated(model_.config, model_.params, word_gates_, batch, &cache);
     out.middleCols(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(chunk.size())) = cache.prediction.cast<double>();
   }

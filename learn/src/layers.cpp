@@ -1,5 +1,6 @@
 #include "blocks/learn/layers.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace blocks::learn {
@@ -95,6 +96,46 @@ PackedLayout PackedLayout::FromSortedLengths(const std::vector<int>& lengths) {
     l.total += n;
   }
   return l;
+}
+
+PackedLayout PackSequences(const std::vector<std::vector<int>>& seqs, std::vector<int>* order, std::vector<int>* ids) {
+  const int n = static_cast<int>(seqs.size());
+  BLOCKS_CHECK(n > 0, "no sequences to pack");
+  order->resize(static_cast<size_t>(n));
+  for (int b = 0; b < n; ++b) {
+    BLOCKS_CHECK(!seqs[static_cast<size_t>(b)].empty(), "empty token sequence");
+    (*order)[static_cast<size_t>(b)] = b;
+  }
+  std::stable_sort(order->begin(), order->end(), [&](int a, int b) {
+    return seqs[static_cast<size_t>(a)].size() > seqs[static_cast<size_t>(b)].size();
+  });
+  std::vector<int> lengths;
+  for (int j : *order) lengths.push_back(static_cast<int>(seqs[static_cast<size_t>(j)].size()));
+  PackedLayout l = PackedLayout::FromSortedLengths(lengths);
+  ids->resize(static_cast<size_t>(l.total));
+  for (int t = 0; t < l.steps(); ++t)
+    for (int j = 0; j < l.batch_sizes[static_cast<size_t>(t)]; ++j)
+      (*ids)[static_cast<size_t>(l.Column(t, j))] = seqs[static_cast<size_t>((*order)[static_cast<size_t>(j)])][static_cast<size_t>(t)];
+  return l;
+}
+
+template <typename T>
+void GatherLastHidden(const LstmCache<T>& c, const std::vector<int>& order, const std::vector<std::vector<int>>& seqs,
+                      Mat<T>* last) {
+  last->resize(c.h.rows(), static_cast<Eigen::Index>(seqs.size()));
+  for (size_t j = 0; j < order.size(); ++j) {
+    const int b = order[j];
+    last->col(b) = c.h.col(c.layout.Column(static_cast<int>(seqs[static_cast<size_t>(b)].size()) - 1, static_cast<int>(j)));
+  }
+}
+
+template <typename T>
+void ScatterLastHidden(const LstmCache<T>& c, const std::vector<int>& order, const std::vector<std::vector<int>>& seqs,
+                       const Mat<T>& dlast, Mat<T>* dh) {
+  for (size_t j = 0; j < order.size(); ++j) {
+    const int b = order[j];
+    dh->col(c.layout.Column(static_cast<int>(seqs[static_cast<size_t>(b)].size()) - 1, static_cast<int>(j))) += dlast.col(b);
+  }
 }
 
 namespace {
@@ -269,6 +310,10 @@ void LeakyReluBackward(const Mat<T>& x, const Mat<T>& dy, double alpha, Mat<T>* 
   template void LstmForwardProjected(const LstmParams<T>&, Mat<T>&&, const PackedLayout&, LstmCache<T>*); \
   template void LstmBackward(const LstmParams<T>&, const Mat<T>&, const LstmCache<T>&,            \
                              const Mat<T>&, LstmParams<T>*, Mat<T>*);                             \
+  template void GatherLastHidden(const LstmCache<T>&, const std::vector<int>&,                    \
+                                 const std::vector<std::vector<int>>&, Mat<T>*);                  \
+  template void ScatterLastHidden(const LstmCache<T>&, const std::vector<int>&,                   \
+                                  const std::vector<std::vector<int>>&, const Mat<T>&, Mat<T>*);  \
   template void SoftmaxForward(const Mat<T>&, const Mat<T>*, Mat<T>*);                            \
   template void SoftmaxBackward(const Mat<T>&, const Mat<T>&, Mat<T>*);                           \
   template Mat<T> SampleDropoutMask<T>(int, int, double, Rng*);                                   \

@@ -185,7 +185,7 @@ namespace {
 json ConfigJson(const BaselineConfig& c) {
   return {{"vocab", c.vocab},     {"embed", c.embed},           {"hidden", c.hidden},
           {"slots", c.slots},     {"directions", c.directions}, {"dropout", c.dropout},
-          {"embed_init", c.embed_init}, {"board_features", c.board_features}};
+          {"embed_init", c.embed_init}, {"board_features", c.board_features}, {"advice_dim", c.advice_dim}};
 }
 
 BaselineConfig ConfigFromJson(const json& j) {
@@ -198,6 +198,7 @@ BaselineConfig ConfigFromJson(const json& j) {
   c.dropout = j.at("dropout").get<double>();
   c.embed_init = j.at("embed_init").get<double>();
   c.board_features = j.value("board_features", 0);
+  c.advice_dim = j.value("advice_dim", 0);
   return c;
 }
 
@@ -210,7 +211,9 @@ void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {
                     {"predicts", model.predicts},
                     {"config", ConfigJson(model.config)},
                     {"epoch", model.epoch},
-                    {"dev_mean", model.dev_mean}}
+                    {"dev_mean", model.dev_mean},
+                    {"advice", model.advice},
+                    {"grounding_fingerprint", model.grounding_fingerprint}}
                    .dump();
   f.words = model.vocabulary.words();
   auto params = model.params;  // List() needs non-const access
@@ -230,6 +233,8 @@ BaselineModel LoadBaselineModel(const fs::path& path) {
     m.config = ConfigFromJson(meta.at("config"));
     m.epoch = meta.at("epoch").get<int>();
     m.dev_mean = meta.at("dev_mean").get<double>();
+    m.advice = meta.value("advice", "none");
+    m.grounding_fingerprint = meta.value("grounding_fingerprint", 0u);
   } catch (const json::exception& e) {
     throw std::runtime_error(path.string() + ": bad metadata: " + e.what());
   }

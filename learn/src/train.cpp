@@ -14,12 +14,18 @@ namespace blocks::learn {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-Vocabulary BuildVocabulary(const Split& train, int min_count) {
+Vocabulary BuildVocabulary(const Split& train, int min_count, bool with_advice_words) {
   std::vector<std::vector<std::string>> sentences;
   sentences.reserve(train.examples.size());
   for (const auto& ex : train.examples) sentences.push_back(Tokenize(ex.instruction));
+  if (with_advice_words)
+    for (const auto& s : AdviceVocabularySentences()) sentences.push_back(Tokenize(s));
   return Vocabulary::Build(sentences, min_count);
 }
+
+namespace {
+bool UsesAdviceWords(const TrainConfig& c) { return c.advice != nullptr && c.advice->protocol() == AdviceProtocol::kM4; }
+}  // namespace
 
 namespace {
 
@@ -29,16 +35,24 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-std::vector<BaselineBatch<float>> EncodeMoves(const Vocabulary& vocab, const Split& split,
-                                              const std::string& predicts, int slots, int max_moves) {
+struct EncodedMoves {
   std::vector<BaselineBatch<float>> batches;
+  std::vector<std::vector<const Example*>> examples;  // per batch
+  int total = 0;
+};
+
+EncodedMoves EncodeMoves(const Vocabulary& vocab, const Split& split, const std::string& predicts, int slots,
+                         int max_moves) {
+  EncodedMoves e;
   const size_t n = max_moves < 0 ? split.moves.size() : std::min(split.moves.size(), static_cast<size_t>(max_moves));
   for (size_t m = 0; m < n; ++m) {
     std::vector<const Example*> exs;
     for (int i = split.moves[m].first; i < split.moves[m].second; ++i) exs.push_back(&split.examples[i]);
-    batches.push_back(MakeBatch(vocab, exs, predicts, slots));
+    e.batches.push_back(MakeBatch(vocab, exs, predicts, slots));
+    e.examples.push_back(exs);
+    e.total += static_cast<int>(exs.size());
   }
-  return batches;
+  return e;
 }
 
 // One model's optimisation state: everything a checkpoint must hold to resume exactly.
@@ -57,16 +71,34 @@ struct Trainer {
     model.predicts = predicts;
     model.config = c.model;
     model.config.vocab = vocab.size();
+    model.config.advice_dim = c.advice != nullptr ? c.advice->advice_dim() : 0;
     model.vocabulary = vocab;
+    if (c.advice != nullptr) {
+      model.advice = c.advice->protocol() == AdviceProtocol::kM4 ? "M4" : "M5";
+      if (c.advice->grounding() != nullptr) model.grounding_fingerprint = GroundingFingerprint(*c.advice->grounding());
+    }
     Rng rng(MixSeed({c.seed, predicts == "source" ? 1u : 2u, 0xC0FFEEu}));
     model.params.Init(model.config, &rng);
     grads.Resize(model.config);
     adam.Init(model.params.List());
   }
 
-  double RunEpoch(const std::vector<BaselineBatch<float>>& batches, int epoch) {
+  double RunEpoch(const EncodedMoves& moves, int epoch) {
+    const auto& batches = moves.batches;
     // Per-epoch streams make a resumed run identical to an uninterrupted one.
     Rng rng(MixSeed({config.seed, predicts == "source" ? 1u : 2u, static_cast<uint64_t>(epoch)}));
+    // Advice: exactly advice_fraction of the examples, chosen afresh each epoch (own stream).
+    Rng advice_rng(MixSeed({config.seed, predicts == "source" ? 1u : 2u, static_cast<uint64_t>(epoch), 0xAD71CEu}));
+    std::vector<int> give;
+    if (config.advice != nullptr) {
+      give.assign(static_cast<size_t>(moves.total), 0);
+      const int k = static_cast<int>(config.advice_fraction * moves.total);
+      for (int i = 0; i < k; ++i) give[static_cast<size_t>(i)] = 1;
+      for (size_t i = give.size(); i > 1; --i)
+        std::swap(give[i - 1], give[static_cast<size_t>(advice_rng.Below(static_cast<int>(i)))]);
+    }
+    std::vector<size_t> first(batches.size());
+    for (size_t i = 0, acc = 0; i < batches.size(); acc += moves.examples[i].size(), ++i) first[i] = acc;
     std::vector<size_t> order(batches.size());
     for (size_t i = 0; i < order.size(); ++i) order[i] = i;
     if (config.shuffle)
@@ -75,8 +107,18 @@ struct Trainer {
     auto glist = grads.List();
     BaselineCache<float> cache;
     double loss_sum = 0.0;
+    BaselineBatch<float> advised;
     for (size_t i : order) {
-      const auto& batch = batches[i];
+      const BaselineBatch<float>* batch_ptr = &batches[i];
+      if (config.advice != nullptr) {
+        advised = batches[i];
+        const std::vector<int> g(give.begin() + static_cast<std::ptrdiff_t>(first[i]),
+                                 give.begin() + static_cast<std::ptrdiff_t>(first[i] + moves.examples[i].size()));
+        config.advice->AddQuadrantAdvice(model.vocabulary, moves.examples[i], predicts, g, SentenceSet::kTrain,
+                                         &advice_rng, &advised);
+        batch_ptr = &advised;
+      }
+      const auto& batch = *batch_ptr;
       const MatF mask = SampleDropoutMask<float>(model.config.hidden, batch.size(), model.config.dropout, &rng);
       ZeroAll(glist);
       loss_sum += BaselineForward(model.config, model.params, batch, &mask, &cache);
@@ -88,6 +130,8 @@ struct Trainer {
   }
 
   ErrorSummary Evaluate(const Split& split) const {
+    if (config.advice != nullptr)  // the protocol a person follows: advice where the prediction is wrong
+      return EvaluateWithAdvice(model, *config.advice, split, AdviceMode::kWhenWrong, config.seed).error;
     std::vector<const Example*> exs;
     for (const auto& ex : split.examples) exs.push_back(&ex);
     const Eigen::Matrix3Xd pred = BaselinePredictor(model).Predict(exs);
@@ -106,6 +150,8 @@ struct Trainer {
             {"embed", model.config.embed}, {"hidden", model.config.hidden},
             {"dropout", model.config.dropout}, {"embed_init", model.config.embed_init},
             {"board_features", model.config.board_features},
+            {"advice_dim", model.config.advice_dim}, {"advice_fraction", config.advice_fraction},
+            {"advice", model.advice}, {"grounding_fingerprint", model.grounding_fingerprint},
             {"max_train_moves", config.max_train_moves}};
   }
 
@@ -216,7 +262,7 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (!fs::is_directory(out_dir)) throw std::runtime_error(out_dir.string() + ": cannot create output directory");
-  const Vocabulary vocab = BuildVocabulary(train, config.min_word_count);
+  const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
   TrainResult result;
   std::mutex mu;
   std::exception_ptr errors[2];
@@ -253,7 +299,7 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
 
 std::vector<double> TrainBaselineInMemory(const TrainConfig& config, const std::string& predicts,
                                           const Split& train, BaselineModel* model) {
-  const Vocabulary vocab = BuildVocabulary(train, config.min_word_count);
+  const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
   Trainer tr(config, predicts, vocab);
   const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config.slots, config.max_train_moves);
   std::vector<double> losses;

@@ -32,20 +32,25 @@ BaselineBatch<double> TinyBatch(const BaselineConfig& c, Rng* rng) {
   return b;
 }
 
-// (random upstream gradient instead of the loss, board-aware variant)
-class BaselineGrad : public ::testing::TestWithParam<std::tuple<bool, bool>> {};
+// (random upstream gradient instead of the loss, board-aware variant, advice model)
+class BaselineGrad : public ::testing::TestWithParam<std::tuple<bool, bool, bool>> {};
 
 TEST_P(BaselineGrad, WholeModelMatchesFiniteDifferences) {
   const bool random_upstream = std::get<0>(GetParam());
   BaselineConfig c = TinyConfig();
   if (std::get<1>(GetParam())) c.board_features = 4;
+  if (std::get<2>(GetParam())) c.advice_dim = 3;
   Rng rng(11);
   BaselineParams<double> p, g;
   p.Init(c, &rng);
   p.lstm.wx *= 2.0;
   p.lstm.wh *= 2.0;
   g.Resize(c);
-  const auto batch = TinyBatch(c, &rng);
+  auto batch = TinyBatch(c, &rng);
+  if (c.advice_dim > 0) {
+    batch.advice = RandomMat(c.advice_dim, batch.size(), &rng);
+    batch.has_advice = {1, 0, 1};  // one example without advice
+  }
   const MatD mask = SampleDropoutMask<double>(c.hidden, batch.size(), 0.3, &rng);
   const MatD up = RandomMat(3, batch.size(), &rng);
   BaselineCache<double> cache;
@@ -58,7 +63,7 @@ TEST_P(BaselineGrad, WholeModelMatchesFiniteDifferences) {
   });
 }
 INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, BaselineGrad,
-                         ::testing::Combine(::testing::Bool(), ::testing::Bool()));
+                         ::testing::Combine(::testing::Bool(), ::testing::Bool(), ::testing::Bool()));
 
 TEST(BlockFeatures, DescribeStacksAndRanks) {
   World w;

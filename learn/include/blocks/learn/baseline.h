@@ -7,6 +7,7 @@
 // hidden state is read at its true last word -- the equivalent of right padding with lengths.
 #pragma once
 
+#include <functional>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -30,6 +31,9 @@ struct BaselineConfig {
   // query from the instruction with a (board_features)-dimensional embedding of that block's
   // board features (BlockFeatures), so the choice can depend on where the blocks are.
   int board_features = 0;
+  // > 0: the end-to-end advice model (M5): (advice_dim) features of an advice sentence from the
+  // frozen grounding model -> FC (H) -> added to the last hidden state, before dropout.
+  int advice_dim = 0;
 };
 
 inline constexpr int kBlockFeatureDim = 10;
@@ -47,6 +51,7 @@ struct BaselineParams {
   Mat<T> offsets;                // (3, D) m, no bias
   LinearParams<T> feature;       // (P, kBlockFeatureDim), P = board_features (0 rows when off)
   LinearParams<T> query;         // (P, H)
+  LinearParams<T> advice;        // (H, A), A = advice_dim (0 columns when off)
   void Resize(const BaselineConfig& config);
   void Init(const BaselineConfig& config, Rng* rng);
   TensorList<T> List();  // every tensor, named
@@ -60,6 +65,8 @@ struct BaselineBatch {
   Mat<T> slot_mask;                      // (slots, B) 1 for a real block, 0 for padding
   Mat<T> gold;                           // (3, B) m
   Mat<T> features;                       // (kBlockFeatureDim, slots*B), board-aware variant only
+  Mat<T> advice;                         // (A, B) advice features, advice model only
+  std::vector<int> has_advice;           // (B) 1 where the example has advice
   int size() const { return static_cast<int>(tokens.size()); }
 };
 
@@ -69,7 +76,7 @@ struct BaselineCache {
   std::vector<int> ids;      // (N) packed word ids
   Mat<T> x;                  // (E, N) packed embeddings
   LstmCache<T> lstm;
-  Mat<T> last;               // (H, B) hidden state at each sequence's last word
+  Mat<T> last;               // (H, B) last word's hidden state (+ advice term where given)
   Mat<T> dropout_mask;       // (H, B)
   Mat<T> dropped;            // (H, B)
   Mat<T> feat_pre;           // (P, slots*B) board-aware variant: block embeddings before/after
@@ -105,6 +112,8 @@ struct BaselineModel {
   BaselineParams<float> params;
   int epoch = 0;                 // epoch that was selected on dev
   double dev_mean = 0.0;         // its dev mean error (block lengths)
+  std::string advice = "none";   // "none", "M4" or "M5"
+  uint32_t grounding_fingerprint = 0;  // M5: GroundingFingerprint of the frozen grounding model
 };
 
 // Encodes examples into a batch for `predicts` = "source" | "target". Throws on an empty
@@ -118,8 +127,10 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
 class BaselinePredictor {
  public:
   explicit BaselinePredictor(const BaselineModel& model);
-  // Predictions (3, N) m for the examples, no dropout.
-  Eigen::Matrix3Xd Predict(const std::vector<const Example*>& examples) const;
+  // Predictions (3, N) m for the examples, no dropout. `decorate(batch, first)` may add advice
+  // to each batch of examples [first, first + batch->size()) before the forward pass.
+  using Decorator = std::function<void(BaselineBatch<float>*, size_t first)>;
+  Eigen::Matrix3Xd Predict(const std::vector<const Example*>& examples, const Decorator& decorate = nullptr) const;
   // One instruction on one world. Throws std::invalid_argument on an empty instruction or a
   // non-finite block coordinate.
   Eigen::Vector3d Predict(const World& world, const std::string& instruction) const;

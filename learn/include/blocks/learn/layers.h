@@ -80,6 +80,19 @@ void LstmForward(const LstmParams<T>& p, const Mat<T>& x, const PackedLayout& la
 template <typename T>
 void LstmForwardProjected(const LstmParams<T>& p, Mat<T>&& input_gates, const PackedLayout& layout,
                           LstmCache<T>* cache);
+// Packs word-id sequences (each non-empty) longest first: `order[j]` is the sequence at packed
+// position j, `ids` the packed ids (time-major).
+PackedLayout PackSequences(const std::vector<std::vector<int>>& sequences, std::vector<int>* order,
+                           std::vector<int>* ids);
+// The hidden state at each sequence's last word, (H, S) in the original sequence order.
+template <typename T>
+void GatherLastHidden(const LstmCache<T>& cache, const std::vector<int>& order,
+                      const std::vector<std::vector<int>>& sequences, Mat<T>* last);
+// Backward of GatherLastHidden: dlast (H, S) into dh (H, N), which must be zeroed by the caller.
+template <typename T>
+void ScatterLastHidden(const LstmCache<T>& cache, const std::vector<int>& order,
+                       const std::vector<std::vector<int>>& sequences, const Mat<T>& dlast, Mat<T>* dh);
+
 // dh: (H, N) upstream gradient on every hidden output. dx nullable.
 template <typename T>
 void LstmBackward(const LstmParams<T>& p, const Mat<T>& x, const LstmCache<T>& cache,

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "blocks/learn/advice_model.h"
 #include "blocks/learn/baseline.h"
 #include "blocks/learn/optim.h"
 
@@ -23,6 +24,10 @@ struct TrainConfig {
   AdamConfig adam;
   BaselineConfig model;      // vocab is filled in from the data
   int max_train_moves = -1;  // for tiny runs: use only the first N training moves (-1 = all)
+  // Advice models (M4, M5): each epoch a fresh random `advice_fraction` of the training examples
+  // gets correct quadrant advice; dev selection uses the advice-when-wrong protocol.
+  const AdviceSetup* advice = nullptr;
+  double advice_fraction = 0.5;
 };
 
 struct EpochRecord {
@@ -60,6 +65,7 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
 std::vector<double> TrainBaselineInMemory(const TrainConfig& config, const std::string& predicts,
                                           const Split& train, BaselineModel* model);
 
-Vocabulary BuildVocabulary(const Split& train, int min_count);
+// Train instructions' words seen >= min_count times, plus (for M4) the advice templates' words.
+Vocabulary BuildVocabulary(const Split& train, int min_count, bool with_advice_words = false);
 
 }  // namespace blocks::learn

@@ -1,0 +1,56 @@
+// The advice language: board regions, directions, and the sentences that name them.
+// Training sentences come from templates; a disjoint set of paraphrase templates is used only for
+// testing, so that grounding accuracy measures generalisation, not memorisation.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "blocks/learn/tensor.h"
+
+namespace blocks::learn {
+
+inline constexpr double kBoardHalf = 0.8;  // m, the corpus's blocks lie within x, z in [-0.8, 0.8]
+
+// An axis-aligned rectangle on the board (x-z plane), metres.
+struct Region {
+  double x_min = -kBoardHalf, x_max = kBoardHalf, z_min = -kBoardHalf, z_max = kBoardHalf;
+  bool Contains(const Eigen::Vector3d& p) const {
+    return p.x() >= x_min && p.x() <= x_max && p.z() >= z_min && p.z() <= z_max;
+  }
+};
+
+// Named regions: the 2 halves along each axis and the 4 quadrants ("top" is +z).
+enum class RegionName { kLeft, kRight, kTop, kBottom, kUpperLeft, kUpperRight, kLowerLeft, kLowerRight };
+inline constexpr int kNumRegionNames = 8;
+
+Region RegionOf(RegionName name);
+const char* RegionPhrase(RegionName name);  // "lower left", "left half", ...
+// The quadrant holding a point (x = 0 and z = 0 are the boundaries; ties go right / top).
+RegionName QuadrantOf(const Eigen::Vector3d& p);
+bool IsQuadrant(RegionName name);
+// A quadrant-sized (0.8 m x 0.8 m) region centred at `p`, shifted to stay on the board (for the
+// input-specific protocol, M9).
+Region PointCentredRegion(const Eigen::Vector3d& p);
+
+enum class Direction { kUp, kDown, kLeft, kRight };
+inline constexpr int kNumDirections = 4;
+const char* DirectionWord(Direction d);
+// True if `moved` lies in direction `d` of `from` (strictly, by more than `margin` m).
+bool Follows(Direction d, const Eigen::Vector3d& from, const Eigen::Vector3d& moved, double margin = 0.0);
+
+enum class SentenceSet { kTrain, kTest };  // templates vs held-out paraphrases
+enum class AdviceSubject { kSource, kTarget };
+
+// "The target is in the lower left." (train) / "The block's region is the lower left." (test).
+std::string RestrictiveSentence(RegionName region, AdviceSubject subject, SentenceSet set, Rng* rng);
+// "Move down." (train) / "Shift it down." (test).
+std::string CorrectiveSentence(Direction d, SentenceSet set, Rng* rng);
+
+// Every sentence the templates can produce (for vocabularies and tests).
+std::vector<std::string> AllRestrictiveSentences(SentenceSet set);
+std::vector<std::string> AllCorrectiveSentences(SentenceSet set);
+
+}  // namespace blocks::learn

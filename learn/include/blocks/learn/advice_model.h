@@ -1,0 +1,63 @@
+// Restrictive advice in the end-to-end model: giving 4-quadrant advice about the coordinate being
+// predicted, training with advice on a fresh random half of the examples each epoch, and testing
+// as a person would (advice only where the unadvised prediction is in the wrong quadrant).
+//   M5: the advice sentence goes through the frozen pre-trained grounding model; its (F) features
+//       enter the end-to-end model through an FC layer added to the last hidden state.
+//   M4: the same sentences without pre-training: their tokens follow the instruction's, after a
+//       separator "|", and the end-to-end model learns to read them jointly.
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "blocks/learn/baseline.h"
+#include "blocks/learn/grounding.h"
+#include "blocks/learn/metric.h"
+
+namespace blocks::learn {
+
+enum class AdviceProtocol { kM4, kM5 };
+inline constexpr const char* kAdviceSeparator = "|";
+
+// Immutable after construction, so the source and target trainers can share it across threads.
+class AdviceSetup {
+ public:
+  // M5 needs the grounding model (features of every template sentence are tabulated once).
+  AdviceSetup(AdviceProtocol protocol, const GroundingModel* grounding);
+  AdviceProtocol protocol() const { return protocol_; }
+  const GroundingModel* grounding() const { return grounding_; }
+  int advice_dim() const { return protocol_ == AdviceProtocol::kM5 ? grounding_->config.fc : 0; }
+  // Gives correct quadrant advice about each example's gold coordinate where give[b] is set.
+  void AddQuadrantAdvice(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
+                         const std::string& predicts, const std::vector<int>& give, SentenceSet set, Rng* rng,
+                         BaselineBatch<float>* batch) const;
+  // The same with explicit sentences (free text, e.g. typed by a user); "" = no advice.
+  void AddSentences(const Vocabulary& vocabulary, const std::vector<std::string>& sentences,
+                    BaselineBatch<float>* batch) const;
+
+ private:
+  AdviceProtocol protocol_;
+  const GroundingModel* grounding_;
+  std::map<std::string, Eigen::VectorXf> features_;  // M5: sentence -> frozen features
+};
+
+// Sentences whose words M4's vocabulary must hold.
+std::vector<std::string> AdviceVocabularySentences();
+
+enum class AdviceMode { kNone, kWhenWrong, kAlways };
+
+struct AdviceEvalResult {
+  ErrorSummary error;          // final predictions
+  ErrorSummary without;        // before any advice
+  int advised = 0;             // instructions that got advice
+  int inside = 0;              // advised predictions that land inside the advised quadrant
+  std::vector<int> advised_mask;  // per instruction
+  double inside_rate() const { return advised > 0 ? static_cast<double>(inside) / advised : 0.0; }
+};
+
+// Test-time protocol on `split` with held-out paraphrase sentences (SentenceSet::kTest).
+AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
+                                    AdviceMode mode, uint64_t seed);
+
+}  // namespace blocks::learn

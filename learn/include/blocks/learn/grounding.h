@@ -1,0 +1,141 @@
+// Pre-trained advice grounding models (Mehta & Goldwasser 2019, Supplemental "Pre-trained Model
+// Details"): advice sentence -> embedding 100 -> LSTM 256 -> last hidden state -> FC 100 (ReLU),
+// the "advice features" a; each coordinate axis -> its own FC 100; a + the three axis embeddings,
+// ReLU, -> FC 2 + softmax (restrictive: is the point inside the region the advice names?) or FC 3
+// (corrective: a coordinate that follows the advice from the input point).
+// The ReLU sits after the sum: region membership needs sentence x coordinate interactions, which
+// a sum of separately rectified terms followed by a linear layer cannot express.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "blocks/learn/advice.h"
+#include "blocks/learn/layers.h"
+#include "blocks/learn/tokenizer.h"
+
+namespace blocks::learn {
+
+enum class GroundingKind { kRestrictive, kCorrective };
+const char* GroundingKindName(GroundingKind k);
+
+struct GroundingConfig {
+  GroundingKind kind = GroundingKind::kRestrictive;
+  int vocab = 0;
+  int embed = 100;
+  int hidden = 256;
+  int fc = 100;
+  double coordinate_scale = 10.0;  // 1/m: coordinates enter in decimetres so boundaries can be sharp
+  int outputs() const { return kind == GroundingKind::kRestrictive ? 2 : 3; }
+};
+
+template <typename T>
+struct GroundingParams {
+  EmbeddingParams<T> embedding;  // (E, V)
+  LstmParams<T> lstm;            // (4H, E), (4H, H), (4H, 1)
+  LinearParams<T> sentence;      // (F, H)
+  LinearParams<T> axis_x;        // (F, 1)
+  LinearParams<T> axis_y;        // (F, 1)
+  LinearParams<T> axis_z;        // (F, 1)
+  LinearParams<T> out;           // (2 or 3, F)
+  void Init(const GroundingConfig& c, Rng* rng);
+  void Resize(const GroundingConfig& c);
+  TensorList<T> List();
+  TensorList<T> LstmList();  // the LSTM's tensors (clipped separately, as the paper does)
+};
+
+// S sentences, N coordinates; coordinate n belongs to sentence owner[n].
+template <typename T>
+struct GroundingBatch {
+  std::vector<std::vector<int>> tokens;  // S non-empty sequences
+  Mat<T> points;                         // (3, N) m
+  std::vector<int> owner;                // N
+  std::vector<int> label;                // N: restrictive 1 = inside; corrective: Direction
+  Mat<T> corrective_goal;                // (3, N) m: a random point that follows the advice
+};
+
+template <typename T>
+struct GroundingCache {
+  std::vector<int> order;  // packed position j holds sentence order[j]
+  std::vector<int> ids;
+  Mat<T> x;                // (E, tokens)
+  LstmCache<T> lstm;
+  Mat<T> last;             // (H, S)
+  Mat<T> feat_pre, feat;   // (F, S) advice features before/after ReLU
+  Mat<T> scaled;           // (3, N) scaled coordinates
+  Mat<T> sum_pre, sum;     // (F, N) before/after ReLU
+  Mat<T> out;              // (2 or 3, N) logits or coordinates (m)
+  Mat<T> probs;            // (2, N) restrictive only
+};
+
+// Returns the mean loss (cross-entropy, or squared error in m^2 counted only where the advice is
+// not followed).
+template <typename T>
+T GroundingForward(const GroundingConfig& c, const GroundingParams<T>& p, const GroundingBatch<T>& b,
+                   GroundingCache<T>* cache);
+template <typename T>
+void GroundingBackward(const GroundingConfig& c, const GroundingParams<T>& p, const GroundingBatch<T>& b,
+                       const GroundingCache<T>& cache, GroundingParams<T>* grads,
+                       const std::type_identity_t<Mat<T>>* dout = nullptr);
+
+// The frozen part used by the end-to-end advice model: (F, S) advice features of sentences.
+template <typename T>
+void GroundingFeatures(const GroundingParams<T>& p, const std::vector<std::vector<int>>& tokens,
+                       GroundingCache<T>* cache);
+
+struct GroundingModel {
+  GroundingConfig config;
+  Vocabulary vocabulary;
+  GroundingParams<float> params;
+  int64_t steps = 0;
+};
+
+struct GroundingTrainConfig {
+  int steps = 4000;
+  int sentences_per_batch = 16;
+  int points_per_sentence = 8;
+  double learning_rate = 0.001;
+  double lstm_clip = 5.0;
+  uint64_t seed = 1;
+  double coordinate_scale = 10.0;  // see GroundingConfig
+  double final_lr_fraction = 1.0;  // learning rate decays linearly to this fraction of the start
+};
+
+struct GroundingEval {
+  double accuracy = 0;  // restrictive: inside/outside correct; corrective: follow rate
+  int n = 0;
+};
+
+// Vocabulary of the training templates (test paraphrases may hold words outside it: <unk>).
+Vocabulary GroundingVocabulary(GroundingKind kind);
+
+// progress(step, loss, accuracy on fresh train-template examples) every `report_every` steps.
+GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc,
+                              const std::function<void(int64_t, double, double)>& progress, int report_every = 500);
+
+// Fresh uniform random points on the board (any level) with sentences from `set`.
+GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n, uint64_t seed);
+
+// Grounding of one free-text advice for one point. `understood` is false (with `reason`) when
+// the text has no words or unknown words, or when the model is not confident about it over the
+// board (restrictive: mean |p - 0.5| over a probe grid below 0.4).
+struct GroundResult {
+  bool understood = false;
+  std::string reason;
+  double inside_probability = 0;     // restrictive
+  Eigen::Vector3d corrected = Eigen::Vector3d::Zero();  // corrective, m
+};
+GroundResult Ground(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point);
+
+// Advice features (F) of one sentence with the frozen model; throws on an empty sentence.
+Eigen::VectorXf AdviceFeatures(const GroundingModel& m, const std::string& advice);
+
+// CRC-32 of the configuration and every tensor: ties an M5 model to its frozen grounding model.
+uint32_t GroundingFingerprint(const GroundingModel& m);
+
+void SaveGroundingModel(const std::filesystem::path& path, const GroundingModel& m);
+GroundingModel LoadGroundingModel(const std::filesystem::path& path);
+
+}  // namespace blocks::learn

@@ -1,0 +1,133 @@
+#include "blocks/learn/advice.h"
+
+#include <algorithm>
+#include <stdexcept>
+
+namespace blocks::learn {
+
+namespace {
+
+// {} is replaced by the region phrase; <s> by the subject word.
+const std::vector<std::string> kRestrictiveTrain = {
+    "The <s> is in the {}.", "In the {}.", "It is in the {}.", "The <s> is in the {} part.",
+    "Look in the {}.",       "{}.",        "The <s> is {}.",  "Try the {}.",
+};
+const std::vector<std::string> kRestrictiveTest = {
+    "The block's region is the {}.", "You will find it in the {}.", "Somewhere in the {}.",
+    "The <s> lies in the {}.",        "Check the {} area.",
+};
+const std::vector<std::string> kCorrectiveTrain = {"Move {}.", "Move it {}.", "Go {}.", "Further {}.", "{}."};
+const std::vector<std::string> kCorrectiveTest = {"Shift it {}.", "Push it {} a bit.", "Needs to go {}."};
+
+std::string Fill(std::string t, const std::string& phrase, const std::string& subject) {
+  const auto b = t.find("{}");
+  t.replace(b, 2, phrase);
+  const auto s = t.find("<s>");
+  if (s != std::string::npos) t.replace(s, 3, subject);
+  t[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(t[0])));
+  return t;
+}
+
+// Synonyms of each region: the first is the canonical phrase.
+const std::vector<std::vector<std::string>>& Phrases() {
+  static const std::vector<std::vector<std::string>> kPhrases = {
+      {"left half", "left side"},   {"right half", "right side"},   {"top half", "upper half"},
+      {"bottom half", "lower half"}, {"upper left", "top left"},     {"upper right", "top right"},
+      {"lower left", "bottom left"}, {"lower right", "bottom right"}};
+  return kPhrases;
+}
+
+const char* SubjectWord(AdviceSubject s) { return s == AdviceSubject::kSource ? "block" : "target"; }
+
+}  // namespace
+
+Region RegionOf(RegionName name) {
+  Region r;
+  switch (name) {
+    case RegionName::kLeft: r.x_max = 0; break;
+    case RegionName::kRight: r.x_min = 0; break;
+    case RegionName::kTop: r.z_min = 0; break;
+    case RegionName::kBottom: r.z_max = 0; break;
+    case RegionName::kUpperLeft: r.x_max = 0; r.z_min = 0; break;
+    case RegionName::kUpperRight: r.x_min = 0; r.z_min = 0; break;
+    case RegionName::kLowerLeft: r.x_max = 0; r.z_max = 0; break;
+    case RegionName::kLowerRight: r.x_min = 0; r.z_max = 0; break;
+  }
+  return r;
+}
+
+const char* RegionPhrase(RegionName name) { return Phrases()[static_cast<size_t>(name)][0].c_str(); }
+
+bool IsQuadrant(RegionName name) { return static_cast<int>(name) >= static_cast<int>(RegionName::kUpperLeft); }
+
+RegionName QuadrantOf(const Eigen::Vector3d& p) {
+  const bool right = p.x() >= 0, top = p.z() >= 0;
+  if (top) return right ? RegionName::kUpperRight : RegionName::kUpperLeft;
+  return right ? RegionName::kLowerRight : RegionName::kLowerLeft;
+}
+
+Region PointCentredRegion(const Eigen::Vector3d& p) {
+  Region r;
+  const double half = kBoardHalf / 2;  // a quadrant is 0.8 m on a side
+  const double cx = std::clamp(p.x(), -kBoardHalf + half, kBoardHalf - half);
+  const double cz = std::clamp(p.z(), -kBoardHalf + half, kBoardHalf - half);
+  r.x_min = cx - half;
+  r.x_max = cx + half;
+  r.z_min = cz - half;
+  r.z_max = cz + half;
+  return r;
+}
+
+const char* DirectionWord(Direction d) {
+  switch (d) {
+    case Direction::kUp: return "up";
+    case Direction::kDown: return "down";
+    case Direction::kLeft: return "left";
+    case Direction::kRight: return "right";
+  }
+  return "?";
+}
+
+bool Follows(Direction d, const Eigen::Vector3d& from, const Eigen::Vector3d& moved, double margin) {
+  switch (d) {
+    case Direction::kUp: return moved.z() > from.z() + margin;
+    case Direction::kDown: return moved.z() < from.z() - margin;
+    case Direction::kLeft: return moved.x() < from.x() - margin;
+    case Direction::kRight: return moved.x() > from.x() + margin;
+  }
+  return false;
+}
+
+std::string RestrictiveSentence(RegionName region, AdviceSubject subject, SentenceSet set, Rng* rng) {
+  const auto& templates = set == SentenceSet::kTrain ? kRestrictiveTrain : kRestrictiveTest;
+  const auto& phrases = Phrases()[static_cast<size_t>(region)];
+  const auto& t = templates[static_cast<size_t>(rng->Below(static_cast<int>(templates.size())))];
+  const auto& ph = phrases[static_cast<size_t>(rng->Below(static_cast<int>(phrases.size())))];
+  return Fill(t, ph, SubjectWord(subject));
+}
+
+std::string CorrectiveSentence(Direction d, SentenceSet set, Rng* rng) {
+  const auto& templates = set == SentenceSet::kTrain ? kCorrectiveTrain : kCorrectiveTest;
+  return Fill(templates[static_cast<size_t>(rng->Below(static_cast<int>(templates.size())))], DirectionWord(d), "");
+}
+
+std::vector<std::string> AllRestrictiveSentences(SentenceSet set) {
+  std::vector<std::string> out;
+  for (const auto& t : set == SentenceSet::kTrain ? kRestrictiveTrain : kRestrictiveTest)
+    for (const auto& phrases : Phrases())
+      for (const auto& ph : phrases)
+        for (const char* s : {"block", "target"}) {
+          const std::string f = Fill(t, ph, s);
+          if (std::find(out.begin(), out.end(), f) == out.end()) out.push_back(f);
+        }
+  return out;
+}
+
+std::vector<std::string> AllCorrectiveSentences(SentenceSet set) {
+  std::vector<std::string> out;
+  for (const auto& t : set == SentenceSet::kTrain ? kCorrectiveTrain : kCorrectiveTest)
+    for (int d = 0; d < kNumDirections; ++d) out.push_back(Fill(t, DirectionWord(static_cast<Direction>(d)), ""));
+  return out;
+}
+
+}  // namespace blocks::learn

@@ -1,0 +1,103 @@
+#include "blocks/learn/advice_model.h"
+
+#include <stdexcept>
+
+namespace blocks::learn {
+
+AdviceSetup::AdviceSetup(AdviceProtocol protocol, const GroundingModel* grounding)
+    : protocol_(protocol), grounding_(grounding) {
+  if (protocol == AdviceProtocol::kM5) {
+    if (grounding == nullptr) throw std::invalid_argument("M5 needs a restrictive grounding model");
+    if (grounding->config.kind != GroundingKind::kRestrictive)
+      throw std::invalid_argument("M5 needs a restrictive grounding model, not a corrective one");
+    for (SentenceSet set : {SentenceSet::kTrain, SentenceSet::kTest})
+      for (const auto& s : AllRestrictiveSentences(set)) features_[s] = AdviceFeatures(*grounding, s);
+  }
+}
+
+std::vector<std::string> AdviceVocabularySentences() {
+  std::vector<std::string> out = AllRestrictiveSentences(SentenceSet::kTrain);
+  out.push_back(kAdviceSeparator);
+  out.push_back(kAdviceSeparator);
+  return out;
+}
+
+void AdviceSetup::AddSentences(const Vocabulary& vocabulary, const std::vector<std::string>& sentences,
+                               BaselineBatch<float>* batch) const {
+  const int nb = batch->size();
+  BLOCKS_CHECK(static_cast<int>(sentences.size()) == nb, "one advice sentence (or \"\") per example");
+  if (protocol_ == AdviceProtocol::kM5) {
+    batch->advice = MatF::Zero(advice_dim(), nb);
+    batch->has_advice.assign(static_cast<size_t>(nb), 0);
+  }
+  for (int b = 0; b < nb; ++b) {
+    const std::string& s = sentences[static_cast<size_t>(b)];
+    if (s.empty()) continue;
+    if (protocol_ == AdviceProtocol::kM5) {
+      const auto it = features_.find(s);
+      batch->advice.col(b) = it != features_.end() ? it->second : AdviceFeatures(*grounding_, s);
+      batch->has_advice[static_cast<size_t>(b)] = 1;
+    } else {
+      auto& tokens = batch->tokens[static_cast<size_t>(b)];
+      tokens.push_back(vocabulary.Id(kAdviceSeparator));
+      for (int id : vocabulary.Encode(Tokenize(s))) tokens.push_back(id);
+    }
+  }
+}
+
+void AdviceSetup::AddQuadrantAdvice(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
+                                    const std::string& predicts, const std::vector<int>& give, SentenceSet set,
+                                    Rng* rng, BaselineBatch<float>* batch) const {
+  std::vector<std::string> sentences(examples.size());
+  const AdviceSubject subject = predicts == "source" ? AdviceSubject::kSource : AdviceSubject::kTarget;
+  for (size_t b = 0; b < examples.size(); ++b) {
+    if (!give[b]) continue;
+    const Eigen::Vector3d& gold = predicts == "source" ? examples[b]->source : examples[b]->target;
+    sentences[b] = RestrictiveSentence(QuadrantOf(gold), subject, set, rng);
+  }
+  AddSentences(vocabulary, sentences, batch);
+}
+
+AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
+                                    AdviceMode mode, uint64_t seed) {
+  std::vector<const Example*> exs;
+  for (const auto& ex : split.examples) exs.push_back(&ex);
+  const bool source = model.predicts == "source";
+  auto gold = [&](size_t i) -> const Eigen::Vector3d& { return source ? exs[i]->source : exs[i]->target; };
+  const BaselinePredictor predictor(model);
+  const Eigen::Matrix3Xd first = predictor.Predict(exs);
+  std::vector<int> give(exs.size(), 0);
+  AdviceEvalResult r;
+  for (size_t i = 0; i < exs.size(); ++i) {
+    give[i] = mode == AdviceMode::kAlways ||
+              (mode == AdviceMode::kWhenWrong && QuadrantOf(first.col(static_cast<Eigen::Index>(i))) != QuadrantOf(gold(i)));
+    r.advised += give[i];
+  }
+  Rng rng(MixSeed({seed, 0xADu}));
+  Eigen::Matrix3Xd final_pred = first;
+  if (r.advised > 0) {
+    const Eigen::Matrix3Xd second = predictor.Predict(exs, [&](BaselineBatch<float>* batch, size_t offset) {
+      const std::vector<const Example*> chunk(exs.begin() + static_cast<std::ptrdiff_t>(offset),
+                                              exs.begin() + static_cast<std::ptrdiff_t>(offset) + batch->size());
+      const std::vector<int> g(give.begin() + static_cast<std::ptrdiff_t>(offset),
+                               give.begin() + static_cast<std::ptrdiff_t>(offset) + batch->size());
+      setup.AddQuadrantAdvice(model.vocabulary, chunk, model.predicts, g, SentenceSet::kTest, &rng, batch);
+    });
+    for (size_t i = 0; i < exs.size(); ++i)
+      if (give[i]) {
+        final_pred.col(static_cast<Eigen::Index>(i)) = second.col(static_cast<Eigen::Index>(i));
+        r.inside += RegionOf(QuadrantOf(gold(i))).Contains(second.col(static_cast<Eigen::Index>(i)));
+      }
+  }
+  std::vector<double> e0, e1;
+  for (size_t i = 0; i < exs.size(); ++i) {
+    e0.push_back(BlockDistance(first.col(static_cast<Eigen::Index>(i)), gold(i)));
+    e1.push_back(BlockDistance(final_pred.col(static_cast<Eigen::Index>(i)), gold(i)));
+  }
+  r.advised_mask = give;
+  r.without = Summarize(e0);
+  r.error = Summarize(e1);
+  return r;
+}
+
+}  // namespace blocks::learn

@@ -1,0 +1,444 @@
+#include "blocks/learn/grounding.h"
+
+#include <zlib.h>
+
+#include <algorithm>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+
+#include "blocks/learn/model_io.h"
+#include "blocks/learn/optim.h"
+
+namespace blocks::learn {
+
+using nlohmann::json;
+
+const char* GroundingKindName(GroundingKind k) { return k == GroundingKind::kRestrictive ? "restrictive" : "corrective"; }
+
+template <typename T>
+void GroundingParams<T>::Resize(const GroundingConfig& c) {
+  embedding.Resize(c.vocab, c.embed);
+  lstm.Resize(c.embed, c.hidden);
+  sentence.Resize(c.hidden, c.fc);
+  axis_x.Resize(1, c.fc);
+  axis_y.Resize(1, c.fc);
+  axis_z.Resize(1, c.fc);
+  out.Resize(c.fc, c.outputs());
+}
+
+template <typename T>
+void GroundingParams<T>::Init(const GroundingConfig& c, Rng* rng) {
+  Resize(c);
+  FillUniform(&embedding.table, -1.0, 1.0, rng);
+  lstm.InitUniform(rng);
+  sentence.InitUniform(rng);
+  axis_x.InitUniform(rng);
+  axis_y.InitUniform(rng);
+  axis_z.InitUniform(rng);
+  out.InitUniform(rng);
+}
+
+template <typename T>
+TensorList<T> GroundingParams<T>::List() {
+  TensorList<T> l;
+  embedding.Append("embedding", &l);
+  lstm.Append("lstm", &l);
+  sentence.Append("sentence", &l);
+  axis_x.Append("axis_x", &l);
+  axis_y.Append("axis_y", &l);
+  axis_z.Append("axis_z", &l);
+  out.Append("out", &l);
+  return l;
+}
+
+template <typename T>
+TensorList<T> GroundingParams<T>::LstmList() {
+  TensorList<T> l;
+  lstm.Append("lstm", &l);
+  return l;
+}
+
+template <typename T>
+void GroundingFeatures(const GroundingParams<T>& p, const std::vector<std::vector<int>>& tokens, GroundingCache<T>* c) {
+  c->lstm.layout = PackSequences(tokens, &c->order, &c->ids);
+  EmbeddingForward(p.embedding, c->ids, &c->x);
+  const PackedLayout layout = c->lstm.layout;
+  LstmForward(p.lstm, c->x, layout, &c->lstm);
+  GatherLastHidden(c->lstm, c->order, tokens, &c->last);
+  LinearForward(p.sentence, c->last, &c->feat_pre);
+  LeakyReluForward(c->feat_pre, 0.0, &c->feat);
+}
+
+template <typename T>
+T GroundingForward(const GroundingConfig& cfg, const GroundingParams<T>& p, const GroundingBatch<T>& b,
+                   GroundingCache<T>* cache) {
+  GroundingCache<T>& c = *cache;
+  GroundingFeatures(p, b.tokens, &c);
+  const Eigen::Index n = b.points.cols();
+  BLOCKS_CHECK(static_cast<Eigen::Index>(b.owner.size()) == n, "grounding batch owner size");
+  c.scaled = b.points * static_cast<T>(cfg.coordinate_scale);
+  c.sum_pre.resize(cfg.fc, n);
+  for (Eigen::Index i = 0; i < n; ++i)
+    c.sum_pre.col(i) = c.feat.col(b.owner[static_cast<size_t>(i)]) + p.axis_x.w * c.scaled(0, i) + p.axis_x.b +
+                       p.axis_y.w * c.scaled(1, i) + p.axis_y.b + p.axis_z.w * c.scaled(2, i) + p.axis_z.b;
+  LeakyReluForward(c.sum_pre, 0.0, &c.sum);
+  LinearForward(p.out, c.sum, &c.out);
+  T loss = 0;
+  if (cfg.kind == GroundingKind::kRestrictive) {
+    SoftmaxForward(c.out, static_cast<const Mat<T>*>(nullptr), &c.probs);
+    for (Eigen::Index i = 0; i < n; ++i) loss -= std::log(std::max(c.probs(b.label[static_cast<size_t>(i)], i), T(1e-30)));
+  } else {
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const Eigen::Vector3d from = b.points.col(i).template cast<double>();
+      const Eigen::Vector3d to = c.out.col(i).template cast<double>();
+      if (!Follows(static_cast<Direction>(b.label[static_cast<size_t>(i)]), from, to))
+        loss += (c.out.col(i) - b.corrective_goal.col(i)).squaredNorm();
+    }
+  }
+  return loss / static_cast<T>(n);
+}
+
+template <typename T>
+void GroundingBackward(const GroundingConfig& cfg, const GroundingParams<T>& p, const GroundingBatch<T>& b,
+                       const GroundingCache<T>& c, GroundingParams<T>* g, const std::type_identity_t<Mat<T>>* dout_in) {
+  const Eigen::Index n = b.points.cols();
+  Mat<T> dout;
+  if (dout_in != nullptr) {
+    dout = *dout_in;
+  } else if (cfg.kind == GroundingKind::kRestrictive) {
+    dout = c.probs / static_cast<T>(n);  // softmax + cross-entropy
+    for (Eigen::Index i = 0; i < n; ++i) dout(b.label[static_cast<size_t>(i)], i) -= T(1) / static_cast<T>(n);
+  } else {
+    dout = Mat<T>::Zero(3, n);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const Eigen::Vector3d from = b.points.col(i).template cast<double>();
+      const Eigen::Vector3d to = c.out.col(i).template cast<double>();
+      if (!Follows(static_cast<Direction>(b.label[static_cast<size_t>(i)]), from, to))
+        dout.col(i) = (T(2) / static_cast<T>(n)) * (c.out.col(i) - b.corrective_goal.col(i));
+    }
+  }
+  Mat<T> dsum = Mat<T>::Zero(cfg.fc, n);
+  LinearBackward(p.out, c.sum, dout, &g->out, &dsum);
+  Mat<T> dsum_pre = Mat<T>::Zero(cfg.fc, n);
+  LeakyReluBackward(c.sum_pre, dsum, 0.0, &dsum_pre);
+  Mat<T> dfeat = Mat<T>::Zero(cfg.fc, static_cast<Eigen::Index>(b.tokens.size()));
+  for (Eigen::Index i = 0; i < n; ++i) {
+    dfeat.col(b.owner[static_cast<size_t>(i)]) += dsum_pre.col(i);
+    g->axis_x.w += dsum_pre.col(i) * c.scaled(0, i);
+    g->axis_y.w += dsum_pre.col(i) * c.scaled(1, i);
+    g->axis_z.w += dsum_pre.col(i) * c.scaled(2, i);
+  }
+  const Mat<T> dbias = dsum_pre.rowwise().sum();
+  g->axis_x.b += dbias;
+  g->axis_y.b += dbias;
+  g->axis_z.b += dbias;
+  Mat<T> dfeat_pre = Mat<T>::Zero(cfg.fc, dfeat.cols());
+  LeakyReluBackward(c.feat_pre, dfeat, 0.0, &dfeat_pre);
+  Mat<T> dlast = Mat<T>::Zero(cfg.hidden, dfeat.cols());
+  LinearBackward(p.sentence, c.last, dfeat_pre, &g->sentence, &dlast);
+  Mat<T> dh = Mat<T>::Zero(cfg.hidden, c.lstm.layout.total);
+  ScatterLastHidden(c.lstm, c.order, b.tokens, dlast, &dh);
+  Mat<T> dx = Mat<T>::Zero(cfg.embed, c.lstm.layout.total);
+  LstmBackward(p.lstm, c.x, c.lstm, dh, &g->lstm, &dx);
+  EmbeddingBackward(c.ids, dx, &g->embedding);
+}
+
+#define BLOCKS_GROUNDING_INSTANTIATE(T)                                                                        \
+  template struct GroundingParams<T>;                                                                          \
+  template void GroundingFeatures(const GroundingParams<T>&, const std::vector<std::vector<int>>&,             \
+                                  GroundingCache<T>*);                                                         \
+  template T GroundingForward(const GroundingConfig&, const GroundingParams<T>&, const GroundingBatch<T>&,     \
+                              GroundingCache<T>*);                                                             \
+  template void GroundingBackward(const GroundingConfig&, const GroundingParams<T>&, const GroundingBatch<T>&, \
+                                  const GroundingCache<T>&, GroundingParams<T>*, const Mat<T>*);
+BLOCKS_GROUNDING_INSTANTIATE(float)
+BLOCKS_GROUNDING_INSTANTIATE(double)
+
+// ---- data generation ------------------------------------------------------------------------
+
+namespace {
+
+const double kLevels[5] = {0.0762, 0.2286, 0.381, 0.5334, 0.6858};
+
+Eigen::Vector3d RandomPoint(Rng* rng) {
+  return {rng->Uniform(-kBoardHalf, kBoardHalf), kLevels[rng->Below(5)], rng->Uniform(-kBoardHalf, kBoardHalf)};
+}
+
+// Half of the training points fall near a region boundary, where the decision is hard: within
+// 5 cm, or (half of those) within 5 mm.
+Eigen::Vector3d TrainingPoint(const Region& r, bool inside, Rng* rng) {
+  for (int tries = 0; tries < 1000; ++tries) {
+    Eigen::Vector3d p = RandomPoint(rng);
+    if (rng->Uniform() < 0.5) {
+      const double edges[4] = {r.x_min, r.x_max, r.z_min, r.z_max};
+      const int e = rng->Below(4);
+      if (std::abs(edges[e]) < kBoardHalf) {
+        const double band = rng->Uniform() < 0.5 ? 0.05 : 0.005;
+        const double v = std::clamp(edges[e] + rng->Uniform(-band, band), -kBoardHalf, kBoardHalf);
+        (e < 2 ? p.x() : p.z()) = v;
+      }
+    }
+    if (r.Contains(p) == inside) return p;
+  }
+  return RandomPoint(rng);
+}
+
+struct Sampled {
+  GroundingBatch<float> batch;
+};
+
+GroundingBatch<float> SampleBatch(const GroundingModel& m, int sentences, int points, SentenceSet set, Rng* rng,
+                                  bool balanced) {
+  GroundingBatch<float> b;
+  b.points.resize(3, sentences * points);
+  b.corrective_goal.resize(3, sentences * points);
+  for (int s = 0; s < sentences; ++s) {
+    std::string text;
+    int label_base = 0;
+    Region region;
+    if (m.config.kind == GroundingKind::kRestrictive) {
+      const auto name = static_cast<RegionName>(rng->Below(kNumRegionNames));
+      region = RegionOf(name);
+      text = RestrictiveSentence(name, rng->Below(2) == 0 ? AdviceSubject::kSource : AdviceSubject::kTarget, set, rng);
+    } else {
+      label_base = rng->Below(kNumDirections);
+      text = CorrectiveSentence(static_cast<Direction>(label_base), set, rng);
+    }
+    b.tokens.push_back(m.vocabulary.Encode(Tokenize(text)));
+    for (int k = 0; k < points; ++k) {
+      const int i = s * points + k;
+      Eigen::Vector3d p;
+      if (m.config.kind == GroundingKind::kRestrictive) {
+        p = balanced ? TrainingPoint(region, k % 2 == 0, rng) : RandomPoint(rng);
+        b.label.push_back(region.Contains(p) ? 1 : 0);
+      } else {
+        p = RandomPoint(rng);
+        b.label.push_back(label_base);
+        // A random point that follows: uniform along the advised axis on the allowed side.
+        Eigen::Vector3d goal = p;
+        const auto d = static_cast<Direction>(label_base);
+        double& axis = (d == Direction::kUp || d == Direction::kDown) ? goal.z() : goal.x();
+        const bool increase = d == Direction::kUp || d == Direction::kRight;
+        const double cur = axis;
+        axis = increase ? rng->Uniform(cur, std::max(cur, kBoardHalf) + 0.1524) : rng->Uniform(std::min(cur, -kBoardHalf) - 0.1524, cur);
+        b.corrective_goal.col(i) = goal.cast<float>();
+      }
+      b.points.col(i) = p.cast<float>();
+      b.owner.push_back(s);
+    }
+  }
+  return b;
+}
+
+double BatchAccuracy(const GroundingModel& m, const GroundingBatch<float>& b, const GroundingCache<float>& c) {
+  int ok = 0;
+  const auto n = b.points.cols();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (m.config.kind == GroundingKind::kRestrictive) {
+      ok += (c.probs(1, i) > 0.5f ? 1 : 0) == b.label[static_cast<size_t>(i)];
+    } else {
+      ok += Follows(static_cast<Direction>(b.label[static_cast<size_t>(i)]), b.points.col(i).cast<double>(),
+                    c.out.col(i).cast<double>());
+    }
+  }
+  return static_cast<double>(ok) / static_cast<double>(n);
+}
+
+}  // namespace
+
+Vocabulary GroundingVocabulary(GroundingKind kind) {
+  std::vector<std::vector<std::string>> sentences;
+  for (const auto& s : kind == GroundingKind::kRestrictive ? AllRestrictiveSentences(SentenceSet::kTrain)
+                                                           : AllCorrectiveSentences(SentenceSet::kTrain))
+    sentences.push_back(Tokenize(s));
+  return Vocabulary::Build(sentences, 1);
+}
+
+GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc,
+                              const std::function<void(int64_t, double, double)>& progress, int report_every) {
+  GroundingModel m;
+  m.config.kind = kind;
+  m.config.coordinate_scale = tc.coordinate_scale;
+  m.vocabulary = GroundingVocabulary(kind);
+  m.config.vocab = m.vocabulary.size();
+  Rng init(MixSeed({tc.seed, 0x6A0u, static_cast<uint64_t>(kind)}));
+  m.params.Init(m.config, &init);
+  GroundingParams<float> grads;
+  grads.Resize(m.config);
+  auto params = m.params.List();
+  auto glist = grads.List();
+  auto lstm_grads = grads.LstmList();
+  AdamState adam;
+  adam.Init(params);
+  AdamConfig ac;
+  ac.learning_rate = tc.learning_rate;
+  Rng rng(MixSeed({tc.seed, 0xDA7Au, static_cast<uint64_t>(kind)}));
+  GroundingCache<float> cache;
+  double loss_sum = 0, acc_sum = 0;
+  int window = 0;
+  for (int step = 1; step <= tc.steps; ++step) {
+    const auto batch = SampleBatch(m, tc.sentences_per_batch, tc.points_per_sentence, SentenceSet::kTrain, &rng, true);
+    ZeroAll(glist);
+    loss_sum += GroundingForward(m.config, m.params, batch, &cache);
+    acc_sum += BatchAccuracy(m, batch, cache);
+    ++window;
+    GroundingBackward(m.config, m.params, batch, cache, &grads);
+    ClipGlobalNorm(lstm_grads, tc.lstm_clip);  // the paper clips the LSTM's gradients
+    ac.learning_rate = tc.learning_rate * (1.0 - (1.0 - tc.final_lr_fraction) * (step - 1) / std::max(1, tc.steps - 1));
+    AdamStep(ac, params, glist, &adam);
+    m.steps = step;
+    if (progress && (step % report_every == 0 || step == tc.steps)) {
+      progress(step, loss_sum / window, acc_sum / window);
+      loss_sum = acc_sum = 0;
+      window = 0;
+    }
+  }
+  return m;
+}
+
+GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n, uint64_t seed) {
+  Rng rng(MixSeed({seed, 0xE7A1u}));
+  GroundingCache<float> cache;
+  GroundingEval e;
+  double ok = 0;
+  const int per = 10;
+  for (int done = 0; done < n; done += 32 * per) {
+    const auto b = SampleBatch(m, 32, per, set, &rng, false);
+    GroundingForward(m.config, m.params, b, &cache);
+    ok += BatchAccuracy(m, b, cache) * static_cast<double>(b.points.cols());
+    e.n += static_cast<int>(b.points.cols());
+  }
+  e.accuracy = ok / e.n;
+  return e;
+}
+
+namespace {
+
+std::vector<int> EncodeAdvice(const GroundingModel& m, const std::string& advice, std::string* unknown) {
+  const auto tokens = Tokenize(advice);
+  if (unknown != nullptr) {
+    for (const auto& t : tokens)
+      if (m.vocabulary.Id(t) == Vocabulary::kUnknown) *unknown += (unknown->empty() ? "" : ", ") + t;
+  }
+  return m.vocabulary.Encode(tokens);
+}
+
+}  // namespace
+
+Eigen::VectorXf AdviceFeatures(const GroundingModel& m, const std::string& advice) {
+  const auto ids = EncodeAdvice(m, advice, nullptr);
+  if (ids.empty()) throw std::invalid_argument("empty advice");
+  GroundingCache<float> c;
+  GroundingFeatures(m.params, {ids}, &c);
+  return c.feat.col(0);
+}
+
+GroundResult Ground(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point) {
+  GroundResult r;
+  if (!point.allFinite()) throw std::invalid_argument("point is not finite");
+  constexpr size_t kMaxAdviceChars = 200;
+  if (advice.size() > kMaxAdviceChars) {
+    r.reason = "advice is longer than " + std::to_string(kMaxAdviceChars) + " characters";
+    return r;
+  }
+  std::string unknown;
+  const auto ids = EncodeAdvice(m, advice, &unknown);
+  if (ids.empty()) {
+    r.reason = "empty advice";
+    return r;
+  }
+  // Function words outside the vocabulary are harmless (the test paraphrases have them); the
+  // advice must still contain a region or direction word the model knows.
+  static const std::vector<std::string> kContent = {"left", "right", "top", "bottom", "upper", "lower", "up", "down"};
+  bool content = false;
+  for (const auto& t : Tokenize(advice))
+    content |= std::find(kContent.begin(), kContent.end(), t) != kContent.end();
+  if (!content) {
+    r.reason = "no region or direction word (left, right, top, bottom, upper, lower, up, down)" +
+               (unknown.empty() ? std::string() : "; unknown words: " + unknown);
+    return r;
+  }
+  GroundingBatch<float> b;
+  b.tokens = {ids};
+  // Probe grid over the board plus the point itself (last column).
+  const int g = 9;
+  b.points.resize(3, g * g + 1);
+  for (int i = 0; i < g; ++i)
+    for (int j = 0; j < g; ++j)
+      b.points.col(i * g + j) << static_cast<float>(-0.7 + 1.4 * i / (g - 1)), 0.0762f,
+          static_cast<float>(-0.7 + 1.4 * j / (g - 1));
+  b.points.col(g * g) = point.cast<float>();
+  b.owner.assign(static_cast<size_t>(g * g + 1), 0);
+  b.label.assign(static_cast<size_t>(g * g + 1), 0);
+  b.corrective_goal = b.points;
+  GroundingCache<float> c;
+  GroundingForward(m.config, m.params, b, &c);
+  if (m.config.kind == GroundingKind::kRestrictive) {
+    double conf = 0;
+    for (int i = 0; i < g * g; ++i) conf += std::abs(c.probs(1, i) - 0.5f);
+    conf /= g * g;
+    r.inside_probability = c.probs(1, g * g);
+    r.understood = conf >= 0.4;
+    if (!r.understood) r.reason = "the model is not confident about this advice over the board";
+  } else {
+    r.corrected = c.out.col(g * g).cast<double>();
+    r.understood = true;
+  }
+  if (r.understood && !unknown.empty()) r.reason = "ignored unknown words: " + unknown;
+  return r;
+}
+
+uint32_t GroundingFingerprint(const GroundingModel& m) {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  const int dims[5] = {m.config.vocab, m.config.embed, m.config.hidden, m.config.fc, static_cast<int>(m.config.kind)};
+  crc = crc32(crc, reinterpret_cast<const Bytef*>(dims), sizeof dims);
+  auto p = m.params;
+  for (const auto& t : p.List())
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(t.tensor->data()), static_cast<uInt>(t.tensor->size() * sizeof(float)));
+  return static_cast<uint32_t>(crc);
+}
+
+void SaveGroundingModel(const std::filesystem::path& path, const GroundingModel& m) {
+  TensorFile f;
+  f.kind = "grounding-model";
+  f.metadata = json{{"kind", GroundingKindName(m.config.kind)}, {"vocab", m.config.vocab}, {"embed", m.config.embed},
+                    {"hidden", m.config.hidden}, {"fc", m.config.fc}, {"coordinate_scale", m.config.coordinate_scale},
+                    {"steps", m.steps}}
+                   .dump();
+  f.words = m.vocabulary.words();
+  auto p = m.params;
+  for (const auto& t : p.List()) f.tensors.push_back({t.name, *t.tensor});
+  WriteTensorFile(path, f);
+}
+
+GroundingModel LoadGroundingModel(const std::filesystem::path& path) {
+  const TensorFile f = ReadTensorFile(path);
+  if (f.kind != "grounding-model") throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a grounding model");
+  GroundingModel m;
+  try {
+    const json meta = json::parse(f.metadata);
+    const std::string kind = meta.at("kind").get<std::string>();
+    if (kind != "restrictive" && kind != "corrective") throw std::runtime_error("kind '" + kind + "'");
+    m.config.kind = kind == "restrictive" ? GroundingKind::kRestrictive : GroundingKind::kCorrective;
+    m.config.vocab = meta.at("vocab").get<int>();
+    m.config.embed = meta.at("embed").get<int>();
+    m.config.hidden = meta.at("hidden").get<int>();
+    m.config.fc = meta.at("fc").get<int>();
+    m.config.coordinate_scale = meta.at("coordinate_scale").get<double>();
+    m.steps = meta.at("steps").get<int64_t>();
+    m.vocabulary = Vocabulary::FromWords(f.words);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(path.string() + ": bad metadata: " + e.what());
+  }
+  m.params.Resize(m.config);
+  for (const auto& t : m.params.List()) {
+    const MatF& stored = f.Get(t.name, path);
+    if (stored.rows() != t.tensor->rows() || stored.cols() != t.tensor->cols())
+      throw std::runtime_error(path.string() + ": tensor '" + t.name + "' has the wrong shape");
+    *t.tensor = stored;
+  }
+  return m;
+}
+
+}  // namespace blocks::learn

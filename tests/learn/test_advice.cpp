@@ -1,0 +1,165 @@
+// The advice language, the grounding models (gradients, understanding) and the fused M5 model.
+#include <gtest/gtest.h>
+
+#include <set>
+
+#include "blocks/learn/advice_model.h"
+#include "blocks/learn/grounding.h"
+#include "blocks/learn/train.h"
+#include "gradcheck.h"
+
+namespace blocks::learn {
+namespace {
+
+using testing::ExpectGradientsMatch;
+using testing::RandomMat;
+
+TEST(AdviceLanguage, QuadrantsAndHalvesPartitionTheBoard) {
+  Rng rng(1);
+  for (int i = 0; i < 1000; ++i) {
+    const Eigen::Vector3d p(rng.Uniform(-0.8, 0.8), 0.0762, rng.Uniform(-0.8, 0.8));
+    EXPECT_TRUE(RegionOf(QuadrantOf(p)).Contains(p));
+    EXPECT_NE(RegionOf(RegionName::kLeft).Contains(p) && p.x() != 0, RegionOf(RegionName::kRight).Contains(p) && p.x() != 0);
+  }
+  EXPECT_EQ(QuadrantOf({-0.3, 0, 0.4}), RegionName::kUpperLeft) << "top is +z";
+  EXPECT_EQ(QuadrantOf({0.3, 0, -0.4}), RegionName::kLowerRight);
+  const Region r = PointCentredRegion({0.75, 0, -0.1});
+  EXPECT_DOUBLE_EQ(r.x_max, 0.8) << "clamped to the board";
+  EXPECT_DOUBLE_EQ(r.x_max - r.x_min, 0.8) << "quadrant-sized";
+  EXPECT_DOUBLE_EQ(r.z_min, -0.5);
+  EXPECT_TRUE(Follows(Direction::kDown, {0, 0, 0.2}, {0, 0, 0.1}));
+  EXPECT_FALSE(Follows(Direction::kLeft, {0, 0, 0}, {0.1, 0, 0}));
+}
+
+TEST(AdviceLanguage, TestParaphrasesAreDisjointFromTrainingTemplates) {
+  const auto train = AllRestrictiveSentences(SentenceSet::kTrain);
+  const auto test = AllRestrictiveSentences(SentenceSet::kTest);
+  const std::set<std::string> a(train.begin(), train.end());
+  for (const auto& s : test) EXPECT_EQ(a.count(s), 0u) << s;
+  Rng rng(2);
+  const std::string s = RestrictiveSentence(RegionName::kLowerLeft, AdviceSubject::kTarget, SentenceSet::kTrain, &rng);
+  EXPECT_TRUE(s.find("lower left") != std::string::npos || s.find("bottom left") != std::string::npos) << s;
+  const auto ctrain = AllCorrectiveSentences(SentenceSet::kTrain);
+  const std::set<std::string> ca(ctrain.begin(), ctrain.end());
+  for (const auto& c : AllCorrectiveSentences(SentenceSet::kTest)) EXPECT_EQ(ca.count(c), 0u) << c;
+}
+
+GroundingConfig TinyGrounding(GroundingKind kind) {
+  GroundingConfig c;
+  c.kind = kind;
+  c.vocab = 6;
+  c.embed = 3;
+  c.hidden = 4;
+  c.fc = 5;
+  c.coordinate_scale = 2.0;
+  return c;
+}
+
+GroundingBatch<double> TinyGroundingBatch(Rng* rng) {
+  GroundingBatch<double> b;
+  b.tokens = {{1, 2, 3}, {4, 5}};
+  b.points = RandomMat(3, 5, rng, 0.8);
+  b.owner = {0, 0, 1, 1, 1};
+  b.label = {1, 0, 0, 1, 1};  // restrictive labels; as corrective: up, down, up, down, down
+  b.corrective_goal = RandomMat(3, 5, rng, 0.8);
+  return b;
+}
+
+class GroundingGrad : public ::testing::TestWithParam<std::tuple<GroundingKind, bool>> {};
+
+TEST_P(GroundingGrad, MatchesFiniteDifferences) {
+  const GroundingConfig c = TinyGrounding(std::get<0>(GetParam()));
+  const bool random_upstream = std::get<1>(GetParam());
+  Rng rng(3);
+  GroundingParams<double> p, g;
+  p.Init(c, &rng);
+  g.Resize(c);
+  const auto b = TinyGroundingBatch(&rng);
+  GroundingCache<double> cache;
+  GroundingForward(c, p, b, &cache);
+  const MatD up = RandomMat(c.outputs(), 5, &rng);
+  GroundingBackward(c, p, b, cache, &g, random_upstream ? &up : nullptr);
+  ExpectGradientsMatch(p.List(), g.List(), [&] {
+    GroundingCache<double> cc;
+    const double loss = GroundingForward(c, p, b, &cc);
+    return random_upstream ? (cc.out.array() * up.array()).sum() : loss;
+  });
+}
+INSTANTIATE_TEST_SUITE_P(BothKinds, GroundingGrad,
+                         ::testing::Combine(::testing::Values(GroundingKind::kRestrictive, GroundingKind::kCorrective),
+                                            ::testing::Bool()));
+
+// A briefly trained restrictive model, shared by the tests below (a few seconds).
+const GroundingModel& SmallGrounding() {
+  static const GroundingModel m = [] {
+    GroundingTrainConfig tc;
+    tc.steps = 600;
+    tc.coordinate_scale = 50;
+    return TrainGrounding(GroundingKind::kRestrictive, tc, nullptr);
+  }();
+  return m;
+}
+
+TEST(Grounding, ShortTrainingAlreadyGroundsHeldOutParaphrases) {
+  const auto e = EvaluateGrounding(SmallGrounding(), SentenceSet::kTest, 4000, 5);
+  EXPECT_GT(e.accuracy, 0.9) << "600 steps; the full run is measured by `blocks eval-grounding`";
+}
+
+TEST(Grounding, UngroundableAdviceIsReportedNotUsed) {
+  const auto& m = SmallGrounding();
+  const Eigen::Vector3d p(0.3, 0.0762, 0.3);
+  EXPECT_FALSE(Ground(m, "", p).understood);
+  EXPECT_FALSE(Ground(m, "   ", p).understood);
+  EXPECT_FALSE(Ground(m, std::string(300, 'a'), p).understood);
+  const auto r = Ground(m, "florp the wibble", p);
+  EXPECT_FALSE(r.understood);
+  EXPECT_NE(r.reason.find("florp"), std::string::npos) << r.reason;
+  const auto ok = Ground(m, "The target is in the upper right.", p);
+  EXPECT_TRUE(ok.understood) << ok.reason;
+  EXPECT_GT(ok.inside_probability, 0.5);
+  EXPECT_LT(Ground(m, "In the lower left.", p).inside_probability, 0.5);
+  EXPECT_THROW(AdviceFeatures(m, ""), std::invalid_argument);
+}
+
+TEST(AdviceModel, M5TrainingLeavesTheFrozenGroundingUnchanged) {
+  const GroundingModel& g = SmallGrounding();
+  const uint32_t before = GroundingFingerprint(g);
+  const AdviceSetup setup(AdviceProtocol::kM5, &g);
+  const Split train = LoadSplit(std::filesystem::path(BLOCKS_SOURCE_DIR) / ".." / "shared" / "data" / "bisk2016", "train");
+  TrainConfig c;
+  c.epochs = 2;
+  c.model.embed = 8;
+  c.model.hidden = 8;
+  c.max_train_moves = 4;
+  c.advice = &setup;
+  BaselineModel m;
+  const auto losses = TrainBaselineInMemory(c, "target", train, &m);
+  EXPECT_EQ(m.config.advice_dim, g.config.fc);
+  EXPECT_EQ(m.advice, "M5");
+  EXPECT_EQ(m.grounding_fingerprint, before);
+  EXPECT_EQ(GroundingFingerprint(g), before) << "the grounding model must stay frozen";
+  EXPECT_NE(m.params.advice.w.norm(), 0.0f);
+  // Advice changes the prediction (the advice path is wired in).
+  const BaselinePredictor pred(m);
+  std::vector<const Example*> exs = {&train.examples[0]};
+  const Eigen::Matrix3Xd plain = pred.Predict(exs);
+  const Eigen::Matrix3Xd advised = pred.Predict(exs, [&](BaselineBatch<float>* b, size_t) {
+    setup.AddSentences(m.vocabulary, {"The target is in the lower left."}, b);
+  });
+  EXPECT_GT((plain - advised).norm(), 0.0);
+}
+
+TEST(AdviceModel, M4AppendsAdviceTokensAfterTheSeparator) {
+  const AdviceSetup setup(AdviceProtocol::kM4, nullptr);
+  const Vocabulary v = Vocabulary::Build({Tokenize("move the block"), Tokenize("|"), Tokenize("In the lower left.")}, 1);
+  BaselineBatch<float> b;
+  b.tokens = {{v.Id("move")}};
+  setup.AddSentences(v, {"In the lower left."}, &b);
+  ASSERT_EQ(b.tokens[0].size(), 7u);
+  EXPECT_EQ(b.tokens[0][1], v.Id("|"));
+  EXPECT_EQ(b.tokens[0][4], v.Id("lower"));
+  EXPECT_THROW(AdviceSetup(AdviceProtocol::kM5, nullptr), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace blocks::learn

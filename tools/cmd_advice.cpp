@@ -1,0 +1,144 @@
+// `blocks train grounding`, `blocks ground`, `blocks eval-grounding`.
+#include <chrono>
+#include <cstdio>
+#include <sstream>
+
+#include "blocks/learn/grounding.h"
+#include "blocks/learn/model_io.h"
+#include "cli_util.h"
+#include "commands.h"
+
+namespace blocks::tools {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+learn::GroundingKind KindOf(const std::string& s) {
+  return s == "restrictive" ? learn::GroundingKind::kRestrictive : learn::GroundingKind::kCorrective;
+}
+
+struct TrainGroundingOpts {
+  std::string kind = "restrictive";
+  std::string out;
+  learn::GroundingTrainConfig config;
+  int eval_points = 100000;
+};
+
+void PrintEval(const learn::GroundingModel& m, int n, uint64_t seed) {
+  const auto train = learn::EvaluateGrounding(m, learn::SentenceSet::kTrain, n, seed);
+  const auto test = learn::EvaluateGrounding(m, learn::SentenceSet::kTest, n, seed + 1);
+  const char* what = m.config.kind == learn::GroundingKind::kRestrictive ? "accuracy" : "follow rate";
+  std::printf("%s grounding %s on fresh uniform random points: train templates %.4f%% (n=%d), held-out paraphrases %.4f%% (n=%d)\n",
+              learn::GroundingKindName(m.config.kind), what, 100 * train.accuracy, train.n, 100 * test.accuracy, test.n);
+}
+
+void RunTrainGrounding(const TrainGroundingOpts& o) {
+  fs::create_directories(o.out);
+  if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
+  const fs::path path = fs::path(o.out) / (o.kind + ".blkm");
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto m = learn::TrainGrounding(KindOf(o.kind), o.config, [&](int64_t step, double loss, double acc) {
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("[%s] step %6lld/%d  loss %.5f  train-batch accuracy %.4f  ETA %s\n", o.kind.c_str(),
+                static_cast<long long>(step), o.config.steps, loss, acc,
+                FormatDuration(s / static_cast<double>(step) * static_cast<double>(o.config.steps - step)).c_str());
+    std::fflush(stdout);
+  });
+  learn::SaveGroundingModel(path, m);
+  std::printf("wrote %s\n", path.c_str());
+  PrintEval(m, o.eval_points, o.config.seed + 1000);
+}
+
+struct GroundOpts {
+  std::string models;
+  std::string advice;
+  std::string point;
+  std::string kind;
+};
+
+Eigen::Vector3d ParsePoint(const std::string& s) {
+  Eigen::Vector3d p;
+  std::stringstream ss(s);
+  char c1 = 0, c2 = 0;
+  if (!(ss >> p.x() >> c1 >> p.y() >> c2 >> p.z()) || c1 != ',' || c2 != ',' || !ss.eof() || !p.allFinite())
+    throw std::invalid_argument("--point '" + s + "': expected three finite numbers x,y,z in metres");
+  return p;
+}
+
+void RunGround(const GroundOpts& o) {
+  const Eigen::Vector3d p = ParsePoint(o.point);
+  std::vector<std::string> kinds;
+  if (!o.kind.empty()) {
+    kinds.push_back(o.kind);
+  } else {
+    for (const char* k : {"restrictive", "corrective"})
+      if (fs::exists(fs::path(o.models) / (std::string(k) + ".blkm"))) kinds.push_back(k);
+  }
+  if (kinds.empty()) throw std::runtime_error(o.models + ": no restrictive.blkm or corrective.blkm");
+  // Restrictive advice names regions; corrective advice names directions. Try the kind whose
+  // words the advice uses: a direction word alone ("move down") is corrective.
+  for (const auto& k : kinds) {
+    const auto m = learn::LoadGroundingModel(fs::path(o.models) / (k + ".blkm"));
+    const auto r = learn::Ground(m, o.advice, p);
+    if (!r.understood) {
+      std::printf("%s: not understood: %s\n", k.c_str(), r.reason.c_str());
+      continue;
+    }
+    if (m.config.kind == learn::GroundingKind::kRestrictive)
+      std::printf("%s: P(point inside the advised region) = %.4f%s%s\n", k.c_str(), r.inside_probability,
+                  r.reason.empty() ? "" : "; ", r.reason.c_str());
+    else
+      std::printf("%s: corrected point = %.4f,%.4f,%.4f%s%s\n", k.c_str(), r.corrected.x(), r.corrected.y(),
+                  r.corrected.z(), r.reason.empty() ? "" : "; ", r.reason.c_str());
+  }
+}
+
+struct EvalGroundingOpts {
+  std::string models;
+  int points = 100000;
+  uint64_t seed = 7;
+};
+
+}  // namespace
+
+void RegisterAdvice(CLI::App* app) {
+  CLI::App* train = app->get_subcommand("train");
+  auto* tg = train->add_subcommand("grounding", "Pre-train an advice grounding model");
+  auto o = std::make_shared<TrainGroundingOpts>();
+  tg->add_option("--kind", o->kind, "restrictive or corrective")->check(CLI::IsMember({"restrictive", "corrective"}));
+  tg->add_option("--out", o->out, "Output directory (writes KIND.blkm)")->required();
+  tg->add_option("--steps", o->config.steps, "Optimisation steps")->check(CLI::PositiveNumber);
+  tg->add_option("--seed", o->config.seed, "Random seed");
+  tg->add_option("--coordinate-scale", o->config.coordinate_scale, "Input coordinate scale (1/m)")->check(CLI::PositiveNumber);
+  tg->add_option("--final-lr", o->config.final_lr_fraction, "Final learning rate as a fraction of the first (linear decay)")
+      ->check(CLI::Range(0.0, 1.0));
+  tg->add_option("--eval-points", o->eval_points, "Points for the final accuracy")->check(CLI::PositiveNumber);
+  tg->callback([o] { RunTrainGrounding(*o); });
+
+  auto* g = app->add_subcommand("ground", "Ground one advice sentence at one point");
+  auto go = std::make_shared<GroundOpts>();
+  g->add_option("--models", go->models, "Directory with restrictive.blkm and/or corrective.blkm")->required();
+  g->add_option("--advice", go->advice, "Advice text")->required();
+  g->add_option("--point", go->point, "x,y,z in metres")->required();
+  g->add_option("--kind", go->kind, "Only this kind")->check(CLI::IsMember({"restrictive", "corrective"}));
+  g->callback([go] { RunGround(*go); });
+
+  auto* eg = app->add_subcommand("eval-grounding", "Grounding accuracy on held-out paraphrases and fresh random points");
+  auto eo = std::make_shared<EvalGroundingOpts>();
+  eg->add_option("--models", eo->models, "Directory with restrictive.blkm and/or corrective.blkm")->required();
+  eg->add_option("--points", eo->points, "Points per sentence set")->check(CLI::PositiveNumber);
+  eg->add_option("--seed", eo->seed, "Random seed of the evaluation points");
+  eg->callback([eo] {
+    bool any = false;
+    for (const char* k : {"restrictive", "corrective"}) {
+      const fs::path p = fs::path(eo->models) / (std::string(k) + ".blkm");
+      if (!fs::exists(p)) continue;
+      any = true;
+      PrintEval(learn::LoadGroundingModel(p), eo->points, eo->seed);
+    }
+    if (!any) throw std::runtime_error(eo->models + ": no grounding model files");
+  });
+}
+
+}  // namespace blocks::tools
