@@ -23,3 +23,8 @@ blocks_test(test_replay_dev sim/test_replay_dev.cpp)
 
 set(BLOCKS_TEST_LIBS blocks_render)
 blocks_test(test_renderer render/test_renderer.cpp)
+
+set(BLOCKS_TEST_LIBS "")
+blocks_test(test_cli tools/test_cli.cpp)
+add_dependencies(test_cli blocks)
+target_compile_definitions(test_cli PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")

@@ -8,6 +8,8 @@ add_executable(blocks
   cmd_replay.cpp
   cmd_render.cpp
   cmd_advice.cpp
+  cmd_episode.cpp
+  episode.cpp
   scene_file.cpp
   cli_util.cpp
 )

@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterReplay(&app);
   blocks::tools::RegisterRender(&app);
   blocks::tools::RegisterAdvice(&app);
+  blocks::tools::RegisterEpisode(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,60 +1,41 @@
-// `blocks demo`: the main job. Finds the data, trains (or reuses) a baseline, evaluates it.
+// `blocks demo`: the main job. Finds the data, trains (or reuses) quick baseline and advice models,
+// evaluates them, and runs a few test episodes with and without advice through physics and the
+// renderer, writing their images to out/demo/.
 #include <cstdio>
 #include <filesystem>
 
-#include <nlohmann/json.hpp>
-
+#include "blocks/learn/grounding.h"
 #include "blocks/learn/model_io.h"
-#include "blocks/sim/simulator.h"
-#include "convert.h"
 #include "blocks/learn/train.h"
 #include "cli_util.h"
 #include "commands.h"
+#include "episode.h"
 
 namespace blocks::tools {
+
+namespace fs = std::filesystem;
 
 namespace {
 
 struct DemoOptions {
   std::string data;
   std::string out = "out/demo";
-  std::string cache = "out/models/demo-baseline";
-  int epochs = 60;
+  std::string cache = "out/models";
+  int baseline_epochs = 40;
+  int advice_epochs = 30;
+  int grounding_steps = 6000;
   int threads = 2;
-  int episodes = 6;
+  int episodes = 4;
 };
 
-// Predicted moves of a few test instructions executed in physics.
-void RunEpisodes(const DemoOptions& o, const ModelPair& models, const learn::Split& test) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  fs::create_directories(o.out, ec);
-  const learn::BaselinePredictor ps(models.source), pt(models.target);
-  nlohmann::json rows = nlohmann::json::array();
-  std::printf("\nphysics episodes (first instruction of the first %d test moves; errors in block lengths):\n", o.episodes);
-  std::printf("%-4s %-60s %7s %7s %9s %9s %5s\n", "#", "instruction", "src err", "tgt err", "rest-pred", "rest-gold", "fell");
-  for (int i = 0; i < o.episodes && i < static_cast<int>(test.moves.size()); ++i) {
-    const learn::Example& ex = test.examples[static_cast<size_t>(test.moves[static_cast<size_t>(i)].first)];
-    const Eigen::Vector3d src = ps.Predict(ex.world, ex.instruction);
-    const Eigen::Vector3d tgt = pt.Predict(ex.world, ex.instruction);
-    sim::Simulator s(sim::WorldModel{}, ToSimPositions(ex.world));
-    s.Settle();
-    const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(tgt)});
-    const double rest_pred = sim::Distance(m.rest_position, ToSim(tgt)) / learn::kBlockSide;
-    const double rest_gold = sim::Distance(m.rest_position, ToSim(ex.target)) / learn::kBlockSide;
-    std::string text = ex.instruction.substr(0, 60);
-    std::printf("%-4d %-60s %7.2f %7.2f %9.2f %9.2f %5d%s\n", i, text.c_str(), learn::BlockDistance(src, ex.source),
-                learn::BlockDistance(tgt, ex.target), rest_pred, rest_gold, m.fallen, m.target_clamped ? " (clamped)" : "");
-    rows.push_back({{"instruction", ex.instruction}, {"task", ex.task}, {"move", ex.move},
-                    {"predicted_source", {src.x(), src.y(), src.z()}}, {"predicted_target", {tgt.x(), tgt.y(), tgt.z()}},
-                    {"source_error", learn::BlockDistance(src, ex.source)}, {"target_error", learn::BlockDistance(tgt, ex.target)},
-                    {"grasped_block", m.moved_block}, {"gold_block", ex.moved_block},
-                    {"rest_position", {m.rest_position.x, m.rest_position.y, m.rest_position.z}},
-                    {"placement_error_vs_prediction", rest_pred}, {"placement_error_vs_gold", rest_gold},
-                    {"fallen", m.fallen}, {"target_clamped", m.target_clamped}});
-  }
-  learn::WriteFileAtomic(fs::path(o.out) / "episodes.json", rows.dump(2) + "\n");
-  std::printf("wrote %s/episodes.json (images arrive with the renderer, issue 4)\n", o.out.c_str());
+bool Cached(const fs::path& dir) {
+  return fs::exists(dir / "source.blkm") && fs::exists(dir / "target.blkm") && fs::exists(dir / "train_log.json");
+}
+
+void Progress(const learn::ProgressEvent& ev) {
+  std::printf("\r  [%s] epoch %d/%d dev mean %.2f ETA %s   ", ev.predicts.c_str(), ev.record.epoch, ev.epochs,
+              ev.record.dev_mean, FormatDuration(ev.eta_seconds).c_str());
+  std::fflush(stdout);
 }
 
 void RunDemo(const DemoOptions& o) {
@@ -63,49 +44,117 @@ void RunDemo(const DemoOptions& o) {
   const learn::Split train = learn::LoadSplit(dir, "train");
   const learn::Split dev = learn::LoadSplit(dir, "dev");
   const learn::Split test = learn::LoadSplit(dir, "test");
-  namespace fs = std::filesystem;
-  const fs::path cache(o.cache);
-  if (!(fs::exists(cache / "source.blkm") && fs::exists(cache / "target.blkm") && fs::exists(cache / "train_log.json"))) {
-    std::printf("no cached baseline in %s: training one (%d epochs, %d threads; resumable)\n", o.cache.c_str(),
-                o.epochs, o.threads);
+  const fs::path base_dir = fs::path(o.cache) / "demo-baseline";
+  const fs::path m5_dir = fs::path(o.cache) / "demo-m5";
+  if (!Cached(base_dir)) {
+    std::printf("training a quick baseline (M2, %d epochs, %d threads; resumable) into %s\n", o.baseline_epochs,
+                o.threads, base_dir.c_str());
     learn::TrainConfig cfg;
-    cfg.epochs = o.epochs;
+    cfg.epochs = o.baseline_epochs;
     cfg.threads = o.threads;
-    learn::TrainBaseline(cfg, train, dev, cache, [](const learn::ProgressEvent& ev) {
-      std::printf("\r[%s] epoch %d/%d dev mean %.2f ETA %s   ", ev.predicts.c_str(), ev.record.epoch, ev.epochs,
-                  ev.record.dev_mean, FormatDuration(ev.eta_seconds).c_str());
-      std::fflush(stdout);
-    });
+    learn::TrainBaseline(cfg, train, dev, base_dir, Progress);
     std::printf("\n");
-  } else {
-    std::printf("using cached baseline %s\n", o.cache.c_str());
   }
-  const ModelPair models = LoadModelPair(cache);
-  std::printf("\n%-28s %8s %8s   %8s %8s\n", "Model (error, block lengths)", "Src med", "Src mean", "Tgt med", "Tgt mean");
-  for (const char* id : {"M1", "M2"}) {
+  if (!Cached(m5_dir)) {
+    fs::create_directories(m5_dir);
+    const fs::path gpath = m5_dir / "restrictive.blkm";
+    learn::GroundingModel g;
+    if (fs::exists(gpath)) {
+      g = learn::LoadGroundingModel(gpath);
+    } else {
+      std::printf("pre-training the restrictive grounding model (%d steps)\n", o.grounding_steps);
+      learn::GroundingTrainConfig gc;
+      gc.steps = o.grounding_steps;
+      gc.coordinate_scale = 200;
+      gc.final_lr_fraction = 0.05;
+      g = learn::TrainGrounding(learn::GroundingKind::kRestrictive, gc, [&](int64_t step, double, double acc) {
+        std::printf("\r  step %lld/%d batch accuracy %.3f   ", static_cast<long long>(step), gc.steps, acc);
+        std::fflush(stdout);
+      });
+      learn::SaveGroundingModel(gpath, g);
+      std::printf("\n");
+    }
+    std::printf("training a quick advice model (M5, %d epochs) into %s\n", o.advice_epochs, m5_dir.c_str());
+    const learn::AdviceSetup setup(learn::AdviceProtocol::kM5, &g);
+    learn::TrainConfig cfg;
+    cfg.name = "M5";
+    cfg.epochs = o.advice_epochs;
+    cfg.threads = o.threads;
+    cfg.advice = &setup;
+    learn::TrainBaseline(cfg, train, dev, m5_dir, Progress);
+    std::printf("\n");
+  }
+  const ModelPair base = LoadModelPair(base_dir);
+  const ModelPair m5 = LoadModelPair(m5_dir);
+  const AdviceContext none, advice = LoadAdvice(m5);
+
+  std::printf("\ntest split (720 instructions), error in block lengths; quick demo models (full runs: docs/RESULTS.md)\n");
+  std::printf("%-36s %8s %8s   %8s %8s\n", "model", "src med", "src mean", "tgt med", "tgt mean");
+  for (const char* id : {"M1", "M2", "M5"}) {
     const auto r = FindPaperRow(id);
-    std::printf("%-28s %8.2f %8.2f   %8.2f %8.2f\n", (std::string(id) + " paper").c_str(), r->source_median,
+    std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", (std::string(id) + " (paper)").c_str(), r->source_median,
                 r->source_mean, r->target_median, r->target_mean);
   }
-  for (const learn::Split* s : {&dev, &test}) {
-    const PairScore sc = ScorePair(models, *s);
-    std::printf("%-28s %8.2f %8.2f   %8.2f %8.2f\n", ("M2 ours, " + s->name).c_str(), sc.source.median, sc.source.mean,
-                sc.target.median, sc.target.mean);
+  const PairScore sb = ScorePair(base, test);
+  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M2 ours (demo)", sb.source.median, sb.source.mean, sb.target.median,
+              sb.target.mean);
+  const auto rs = learn::EvaluateWithAdvice(m5.source, *advice.setup, test, learn::AdviceMode::kWhenWrong, 1);
+  const auto rt = learn::EvaluateWithAdvice(m5.target, *advice.setup, test, learn::AdviceMode::kWhenWrong, 2);
+  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M5 ours (demo), no advice", rs.without.median, rs.without.mean,
+              rt.without.median, rt.without.mean);
+  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (advised %d / %d)\n", "M5 ours (demo), advice when wrong",
+              rs.error.median, rs.error.mean, rt.error.median, rt.error.mean, rs.advised, rt.advised);
+
+  // Episodes: the first instruction of the first few test moves, with and without advice.
+  render::Renderer renderer;
+  const render::RenderOptions ro;
+  std::printf("\nphysics episodes (images in %s/):\n", o.out.c_str());
+  std::printf("%-22s %-18s %8s %8s %10s %6s\n", "episode", "models", "src err", "tgt err", "rest-gold", "fell");
+  learn::Rng rng(7);
+  for (int i = 0; i < o.episodes && i < static_cast<int>(test.moves.size()); ++i) {
+    const learn::Example& ex = test.examples[static_cast<size_t>(test.moves[static_cast<size_t>(i)].first)];
+    EpisodeInput in;
+    in.world = ex.world;
+    in.instruction = ex.instruction;
+    in.gold_source = ex.source;
+    in.gold_target = ex.target;
+    const std::string correct = learn::RestrictiveSentence(learn::QuadrantOf(ex.target), learn::AdviceSubject::kTarget,
+                                                           learn::SentenceSet::kTest, &rng);
+    struct Run {
+      const char* label;
+      const ModelPair* models;
+      const AdviceContext* advice;
+      std::string text;
+    };
+    for (const Run& r : {Run{"M2", &base, &none, ""}, Run{"M5", &m5, &advice, ""}, Run{"M5+advice", &m5, &advice, correct}}) {
+      in.advice = r.text;
+      in.name = "test move " + std::to_string(i) + " " + r.label;
+      const fs::path d = fs::path(o.out) / ("move" + std::to_string(i) + "_" + r.label);
+      fs::create_directories(d);
+      const auto rec = RunEpisode(*r.models, *r.advice, in, &renderer, ro, d).record;
+      std::printf("%-22s %-18s %8.2f %8.2f %10.2f %6d\n", d.filename().c_str(), r.label,
+                  rec["model_error"]["source"].get<double>(), rec["model_error"]["target"].get<double>(),
+                  rec["physics"]["placement_error_vs_gold"].get<double>(), rec["physics"]["fallen"].get<int>());
+    }
+    std::printf("  instruction: %s\n  advice given to M5+advice: %s\n", ex.instruction.c_str(), correct.c_str());
   }
-  RunEpisodes(o, models, test);
+  std::printf("\nimages: %s/move*/episode.png (before | after; x = predicted source, o = predicted target, squares = gold, blue = advice region)\n",
+              o.out.c_str());
 }
 
 }  // namespace
 
 void RegisterDemo(CLI::App* app) {
-  auto* demo = app->add_subcommand("demo", "The main job: data, a cached baseline, evaluation, physics episodes");
+  auto* demo = app->add_subcommand("demo", "The main job: data, cached quick models, evaluation, physics episodes with images");
   auto o = std::make_shared<DemoOptions>();
   demo->add_option("--data", o->data, "Data directory");
-  demo->add_option("--out", o->out, "Output directory");
+  demo->add_option("--out", o->out, "Output directory for episode images");
   demo->add_option("--cache", o->cache, "Model cache directory");
-  demo->add_option("--epochs", o->epochs, "Epochs when training the cached baseline")->check(CLI::PositiveNumber);
+  demo->add_option("--baseline-epochs", o->baseline_epochs, "Epochs of the quick baseline")->check(CLI::PositiveNumber);
+  demo->add_option("--advice-epochs", o->advice_epochs, "Epochs of the quick M5 model")->check(CLI::PositiveNumber);
+  demo->add_option("--grounding-steps", o->grounding_steps, "Steps of the quick grounding model")->check(CLI::PositiveNumber);
   demo->add_option("--threads", o->threads, "Threads")->check(CLI::Range(1, 64));
-  demo->add_option("--episodes", o->episodes, "Physics episodes to run")->check(CLI::NonNegativeNumber);
+  demo->add_option("--episodes", o->episodes, "Test moves to run as episodes")->check(CLI::NonNegativeNumber);
   demo->callback([o] { RunDemo(*o); });
 }
 

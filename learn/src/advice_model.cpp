@@ -11,7 +11,7 @@ AdviceSetup::AdviceSetup(AdviceProtocol protocol, const GroundingModel* groundin
     if (grounding->config.kind != GroundingKind::kRestrictive)
       throw std::invalid_argument("M5 needs a restrictive grounding model, not a corrective one");
     for (SentenceSet set : {SentenceSet::kTrain, SentenceSet::kTest})
-      for (const auto& s : AllRestrictiveSentences(set)) features_[s] = AdviceFeatures(*grounding, s);
+      for (const auto& s : AllRestrictiveSentences(set)) features_[s] = Features(s);
   }
 }
 
@@ -20,6 +20,14 @@ std::vector<std::string> AdviceVocabularySentences() {
   out.push_back(kAdviceSeparator);
   out.push_back(kAdviceSeparator);
   return out;
+}
+
+Eigen::VectorXf AdviceSetup::Features(const std::string& sentence) const {
+  // Unit length: the grounding model's features are large (its coordinates enter scaled up), and
+  // a fixed normalisation keeps the fresh FC layer of the end-to-end model in its usual range.
+  Eigen::VectorXf f = AdviceFeatures(*grounding_, sentence);
+  const float n = f.norm();
+  return n > 0 ? Eigen::VectorXf(f / n) : f;
 }
 
 void AdviceSetup::AddSentences(const Vocabulary& vocabulary, const std::vector<std::string>& sentences,
@@ -35,7 +43,7 @@ void AdviceSetup::AddSentences(const Vocabulary& vocabulary, const std::vector<s
     if (s.empty()) continue;
     if (protocol_ == AdviceProtocol::kM5) {
       const auto it = features_.find(s);
-      batch->advice.col(b) = it != features_.end() ? it->second : AdviceFeatures(*grounding_, s);
+      batch->advice.col(b) = it != features_.end() ? it->second : Features(s);
       batch->has_advice[static_cast<size_t>(b)] = 1;
     } else {
       auto& tokens = batch->tokens[static_cast<size_t>(b)];

@@ -245,13 +245,16 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
 
   Image img;
   img.width = o.width;
-  const int lines = static_cast<int>(scene.caption.size());
+  std::vector<std::string> wrapped;
+  for (const auto& line : scene.caption)
+    for (auto& piece : im.text.Wrap(line, o.caption_line_height, o.width - 12)) wrapped.push_back(std::move(piece));
+  const int lines = static_cast<int>(wrapped.size());
   const int strip = lines > 0 ? lines * o.caption_line_height + 8 : 0;
   img.height = o.height + strip;
   img.rgba.assign(static_cast<size_t>(img.width) * static_cast<size_t>(img.height) * 4, 255);
   std::copy(im.buffer.begin(), im.buffer.end(), img.rgba.begin());
   for (int i = 0; i < lines; ++i)
-    im.text.Draw(scene.caption[static_cast<size_t>(i)], 6, o.height + 4 + i * o.caption_line_height,
+    im.text.Draw(wrapped[static_cast<size_t>(i)], 6, o.height + 4 + i * o.caption_line_height,
                  o.caption_line_height, &img.rgba, img.width, img.height);
   return img;
 }

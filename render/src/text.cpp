@@ -52,6 +52,36 @@ TextRenderer::~TextRenderer() {
   if (library_ != nullptr) FT_Done_FreeType(static_cast<FT_Library>(library_));
 }
 
+int TextRenderer::Measure(const std::string& utf8, int line_height) {
+  auto face = static_cast<FT_Face>(face_);
+  FT_Set_Pixel_Sizes(face, 0, static_cast<FT_UInt>(line_height * 3 / 4));
+  int w = 0;
+  for (char32_t cp : DecodeUtf8(utf8))
+    if (FT_Load_Char(face, cp, FT_LOAD_DEFAULT) == 0) w += static_cast<int>(face->glyph->advance.x >> 6);
+  return w;
+}
+
+std::vector<std::string> TextRenderer::Wrap(const std::string& utf8, int line_height, int max_width) {
+  std::vector<std::string> lines;
+  std::string cur;
+  size_t i = 0;
+  while (i < utf8.size()) {
+    const size_t j = utf8.find(' ', i);
+    const std::string word = utf8.substr(i, j == std::string::npos ? std::string::npos : j - i);
+    const std::string next = cur.empty() ? word : cur + " " + word;
+    if (!cur.empty() && Measure(next, line_height) > max_width) {
+      lines.push_back(cur);
+      cur = word;
+    } else {
+      cur = next;
+    }
+    if (j == std::string::npos) break;
+    i = j + 1;
+  }
+  if (!cur.empty() || lines.empty()) lines.push_back(cur);
+  return lines;
+}
+
 void TextRenderer::Draw(const std::string& utf8, int x, int y, int line_height, std::vector<uint8_t>* rgba, int width,
                         int height) {
   auto face = static_cast<FT_Face>(face_);

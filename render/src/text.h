@@ -14,6 +14,11 @@ class TextRenderer {
   TextRenderer(const TextRenderer&) = delete;
   TextRenderer& operator=(const TextRenderer&) = delete;
   // Draws one UTF-8 line in dark grey with its top-left at (x, y); clipped to the buffer.
+  // Width in px of a line at this line height.
+  int Measure(const std::string& utf8, int line_height);
+  // Splits a line at spaces so that each piece fits in `max_width` px (a single long word is
+  // left whole and clipped).
+  std::vector<std::string> Wrap(const std::string& utf8, int line_height, int max_width);
   void Draw(const std::string& utf8, int x, int y, int line_height, std::vector<uint8_t>* rgba, int width, int height);
 
  private:

@@ -37,6 +37,7 @@ class AdviceSetup {
                     BaselineBatch<float>* batch) const;
 
  private:
+  Eigen::VectorXf Features(const std::string& sentence) const;  // frozen features, unit length
   AdviceProtocol protocol_;
   const GroundingModel* grounding_;
   std::map<std::string, Eigen::VectorXf> features_;  // M5: sentence -> frozen features

@@ -1,0 +1,100 @@
+// The `blocks` program on bad input: a clear message naming the problem, exit code 2, no crash,
+// and no partly written file.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CliRun {
+  int code;
+  std::string output;
+};
+
+CliRun Blocks(const std::string& args) {
+  const std::string cmd = std::string(BLOCKS_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  CliRun r{-1, ""};
+  if (p == nullptr) return r;
+  std::array<char, 4096> buf{};
+  while (fgets(buf.data(), buf.size(), p) != nullptr) r.output += buf.data();
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+const std::string kData = std::string(" --data ") + BLOCKS_SOURCE_DIR + "/../shared/data/bisk2016";
+
+fs::path Temp(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("blocks_cli_" + name);
+  fs::remove_all(p);
+  return p;
+}
+
+TEST(Cli, MissingDataDirectoryIsNamed) {
+  const CliRun r = Blocks("data stats --data /nonexistent/blocks-data");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("/nonexistent/blocks-data"), std::string::npos) << r.output;
+}
+
+TEST(Cli, MissingModelDirectoryIsNamed) {
+  const CliRun r = Blocks("eval --models /nonexistent/models --split dev" + kData);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("/nonexistent/models"), std::string::npos) << r.output;
+}
+
+TEST(Cli, RenderRejectsBadSizesAndIndices) {
+  const fs::path out = Temp("render");
+  CliRun r = Blocks("render --split dev --index 0 --width 0 --out " + out.string() + kData);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("image size"), std::string::npos) << r.output;
+  r = Blocks("render --split dev --index 99999 --out " + out.string() + kData);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("--index 99999"), std::string::npos) << r.output;
+  if (fs::exists(out)) {
+    for (const auto& e : fs::directory_iterator(out)) ADD_FAILURE() << "left behind: " << e.path();
+  }
+  fs::remove_all(out);
+}
+
+TEST(Cli, MalformedSceneFileNamesTheField) {
+  const fs::path f = Temp("scene.json");
+  std::ofstream(f) << R"({"format": "blocks-scene-1", "blocks": [{"position": [0, 0.0762, 0], "weight": 2}]})";
+  const CliRun r = Blocks("render --scene " + f.string() + " --out " + Temp("scene_out").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("unknown field 'weight'"), std::string::npos) << r.output;
+  fs::remove(f);
+}
+
+TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
+  const fs::path g1 = Temp("g1"), g2 = Temp("g2"), m5 = Temp("m5");
+  ASSERT_EQ(Blocks("train grounding --kind restrictive --steps 30 --eval-points 100 --seed 1 --out " + g1.string()).code, 0);
+  ASSERT_EQ(Blocks("train grounding --kind restrictive --steps 30 --eval-points 100 --seed 2 --out " + g2.string()).code, 0);
+  CliRun r = Blocks("ground --models " + g1.string() + " --advice \"florp wibble\" --point 0.1,0.0762,0.1");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.output.find("not understood"), std::string::npos) << r.output;
+  r = Blocks("ground --models " + g1.string() + " --advice \"in the top left\" --point nan,0,0");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("--point"), std::string::npos) << r.output;
+  ASSERT_EQ(Blocks("train advice --protocol M5 --epochs 1 --grounding " + (g1 / "restrictive.blkm").string() + " --out " +
+                   m5.string() + kData)
+                .code,
+            0);
+  EXPECT_EQ(Blocks("eval --split dev --models " + m5.string() + kData).code, 0);
+  fs::copy_file(g2 / "restrictive.blkm", m5 / "restrictive.blkm", fs::copy_options::overwrite_existing);
+  r = Blocks("eval --split dev --models " + m5.string() + kData);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("does not match"), std::string::npos) << r.output;
+  r = Blocks("episode --models " + m5.string() + " --split dev --index 0 --advice \"\" --out " + Temp("ep").string() + kData);
+  EXPECT_EQ(r.code, 2) << "mismatch is caught before any episode";
+  for (const auto& p : {g1, g2, m5}) fs::remove_all(p);
+}
+
+}  // namespace

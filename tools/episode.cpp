@@ -1,0 +1,132 @@
+#include "episode.h"
+
+#include <algorithm>
+
+#include "blocks/learn/model_io.h"
+#include "blocks/sim/render_scene.h"
+#include "blocks/sim/simulator.h"
+#include "convert.h"
+
+namespace blocks::tools {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+bool AdviceIsAboutSource(const std::string& advice) {
+  const auto t = learn::Tokenize(advice);
+  auto has = [&](const char* w) { return std::find(t.begin(), t.end(), w) != t.end(); };
+  return !has("target") && (has("block") || has("source"));
+}
+
+namespace {
+
+json Point(const Eigen::Vector3d& p) { return json::array({p.x(), p.y(), p.z()}); }
+std::array<double, 3> Arr(const Eigen::Vector3d& p) { return {p.x(), p.y(), p.z()}; }
+std::string Fmt(const char* f, double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+
+// The region the grounding model reads from the advice: grid cells it classifies as inside.
+void AddGroundedRegion(const learn::GroundingModel& g, const std::string& advice, render::Scene* scene) {
+  const int n = 16;
+  const double cell = 2 * learn::kBoardHalf / n;
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) {
+      const Eigen::Vector3d c(-learn::kBoardHalf + (i + 0.5) * cell, 0.0762, -learn::kBoardHalf + (j + 0.5) * cell);
+      if (learn::Ground(g, advice, c).inside_probability > 0.5) {
+        render::Region r;
+        r.x_min = c.x() - cell / 2;
+        r.x_max = c.x() + cell / 2;
+        r.z_min = c.z() - cell / 2;
+        r.z_max = c.z() + cell / 2;
+        scene->regions.push_back(r);
+      }
+    }
+}
+
+}  // namespace
+
+EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, const EpisodeInput& in,
+                         render::Renderer* renderer, const render::RenderOptions& options, const fs::path& out_dir) {
+  if (in.instruction.find_first_not_of(" \t\r\n") == std::string::npos)
+    throw std::invalid_argument("empty instruction");
+  const learn::BaselinePredictor ps(models.source), pt(models.target);
+  Eigen::Vector3d src = ps.Predict(in.world, in.instruction);
+  Eigen::Vector3d tgt = pt.Predict(in.world, in.instruction);
+  json rec;
+  rec["name"] = in.name;
+  rec["instruction"] = in.instruction;
+  rec["models"] = models.dir.string();
+  rec["prediction_without_advice"] = {{"source", Point(src)}, {"target", Point(tgt)}};
+  bool about_source = false;
+  if (!in.advice.empty()) {
+    if (!advice.setup) throw std::invalid_argument(models.dir.string() + ": these models take no advice (train advice --protocol M5)");
+    about_source = AdviceIsAboutSource(in.advice);
+    if (advice.grounding) {
+      const auto g = learn::Ground(*advice.grounding, in.advice, about_source ? src : tgt);
+      if (!g.understood) throw std::invalid_argument("advice \"" + in.advice + "\" not understood: " + g.reason);
+    }
+    const learn::BaselinePredictor& p = about_source ? ps : pt;
+    learn::Example ex;
+    ex.world = in.world;
+    ex.instruction = in.instruction;
+    ex.source.setZero();
+    ex.target.setZero();
+    const Eigen::Vector3d advised = p.Predict({&ex}, [&](learn::BaselineBatch<float>* b, size_t) {
+      advice.setup->AddSentences(p.model().vocabulary, {in.advice}, b);
+    }).col(0);
+    (about_source ? src : tgt) = advised;
+    rec["advice"] = {{"text", in.advice}, {"applies_to", about_source ? "source" : "target"}};
+  }
+  rec["prediction"] = {{"source", Point(src)}, {"target", Point(tgt)}};
+  if (in.gold_source) rec["model_error"]["source"] = learn::BlockDistance(src, *in.gold_source);
+  if (in.gold_target) rec["model_error"]["target"] = learn::BlockDistance(tgt, *in.gold_target);
+
+  sim::Simulator s(sim::WorldModel{}, ToSimPositions(in.world));
+  s.Settle();
+  const sim::WorldState before = s.State();
+  const int grasp = s.ChooseSourceBlock(ToSim(src));
+  const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(tgt)});
+  const sim::WorldState after = s.State();
+  const Eigen::Vector3d rest(m.rest_position.x, m.rest_position.y, m.rest_position.z);
+  rec["physics"] = {{"grasped_block", m.moved_block},
+                    {"rest_position", Point(rest)},
+                    {"placement_error_vs_prediction", learn::BlockDistance(rest, tgt)},
+                    {"target_clamped", m.target_clamped},
+                    {"max_other_displacement", m.max_other_displacement / learn::kBlockSide},
+                    {"fallen", m.fallen},
+                    {"settled", m.settled},
+                    {"sim_seconds", m.sim_seconds}};
+  if (in.gold_target) rec["physics"]["placement_error_vs_gold"] = learn::BlockDistance(rest, *in.gold_target);
+
+  if (renderer != nullptr) {
+    auto scene_of = [&](const sim::WorldState& st, const std::string& label) {
+      render::Scene sc;
+      sim::FillRenderScene(s.model(), st, grasp, &sc);
+      sc.markers.push_back({render::MarkerShape::kCross, Arr(src), {0.05f, 0.05f, 0.05f}, 0.12});
+      sc.markers.push_back({render::MarkerShape::kCircle, Arr(tgt), {0.05f, 0.05f, 0.05f}, 0.14});
+      if (in.gold_source) sc.markers.push_back({render::MarkerShape::kSquare, Arr(*in.gold_source), {0.1f, 0.6f, 0.1f}, 0.17});
+      if (in.gold_target) sc.markers.push_back({render::MarkerShape::kSquare, Arr(*in.gold_target), {0.85f, 0.1f, 0.1f}, 0.17});
+      if (!in.advice.empty() && advice.grounding) AddGroundedRegion(*advice.grounding, in.advice, &sc);
+      sc.caption.push_back(label + ": " + in.instruction);
+      if (!in.advice.empty()) sc.caption.push_back("advice: " + in.advice);
+      std::string err = "x = predicted source, o = predicted target";
+      if (in.gold_target) err += ", squares = gold; target error " + Fmt("%.2f", learn::BlockDistance(tgt, *in.gold_target)) + " bl";
+      sc.caption.push_back(err);
+      return sc;
+    };
+    std::map<std::string, std::string> text = {{"Instruction", in.instruction}, {"Advice", in.advice}, {"Episode", rec.dump()}};
+    const render::Image a = renderer->Render(scene_of(before, "before"), options);
+    const render::Image b = renderer->Render(scene_of(after, "after"), options);
+    render::WritePng(out_dir / "before.png", a, text);
+    render::WritePng(out_dir / "after.png", b, text);
+    render::WritePng(out_dir / "episode.png", render::SideBySide({a, b}), text);
+    rec["images"] = {(out_dir / "before.png").string(), (out_dir / "after.png").string(), (out_dir / "episode.png").string()};
+  }
+  learn::WriteFileAtomic(out_dir / "episode.json", rec.dump(2) + "\n");
+  return {rec};
+}
+
+}  // namespace blocks::tools

@@ -1,0 +1,39 @@
+// One episode end to end: predict (with optional advice), execute in physics, render before and
+// after. Shared by `blocks episode` and `blocks demo`.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "blocks/render/renderer.h"
+#include "cli_util.h"
+
+namespace blocks::tools {
+
+struct EpisodeInput {
+  learn::World world;
+  std::string instruction;
+  std::optional<Eigen::Vector3d> gold_source, gold_target;  // m
+  std::string advice;  // "" = none
+  std::string name;
+};
+
+struct EpisodeOutput {
+  nlohmann::json record;  // what episode.json holds
+};
+
+// Which model an advice sentence is about: the target unless it names the block/source and not
+// the target.
+bool AdviceIsAboutSource(const std::string& advice);
+
+// Writes before.png, after.png and episode.png into `out_dir` (when a renderer is given) and
+// returns the record. Throws std::invalid_argument for advice on a model without advice or advice
+// the grounding model does not understand.
+EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, const EpisodeInput& in,
+                         render::Renderer* renderer, const render::RenderOptions& options,
+                         const std::filesystem::path& out_dir);
+
+}  // namespace blocks::tools
