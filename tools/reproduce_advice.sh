@@ -7,7 +7,7 @@ set -euo pipefail
 RUNS="${1:-runs}"
 B=./build/tools/blocks
 G="$RUNS/grounding"
-$B train grounding --kind restrictive --out "$G" --steps 40000 --coordinate-scale 500 --final-lr 0.05
+$B train grounding --kind restrictive --out "$G" --steps 100000 --coordinate-scale 200 --final-lr 0.01
 $B train grounding --kind corrective --out "$G" --steps 5000
 $B eval-grounding --models "$G" --points 100000
 for seed in 1 2 3; do

@@ -432,12 +432,7 @@ GroundingModel LoadGroundingModel(const std::filesystem::path& path) {
     throw std::runtime_error(path.string() + ": bad metadata: " + e.what());
   }
   m.params.Resize(m.config);
-  for (const auto& t : m.params.List()) {
-    const MatF& stored = f.Get(t.name, path);
-    if (stored.rows() != t.tensor->rows() || stored.cols() != t.tensor->cols())
-      throw std::runtime_error(path.string() + ": tensor '" + t.name + "' has the wrong shape");
-    *t.tensor = stored;
-  }
+  CopyTensors(f, m.params.List(), path);
   return m;
 }
 

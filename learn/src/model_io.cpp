@@ -204,6 +204,20 @@ BaselineConfig ConfigFromJson(const json& j) {
 
 }  // namespace
 
+void CopyTensors(const TensorFile& f, const TensorList<float>& params, const fs::path& path) {
+  for (const auto& t : params) {
+    if (t.tensor->size() == 0 && std::none_of(f.tensors.begin(), f.tensors.end(),
+                                              [&](const NamedTensor& n) { return n.name == t.name; }))
+      continue;
+    const MatF& stored = f.Get(t.name, path);
+    if (stored.rows() != t.tensor->rows() || stored.cols() != t.tensor->cols())
+      throw std::runtime_error(path.string() + ": tensor '" + t.name + "' is " + std::to_string(stored.rows()) + "x" +
+                               std::to_string(stored.cols()) + ", configuration implies " +
+                               std::to_string(t.tensor->rows()) + "x" + std::to_string(t.tensor->cols()));
+    *t.tensor = stored;
+  }
+}
+
 void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {
   TensorFile f;
   f.kind = "baseline-model";
@@ -249,18 +263,7 @@ BaselineModel LoadBaselineModel(const fs::path& path) {
     throw std::runtime_error(path.string() + ": vocabulary has " + std::to_string(m.vocabulary.size()) +
                              " words but the configuration says " + std::to_string(m.config.vocab));
   m.params.Resize(m.config);
-  for (const auto& t : m.params.List()) {
-    // Files written before the board-aware variant existed lack its (then empty) tensors.
-    if (t.tensor->size() == 0 && std::none_of(f.tensors.begin(), f.tensors.end(),
-                                              [&](const NamedTensor& n) { return n.name == t.name; }))
-      continue;
-    const MatF& stored = f.Get(t.name, path);
-    if (stored.rows() != t.tensor->rows() || stored.cols() != t.tensor->cols())
-      throw std::runtime_error(path.string() + ": tensor '" + t.name + "' is " + std::to_string(stored.rows()) + "x" +
-                               std::to_string(stored.cols()) + ", configuration implies " +
-                               std::to_string(t.tensor->rows()) + "x" + std::to_string(t.tensor->cols()));
-    *t.tensor = stored;
-  }
+  CopyTensors(f, m.params.List(), path);
   return m;
 }
 

@@ -31,6 +31,11 @@ struct TensorFile {
 };
 
 void WriteTensorFile(const std::filesystem::path& path, const TensorFile& file);
+
+// Copies the file's tensors into `params` by name, checking every shape against the one the
+// configuration implies (throws naming the file and tensor). An absent tensor is accepted only
+// where the expected tensor is empty (files written before that part existed).
+void CopyTensors(const TensorFile& file, const TensorList<float>& params, const std::filesystem::path& path);
 // Throws std::runtime_error naming the file and the problem (missing, truncated, bad magic,
 // unsupported version, checksum mismatch).
 TensorFile ReadTensorFile(const std::filesystem::path& path);
