@@ -9,6 +9,7 @@ add_executable(blocks
   cmd_render.cpp
   cmd_advice.cpp
   cmd_episode.cpp
+  cmd_interactive.cpp
   episode.cpp
   scene_file.cpp
   cli_util.cpp

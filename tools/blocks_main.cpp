@@ -1,10 +1,16 @@
 // `blocks`: the advice-blocks command-line program.
+#include <malloc.h>
+
 #include <cstdio>
 #include <exception>
 
 #include "commands.h"
 
 int main(int argc, char** argv) {
+  // Keep large Eigen buffers in the heap instead of fresh mmap()s: every forward pass allocates
+  // activation matrices, and page-faulting them in cost ~20% of prediction time.
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   CLI::App app{"advice-blocks: blocks-world instructions, advice, physics and rendering"};
   app.require_subcommand(1);
   blocks::tools::RegisterData(&app);
@@ -16,6 +22,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterRender(&app);
   blocks::tools::RegisterAdvice(&app);
   blocks::tools::RegisterEpisode(&app);
+  blocks::tools::RegisterInteractive(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

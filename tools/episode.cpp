@@ -48,6 +48,22 @@ void AddGroundedRegion(const learn::GroundingModel& g, const std::string& advice
 
 }  // namespace
 
+render::Scene EpisodeScene(const sim::WorldModel& world_model, const sim::WorldState& state, int highlighted,
+                           const Eigen::Vector3d& source, const Eigen::Vector3d& target,
+                           const std::optional<Eigen::Vector3d>& gold_source,
+                           const std::optional<Eigen::Vector3d>& gold_target, const learn::GroundingModel* grounding,
+                           const std::string& advice, const std::vector<std::string>& caption) {
+  render::Scene sc;
+  sim::FillRenderScene(world_model, state, highlighted, &sc);
+  sc.markers.push_back({render::MarkerShape::kCross, Arr(source), {0.05f, 0.05f, 0.05f}, 0.12});
+  sc.markers.push_back({render::MarkerShape::kCircle, Arr(target), {0.05f, 0.05f, 0.05f}, 0.14});
+  if (gold_source) sc.markers.push_back({render::MarkerShape::kSquare, Arr(*gold_source), {0.1f, 0.6f, 0.1f}, 0.17});
+  if (gold_target) sc.markers.push_back({render::MarkerShape::kSquare, Arr(*gold_target), {0.85f, 0.1f, 0.1f}, 0.17});
+  if (!advice.empty() && grounding != nullptr) AddGroundedRegion(*grounding, advice, &sc);
+  sc.caption = caption;
+  return sc;
+}
+
 EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, const EpisodeInput& in,
                          render::Renderer* renderer, const render::RenderOptions& options, const fs::path& out_dir) {
   if (in.instruction.find_first_not_of(" \t\r\n") == std::string::npos)
@@ -102,20 +118,14 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
   if (in.gold_target) rec["physics"]["placement_error_vs_gold"] = learn::BlockDistance(rest, *in.gold_target);
 
   if (renderer != nullptr) {
+    std::string err = "x = predicted source, o = predicted target";
+    if (in.gold_target) err += ", squares = gold; target error " + Fmt("%.2f", learn::BlockDistance(tgt, *in.gold_target)) + " bl";
     auto scene_of = [&](const sim::WorldState& st, const std::string& label) {
-      render::Scene sc;
-      sim::FillRenderScene(s.model(), st, grasp, &sc);
-      sc.markers.push_back({render::MarkerShape::kCross, Arr(src), {0.05f, 0.05f, 0.05f}, 0.12});
-      sc.markers.push_back({render::MarkerShape::kCircle, Arr(tgt), {0.05f, 0.05f, 0.05f}, 0.14});
-      if (in.gold_source) sc.markers.push_back({render::MarkerShape::kSquare, Arr(*in.gold_source), {0.1f, 0.6f, 0.1f}, 0.17});
-      if (in.gold_target) sc.markers.push_back({render::MarkerShape::kSquare, Arr(*in.gold_target), {0.85f, 0.1f, 0.1f}, 0.17});
-      if (!in.advice.empty() && advice.grounding) AddGroundedRegion(*advice.grounding, in.advice, &sc);
-      sc.caption.push_back(label + ": " + in.instruction);
-      if (!in.advice.empty()) sc.caption.push_back("advice: " + in.advice);
-      std::string err = "x = predicted source, o = predicted target";
-      if (in.gold_target) err += ", squares = gold; target error " + Fmt("%.2f", learn::BlockDistance(tgt, *in.gold_target)) + " bl";
-      sc.caption.push_back(err);
-      return sc;
+      std::vector<std::string> caption = {label + ": " + in.instruction};
+      if (!in.advice.empty()) caption.push_back("advice: " + in.advice);
+      caption.push_back(err);
+      return EpisodeScene(s.model(), st, grasp, src, tgt, in.gold_source, in.gold_target, advice.grounding.get(),
+                          in.advice, caption);
     };
     std::map<std::string, std::string> text = {{"Instruction", in.instruction}, {"Advice", in.advice}, {"Episode", rec.dump()}};
     const render::Image a = renderer->Render(scene_of(before, "before"), options);

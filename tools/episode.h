@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "blocks/render/renderer.h"
+#include "blocks/sim/types.h"
 #include "cli_util.h"
 
 namespace blocks::tools {
@@ -24,6 +25,14 @@ struct EpisodeInput {
 struct EpisodeOutput {
   nlohmann::json record;  // what episode.json holds
 };
+
+// The render scene of a board with the predicted and gold points, the advice region the
+// grounding model reads (if any) and a caption.
+render::Scene EpisodeScene(const sim::WorldModel& world_model, const sim::WorldState& state, int highlighted,
+                           const Eigen::Vector3d& source, const Eigen::Vector3d& target,
+                           const std::optional<Eigen::Vector3d>& gold_source,
+                           const std::optional<Eigen::Vector3d>& gold_target, const learn::GroundingModel* grounding,
+                           const std::string& advice, const std::vector<std::string>& caption);
 
 // Which model an advice sentence is about: the target unless it names the block/source and not
 // the target.

@@ -75,7 +75,7 @@ TEST(Cli, MalformedSceneFileNamesTheField) {
 
 TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
   const fs::path g1 = Temp("g1"), g2 = Temp("g2"), m5 = Temp("m5");
-  ASSERT_EQ(Blocks("train grounding --kind restrictive --steps 30 --eval-points 100 --seed 1 --out " + g1.string()).code, 0);
+  ASSERT_EQ(Blocks("train grounding --kind restrictive --steps 800 --coordinate-scale 50 --eval-points 100 --seed 1 --out " + g1.string()).code, 0);
   ASSERT_EQ(Blocks("train grounding --kind restrictive --steps 30 --eval-points 100 --seed 2 --out " + g2.string()).code, 0);
   CliRun r = Blocks("ground --models " + g1.string() + " --advice \"florp wibble\" --point 0.1,0.0762,0.1");
   EXPECT_EQ(r.code, 0);
@@ -88,6 +88,28 @@ TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
                 .code,
             0);
   EXPECT_EQ(Blocks("eval --split dev --models " + m5.string() + kData).code, 0);
+  // A scripted interactive session: instruction, advice, go.
+  const fs::path script = Temp("script.txt"), images = Temp("interactive");
+  std::ofstream(script) << "Move the top left block to the bottom right corner.\nthe target is in the lower right\n"
+                           "florp\ngo\nquit\n";
+  r = Blocks("interactive --models " + m5.string() + " --split dev --index 0 --out " + images.string() + kData + " < " +
+             script.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  size_t predictions = 0;
+  for (size_t p = r.output.find("prediction:"); p != std::string::npos; p = r.output.find("prediction:", p + 1)) ++predictions;
+  EXPECT_EQ(predictions, 2u) << r.output;
+  EXPECT_NE(r.output.find("executed: block"), std::string::npos) << r.output;
+  int pngs = 0;
+  for (const auto& e : fs::directory_iterator(images)) {
+    std::ifstream in(e.path(), std::ios::binary);
+    char magic[8] = {};
+    in.read(magic, 8);
+    EXPECT_EQ(std::string(magic + 1, 3), "PNG") << e.path();
+    ++pngs;
+  }
+  EXPECT_EQ(pngs, 3) << "prediction, advised prediction, after";
+  fs::remove_all(images);
+  fs::remove(script);
   fs::copy_file(g2 / "restrictive.blkm", m5 / "restrictive.blkm", fs::copy_options::overwrite_existing);
   r = Blocks("eval --split dev --models " + m5.string() + kData);
   EXPECT_EQ(r.code, 2);
