@@ -11,6 +11,7 @@ add_library(blocks_render
   src/renderer.cpp
   src/png_io.cpp
   src/text.cpp
+  src/plot.cpp
 )
 target_include_directories(blocks_render PUBLIC include PRIVATE src)
 target_link_libraries(blocks_render

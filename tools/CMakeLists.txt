@@ -10,6 +10,7 @@ add_executable(blocks
   cmd_advice.cpp
   cmd_episode.cpp
   cmd_interactive.cpp
+  cmd_simulate.cpp
   episode.cpp
   scene_file.cpp
   cli_util.cpp

@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterAdvice(&app);
   blocks::tools::RegisterEpisode(&app);
   blocks::tools::RegisterInteractive(&app);
+  blocks::tools::RegisterSimulate(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -15,7 +15,8 @@ void RegisterReplay(CLI::App* app);
 void RegisterRender(CLI::App* app);
 void RegisterAdvice(CLI::App* app);
 void RegisterEpisode(CLI::App* app);
-void RegisterInteractive(CLI::App* app);  // after RegisterTrain: adds `train grounding`
+void RegisterInteractive(CLI::App* app);
+void RegisterSimulate(CLI::App* app);  // after RegisterTrain: adds `train grounding`
 void RegisterBenchRender(CLI::App* bench);  // adds `bench render` to the bench command
 
 }  // namespace blocks::tools

@@ -55,7 +55,7 @@ void AdviceSetup::AddSentences(const Vocabulary& vocabulary, const std::vector<s
 
 void AdviceSetup::AddQuadrantAdvice(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
                                     const std::string& predicts, const std::vector<int>& give, SentenceSet set,
-                                    Rng* rng, BaselineBatch<float>* batch) const {
+                                    Rng* rng, BaselineBatch<float>* batch, std::vector<std::string>* given) const {
   std::vector<std::string> sentences(examples.size());
   const AdviceSubject subject = predicts == "source" ? AdviceSubject::kSource : AdviceSubject::kTarget;
   for (size_t b = 0; b < examples.size(); ++b) {
@@ -64,6 +64,7 @@ void AdviceSetup::AddQuadrantAdvice(const Vocabulary& vocabulary, const std::vec
     sentences[b] = RestrictiveSentence(QuadrantOf(gold), subject, set, rng);
   }
   AddSentences(vocabulary, sentences, batch);
+  if (given != nullptr) *given = sentences;
 }
 
 AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
@@ -83,13 +84,16 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
   }
   Rng rng(MixSeed({seed, 0xADu}));
   Eigen::Matrix3Xd final_pred = first;
+  r.advice.assign(exs.size(), "");
   if (r.advised > 0) {
     const Eigen::Matrix3Xd second = predictor.Predict(exs, [&](BaselineBatch<float>* batch, size_t offset) {
       const std::vector<const Example*> chunk(exs.begin() + static_cast<std::ptrdiff_t>(offset),
                                               exs.begin() + static_cast<std::ptrdiff_t>(offset) + batch->size());
       const std::vector<int> g(give.begin() + static_cast<std::ptrdiff_t>(offset),
                                give.begin() + static_cast<std::ptrdiff_t>(offset) + batch->size());
-      setup.AddQuadrantAdvice(model.vocabulary, chunk, model.predicts, g, SentenceSet::kTest, &rng, batch);
+      std::vector<std::string> given;
+      setup.AddQuadrantAdvice(model.vocabulary, chunk, model.predicts, g, SentenceSet::kTest, &rng, batch, &given);
+      for (size_t k = 0; k < given.size(); ++k) r.advice[offset + k] = given[k];
     });
     for (size_t i = 0; i < exs.size(); ++i)
       if (give[i]) {
@@ -103,6 +107,7 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
     e1.push_back(BlockDistance(final_pred.col(static_cast<Eigen::Index>(i)), gold(i)));
   }
   r.advised_mask = give;
+  r.predictions = final_pred;
   r.without = Summarize(e0);
   r.error = Summarize(e1);
   return r;

@@ -4,7 +4,10 @@
 
 #include <sys/wait.h>
 
+#include <signal.h>
+
 #include <array>
+#include <set>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -117,6 +120,58 @@ TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
   r = Blocks("episode --models " + m5.string() + " --split dev --index 0 --advice \"\" --out " + Temp("ep").string() + kData);
   EXPECT_EQ(r.code, 2) << "mismatch is caught before any episode";
   for (const auto& p : {g1, g2, m5}) fs::remove_all(p);
+}
+
+size_t CountLines(const fs::path& f) {
+  std::ifstream in(f);
+  size_t n = 0;
+  std::string line;
+  while (std::getline(in, line)) ++n;
+  return n;
+}
+
+TEST(Cli, SimulateSurvivesCtrlCAndResumesWithoutLosingOrDuplicatingEpisodes) {
+  const fs::path models = Temp("sim_models"), out = Temp("sim_out");
+  ASSERT_EQ(Blocks("train baseline --epochs 1 --out " + models.string() + kData).code, 0);
+  // Start a run, interrupt it once some episodes are written.
+  const std::string cmd = std::string(BLOCKS_BINARY) + " simulate --split dev --jobs 1 --models " + models.string() +
+                          " --out " + out.string() + kData + " > /dev/null 2>&1 & echo $!";
+  FILE* p = popen(cmd.c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  int pid = 0;
+  ASSERT_EQ(fscanf(p, "%d", &pid), 1);
+  pclose(p);
+  for (int i = 0; i < 200 && CountLines(out / "episodes.jsonl") < 20; ++i) usleep(20000);
+  kill(pid, SIGINT);
+  for (int i = 0; i < 200 && kill(pid, 0) == 0; ++i) usleep(20000);
+  const size_t partial = CountLines(out / "episodes.jsonl");
+  EXPECT_GE(partial, 20u);
+  EXPECT_LT(partial, 360u) << "the run should have been interrupted before the end";
+  // Resume.
+  const CliRun r = Blocks("simulate --split dev --jobs 2 --models " + models.string() + " --out " + out.string() + kData);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find(std::to_string(partial) + " already done"), std::string::npos) << r.output;
+  std::ifstream in(out / "episodes.jsonl");
+  std::set<int> seen;
+  std::string line;
+  size_t lines = 0;
+  while (std::getline(in, line)) {
+    ++lines;
+    const auto k = line.find("\"index\":");
+    ASSERT_NE(k, std::string::npos);
+    seen.insert(std::stoi(line.substr(k + 8)));
+  }
+  EXPECT_EQ(lines, 360u);
+  EXPECT_EQ(seen.size(), 360u) << "no episode lost or duplicated";
+  EXPECT_TRUE(fs::exists(out / "summary.json"));
+  EXPECT_TRUE(fs::exists(out / "error_cdf.png"));
+  // Shards merge into the same set.
+  const fs::path s0 = Temp("shard0"), s1 = Temp("shard1"), merged = Temp("merged");
+  ASSERT_EQ(Blocks("simulate --split dev --shard 0/2 --models " + models.string() + " --out " + s0.string() + kData).code, 0);
+  ASSERT_EQ(Blocks("simulate --split dev --shard 1/2 --models " + models.string() + " --out " + s1.string() + kData).code, 0);
+  ASSERT_EQ(Blocks("merge " + s0.string() + " " + s1.string() + " --out " + merged.string()).code, 0);
+  EXPECT_EQ(CountLines(merged / "episodes.jsonl"), 360u);
+  for (const auto& d : {models, out, s0, s1, merged}) fs::remove_all(d);
 }
 
 }  // namespace

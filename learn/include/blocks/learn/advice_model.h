@@ -31,7 +31,7 @@ class AdviceSetup {
   // Gives correct quadrant advice about each example's gold coordinate where give[b] is set.
   void AddQuadrantAdvice(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
                          const std::string& predicts, const std::vector<int>& give, SentenceSet set, Rng* rng,
-                         BaselineBatch<float>* batch) const;
+                         BaselineBatch<float>* batch, std::vector<std::string>* given = nullptr) const;
   // The same with explicit sentences (free text, e.g. typed by a user); "" = no advice.
   void AddSentences(const Vocabulary& vocabulary, const std::vector<std::string>& sentences,
                     BaselineBatch<float>* batch) const;
@@ -54,6 +54,8 @@ struct AdviceEvalResult {
   int advised = 0;             // instructions that got advice
   int inside = 0;              // advised predictions that land inside the advised quadrant
   std::vector<int> advised_mask;  // per instruction
+  std::vector<std::string> advice;  // per instruction: the sentence given ("" = none)
+  Eigen::Matrix3Xd predictions;     // (3, N) m, final
   double inside_rate() const { return advised > 0 ? static_cast<double>(inside) / advised : 0.0; }
 };
 
