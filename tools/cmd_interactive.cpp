@@ -81,15 +81,7 @@ void RunInteractive(const InteractiveOpts& o) {
     tgt = pt.Predict(w, instruction);
     if (!advice_text.empty()) {
       const bool about_source = AdviceIsAboutSource(advice_text);
-      const learn::BaselinePredictor& p = about_source ? ps : pt;
-      learn::Example ex;
-      ex.world = w;
-      ex.instruction = instruction;
-      ex.source.setZero();
-      ex.target.setZero();
-      (about_source ? src : tgt) = p.Predict({&ex}, [&](learn::BaselineBatch<float>* b, size_t) {
-        advice.setup->AddSentences(p.model().vocabulary, {advice_text}, b);
-      }).col(0);
+      (about_source ? src : tgt) = PredictWithAdvice(about_source ? ps : pt, *advice.setup, w, instruction, advice_text);
     }
     have_prediction = true;
     const fs::path img = show("prediction", simulator.State(), simulator.ChooseSourceBlock(ToSim(src)));

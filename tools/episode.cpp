@@ -12,6 +12,20 @@ namespace blocks::tools {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
+Eigen::Vector3d PredictWithAdvice(const learn::BaselinePredictor& predictor, const learn::AdviceSetup& setup,
+                                  const learn::World& world, const std::string& instruction, const std::string& advice) {
+  learn::Example ex;
+  ex.world = world;
+  ex.instruction = instruction;
+  ex.source.setZero();
+  ex.target.setZero();
+  return predictor
+      .Predict({&ex}, [&](learn::BaselineBatch<float>* b, size_t) {
+        setup.AddSentences(predictor.model().vocabulary, {advice}, b);
+      })
+      .col(0);
+}
+
 bool AdviceIsAboutSource(const std::string& advice) {
   const auto t = learn::Tokenize(advice);
   auto has = [&](const char* w) { return std::find(t.begin(), t.end(), w) != t.end(); };
@@ -84,16 +98,7 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
       const auto g = learn::Ground(*advice.grounding, in.advice, about_source ? src : tgt);
       if (!g.understood) throw std::invalid_argument("advice \"" + in.advice + "\" not understood: " + g.reason);
     }
-    const learn::BaselinePredictor& p = about_source ? ps : pt;
-    learn::Example ex;
-    ex.world = in.world;
-    ex.instruction = in.instruction;
-    ex.source.setZero();
-    ex.target.setZero();
-    const Eigen::Vector3d advised = p.Predict({&ex}, [&](learn::BaselineBatch<float>* b, size_t) {
-      advice.setup->AddSentences(p.model().vocabulary, {in.advice}, b);
-    }).col(0);
-    (about_source ? src : tgt) = advised;
+    (about_source ? src : tgt) = PredictWithAdvice(about_source ? ps : pt, *advice.setup, in.world, in.instruction, in.advice);
     rec["advice"] = {{"text", in.advice}, {"applies_to", about_source ? "source" : "target"}};
   }
   rec["prediction"] = {{"source", Point(src)}, {"target", Point(tgt)}};

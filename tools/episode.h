@@ -34,6 +34,10 @@ render::Scene EpisodeScene(const sim::WorldModel& world_model, const sim::WorldS
                            const std::optional<Eigen::Vector3d>& gold_target, const learn::GroundingModel* grounding,
                            const std::string& advice, const std::vector<std::string>& caption);
 
+// One prediction of `predictor`'s quantity with an advice sentence added.
+Eigen::Vector3d PredictWithAdvice(const learn::BaselinePredictor& predictor, const learn::AdviceSetup& setup,
+                                  const learn::World& world, const std::string& instruction, const std::string& advice);
+
 // Which model an advice sentence is about: the target unless it names the block/source and not
 // the target.
 bool AdviceIsAboutSource(const std::string& advice);
