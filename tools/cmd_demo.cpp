@@ -118,8 +118,12 @@ void RunDemo(const DemoOptions& o) {
     in.instruction = ex.instruction;
     in.gold_source = ex.source;
     in.gold_target = ex.target;
-    const std::string correct = learn::RestrictiveSentence(learn::QuadrantOf(ex.target), learn::AdviceSubject::kTarget,
-                                                           learn::SentenceSet::kTest, &rng);
+    // A held-out paraphrase that names the target (some paraphrases say "the block's region").
+    std::string correct;
+    do {
+      correct = learn::RestrictiveSentence(learn::QuadrantOf(ex.target), learn::AdviceSubject::kTarget,
+                                           learn::SentenceSet::kTest, &rng);
+    } while (AdviceIsAboutSource(correct));
     struct Run {
       const char* label;
       const ModelPair* models;
