@@ -28,3 +28,6 @@ set(BLOCKS_TEST_LIBS "")
 blocks_test(test_cli tools/test_cli.cpp)
 add_dependencies(test_cli blocks)
 target_compile_definitions(test_cli PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
+
+set(BLOCKS_TEST_LIBS blocks_sim blocks_learn nlohmann_json::nlohmann_json)
+blocks_test(test_scenes tools/test_scenes.cpp ${PROJECT_SOURCE_DIR}/tools/scene_file.cpp)

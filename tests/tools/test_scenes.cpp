@@ -1,0 +1,64 @@
+// The hand-written scenes in scenes/: valid files, and every gold move in them executes in physics
+// and lands on its target (a regression bound on physical placement error).
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "../../tools/convert.h"
+#include "../../tools/scene_file.h"
+#include "blocks/sim/simulator.h"
+
+namespace blocks::tools {
+namespace {
+
+namespace fs = std::filesystem;
+
+TEST(Scenes, HandWrittenScenesLoadAndTheirGoldMovesLand) {
+  int scenes = 0, moves = 0;
+  for (const auto& e : fs::directory_iterator(fs::path(BLOCKS_SOURCE_DIR) / "scenes")) {
+    if (e.path().extension() != ".json") continue;
+    ++scenes;
+    const SceneFile sf = LoadSceneFile(e.path());
+    sim::Simulator s(sim::WorldModel{}, ToSimPositions(WorldFromScene(sf)));
+    ASSERT_TRUE(s.Settle()) << e.path();
+    for (const auto& ins : sf.instructions) {
+      ASSERT_TRUE(ins.source && ins.target) << e.path() << ": " << ins.text;
+      const sim::Vec3 src{(*ins.source)[0], (*ins.source)[1], (*ins.source)[2]};
+      const sim::Vec3 tgt{(*ins.target)[0], (*ins.target)[1], (*ins.target)[2]};
+      const sim::MoveResult r = s.ExecuteMove({src, tgt});
+      EXPECT_LT(sim::Distance(r.grasp_point, src) / learn::kBlockSide, 0.05) << e.path() << ": " << ins.text;
+      EXPECT_LT(sim::Distance(r.rest_position, tgt) / learn::kBlockSide, 0.25) << e.path() << ": " << ins.text;
+      EXPECT_EQ(r.fallen, 0) << e.path() << ": " << ins.text;
+      ++moves;
+    }
+  }
+  EXPECT_GE(scenes, 3);
+  EXPECT_GE(moves, 6);
+}
+
+TEST(Scenes, UnknownFieldsAndBadValuesAreNamed) {
+  const fs::path f = fs::temp_directory_path() / "blocks_scene_bad.json";
+  auto error_of = [&](const std::string& text) {
+    std::ofstream(f) << text;
+    try {
+      LoadSceneFile(f);
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error_of(R"({"format": "blocks-scene-1", "blocks": [{"position": [0, 0.0762, 0]}], "colour": 1})")
+                .find("unknown field 'colour'"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"({"format": "blocks-scene-1", "blocks": [{"position": [0, "a", 0]}]})").find("blocks[0].position[1]"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"({"format": "blocks-scene-1", "blocks": []})").find("non-empty"), std::string::npos);
+  EXPECT_NE(error_of(R"({"format": "blocks-scene-1", "blocks": [{"position": [0, 0.0762, 0]}], "instructions": [{"text": " "}]})")
+                .find("empty instruction"),
+            std::string::npos);
+  EXPECT_NE(error_of(R"({"blocks": [{"position": [0, 0.0762, 0]}]})").find("'format'"), std::string::npos);
+  fs::remove(f);
+}
+
+}  // namespace
+}  // namespace blocks::tools
