@@ -56,15 +56,6 @@ void RunInteractive(const InteractiveOpts& o) {
   Eigen::Vector3d src = Eigen::Vector3d::Zero(), tgt = Eigen::Vector3d::Zero();
   bool have_prediction = false;
   int step = 0, image = 0;
-  auto current_world = [&] {
-    learn::World w;
-    const sim::WorldState st = simulator.State();
-    w.num_blocks = static_cast<int>(st.blocks.size());
-    for (int k = 0; k < w.num_blocks; ++k)
-      w.xyz.col(k) << st.blocks[static_cast<size_t>(k)].position.x, st.blocks[static_cast<size_t>(k)].position.y,
-          st.blocks[static_cast<size_t>(k)].position.z;
-    return w;
-  };
   auto show = [&](const std::string& label, const sim::WorldState& st, int highlighted) {
     std::vector<std::string> caption = {label + ": " + instruction};
     if (!advice_text.empty()) caption.push_back("advice: " + advice_text);
@@ -76,7 +67,7 @@ void RunInteractive(const InteractiveOpts& o) {
     return p;
   };
   auto predict = [&] {
-    const learn::World w = current_world();
+    const learn::World w = WorldFromState(simulator.State());
     src = ps.Predict(w, instruction);
     tgt = pt.Predict(w, instruction);
     if (!advice_text.empty()) {
@@ -102,7 +93,7 @@ void RunInteractive(const InteractiveOpts& o) {
           continue;
         }
         const sim::MoveResult m = simulator.ExecuteMove({ToSim(src), ToSim(tgt)});
-        const Eigen::Vector3d rest(m.rest_position.x, m.rest_position.y, m.rest_position.z);
+        const Eigen::Vector3d rest = FromSim(m.rest_position);
         const fs::path img = show("after", simulator.State(), m.moved_block);
         std::printf("executed: block %d came to rest at (%.3f, %.3f, %.3f), %.2f block lengths from the predicted target%s; "
                     "%d block(s) fell; image %s\n",

@@ -36,7 +36,6 @@ struct SimulateOpts {
   int jobs = 1;
 };
 
-json Point(const Eigen::Vector3d& p) { return json::array({p.x(), p.y(), p.z()}); }
 
 // Reads complete JSON lines; a torn last line (an interrupted write) is cut off the file.
 std::vector<json> ReadEpisodes(const fs::path& file, bool repair) {
@@ -188,13 +187,13 @@ void RunSimulate(const SimulateOpts& o) {
         s.Settle();
         const sim::WorldState before = s.State();
         const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(tgt)});
-        const Eigen::Vector3d rest(m.rest_position.x, m.rest_position.y, m.rest_position.z);
+        const Eigen::Vector3d rest = FromSim(m.rest_position);
         rec = {{"index", i}, {"task", ex.task}, {"move", ex.move}, {"instruction", ex.instruction},
                {"protocol", o.protocol}, {"advice", {{"source", as[static_cast<size_t>(i)]}, {"target", at[static_cast<size_t>(i)]}}},
-               {"prediction", {{"source", Point(src)}, {"target", Point(tgt)}}},
-               {"gold", {{"source", Point(ex.source)}, {"target", Point(ex.target)}}}, {"gold_block", ex.moved_block},
+               {"prediction", {{"source", JsonPoint(src)}, {"target", JsonPoint(tgt)}}},
+               {"gold", {{"source", JsonPoint(ex.source)}, {"target", JsonPoint(ex.target)}}}, {"gold_block", ex.moved_block},
                {"model_error", {{"source", learn::BlockDistance(src, ex.source)}, {"target", learn::BlockDistance(tgt, ex.target)}}},
-               {"physics", {{"grasped_block", m.moved_block}, {"rest_position", Point(rest)},
+               {"physics", {{"grasped_block", m.moved_block}, {"rest_position", JsonPoint(rest)},
                             {"placement_error_vs_gold", learn::BlockDistance(rest, ex.target)},
                             {"placement_error_vs_prediction", learn::BlockDistance(rest, tgt)},
                             {"max_other_displacement", m.max_other_displacement / learn::kBlockSide},

@@ -12,6 +12,16 @@ namespace blocks::tools {
 
 inline sim::Vec3 ToSim(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
+inline Eigen::Vector3d FromSim(const sim::Vec3& v) { return {v.x, v.y, v.z}; }
+
+// The board of a simulated state (block centres; orientations are dropped).
+inline learn::World WorldFromState(const sim::WorldState& s) {
+  learn::World w;
+  w.num_blocks = static_cast<int>(s.blocks.size());
+  for (int k = 0; k < w.num_blocks; ++k) w.xyz.col(k) = FromSim(s.blocks[static_cast<size_t>(k)].position);
+  return w;
+}
+
 inline std::vector<sim::Vec3> ToSimPositions(const learn::World& w) {
   std::vector<sim::Vec3> out;
   for (int k = 0; k < w.num_blocks; ++k) out.push_back(ToSim(w.xyz.col(k)));

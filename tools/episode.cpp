@@ -34,7 +34,6 @@ bool AdviceIsAboutSource(const std::string& advice) {
 
 namespace {
 
-json Point(const Eigen::Vector3d& p) { return json::array({p.x(), p.y(), p.z()}); }
 std::array<double, 3> Arr(const Eigen::Vector3d& p) { return {p.x(), p.y(), p.z()}; }
 std::string Fmt(const char* f, double v) {
   char b[64];
@@ -46,18 +45,20 @@ std::string Fmt(const char* f, double v) {
 void AddGroundedRegion(const learn::GroundingModel& g, const std::string& advice, render::Scene* scene) {
   const int n = 16;
   const double cell = 2 * learn::kBoardHalf / n;
+  std::vector<Eigen::Vector3d> centres;
   for (int i = 0; i < n; ++i)
-    for (int j = 0; j < n; ++j) {
-      const Eigen::Vector3d c(-learn::kBoardHalf + (i + 0.5) * cell, 0.0762, -learn::kBoardHalf + (j + 0.5) * cell);
-      if (learn::Ground(g, advice, c).inside_probability > 0.5) {
-        render::Region r;
-        r.x_min = c.x() - cell / 2;
-        r.x_max = c.x() + cell / 2;
-        r.z_min = c.z() - cell / 2;
-        r.z_max = c.z() + cell / 2;
-        scene->regions.push_back(r);
-      }
-    }
+    for (int j = 0; j < n; ++j)
+      centres.emplace_back(-learn::kBoardHalf + (i + 0.5) * cell, 0.0762, -learn::kBoardHalf + (j + 0.5) * cell);
+  const learn::GroundResults grounded = learn::Ground(g, advice, centres);
+  for (size_t k = 0; k < grounded.inside_probability.size(); ++k) {
+    if (grounded.inside_probability[k] <= 0.5) continue;
+    render::Region r;
+    r.x_min = centres[k].x() - cell / 2;
+    r.x_max = centres[k].x() + cell / 2;
+    r.z_min = centres[k].z() - cell / 2;
+    r.z_max = centres[k].z() + cell / 2;
+    scene->regions.push_back(r);
+  }
 }
 
 }  // namespace
@@ -89,7 +90,7 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
   rec["name"] = in.name;
   rec["instruction"] = in.instruction;
   rec["models"] = models.dir.string();
-  rec["prediction_without_advice"] = {{"source", Point(src)}, {"target", Point(tgt)}};
+  rec["prediction_without_advice"] = {{"source", JsonPoint(src)}, {"target", JsonPoint(tgt)}};
   bool about_source = false;
   if (!in.advice.empty()) {
     if (!advice.setup) throw std::invalid_argument(models.dir.string() + ": these models take no advice (train advice --protocol M5)");
@@ -101,7 +102,7 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
     (about_source ? src : tgt) = PredictWithAdvice(about_source ? ps : pt, *advice.setup, in.world, in.instruction, in.advice);
     rec["advice"] = {{"text", in.advice}, {"applies_to", about_source ? "source" : "target"}};
   }
-  rec["prediction"] = {{"source", Point(src)}, {"target", Point(tgt)}};
+  rec["prediction"] = {{"source", JsonPoint(src)}, {"target", JsonPoint(tgt)}};
   if (in.gold_source) rec["model_error"]["source"] = learn::BlockDistance(src, *in.gold_source);
   if (in.gold_target) rec["model_error"]["target"] = learn::BlockDistance(tgt, *in.gold_target);
 
@@ -111,9 +112,9 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
   const int grasp = s.ChooseSourceBlock(ToSim(src));
   const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(tgt)});
   const sim::WorldState after = s.State();
-  const Eigen::Vector3d rest(m.rest_position.x, m.rest_position.y, m.rest_position.z);
+  const Eigen::Vector3d rest = FromSim(m.rest_position);
   rec["physics"] = {{"grasped_block", m.moved_block},
-                    {"rest_position", Point(rest)},
+                    {"rest_position", JsonPoint(rest)},
                     {"placement_error_vs_prediction", learn::BlockDistance(rest, tgt)},
                     {"target_clamped", m.target_clamped},
                     {"max_other_displacement", m.max_other_displacement / learn::kBlockSide},

@@ -34,6 +34,9 @@ render::Scene EpisodeScene(const sim::WorldModel& world_model, const sim::WorldS
                            const std::optional<Eigen::Vector3d>& gold_target, const learn::GroundingModel* grounding,
                            const std::string& advice, const std::vector<std::string>& caption);
 
+// [x, y, z] for JSON records.
+inline nlohmann::json JsonPoint(const Eigen::Vector3d& p) { return nlohmann::json::array({p.x(), p.y(), p.z()}); }
+
 // One prediction of `predictor`'s quantity with an advice sentence added.
 Eigen::Vector3d PredictWithAdvice(const learn::BaselinePredictor& predictor, const learn::AdviceSetup& setup,
                                   const learn::World& world, const std::string& instruction, const std::string& advice);

@@ -334,9 +334,10 @@ Eigen::VectorXf AdviceFeatures(const GroundingModel& m, const std::string& advic
   return c.feat.col(0);
 }
 
-GroundResult Ground(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point) {
-  GroundResult r;
-  if (!point.allFinite()) throw std::invalid_argument("point is not finite");
+GroundResults Ground(const GroundingModel& m, const std::string& advice, const std::vector<Eigen::Vector3d>& points) {
+  GroundResults r;
+  for (const auto& p : points)
+    if (!p.allFinite()) throw std::invalid_argument("point is not finite");
   constexpr size_t kMaxAdviceChars = 200;
   if (advice.size() > kMaxAdviceChars) {
     r.reason = "advice is longer than " + std::to_string(kMaxAdviceChars) + " characters";
@@ -361,31 +362,42 @@ GroundResult Ground(const GroundingModel& m, const std::string& advice, const Ei
   }
   GroundingBatch<float> b;
   b.tokens = {ids};
-  // Probe grid over the board plus the point itself (last column).
-  const int g = 9;
-  b.points.resize(3, g * g + 1);
+  // One forward pass: a probe grid over the board (for the confidence check), then the points.
+  const int g = 9, probes = g * g;
+  const int n = probes + static_cast<int>(points.size());
+  b.points.resize(3, n);
   for (int i = 0; i < g; ++i)
     for (int j = 0; j < g; ++j)
       b.points.col(i * g + j) << static_cast<float>(-0.7 + 1.4 * i / (g - 1)), 0.0762f,
           static_cast<float>(-0.7 + 1.4 * j / (g - 1));
-  b.points.col(g * g) = point.cast<float>();
-  b.owner.assign(static_cast<size_t>(g * g + 1), 0);
-  b.label.assign(static_cast<size_t>(g * g + 1), 0);
+  for (size_t k = 0; k < points.size(); ++k) b.points.col(probes + static_cast<Eigen::Index>(k)) = points[k].cast<float>();
+  b.owner.assign(static_cast<size_t>(n), 0);
+  b.label.assign(static_cast<size_t>(n), 0);
   b.corrective_goal = b.points;
   GroundingCache<float> c;
   GroundingForward(m.config, m.params, b, &c);
   if (m.config.kind == GroundingKind::kRestrictive) {
     double conf = 0;
-    for (int i = 0; i < g * g; ++i) conf += std::abs(c.probs(1, i) - 0.5f);
-    conf /= g * g;
-    r.inside_probability = c.probs(1, g * g);
+    for (int i = 0; i < probes; ++i) conf += std::abs(c.probs(1, i) - 0.5f);
+    conf /= probes;
+    for (int k = probes; k < n; ++k) r.inside_probability.push_back(c.probs(1, k));
     r.understood = conf >= 0.4;
     if (!r.understood) r.reason = "the model is not confident about this advice over the board";
   } else {
-    r.corrected = c.out.col(g * g).cast<double>();
+    for (int k = probes; k < n; ++k) r.corrected.push_back(c.out.col(k).cast<double>());
     r.understood = true;
   }
   if (r.understood && !unknown.empty()) r.reason = "ignored unknown words: " + unknown;
+  return r;
+}
+
+GroundResult Ground(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point) {
+  const GroundResults all = Ground(m, advice, std::vector<Eigen::Vector3d>{point});
+  GroundResult r;
+  r.understood = all.understood;
+  r.reason = all.reason;
+  if (!all.inside_probability.empty()) r.inside_probability = all.inside_probability[0];
+  if (!all.corrected.empty()) r.corrected = all.corrected[0];
   return r;
 }
 

@@ -24,10 +24,8 @@ Vocabulary BuildVocabulary(const Split& train, int min_count, bool with_advice_w
 }
 
 namespace {
-bool UsesAdviceWords(const TrainConfig& c) { return c.advice != nullptr && c.advice->protocol() == AdviceProtocol::kM4; }
-}  // namespace
 
-namespace {
+bool UsesAdviceWords(const TrainConfig& c) { return c.advice != nullptr && c.advice->protocol() == AdviceProtocol::kM4; }
 
 using Clock = std::chrono::steady_clock;
 

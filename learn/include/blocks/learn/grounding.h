@@ -129,6 +129,15 @@ struct GroundResult {
 };
 GroundResult Ground(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point);
 
+// The same for many points in one forward pass (the sentence is encoded once).
+struct GroundResults {
+  bool understood = false;
+  std::string reason;
+  std::vector<double> inside_probability;   // restrictive, per point
+  std::vector<Eigen::Vector3d> corrected;   // corrective, per point, m
+};
+GroundResults Ground(const GroundingModel& m, const std::string& advice, const std::vector<Eigen::Vector3d>& points);
+
 // Advice features (F) of one sentence with the frozen model; throws on an empty sentence.
 Eigen::VectorXf AdviceFeatures(const GroundingModel& m, const std::string& advice);
 
