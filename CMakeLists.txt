@@ -10,6 +10,7 @@ endif()
 
 option(BLOCKS_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(BLOCKS_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+option(BLOCKS_SANITIZE_THREAD "Build with ThreadSanitizer (the LSTM engine, simulate --jobs)" OFF)
 option(BLOCKS_WERROR "Treat warnings as errors (on in CI)" OFF)
 # The training kernels are Eigen GEMMs; AVX2/FMA roughly doubles their speed. Off for portable
 # binaries. Results stay deterministic for a given build.
@@ -31,6 +32,10 @@ endif()
 if(BLOCKS_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(BLOCKS_SANITIZE_THREAD)
+  add_compile_options(-fsanitize=thread)
+  add_link_options(-fsanitize=thread)
 endif()
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

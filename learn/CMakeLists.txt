@@ -5,6 +5,7 @@ add_library(blocks_learn
   src/layers.cpp
   src/optim.cpp
   src/baseline.cpp
+  src/lstm_engine.cpp
   src/model_io.cpp
   src/train.cpp
   src/advice.cpp

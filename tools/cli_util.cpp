@@ -3,6 +3,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <thread>
 
 #include "blocks/learn/model_io.h"
 
@@ -13,6 +14,8 @@ namespace fs = std::filesystem;
 fs::path ResolveData(const std::string& flag) {
   return learn::FindDataDir(flag.empty() ? std::nullopt : std::optional<fs::path>(flag));
 }
+
+int InteractiveThreads() { return std::thread::hardware_concurrency() >= 2 ? 2 : 1; }
 
 std::string FormatDuration(double seconds) {
   if (!std::isfinite(seconds) || seconds < 0) return "?";

@@ -16,6 +16,9 @@ namespace blocks::tools {
 std::filesystem::path ResolveData(const std::string& flag);
 
 std::string FormatDuration(double seconds);  // "1m05s"
+// Threads for single-instruction prediction (see learn::LstmEngine): 2 where the machine has them;
+// the result does not depend on it.
+int InteractiveThreads();
 
 // Source and target models of one trained set (`DIR/source.blkm`, `DIR/target.blkm`).
 struct ModelPair {

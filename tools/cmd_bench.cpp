@@ -85,18 +85,25 @@ void RunBench(const BenchOptions& o) {
               "%.0f%% of the 1-core GEMM); %.2f s per epoch of both models on 2 cores (%.2f s per model-epoch)\n",
               tokens, flop_per_epoch / 1e9, one, flop_per_epoch / one / 1e9, 100 * flop_per_epoch / one / 1e9 / gemm1,
               pair, pair / 2);
-  // Prediction latency: one instruction at a time, as an interactive session runs it.
+  // Prediction latency: one instruction at a time, as an interactive session runs it, with the
+  // LSTM on one core and split over two (LstmEngine).
   const learn::BaselinePredictor predictor(model);
-  int n = 0;
-  t0 = Clock::now();
-  while (Since(t0) < 1.0 || n < 100) {
-    const auto& ex = dev.examples[static_cast<size_t>(n) % dev.examples.size()];
-    volatile double sink = predictor.Predict(ex.world, ex.instruction)[0];
-    (void)sink;
-    ++n;
-  }
-  const double latency_ms = Since(t0) / n * 1e3;
-  std::printf("prediction latency: %.3f ms per instruction (single instruction, 1 core)\n", latency_ms);
+  auto latency = [&](const learn::BaselinePredictor& p) {
+    for (size_t i = 0; i < 20; ++i) (void)p.Predict(dev.examples[i].world, dev.examples[i].instruction);  // warm-up
+    int n = 0;
+    const auto start = Clock::now();
+    while (Since(start) < 1.0 || n < 100) {
+      const auto& ex = dev.examples[static_cast<size_t>(n) % dev.examples.size()];
+      volatile double sink = p.Predict(ex.world, ex.instruction)[0];
+      (void)sink;
+      ++n;
+    }
+    return Since(start) / n * 1e3;
+  };
+  const double latency_ms = latency(predictor);
+  const double latency2_ms = latency(learn::BaselinePredictor(model, 2));
+  std::printf("prediction latency: %.3f ms per instruction on 1 core, %.3f ms with the LSTM split over 2 cores\n",
+              latency_ms, latency2_ms);
   // Batched: the whole dev split at once, as eval and simulate run it.
   std::vector<const learn::Example*> all;
   for (const auto& ex : dev.examples) all.push_back(&ex);
@@ -121,6 +128,7 @@ void RunBench(const BenchOptions& o) {
                       {"lstm_gflops_1core", flop_per_epoch / one / 1e9},
                       {"fraction_of_gemm_1core", flop_per_epoch / one / 1e9 / gemm1},
                       {"predict_ms_per_instruction", latency_ms},
+                      {"predict_ms_per_instruction_2cores", latency2_ms},
                       {"batched_predict_ms_per_instruction", batched_ms}};
   if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
 }

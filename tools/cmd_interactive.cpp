@@ -47,7 +47,7 @@ void RunInteractive(const InteractiveOpts& o) {
   }
   fs::create_directories(o.out);
   if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
-  const learn::BaselinePredictor ps(models.source), pt(models.target);
+  const learn::BaselinePredictor ps(models.source, InteractiveThreads()), pt(models.target, InteractiveThreads());
   sim::Simulator simulator(sim::WorldModel{}, ToSimPositions(world));
   simulator.Settle();
   render::Renderer renderer;

@@ -83,7 +83,7 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
                          render::Renderer* renderer, const render::RenderOptions& options, const fs::path& out_dir) {
   if (in.instruction.find_first_not_of(" \t\r\n") == std::string::npos)
     throw std::invalid_argument("empty instruction");
-  const learn::BaselinePredictor ps(models.source), pt(models.target);
+  const learn::BaselinePredictor ps(models.source, InteractiveThreads()), pt(models.target, InteractiveThreads());
   Eigen::Vector3d src = ps.Predict(in.world, in.instruction);
   Eigen::Vector3d tgt = pt.Predict(in.world, in.instruction);
   json rec;

@@ -55,13 +55,12 @@ void PackBatch(const BaselineBatch<T>& batch, BaselineCache<T>* c) {
   c->lstm.layout = PackSequences(batch.tokens, &c->order, &c->ids);
 }
 
-// Everything after the LSTM: last hidden state, dropout, the two softmax heads, the loss.
+// Everything after the LSTM's last hidden state (c.last): advice, dropout, the two softmax heads, the loss.
 template <typename T>
 T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
                const Mat<T>* dropout_mask, BaselineCache<T>* cache) {
   BaselineCache<T>& c = *cache;
   const int nb = batch.size();
-  GatherLastHidden(c.lstm, c.order, batch.tokens, &c.last);
   if (config.advice_dim > 0 && !batch.has_advice.empty()) {
     BLOCKS_CHECK(batch.advice.rows() == config.advice_dim && batch.advice.cols() == nb, "advice features shape");
     for (int b = 0; b < nb; ++b)
@@ -105,17 +104,24 @@ T BaselineForward(const BaselineConfig& config, const BaselineParams<T>& params,
   PackBatch(batch, cache);
   EmbeddingForward(params.embedding, cache->ids, &cache->x);
   LstmForward(params.lstm, cache->x, cache->lstm.layout, &cache->lstm);
+  GatherLastHidden(cache->lstm, cache->order, batch.tokens, &cache->last);
   return HeadsForward(config, params, batch, dropout_mask, cache);
 }
 
 void BaselineForwardTabulated(const BaselineConfig& config, const BaselineParams<float>& params,
                               const MatF& word_gates, const BaselineBatch<float>& batch,
-                              BaselineCache<float>* cache) {
+                              BaselineCache<float>* cache, LstmEngine* engine) {
+  if (engine != nullptr && batch.size() == 1) {
+    cache->last = engine->LastHidden(batch.tokens[0]);
+    HeadsForward(config, params, batch, static_cast<const MatF*>(nullptr), cache);
+    return;
+  }
   PackBatch(batch, cache);
   MatF gates(word_gates.rows(), static_cast<Eigen::Index>(cache->ids.size()));
   for (size_t i = 0; i < cache->ids.size(); ++i) gates.col(static_cast<Eigen::Index>(i)) = word_gates.col(cache->ids[i]);
   const PackedLayout layout = cache->lstm.layout;
   LstmForwardProjected(params.lstm, std::move(gates), layout, &cache->lstm);
+  GatherLastHidden(cache->lstm, cache->order, batch.tokens, &cache->last);
   HeadsForward(config, params, batch, static_cast<const MatF*>(nullptr), cache);
 }
 
@@ -253,9 +259,18 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
   return batch;
 }
 
-BaselinePredictor::BaselinePredictor(const BaselineModel& model) : model_(model) {
+BaselinePredictor::BaselinePredictor(const BaselineModel& model, int threads) : model_(model), threads_(threads) {
+  if (threads < 1) throw std::invalid_argument("predictor threads " + std::to_string(threads) + " (>= 1 expected)");
   word_gates_.noalias() = model.params.lstm.wx * model.params.embedding.table;
   word_gates_.colwise() += model.params.lstm.b.col(0);
+}
+
+BaselinePredictor::~BaselinePredictor() = default;
+
+LstmEngine* BaselinePredictor::Engine() const {
+  // Built on the first single instruction: batch-only users (eval, simulate) never pay for it.
+  std::call_once(engine_once_, [this] { engine_ = std::make_unique<LstmEngine>(model_.params.lstm, word_gates_, threads_); });
+  return engine_.get();
 }
 
 Eigen::Matrix3Xd BaselinePredictor::Predict(const std::vector<const Example*>& examples, const Decorator& decorate) const {
@@ -267,7 +282,8 @@ Eigen::Matrix3Xd BaselinePredictor::Predict(const std::vector<const Example*>& e
     const std::vector<const Example*> chunk(first, first + static_cast<std::ptrdiff_t>(std::min(kChunk, examples.size() - i)));
     auto batch = MakeBatch(model_.vocabulary, chunk, model_.predicts, model_.config.slots);
     if (decorate) decorate(&batch, i);
-    BaselineForwardTabulated(model_.config, model_.params, word_gates_, batch, &cache);
+    BaselineForwardTabulated(model_.config, model_.params, word_gates_, batch, &cache,
+                             chunk.size() == 1 ? Engine() : nullptr);
     out.middleCols(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(chunk.size())) = cache.prediction.cast<double>();
   }
   return out;

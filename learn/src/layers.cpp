@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "activations.h"
+
 namespace blocks::learn {
 
 // ---- Linear ---------------------------------------------------------------------------------
@@ -138,16 +140,6 @@ void ScatterLastHidden(const LstmCache<T>& c, const std::vector<int>& order, con
   }
 }
 
-namespace {
-
-// sigmoid(x) = (1 + tanh(x/2)) / 2: Eigen vectorises tanh.
-template <typename Derived>
-void SigmoidInPlace(Eigen::MatrixBase<Derived>&& a) {
-  using T = typename Derived::Scalar;
-  a = (T(0.5) * (T(0.5) * a.array()).tanh() + T(0.5)).matrix();
-}
-
-}  // namespace
 
 template <typename T>
 void LstmForwardProjected(const LstmParams<T>& p, Mat<T>&& input_gates, const PackedLayout& layout,

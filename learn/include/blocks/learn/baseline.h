@@ -8,12 +8,15 @@
 #pragma once
 
 #include <functional>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <type_traits>
 #include <vector>
 
 #include "blocks/learn/data.h"
 #include "blocks/learn/layers.h"
+#include "blocks/learn/lstm_engine.h"
 #include "blocks/learn/tokenizer.h"
 
 namespace blocks::learn {
@@ -126,7 +129,11 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
 // model, which must outlive it.
 class BaselinePredictor {
  public:
-  explicit BaselinePredictor(const BaselineModel& model);
+  // `threads` (1 or 2) serve single instructions (see LstmEngine); batches run on the calling thread.
+  explicit BaselinePredictor(const BaselineModel& model, int threads = 1);
+  ~BaselinePredictor();
+  BaselinePredictor(const BaselinePredictor&) = delete;
+  BaselinePredictor& operator=(const BaselinePredictor&) = delete;
   // Predictions (3, N) m for the examples, no dropout. `decorate(batch, first)` may add advice
   // to each batch of examples [first, first + batch->size()) before the forward pass.
   using Decorator = std::function<void(BaselineBatch<float>*, size_t first)>;
@@ -137,13 +144,19 @@ class BaselinePredictor {
   const BaselineModel& model() const { return model_; }
 
  private:
+  LstmEngine* Engine() const;
+
   const BaselineModel& model_;
+  int threads_ = 1;
   MatF word_gates_;  // (4H, V) wx * embedding.table + b
+  mutable std::once_flag engine_once_;
+  mutable std::unique_ptr<LstmEngine> engine_;
 };
 
 // Forward pass with input gates taken from a per-word table (see BaselinePredictor); no dropout.
+// A batch of one goes through `engine` when given (then only cache->last and the heads are filled).
 void BaselineForwardTabulated(const BaselineConfig& config, const BaselineParams<float>& params,
                               const MatF& word_gates, const BaselineBatch<float>& batch,
-                              BaselineCache<float>* cache);
+                              BaselineCache<float>* cache, LstmEngine* engine = nullptr);
 
 }  // namespace blocks::learn

@@ -15,6 +15,7 @@ template <typename T>
 using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic>;
 using MatF = Mat<float>;
 using MatD = Mat<double>;
+using VecF = Eigen::VectorXf;
 
 // A parameter (or gradient, or optimiser moment) by name; the pointer is non-owning.
 template <typename T>
