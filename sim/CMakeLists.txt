@@ -1,6 +1,7 @@
 add_library(blocks_sim
   src/simulator.cpp
   src/render_scene.cpp
+  src/placement.cpp
 )
 target_include_directories(blocks_sim PUBLIC include PRIVATE src)
 # Bullet stays private: no Bullet type appears in sim's public headers.

@@ -18,6 +18,7 @@ target_link_libraries(test_train_golden PRIVATE nlohmann_json::nlohmann_json)
 
 set(BLOCKS_TEST_LIBS blocks_sim)
 blocks_test(test_simulator sim/test_simulator.cpp)
+blocks_test(test_placement sim/test_placement.cpp)
 
 set(BLOCKS_TEST_LIBS blocks_sim blocks_learn)
 blocks_test(test_replay_dev sim/test_replay_dev.cpp)
@@ -28,6 +29,7 @@ blocks_test(test_renderer render/test_renderer.cpp)
 set(BLOCKS_TEST_LIBS "")
 blocks_test(test_cli tools/test_cli.cpp)
 add_dependencies(test_cli blocks)
+target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_cli PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
 set(BLOCKS_TEST_LIBS blocks_sim blocks_learn nlohmann_json::nlohmann_json)

@@ -15,6 +15,7 @@ struct EpisodeOpts {
   std::string models, scene, instruction, data, split = "test", advice, out, view = "top";
   int index = -1;
   int size = 512;
+  bool no_follow = false;
 };
 
 void RunEpisodeCommand(const EpisodeOpts& o) {
@@ -48,6 +49,7 @@ void RunEpisodeCommand(const EpisodeOpts& o) {
     in.name = o.split + " " + std::to_string(o.index);
   }
   in.advice = o.advice;
+  in.follow = !o.no_follow;
   fs::create_directories(o.out);
   if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
   render::Renderer renderer;
@@ -70,6 +72,7 @@ void RegisterEpisode(CLI::App* app) {
   cmd->add_option("--split", o->split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
   cmd->add_option("--index", o->index, "Instruction index in the split")->check(CLI::NonNegativeNumber);
   cmd->add_option("--advice", o->advice, "Advice text (advice models only)");
+  cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
   cmd->add_option("--view", o->view, "top or perspective")->check(CLI::IsMember({"top", "perspective"}));
   cmd->add_option("--size", o->size, "Image side in px")->check(CLI::Range(16, 4096));
   cmd->add_option("--out", o->out, "Output directory")->required();

@@ -1,4 +1,5 @@
 // `blocks eval`: the paper-shaped table of source/target median and mean errors.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -40,34 +41,51 @@ void RunEval(const EvalOptions& o) {
     if (advice.setup) {
       // Advice models: the protocol a person follows (advice only where the unadvised prediction is
       // in the wrong quadrant), and advice always given.
-      for (const auto mode : {learn::AdviceMode::kWhenWrong, learn::AdviceMode::kAlways}) {
-        const auto rs = learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed);
-        const auto rt = learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1);
-        int any = 0;
-        for (size_t i = 0; i < rs.advised_mask.size(); ++i) any += rs.advised_mask[i] || rt.advised_mask[i];
-        const bool always = mode == learn::AdviceMode::kAlways;
-        const std::string label = pair.source.name + (always ? " always" : "") + " (" +
-                                  std::filesystem::path(m).filename().string() + ")";
-        std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n",
-                    label.c_str(), rs.error.median, rs.error.mean, rt.error.median, rt.error.mean, rs.advised, rt.advised,
-                    any, 100 * rs.inside_rate(), 100 * rt.inside_rate());
-        if (!always) {
-          std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", ("  (" + pair.source.name + " before advice)").c_str(),
-                      rs.without.median, rs.without.mean, rt.without.median, rt.without.mean);
-          PairScore sc{rs.error, rt.error};
-          if (by_name[pair.source.name].empty()) names.push_back(pair.source.name);
-          by_name[pair.source.name].push_back(sc);
+      // With a restrictive grounding model (M5), also the agent that follows its advice
+      // (learn::FollowRestrictiveAdvice), as a separate "+follow" row: the network is the same.
+      const learn::GroundingModel* grounding = advice.setup->grounding();
+      for (const bool follow : {false, true}) {
+        if (follow && grounding == nullptr) continue;
+        for (const auto mode : {learn::AdviceMode::kWhenWrong, learn::AdviceMode::kAlways}) {
+          const learn::GroundingModel* f = follow ? grounding : nullptr;
+          const auto rs = learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed, f);
+          const auto rt = learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1, f);
+          int any = 0;
+          for (size_t i = 0; i < rs.advised_mask.size(); ++i) any += rs.advised_mask[i] || rt.advised_mask[i];
+          const bool always = mode == learn::AdviceMode::kAlways;
+          const std::string name = pair.source.name + (follow ? "+follow" : "");
+          const std::string label = name + (always ? " always" : "") + " (" +
+                                    std::filesystem::path(m).filename().string() + ")";
+          std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n",
+                      label.c_str(), rs.error.median, rs.error.mean, rt.error.median, rt.error.mean, rs.advised,
+                      rt.advised, any, 100 * rs.inside_rate(), 100 * rt.inside_rate());
+          if (!always) {
+            if (!follow)
+              std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", ("  (" + pair.source.name + " before advice)").c_str(),
+                          rs.without.median, rs.without.mean, rt.without.median, rt.without.mean);
+            PairScore sc{rs.error, rt.error};
+            if (by_name[name].empty()) names.push_back(name);
+            by_name[name].push_back(sc);
+          }
+          auto side = [&](const learn::AdviceEvalResult& r, int epoch) {
+            const double n = std::max(1, r.advised);
+            return nlohmann::json{{"median", r.error.median},
+                                  {"mean", r.error.mean},
+                                  {"advised", r.advised},
+                                  {"inside_advised_quadrant", r.inside_rate()},
+                                  {"inside_advised_quadrant_network", r.inside_network / n},
+                                  {"moved_by_following", r.followed_moved},
+                                  {"epoch", epoch},
+                                  {"before_advice", {{"median", r.without.median}, {"mean", r.without.mean}}}};
+          };
+          rows.push_back({{"model", name + (always ? "-always" : "")},
+                          {"dir", m},
+                          {"mode", always ? "always" : "when-wrong"},
+                          {"follow", follow},
+                          {"advised", any},
+                          {"source", side(rs, pair.source.epoch)},
+                          {"target", side(rt, pair.target.epoch)}});
         }
-        rows.push_back({{"model", pair.source.name + (always ? "-always" : "")},
-                        {"dir", m},
-                        {"mode", always ? "always" : "when-wrong"},
-                        {"advised", any},
-                        {"source", {{"median", rs.error.median}, {"mean", rs.error.mean}, {"advised", rs.advised},
-                                    {"inside_advised_quadrant", rs.inside_rate()}, {"epoch", pair.source.epoch},
-                                    {"before_advice", {{"median", rs.without.median}, {"mean", rs.without.mean}}}}},
-                        {"target", {{"median", rt.error.median}, {"mean", rt.error.mean}, {"advised", rt.advised},
-                                    {"inside_advised_quadrant", rt.inside_rate()}, {"epoch", pair.target.epoch},
-                                    {"before_advice", {{"median", rt.without.median}, {"mean", rt.without.mean}}}}}});
       }
       continue;
     }

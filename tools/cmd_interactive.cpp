@@ -20,6 +20,7 @@ namespace {
 struct InteractiveOpts {
   std::string models, scene, data, split = "test", out = "out/interactive";
   int index = -1;
+  bool no_follow = false;
 };
 
 std::string Trim(const std::string& s) {
@@ -72,7 +73,12 @@ void RunInteractive(const InteractiveOpts& o) {
     tgt = pt.Predict(w, instruction);
     if (!advice_text.empty()) {
       const bool about_source = AdviceIsAboutSource(advice_text);
-      (about_source ? src : tgt) = PredictWithAdvice(about_source ? ps : pt, *advice.setup, w, instruction, advice_text);
+      const AdvisedPrediction a = PredictWithAdvice(about_source ? ps : pt, *advice.setup, w, instruction, advice_text,
+                                                    o.no_follow ? nullptr : advice.grounding.get());
+      (about_source ? src : tgt) = a.point;
+      if (a.moved)
+        std::printf("the network's advised %s (%.3f, %.3f, %.3f) was outside the advised region: moved into it\n",
+                    about_source ? "source" : "target", a.network.x(), a.network.y(), a.network.z());
     }
     have_prediction = true;
     const fs::path img = show("prediction", simulator.State(), simulator.ChooseSourceBlock(ToSim(src)));
@@ -92,7 +98,17 @@ void RunInteractive(const InteractiveOpts& o) {
           std::printf("nothing to execute: type an instruction first\n");
           continue;
         }
-        const sim::MoveResult m = simulator.ExecuteMove({ToSim(src), ToSim(tgt)});
+        Eigen::Vector3d place = tgt;
+        if (!advice_text.empty() && !o.no_follow && advice.grounding && !AdviceIsAboutSource(advice_text)) {
+          const auto found = StablePlacementInAdvice(simulator, simulator.ChooseSourceBlock(ToSim(src)), tgt,
+                                                     *advice.grounding, advice_text);
+          if (found && (*found - tgt).norm() > 1e-9) {
+            place = *found;
+            std::printf("placing at (%.3f, %.3f, %.3f): the nearest stable spot inside the advised region\n", place.x(),
+                        place.y(), place.z());
+          }
+        }
+        const sim::MoveResult m = simulator.ExecuteMove({ToSim(src), ToSim(place)});
         const Eigen::Vector3d rest = FromSim(m.rest_position);
         const fs::path img = show("after", simulator.State(), m.moved_block);
         std::printf("executed: block %d came to rest at (%.3f, %.3f, %.3f), %.2f block lengths from the predicted target%s; "
@@ -150,6 +166,7 @@ void RegisterInteractive(CLI::App* app) {
   cmd->add_option("--split", o->split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
   cmd->add_option("--index", o->index, "Instruction index whose board to start from")->check(CLI::NonNegativeNumber);
   cmd->add_option("--out", o->out, "Directory for the images");
+  cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
   cmd->callback([o] { RunInteractive(*o); });
 }
 

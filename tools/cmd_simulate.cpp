@@ -33,6 +33,7 @@ extern "C" void OnSigint(int) { g_interrupted = true; }
 struct SimulateOpts {
   std::string models, split = "test", protocol = "none", out, data, shard = "0/1";
   bool images = false;
+  bool no_follow = false;
   int jobs = 1;
 };
 
@@ -128,7 +129,8 @@ void RunSimulate(const SimulateOpts& o) {
   fs::create_directories(o.out);
   if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
   const json meta = {{"models", fs::absolute(o.models).lexically_normal().string()}, {"split", o.split},
-                     {"protocol", o.protocol}, {"shard", o.shard}, {"images", o.images}};
+                     {"protocol", o.protocol}, {"shard", o.shard}, {"images", o.images},
+                     {"follow", o.protocol == "M5" && !o.no_follow}};
   const fs::path meta_file = fs::path(o.out) / "run.json";
   if (fs::exists(meta_file)) {
     std::ifstream in(meta_file);
@@ -149,8 +151,10 @@ void RunSimulate(const SimulateOpts& o) {
   Eigen::Matrix3Xd ps, pt;
   std::vector<std::string> as(exs.size()), at(exs.size());
   if (o.protocol == "M5") {
-    auto rs = learn::EvaluateWithAdvice(models.source, *advice.setup, split, learn::AdviceMode::kWhenWrong, 1);
-    auto rt = learn::EvaluateWithAdvice(models.target, *advice.setup, split, learn::AdviceMode::kWhenWrong, 2);
+    // Following needs the restrictive grounding model (M5 has it; M4 does not).
+    const learn::GroundingModel* follow = o.no_follow ? nullptr : advice.setup->grounding();
+    auto rs = learn::EvaluateWithAdvice(models.source, *advice.setup, split, learn::AdviceMode::kWhenWrong, 1, follow);
+    auto rt = learn::EvaluateWithAdvice(models.target, *advice.setup, split, learn::AdviceMode::kWhenWrong, 2, follow);
     ps = rs.predictions;
     pt = rt.predictions;
     as = rs.advice;
@@ -305,6 +309,7 @@ void RegisterSimulate(CLI::App* app) {
   cmd->add_option("--out", o->out, "Output directory (resumes an interrupted run)")->required();
   cmd->add_option("--data", o->data, "Data directory");
   cmd->add_flag("--images", o->images, "Also render images/episode_N.png");
+  cmd->add_flag("--no-follow", o->no_follow, "M5: use the network's advised predictions as they are (no FollowRestrictiveAdvice)");
   cmd->add_option("--jobs", o->jobs, "Parallel episodes")->check(CLI::Range(1, 64));
   cmd->add_option("--shard", o->shard, "i/n: run only episodes with index % n == i (for batch schedulers)");
   cmd->callback([o] { RunSimulate(*o); });

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "blocks/learn/model_io.h"
+#include "blocks/sim/placement.h"
 #include "blocks/sim/render_scene.h"
 #include "blocks/sim/simulator.h"
 #include "convert.h"
@@ -12,18 +13,42 @@ namespace blocks::tools {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-Eigen::Vector3d PredictWithAdvice(const learn::BaselinePredictor& predictor, const learn::AdviceSetup& setup,
-                                  const learn::World& world, const std::string& instruction, const std::string& advice) {
+AdvisedPrediction PredictWithAdvice(const learn::BaselinePredictor& predictor, const learn::AdviceSetup& setup,
+                                    const learn::World& world, const std::string& instruction,
+                                    const std::string& advice, const learn::GroundingModel* follow) {
   learn::Example ex;
   ex.world = world;
   ex.instruction = instruction;
   ex.source.setZero();
   ex.target.setZero();
-  return predictor
-      .Predict({&ex}, [&](learn::BaselineBatch<float>* b, size_t) {
-        setup.AddSentences(predictor.model().vocabulary, {advice}, b);
-      })
-      .col(0);
+  AdvisedPrediction r;
+  r.network = predictor
+                  .Predict({&ex}, [&](learn::BaselineBatch<float>* b, size_t) {
+                    setup.AddSentences(predictor.model().vocabulary, {advice}, b);
+                  })
+                  .col(0);
+  r.point = r.network;
+  if (follow != nullptr && follow->config.kind == learn::GroundingKind::kRestrictive) {
+    const learn::FollowResult f = learn::FollowRestrictiveAdvice(*follow, advice, r.network);
+    if (!f.understood) throw std::invalid_argument("advice \"" + advice + "\" not understood: " + f.reason);
+    r.point = f.point;
+    r.moved = f.moved;
+  }
+  return r;
+}
+
+std::optional<Eigen::Vector3d> StablePlacementInAdvice(const sim::Simulator& simulator, int moving_block,
+                                                     const Eigen::Vector3d& target, const learn::GroundingModel& grounding,
+                                                     const std::string& advice) {
+  sim::PlacementQuery q;
+  q.moving_block = moving_block;
+  q.near = ToSim(target);
+  std::vector<Eigen::Vector3d> candidates;
+  for (const sim::Vec3& c : sim::StablePlacements(simulator.model(), simulator.State(), q)) candidates.push_back(FromSim(c));
+  const learn::RegionCheck check = learn::CheckInsideWithMargin(grounding, advice, candidates);
+  const auto it = std::find(check.accepted.begin(), check.accepted.end(), true);
+  if (it == check.accepted.end()) return std::nullopt;
+  return candidates[static_cast<size_t>(it - check.accepted.begin())];
 }
 
 bool AdviceIsAboutSource(const std::string& advice) {
@@ -91,7 +116,7 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
   rec["instruction"] = in.instruction;
   rec["models"] = models.dir.string();
   rec["prediction_without_advice"] = {{"source", JsonPoint(src)}, {"target", JsonPoint(tgt)}};
-  bool about_source = false;
+  bool about_source = false, followed = false;
   if (!in.advice.empty()) {
     if (!advice.setup) throw std::invalid_argument(models.dir.string() + ": these models take no advice (train advice --protocol M5)");
     about_source = AdviceIsAboutSource(in.advice);
@@ -99,10 +124,19 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
       const auto g = learn::Ground(*advice.grounding, in.advice, about_source ? src : tgt);
       if (!g.understood) throw std::invalid_argument("advice \"" + in.advice + "\" not understood: " + g.reason);
     }
-    (about_source ? src : tgt) = PredictWithAdvice(about_source ? ps : pt, *advice.setup, in.world, in.instruction, in.advice);
-    rec["advice"] = {{"text", in.advice}, {"applies_to", about_source ? "source" : "target"}};
+    const AdvisedPrediction a = PredictWithAdvice(about_source ? ps : pt, *advice.setup, in.world, in.instruction,
+                                                  in.advice, in.follow ? advice.grounding.get() : nullptr);
+    (about_source ? src : tgt) = a.point;
+    followed = in.follow && advice.grounding != nullptr;
+    rec["advice"] = {{"text", in.advice},
+                     {"applies_to", about_source ? "source" : "target"},
+                     {"network_prediction", JsonPoint(a.network)},
+                     {"followed", in.follow && advice.grounding != nullptr},
+                     {"moved_into_region", a.moved}};
   }
   rec["prediction"] = {{"source", JsonPoint(src)}, {"target", JsonPoint(tgt)}};
+  if (in.gold_source) rec["gold"]["source"] = JsonPoint(*in.gold_source);
+  if (in.gold_target) rec["gold"]["target"] = JsonPoint(*in.gold_target);
   if (in.gold_source) rec["model_error"]["source"] = learn::BlockDistance(src, *in.gold_source);
   if (in.gold_target) rec["model_error"]["target"] = learn::BlockDistance(tgt, *in.gold_target);
 
@@ -110,7 +144,14 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
   s.Settle();
   const sim::WorldState before = s.State();
   const int grasp = s.ChooseSourceBlock(ToSim(src));
-  const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(tgt)});
+  Eigen::Vector3d place = tgt;
+  if (followed && !about_source) {
+    const auto found = StablePlacementInAdvice(s, grasp, tgt, *advice.grounding, in.advice);
+    if (found) place = *found;
+    rec["advice"]["placement"] = JsonPoint(place);
+    rec["advice"]["placement_found"] = found.has_value();
+  }
+  const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(place)});
   const sim::WorldState after = s.State();
   const Eigen::Vector3d rest = FromSim(m.rest_position);
   rec["physics"] = {{"grasped_block", m.moved_block},

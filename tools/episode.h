@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "blocks/render/renderer.h"
+#include "blocks/sim/simulator.h"
 #include "blocks/sim/types.h"
 #include "cli_util.h"
 
@@ -19,6 +20,7 @@ struct EpisodeInput {
   std::string instruction;
   std::optional<Eigen::Vector3d> gold_source, gold_target;  // m
   std::string advice;  // "" = none
+  bool follow = true;  // the advised prediction follows the advice (learn::FollowRestrictiveAdvice)
   std::string name;
 };
 
@@ -37,9 +39,24 @@ render::Scene EpisodeScene(const sim::WorldModel& world_model, const sim::WorldS
 // [x, y, z] for JSON records.
 inline nlohmann::json JsonPoint(const Eigen::Vector3d& p) { return nlohmann::json::array({p.x(), p.y(), p.z()}); }
 
-// One prediction of `predictor`'s quantity with an advice sentence added.
-Eigen::Vector3d PredictWithAdvice(const learn::BaselinePredictor& predictor, const learn::AdviceSetup& setup,
-                                  const learn::World& world, const std::string& instruction, const std::string& advice);
+// One prediction of `predictor`'s quantity with an advice sentence added; with `follow` (a
+// restrictive grounding model) the network's prediction then follows the advice.
+struct AdvisedPrediction {
+  Eigen::Vector3d network = Eigen::Vector3d::Zero();  // m, the network's advised prediction
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();    // m, after following (= network without)
+  bool moved = false;                                 // following moved it into the region
+};
+AdvisedPrediction PredictWithAdvice(const learn::BaselinePredictor& predictor, const learn::AdviceSetup& setup,
+                                    const learn::World& world, const std::string& instruction,
+                                    const std::string& advice, const learn::GroundingModel* follow);
+
+// Following advice about the target, the block goes down at the stable placement (clear table or
+// a stack's top, sim::StablePlacements) nearest `target` that the advice's region holds with the
+// margin (learn::CheckInsideWithMargin): lowered half onto another block, it would tip off,
+// possibly out of the region. nullopt when no such placement exists.
+std::optional<Eigen::Vector3d> StablePlacementInAdvice(const sim::Simulator& simulator, int moving_block,
+                                                     const Eigen::Vector3d& target, const learn::GroundingModel& grounding,
+                                                     const std::string& advice);
 
 // Which model an advice sentence is about: the target unless it names the block/source and not
 // the target.

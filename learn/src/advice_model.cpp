@@ -68,7 +68,7 @@ void AdviceSetup::AddQuadrantAdvice(const Vocabulary& vocabulary, const std::vec
 }
 
 AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
-                                    AdviceMode mode, uint64_t seed) {
+                                    AdviceMode mode, uint64_t seed, const GroundingModel* follow) {
   std::vector<const Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);
   const bool source = model.predicts == "source";
@@ -97,8 +97,18 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
     });
     for (size_t i = 0; i < exs.size(); ++i)
       if (give[i]) {
-        final_pred.col(static_cast<Eigen::Index>(i)) = second.col(static_cast<Eigen::Index>(i));
-        r.inside += RegionOf(QuadrantOf(gold(i))).Contains(second.col(static_cast<Eigen::Index>(i)));
+        const auto col = static_cast<Eigen::Index>(i);
+        const Region advised = RegionOf(QuadrantOf(gold(i)));
+        r.inside_network += advised.Contains(second.col(col));
+        Eigen::Vector3d p = second.col(col);
+        if (follow != nullptr) {
+          const FollowResult f = FollowRestrictiveAdvice(*follow, r.advice[i], p);
+          BLOCKS_CHECK(f.understood, "template advice not understood: '" + r.advice[i] + "' (" + f.reason + ")");
+          p = f.point;
+          r.followed_moved += f.moved;
+        }
+        final_pred.col(col) = p;
+        r.inside += advised.Contains(p);
       }
   }
   std::vector<double> e0, e1;

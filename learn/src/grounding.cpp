@@ -4,8 +4,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
+#include <tuple>
 
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/optim.h"
@@ -398,6 +400,109 @@ GroundResult Ground(const GroundingModel& m, const std::string& advice, const Ei
   r.reason = all.reason;
   if (!all.inside_probability.empty()) r.inside_probability = all.inside_probability[0];
   if (!all.corrected.empty()) r.corrected = all.corrected[0];
+  return r;
+}
+
+namespace {
+
+// A point and its four neighbours `margin` away in x and z: accepted with margin when all five are.
+constexpr size_t kMarginProbes = 5;
+void AppendMarginProbes(const Eigen::Vector3d& p, double margin, std::vector<Eigen::Vector3d>* out) {
+  out->push_back(p);
+  for (const double d : {-margin, margin}) {
+    out->push_back(p + Eigen::Vector3d(d, 0, 0));
+    out->push_back(p + Eigen::Vector3d(0, 0, d));
+  }
+}
+bool AcceptedProbes(const std::vector<double>& prob, size_t first) {
+  for (size_t k = first; k < first + kMarginProbes; ++k)
+    if (!(prob[k] > kFollowConfidence)) return false;
+  return true;
+}
+void CheckRestrictive(const GroundingModel& m, double margin) {
+  if (m.config.kind != GroundingKind::kRestrictive)
+    throw std::invalid_argument("following advice needs a restrictive grounding model");
+  if (!(margin >= 0 && margin < kBoardHalf)) throw std::invalid_argument("follow margin " + std::to_string(margin) + " m");
+}
+
+}  // namespace
+
+RegionCheck CheckInsideWithMargin(const GroundingModel& m, const std::string& advice,
+                                  const std::vector<Eigen::Vector3d>& points, double margin) {
+  CheckRestrictive(m, margin);
+  std::vector<Eigen::Vector3d> pts;
+  pts.reserve(points.size() * kMarginProbes);
+  for (const auto& p : points) {
+    if (!p.allFinite()) throw std::invalid_argument("point to check against advice is not finite");
+    AppendMarginProbes(p, margin, &pts);
+  }
+  const GroundResults g = Ground(m, advice, pts);
+  RegionCheck r;
+  r.understood = g.understood;
+  r.reason = g.reason;
+  if (!g.understood) return r;
+  for (size_t i = 0; i < points.size(); ++i) r.accepted.push_back(AcceptedProbes(g.inside_probability, i * kMarginProbes));
+  return r;
+}
+
+FollowResult FollowRestrictiveAdvice(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point,
+                                     double margin) {
+  CheckRestrictive(m, margin);
+  if (!point.allFinite()) throw std::invalid_argument("point to follow advice from is not finite");
+  const int n = static_cast<int>(std::lround(2 * kBoardHalf / kFollowGridStep)) + 1;  // grid cells per side
+  const int reach = static_cast<int>(std::ceil(margin / kFollowGridStep - 1e-9));   // margin in cells
+  auto coord = [&](int i) { return -kBoardHalf + kFollowGridStep * i; };
+  // Every region of the advice language lies on the board, so first onto the board.
+  const Eigen::Vector3d on_board(std::clamp(point.x(), -kBoardHalf, kBoardHalf), point.y(),
+                                 std::clamp(point.z(), -kBoardHalf, kBoardHalf));
+  std::vector<Eigen::Vector3d> pts;
+  pts.reserve(static_cast<size_t>(n * n) + kMarginProbes);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) pts.emplace_back(coord(i), point.y(), coord(j));  // (x_i, z_j)
+  AppendMarginProbes(on_board, margin, &pts);
+  const GroundResults g = Ground(m, advice, pts);
+  FollowResult r;
+  r.understood = g.understood;
+  r.reason = g.reason;
+  r.point = point;
+  if (!g.understood) return r;
+  const auto& p = g.inside_probability;
+  if (AcceptedProbes(p, pts.size() - kMarginProbes)) {
+    r.moved = on_board != point;
+    r.point = on_board;
+    return r;
+  }
+  // Erode the accepted grid by the margin (square neighbourhood; cells off the board do not
+  // reject, so the board's edge is no boundary of the region), then take the nearest cell.
+  auto accepted = [&](int i, int j) { return i < 0 || j < 0 || i >= n || j >= n || p[static_cast<size_t>(i * n + j)] > kFollowConfidence;
+  };
+  auto best = [&](int erode) {
+    double best_d2 = std::numeric_limits<double>::infinity();
+    Eigen::Vector3d best_p = point;
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j) {
+        if (!accepted(i, j)) continue;
+        bool ok = true;
+        for (int di = -erode; di <= erode && ok; ++di)
+          for (int dj = -erode; dj <= erode && ok; ++dj) ok = accepted(i + di, j + dj);
+        if (!ok) continue;
+        const double d2 = std::pow(coord(i) - on_board.x(), 2) + std::pow(coord(j) - on_board.z(), 2);
+        if (d2 < best_d2) {
+          best_d2 = d2;
+          best_p = Eigen::Vector3d(coord(i), point.y(), coord(j));
+        }
+      }
+    return std::make_pair(best_d2 < std::numeric_limits<double>::infinity(), best_p);
+  };
+  auto [found, q] = best(reach);
+  if (!found) std::tie(found, q) = best(0);  // a region narrower than the margin
+  if (!found) {
+    r.understood = false;
+    r.reason = "the advice's region holds no point of the board";
+    return r;
+  }
+  r.moved = true;
+  r.point = q;
   return r;
 }
 

@@ -1,6 +1,10 @@
 // The advice language, the grounding models (gradients, understanding) and the fused M5 model.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
+#include <cmath>
+
 #include <set>
 
 #include "blocks/learn/advice_model.h"
@@ -119,6 +123,49 @@ TEST(Grounding, UngroundableAdviceIsReportedNotUsed) {
   EXPECT_GT(ok.inside_probability, 0.5);
   EXPECT_LT(Ground(m, "In the lower left.", p).inside_probability, 0.5);
   EXPECT_THROW(AdviceFeatures(m, ""), std::invalid_argument);
+}
+
+TEST(Grounding, FollowingAdviceMovesAPredictionIntoTheAdvisedQuadrant) {
+  // Following is only as good as the model's boundaries: a longer run than SmallGrounding's, with
+  // the full run's coordinate scale and learning-rate decay (see `blocks train grounding`).
+  static const GroundingModel m = [] {
+    GroundingTrainConfig tc;
+    tc.steps = 3000;
+    tc.coordinate_scale = 200;
+    tc.final_lr_fraction = 0.01;
+    return TrainGrounding(GroundingKind::kRestrictive, tc, nullptr);
+  }();
+  const double margin = 0.06;
+  Rng rng(21);
+  int moved = 0;
+  for (int k = 0; k < 40; ++k) {
+    const Eigen::Vector3d p(rng.Uniform(-0.75, 0.75), 0.0762, rng.Uniform(-0.75, 0.75));
+    const RegionName q = std::array{RegionName::kUpperLeft, RegionName::kUpperRight, RegionName::kLowerLeft,
+                                    RegionName::kLowerRight}[static_cast<size_t>(k % 4)];
+    const std::string advice = RestrictiveSentence(q, AdviceSubject::kTarget, SentenceSet::kTrain, &rng);
+    const FollowResult f = FollowRestrictiveAdvice(m, advice, p, margin);
+    ASSERT_TRUE(f.understood) << advice << ": " << f.reason;
+    const Region r = RegionOf(q);
+    EXPECT_TRUE(r.Contains(f.point)) << advice << ": (" << p.transpose() << ") -> (" << f.point.transpose() << ")";
+    EXPECT_EQ(f.point.y(), p.y()) << "the height is the network's";
+    // Moved no farther than to the quadrant shrunk by the margin, give or take the model's fuzz,
+    // its confidence band (kFollowConfidence; ~0.1 m wide after 3000 steps) and the grid; a point
+    // already well inside stays.
+    const Eigen::Vector3d nearest(std::clamp(p.x(), r.x_min + margin, r.x_max - margin), p.y(),
+                                  std::clamp(p.z(), r.z_min + margin, r.z_max - margin));
+    EXPECT_LT((f.point - p).norm(), (nearest - p).norm() + 0.15) << advice << ": (" << p.transpose() << ")";
+    if ((nearest - p).norm() == 0 && std::abs(p.x()) > 0.25 && std::abs(p.z()) > 0.25) {
+      EXPECT_FALSE(f.moved) << advice;
+    }
+    moved += f.moved;
+  }
+  EXPECT_GT(moved, 20) << "three in four random points start outside the advised quadrant";
+  EXPECT_THROW(FollowRestrictiveAdvice(m, "in the upper left", Eigen::Vector3d(NAN, 0, 0)), std::invalid_argument);
+  EXPECT_FALSE(FollowRestrictiveAdvice(m, "florp", Eigen::Vector3d(0.1, 0.0762, 0.1)).understood);
+  // Off the board: first onto it.
+  const FollowResult off = FollowRestrictiveAdvice(m, "The target is in the upper right.", Eigen::Vector3d(1.5, 0.0762, 0.6), margin);
+  EXPECT_TRUE(RegionOf(RegionName::kUpperRight).Contains(off.point)) << off.point.transpose();
+  EXPECT_TRUE(off.moved);
 }
 
 TEST(AdviceModel, M5TrainingLeavesTheFrozenGroundingUnchanged) {

@@ -11,6 +11,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 
 namespace {
 
@@ -120,6 +121,49 @@ TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
   r = Blocks("episode --models " + m5.string() + " --split dev --index 0 --advice \"\" --out " + Temp("ep").string() + kData);
   EXPECT_EQ(r.code, 2) << "mismatch is caught before any episode";
   for (const auto& p : {g1, g2, m5}) fs::remove_all(p);
+}
+
+// Regression test of the whole pipeline (prediction, advice, following, physics): episodes of the
+// test split given correct quadrant advice about the target end with the block inside that quadrant.
+TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
+  const fs::path g = Temp("follow_g"), m5 = Temp("follow_m5");
+  ASSERT_EQ(Blocks("train grounding --kind restrictive --steps 3000 --coordinate-scale 200 --final-lr 0.01 "
+                   "--eval-points 100 --seed 3 --out " + g.string()).code, 0);
+  ASSERT_EQ(Blocks("train advice --protocol M5 --epochs 1 --grounding " + (g / "restrictive.blkm").string() + " --out " +
+                   m5.string() + kData).code, 0);
+  // One held-out paraphrase and one training template per episode.
+  const std::array<std::string, 2> forms = {"Somewhere in the ", "The target is in the "};
+  int moved = 0, episodes = 0;
+  for (const int index : {0, 90, 180, 270, 360, 450, 540, 630}) {
+    const fs::path plain = Temp("follow_plain");
+    ASSERT_EQ(Blocks("episode --models " + m5.string() + " --split test --index " + std::to_string(index) + " --out " +
+                     plain.string() + kData).code, 0);
+    std::ifstream in0(plain / "episode.json");
+    const nlohmann::json first = nlohmann::json::parse(in0);
+    const double gx = first["gold"]["target"][0], gz = first["gold"]["target"][2];
+    const std::string quadrant = std::string(gz >= 0 ? "upper" : "lower") + (gx >= 0 ? " right" : " left");
+    for (const auto& form : forms) {
+      const fs::path out = Temp("follow_ep");
+      const std::string advice = form + quadrant + ".";
+      const CliRun r = Blocks("episode --models " + m5.string() + " --split test --index " + std::to_string(index) +
+                              " --advice \"" + advice + "\" --out " + out.string() + kData);
+      ASSERT_EQ(r.code, 0) << r.output;
+      std::ifstream in(out / "episode.json");
+      const nlohmann::json rec = nlohmann::json::parse(in);
+      EXPECT_EQ(rec["advice"]["applies_to"], "target") << advice;
+      const double x = rec["physics"]["rest_position"][0], z = rec["physics"]["rest_position"][2];
+      EXPECT_TRUE((x >= 0) == (gx >= 0) && (z >= 0) == (gz >= 0))
+          << "test " << index << ", \"" << advice << "\": block at rest at x " << x << ", z " << z;
+      moved += rec["advice"]["moved_into_region"].get<bool>();
+      ++episodes;
+      fs::remove_all(out);
+    }
+    fs::remove_all(plain);
+  }
+  EXPECT_GT(moved, 0) << "a one-epoch network's advised prediction is often outside; following must have acted";
+  EXPECT_EQ(episodes, 16);
+  fs::remove_all(g);
+  fs::remove_all(m5);
 }
 
 size_t CountLines(const fs::path& f) {

@@ -52,15 +52,19 @@ struct AdviceEvalResult {
   ErrorSummary error;          // final predictions
   ErrorSummary without;        // before any advice
   int advised = 0;             // instructions that got advice
-  int inside = 0;              // advised predictions that land inside the advised quadrant
+  int inside = 0;              // advised final predictions inside the advised quadrant
+  int inside_network = 0;      // the same for the network's advised predictions, before following
+  int followed_moved = 0;      // advised predictions moved by FollowRestrictiveAdvice
   std::vector<int> advised_mask;  // per instruction
   std::vector<std::string> advice;  // per instruction: the sentence given ("" = none)
   Eigen::Matrix3Xd predictions;     // (3, N) m, final
   double inside_rate() const { return advised > 0 ? static_cast<double>(inside) / advised : 0.0; }
 };
 
-// Test-time protocol on `split` with held-out paraphrase sentences (SentenceSet::kTest).
+// Test-time protocol on `split` with held-out paraphrase sentences (SentenceSet::kTest). With
+// `follow` (a restrictive grounding model), each advised prediction then follows its advice
+// (FollowRestrictiveAdvice): the agent checks its answer against what it was told.
 AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
-                                    AdviceMode mode, uint64_t seed);
+                                    AdviceMode mode, uint64_t seed, const GroundingModel* follow = nullptr);
 
 }  // namespace blocks::learn

@@ -138,6 +138,36 @@ struct GroundResults {
 };
 GroundResults Ground(const GroundingModel& m, const std::string& advice, const std::vector<Eigen::Vector3d>& points);
 
+// Following restrictive advice: the region is wherever the grounding model says "inside" with
+// probability above `kFollowConfidence` (on a grid of `kFollowGridStep` over the board, at the
+// point's height). A point accepted with `margin` to spare in x and z is kept; otherwise it moves,
+// in x and z, to the nearest grid point accepted with that margin. The default margin, half a
+// block, puts the whole block inside the region; it and the confidence were chosen on dev (see
+// docs/RESULTS.md) and also absorb the model's fuzzy boundary. Nothing about the region is hard-coded, so any restrictive
+// sentence the model grounds (halves, quadrants, point-centred regions) can be followed.
+inline constexpr double kFollowGridStep = 0.02;  // m
+inline constexpr double kFollowMargin = 0.0762;  // m, half a block side
+inline constexpr double kFollowConfidence = 0.9;
+struct FollowResult {
+  bool understood = false;
+  std::string reason;            // why not understood, or notes (ignored unknown words)
+  bool moved = false;            // the point was outside the region (with the margin)
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();  // m, the followed point
+};
+// Throws std::invalid_argument for a corrective model or a non-finite point.
+FollowResult FollowRestrictiveAdvice(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point,
+                                     double margin = kFollowMargin);
+
+// Whether each point is accepted by restrictive advice with `margin` to spare (as
+// FollowRestrictiveAdvice decides), in one forward pass. Throws like FollowRestrictiveAdvice.
+struct RegionCheck {
+  bool understood = false;
+  std::string reason;
+  std::vector<bool> accepted;  // per point (empty when not understood)
+};
+RegionCheck CheckInsideWithMargin(const GroundingModel& m, const std::string& advice,
+                                  const std::vector<Eigen::Vector3d>& points, double margin = kFollowMargin);
+
 // Advice features (F) of one sentence with the frozen model; throws on an empty sentence.
 Eigen::VectorXf AdviceFeatures(const GroundingModel& m, const std::string& advice);
 
