@@ -62,6 +62,16 @@ AdviceContext LoadAdvice(const ModelPair& models) {
   return a;
 }
 
+std::unique_ptr<learn::GroundingModel> LoadCorrective(const ModelPair& models, const std::string& file) {
+  const fs::path f = file.empty() ? models.dir / "corrective.blkm" : fs::path(file);
+  if (file.empty() && !fs::exists(f)) return nullptr;
+  auto m = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(f));
+  if (m->config.kind != learn::GroundingKind::kCorrective)
+    throw std::invalid_argument(f.string() + ": not a corrective grounding model (" +
+                                learn::GroundingKindName(m->config.kind) + ")");
+  return m;
+}
+
 PairScore ScorePair(const ModelPair& models, const learn::Split& split) {
   std::vector<const learn::Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);

@@ -36,6 +36,9 @@ struct AdviceContext {
   std::unique_ptr<learn::AdviceSetup> setup;
 };
 AdviceContext LoadAdvice(const ModelPair& models);
+// A corrective grounding model for "move it down" (any model pair can take it: it acts on the
+// predicted coordinate): `file` if given, else `DIR/corrective.blkm` if present, else null.
+std::unique_ptr<learn::GroundingModel> LoadCorrective(const ModelPair& models, const std::string& file);
 
 struct PairScore {
   learn::ErrorSummary source;

@@ -1,6 +1,7 @@
 // `blocks demo`: the main job. Finds the data, trains (or reuses) quick baseline and advice models,
 // evaluates them, and runs a few test episodes with and without advice through physics and the
 // renderer, writing their images to out/demo/.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 
@@ -104,6 +105,13 @@ void RunDemo(const DemoOptions& o) {
               rt.without.median, rt.without.mean);
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (advised %d / %d)\n", "M5 ours (demo), advice when wrong",
               rs.error.median, rs.error.mean, rt.error.median, rt.error.mean, rs.advised, rt.advised);
+  // The agent that follows its advice (learn::FollowRestrictiveAdvice), as the episodes below run.
+  const auto follow_s = learn::EvaluateWithAdvice(m5.source, *advice.setup, test, learn::AdviceMode::kWhenWrong, 1, advice.grounding.get());
+  const auto follow_t = learn::EvaluateWithAdvice(m5.target, *advice.setup, test, learn::AdviceMode::kWhenWrong, 2, advice.grounding.get());
+  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (inside the advised quadrant %.0f%% / %.0f%%, network alone %.0f%% / %.0f%%)\n",
+              "M5+follow ours (demo), when wrong", follow_s.error.median, follow_s.error.mean, follow_t.error.median, follow_t.error.mean,
+              100 * follow_s.inside_rate(), 100 * follow_t.inside_rate(), 100.0 * rs.inside_network / std::max(1, rs.advised),
+              100.0 * rt.inside_network / std::max(1, rt.advised));
 
   // Episodes: the first instruction of the first few test moves, with and without advice.
   render::Renderer renderer;

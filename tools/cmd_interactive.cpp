@@ -1,9 +1,12 @@
 // `blocks interactive`: a terminal session. Type an instruction to see the prediction (and a
 // freshly rendered image); type restrictive advice ("the target is in the lower left") to see the
-// advised prediction; "go" executes the move in physics and renders the result; "quit" ends.
+// advised prediction, corrective advice ("move it down") to shift it, or "retry" for the next most
+// likely quadrant; "go" executes the move in physics and renders the result; "quit" ends.
 // Reads standard input line by line, so a script can drive it.
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
+#include <optional>
 
 #include "blocks/sim/simulator.h"
 #include "commands.h"
@@ -19,6 +22,7 @@ namespace {
 
 struct InteractiveOpts {
   std::string models, scene, data, split = "test", out = "out/interactive";
+  std::string corrective;
   int index = -1;
   bool no_follow = false;
 };
@@ -53,13 +57,17 @@ void RunInteractive(const InteractiveOpts& o) {
   simulator.Settle();
   render::Renderer renderer;
   const render::RenderOptions ro;
+  const std::unique_ptr<learn::GroundingModel> corrective = LoadCorrective(models, o.corrective);
   std::string instruction, advice_text;
+  std::vector<std::string> corrections;    // corrective advice, applied in order after the prediction
+  std::vector<learn::RegionName> tried;    // retry: quadrants already rejected or tried
   Eigen::Vector3d src = Eigen::Vector3d::Zero(), tgt = Eigen::Vector3d::Zero();
   bool have_prediction = false;
   int step = 0, image = 0;
   auto show = [&](const std::string& label, const sim::WorldState& st, int highlighted) {
     std::vector<std::string> caption = {label + ": " + instruction};
     if (!advice_text.empty()) caption.push_back("advice: " + advice_text);
+    for (const auto& c : corrections) caption.push_back("correction: " + c);
     const fs::path p = fs::path(o.out) / ("step" + std::to_string(step) + "_" + std::to_string(image++) + "_" + label + ".png");
     render::WritePng(p, renderer.Render(EpisodeScene(simulator.model(), st, highlighted, src, tgt, std::nullopt, std::nullopt,
                                                      advice.grounding.get(), advice_text, caption),
@@ -80,12 +88,17 @@ void RunInteractive(const InteractiveOpts& o) {
         std::printf("the network's advised %s (%.3f, %.3f, %.3f) was outside the advised region: moved into it\n",
                     about_source ? "source" : "target", a.network.x(), a.network.y(), a.network.z());
     }
+    for (const auto& c : corrections) {
+      Eigen::Vector3d& p = AdviceIsAboutSource(c) ? src : tgt;
+      p = learn::Ground(*corrective, c, p).corrected;
+    }
     have_prediction = true;
     const fs::path img = show("prediction", simulator.State(), simulator.ChooseSourceBlock(ToSim(src)));
     std::printf("prediction: source (%.3f, %.3f, %.3f)  target (%.3f, %.3f, %.3f)  image %s\n", src.x(), src.y(), src.z(),
                 tgt.x(), tgt.y(), tgt.z(), img.c_str());
   };
-  std::printf("blocks interactive: type an instruction, then advice (\"the target is in the lower left\"), \"go\" or \"quit\"\n");
+  std::printf("blocks interactive: type an instruction, then advice (\"the target is in the lower left\", \"move it "
+              "down\", \"retry\"), \"go\" or \"quit\"\n");
   std::string line;
   while (std::printf("> "), std::fflush(stdout), std::getline(std::cin, line)) {
     const std::string text = Trim(line);
@@ -118,16 +131,53 @@ void RunInteractive(const InteractiveOpts& o) {
         ++step;
         have_prediction = false;
         advice_text.clear();
+        corrections.clear();
+        tried.clear();
         instruction.clear();
         continue;
       }
       if (cmd == "retry") {
-        std::printf("\"retry\" needs self-generated advice (the retry protocol, M7), which is not built; give "
-                    "restrictive advice instead, e.g. \"the target is in the lower left\"\n");
+        // The retry protocol: the current target region is wrong; self-generate restrictive advice
+        // for the next most likely quadrant (learn::RankQuadrants) and predict with it.
+        if (!have_prediction) {
+          std::printf("nothing to retry: type an instruction first\n");
+        } else if (!advice.setup) {
+          std::printf("these models take no advice (train advice --protocol M5); \"retry\" needs them\n");
+        } else {
+          const learn::World w = WorldFromState(simulator.State());
+          if (tried.empty()) tried.push_back(learn::QuadrantOf(tgt));
+          std::optional<learn::RegionName> next;
+          for (const auto& [q, mass] : learn::RankQuadrants(w, pt.PredictBreakdown(w, instruction)))
+            if (!next && std::find(tried.begin(), tried.end(), q) == tried.end()) next = q;
+          if (!next) {
+            std::printf("every quadrant has been tried; give advice or a new instruction\n");
+          } else {
+            tried.push_back(*next);
+            advice_text = std::string("The target is in the ") + learn::RegionPhrase(*next) + ".";
+            corrections.clear();
+            std::printf("retry: self-generated advice \"%s\"\n", advice_text.c_str());
+            predict();
+          }
+        }
         continue;
       }
       // Advice is a short sentence the grounding model understands, given after an instruction.
       const bool short_text = learn::Tokenize(text).size() <= 10;
+      if (have_prediction && short_text && learn::IsCorrectiveAdvice(text)) {
+        if (!corrective) {
+          std::printf("corrective advice needs a corrective grounding model (blocks train grounding --kind corrective, "
+                      "then --corrective FILE or DIR/corrective.blkm); the text was not used\n");
+          continue;
+        }
+        const auto g = learn::Ground(*corrective, text, AdviceIsAboutSource(text) ? src : tgt);
+        if (g.understood) {
+          corrections.push_back(text);
+          predict();
+        } else {
+          std::printf("advice not understood (%s); the text was not used\n", g.reason.c_str());
+        }
+        continue;
+      }
       if (have_prediction && short_text && advice.grounding) {
         const auto g = learn::Ground(*advice.grounding, text, AdviceIsAboutSource(text) ? src : tgt);
         if (g.understood) {
@@ -147,6 +197,8 @@ void RunInteractive(const InteractiveOpts& o) {
       }
       instruction = text;
       advice_text.clear();
+      corrections.clear();
+      tried.clear();
       predict();
     } catch (const std::exception& e) {
       std::printf("error: %s\n", e.what());
@@ -167,6 +219,7 @@ void RegisterInteractive(CLI::App* app) {
   cmd->add_option("--index", o->index, "Instruction index whose board to start from")->check(CLI::NonNegativeNumber);
   cmd->add_option("--out", o->out, "Directory for the images");
   cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
+  cmd->add_option("--corrective", o->corrective, "Corrective grounding model for \"move it down\" (default DIR/corrective.blkm)");
   cmd->callback([o] { RunInteractive(*o); });
 }
 

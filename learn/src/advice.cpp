@@ -1,7 +1,10 @@
 #include "blocks/learn/advice.h"
 
 #include <algorithm>
+#include <set>
 #include <stdexcept>
+
+#include "blocks/learn/tokenizer.h"
 
 namespace blocks::learn {
 
@@ -40,6 +43,18 @@ const std::vector<std::vector<std::string>>& Phrases() {
 const char* SubjectWord(AdviceSubject s) { return s == AdviceSubject::kSource ? "block" : "target"; }
 
 }  // namespace
+
+bool IsCorrectiveAdvice(const std::string& text) {
+  static const std::set<std::string> kDirections = {"up", "down", "left", "right"};
+  static const std::set<std::string> kRegionWords = {"in",     "half",  "part",  "area",  "region", "quadrant",
+                                                      "corner", "side",  "upper", "lower", "top",    "bottom"};
+  bool direction = false;
+  for (const auto& t : Tokenize(text)) {
+    if (kRegionWords.count(t)) return false;
+    direction |= kDirections.count(t) > 0;
+  }
+  return direction;
+}
 
 Region RegionOf(RegionName name) {
   Region r;

@@ -1,5 +1,6 @@
 #include "blocks/learn/advice_model.h"
 
+#include <algorithm>
 #include <stdexcept>
 
 namespace blocks::learn {
@@ -65,6 +66,21 @@ void AdviceSetup::AddQuadrantAdvice(const Vocabulary& vocabulary, const std::vec
   }
   AddSentences(vocabulary, sentences, batch);
   if (given != nullptr) *given = sentences;
+}
+
+std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, const BaselinePredictor::Breakdown& b) {
+  std::vector<std::pair<RegionName, double>> mass = {{RegionName::kUpperLeft, 0.0},
+                                                     {RegionName::kUpperRight, 0.0},
+                                                     {RegionName::kLowerLeft, 0.0},
+                                                     {RegionName::kLowerRight, 0.0}};
+  BLOCKS_CHECK(b.block_probs.size() >= world.num_blocks, "block probabilities shorter than the world");
+  for (int k = 0; k < world.num_blocks; ++k) {
+    const RegionName q = QuadrantOf(world.xyz.col(k) + b.offset);
+    for (auto& [name, m] : mass)
+      if (name == q) m += b.block_probs(k);
+  }
+  std::stable_sort(mass.begin(), mass.end(), [](const auto& a, const auto& c) { return a.second > c.second; });
+  return mass;
 }
 
 AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,

@@ -1,5 +1,6 @@
 #include "blocks/learn/baseline.h"
 
+#include <optional>
 #include <stdexcept>
 
 namespace blocks::learn {
@@ -289,7 +290,21 @@ Eigen::Matrix3Xd BaselinePredictor::Predict(const std::vector<const Example*>& e
   return out;
 }
 
+BaselinePredictor::Breakdown BaselinePredictor::PredictBreakdown(const World& world, const std::string& instruction) const {
+  Breakdown r;
+  std::optional<BaselineCache<float>> kept;
+  r.prediction = Predict(world, instruction, &kept);
+  r.block_probs = kept->block_probs.col(0).cast<double>();
+  r.offset = (model_.params.offsets * kept->dir_probs.col(0)).cast<double>();
+  return r;
+}
+
 Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string& instruction) const {
+  return Predict(world, instruction, nullptr);
+}
+
+Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string& instruction,
+                                           std::optional<BaselineCache<float>>* keep) const {
   Example ex;
   ex.world = world;
   ex.instruction = instruction;
@@ -299,7 +314,12 @@ Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string
   for (int k = 0; k < world.num_blocks; ++k)
     if (!world.xyz.col(k).allFinite())
       throw std::invalid_argument("block " + std::to_string(k) + " has a non-finite coordinate");
-  return Predict(std::vector<const Example*>{&ex}).col(0);
+  const auto batch = MakeBatch(model_.vocabulary, {&ex}, model_.predicts, model_.config.slots);
+  BaselineCache<float> cache;
+  BaselineForwardTabulated(model_.config, model_.params, word_gates_, batch, &cache, Engine());
+  const Eigen::Vector3d p = cache.prediction.col(0).cast<double>();
+  if (keep != nullptr) *keep = std::move(cache);
+  return p;
 }
 
 }  // namespace blocks::learn

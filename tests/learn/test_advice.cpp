@@ -168,6 +168,45 @@ TEST(Grounding, FollowingAdviceMovesAPredictionIntoTheAdvisedQuadrant) {
   EXPECT_TRUE(off.moved);
 }
 
+TEST(AdviceLanguage, CorrectiveAndRestrictiveAdviceAreToldApart) {
+  for (const char* c : {"Move it down.", "move down", "Further left.", "Go up.", "Right.", "Shift it down.",
+                        "Push it left a bit.", "move it to the right"})
+    EXPECT_TRUE(IsCorrectiveAdvice(c)) << c;
+  for (const char* r : {"The target is in the lower left.", "In the top right.", "The left half.", "Check the upper left area.",
+                        "The block's region is the bottom right.", "retry", "go", "Move the red block onto the stack"})
+    EXPECT_FALSE(IsCorrectiveAdvice(r)) << r;
+  // Every template sentence of either kind is classified as its kind.
+  for (const auto set : {SentenceSet::kTrain, SentenceSet::kTest}) {
+    for (const auto& c : AllCorrectiveSentences(set)) EXPECT_TRUE(IsCorrectiveAdvice(c)) << c;
+    for (const auto& r : AllRestrictiveSentences(set)) EXPECT_FALSE(IsCorrectiveAdvice(r)) << r;
+  }
+}
+
+TEST(AdviceModel, QuadrantsAreRankedByTheBlockSoftmaxMassAfterTheOffset) {
+  World w;
+  w.num_blocks = 3;
+  w.xyz.leftCols(3) << -0.5, 0.5, 0.5,  //
+      0.0762, 0.0762, 0.0762,           //
+      0.5, 0.5, -0.5;
+  BaselinePredictor::Breakdown b;
+  b.block_probs = Eigen::VectorXd::Zero(20);
+  b.block_probs.head(3) << 0.2, 0.5, 0.3;
+  b.offset.setZero();
+  auto r = RankQuadrants(w, b);
+  ASSERT_EQ(r.size(), 4u);
+  EXPECT_EQ(r[0].first, RegionName::kUpperRight);
+  EXPECT_DOUBLE_EQ(r[0].second, 0.5);
+  EXPECT_EQ(r[1].first, RegionName::kLowerRight);
+  EXPECT_EQ(r[2].first, RegionName::kUpperLeft);
+  EXPECT_EQ(r[3].second, 0.0);
+  // An offset of one metre to the left moves every vote into the left half.
+  b.offset << -1.0, 0, 0;
+  r = RankQuadrants(w, b);
+  EXPECT_EQ(r[0].first, RegionName::kUpperLeft);
+  EXPECT_DOUBLE_EQ(r[0].second, 0.7);
+  EXPECT_EQ(r[1].first, RegionName::kLowerLeft);
+}
+
 TEST(AdviceModel, M5TrainingLeavesTheFrozenGroundingUnchanged) {
   const GroundingModel& g = SmallGrounding();
   const uint32_t before = GroundingFingerprint(g);

@@ -42,6 +42,19 @@ fs::path Temp(const std::string& name) {
   return p;
 }
 
+// PNG files in `dir`, each checked for the PNG signature.
+int CountPngs(const fs::path& dir) {
+  int pngs = 0;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    std::ifstream in(e.path(), std::ios::binary);
+    char magic[8] = {};
+    in.read(magic, 8);
+    EXPECT_EQ(std::string(magic + 1, 3), "PNG") << e.path();
+    ++pngs;
+  }
+  return pngs;
+}
+
 TEST(Cli, MissingDataDirectoryIsNamed) {
   const CliRun r = Blocks("data stats --data /nonexistent/blocks-data");
   EXPECT_EQ(r.code, 2);
@@ -92,26 +105,36 @@ TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
                 .code,
             0);
   EXPECT_EQ(Blocks("eval --split dev --models " + m5.string() + kData).code, 0);
-  // A scripted interactive session: instruction, advice, go.
-  const fs::path script = Temp("script.txt"), images = Temp("interactive");
+  // A scripted interactive session: instruction, advice, corrective advice (first without a
+  // corrective model, then with one), retry, go.
+  const fs::path script = Temp("script.txt"), images = Temp("interactive"), gc = Temp("gc");
   std::ofstream(script) << "Move the top left block to the bottom right corner.\nthe target is in the lower right\n"
-                           "florp\ngo\nquit\n";
+                           "florp\nmove it down\nretry\ngo\nquit\n";
   r = Blocks("interactive --models " + m5.string() + " --split dev --index 0 --out " + images.string() + kData + " < " +
              script.string());
   EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("corrective advice needs a corrective grounding model"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("retry: self-generated advice \"The target is in the "), std::string::npos) << r.output;
   size_t predictions = 0;
   for (size_t p = r.output.find("prediction:"); p != std::string::npos; p = r.output.find("prediction:", p + 1)) ++predictions;
-  EXPECT_EQ(predictions, 2u) << r.output;
+  EXPECT_EQ(predictions, 3u) << r.output;
   EXPECT_NE(r.output.find("executed: block"), std::string::npos) << r.output;
-  int pngs = 0;
-  for (const auto& e : fs::directory_iterator(images)) {
-    std::ifstream in(e.path(), std::ios::binary);
-    char magic[8] = {};
-    in.read(magic, 8);
-    EXPECT_EQ(std::string(magic + 1, 3), "PNG") << e.path();
-    ++pngs;
-  }
-  EXPECT_EQ(pngs, 3) << "prediction, advised prediction, after";
+  EXPECT_EQ(CountPngs(images), 4) << "prediction, advised, retried, after";
+  fs::remove_all(images);
+  ASSERT_EQ(Blocks("train grounding --kind corrective --steps 300 --eval-points 100 --seed 1 --out " + gc.string()).code, 0);
+  std::ofstream(script) << "Move the top left block to the bottom right corner.\nmove it down\nquit\n";
+  r = Blocks("interactive --models " + m5.string() + " --corrective " + (gc / "corrective.blkm").string() +
+             " --split dev --index 0 --out " + images.string() + kData + " < " + script.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  const size_t first = r.output.find("prediction:"), second = r.output.find("prediction:", first + 1);
+  ASSERT_NE(second, std::string::npos) << r.output;
+  EXPECT_NE(r.output.substr(first, 80), r.output.substr(second, 80)) << "the correction moved the target";
+  EXPECT_EQ(CountPngs(images), 2) << "prediction, corrected";
+  r = Blocks("interactive --models " + m5.string() + " --corrective " + (g1 / "restrictive.blkm").string() +
+             " --split dev --index 0 --out " + images.string() + kData + " < " + script.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("not a corrective grounding model"), std::string::npos) << r.output;
+  fs::remove_all(gc);
   fs::remove_all(images);
   fs::remove(script);
   fs::copy_file(g2 / "restrictive.blkm", m5 / "restrictive.blkm", fs::copy_options::overwrite_existing);

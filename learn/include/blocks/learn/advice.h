@@ -49,6 +49,11 @@ std::string RestrictiveSentence(RegionName region, AdviceSubject subject, Senten
 // "Move down." (train) / "Shift it down." (test).
 std::string CorrectiveSentence(Direction d, SentenceSet set, Rng* rng);
 
+// Corrective advice ("move it down", "further left", "up") rather than restrictive advice ("in the
+// lower left", "the left half"): a direction word and no region word (in, half, part, area,
+// region, quadrant, corner, side, upper, lower, top, bottom).
+bool IsCorrectiveAdvice(const std::string& text);
+
 // Every sentence the templates can produce (for vocabularies and tests).
 std::vector<std::string> AllRestrictiveSentences(SentenceSet set);
 std::vector<std::string> AllCorrectiveSentences(SentenceSet set);

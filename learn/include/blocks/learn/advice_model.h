@@ -46,6 +46,12 @@ class AdviceSetup {
 // Sentences whose words M4's vocabulary must hold.
 std::vector<std::string> AdviceVocabularySentences();
 
+// Self-generated region belief for the retry protocol: the probability mass the reference-block
+// softmax puts on each quadrant once the offset is added (block k's vote lands at world_k +
+// offset). Quadrants in decreasing belief. This reads the baseline's own heads instead of the
+// paper's separately trained region classifier (M6), so it needs no extra model.
+std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, const BaselinePredictor::Breakdown& b);
+
 enum class AdviceMode { kNone, kWhenWrong, kAlways };
 
 struct AdviceEvalResult {

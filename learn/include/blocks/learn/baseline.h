@@ -10,6 +10,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -141,10 +142,19 @@ class BaselinePredictor {
   // One instruction on one world. Throws std::invalid_argument on an empty instruction or a
   // non-finite block coordinate.
   Eigen::Vector3d Predict(const World& world, const std::string& instruction) const;
+  // The same, with the two heads' parts: prediction = world * block_probs + offset.
+  struct Breakdown {
+    Eigen::Vector3d prediction = Eigen::Vector3d::Zero();  // m
+    Eigen::VectorXd block_probs;                           // (slots) reference-block softmax
+    Eigen::Vector3d offset = Eigen::Vector3d::Zero();      // m, offsets * direction softmax
+  };
+  Breakdown PredictBreakdown(const World& world, const std::string& instruction) const;
   const BaselineModel& model() const { return model_; }
 
  private:
   LstmEngine* Engine() const;
+  Eigen::Vector3d Predict(const World& world, const std::string& instruction,
+                          std::optional<BaselineCache<float>>* keep) const;
 
   const BaselineModel& model_;
   int threads_ = 1;
