@@ -70,8 +70,12 @@ std::vector<json> ReadEpisodes(const fs::path& file, bool repair) {
 void WriteSummary(const fs::path& dir, std::vector<json> eps, const json& meta) {
   std::sort(eps.begin(), eps.end(), [](const json& a, const json& b) { return a["index"] < b["index"]; });
   std::vector<double> ms, mt, pg, pp, other;
-  int fallen = 0, right_block = 0, clamped = 0;
+  int fallen = 0, right_block = 0, clamped = 0, placed_in_region = 0, rest_in_region = 0;
   for (const auto& e : eps) {
+    if (e["physics"].contains("rest_in_advised_quadrant")) {
+      ++placed_in_region;
+      rest_in_region += e["physics"]["rest_in_advised_quadrant"].get<bool>();
+    }
     ms.push_back(e["model_error"]["source"]);
     mt.push_back(e["model_error"]["target"]);
     pg.push_back(e["physics"]["placement_error_vs_gold"]);
@@ -94,6 +98,8 @@ void WriteSummary(const fs::path& dir, std::vector<json> eps, const json& meta) 
   s["blocks_fallen"] = fallen;
   s["grasped_gold_block"] = right_block;
   s["targets_clamped"] = clamped;
+  s["target_advice_given"] = placed_in_region;
+  s["rest_in_advised_quadrant"] = rest_in_region;
   learn::WriteFileAtomic(dir / "summary.json", s.dump(2) + "\n");
   const render::Image plot = render::PlotCdf({{"model target error", mt, {0.12f, 0.47f, 0.71f}},
                                               {"model source error", ms, {1.0f, 0.5f, 0.05f}},
@@ -107,6 +113,9 @@ void WriteSummary(const fs::path& dir, std::vector<json> eps, const json& meta) 
               s["placement_error_vs_gold"]["median"].get<double>(), s["placement_error_vs_gold"]["mean"].get<double>(),
               s["placement_error_vs_prediction"]["median"].get<double>(),
               s["placement_error_vs_prediction"]["mean"].get<double>(), right_block, fallen);
+  if (placed_in_region > 0)
+    std::printf("target advice given in %d episodes (%s): the block came to rest inside the advised quadrant in %d\n",
+                placed_in_region, meta.value("follow", false) ? "followed" : "not followed", rest_in_region);
   std::printf("wrote %s/summary.json and %s/error_cdf.png\n", dir.c_str(), dir.c_str());
 }
 
@@ -150,9 +159,9 @@ void RunSimulate(const SimulateOpts& o) {
   for (const auto& ex : split.examples) exs.push_back(&ex);
   Eigen::Matrix3Xd ps, pt;
   std::vector<std::string> as(exs.size()), at(exs.size());
+  // Following needs the restrictive grounding model (M5 has it; M4 does not).
+  const learn::GroundingModel* follow = o.protocol == "M5" && !o.no_follow ? advice.setup->grounding() : nullptr;
   if (o.protocol == "M5") {
-    // Following needs the restrictive grounding model (M5 has it; M4 does not).
-    const learn::GroundingModel* follow = o.no_follow ? nullptr : advice.setup->grounding();
     auto rs = learn::EvaluateWithAdvice(models.source, *advice.setup, split, learn::AdviceMode::kWhenWrong, 1, follow);
     auto rt = learn::EvaluateWithAdvice(models.target, *advice.setup, split, learn::AdviceMode::kWhenWrong, 2, follow);
     ps = rs.predictions;
@@ -190,7 +199,16 @@ void RunSimulate(const SimulateOpts& o) {
         sim::Simulator s(sim::WorldModel{}, ToSimPositions(ex.world));
         s.Settle();
         const sim::WorldState before = s.State();
-        const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(tgt)});
+        // Followed target advice: put the block down at a stable spot inside the region (as
+        // `blocks episode` does; see StablePlacementInAdvice).
+        Eigen::Vector3d place = tgt;
+        const std::string& target_advice = at[static_cast<size_t>(i)];
+        const bool place_in_region = follow != nullptr && !target_advice.empty();
+        if (place_in_region) {
+          const auto found = StablePlacementInAdvice(s, s.ChooseSourceBlock(ToSim(src)), tgt, *follow, target_advice);
+          if (found) place = *found;
+        }
+        const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(place)});
         const Eigen::Vector3d rest = FromSim(m.rest_position);
         rec = {{"index", i}, {"task", ex.task}, {"move", ex.move}, {"instruction", ex.instruction},
                {"protocol", o.protocol}, {"advice", {{"source", as[static_cast<size_t>(i)]}, {"target", at[static_cast<size_t>(i)]}}},
@@ -203,6 +221,11 @@ void RunSimulate(const SimulateOpts& o) {
                             {"max_other_displacement", m.max_other_displacement / learn::kBlockSide},
                             {"fallen", m.fallen}, {"target_clamped", m.target_clamped}, {"settled", m.settled},
                             {"sim_seconds", m.sim_seconds}, {"wall_seconds", m.wall_seconds}}}};
+        if (place_in_region) rec["physics"]["placement"] = JsonPoint(place);
+        if (!target_advice.empty()) {
+          // The table's quadrant (signs of x and z): the table reaches past the corpus's board.
+          rec["physics"]["rest_in_advised_quadrant"] = learn::QuadrantOf(rest) == learn::QuadrantOf(ex.target);
+        }
         if (renderer) {
           const fs::path d = fs::path(o.out) / "images";
           fs::create_directories(d);
