@@ -97,7 +97,11 @@ void RegisterTrain(CLI::App* app) {
   adv->add_option("--grounding", a->grounding, "M5: restrictive grounding model file (blocks train grounding)");
   adv->add_option("--advice-fraction", a->config.advice_fraction, "Fraction of training examples advised per epoch")
       ->check(CLI::Range(0.0, 1.0));
+  adv->add_flag("--select-with-follow", a->config.select_with_follow,
+                "M5: choose the epoch on dev with the advised predictions following their advice");
   adv->callback([a] {
+    if (a->config.select_with_follow && a->protocol != "M5")
+      throw std::invalid_argument("--select-with-follow needs --protocol M5 (following uses its grounding model)");
     if (a->config.name == "M2") a->config.name = a->protocol + (a->config.model.board_features > 0 ? "-board" : "");
     RunTrainBaseline(*a);
   });

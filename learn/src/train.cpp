@@ -129,7 +129,9 @@ struct Trainer {
 
   ErrorSummary Evaluate(const Split& split) const {
     if (config.advice != nullptr)  // the protocol a person follows: advice where the prediction is wrong
-      return EvaluateWithAdvice(model, *config.advice, split, AdviceMode::kWhenWrong, config.seed).error;
+      return EvaluateWithAdvice(model, *config.advice, split, AdviceMode::kWhenWrong, config.seed,
+                                config.select_with_follow ? config.advice->grounding() : nullptr)
+          .error;
     std::vector<const Example*> exs;
     for (const auto& ex : split.examples) exs.push_back(&ex);
     const Eigen::Matrix3Xd pred = BaselinePredictor(model).Predict(exs);
@@ -141,7 +143,7 @@ struct Trainer {
   }
 
   json Identity() const {
-    return {{"name", config.name},       {"seed", config.seed},
+    json id = {{"name", config.name},       {"seed", config.seed},
             {"predicts", predicts},      {"min_word_count", config.min_word_count},
             {"clip_norm", config.clip_norm}, {"shuffle", config.shuffle},
             {"lr", config.adam.learning_rate}, {"vocab", model.config.vocab},
@@ -151,6 +153,8 @@ struct Trainer {
             {"advice_dim", model.config.advice_dim}, {"advice_fraction", config.advice_fraction},
             {"advice", model.advice}, {"grounding_fingerprint", model.grounding_fingerprint},
             {"max_train_moves", config.max_train_moves}};
+    if (config.select_with_follow) id["select_with_follow"] = true;  // absent in older checkpoints
+    return id;
   }
 
   static json HistoryJson(const std::vector<EpochRecord>& h) {

@@ -28,6 +28,8 @@ struct TrainConfig {
   // gets correct quadrant advice; dev selection uses the advice-when-wrong protocol.
   const AdviceSetup* advice = nullptr;
   double advice_fraction = 0.5;
+  // M5: dev selection also follows the advice (FollowRestrictiveAdvice), as the deployed agent does.
+  bool select_with_follow = false;
 };
 
 struct EpochRecord {
