@@ -182,6 +182,7 @@ void RunInteractive(const InteractiveOpts& o) {
         const auto g = learn::Ground(*advice.grounding, text, AdviceIsAboutSource(text) ? src : tgt);
         if (g.understood) {
           advice_text = text;
+          corrections.clear();  // they were relative to the previous prediction
           predict();
           continue;
         }

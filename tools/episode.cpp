@@ -131,7 +131,7 @@ EpisodeOutput RunEpisode(const ModelPair& models, const AdviceContext& advice, c
     rec["advice"] = {{"text", in.advice},
                      {"applies_to", about_source ? "source" : "target"},
                      {"network_prediction", JsonPoint(a.network)},
-                     {"followed", in.follow && advice.grounding != nullptr},
+                     {"followed", followed},
                      {"moved_into_region", a.moved}};
   }
   rec["prediction"] = {{"source", JsonPoint(src)}, {"target", JsonPoint(tgt)}};

@@ -474,7 +474,8 @@ FollowResult FollowRestrictiveAdvice(const GroundingModel& m, const std::string&
   }
   // Erode the accepted grid by the margin (square neighbourhood; cells off the board do not
   // reject, so the board's edge is no boundary of the region), then take the nearest cell.
-  auto accepted = [&](int i, int j) { return i < 0 || j < 0 || i >= n || j >= n || p[static_cast<size_t>(i * n + j)] > kFollowConfidence;
+  auto accepted = [&](int i, int j) {
+    return i < 0 || j < 0 || i >= n || j >= n || p[static_cast<size_t>(i * n + j)] > kFollowConfidence;
   };
   auto best = [&](int erode) {
     double best_d2 = std::numeric_limits<double>::infinity();
