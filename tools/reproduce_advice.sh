@@ -14,8 +14,12 @@ for seed in 1 2 3; do
   $B train advice --protocol M5 --grounding "$G/restrictive.blkm" --out "$RUNS/m5-seed$seed" --seed "$seed" --threads 2
   $B train advice --protocol M4 --out "$RUNS/m4-seed$seed" --seed "$seed" --threads 2
 done
-for seed in 1 2; do  # exploratory: M5 on the board-aware variant
+for seed in 1 2 3; do  # M5 on the board-aware variant
   $B train advice --protocol M5 --board-features 32 --grounding "$G/restrictive.blkm" --out "$RUNS/m5board-seed$seed" --seed "$seed" --threads 2
 done
 $B eval --models "$RUNS"/board-seed{1,2} "$RUNS"/m5board-seed{1,2} --split test --json "$RUNS/eval_m5board_test.json"
+# Following the advice (+follow rows), dev then test.
+for split in dev test; do
+  $B eval --models "$RUNS"/m5-seed{1,2,3} "$RUNS"/m5board-seed{1,2,3} --split $split --json "$RUNS/eval_follow_$split.json"
+done
 $B eval --models "$RUNS"/m2-seed{1,2,3} "$RUNS"/m4-seed{1,2,3} "$RUNS"/m5-seed{1,2,3} --split test --json "$RUNS/eval_advice_test.json"
