@@ -18,6 +18,13 @@ for seed in 1 2 3; do  # M5 on the board-aware variant
   $B train advice --protocol M5 --board-features 32 --grounding "$G/restrictive.blkm" --out "$RUNS/m5board-seed$seed" --seed "$seed" --threads 2
 done
 $B eval --models "$RUNS"/board-seed{1,2} "$RUNS"/m5board-seed{1,2} --split test --json "$RUNS/eval_m5board_test.json"
+# M5 with advice on 75% of the training examples, epochs chosen by the following agent (dev-chosen).
+for seed in 1 2 3; do
+  $B train advice --protocol M5 --select-with-follow --advice-fraction 0.75 --name M5-fsel-af75 \
+    --grounding "$G/restrictive.blkm" --out "$RUNS/m5fsel-af75-seed$seed" --seed "$seed" --threads 2
+done
+$B eval --models "$RUNS"/m5fsel-af75-seed{1,2,3} --split dev --json "$RUNS/eval_af75_dev.json"
+$B eval --models "$RUNS"/m5fsel-af75-seed{1,2,3} --split test --json "$RUNS/eval_af75_test.json"
 # Following the advice (+follow rows), dev then test.
 for split in dev test; do
   $B eval --models "$RUNS"/m5-seed{1,2,3} "$RUNS"/m5board-seed{1,2,3} --split $split --json "$RUNS/eval_follow_$split.json"
