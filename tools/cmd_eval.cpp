@@ -19,6 +19,7 @@ struct EvalOptions {
   std::string data;
   std::string json_file;
   uint64_t seed = 1;  // advice sentence choice
+  std::string follow_style = "project";
 };
 
 void RunEval(const EvalOptions& o) {
@@ -48,12 +49,14 @@ void RunEval(const EvalOptions& o) {
         if (follow && grounding == nullptr) continue;
         for (const auto mode : {learn::AdviceMode::kWhenWrong, learn::AdviceMode::kAlways}) {
           const learn::GroundingModel* f = follow ? grounding : nullptr;
-          const auto rs = learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed, f);
-          const auto rt = learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1, f);
+          const auto style = o.follow_style == "condition" ? learn::FollowStyle::kCondition : learn::FollowStyle::kProject;
+          const auto rs = learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed, f, style);
+          const auto rt = learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1, f, style);
           int any = 0;
           for (size_t i = 0; i < rs.advised_mask.size(); ++i) any += rs.advised_mask[i] || rt.advised_mask[i];
           const bool always = mode == learn::AdviceMode::kAlways;
-          const std::string name = pair.source.name + (follow ? "+follow" : "");
+          const std::string name =
+              pair.source.name + (follow ? (o.follow_style == "condition" ? "+follow-cond" : "+follow") : "");
           const std::string label = name + (always ? " always" : "") + " (" +
                                     std::filesystem::path(m).filename().string() + ")";
           std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n",
@@ -138,6 +141,10 @@ void RegisterEval(CLI::App* app) {
   eval->add_option("--data", o->data, "Data directory");
   eval->add_option("--json", o->json_file, "Write the rows as JSON to this file");
   eval->add_option("--seed", o->seed, "Seed of the advice paraphrase choice");
+  eval->add_option("--follow-style", o->follow_style,
+                   "project: move the advised prediction to the nearest point inside the region; condition: "
+                   "first restrict the network's reference-block distribution to votes inside it")
+      ->check(CLI::IsMember({"project", "condition"}));
   eval->callback([o] { RunEval(*o); });
 }
 

@@ -83,8 +83,30 @@ std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, con
   return mass;
 }
 
+FollowResult FollowByConditioning(const GroundingModel& m, const std::string& advice, const World& world,
+                                  const BaselinePredictor::Breakdown& b) {
+  std::vector<Eigen::Vector3d> votes;
+  for (int k = 0; k < world.num_blocks; ++k) votes.push_back(world.xyz.col(k) + b.offset);
+  const RegionCheck check = CheckInsideWithMargin(m, advice, votes, 0.0);
+  Eigen::Vector3d point = b.prediction;
+  if (check.understood) {
+    double mass = 0;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    for (int k = 0; k < world.num_blocks; ++k)
+      if (check.accepted[static_cast<size_t>(k)]) {
+        mass += b.block_probs(k);
+        sum += b.block_probs(k) * votes[static_cast<size_t>(k)];
+      }
+    if (mass > 0) point = sum / mass;
+  }
+  FollowResult r = FollowRestrictiveAdvice(m, advice, point);
+  r.moved = r.moved || point != b.prediction;
+  return r;
+}
+
 AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
-                                    AdviceMode mode, uint64_t seed, const GroundingModel* follow) {
+                                    AdviceMode mode, uint64_t seed, const GroundingModel* follow,
+                                    FollowStyle style) {
   std::vector<const Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);
   const bool source = model.predicts == "source";
@@ -102,7 +124,7 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
   Eigen::Matrix3Xd final_pred = first;
   r.advice.assign(exs.size(), "");
   if (r.advised > 0) {
-    const Eigen::Matrix3Xd second = predictor.Predict(exs, [&](BaselineBatch<float>* batch, size_t offset) {
+    const auto second_b = predictor.PredictBreakdowns(exs, [&](BaselineBatch<float>* batch, size_t offset) {
       const std::vector<const Example*> chunk(exs.begin() + static_cast<std::ptrdiff_t>(offset),
                                               exs.begin() + static_cast<std::ptrdiff_t>(offset) + batch->size());
       const std::vector<int> g(give.begin() + static_cast<std::ptrdiff_t>(offset),
@@ -111,6 +133,8 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
       setup.AddQuadrantAdvice(model.vocabulary, chunk, model.predicts, g, SentenceSet::kTest, &rng, batch, &given);
       for (size_t k = 0; k < given.size(); ++k) r.advice[offset + k] = given[k];
     });
+    Eigen::Matrix3Xd second(3, static_cast<Eigen::Index>(exs.size()));
+    for (size_t i = 0; i < exs.size(); ++i) second.col(static_cast<Eigen::Index>(i)) = second_b[i].prediction;
     for (size_t i = 0; i < exs.size(); ++i)
       if (give[i]) {
         const auto col = static_cast<Eigen::Index>(i);
@@ -118,7 +142,9 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
         r.inside_network += advised.Contains(second.col(col));
         Eigen::Vector3d p = second.col(col);
         if (follow != nullptr) {
-          const FollowResult f = FollowRestrictiveAdvice(*follow, r.advice[i], p);
+          const FollowResult f = style == FollowStyle::kCondition
+                                     ? FollowByConditioning(*follow, r.advice[i], exs[i]->world, second_b[i])
+                                     : FollowRestrictiveAdvice(*follow, r.advice[i], p);
           BLOCKS_CHECK(f.understood, "template advice not understood: '" + r.advice[i] + "' (" + f.reason + ")");
           p = f.point;
           r.followed_moved += f.moved;

@@ -275,7 +275,22 @@ LstmEngine* BaselinePredictor::Engine() const {
 }
 
 Eigen::Matrix3Xd BaselinePredictor::Predict(const std::vector<const Example*>& examples, const Decorator& decorate) const {
-  Eigen::Matrix3Xd out(3, static_cast<Eigen::Index>(examples.size()));
+  Eigen::Matrix3Xd out;
+  Run(examples, decorate, &out, nullptr);
+  return out;
+}
+
+std::vector<BaselinePredictor::Breakdown> BaselinePredictor::PredictBreakdowns(const std::vector<const Example*>& examples,
+                                                                             const Decorator& decorate) const {
+  Eigen::Matrix3Xd out;
+  std::vector<Breakdown> b;
+  Run(examples, decorate, &out, &b);
+  return b;
+}
+
+void BaselinePredictor::Run(const std::vector<const Example*>& examples, const Decorator& decorate,
+                            Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns) const {
+  out->resize(3, static_cast<Eigen::Index>(examples.size()));
   BaselineCache<float> cache;
   constexpr size_t kChunk = 64;
   for (size_t i = 0; i < examples.size(); i += kChunk) {
@@ -285,9 +300,12 @@ Eigen::Matrix3Xd BaselinePredictor::Predict(const std::vector<const Example*>& e
     if (decorate) decorate(&batch, i);
     BaselineForwardTabulated(model_.config, model_.params, word_gates_, batch, &cache,
                              chunk.size() == 1 ? Engine() : nullptr);
-    out.middleCols(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(chunk.size())) = cache.prediction.cast<double>();
+    out->middleCols(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(chunk.size())) = cache.prediction.cast<double>();
+    if (breakdowns != nullptr)
+      for (Eigen::Index b = 0; b < static_cast<Eigen::Index>(chunk.size()); ++b)
+        breakdowns->push_back({cache.prediction.col(b).cast<double>(), cache.block_probs.col(b).cast<double>(),
+                               (model_.params.offsets * cache.dir_probs.col(b)).cast<double>()});
   }
-  return out;
 }
 
 BaselinePredictor::Breakdown BaselinePredictor::PredictBreakdown(const World& world, const std::string& instruction) const {

@@ -125,9 +125,9 @@ TEST(Grounding, UngroundableAdviceIsReportedNotUsed) {
   EXPECT_THROW(AdviceFeatures(m, ""), std::invalid_argument);
 }
 
-TEST(Grounding, FollowingAdviceMovesAPredictionIntoTheAdvisedQuadrant) {
-  // Following is only as good as the model's boundaries: a longer run than SmallGrounding's, with
-  // the full run's coordinate scale and learning-rate decay (see `blocks train grounding`).
+// Following is only as good as the model's boundaries: a longer run than SmallGrounding's, with
+// the full run's coordinate scale and learning-rate decay (see `blocks train grounding`).
+const GroundingModel& FollowGrounding() {
   static const GroundingModel m = [] {
     GroundingTrainConfig tc;
     tc.steps = 3000;
@@ -135,6 +135,11 @@ TEST(Grounding, FollowingAdviceMovesAPredictionIntoTheAdvisedQuadrant) {
     tc.final_lr_fraction = 0.01;
     return TrainGrounding(GroundingKind::kRestrictive, tc, nullptr);
   }();
+  return m;
+}
+
+TEST(Grounding, FollowingAdviceMovesAPredictionIntoTheAdvisedQuadrant) {
+  const GroundingModel& m = FollowGrounding();
   const double margin = 0.06;
   Rng rng(21);
   int moved = 0;
@@ -205,6 +210,26 @@ TEST(AdviceModel, QuadrantsAreRankedByTheBlockSoftmaxMassAfterTheOffset) {
   EXPECT_EQ(r[0].first, RegionName::kUpperLeft);
   EXPECT_DOUBLE_EQ(r[0].second, 0.7);
   EXPECT_EQ(r[1].first, RegionName::kLowerLeft);
+}
+
+TEST(AdviceModel, FollowingByConditioningKeepsTheNetworksBeliefInsideTheRegion) {
+  World w;
+  w.num_blocks = 3;
+  w.xyz.leftCols(3) << 0.3, 0.5, -0.4,  //
+      0.0762, 0.0762, 0.0762,           //
+      0.3, 0.5, -0.4;
+  BaselinePredictor::Breakdown b;
+  b.block_probs = Eigen::VectorXd::Zero(20);
+  b.block_probs.head(3) << 0.15, 0.05, 0.8;  // the network believes in the lower-left block
+  b.offset.setZero();
+  b.prediction = w.xyz.leftCols(3) * b.block_probs.head(3);
+  const FollowResult f = FollowByConditioning(FollowGrounding(), "The target is in the upper right.", w, b);
+  ASSERT_TRUE(f.understood) << f.reason;
+  // Renormalised over the two upper-right votes: (0.15 * 0.3 + 0.05 * 0.5) / 0.2 = 0.35 in x and z.
+  EXPECT_NEAR(f.point.x(), 0.35, 1e-6);
+  EXPECT_NEAR(f.point.z(), 0.35, 1e-6);
+  EXPECT_TRUE(f.moved);
+  EXPECT_TRUE(RegionOf(RegionName::kUpperRight).Contains(f.point));
 }
 
 TEST(AdviceModel, M5TrainingLeavesTheFrozenGroundingUnchanged) {

@@ -52,6 +52,16 @@ std::vector<std::string> AdviceVocabularySentences();
 // paper's separately trained region classifier (M6), so it needs no extra model.
 std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, const BaselinePredictor::Breakdown& b);
 
+// Following by conditioning: the network's own reference-block distribution, restricted to the
+// blocks whose vote (position + offset) the grounding model puts inside the advised region
+// (p > kFollowConfidence, no margin) and renormalised, gives the point; FollowRestrictiveAdvice
+// then makes sure it lies inside with the margin. With no vote inside, it is
+// FollowRestrictiveAdvice of the network's prediction. (`eval --follow-style condition`.)
+FollowResult FollowByConditioning(const GroundingModel& m, const std::string& advice, const World& world,
+                                  const BaselinePredictor::Breakdown& b);
+
+enum class FollowStyle { kProject, kCondition };
+
 enum class AdviceMode { kNone, kWhenWrong, kAlways };
 
 struct AdviceEvalResult {
@@ -71,6 +81,7 @@ struct AdviceEvalResult {
 // `follow` (a restrictive grounding model), each advised prediction then follows its advice
 // (FollowRestrictiveAdvice): the agent checks its answer against what it was told.
 AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
-                                    AdviceMode mode, uint64_t seed, const GroundingModel* follow = nullptr);
+                                    AdviceMode mode, uint64_t seed, const GroundingModel* follow = nullptr,
+                                    FollowStyle style = FollowStyle::kProject);
 
 }  // namespace blocks::learn

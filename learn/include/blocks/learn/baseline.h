@@ -149,10 +149,15 @@ class BaselinePredictor {
     Eigen::Vector3d offset = Eigen::Vector3d::Zero();      // m, offsets * direction softmax
   };
   Breakdown PredictBreakdown(const World& world, const std::string& instruction) const;
+  // Breakdowns of many examples (as Predict(examples, decorate)).
+  std::vector<Breakdown> PredictBreakdowns(const std::vector<const Example*>& examples,
+                                           const Decorator& decorate = nullptr) const;
   const BaselineModel& model() const { return model_; }
 
  private:
   LstmEngine* Engine() const;
+  void Run(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
+           std::vector<Breakdown>* breakdowns) const;
   Eigen::Vector3d Predict(const World& world, const std::string& instruction,
                           std::optional<BaselineCache<float>>* keep) const;
 
