@@ -70,10 +70,10 @@ std::vector<json> ReadEpisodes(const fs::path& file, bool repair) {
 void WriteSummary(const fs::path& dir, std::vector<json> eps, const json& meta) {
   std::sort(eps.begin(), eps.end(), [](const json& a, const json& b) { return a["index"] < b["index"]; });
   std::vector<double> ms, mt, pg, pp, other;
-  int fallen = 0, right_block = 0, clamped = 0, placed_in_region = 0, rest_in_region = 0;
+  int fallen = 0, right_block = 0, clamped = 0, target_advised = 0, rest_in_region = 0;
   for (const auto& e : eps) {
     if (e["physics"].contains("rest_in_advised_quadrant")) {
-      ++placed_in_region;
+      ++target_advised;
       rest_in_region += e["physics"]["rest_in_advised_quadrant"].get<bool>();
     }
     ms.push_back(e["model_error"]["source"]);
@@ -98,7 +98,7 @@ void WriteSummary(const fs::path& dir, std::vector<json> eps, const json& meta) 
   s["blocks_fallen"] = fallen;
   s["grasped_gold_block"] = right_block;
   s["targets_clamped"] = clamped;
-  s["target_advice_given"] = placed_in_region;
+  s["target_advice_given"] = target_advised;
   s["rest_in_advised_quadrant"] = rest_in_region;
   learn::WriteFileAtomic(dir / "summary.json", s.dump(2) + "\n");
   const render::Image plot = render::PlotCdf({{"model target error", mt, {0.12f, 0.47f, 0.71f}},
@@ -113,9 +113,9 @@ void WriteSummary(const fs::path& dir, std::vector<json> eps, const json& meta) 
               s["placement_error_vs_gold"]["median"].get<double>(), s["placement_error_vs_gold"]["mean"].get<double>(),
               s["placement_error_vs_prediction"]["median"].get<double>(),
               s["placement_error_vs_prediction"]["mean"].get<double>(), right_block, fallen);
-  if (placed_in_region > 0)
+  if (target_advised > 0)
     std::printf("target advice given in %d episodes (%s): the block came to rest inside the advised quadrant in %d\n",
-                placed_in_region, meta.value("follow", false) ? "followed" : "not followed", rest_in_region);
+                target_advised, meta.value("follow", false) ? "followed" : "not followed", rest_in_region);
   std::printf("wrote %s/summary.json and %s/error_cdf.png\n", dir.c_str(), dir.c_str());
 }
 

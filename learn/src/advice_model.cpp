@@ -133,14 +133,12 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
       setup.AddQuadrantAdvice(model.vocabulary, chunk, model.predicts, g, SentenceSet::kTest, &rng, batch, &given);
       for (size_t k = 0; k < given.size(); ++k) r.advice[offset + k] = given[k];
     });
-    Eigen::Matrix3Xd second(3, static_cast<Eigen::Index>(exs.size()));
-    for (size_t i = 0; i < exs.size(); ++i) second.col(static_cast<Eigen::Index>(i)) = second_b[i].prediction;
     for (size_t i = 0; i < exs.size(); ++i)
       if (give[i]) {
         const auto col = static_cast<Eigen::Index>(i);
         const Region advised = RegionOf(QuadrantOf(gold(i)));
-        r.inside_network += advised.Contains(second.col(col));
-        Eigen::Vector3d p = second.col(col);
+        Eigen::Vector3d p = second_b[i].prediction;
+        r.inside_network += advised.Contains(p);
         if (follow != nullptr) {
           const FollowResult f = style == FollowStyle::kCondition
                                      ? FollowByConditioning(*follow, r.advice[i], exs[i]->world, second_b[i])

@@ -1,6 +1,5 @@
 #include "blocks/learn/baseline.h"
 
-#include <optional>
 #include <stdexcept>
 
 namespace blocks::learn {
@@ -308,36 +307,32 @@ void BaselinePredictor::Run(const std::vector<const Example*>& examples, const D
   }
 }
 
-BaselinePredictor::Breakdown BaselinePredictor::PredictBreakdown(const World& world, const std::string& instruction) const {
-  Breakdown r;
-  std::optional<BaselineCache<float>> kept;
-  r.prediction = Predict(world, instruction, &kept);
-  r.block_probs = kept->block_probs.col(0).cast<double>();
-  r.offset = (model_.params.offsets * kept->dir_probs.col(0)).cast<double>();
-  return r;
-}
+namespace {
 
-Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string& instruction) const {
-  return Predict(world, instruction, nullptr);
-}
-
-Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string& instruction,
-                                           std::optional<BaselineCache<float>>* keep) const {
+// An interactive instruction as an example (no gold); throws on a non-finite block coordinate.
+Example InteractiveExample(const World& world, const std::string& instruction) {
+  for (int k = 0; k < world.num_blocks; ++k)
+    if (!world.xyz.col(k).allFinite())
+      throw std::invalid_argument("block " + std::to_string(k) + " has a non-finite coordinate");
   Example ex;
   ex.world = world;
   ex.instruction = instruction;
   ex.task = "(interactive)";
   ex.source.setZero();
   ex.target.setZero();
-  for (int k = 0; k < world.num_blocks; ++k)
-    if (!world.xyz.col(k).allFinite())
-      throw std::invalid_argument("block " + std::to_string(k) + " has a non-finite coordinate");
-  const auto batch = MakeBatch(model_.vocabulary, {&ex}, model_.predicts, model_.config.slots);
-  BaselineCache<float> cache;
-  BaselineForwardTabulated(model_.config, model_.params, word_gates_, batch, &cache, Engine());
-  const Eigen::Vector3d p = cache.prediction.col(0).cast<double>();
-  if (keep != nullptr) *keep = std::move(cache);
-  return p;
+  return ex;
+}
+
+}  // namespace
+
+BaselinePredictor::Breakdown BaselinePredictor::PredictBreakdown(const World& world, const std::string& instruction) const {
+  const Example ex = InteractiveExample(world, instruction);
+  return PredictBreakdowns({&ex})[0];
+}
+
+Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string& instruction) const {
+  const Example ex = InteractiveExample(world, instruction);
+  return Predict(std::vector<const Example*>{&ex}).col(0);
 }
 
 }  // namespace blocks::learn

@@ -10,7 +10,6 @@
 #include <functional>
 #include <memory>
 #include <mutex>
-#include <optional>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -158,8 +157,6 @@ class BaselinePredictor {
   LstmEngine* Engine() const;
   void Run(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
            std::vector<Breakdown>* breakdowns) const;
-  Eigen::Vector3d Predict(const World& world, const std::string& instruction,
-                          std::optional<BaselineCache<float>>* keep) const;
 
   const BaselineModel& model_;
   int threads_ = 1;
