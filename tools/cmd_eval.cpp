@@ -20,6 +20,8 @@ struct EvalOptions {
   std::string json_file;
   uint64_t seed = 1;  // advice sentence choice
   std::string follow_style = "project";
+  double follow_margin = learn::kFollowMargin;  // m
+  bool follow_from_centre = false;
 };
 
 void RunEval(const EvalOptions& o) {
@@ -49,14 +51,19 @@ void RunEval(const EvalOptions& o) {
         if (follow && grounding == nullptr) continue;
         for (const auto mode : {learn::AdviceMode::kWhenWrong, learn::AdviceMode::kAlways}) {
           const learn::GroundingModel* f = follow ? grounding : nullptr;
-          const auto style = o.follow_style == "condition" ? learn::FollowStyle::kCondition : learn::FollowStyle::kProject;
-          const auto rs = learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed, f, style);
-          const auto rt = learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1, f, style);
+          learn::FollowOptions fo;
+          fo.style = o.follow_style == "condition" ? learn::FollowStyle::kCondition : learn::FollowStyle::kProject;
+          fo.margin = o.follow_margin;
+          fo.from_board_centre = o.follow_from_centre;
+          const auto rs = learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed, f, fo);
+          const auto rt = learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1, f, fo);
           int any = 0;
           for (size_t i = 0; i < rs.advised_mask.size(); ++i) any += rs.advised_mask[i] || rt.advised_mask[i];
           const bool always = mode == learn::AdviceMode::kAlways;
           const std::string name =
-              pair.source.name + (follow ? (o.follow_style == "condition" ? "+follow-cond" : "+follow") : "");
+              pair.source.name + (follow ? std::string("+follow") + (o.follow_style == "condition" ? "-cond" : "") +
+                                                (o.follow_from_centre ? "-from-centre" : "")
+                                         : "");
           const std::string label = name + (always ? " always" : "") + " (" +
                                     std::filesystem::path(m).filename().string() + ")";
           std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n",
@@ -145,7 +152,16 @@ void RegisterEval(CLI::App* app) {
                    "project: move the advised prediction to the nearest point inside the region; condition: "
                    "first restrict the network's reference-block distribution to votes inside it")
       ->check(CLI::IsMember({"project", "condition"}));
-  eval->callback([o] { RunEval(*o); });
+  eval->add_option("--follow-margin", o->follow_margin,
+                   "How far inside the advised region (m) a followed prediction must lie")
+      ->check(CLI::Range(0.0, learn::kBoardHalf));
+  eval->add_flag("--follow-from-centre", o->follow_from_centre,
+                 "Ablation: +follow rows follow from the board centre instead of the network's advised point");
+  eval->callback([o] {
+    if (o->follow_from_centre && o->follow_style == "condition")
+      throw std::invalid_argument("--follow-from-centre ablates --follow-style project (conditioning reads no advised point)");
+    RunEval(*o);
+  });
 }
 
 }  // namespace blocks::tools

@@ -99,6 +99,9 @@ void RegisterTrain(CLI::App* app) {
       ->check(CLI::Range(0.0, 1.0));
   adv->add_flag("--select-with-follow", a->config.select_with_follow,
                 "M5: choose the epoch on dev with the advised predictions following their advice");
+  adv->add_option("--follow-margin", a->config.follow_margin,
+                  "With --select-with-follow: how far inside the advised region (m) a followed prediction must lie")
+      ->check(CLI::Range(0.0, learn::kBoardHalf));
   adv->callback([a] {
     if (a->config.select_with_follow && a->protocol != "M5")
       throw std::invalid_argument("--select-with-follow needs --protocol M5 (following uses its grounding model)");

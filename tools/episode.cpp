@@ -45,7 +45,7 @@ std::optional<Eigen::Vector3d> StablePlacementInAdvice(const sim::Simulator& sim
   q.near = ToSim(target);
   std::vector<Eigen::Vector3d> candidates;
   for (const sim::Vec3& c : sim::StablePlacements(simulator.model(), simulator.State(), q)) candidates.push_back(FromSim(c));
-  const learn::RegionCheck check = learn::CheckInsideWithMargin(grounding, advice, candidates);
+  const learn::RegionCheck check = learn::CheckInsideWithMargin(grounding, advice, candidates, learn::kBlockInsideMargin);
   const auto it = std::find(check.accepted.begin(), check.accepted.end(), true);
   if (it == check.accepted.end()) return std::nullopt;
   return candidates[static_cast<size_t>(it - check.accepted.begin())];

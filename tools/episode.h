@@ -51,8 +51,8 @@ AdvisedPrediction PredictWithAdvice(const learn::BaselinePredictor& predictor, c
                                     const std::string& advice, const learn::GroundingModel* follow);
 
 // Following advice about the target, the block goes down at the stable placement (clear table or
-// a stack's top, sim::StablePlacements) nearest `target` that the advice's region holds with the
-// margin (learn::CheckInsideWithMargin): lowered half onto another block, it would tip off,
+// a stack's top, sim::StablePlacements) nearest `target` that the advice's region holds whole
+// (learn::CheckInsideWithMargin, learn::kBlockInsideMargin): lowered half onto another block, it would tip off,
 // possibly out of the region. nullopt when no such placement exists.
 std::optional<Eigen::Vector3d> StablePlacementInAdvice(const sim::Simulator& simulator, int moving_block,
                                                      const Eigen::Vector3d& target, const learn::GroundingModel& grounding,

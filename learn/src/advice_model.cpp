@@ -84,7 +84,7 @@ std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, con
 }
 
 FollowResult FollowByConditioning(const GroundingModel& m, const std::string& advice, const World& world,
-                                  const BaselinePredictor::Breakdown& b) {
+                                  const BaselinePredictor::Breakdown& b, double margin) {
   std::vector<Eigen::Vector3d> votes;
   for (int k = 0; k < world.num_blocks; ++k) votes.push_back(world.xyz.col(k) + b.offset);
   const RegionCheck check = CheckInsideWithMargin(m, advice, votes, 0.0);
@@ -99,14 +99,14 @@ FollowResult FollowByConditioning(const GroundingModel& m, const std::string& ad
       }
     if (mass > 0) point = sum / mass;
   }
-  FollowResult r = FollowRestrictiveAdvice(m, advice, point);
+  FollowResult r = FollowRestrictiveAdvice(m, advice, point, margin);
   r.moved = r.moved || point != b.prediction;
   return r;
 }
 
 AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
                                     AdviceMode mode, uint64_t seed, const GroundingModel* follow,
-                                    FollowStyle style) {
+                                    const FollowOptions& options) {
   std::vector<const Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);
   const bool source = model.predicts == "source";
@@ -140,9 +140,11 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
         Eigen::Vector3d p = second_b[i].prediction;
         r.inside_network += advised.Contains(p);
         if (follow != nullptr) {
-          const FollowResult f = style == FollowStyle::kCondition
-                                     ? FollowByConditioning(*follow, r.advice[i], exs[i]->world, second_b[i])
-                                     : FollowRestrictiveAdvice(*follow, r.advice[i], p);
+          if (options.from_board_centre) p = Eigen::Vector3d(0, p.y(), 0);
+          const FollowResult f =
+              options.style == FollowStyle::kCondition
+                  ? FollowByConditioning(*follow, r.advice[i], exs[i]->world, second_b[i], options.margin)
+                  : FollowRestrictiveAdvice(*follow, r.advice[i], p, options.margin);
           BLOCKS_CHECK(f.understood, "template advice not understood: '" + r.advice[i] + "' (" + f.reason + ")");
           p = f.point;
           r.followed_moved += f.moved;

@@ -406,12 +406,15 @@ GroundResult Ground(const GroundingModel& m, const std::string& advice, const Ei
 namespace {
 
 // A point and its four neighbours `margin` away in x and z: accepted with margin when all five are.
+// Neighbours are clamped onto the board, so (as in FollowRestrictiveAdvice's erosion) the board's
+// edge is no boundary of a region and the model is never asked about points off the board.
 constexpr size_t kMarginProbes = 5;
 void AppendMarginProbes(const Eigen::Vector3d& p, double margin, std::vector<Eigen::Vector3d>* out) {
+  auto on_board = [](double v) { return std::clamp(v, -kBoardHalf, kBoardHalf); };
   out->push_back(p);
   for (const double d : {-margin, margin}) {
-    out->push_back(p + Eigen::Vector3d(d, 0, 0));
-    out->push_back(p + Eigen::Vector3d(0, 0, d));
+    out->push_back(Eigen::Vector3d(on_board(p.x() + d), p.y(), p.z()));
+    out->push_back(Eigen::Vector3d(p.x(), p.y(), on_board(p.z() + d)));
   }
 }
 bool AcceptedProbes(const std::vector<double>& prob, size_t first) {

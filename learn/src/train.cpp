@@ -130,7 +130,8 @@ struct Trainer {
   ErrorSummary Evaluate(const Split& split) const {
     if (config.advice != nullptr)  // the protocol a person follows: advice where the prediction is wrong
       return EvaluateWithAdvice(model, *config.advice, split, AdviceMode::kWhenWrong, config.seed,
-                                config.select_with_follow ? config.advice->grounding() : nullptr)
+                                config.select_with_follow ? config.advice->grounding() : nullptr,
+                                FollowOptions{FollowStyle::kProject, config.follow_margin})
           .error;
     std::vector<const Example*> exs;
     for (const auto& ex : split.examples) exs.push_back(&ex);

@@ -173,6 +173,31 @@ TEST(Grounding, FollowingAdviceMovesAPredictionIntoTheAdvisedQuadrant) {
   EXPECT_TRUE(off.moved);
 }
 
+TEST(Grounding, FollowingKeepsTheMarginFromTheRegionsBordersWithTheBoard) {
+  // The default margin (0.32 m) keeps a followed point that far from the region's borders with
+  // the rest of the board, not from the board's edge. Tolerance: the small test model's fuzzy
+  // boundary and confidence band (~0.1 m) plus a grid step.
+  const GroundingModel& m = FollowGrounding();
+  const double tol = 0.1 + kFollowGridStep;
+  const std::string advice = "The target is in the upper right.";  // x > 0, z > 0
+  for (const Eigen::Vector3d& p : {Eigen::Vector3d(-0.5, 0.0762, -0.5), Eigen::Vector3d(0.1, 0.0762, 0.6),
+                                  Eigen::Vector3d(0.6, 0.0762, -0.7), Eigen::Vector3d(0.0, 0.0762, 0.0)}) {
+    const FollowResult f = FollowRestrictiveAdvice(m, advice, p);
+    ASSERT_TRUE(f.understood) << f.reason;
+    EXPECT_TRUE(f.moved) << p.transpose();
+    EXPECT_GT(f.point.x(), kFollowMargin - tol) << p.transpose() << " -> " << f.point.transpose();
+    EXPECT_GT(f.point.z(), kFollowMargin - tol) << p.transpose() << " -> " << f.point.transpose();
+    EXPECT_LE(f.point.x(), kBoardHalf);
+    EXPECT_LE(f.point.z(), kBoardHalf);
+  }
+  // Near the board's corner is well inside: kept.
+  const Eigen::Vector3d corner(0.75, 0.0762, 0.7);
+  const FollowResult kept = FollowRestrictiveAdvice(m, advice, corner);
+  ASSERT_TRUE(kept.understood);
+  EXPECT_FALSE(kept.moved);
+  EXPECT_EQ(kept.point, corner);
+}
+
 TEST(AdviceLanguage, CorrectiveAndRestrictiveAdviceAreToldApart) {
   for (const char* c : {"Move it down.", "move down", "Further left.", "Go up.", "Right.", "Shift it down.",
                         "Push it left a bit.", "move it to the right"})
@@ -223,9 +248,12 @@ TEST(AdviceModel, FollowingByConditioningKeepsTheNetworksBeliefInsideTheRegion) 
   b.block_probs.head(3) << 0.15, 0.05, 0.8;  // the network believes in the lower-left block
   b.offset.setZero();
   b.prediction = w.xyz.leftCols(3) * b.block_probs.head(3);
-  const FollowResult f = FollowByConditioning(FollowGrounding(), "The target is in the upper right.", w, b);
+  const FollowResult f =
+      FollowByConditioning(FollowGrounding(), "The target is in the upper right.", w, b, kBlockInsideMargin);
   ASSERT_TRUE(f.understood) << f.reason;
-  // Renormalised over the two upper-right votes: (0.15 * 0.3 + 0.05 * 0.5) / 0.2 = 0.35 in x and z.
+  // Renormalised over the two upper-right votes: (0.15 * 0.3 + 0.05 * 0.5) / 0.2 = 0.35 in x and z,
+  // inside with the margin, so kept there. (With the default margin, 0.32 m, this fuzzy test model
+  // moves it further in, to 0.4.)
   EXPECT_NEAR(f.point.x(), 0.35, 1e-6);
   EXPECT_NEAR(f.point.z(), 0.35, 1e-6);
   EXPECT_TRUE(f.moved);

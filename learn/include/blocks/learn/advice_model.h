@@ -58,9 +58,18 @@ std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, con
 // then makes sure it lies inside with the margin. With no vote inside, it is
 // FollowRestrictiveAdvice of the network's prediction. (`eval --follow-style condition`.)
 FollowResult FollowByConditioning(const GroundingModel& m, const std::string& advice, const World& world,
-                                  const BaselinePredictor::Breakdown& b);
+                                  const BaselinePredictor::Breakdown& b, double margin = kFollowMargin);
 
 enum class FollowStyle { kProject, kCondition };
+// How the agent follows its advice: the style, and the margin (m) a followed point keeps inside
+// the region (FollowRestrictiveAdvice).
+struct FollowOptions {
+  FollowStyle style = FollowStyle::kProject;
+  double margin = kFollowMargin;  // m
+  // Ablation: follow from the board centre (x = z = 0, the network's height) instead of the
+  // network's advised point, to measure what the network adds beyond the advised region.
+  bool from_board_centre = false;
+};
 
 enum class AdviceMode { kNone, kWhenWrong, kAlways };
 
@@ -82,6 +91,6 @@ struct AdviceEvalResult {
 // (FollowRestrictiveAdvice): the agent checks its answer against what it was told.
 AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
                                     AdviceMode mode, uint64_t seed, const GroundingModel* follow = nullptr,
-                                    FollowStyle style = FollowStyle::kProject);
+                                    const FollowOptions& options = {});
 
 }  // namespace blocks::learn

@@ -141,13 +141,19 @@ GroundResults Ground(const GroundingModel& m, const std::string& advice, const s
 // Following restrictive advice: the region is wherever the grounding model says "inside" with
 // probability above `kFollowConfidence` (on a grid of `kFollowGridStep` over the board, at the
 // point's height). A point accepted with `margin` to spare in x and z is kept; otherwise it moves,
-// in x and z, to the nearest grid point accepted with that margin. The default margin, half a
-// block, puts the whole block inside the region; it and the confidence were chosen on dev (see
-// docs/RESULTS.md) and also absorb the model's fuzzy boundary. Nothing about the region is hard-coded, so any restrictive
-// sentence the model grounds (halves, quadrants, point-centred regions) can be followed.
+// in x and z, to the nearest grid point accepted with that margin. The board's edge is no
+// boundary of a region, so the margin keeps a point away from the region's borders with the rest
+// of the board. Nothing about the region is hard-coded, so any restrictive sentence the model
+// grounds (halves, quadrants, point-centred regions) can be followed.
+// The default margin, 0.32 m (2.1 block sides), and the confidence were chosen on dev (see
+// docs/RESULTS.md): trained with squared error, the networks hedge towards the board centre,
+// which the advice has ruled out; a followed prediction kept just inside the border inherits that
+// hedge.
 inline constexpr double kFollowGridStep = 0.02;  // m
-inline constexpr double kFollowMargin = 0.0762;  // m, half a block side
+inline constexpr double kFollowMargin = 0.32;    // m
 inline constexpr double kFollowConfidence = 0.9;
+// The margin that puts a whole block (side 0.1524 m) inside a region: half a side.
+inline constexpr double kBlockInsideMargin = 0.0762;  // m
 struct FollowResult {
   bool understood = false;
   std::string reason;            // why not understood, or notes (ignored unknown words)
@@ -166,7 +172,7 @@ struct RegionCheck {
   std::vector<bool> accepted;  // per point (empty when not understood)
 };
 RegionCheck CheckInsideWithMargin(const GroundingModel& m, const std::string& advice,
-                                  const std::vector<Eigen::Vector3d>& points, double margin = kFollowMargin);
+                                  const std::vector<Eigen::Vector3d>& points, double margin);
 
 // Advice features (F) of one sentence with the frozen model; throws on an empty sentence.
 Eigen::VectorXf AdviceFeatures(const GroundingModel& m, const std::string& advice);

@@ -30,6 +30,7 @@ struct TrainConfig {
   double advice_fraction = 0.5;
   // M5: dev selection also follows the advice (FollowRestrictiveAdvice), as the deployed agent does.
   bool select_with_follow = false;
+  double follow_margin = kFollowMargin;  // m, FollowOptions::margin of that selection
 };
 
 struct EpochRecord {
