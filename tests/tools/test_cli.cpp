@@ -105,6 +105,25 @@ TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
                 .code,
             0);
   EXPECT_EQ(Blocks("eval --split dev --models " + m5.string() + kData).code, 0);
+  // The follow-from-centre ablation moves every advised prediction (the board centre lies on every
+  // quadrant's border); it ablates projection only; the margin must fit on the board.
+  const fs::path ablation = Temp("ablation.json");
+  ASSERT_EQ(Blocks("eval --split dev --follow-from-centre --json " + ablation.string() + " --models " + m5.string() + kData).code, 0);
+  int follow_rows = 0;
+  const nlohmann::json ablation_rows = nlohmann::json::parse(std::ifstream(ablation))["rows"];
+  for (const auto& row : ablation_rows) {
+    if (!row["follow"].get<bool>()) continue;
+    ++follow_rows;
+    EXPECT_NE(row["model"].get<std::string>().find("+follow-from-centre"), std::string::npos) << row.dump();
+    for (const char* side : {"source", "target"})
+      EXPECT_EQ(row[side]["moved_by_following"], row[side]["advised"]) << side << ": " << row.dump();
+  }
+  EXPECT_EQ(follow_rows, 2) << "when wrong, always";
+  fs::remove(ablation);
+  r = Blocks("eval --split dev --follow-from-centre --follow-style condition --models " + m5.string() + kData);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("--follow-from-centre"), std::string::npos) << r.output;
+  EXPECT_NE(Blocks("eval --split dev --follow-margin 0.9 --models " + m5.string() + kData).code, 0);
   // A scripted interactive session: instruction, advice, corrective advice (first without a
   // corrective model, then with one), retry, go.
   const fs::path script = Temp("script.txt"), images = Temp("interactive"), gc = Temp("gc");
