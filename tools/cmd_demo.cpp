@@ -99,19 +99,17 @@ void RunDemo(const DemoOptions& o) {
   const PairScore sb = ScorePair(base, test);
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M2 ours (demo)", sb.source.median, sb.source.mean, sb.target.median,
               sb.target.mean);
-  const auto rs = learn::EvaluateWithAdvice(m5.source, *advice.setup, test, learn::AdviceMode::kWhenWrong, 1);
-  const auto rt = learn::EvaluateWithAdvice(m5.target, *advice.setup, test, learn::AdviceMode::kWhenWrong, 2);
+  // One evaluation gives the network's advised predictions and the agent that follows its advice
+  // (learn::FollowRestrictiveAdvice), as the episodes below run.
+  const auto rs = learn::EvaluateWithAdvice(m5.source, *advice.setup, test, learn::AdviceMode::kWhenWrong, 1, advice.grounding.get());
+  const auto rt = learn::EvaluateWithAdvice(m5.target, *advice.setup, test, learn::AdviceMode::kWhenWrong, 2, advice.grounding.get());
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M5 ours (demo), no advice", rs.without.median, rs.without.mean,
               rt.without.median, rt.without.mean);
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (advised %d / %d)\n", "M5 ours (demo), advice when wrong",
-              rs.error.median, rs.error.mean, rt.error.median, rt.error.mean, rs.advised, rt.advised);
-  // The agent that follows its advice (learn::FollowRestrictiveAdvice), as the episodes below run.
-  const auto follow_s = learn::EvaluateWithAdvice(m5.source, *advice.setup, test, learn::AdviceMode::kWhenWrong, 1, advice.grounding.get());
-  const auto follow_t = learn::EvaluateWithAdvice(m5.target, *advice.setup, test, learn::AdviceMode::kWhenWrong, 2, advice.grounding.get());
+              rs.network.median, rs.network.mean, rt.network.median, rt.network.mean, rs.advised, rt.advised);
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (inside the advised quadrant %.0f%% / %.0f%%, network alone %.0f%% / %.0f%%)\n",
-              "M5+follow ours (demo), when wrong", follow_s.error.median, follow_s.error.mean, follow_t.error.median, follow_t.error.mean,
-              100 * follow_s.inside_rate(), 100 * follow_t.inside_rate(), 100.0 * rs.inside_network / std::max(1, rs.advised),
-              100.0 * rt.inside_network / std::max(1, rt.advised));
+              "M5+follow ours (demo), when wrong", rs.error.median, rs.error.mean, rt.error.median, rt.error.mean,
+              100 * rs.inside_rate(), 100 * rt.inside_rate(), 100 * rs.inside_network_rate(), 100 * rt.inside_network_rate());
 
   // Episodes: the first instruction of the first few test moves, with and without advice.
   render::Renderer renderer;

@@ -45,18 +45,26 @@ void RunEval(const EvalOptions& o) {
       // Advice models: the protocol a person follows (advice only where the unadvised prediction is
       // in the wrong quadrant), and advice always given.
       // With a restrictive grounding model (M5), also the agent that follows its advice
-      // (learn::FollowRestrictiveAdvice), as a separate "+follow" row: the network is the same.
+      // (learn::FollowRestrictiveAdvice), as a separate "+follow" row: the network is the same, and
+      // one evaluation gives both rows.
       const learn::GroundingModel* grounding = advice.setup->grounding();
+      learn::FollowOptions fo;
+      fo.style = o.follow_style == "condition" ? learn::FollowStyle::kCondition : learn::FollowStyle::kProject;
+      fo.margin = o.follow_margin;
+      fo.from_board_centre = o.follow_from_centre;
+      using SourceTarget = std::pair<learn::AdviceEvalResult, learn::AdviceEvalResult>;
+      std::vector<std::pair<learn::AdviceMode, SourceTarget>> by_mode;
+      for (const auto mode : {learn::AdviceMode::kWhenWrong, learn::AdviceMode::kAlways})
+        by_mode.emplace_back(mode, SourceTarget{learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed, grounding, fo),
+                                                learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1, grounding, fo)});
       for (const bool follow : {false, true}) {
         if (follow && grounding == nullptr) continue;
-        for (const auto mode : {learn::AdviceMode::kWhenWrong, learn::AdviceMode::kAlways}) {
-          const learn::GroundingModel* f = follow ? grounding : nullptr;
-          learn::FollowOptions fo;
-          fo.style = o.follow_style == "condition" ? learn::FollowStyle::kCondition : learn::FollowStyle::kProject;
-          fo.margin = o.follow_margin;
-          fo.from_board_centre = o.follow_from_centre;
-          const auto rs = learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed, f, fo);
-          const auto rt = learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1, f, fo);
+        for (const auto& [mode, st] : by_mode) {
+          const auto& [rs, rt] = st;
+          // The row's view of one evaluation: with or without following.
+          const learn::ErrorSummary& es = follow ? rs.error : rs.network;
+          const learn::ErrorSummary& et = follow ? rt.error : rt.network;
+          auto inside = [&](const learn::AdviceEvalResult& r) { return follow ? r.inside_rate() : r.inside_network_rate(); };
           int any = 0;
           for (size_t i = 0; i < rs.advised_mask.size(); ++i) any += rs.advised_mask[i] || rt.advised_mask[i];
           const bool always = mode == learn::AdviceMode::kAlways;
@@ -67,24 +75,23 @@ void RunEval(const EvalOptions& o) {
           const std::string label = name + (always ? " always" : "") + " (" +
                                     std::filesystem::path(m).filename().string() + ")";
           std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n",
-                      label.c_str(), rs.error.median, rs.error.mean, rt.error.median, rt.error.mean, rs.advised,
-                      rt.advised, any, 100 * rs.inside_rate(), 100 * rt.inside_rate());
+                      label.c_str(), es.median, es.mean, et.median, et.mean, rs.advised, rt.advised, any,
+                      100 * inside(rs), 100 * inside(rt));
           if (!always) {
             if (!follow)
               std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", ("  (" + pair.source.name + " before advice)").c_str(),
                           rs.without.median, rs.without.mean, rt.without.median, rt.without.mean);
-            PairScore sc{rs.error, rt.error};
+            PairScore sc{es, et};
             if (by_name[name].empty()) names.push_back(name);
             by_name[name].push_back(sc);
           }
-          auto side = [&](const learn::AdviceEvalResult& r, int epoch) {
-            const double n = std::max(1, r.advised);
-            return nlohmann::json{{"median", r.error.median},
-                                  {"mean", r.error.mean},
+          auto side = [&](const learn::AdviceEvalResult& r, const learn::ErrorSummary& e, int epoch) {
+            return nlohmann::json{{"median", e.median},
+                                  {"mean", e.mean},
                                   {"advised", r.advised},
-                                  {"inside_advised_quadrant", r.inside_rate()},
-                                  {"inside_advised_quadrant_network", r.inside_network / n},
-                                  {"moved_by_following", r.followed_moved},
+                                  {"inside_advised_quadrant", inside(r)},
+                                  {"inside_advised_quadrant_network", r.inside_network_rate()},
+                                  {"moved_by_following", follow ? r.followed_moved : 0},
                                   {"epoch", epoch},
                                   {"before_advice", {{"median", r.without.median}, {"mean", r.without.mean}}}};
           };
@@ -93,8 +100,8 @@ void RunEval(const EvalOptions& o) {
                           {"mode", always ? "always" : "when-wrong"},
                           {"follow", follow},
                           {"advised", any},
-                          {"source", side(rs, pair.source.epoch)},
-                          {"target", side(rt, pair.target.epoch)}});
+                          {"source", side(rs, es, pair.source.epoch)},
+                          {"target", side(rt, et, pair.target.epoch)}});
         }
       }
       continue;

@@ -122,6 +122,7 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
   }
   Rng rng(MixSeed({seed, 0xADu}));
   Eigen::Matrix3Xd final_pred = first;
+  Eigen::Matrix3Xd network_pred = first;
   r.advice.assign(exs.size(), "");
   if (r.advised > 0) {
     const auto second_b = predictor.PredictBreakdowns(exs, [&](BaselineBatch<float>* batch, size_t offset) {
@@ -138,6 +139,7 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
         const auto col = static_cast<Eigen::Index>(i);
         const Region advised = RegionOf(QuadrantOf(gold(i)));
         Eigen::Vector3d p = second_b[i].prediction;
+        network_pred.col(col) = p;
         r.inside_network += advised.Contains(p);
         if (follow != nullptr) {
           if (options.from_board_centre) p = Eigen::Vector3d(0, p.y(), 0);
@@ -153,15 +155,16 @@ AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetu
         r.inside += advised.Contains(p);
       }
   }
-  std::vector<double> e0, e1;
-  for (size_t i = 0; i < exs.size(); ++i) {
-    e0.push_back(BlockDistance(first.col(static_cast<Eigen::Index>(i)), gold(i)));
-    e1.push_back(BlockDistance(final_pred.col(static_cast<Eigen::Index>(i)), gold(i)));
-  }
+  auto summarize = [&](const Eigen::Matrix3Xd& pred) {
+    std::vector<double> e;
+    for (size_t i = 0; i < exs.size(); ++i) e.push_back(BlockDistance(pred.col(static_cast<Eigen::Index>(i)), gold(i)));
+    return Summarize(e);
+  };
   r.advised_mask = give;
   r.predictions = final_pred;
-  r.without = Summarize(e0);
-  r.error = Summarize(e1);
+  r.without = summarize(first);
+  r.network = summarize(network_pred);
+  r.error = summarize(final_pred);
   return r;
 }
 

@@ -75,6 +75,7 @@ enum class AdviceMode { kNone, kWhenWrong, kAlways };
 
 struct AdviceEvalResult {
   ErrorSummary error;          // final predictions
+  ErrorSummary network;        // the same with the network's advised predictions (before following)
   ErrorSummary without;        // before any advice
   int advised = 0;             // instructions that got advice
   int inside = 0;              // advised final predictions inside the advised quadrant
@@ -84,6 +85,7 @@ struct AdviceEvalResult {
   std::vector<std::string> advice;  // per instruction: the sentence given ("" = none)
   Eigen::Matrix3Xd predictions;     // (3, N) m, final
   double inside_rate() const { return advised > 0 ? static_cast<double>(inside) / advised : 0.0; }
+  double inside_network_rate() const { return advised > 0 ? static_cast<double>(inside_network) / advised : 0.0; }
 };
 
 // Test-time protocol on `split` with held-out paraphrase sentences (SentenceSet::kTest). With
