@@ -407,7 +407,7 @@ namespace {
 
 // A point and its four neighbours `margin` away in x and z: accepted with margin when all five are.
 // Neighbours are clamped onto the board, so (as in FollowRestrictiveAdvice's erosion) the board's
-// edge is no boundary of a region and the model is never asked about points off the board.
+// edge is no boundary of a region (and no neighbour is off the board).
 constexpr size_t kMarginProbes = 5;
 void AppendMarginProbes(const Eigen::Vector3d& p, double margin, std::vector<Eigen::Vector3d>* out) {
   auto on_board = [](double v) { return std::clamp(v, -kBoardHalf, kBoardHalf); };
