@@ -476,20 +476,34 @@ FollowResult FollowRestrictiveAdvice(const GroundingModel& m, const std::string&
     return r;
   }
   // Erode the accepted grid by the margin (square neighbourhood; cells off the board do not
-  // reject, so the board's edge is no boundary of the region), then take the nearest cell.
+  // reject, so the board's edge is no boundary of the region), then take the nearest cell. The
+  // square erosion is separable: along z within each row, then along x.
   auto accepted = [&](int i, int j) {
     return i < 0 || j < 0 || i >= n || j >= n || p[static_cast<size_t>(i * n + j)] > kFollowConfidence;
   };
+  auto eroded = [&](int erode) {
+    std::vector<char> rows(static_cast<size_t>(n * n)), out(static_cast<size_t>(n * n));
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j) {
+        bool ok = true;
+        for (int d = -erode; d <= erode && ok; ++d) ok = accepted(i, j + d);
+        rows[static_cast<size_t>(i * n + j)] = ok;
+      }
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j) {
+        bool ok = true;
+        for (int d = -erode; d <= erode && ok; ++d) ok = i + d < 0 || i + d >= n || rows[static_cast<size_t>((i + d) * n + j)];
+        out[static_cast<size_t>(i * n + j)] = ok;
+      }
+    return out;
+  };
   auto best = [&](int erode) {
+    const std::vector<char> inside = eroded(erode);
     double best_d2 = std::numeric_limits<double>::infinity();
     Eigen::Vector3d best_p = point;
     for (int i = 0; i < n; ++i)
       for (int j = 0; j < n; ++j) {
-        if (!accepted(i, j)) continue;
-        bool ok = true;
-        for (int di = -erode; di <= erode && ok; ++di)
-          for (int dj = -erode; dj <= erode && ok; ++dj) ok = accepted(i + di, j + dj);
-        if (!ok) continue;
+        if (!inside[static_cast<size_t>(i * n + j)]) continue;
         const double d2 = std::pow(coord(i) - on_board.x(), 2) + std::pow(coord(j) - on_board.z(), 2);
         if (d2 < best_d2) {
           best_d2 = d2;
