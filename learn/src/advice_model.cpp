@@ -107,6 +107,8 @@ FollowResult FollowByConditioning(const GroundingModel& m, const std::string& ad
 AdviceEvalResult EvaluateWithAdvice(const BaselineModel& model, const AdviceSetup& setup, const Split& split,
                                     AdviceMode mode, uint64_t seed, const GroundingModel* follow,
                                     const FollowOptions& options) {
+  if (options.from_board_centre && options.style == FollowStyle::kCondition)
+    throw std::invalid_argument("following from the board centre ablates projection; conditioning reads no advised point");
   std::vector<const Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);
   const bool source = model.predicts == "source";

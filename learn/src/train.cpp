@@ -154,7 +154,10 @@ struct Trainer {
             {"advice_dim", model.config.advice_dim}, {"advice_fraction", config.advice_fraction},
             {"advice", model.advice}, {"grounding_fingerprint", model.grounding_fingerprint},
             {"max_train_moves", config.max_train_moves}};
-    if (config.select_with_follow) id["select_with_follow"] = true;  // absent in older checkpoints
+    if (config.select_with_follow) {  // absent in older checkpoints
+      id["select_with_follow"] = true;
+      id["follow_margin"] = config.follow_margin;  // a resumed run must select with the same agent
+    }
     return id;
   }
 

@@ -286,6 +286,11 @@ TEST(AdviceModel, M5TrainingLeavesTheFrozenGroundingUnchanged) {
     setup.AddSentences(m.vocabulary, {"The target is in the lower left."}, b);
   });
   EXPECT_GT((plain - advised).norm(), 0.0);
+  // The from-centre ablation is of projection; with conditioning it is refused, not ignored.
+  FollowOptions ablation;
+  ablation.style = FollowStyle::kCondition;
+  ablation.from_board_centre = true;
+  EXPECT_THROW(EvaluateWithAdvice(m, setup, train, AdviceMode::kWhenWrong, 1, &g, ablation), std::invalid_argument);
 }
 
 TEST(AdviceModel, M4AppendsAdviceTokensAfterTheSeparator) {
