@@ -16,17 +16,10 @@ using nlohmann::json;
 AdvisedPrediction PredictWithAdvice(const learn::BaselinePredictor& predictor, const learn::AdviceSetup& setup,
                                     const learn::World& world, const std::string& instruction,
                                     const std::string& advice, const learn::GroundingModel* follow) {
-  learn::Example ex;
-  ex.world = world;
-  ex.instruction = instruction;
-  ex.source.setZero();
-  ex.target.setZero();
   AdvisedPrediction r;
-  r.network = predictor
-                  .Predict({&ex}, [&](learn::BaselineBatch<float>* b, size_t) {
-                    setup.AddSentences(predictor.model().vocabulary, {advice}, b);
-                  })
-                  .col(0);
+  r.network = predictor.Predict(world, instruction, [&](learn::BaselineBatch<float>* b, size_t) {
+    setup.AddSentences(predictor.model().vocabulary, {advice}, b);
+  });
   r.point = r.network;
   if (follow != nullptr && follow->config.kind == learn::GroundingKind::kRestrictive) {
     const learn::FollowResult f = learn::FollowRestrictiveAdvice(*follow, advice, r.network);

@@ -330,9 +330,10 @@ BaselinePredictor::Breakdown BaselinePredictor::PredictBreakdown(const World& wo
   return PredictBreakdowns({&ex})[0];
 }
 
-Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string& instruction) const {
+Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string& instruction,
+                                           const Decorator& decorate) const {
   const Example ex = InteractiveExample(world, instruction);
-  return Predict(std::vector<const Example*>{&ex}).col(0);
+  return Predict(std::vector<const Example*>{&ex}, decorate).col(0);
 }
 
 }  // namespace blocks::learn

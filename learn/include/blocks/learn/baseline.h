@@ -138,9 +138,9 @@ class BaselinePredictor {
   // to each batch of examples [first, first + batch->size()) before the forward pass.
   using Decorator = std::function<void(BaselineBatch<float>*, size_t first)>;
   Eigen::Matrix3Xd Predict(const std::vector<const Example*>& examples, const Decorator& decorate = nullptr) const;
-  // One instruction on one world. Throws std::invalid_argument on an empty instruction or a
-  // non-finite block coordinate.
-  Eigen::Vector3d Predict(const World& world, const std::string& instruction) const;
+  // One instruction on one world (`decorate` as above, with first = 0). Throws
+  // std::invalid_argument on an empty instruction or a non-finite block coordinate.
+  Eigen::Vector3d Predict(const World& world, const std::string& instruction, const Decorator& decorate = nullptr) const;
   // The same, with the two heads' parts: prediction = world * block_probs + offset.
   struct Breakdown {
     Eigen::Vector3d prediction = Eigen::Vector3d::Zero();  // m
