@@ -32,5 +32,8 @@ add_dependencies(test_cli blocks)
 target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_cli PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
-set(BLOCKS_TEST_LIBS blocks_sim blocks_learn nlohmann_json::nlohmann_json)
+set(BLOCKS_TEST_LIBS blocks_agent nlohmann_json::nlohmann_json)
 blocks_test(test_scenes tools/test_scenes.cpp ${PROJECT_SOURCE_DIR}/tools/scene_file.cpp)
+
+set(BLOCKS_TEST_LIBS blocks_agent)
+blocks_test(test_agent tools/agent/test_agent.cpp)

@@ -1,3 +1,5 @@
+add_subdirectory(agent)
+
 add_executable(blocks
   blocks_main.cpp
   cmd_data.cpp
@@ -11,8 +13,8 @@ add_executable(blocks
   cmd_episode.cpp
   cmd_interactive.cpp
   cmd_simulate.cpp
-  episode.cpp
+  episode_images.cpp
   scene_file.cpp
   cli_util.cpp
 )
-target_link_libraries(blocks PRIVATE blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
+target_link_libraries(blocks PRIVATE blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)

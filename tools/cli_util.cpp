@@ -5,7 +5,7 @@
 #include <cstdio>
 #include <thread>
 
-#include "blocks/learn/model_io.h"
+#include "blocks/learn/data.h"
 
 namespace blocks::tools {
 
@@ -30,59 +30,10 @@ std::string FormatDuration(double seconds) {
   return buf;
 }
 
-ModelPair LoadModelPair(const fs::path& dir) {
-  if (!fs::is_directory(dir)) throw std::runtime_error(dir.string() + ": no such model directory");
-  ModelPair p;
-  p.dir = dir;
-  p.source = learn::LoadBaselineModel(dir / "source.blkm");
-  p.target = learn::LoadBaselineModel(dir / "target.blkm");
-  if (p.source.predicts != "source" || p.target.predicts != "target")
-    throw std::runtime_error(dir.string() + ": source.blkm/target.blkm predict the wrong quantity");
-  return p;
-}
-
-AdviceContext LoadAdvice(const ModelPair& models) {
-  AdviceContext a;
-  const std::string& kind = models.source.advice;
-  if (kind == "none") return a;
-  if (models.target.advice != kind)
-    throw std::runtime_error(models.dir.string() + ": source and target models use different advice protocols");
-  if (kind == "M5") {
-    const fs::path g = models.dir / "restrictive.blkm";
-    a.grounding = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(g));
-    const uint32_t fp = learn::GroundingFingerprint(*a.grounding);
-    for (const auto* m : {&models.source, &models.target})
-      if (m->grounding_fingerprint != fp || m->config.advice_dim != a.grounding->config.fc)
-        throw std::runtime_error(g.string() + ": grounding model does not match the end-to-end " + m->predicts +
-                                 " model (fingerprint " + std::to_string(fp) + ", trained with " +
-                                 std::to_string(m->grounding_fingerprint) + ")");
-  }
-  a.setup = std::make_unique<learn::AdviceSetup>(kind == "M5" ? learn::AdviceProtocol::kM5 : learn::AdviceProtocol::kM4,
-                                                 a.grounding.get());
-  return a;
-}
-
-std::unique_ptr<learn::GroundingModel> LoadCorrective(const ModelPair& models, const std::string& file) {
-  const fs::path f = file.empty() ? models.dir / "corrective.blkm" : fs::path(file);
-  if (file.empty() && !fs::exists(f)) return nullptr;
-  auto m = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(f));
-  if (m->config.kind != learn::GroundingKind::kCorrective)
-    throw std::invalid_argument(f.string() + ": not a corrective grounding model (" +
-                                learn::GroundingKindName(m->config.kind) + ")");
-  return m;
-}
-
-PairScore ScorePair(const ModelPair& models, const learn::Split& split) {
-  std::vector<const learn::Example*> exs;
-  for (const auto& ex : split.examples) exs.push_back(&ex);
-  const Eigen::Matrix3Xd ps = learn::BaselinePredictor(models.source).Predict(exs);
-  const Eigen::Matrix3Xd pt = learn::BaselinePredictor(models.target).Predict(exs);
-  std::vector<double> es, et;
-  for (size_t i = 0; i < exs.size(); ++i) {
-    es.push_back(learn::BlockDistance(ps.col(static_cast<Eigen::Index>(i)), exs[i]->source));
-    et.push_back(learn::BlockDistance(pt.col(static_cast<Eigen::Index>(i)), exs[i]->target));
-  }
-  return {learn::Summarize(es), learn::Summarize(et)};
+void MakeOutputDirectory(const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (!fs::is_directory(dir)) throw std::runtime_error(dir.string() + ": cannot create output directory");
 }
 
 const std::optional<PaperRow> FindPaperRow(const std::string& id) {

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "blocks/learn/grounding.h"
+#include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
 #include "commands.h"
@@ -36,7 +37,7 @@ void PrintEval(const learn::GroundingModel& m, int n, uint64_t seed) {
 void RunTrainGrounding(const TrainGroundingOpts& o) {
   fs::create_directories(o.out);
   if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
-  const fs::path path = fs::path(o.out) / (o.kind + ".blkm");
+  const fs::path path = learn::ModelDir(o.out).Grounding(KindOf(o.kind));
   const auto t0 = std::chrono::steady_clock::now();
   const auto m = learn::TrainGrounding(KindOf(o.kind), o.config, [&](int64_t step, double loss, double acc) {
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -73,13 +74,13 @@ void RunGround(const GroundOpts& o) {
     kinds.push_back(o.kind);
   } else {
     for (const char* k : {"restrictive", "corrective"})
-      if (fs::exists(fs::path(o.models) / (std::string(k) + ".blkm"))) kinds.push_back(k);
+      if (fs::exists(learn::ModelDir(o.models).Grounding(KindOf(k)))) kinds.push_back(k);
   }
   if (kinds.empty()) throw std::runtime_error(o.models + ": no restrictive.blkm or corrective.blkm");
   // Restrictive advice names regions; corrective advice names directions. Try the kind whose
   // words the advice uses: a direction word alone ("move down") is corrective.
   for (const auto& k : kinds) {
-    const auto m = learn::LoadGroundingModel(fs::path(o.models) / (k + ".blkm"));
+    const auto m = learn::LoadGroundingModel(learn::ModelDir(o.models).Grounding(KindOf(k)));
     const auto r = learn::Ground(m, o.advice, p);
     if (!r.understood) {
       std::printf("%s: not understood: %s\n", k.c_str(), r.reason.c_str());
@@ -132,7 +133,7 @@ void RegisterAdvice(CLI::App* app) {
   eg->callback([eo] {
     bool any = false;
     for (const char* k : {"restrictive", "corrective"}) {
-      const fs::path p = fs::path(eo->models) / (std::string(k) + ".blkm");
+      const fs::path p = learn::ModelDir(eo->models).Grounding(KindOf(k));
       if (!fs::exists(p)) continue;
       any = true;
       PrintEval(learn::LoadGroundingModel(p), eo->points, eo->seed);

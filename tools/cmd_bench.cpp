@@ -71,12 +71,12 @@ void RunBench(const BenchOptions& o) {
   // One model, one thread.
   learn::BaselineModel model;
   auto t0 = Clock::now();
-  learn::TrainBaselineInMemory(cfg, "source", train, &model);
+  learn::TrainBaselineInMemory(cfg, learn::Quantity::kSource, train, &model);
   const double one = Since(t0) / o.epochs;
   // Both models of the baseline concurrently, one per core: the way `train baseline --threads 2` runs.
   t0 = Clock::now();
-  std::thread tt([&] { learn::TrainBaselineInMemory(cfg, "target", train, nullptr); });
-  learn::TrainBaselineInMemory(cfg, "source", train, nullptr);
+  std::thread tt([&] { learn::TrainBaselineInMemory(cfg, learn::Quantity::kTarget, train, nullptr); });
+  learn::TrainBaselineInMemory(cfg, learn::Quantity::kSource, train, nullptr);
   tt.join();
   const double pair = Since(t0) / o.epochs;
   // The LSTM's forward+backward work: per token 3 GEMV-like products of (4H x (E+H)), 2 FLOP each.

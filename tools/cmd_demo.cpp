@@ -5,12 +5,15 @@
 #include <cstdio>
 #include <filesystem>
 
+#include "blocks/agent/episode.h"
+#include "blocks/agent/evaluate.h"
 #include "blocks/learn/grounding.h"
+#include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/train.h"
 #include "cli_util.h"
 #include "commands.h"
-#include "episode.h"
+#include "episode_images.h"
 
 namespace blocks::tools {
 
@@ -29,12 +32,8 @@ struct DemoOptions {
   int episodes = 4;
 };
 
-bool Cached(const fs::path& dir) {
-  return fs::exists(dir / "source.blkm") && fs::exists(dir / "target.blkm") && fs::exists(dir / "train_log.json");
-}
-
 void Progress(const learn::ProgressEvent& ev) {
-  std::printf("\r  [%s] epoch %d/%d dev mean %.2f ETA %s   ", ev.predicts.c_str(), ev.record.epoch, ev.epochs,
+  std::printf("\r  [%s] epoch %d/%d dev mean %.2f ETA %s   ", learn::QuantityName(ev.predicts), ev.record.epoch, ev.epochs,
               ev.record.dev_mean, FormatDuration(ev.eta_seconds).c_str());
   std::fflush(stdout);
 }
@@ -47,7 +46,7 @@ void RunDemo(const DemoOptions& o) {
   const learn::Split test = learn::LoadSplit(dir, "test");
   const fs::path base_dir = fs::path(o.cache) / "demo-baseline";
   const fs::path m5_dir = fs::path(o.cache) / "demo-m5";
-  if (!Cached(base_dir)) {
+  if (!learn::ModelDir(base_dir).Trained()) {
     std::printf("training a quick baseline (M2, %d epochs, %d threads; resumable) into %s\n", o.baseline_epochs,
                 o.threads, base_dir.c_str());
     learn::TrainConfig cfg;
@@ -56,9 +55,9 @@ void RunDemo(const DemoOptions& o) {
     learn::TrainBaseline(cfg, train, dev, base_dir, Progress);
     std::printf("\n");
   }
-  if (!Cached(m5_dir)) {
+  if (!learn::ModelDir(m5_dir).Trained()) {
     fs::create_directories(m5_dir);
-    const fs::path gpath = m5_dir / "restrictive.blkm";
+    const fs::path gpath = learn::ModelDir(m5_dir).Grounding(learn::GroundingKind::kRestrictive);
     learn::GroundingModel g;
     if (fs::exists(gpath)) {
       g = learn::LoadGroundingModel(gpath);
@@ -82,12 +81,14 @@ void RunDemo(const DemoOptions& o) {
     cfg.epochs = o.advice_epochs;
     cfg.threads = o.threads;
     cfg.advice = &setup;
+    cfg.dev_error = agent::DevSelection(setup, cfg.seed, cfg.select_with_follow, cfg.follow_margin);
     learn::TrainBaseline(cfg, train, dev, m5_dir, Progress);
     std::printf("\n");
   }
-  const ModelPair base = LoadModelPair(base_dir);
-  const ModelPair m5 = LoadModelPair(m5_dir);
-  const AdviceContext none, advice = LoadAdvice(m5);
+  agent::LoadOptions lo;
+  lo.threads = InteractiveThreads();
+  const agent::ModelSet base = agent::ModelSet::Load(base_dir, lo);
+  const agent::ModelSet m5 = agent::ModelSet::Load(m5_dir, lo);
 
   std::printf("\ntest split (720 instructions), error in block lengths; quick demo models (full runs: docs/RESULTS.md)\n");
   std::printf("%-36s %8s %8s   %8s %8s\n", "model", "src med", "src mean", "tgt med", "tgt mean");
@@ -96,13 +97,15 @@ void RunDemo(const DemoOptions& o) {
     std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", (std::string(id) + " (paper)").c_str(), r->source_median,
                 r->source_mean, r->target_median, r->target_mean);
   }
-  const PairScore sb = ScorePair(base, test);
-  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M2 ours (demo)", sb.source.median, sb.source.mean, sb.target.median,
-              sb.target.mean);
+  const agent::FollowSettings follow;
+  const auto bs = agent::EvaluateCoordinate(base.Coordinate(learn::Quantity::kSource), test, nullptr, follow).error;
+  const auto bt = agent::EvaluateCoordinate(base.Coordinate(learn::Quantity::kTarget), test, nullptr, follow).error;
+  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M2 ours (demo)", bs.median, bs.mean, bt.median, bt.mean);
   // One evaluation gives the network's advised predictions and the agent that follows its advice
   // (learn::FollowRestrictiveAdvice), as the episodes below run.
-  const auto rs = learn::EvaluateWithAdvice(m5.source, *advice.setup, test, learn::AdviceMode::kWhenWrong, 1, advice.grounding.get());
-  const auto rt = learn::EvaluateWithAdvice(m5.target, *advice.setup, test, learn::AdviceMode::kWhenWrong, 2, advice.grounding.get());
+  agent::RestrictivePerson source_person(agent::AdviceMode::kWhenWrong, 1), target_person(agent::AdviceMode::kWhenWrong, 2);
+  const auto rs = agent::EvaluateCoordinate(m5.Coordinate(learn::Quantity::kSource), test, &source_person, follow);
+  const auto rt = agent::EvaluateCoordinate(m5.Coordinate(learn::Quantity::kTarget), test, &target_person, follow);
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M5 ours (demo), no advice", rs.without.median, rs.without.mean,
               rt.without.median, rt.without.mean);
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (advised %d / %d)\n", "M5 ours (demo), advice when wrong",
@@ -118,35 +121,40 @@ void RunDemo(const DemoOptions& o) {
   std::printf("%-22s %-18s %8s %8s %10s %6s\n", "episode", "models", "src err", "tgt err", "rest-gold", "fell");
   learn::Rng rng(7);
   for (int i = 0; i < o.episodes && i < static_cast<int>(test.moves.size()); ++i) {
-    const learn::Example& ex = test.examples[static_cast<size_t>(test.moves[static_cast<size_t>(i)].first)];
-    EpisodeInput in;
-    in.world = ex.world;
-    in.instruction = ex.instruction;
-    in.gold_source = ex.source;
-    in.gold_target = ex.target;
-    // A held-out paraphrase that names the target (some paraphrases say "the block's region").
-    std::string correct;
-    do {
-      correct = learn::RestrictiveSentence(learn::QuadrantOf(ex.target), learn::AdviceSubject::kTarget,
-                                           learn::SentenceSet::kTest, &rng);
-    } while (AdviceIsAboutSource(correct));
+    const int index = test.moves[static_cast<size_t>(i)].first;
+    const learn::Example& ex = test.examples[static_cast<size_t>(index)];
+    // Correct advice about the target in a held-out paraphrase, as a person would give it.
+    agent::GivenAdvice correct;
+    correct.text.text = learn::RestrictiveSentence(learn::QuadrantOf(ex.target), learn::Quantity::kTarget,
+                                                   learn::SentenceSet::kTest, &rng);
+    correct.text.origin = agent::AdviceOrigin::kPerson;
+    correct.text.named_region = learn::RegionOf(learn::QuadrantOf(ex.target));
+    correct.about = learn::Quantity::kTarget;
     struct Run {
       const char* label;
-      const ModelPair* models;
-      const AdviceContext* advice;
-      std::string text;
+      const agent::ModelSet* models;
+      bool advised;
     };
-    for (const Run& r : {Run{"M2", &base, &none, ""}, Run{"M5", &m5, &advice, ""}, Run{"M5+advice", &m5, &advice, correct}}) {
-      in.advice = r.text;
-      in.name = "test move " + std::to_string(i) + " " + r.label;
+    for (const Run& r : {Run{"M2", &base, false}, Run{"M5", &m5, false}, Run{"M5+advice", &m5, true}}) {
+      agent::EpisodeRequest req;
+      req.world = ex.world;
+      req.context = agent::ContextOf(ex, "test", index);
+      req.context.name = "test move " + std::to_string(i) + " " + r.label;
+      if (r.advised) req.advice.push_back(correct);
       const fs::path d = fs::path(o.out) / ("move" + std::to_string(i) + "_" + r.label);
-      fs::create_directories(d);
-      const auto rec = RunEpisode(*r.models, *r.advice, in, &renderer, ro, d).record;
+      MakeOutputDirectory(d);
+      agent::EpisodeResult e = agent::RunEpisode(*r.models, req, follow);
+      const EpisodeImages im = RenderEpisode(renderer, e, ro);
+      for (const char* f : {"before.png", "after.png", "episode.png"}) e.record.images.push_back((d / f).string());
+      render::WritePng(e.record.images[0], im.before, im.text);
+      render::WritePng(e.record.images[1], im.after, im.text);
+      render::WritePng(e.record.images[2], render::SideBySide({im.before, im.after}), im.text);
+      learn::WriteFileAtomic(d / "episode.json", agent::ToJson(e.record).dump(2) + "\n");
       std::printf("%-22s %-18s %8.2f %8.2f %10.2f %6d\n", d.filename().c_str(), r.label,
-                  rec["model_error"]["source"].get<double>(), rec["model_error"]["target"].get<double>(),
-                  rec["physics"]["placement_error_vs_gold"].get<double>(), rec["physics"]["fallen"].get<int>());
+                  e.record.ModelError(learn::Quantity::kSource), e.record.ModelError(learn::Quantity::kTarget),
+                  e.record.PlacementErrorVsGold(), e.record.physics.fallen);
     }
-    std::printf("  instruction: %s\n  advice given to M5+advice: %s\n", ex.instruction.c_str(), correct.c_str());
+    std::printf("  instruction: %s\n  advice given to M5+advice: %s\n", ex.instruction.c_str(), correct.text.text.c_str());
   }
   std::printf("\nimages: %s/move*/episode.png (before | after; x = predicted source, o = predicted target, squares = gold, blue = advice region)\n",
               o.out.c_str());

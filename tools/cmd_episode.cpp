@@ -1,8 +1,11 @@
-// `blocks episode`: one instruction predicted, executed in physics and rendered.
+// `blocks episode`: one instruction predicted, advised, executed in physics and rendered.
 #include <cstdio>
 
+#include "blocks/agent/episode.h"
+#include "blocks/learn/model_io.h"
+#include "cli_util.h"
 #include "commands.h"
-#include "episode.h"
+#include "episode_images.h"
 #include "scene_file.h"
 
 namespace blocks::tools {
@@ -12,27 +15,29 @@ namespace fs = std::filesystem;
 namespace {
 
 struct EpisodeOpts {
-  std::string models, scene, instruction, data, split = "test", advice, out, view = "top";
+  std::string models, scene, instruction, data, split = "test", advice, advice_about = "auto", out, view = "top";
   int index = -1;
   int size = 512;
   bool no_follow = false;
 };
 
 void RunEpisodeCommand(const EpisodeOpts& o) {
-  const ModelPair models = LoadModelPair(o.models);
-  const AdviceContext advice = LoadAdvice(models);
-  EpisodeInput in;
+  agent::LoadOptions lo;
+  lo.threads = InteractiveThreads();
+  const agent::ModelSet models = agent::ModelSet::Load(o.models, lo);
+  agent::EpisodeRequest req;
   if (!o.scene.empty()) {
     if (o.index >= 0) throw std::invalid_argument("give either --scene or --split/--index, not both");
     const SceneFile sf = LoadSceneFile(o.scene);
-    in.world = WorldFromScene(sf);
-    in.name = sf.name;
+    req.world = WorldFromScene(sf);
+    req.context.name = sf.name;
     if (!o.instruction.empty()) {
-      in.instruction = o.instruction;
+      req.context.instruction = o.instruction;
     } else if (!sf.instructions.empty()) {
-      in.instruction = sf.instructions[0].text;
-      if (sf.instructions[0].source) in.gold_source = Eigen::Vector3d(sf.instructions[0].source->data());
-      if (sf.instructions[0].target) in.gold_target = Eigen::Vector3d(sf.instructions[0].target->data());
+      const SceneInstruction& si = sf.instructions[0];
+      req.context.instruction = si.text;
+      if (si.source && si.target)
+        req.context.gold = agent::GoldMove{Eigen::Vector3d(si.source->data()), Eigen::Vector3d(si.target->data()), -1};
     } else {
       throw std::invalid_argument(o.scene + ": no instructions; pass --instruction TEXT");
     }
@@ -42,22 +47,37 @@ void RunEpisodeCommand(const EpisodeOpts& o) {
     if (o.index >= static_cast<int>(split.examples.size()))
       throw std::invalid_argument("--index " + std::to_string(o.index) + " outside the " + o.split + " split");
     const auto& ex = split.examples[static_cast<size_t>(o.index)];
-    in.world = ex.world;
-    in.instruction = o.instruction.empty() ? ex.instruction : o.instruction;
-    in.gold_source = ex.source;
-    in.gold_target = ex.target;
-    in.name = o.split + " " + std::to_string(o.index);
+    req.world = ex.world;
+    req.context = agent::ContextOf(ex, o.split, o.index);
+    if (!o.instruction.empty()) req.context.instruction = o.instruction;
   }
-  in.advice = o.advice;
-  in.follow = !o.no_follow;
-  fs::create_directories(o.out);
-  if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
+  if (!o.advice.empty()) {
+    agent::GivenAdvice g;
+    g.text.text = o.advice;
+    g.text.kind = agent::KindOfText(o.advice);
+    if (o.advice_about != "auto") g.about = learn::ParseQuantity(o.advice_about);
+    req.advice.push_back(g);
+  }
+  agent::FollowSettings follow;
+  follow.enabled = !o.no_follow;
+  MakeOutputDirectory(o.out);
+  agent::EpisodeResult e = agent::RunEpisode(models, req, follow);
   render::Renderer renderer;
   render::RenderOptions ro;
   ro.width = ro.height = o.size;
   ro.view = o.view == "top" ? render::View::kTop : render::View::kPerspective;
-  const auto r = RunEpisode(models, advice, in, &renderer, ro, o.out);
-  std::printf("%s\n", r.record.dump(2).c_str());
+  const EpisodeImages images = RenderEpisode(renderer, e, ro);
+  for (const char* f : {"before.png", "after.png", "episode.png"}) e.record.images.push_back((fs::path(o.out) / f).string());
+  render::WritePng(e.record.images[0], images.before, images.text);
+  render::WritePng(e.record.images[1], images.after, images.text);
+  render::WritePng(e.record.images[2], render::SideBySide({images.before, images.after}), images.text);
+  const nlohmann::json j = agent::ToJson(e.record);
+  learn::WriteFileAtomic(fs::path(o.out) / "episode.json", j.dump(2) + "\n");
+  for (const auto q : learn::kQuantities)
+    for (const auto& s : e.record.of(q).advice)
+      std::printf("advice \"%s\": %s advice about the %s%s\n", s.text.c_str(), agent::AdviceKindName(s.kind),
+                  learn::QuantityName(q), s.moved ? "; the network's prediction was moved to follow it" : "");
+  std::printf("%s\n", j.dump(2).c_str());
 }
 
 }  // namespace
@@ -71,7 +91,11 @@ void RegisterEpisode(CLI::App* app) {
   cmd->add_option("--data", o->data, "Data directory");
   cmd->add_option("--split", o->split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
   cmd->add_option("--index", o->index, "Instruction index in the split")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--advice", o->advice, "Advice text (advice models only)");
+  cmd->add_option("--advice", o->advice, "Advice text (advice models; corrective advice needs a corrective model)");
+  cmd->add_option("--advice-about", o->advice_about,
+                  "What the advice is about: source, target, or auto (from its words: \"block\" or \"source\" "
+                  "without \"target\" is the source, anything else the target)")
+      ->check(CLI::IsMember({"auto", "source", "target"}));
   cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
   cmd->add_option("--view", o->view, "top or perspective")->check(CLI::IsMember({"top", "perspective"}));
   cmd->add_option("--size", o->size, "Image side in px")->check(CLI::Range(16, 4096));

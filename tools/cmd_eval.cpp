@@ -5,6 +5,7 @@
 #include <map>
 #include <nlohmann/json.hpp>
 
+#include "blocks/agent/evaluate.h"
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
 #include "commands.h"
@@ -12,6 +13,11 @@
 namespace blocks::tools {
 
 namespace {
+
+struct PairScore {
+  learn::ErrorSummary source;
+  learn::ErrorSummary target;
+};
 
 struct EvalOptions {
   std::vector<std::string> models;
@@ -38,84 +44,88 @@ void RunEval(const EvalOptions& o) {
   }
   std::map<std::string, std::vector<PairScore>> by_name;  // seeds of one model, for mean +- sd
   std::vector<std::string> names;
+  agent::FollowSettings follow;
+  follow.options.style = o.follow_style == "condition" ? learn::FollowStyle::kCondition : learn::FollowStyle::kProject;
+  follow.options.margin = o.follow_margin;
+  follow.options.from_board_centre = o.follow_from_centre;
   for (const auto& m : o.models) {
-    const ModelPair pair = LoadModelPair(m);
-    const AdviceContext advice = LoadAdvice(pair);
-    if (advice.setup) {
+    const agent::ModelSet pair = agent::ModelSet::Load(m);
+    const std::string& model_name = pair.name();
+    if (pair.TakesAdvice()) {
       // Advice models: the protocol a person follows (advice only where the unadvised prediction is
       // in the wrong quadrant), and advice always given.
       // With a restrictive grounding model (M5), also the agent that follows its advice
       // (learn::FollowRestrictiveAdvice), as a separate "+follow" row: the network is the same, and
       // one evaluation gives both rows.
-      const learn::GroundingModel* grounding = advice.setup->grounding();
-      learn::FollowOptions fo;
-      fo.style = o.follow_style == "condition" ? learn::FollowStyle::kCondition : learn::FollowStyle::kProject;
-      fo.margin = o.follow_margin;
-      fo.from_board_centre = o.follow_from_centre;
-      using SourceTarget = std::pair<learn::AdviceEvalResult, learn::AdviceEvalResult>;
-      std::vector<std::pair<learn::AdviceMode, SourceTarget>> by_mode;
-      for (const auto mode : {learn::AdviceMode::kWhenWrong, learn::AdviceMode::kAlways})
-        by_mode.emplace_back(mode, SourceTarget{learn::EvaluateWithAdvice(pair.source, *advice.setup, split, mode, o.seed, grounding, fo),
-                                                learn::EvaluateWithAdvice(pair.target, *advice.setup, split, mode, o.seed + 1, grounding, fo)});
-      for (const bool follow : {false, true}) {
-        if (follow && grounding == nullptr) continue;
+      const bool can_follow = pair.restrictive() != nullptr;
+      follow.enabled = can_follow;
+      using SourceTarget = std::pair<agent::CoordinateEval, agent::CoordinateEval>;
+      std::vector<std::pair<agent::AdviceMode, SourceTarget>> by_mode;
+      for (const auto mode : {agent::AdviceMode::kWhenWrong, agent::AdviceMode::kAlways}) {
+        agent::RestrictivePerson source_person(mode, o.seed), target_person(mode, o.seed + 1);
+        by_mode.emplace_back(mode, SourceTarget{agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, &source_person, follow),
+                                                agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, &target_person, follow)});
+      }
+      for (const bool with_follow : {false, true}) {
+        if (with_follow && !can_follow) continue;
         for (const auto& [mode, st] : by_mode) {
           const auto& [rs, rt] = st;
           // The row's view of one evaluation: with or without following.
-          const learn::ErrorSummary& es = follow ? rs.error : rs.network;
-          const learn::ErrorSummary& et = follow ? rt.error : rt.network;
-          auto inside = [&](const learn::AdviceEvalResult& r) { return follow ? r.inside_rate() : r.inside_network_rate(); };
+          const learn::ErrorSummary& es = with_follow ? rs.error : rs.network;
+          const learn::ErrorSummary& et = with_follow ? rt.error : rt.network;
+          auto inside = [&](const agent::CoordinateEval& r) { return with_follow ? r.inside_rate() : r.inside_network_rate(); };
           int any = 0;
-          for (size_t i = 0; i < rs.advised_mask.size(); ++i) any += rs.advised_mask[i] || rt.advised_mask[i];
-          const bool always = mode == learn::AdviceMode::kAlways;
+          for (size_t i = 0; i < rs.plans.size(); ++i) any += rs.plans[i].advised() || rt.plans[i].advised();
+          const bool always = mode == agent::AdviceMode::kAlways;
           const std::string name =
-              pair.source.name + (follow ? std::string("+follow") + (o.follow_style == "condition" ? "-cond" : "") +
-                                                (o.follow_from_centre ? "-from-centre" : "")
-                                         : "");
+              model_name + (with_follow ? std::string("+follow") + (o.follow_style == "condition" ? "-cond" : "") +
+                                              (o.follow_from_centre ? "-from-centre" : "")
+                                        : "");
           const std::string label = name + (always ? " always" : "") + " (" +
                                     std::filesystem::path(m).filename().string() + ")";
           std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n",
                       label.c_str(), es.median, es.mean, et.median, et.mean, rs.advised, rt.advised, any,
                       100 * inside(rs), 100 * inside(rt));
           if (!always) {
-            if (!follow)
-              std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", ("  (" + pair.source.name + " before advice)").c_str(),
+            if (!with_follow)
+              std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", ("  (" + model_name + " before advice)").c_str(),
                           rs.without.median, rs.without.mean, rt.without.median, rt.without.mean);
             PairScore sc{es, et};
             if (by_name[name].empty()) names.push_back(name);
             by_name[name].push_back(sc);
           }
-          auto side = [&](const learn::AdviceEvalResult& r, const learn::ErrorSummary& e, int epoch) {
+          auto side = [&](const agent::CoordinateEval& r, const learn::ErrorSummary& e, int epoch) {
             return nlohmann::json{{"median", e.median},
                                   {"mean", e.mean},
                                   {"advised", r.advised},
                                   {"inside_advised_quadrant", inside(r)},
                                   {"inside_advised_quadrant_network", r.inside_network_rate()},
-                                  {"moved_by_following", follow ? r.followed_moved : 0},
+                                  {"moved_by_following", with_follow ? r.followed_moved : 0},
                                   {"epoch", epoch},
                                   {"before_advice", {{"median", r.without.median}, {"mean", r.without.mean}}}};
           };
           rows.push_back({{"model", name + (always ? "-always" : "")},
                           {"dir", m},
                           {"mode", always ? "always" : "when-wrong"},
-                          {"follow", follow},
+                          {"follow", with_follow},
                           {"advised", any},
-                          {"source", side(rs, es, pair.source.epoch)},
-                          {"target", side(rt, et, pair.target.epoch)}});
+                          {"source", side(rs, es, pair.model(learn::Quantity::kSource).epoch)},
+                          {"target", side(rt, et, pair.model(learn::Quantity::kTarget).epoch)}});
         }
       }
       continue;
     }
-    const PairScore s = ScorePair(pair, split);
-    if (by_name[pair.source.name].empty()) names.push_back(pair.source.name);
-    by_name[pair.source.name].push_back(s);
-    const std::string label = pair.source.name + " (" + std::filesystem::path(m).filename().string() + ")";
+    const PairScore s{agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, nullptr, follow).error,
+                      agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, nullptr, follow).error};
+    if (by_name[model_name].empty()) names.push_back(model_name);
+    by_name[model_name].push_back(s);
+    const std::string label = model_name + " (" + std::filesystem::path(m).filename().string() + ")";
     std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", label.c_str(), s.source.median, s.source.mean, s.target.median,
                 s.target.mean);
-    rows.push_back({{"model", pair.source.name},
+    rows.push_back({{"model", model_name},
                     {"dir", m},
-                    {"source", {{"median", s.source.median}, {"mean", s.source.mean}, {"epoch", pair.source.epoch}}},
-                    {"target", {{"median", s.target.median}, {"mean", s.target.mean}, {"epoch", pair.target.epoch}}}});
+                    {"source", {{"median", s.source.median}, {"mean", s.source.mean}, {"epoch", pair.model(learn::Quantity::kSource).epoch}}},
+                    {"target", {{"median", s.target.median}, {"mean", s.target.mean}, {"epoch", pair.model(learn::Quantity::kTarget).epoch}}}});
   }
   nlohmann::json aggregates = nlohmann::json::array();
   for (const auto& name : names) {

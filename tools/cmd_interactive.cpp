@@ -1,17 +1,17 @@
-// `blocks interactive`: a terminal session. Type an instruction to see the prediction (and a
-// freshly rendered image); type restrictive advice ("the target is in the lower left") to see the
-// advised prediction, corrective advice ("move it down") to shift it, or "retry" for the next most
-// likely quadrant; "go" executes the move in physics and renders the result; "quit" ends.
-// Reads standard input line by line, so a script can drive it.
-#include <algorithm>
+// `blocks interactive`: a terminal session (agent::Session). Type an instruction to see the
+// prediction (and a freshly rendered image); type restrictive advice ("the target is in the lower
+// left", "the block you should move is in the upper right") to see the advised prediction,
+// corrective advice ("move it down") to shift it, or "retry" for the next most likely quadrant;
+// advice about each coordinate holds until "go" executes the move in physics and renders the
+// result; "quit" ends. Reads standard input line by line, so a script can drive it.
 #include <cstdio>
 #include <iostream>
-#include <optional>
 
-#include "blocks/sim/simulator.h"
+#include "blocks/agent/convert.h"
+#include "blocks/agent/session.h"
+#include "cli_util.h"
 #include "commands.h"
-#include "convert.h"
-#include "episode.h"
+#include "episode_images.h"
 #include "scene_file.h"
 
 namespace blocks::tools {
@@ -27,20 +27,13 @@ struct InteractiveOpts {
   bool no_follow = false;
 };
 
-std::string Trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t\r\n");
-  if (b == std::string::npos) return "";
-  return s.substr(b, s.find_last_not_of(" \t\r\n") - b + 1);
-}
-
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
+void PrintPoint(const char* label, const Eigen::Vector3d& p) { std::printf("%s (%.3f, %.3f, %.3f)", label, p.x(), p.y(), p.z()); }
 
 void RunInteractive(const InteractiveOpts& o) {
-  const ModelPair models = LoadModelPair(o.models);
-  const AdviceContext advice = LoadAdvice(models);
+  agent::LoadOptions lo;
+  lo.threads = InteractiveThreads();
+  lo.corrective_file = o.corrective;
+  const agent::ModelSet models = agent::ModelSet::Load(o.models, lo);
   learn::World world;
   if (!o.scene.empty()) {
     world = WorldFromScene(LoadSceneFile(o.scene));
@@ -50,157 +43,107 @@ void RunInteractive(const InteractiveOpts& o) {
     if (i >= static_cast<int>(split.examples.size())) throw std::invalid_argument("--index outside the split");
     world = split.examples[static_cast<size_t>(i)].world;
   }
-  fs::create_directories(o.out);
-  if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
-  const learn::BaselinePredictor ps(models.source, InteractiveThreads()), pt(models.target, InteractiveThreads());
-  sim::Simulator simulator(sim::WorldModel{}, ToSimPositions(world));
-  simulator.Settle();
+  MakeOutputDirectory(o.out);
+  agent::FollowSettings follow;
+  follow.enabled = !o.no_follow;
+  agent::Session session(models, world, follow);
   render::Renderer renderer;
   const render::RenderOptions ro;
-  const std::unique_ptr<learn::GroundingModel> corrective = LoadCorrective(models, o.corrective);
-  std::string instruction, advice_text;
-  std::vector<std::string> corrections;    // corrective advice, applied in order after the prediction
-  std::vector<learn::RegionName> tried;    // retry: quadrants already rejected or tried
-  Eigen::Vector3d src = Eigen::Vector3d::Zero(), tgt = Eigen::Vector3d::Zero();
-  bool have_prediction = false;
-  int step = 0, image = 0;
-  auto show = [&](const std::string& label, const sim::WorldState& st, int highlighted) {
-    std::vector<std::string> caption = {label + ": " + instruction};
-    if (!advice_text.empty()) caption.push_back("advice: " + advice_text);
-    for (const auto& c : corrections) caption.push_back("correction: " + c);
-    const fs::path p = fs::path(o.out) / ("step" + std::to_string(step) + "_" + std::to_string(image++) + "_" + label + ".png");
-    render::WritePng(p, renderer.Render(EpisodeScene(simulator.model(), st, highlighted, src, tgt, std::nullopt, std::nullopt,
-                                                     advice.grounding.get(), advice_text, caption),
-                                        ro),
-                     {{"Instruction", instruction}, {"Advice", advice_text}});
+  int image = 0;
+  auto show = [&](const std::string& label, int highlighted) {
+    const agent::MovePlan& plan = session.plan();
+    std::vector<std::string> caption = {label + ": " + session.instruction()};
+    for (const auto q : learn::kQuantities)
+      for (const auto& s : session.plan().of(q).steps)
+        caption.push_back(std::string(learn::QuantityName(q)) + " " + agent::AdviceKindName(s.advice.kind()) +
+                          " advice: " + s.advice.text());
+    agent::SceneMarks marks;
+    marks.source = plan.source.point();
+    marks.target = plan.target.point();
+    marks.highlighted = highlighted;
+    const fs::path p = fs::path(o.out) / ("step" + std::to_string(session.moves()) + "_" + std::to_string(image++) + "_" + label + ".png");
+    render::WritePng(p, RenderState(renderer, session.simulator().model(), session.simulator().State(), marks, &plan, caption, ro),
+                     {{"Instruction", session.instruction()}});
     return p;
   };
-  auto predict = [&] {
-    const learn::World w = WorldFromState(simulator.State());
-    src = ps.Predict(w, instruction);
-    tgt = pt.Predict(w, instruction);
-    if (!advice_text.empty()) {
-      const bool about_source = AdviceIsAboutSource(advice_text);
-      const AdvisedPrediction a = PredictWithAdvice(about_source ? ps : pt, *advice.setup, w, instruction, advice_text,
-                                                    o.no_follow ? nullptr : advice.grounding.get());
-      (about_source ? src : tgt) = a.point;
-      if (a.moved)
-        std::printf("the network's advised %s (%.3f, %.3f, %.3f) was outside the advised region: moved into it\n",
-                    about_source ? "source" : "target", a.network.x(), a.network.y(), a.network.z());
-    }
-    for (const auto& c : corrections) {
-      Eigen::Vector3d& p = AdviceIsAboutSource(c) ? src : tgt;
-      p = learn::Ground(*corrective, c, p).corrected;
-    }
-    have_prediction = true;
-    const fs::path img = show("prediction", simulator.State(), simulator.ChooseSourceBlock(ToSim(src)));
-    std::printf("prediction: source (%.3f, %.3f, %.3f)  target (%.3f, %.3f, %.3f)  image %s\n", src.x(), src.y(), src.z(),
-                tgt.x(), tgt.y(), tgt.z(), img.c_str());
+  auto print_prediction = [&] {
+    const fs::path img = show("prediction", session.GraspedBlock());
+    for (const auto q : learn::kQuantities)
+      for (const auto& s : session.plan().of(q).steps)
+        if (s.moved && s.advice.kind() == agent::AdviceKind::kRestrictive)
+          std::printf("the network's advised %s (%.3f, %.3f, %.3f) was outside the advised region: moved into it\n",
+                      learn::QuantityName(q), s.network.x(), s.network.y(), s.network.z());
+    std::printf("prediction: ");
+    PrintPoint("source", session.plan().source.point());
+    std::printf("  ");
+    PrintPoint("target", session.plan().target.point());
+    std::printf("  image %s\n", img.c_str());
   };
   std::printf("blocks interactive: type an instruction, then advice (\"the target is in the lower left\", \"move it "
               "down\", \"retry\"), \"go\" or \"quit\"\n");
   std::string line;
   while (std::printf("> "), std::fflush(stdout), std::getline(std::cin, line)) {
-    const std::string text = Trim(line);
-    const std::string cmd = Lower(text);
-    if (text.empty()) continue;
+    const agent::LineKind kind = session.Classify(line);
     try {
-      if (cmd == "quit" || cmd == "exit") break;
-      if (cmd == "go") {
-        if (!have_prediction) {
-          std::printf("nothing to execute: type an instruction first\n");
+      switch (kind) {
+        case agent::LineKind::kEmpty: continue;
+        case agent::LineKind::kQuit: std::printf("\n"); return;
+        case agent::LineKind::kGo: {
+          if (!session.has_instruction()) {
+            std::printf("nothing to execute: type an instruction first\n");
+            continue;
+          }
+          const agent::MovePlan plan = session.plan();
+          const agent::MoveRecord r = session.Go();
+          if (r.physics.placement_found && (r.physics.placement - r.target.prediction).norm() > 1e-9)
+            std::printf("placing at (%.3f, %.3f, %.3f): the nearest stable spot inside the advised region\n",
+                        r.physics.placement.x(), r.physics.placement.y(), r.physics.placement.z());
+          agent::SceneMarks marks;
+          marks.source = r.source.prediction;
+          marks.target = r.target.prediction;
+          marks.highlighted = r.physics.grasped_block;
+          const fs::path img = fs::path(o.out) / ("step" + std::to_string(session.moves() - 1) + "_" + std::to_string(image++) + "_after.png");
+          render::WritePng(img, RenderState(renderer, session.simulator().model(), session.simulator().State(), marks, &plan,
+                                            EpisodeCaption(r, "after"), ro),
+                           {{"Instruction", r.instruction}, {"Episode", agent::ToJson(r).dump()}});
+          std::printf("executed: block %d came to rest at (%.3f, %.3f, %.3f), %.2f block lengths from the predicted target%s; "
+                      "%d block(s) fell; image %s\n",
+                      r.physics.grasped_block, r.physics.rest.x(), r.physics.rest.y(), r.physics.rest.z(),
+                      r.PlacementErrorVsPrediction(), r.physics.target_clamped ? " (target clamped onto the table)" : "",
+                      r.physics.fallen, img.c_str());
           continue;
         }
-        Eigen::Vector3d place = tgt;
-        if (!advice_text.empty() && !o.no_follow && advice.grounding && !AdviceIsAboutSource(advice_text)) {
-          const auto found = StablePlacementInAdvice(simulator, simulator.ChooseSourceBlock(ToSim(src)), tgt,
-                                                     *advice.grounding, advice_text);
-          if (found && (*found - tgt).norm() > 1e-9) {
-            place = *found;
-            std::printf("placing at (%.3f, %.3f, %.3f): the nearest stable spot inside the advised region\n", place.x(),
-                        place.y(), place.z());
+        case agent::LineKind::kRetry: {
+          if (!session.has_instruction()) {
+            std::printf("nothing to retry: type an instruction first\n");
+            continue;
           }
-        }
-        const sim::MoveResult m = simulator.ExecuteMove({ToSim(src), ToSim(place)});
-        const Eigen::Vector3d rest = FromSim(m.rest_position);
-        const fs::path img = show("after", simulator.State(), m.moved_block);
-        std::printf("executed: block %d came to rest at (%.3f, %.3f, %.3f), %.2f block lengths from the predicted target%s; "
-                    "%d block(s) fell; image %s\n",
-                    m.moved_block, rest.x(), rest.y(), rest.z(), learn::BlockDistance(rest, tgt),
-                    m.target_clamped ? " (target clamped onto the table)" : "", m.fallen, img.c_str());
-        ++step;
-        have_prediction = false;
-        advice_text.clear();
-        corrections.clear();
-        tried.clear();
-        instruction.clear();
-        continue;
-      }
-      if (cmd == "retry") {
-        // The retry protocol: the current target region is wrong; self-generate restrictive advice
-        // for the next most likely quadrant (learn::RankQuadrants) and predict with it.
-        if (!have_prediction) {
-          std::printf("nothing to retry: type an instruction first\n");
-        } else if (!advice.setup) {
-          std::printf("these models take no advice (train advice --protocol M5); \"retry\" needs them\n");
-        } else {
-          const learn::World w = WorldFromState(simulator.State());
-          if (tried.empty()) tried.push_back(learn::QuadrantOf(tgt));
-          std::optional<learn::RegionName> next;
-          for (const auto& [q, mass] : learn::RankQuadrants(w, pt.PredictBreakdown(w, instruction)))
-            if (!next && std::find(tried.begin(), tried.end(), q) == tried.end()) next = q;
-          if (!next) {
+          const auto a = session.Retry();
+          if (!a) {
             std::printf("every quadrant has been tried; give advice or a new instruction\n");
-          } else {
-            tried.push_back(*next);
-            advice_text = std::string("The target is in the ") + learn::RegionPhrase(*next) + ".";
-            corrections.clear();
-            std::printf("retry: self-generated advice \"%s\"\n", advice_text.c_str());
-            predict();
+            continue;
           }
-        }
-        continue;
-      }
-      // Advice is a short sentence the grounding model understands, given after an instruction.
-      const bool short_text = learn::Tokenize(text).size() <= 10;
-      if (have_prediction && short_text && learn::IsCorrectiveAdvice(text)) {
-        if (!corrective) {
-          std::printf("corrective advice needs a corrective grounding model (blocks train grounding --kind corrective, "
-                      "then --corrective FILE or DIR/corrective.blkm); the text was not used\n");
+          std::printf("retry: self-generated advice \"%s\"\n", a->text().c_str());
+          print_prediction();
           continue;
         }
-        const auto g = learn::Ground(*corrective, text, AdviceIsAboutSource(text) ? src : tgt);
-        if (g.understood) {
-          corrections.push_back(text);
-          predict();
-        } else {
-          std::printf("advice not understood (%s); the text was not used\n", g.reason.c_str());
-        }
-        continue;
-      }
-      if (have_prediction && short_text && advice.grounding) {
-        const auto g = learn::Ground(*advice.grounding, text, AdviceIsAboutSource(text) ? src : tgt);
-        if (g.understood) {
-          advice_text = text;
-          corrections.clear();  // they were relative to the previous prediction
-          predict();
+        case agent::LineKind::kRestrictiveAdvice:
+        case agent::LineKind::kCorrectiveAdvice: {
+          try {
+            const agent::Advice& a = session.Advise(line);
+            std::printf("understood: %s advice about the %s\n", agent::AdviceKindName(a.kind()), learn::QuantityName(a.about));
+          } catch (const std::invalid_argument& e) {
+            std::printf("%s; the text was not used\n", e.what());
+            continue;
+          }
+          print_prediction();
           continue;
         }
-        if (cmd.find("move") == std::string::npos || learn::Tokenize(text).size() <= 3) {
-          std::printf("advice not understood (%s); type a new instruction, restrictive advice, \"go\" or \"quit\"\n",
-                      g.reason.c_str());
+        case agent::LineKind::kInstruction:
+          session.SetInstruction(line);
+          print_prediction();
           continue;
-        }
-      } else if (have_prediction && short_text && !advice.setup &&
-                 (cmd.rfind("the target", 0) == 0 || cmd.rfind("in the", 0) == 0 || cmd.rfind("move it", 0) == 0)) {
-        std::printf("these models take no advice (train advice --protocol M5); the text was not used\n");
-        continue;
       }
-      instruction = text;
-      advice_text.clear();
-      corrections.clear();
-      tried.clear();
-      predict();
     } catch (const std::exception& e) {
       std::printf("error: %s\n", e.what());
     }

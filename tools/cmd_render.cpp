@@ -7,7 +7,6 @@
 #include "blocks/sim/render_scene.h"
 #include "cli_util.h"
 #include "commands.h"
-#include "convert.h"
 #include "scene_file.h"
 
 namespace blocks::tools {

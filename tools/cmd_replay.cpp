@@ -7,12 +7,11 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "blocks/agent/episode.h"
 #include "blocks/learn/data.h"
 #include "blocks/learn/model_io.h"
-#include "blocks/sim/simulator.h"
 #include "cli_util.h"
 #include "commands.h"
-#include "convert.h"
 
 namespace blocks::tools {
 
@@ -45,25 +44,16 @@ ReplayRecord ReplayOne(const learn::Split& split, int example_index) {
   r.split = split.name;
   r.task = ex.task;
   r.move = ex.move;
-  const sim::WorldModel model;
-  const auto positions = ToSimPositions(ex.world);
   try {
-    sim::Simulator s(model, positions);
-    s.Settle();
-    const sim::WorldState settled = s.State();
-    for (size_t i = 0; i < positions.size(); ++i)
-      r.initial_settle = std::max(r.initial_settle, sim::Distance(positions[i], settled.blocks[i].position) / learn::kBlockSide);
-    const sim::MoveResult m = s.ExecuteMove({ToSim(ex.source), ToSim(ex.target)});
-    const sim::WorldState end = s.State();
-    r.picked_right = m.moved_block == ex.moved_block;
-    r.rest_error = sim::Distance(m.rest_position, ToSim(ex.target)) / learn::kBlockSide;
-    for (size_t i = 0; i < positions.size(); ++i)
-      if (static_cast<int>(i) != m.moved_block)
-        r.max_other = std::max(r.max_other, sim::Distance(positions[i], end.blocks[i].position) / learn::kBlockSide);
-    r.fallen = m.fallen;
-    r.settled = m.settled;
-    r.sim_seconds = m.sim_seconds;
-    r.wall_seconds = m.wall_seconds;
+    const agent::GoldReplay g = agent::ReplayGoldMove(ex, split.name);
+    r.initial_settle = g.initial_settle;
+    r.picked_right = g.record.physics.grasped_block == ex.moved_block;
+    r.rest_error = g.rest_error;
+    r.max_other = g.record.physics.max_other_displacement;
+    r.fallen = g.record.physics.fallen;
+    r.settled = g.record.physics.settled;
+    r.sim_seconds = g.record.physics.sim_seconds;
+    r.wall_seconds = g.record.physics.wall_seconds;
   } catch (const std::invalid_argument& e) {
     r.error = e.what();
   }

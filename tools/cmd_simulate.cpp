@@ -13,12 +13,13 @@
 #include <sstream>
 #include <thread>
 
+#include "blocks/agent/episode.h"
+#include "blocks/agent/evaluate.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/render/plot.h"
-#include "blocks/sim/simulator.h"
+#include "cli_util.h"
 #include "commands.h"
-#include "convert.h"
-#include "episode.h"
+#include "episode_images.h"
 
 namespace blocks::tools {
 
@@ -38,9 +39,9 @@ struct SimulateOpts {
 };
 
 
-// Reads complete JSON lines; a torn last line (an interrupted write) is cut off the file.
-std::vector<json> ReadEpisodes(const fs::path& file, bool repair) {
-  std::vector<json> out;
+// Reads complete JSON lines as records; a torn last line (an interrupted write) is cut off the file.
+std::vector<agent::MoveRecord> ReadEpisodes(const fs::path& file, bool repair) {
+  std::vector<agent::MoveRecord> out;
   if (!fs::exists(file)) return out;
   std::ifstream in(file, std::ios::binary);
   std::stringstream ss;
@@ -53,8 +54,8 @@ std::vector<json> ReadEpisodes(const fs::path& file, bool repair) {
     ++line;
     if (end == std::string::npos) break;  // torn line
     try {
-      out.push_back(json::parse(text.substr(pos, end - pos)));
-    } catch (const json::exception& e) {
+      out.push_back(agent::MoveRecordFromJson(json::parse(text.substr(pos, end - pos))));
+    } catch (const std::exception& e) {
       throw std::runtime_error(file.string() + ":" + std::to_string(line) + ": not an episode record: " + e.what());
     }
     pos = end + 1;
@@ -67,55 +68,31 @@ std::vector<json> ReadEpisodes(const fs::path& file, bool repair) {
   return out;
 }
 
-void WriteSummary(const fs::path& dir, std::vector<json> eps, const json& meta) {
-  std::sort(eps.begin(), eps.end(), [](const json& a, const json& b) { return a["index"] < b["index"]; });
-  std::vector<double> ms, mt, pg, pp, other;
-  int fallen = 0, right_block = 0, clamped = 0, target_advised = 0, rest_in_region = 0;
-  for (const auto& e : eps) {
-    if (e["physics"].contains("rest_in_advised_quadrant")) {
-      ++target_advised;
-      rest_in_region += e["physics"]["rest_in_advised_quadrant"].get<bool>();
-    }
-    ms.push_back(e["model_error"]["source"]);
-    mt.push_back(e["model_error"]["target"]);
-    pg.push_back(e["physics"]["placement_error_vs_gold"]);
-    pp.push_back(e["physics"]["placement_error_vs_prediction"]);
-    other.push_back(e["physics"]["max_other_displacement"]);
-    fallen += e["physics"]["fallen"].get<int>();
-    right_block += e["physics"]["grasped_block"] == e["gold_block"];
-    clamped += e["physics"]["target_clamped"].get<bool>();
-  }
-  auto summ = [](const std::vector<double>& v) {
-    const auto s = learn::Summarize(v);
-    return json{{"median", s.median}, {"mean", s.mean}};
-  };
+void WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const json& meta) {
+  std::sort(eps.begin(), eps.end(), [](const auto& a, const auto& b) { return a.index < b.index; });
+  const agent::RunSummary sum = agent::Summarize(eps);
   json s = meta;
-  s["episodes"] = eps.size();
-  s["model_error"] = {{"source", summ(ms)}, {"target", summ(mt)}};
-  s["placement_error_vs_gold"] = summ(pg);
-  s["placement_error_vs_prediction"] = summ(pp);
-  s["max_other_displacement"] = summ(other);
-  s["blocks_fallen"] = fallen;
-  s["grasped_gold_block"] = right_block;
-  s["targets_clamped"] = clamped;
-  s["target_advice_given"] = target_advised;
-  s["rest_in_advised_quadrant"] = rest_in_region;
+  s.update(agent::ToJson(sum));
   learn::WriteFileAtomic(dir / "summary.json", s.dump(2) + "\n");
+  std::vector<double> ms, mt, pg;
+  for (const auto& e : eps) {
+    ms.push_back(e.ModelError(learn::Quantity::kSource));
+    mt.push_back(e.ModelError(learn::Quantity::kTarget));
+    pg.push_back(e.PlacementErrorVsGold());
+  }
   const render::Image plot = render::PlotCdf({{"model target error", mt, {0.12f, 0.47f, 0.71f}},
                                               {"model source error", ms, {1.0f, 0.5f, 0.05f}},
                                               {"physical placement vs gold", pg, {0.84f, 0.15f, 0.16f}}},
                                              "error (block lengths)", 10.0);
   render::WritePng(dir / "error_cdf.png", plot, {{"Title", "error CDF"}});
-  std::printf("%zu episodes: model error source %.2f / %.2f, target %.2f / %.2f (median / mean); physical placement vs "
+  std::printf("%d episodes: model error source %.2f / %.2f, target %.2f / %.2f (median / mean); physical placement vs "
               "gold %.2f / %.2f, vs prediction %.2f / %.2f; gold block grasped %d; %d block(s) fell\n",
-              eps.size(), s["model_error"]["source"]["median"].get<double>(), s["model_error"]["source"]["mean"].get<double>(),
-              s["model_error"]["target"]["median"].get<double>(), s["model_error"]["target"]["mean"].get<double>(),
-              s["placement_error_vs_gold"]["median"].get<double>(), s["placement_error_vs_gold"]["mean"].get<double>(),
-              s["placement_error_vs_prediction"]["median"].get<double>(),
-              s["placement_error_vs_prediction"]["mean"].get<double>(), right_block, fallen);
-  if (target_advised > 0)
-    std::printf("target advice given in %d episodes (%s): the block came to rest inside the advised quadrant in %d\n",
-                target_advised, meta.value("follow", false) ? "followed" : "not followed", rest_in_region);
+              sum.episodes, sum.model_source.median, sum.model_source.mean, sum.model_target.median, sum.model_target.mean,
+              sum.placement_vs_gold.median, sum.placement_vs_gold.mean, sum.placement_vs_prediction.median,
+              sum.placement_vs_prediction.mean, sum.grasped_gold_block, sum.blocks_fallen);
+  if (sum.target_advice_given > 0)
+    std::printf("target advice given in %d episodes (%s): the block came to rest inside the advised region in %d\n",
+                sum.target_advice_given, meta.value("follow", false) ? "followed" : "not followed", sum.rest_in_advised_region);
   std::printf("wrote %s/summary.json and %s/error_cdf.png\n", dir.c_str(), dir.c_str());
 }
 
@@ -130,16 +107,18 @@ std::pair<int, int> ParseShard(const std::string& s) {
 
 void RunSimulate(const SimulateOpts& o) {
   const auto [shard, shards] = ParseShard(o.shard);
-  const ModelPair models = LoadModelPair(o.models);
-  const AdviceContext advice = LoadAdvice(models);
-  if (o.protocol == "M5" && !advice.setup)
-    throw std::invalid_argument(o.models + ": --protocol M5 needs advice models (train advice --protocol M5)");
+  const agent::ModelSet models = agent::ModelSet::Load(o.models);
+  const agent::Protocol protocol = agent::ParseProtocol(o.protocol);
+  if (protocol != agent::Protocol::kNone && !models.TakesAdvice())
+    throw std::invalid_argument(o.models + ": --protocol " + o.protocol + " needs advice models (train advice --protocol M5)");
   const learn::Split split = learn::LoadSplit(ResolveData(o.data), o.split);
-  fs::create_directories(o.out);
-  if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
+  MakeOutputDirectory(o.out);
+  agent::FollowSettings follow;
+  // Following needs the restrictive grounding model (M5 has it; M4 does not).
+  follow.enabled = protocol != agent::Protocol::kNone && !o.no_follow && models.restrictive() != nullptr;
   const json meta = {{"models", fs::absolute(o.models).lexically_normal().string()}, {"split", o.split},
                      {"protocol", o.protocol}, {"shard", o.shard}, {"images", o.images},
-                     {"follow", o.protocol == "M5" && !o.no_follow}};
+                     {"follow", follow.enabled}};
   const fs::path meta_file = fs::path(o.out) / "run.json";
   if (fs::exists(meta_file)) {
     std::ifstream in(meta_file);
@@ -150,27 +129,19 @@ void RunSimulate(const SimulateOpts& o) {
     learn::WriteFileAtomic(meta_file, meta.dump(2) + "\n");
   }
   const fs::path lines = fs::path(o.out) / "episodes.jsonl";
-  std::vector<json> done = ReadEpisodes(lines, true);
+  std::vector<agent::MoveRecord> done = ReadEpisodes(lines, true);
   std::set<int> have;
-  for (const auto& e : done) have.insert(e["index"].get<int>());
+  for (const auto& e : done) have.insert(e.index);
 
-  // Predictions for the whole split at once (batched), with the protocol's advice.
+  // Plans for the whole split at once (batched), with the protocol's advice: the person's
+  // sentences are seeded 1 (source) and 2 (target), as `blocks eval` seeds them.
   std::vector<const learn::Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);
-  Eigen::Matrix3Xd ps, pt;
-  std::vector<std::string> as(exs.size()), at(exs.size());
-  // Following needs the restrictive grounding model (M5 has it; M4 does not).
-  const learn::GroundingModel* follow = o.protocol == "M5" && !o.no_follow ? advice.setup->grounding() : nullptr;
-  if (o.protocol == "M5") {
-    auto rs = learn::EvaluateWithAdvice(models.source, *advice.setup, split, learn::AdviceMode::kWhenWrong, 1, follow);
-    auto rt = learn::EvaluateWithAdvice(models.target, *advice.setup, split, learn::AdviceMode::kWhenWrong, 2, follow);
-    ps = rs.predictions;
-    pt = rt.predictions;
-    as = rs.advice;
-    at = rt.advice;
-  } else {
-    ps = learn::BaselinePredictor(models.source).Predict(exs);
-    pt = learn::BaselinePredictor(models.target).Predict(exs);
+  std::vector<agent::MovePlan> plans(exs.size());
+  for (const auto q : learn::kQuantities) {
+    const auto source = agent::MakeAdviceSource(protocol, agent::AdviceMode::kWhenWrong, q == learn::Quantity::kSource ? 1 : 2);
+    const auto p = agent::PlanWithSource(models.Coordinate(q), exs, source.get(), follow);
+    for (size_t i = 0; i < exs.size(); ++i) plans[i].of(q) = p[i];
   }
   std::vector<int> todo;
   for (int i = 0; i < static_cast<int>(exs.size()); ++i)
@@ -193,60 +164,28 @@ void RunSimulate(const SimulateOpts& o) {
     for (size_t k = next++; k < todo.size() && !g_interrupted; k = next++) {
       const int i = todo[k];
       const learn::Example& ex = *exs[static_cast<size_t>(i)];
-      json rec;
+      agent::MoveRecord rec;
       try {
-        const Eigen::Vector3d src = ps.col(i), tgt = pt.col(i);
-        sim::Simulator s(sim::WorldModel{}, ToSimPositions(ex.world));
-        s.Settle();
-        const sim::WorldState before = s.State();
-        // Followed target advice: put the block down at a stable spot inside the region (as
-        // `blocks episode` does; see StablePlacementInAdvice).
-        Eigen::Vector3d place = tgt;
-        const std::string& target_advice = at[static_cast<size_t>(i)];
-        const bool place_in_region = follow != nullptr && !target_advice.empty();
-        if (place_in_region) {
-          const auto found = StablePlacementInAdvice(s, s.ChooseSourceBlock(ToSim(src)), tgt, *follow, target_advice);
-          if (found) place = *found;
-        }
-        const sim::MoveResult m = s.ExecuteMove({ToSim(src), ToSim(place)});
-        const Eigen::Vector3d rest = FromSim(m.rest_position);
-        rec = {{"index", i}, {"task", ex.task}, {"move", ex.move}, {"instruction", ex.instruction},
-               {"protocol", o.protocol}, {"advice", {{"source", as[static_cast<size_t>(i)]}, {"target", at[static_cast<size_t>(i)]}}},
-               {"prediction", {{"source", JsonPoint(src)}, {"target", JsonPoint(tgt)}}},
-               {"gold", {{"source", JsonPoint(ex.source)}, {"target", JsonPoint(ex.target)}}}, {"gold_block", ex.moved_block},
-               {"model_error", {{"source", learn::BlockDistance(src, ex.source)}, {"target", learn::BlockDistance(tgt, ex.target)}}},
-               {"physics", {{"grasped_block", m.moved_block}, {"rest_position", JsonPoint(rest)},
-                            {"placement_error_vs_gold", learn::BlockDistance(rest, ex.target)},
-                            {"placement_error_vs_prediction", learn::BlockDistance(rest, tgt)},
-                            {"max_other_displacement", m.max_other_displacement / learn::kBlockSide},
-                            {"fallen", m.fallen}, {"target_clamped", m.target_clamped}, {"settled", m.settled},
-                            {"sim_seconds", m.sim_seconds}, {"wall_seconds", m.wall_seconds}}}};
-        if (place_in_region) rec["physics"]["placement"] = JsonPoint(place);
-        if (!target_advice.empty()) {
-          // The table's quadrant (signs of x and z): the table reaches past the corpus's board.
-          rec["physics"]["rest_in_advised_quadrant"] = learn::QuadrantOf(rest) == learn::QuadrantOf(ex.target);
-        }
+        agent::MoveContext c = agent::ContextOf(ex, o.split, i);
+        c.models = models.dir().string();
+        c.protocol = protocol;
+        agent::EpisodeResult e = agent::RunEpisode(ex.world, plans[static_cast<size_t>(i)], c);
         if (renderer) {
           const fs::path d = fs::path(o.out) / "images";
           fs::create_directories(d);
-          const std::string adv = at[static_cast<size_t>(i)].empty() ? as[static_cast<size_t>(i)] : at[static_cast<size_t>(i)];
-          const std::vector<std::string> cap = {ex.instruction, adv.empty() ? "" : "advice: " + adv};
-          const render::RenderOptions ro;
-          const auto a = renderer->Render(EpisodeScene(s.model(), before, m.moved_block, src, tgt, ex.source, ex.target,
-                                                       advice.grounding.get(), adv, cap), ro);
-          const auto b = renderer->Render(EpisodeScene(s.model(), s.State(), m.moved_block, src, tgt, ex.source, ex.target,
-                                                       advice.grounding.get(), adv, cap), ro);
+          const EpisodeImages im = RenderEpisode(*renderer, e, render::RenderOptions{});
           const fs::path img = d / ("episode_" + std::to_string(i) + ".png");
-          render::WritePng(img, render::SideBySide({a, b}), {{"Instruction", ex.instruction}, {"Advice", adv}});
-          rec["images"] = {img.string()};
+          render::WritePng(img, render::SideBySide({im.before, im.after}), im.text);
+          e.record.images = {img.string()};
         }
+        rec = std::move(e.record);
       } catch (const std::exception& e) {
         std::lock_guard<std::mutex> lock(mu);
         error = "episode " + std::to_string(i) + ": " + e.what();
         g_interrupted = true;
         break;
       }
-      const std::string line = rec.dump() + "\n";
+      const std::string line = agent::ToJson(rec).dump() + "\n";
       std::lock_guard<std::mutex> lock(mu);
       // One write() per line: a crash leaves at most one torn line, which resume cuts off.
       if (::write(fd, line.data(), line.size()) != static_cast<ssize_t>(line.size())) {
@@ -291,13 +230,14 @@ struct MergeOpts {
 };
 
 void RunMerge(const MergeOpts& o) {
-  std::map<int, json> by_index;
+  std::map<int, agent::MoveRecord> by_index;
   json meta;
   for (const auto& d : o.shards) {
     for (auto& e : ReadEpisodes(fs::path(d) / "episodes.jsonl", false)) {
-      const int i = e["index"].get<int>();
+      const int i = e.index;
       auto it = by_index.find(i);
-      if (it != by_index.end() && it->second["prediction"] != e["prediction"])
+      if (it != by_index.end() &&
+          (it->second.source.prediction != e.source.prediction || it->second.target.prediction != e.target.prediction))
         throw std::runtime_error(d + ": episode " + std::to_string(i) + " differs from another shard's");
       by_index[i] = std::move(e);
     }
@@ -308,11 +248,11 @@ void RunMerge(const MergeOpts& o) {
     if (!meta.is_null() && m != meta) throw std::runtime_error(d + ": a run of other models, split or protocol");
     meta = m;
   }
-  fs::create_directories(o.out);
+  MakeOutputDirectory(o.out);
   std::string all;
-  std::vector<json> eps;
+  std::vector<agent::MoveRecord> eps;
   for (auto& [i, e] : by_index) {
-    all += e.dump() + "\n";
+    all += agent::ToJson(e).dump() + "\n";
     eps.push_back(e);
   }
   learn::WriteFileAtomic(fs::path(o.out) / "episodes.jsonl", all);

@@ -1,7 +1,9 @@
 // `blocks train baseline`: trains the source and target models with dev-set epoch selection.
 #include <cstdio>
 
+#include "blocks/agent/evaluate.h"
 #include "blocks/learn/grounding.h"
+#include "blocks/learn/model_dir.h"
 #include "blocks/learn/train.h"
 #include "cli_util.h"
 #include "commands.h"
@@ -31,11 +33,12 @@ void RunTrainBaseline(const TrainOptions& o) {
       if (o.grounding.empty()) throw std::invalid_argument("M5 needs --grounding FILE (a restrictive grounding model)");
       grounding = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(o.grounding));
       // The frozen grounding model travels with the end-to-end model.
-      learn::SaveGroundingModel(std::filesystem::path(o.out) / "restrictive.blkm", *grounding);
+      learn::SaveGroundingModel(learn::ModelDir(o.out).Grounding(learn::GroundingKind::kRestrictive), *grounding);
     }
-    advice = std::make_unique<learn::AdviceSetup>(o.protocol == "M5" ? learn::AdviceProtocol::kM5 : learn::AdviceProtocol::kM4,
-                                                  grounding.get());
+    advice = std::make_unique<learn::AdviceSetup>(learn::ParseAdviceProtocol(o.protocol), grounding.get());
     config.advice = advice.get();
+    // The epoch is chosen by the test-time protocol: a person advising where the prediction is wrong.
+    config.dev_error = agent::DevSelection(*advice, config.seed, config.select_with_follow, config.follow_margin);
   }
   std::printf("training %s (source and target models): %zu train / %zu dev instructions, %d epochs, seed %llu, "
               "%d thread(s) -> %s\n",
@@ -44,7 +47,7 @@ void RunTrainBaseline(const TrainOptions& o) {
   std::fflush(stdout);
   const auto result = learn::TrainBaseline(config, train, dev, o.out, [](const learn::ProgressEvent& ev) {
     std::printf("[%s] epoch %3d/%d  loss %.5f  dev mean %.3f median %.3f%s  %.1fs/epoch  ETA %s\n",
-                ev.predicts.c_str(), ev.record.epoch, ev.epochs, ev.record.train_loss, ev.record.dev_mean,
+                learn::QuantityName(ev.predicts), ev.record.epoch, ev.epochs, ev.record.train_loss, ev.record.dev_mean,
                 ev.record.dev_median, ev.improved ? " *" : "  ", ev.record.seconds, FormatDuration(ev.eta_seconds).c_str());
     std::fflush(stdout);
   });

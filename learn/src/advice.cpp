@@ -40,7 +40,7 @@ const std::vector<std::vector<std::string>>& Phrases() {
   return kPhrases;
 }
 
-const char* SubjectWord(AdviceSubject s) { return s == AdviceSubject::kSource ? "block" : "target"; }
+const char* SubjectWord(Quantity s) { return s == Quantity::kSource ? "block" : "target"; }
 
 }  // namespace
 
@@ -54,6 +54,19 @@ bool IsCorrectiveAdvice(const std::string& text) {
     direction |= kDirections.count(t) > 0;
   }
   return direction;
+}
+
+AdviceSubjectReading ReadAdviceSubject(const std::string& text) {
+  const auto t = Tokenize(text);
+  auto has = [&](const char* w) { return std::find(t.begin(), t.end(), w) != t.end(); };
+  AdviceSubjectReading r;
+  if (has("target")) {
+    r.named = true;
+  } else if (has("block") || has("source")) {
+    r.named = true;
+    r.about = Quantity::kSource;
+  }
+  return r;
 }
 
 Region RegionOf(RegionName name) {
@@ -113,7 +126,7 @@ bool Follows(Direction d, const Eigen::Vector3d& from, const Eigen::Vector3d& mo
   return false;
 }
 
-std::string RestrictiveSentence(RegionName region, AdviceSubject subject, SentenceSet set, Rng* rng) {
+std::string RestrictiveSentence(RegionName region, Quantity subject, SentenceSet set, Rng* rng) {
   const auto& templates = set == SentenceSet::kTrain ? kRestrictiveTrain : kRestrictiveTest;
   const auto& phrases = Phrases()[static_cast<size_t>(region)];
   const auto& t = templates[static_cast<size_t>(rng->Below(static_cast<int>(templates.size())))];

@@ -230,10 +230,24 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots) {
   return f;
 }
 
+const char* AdviceProtocolName(AdviceProtocol p) {
+  switch (p) {
+    case AdviceProtocol::kNone: return "none";
+    case AdviceProtocol::kM4: return "M4";
+    case AdviceProtocol::kM5: return "M5";
+    case AdviceProtocol::kM6: return "M6";
+  }
+  return "?";
+}
+
+AdviceProtocol ParseAdviceProtocol(const std::string& name) {
+  for (const auto p : {AdviceProtocol::kNone, AdviceProtocol::kM4, AdviceProtocol::kM5, AdviceProtocol::kM6})
+    if (name == AdviceProtocolName(p)) return p;
+  throw std::invalid_argument("advice protocol '" + name + "' (none, M4, M5 or M6)");
+}
+
 BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
-                               const std::string& predicts, int slots) {
-  if (predicts != "source" && predicts != "target")
-    throw std::invalid_argument("model predicts '" + predicts + "' (source or target expected)");
+                               Quantity predicts, int slots) {
   BaselineBatch<float> batch;
   const auto nb = static_cast<Eigen::Index>(examples.size());
   batch.world.setZero(3, slots * nb);
@@ -253,7 +267,7 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
       batch.world.col(b * slots + k) = ex.world.xyz.col(k).cast<float>();
       batch.slot_mask(k, b) = 1.0f;
     }
-    batch.gold.col(b) = (predicts == "source" ? ex.source : ex.target).cast<float>();
+    batch.gold.col(b) = Gold(ex, predicts).cast<float>();
     batch.features.middleCols(b * slots, slots) = BlockFeatures(ex.world, slots);
   }
   return batch;
@@ -307,10 +321,8 @@ void BaselinePredictor::Run(const std::vector<const Example*>& examples, const D
   }
 }
 
-namespace {
-
-// An interactive instruction as an example (no gold); throws on a non-finite block coordinate.
-Example InteractiveExample(const World& world, const std::string& instruction) {
+Example ExampleFor(const World& world, const std::string& instruction) {
+  if (instruction.find_first_not_of(" \t\r\n") == std::string::npos) throw std::invalid_argument("empty instruction");
   for (int k = 0; k < world.num_blocks; ++k)
     if (!world.xyz.col(k).allFinite())
       throw std::invalid_argument("block " + std::to_string(k) + " has a non-finite coordinate");
@@ -323,16 +335,14 @@ Example InteractiveExample(const World& world, const std::string& instruction) {
   return ex;
 }
 
-}  // namespace
-
 BaselinePredictor::Breakdown BaselinePredictor::PredictBreakdown(const World& world, const std::string& instruction) const {
-  const Example ex = InteractiveExample(world, instruction);
+  const Example ex = ExampleFor(world, instruction);
   return PredictBreakdowns({&ex})[0];
 }
 
 Eigen::Vector3d BaselinePredictor::Predict(const World& world, const std::string& instruction,
                                            const Decorator& decorate) const {
-  const Example ex = InteractiveExample(world, instruction);
+  const Example ex = ExampleFor(world, instruction);
   return Predict(std::vector<const Example*>{&ex}, decorate).col(0);
 }
 

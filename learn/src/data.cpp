@@ -134,6 +134,14 @@ void ParseTask(const json& task, const fs::path& file, int line, Split* split) {
 
 }  // namespace
 
+const char* QuantityName(Quantity q) { return q == Quantity::kSource ? "source" : "target"; }
+
+Quantity ParseQuantity(const std::string& name) {
+  if (name == "source") return Quantity::kSource;
+  if (name == "target") return Quantity::kTarget;
+  throw std::invalid_argument("'" + name + "' is neither source nor target");
+}
+
 Split LoadSplitFile(const fs::path& file, const std::string& name) {
   const std::string text = ReadMaybeGzip(file);
   Split split;

@@ -202,7 +202,7 @@ GroundingBatch<float> SampleBatch(const GroundingModel& m, int sentences, int po
     if (m.config.kind == GroundingKind::kRestrictive) {
       const auto name = static_cast<RegionName>(rng->Below(kNumRegionNames));
       region = RegionOf(name);
-      text = RestrictiveSentence(name, rng->Below(2) == 0 ? AdviceSubject::kSource : AdviceSubject::kTarget, set, rng);
+      text = RestrictiveSentence(name, rng->Below(2) == 0 ? Quantity::kSource : Quantity::kTarget, set, rng);
     } else {
       label_base = rng->Below(kNumDirections);
       text = CorrectiveSentence(static_cast<Direction>(label_base), set, rng);
@@ -336,71 +336,129 @@ Eigen::VectorXf AdviceFeatures(const GroundingModel& m, const std::string& advic
   return c.feat.col(0);
 }
 
-GroundResults Ground(const GroundingModel& m, const std::string& advice, const std::vector<Eigen::Vector3d>& points) {
-  GroundResults r;
-  for (const auto& p : points)
-    if (!p.allFinite()) throw std::invalid_argument("point is not finite");
-  constexpr size_t kMaxAdviceChars = 200;
-  if (advice.size() > kMaxAdviceChars) {
-    r.reason = "advice is longer than " + std::to_string(kMaxAdviceChars) + " characters";
-    return r;
+GroundedAdvice::GroundedAdvice(const GroundingModel& model, std::string text) : model_(&model), text_(std::move(text)) {
+  if (text_.size() > kMaxAdviceChars) {
+    reason_ = "advice is longer than " + std::to_string(kMaxAdviceChars) + " characters";
+    return;
   }
   std::string unknown;
-  const auto ids = EncodeAdvice(m, advice, &unknown);
+  const auto ids = EncodeAdvice(model, text_, &unknown);
   if (ids.empty()) {
-    r.reason = "empty advice";
-    return r;
+    reason_ = "empty advice";
+    return;
   }
+  features_ = AdviceFeatures(model, text_);
   // Function words outside the vocabulary are harmless (the test paraphrases have them); the
   // advice must still contain a region or direction word the model knows.
   static const std::vector<std::string> kContent = {"left", "right", "top", "bottom", "upper", "lower", "up", "down"};
   bool content = false;
-  for (const auto& t : Tokenize(advice))
-    content |= std::find(kContent.begin(), kContent.end(), t) != kContent.end();
+  for (const auto& t : Tokenize(text_)) content |= std::find(kContent.begin(), kContent.end(), t) != kContent.end();
   if (!content) {
-    r.reason = "no region or direction word (left, right, top, bottom, upper, lower, up, down)" +
-               (unknown.empty() ? std::string() : "; unknown words: " + unknown);
-    return r;
+    reason_ = "no region or direction word (left, right, top, bottom, upper, lower, up, down)" +
+              (unknown.empty() ? std::string() : "; unknown words: " + unknown);
+    return;
   }
-  GroundingBatch<float> b;
-  b.tokens = {ids};
-  // One forward pass: a probe grid over the board (for the confidence check), then the points.
-  const int g = 9, probes = g * g;
-  const int n = probes + static_cast<int>(points.size());
-  b.points.resize(3, n);
-  for (int i = 0; i < g; ++i)
-    for (int j = 0; j < g; ++j)
-      b.points.col(i * g + j) << static_cast<float>(-0.7 + 1.4 * i / (g - 1)), 0.0762f,
-          static_cast<float>(-0.7 + 1.4 * j / (g - 1));
-  for (size_t k = 0; k < points.size(); ++k) b.points.col(probes + static_cast<Eigen::Index>(k)) = points[k].cast<float>();
-  b.owner.assign(static_cast<size_t>(n), 0);
-  b.label.assign(static_cast<size_t>(n), 0);
-  b.corrective_goal = b.points;
-  GroundingCache<float> c;
-  GroundingForward(m.config, m.params, b, &c);
-  if (m.config.kind == GroundingKind::kRestrictive) {
+  if (kind() == GroundingKind::kRestrictive) {
+    // Confidence over the board: a probe grid at table height.
+    const int g = 9;
+    std::vector<Eigen::Vector3d> probes;
+    for (int i = 0; i < g; ++i)
+      for (int j = 0; j < g; ++j) probes.emplace_back(-0.7 + 1.4 * i / (g - 1), 0.0762, -0.7 + 1.4 * j / (g - 1));
+    const MatF out = Head(probes);
     double conf = 0;
-    for (int i = 0; i < probes; ++i) conf += std::abs(c.probs(1, i) - 0.5f);
-    conf /= probes;
-    for (int k = probes; k < n; ++k) r.inside_probability.push_back(c.probs(1, k));
-    r.understood = conf >= 0.4;
-    if (!r.understood) r.reason = "the model is not confident about this advice over the board";
-  } else {
-    for (int k = probes; k < n; ++k) r.corrected.push_back(c.out.col(k).cast<double>());
-    r.understood = true;
+    for (Eigen::Index i = 0; i < out.cols(); ++i) conf += std::abs(out(1, i) - 0.5f);
+    conf /= static_cast<double>(out.cols());
+    if (conf < 0.4) {
+      reason_ = "the model is not confident about this advice over the board";
+      return;
+    }
   }
-  if (r.understood && !unknown.empty()) r.reason = "ignored unknown words: " + unknown;
+  understood_ = true;
+  if (!unknown.empty()) reason_ = "ignored unknown words: " + unknown;
+}
+
+MatF GroundedAdvice::Head(const std::vector<Eigen::Vector3d>& points) const {
+  BLOCKS_CHECK(features_.size() == model_->config.fc, "advice without features");
+  const GroundingConfig& cfg = model_->config;
+  const GroundingParams<float>& p = model_->params;
+  const auto scale = static_cast<float>(cfg.coordinate_scale);
+  const auto n = static_cast<Eigen::Index>(points.size());
+  MatF out(cfg.outputs(), n);
+  VecF sum(cfg.fc), o(cfg.outputs());
+  // Column by column, so that a point's value does not depend on the batch it is asked in.
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::Vector3d& pt = points[static_cast<size_t>(i)];
+    if (!pt.allFinite()) throw std::invalid_argument("point is not finite");
+    const Eigen::Vector3f sc = pt.cast<float>() * scale;
+    sum = features_ + p.axis_x.w * sc.x() + p.axis_x.b + p.axis_y.w * sc.y() + p.axis_y.b + p.axis_z.w * sc.z() +
+          p.axis_z.b;
+    sum = sum.cwiseMax(0.0f);
+    o.noalias() = p.out.w * sum;
+    o += p.out.b;
+    if (cfg.kind == GroundingKind::kRestrictive) {
+      const Eigen::ArrayXf e = (o.array() - o.maxCoeff()).exp();
+      out.col(i) = (e / e.sum()).matrix();
+    } else {
+      out.col(i) = o;
+    }
+  }
+  return out;
+}
+
+std::vector<double> GroundedAdvice::InsideProbability(const std::vector<Eigen::Vector3d>& points) const {
+  if (kind() != GroundingKind::kRestrictive)
+    throw std::invalid_argument("\"" + text_ + "\" is read by a corrective model: it names no region");
+  if (features_.size() == 0) throw std::invalid_argument("advice \"" + text_ + "\" has no words");
+  const MatF out = Head(points);
+  std::vector<double> r(points.size());
+  for (size_t k = 0; k < points.size(); ++k) r[k] = out(1, static_cast<Eigen::Index>(k));
+  return r;
+}
+
+std::vector<Eigen::Vector3d> GroundedAdvice::Corrected(const std::vector<Eigen::Vector3d>& points) const {
+  if (kind() != GroundingKind::kCorrective)
+    throw std::invalid_argument("\"" + text_ + "\" is read by a restrictive model: it names no direction");
+  if (features_.size() == 0) throw std::invalid_argument("advice \"" + text_ + "\" has no words");
+  const MatF out = Head(points);
+  std::vector<Eigen::Vector3d> r;
+  for (Eigen::Index k = 0; k < out.cols(); ++k) r.push_back(out.col(k).cast<double>());
   return r;
 }
 
 GroundResult Ground(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point) {
-  const GroundResults all = Ground(m, advice, std::vector<Eigen::Vector3d>{point});
+  if (!point.allFinite()) throw std::invalid_argument("point is not finite");
+  const GroundedAdvice g(m, advice);
   GroundResult r;
-  r.understood = all.understood;
-  r.reason = all.reason;
-  if (!all.inside_probability.empty()) r.inside_probability = all.inside_probability[0];
-  if (!all.corrected.empty()) r.corrected = all.corrected[0];
+  r.understood = g.understood();
+  r.reason = g.reason();
+  if (!g.understood()) return r;
+  if (g.kind() == GroundingKind::kRestrictive)
+    r.inside_probability = g.InsideProbability({point})[0];
+  else
+    r.corrected = g.Corrected({point})[0];
   return r;
+}
+
+std::vector<Region> RegionCells(const GroundedAdvice& advice, int cells) {
+  if (cells < 1 || cells > 1024) throw std::invalid_argument("region cells " + std::to_string(cells));
+  std::vector<Region> out;
+  if (!advice.understood() || advice.kind() != GroundingKind::kRestrictive) return out;
+  const double cell = 2 * kBoardHalf / cells;
+  std::vector<Eigen::Vector3d> centres;
+  for (int i = 0; i < cells; ++i)
+    for (int j = 0; j < cells; ++j)
+      centres.emplace_back(-kBoardHalf + (i + 0.5) * cell, 0.0762, -kBoardHalf + (j + 0.5) * cell);
+  const std::vector<double> p = advice.InsideProbability(centres);
+  for (size_t k = 0; k < p.size(); ++k) {
+    if (p[k] <= 0.5) continue;
+    Region r;
+    r.x_min = centres[k].x() - cell / 2;
+    r.x_max = centres[k].x() + cell / 2;
+    r.z_min = centres[k].z() - cell / 2;
+    r.z_max = centres[k].z() + cell / 2;
+    out.push_back(r);
+  }
+  return out;
 }
 
 namespace {
@@ -422,35 +480,34 @@ bool AcceptedProbes(const std::vector<double>& prob, size_t first) {
     if (!(prob[k] > kFollowConfidence)) return false;
   return true;
 }
-void CheckRestrictive(const GroundingModel& m, double margin) {
-  if (m.config.kind != GroundingKind::kRestrictive)
+void CheckRestrictive(const GroundedAdvice& a, double margin) {
+  if (a.kind() != GroundingKind::kRestrictive)
     throw std::invalid_argument("following advice needs a restrictive grounding model");
   if (!(margin >= 0 && margin < kBoardHalf)) throw std::invalid_argument("follow margin " + std::to_string(margin) + " m");
 }
 
 }  // namespace
 
-RegionCheck CheckInsideWithMargin(const GroundingModel& m, const std::string& advice,
-                                  const std::vector<Eigen::Vector3d>& points, double margin) {
-  CheckRestrictive(m, margin);
+RegionCheck CheckInsideWithMargin(const GroundedAdvice& advice, const std::vector<Eigen::Vector3d>& points,
+                                  double margin) {
+  CheckRestrictive(advice, margin);
   std::vector<Eigen::Vector3d> pts;
   pts.reserve(points.size() * kMarginProbes);
   for (const auto& p : points) {
     if (!p.allFinite()) throw std::invalid_argument("point to check against advice is not finite");
     AppendMarginProbes(p, margin, &pts);
   }
-  const GroundResults g = Ground(m, advice, pts);
   RegionCheck r;
-  r.understood = g.understood;
-  r.reason = g.reason;
-  if (!g.understood) return r;
-  for (size_t i = 0; i < points.size(); ++i) r.accepted.push_back(AcceptedProbes(g.inside_probability, i * kMarginProbes));
+  r.understood = advice.understood();
+  r.reason = advice.reason();
+  if (!r.understood) return r;
+  const std::vector<double> prob = advice.InsideProbability(pts);
+  for (size_t i = 0; i < points.size(); ++i) r.accepted.push_back(AcceptedProbes(prob, i * kMarginProbes));
   return r;
 }
 
-FollowResult FollowRestrictiveAdvice(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point,
-                                     double margin) {
-  CheckRestrictive(m, margin);
+FollowResult FollowRestrictiveAdvice(const GroundedAdvice& advice, const Eigen::Vector3d& point, double margin) {
+  CheckRestrictive(advice, margin);
   if (!point.allFinite()) throw std::invalid_argument("point to follow advice from is not finite");
   const int n = static_cast<int>(std::lround(2 * kBoardHalf / kFollowGridStep)) + 1;  // grid cells per side
   const int reach = static_cast<int>(std::ceil(margin / kFollowGridStep - 1e-9));   // margin in cells
@@ -463,13 +520,12 @@ FollowResult FollowRestrictiveAdvice(const GroundingModel& m, const std::string&
   for (int i = 0; i < n; ++i)
     for (int j = 0; j < n; ++j) pts.emplace_back(coord(i), point.y(), coord(j));  // (x_i, z_j)
   AppendMarginProbes(on_board, margin, &pts);
-  const GroundResults g = Ground(m, advice, pts);
   FollowResult r;
-  r.understood = g.understood;
-  r.reason = g.reason;
+  r.understood = advice.understood();
+  r.reason = advice.reason();
   r.point = point;
-  if (!g.understood) return r;
-  const auto& p = g.inside_probability;
+  if (!r.understood) return r;
+  const std::vector<double> p = advice.InsideProbability(pts);
   if (AcceptedProbes(p, pts.size() - kMarginProbes)) {
     r.moved = on_board != point;
     r.point = on_board;

@@ -222,11 +222,11 @@ void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {
   TensorFile f;
   f.kind = "baseline-model";
   f.metadata = json{{"name", model.name},
-                    {"predicts", model.predicts},
+                    {"predicts", QuantityName(model.predicts)},
                     {"config", ConfigJson(model.config)},
                     {"epoch", model.epoch},
                     {"dev_mean", model.dev_mean},
-                    {"advice", model.advice},
+                    {"advice", AdviceProtocolName(model.advice)},
                     {"grounding_fingerprint", model.grounding_fingerprint}}
                    .dump();
   f.words = model.vocabulary.words();
@@ -243,17 +243,15 @@ BaselineModel LoadBaselineModel(const fs::path& path) {
   try {
     const json meta = json::parse(f.metadata);
     m.name = meta.at("name").get<std::string>();
-    m.predicts = meta.at("predicts").get<std::string>();
+    m.predicts = ParseQuantity(meta.at("predicts").get<std::string>());
     m.config = ConfigFromJson(meta.at("config"));
     m.epoch = meta.at("epoch").get<int>();
     m.dev_mean = meta.at("dev_mean").get<double>();
-    m.advice = meta.value("advice", "none");
+    m.advice = ParseAdviceProtocol(meta.value("advice", "none"));
     m.grounding_fingerprint = meta.value("grounding_fingerprint", 0u);
-  } catch (const json::exception& e) {
+  } catch (const std::exception& e) {  // JSON errors, an unknown quantity or advice protocol
     throw std::runtime_error(path.string() + ": bad metadata: " + e.what());
   }
-  if (m.predicts != "source" && m.predicts != "target")
-    throw std::runtime_error(path.string() + ": predicts '" + m.predicts + "'");
   try {
     m.vocabulary = Vocabulary::FromWords(f.words);
   } catch (const std::exception& e) {

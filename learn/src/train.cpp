@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "blocks/learn/metric.h"
+#include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
 
 namespace blocks::learn {
@@ -39,7 +40,7 @@ struct EncodedMoves {
   int total = 0;
 };
 
-EncodedMoves EncodeMoves(const Vocabulary& vocab, const Split& split, const std::string& predicts, int slots,
+EncodedMoves EncodeMoves(const Vocabulary& vocab, const Split& split, Quantity predicts, int slots,
                          int max_moves) {
   EncodedMoves e;
   const size_t n = max_moves < 0 ? split.moves.size() : std::min(split.moves.size(), static_cast<size_t>(max_moves));
@@ -56,7 +57,7 @@ EncodedMoves EncodeMoves(const Vocabulary& vocab, const Split& split, const std:
 // One model's optimisation state: everything a checkpoint must hold to resume exactly.
 struct Trainer {
   const TrainConfig& config;
-  std::string predicts;
+  Quantity predicts;
   BaselineModel model;
   BaselineParams<float> grads;
   AdamState adam;
@@ -64,7 +65,7 @@ struct Trainer {
   int best_epoch = 0;
   double best_dev = std::numeric_limits<double>::infinity();
 
-  Trainer(const TrainConfig& c, std::string p, const Vocabulary& vocab) : config(c), predicts(std::move(p)) {
+  Trainer(const TrainConfig& c, Quantity p, const Vocabulary& vocab) : config(c), predicts(p) {
     model.name = c.name;
     model.predicts = predicts;
     model.config = c.model;
@@ -72,21 +73,23 @@ struct Trainer {
     model.config.advice_dim = c.advice != nullptr ? c.advice->advice_dim() : 0;
     model.vocabulary = vocab;
     if (c.advice != nullptr) {
-      model.advice = c.advice->protocol() == AdviceProtocol::kM4 ? "M4" : "M5";
+      model.advice = c.advice->protocol();
       if (c.advice->grounding() != nullptr) model.grounding_fingerprint = GroundingFingerprint(*c.advice->grounding());
     }
-    Rng rng(MixSeed({c.seed, predicts == "source" ? 1u : 2u, 0xC0FFEEu}));
+    Rng rng(MixSeed({c.seed, Stream(), 0xC0FFEEu}));
     model.params.Init(model.config, &rng);
     grads.Resize(model.config);
     adam.Init(model.params.List());
   }
 
+  uint64_t Stream() const { return predicts == Quantity::kSource ? 1u : 2u; }  // per-model random streams
+
   double RunEpoch(const EncodedMoves& moves, int epoch) {
     const auto& batches = moves.batches;
     // Per-epoch streams make a resumed run identical to an uninterrupted one.
-    Rng rng(MixSeed({config.seed, predicts == "source" ? 1u : 2u, static_cast<uint64_t>(epoch)}));
+    Rng rng(MixSeed({config.seed, Stream(), static_cast<uint64_t>(epoch)}));
     // Advice: exactly advice_fraction of the examples, chosen afresh each epoch (own stream).
-    Rng advice_rng(MixSeed({config.seed, predicts == "source" ? 1u : 2u, static_cast<uint64_t>(epoch), 0xAD71CEu}));
+    Rng advice_rng(MixSeed({config.seed, Stream(), static_cast<uint64_t>(epoch), 0xAD71CEu}));
     std::vector<int> give;
     if (config.advice != nullptr) {
       give.assign(static_cast<size_t>(moves.total), 0);
@@ -128,31 +131,26 @@ struct Trainer {
   }
 
   ErrorSummary Evaluate(const Split& split) const {
-    if (config.advice != nullptr)  // the protocol a person follows: advice where the prediction is wrong
-      return EvaluateWithAdvice(model, *config.advice, split, AdviceMode::kWhenWrong, config.seed,
-                                config.select_with_follow ? config.advice->grounding() : nullptr,
-                                FollowOptions{FollowStyle::kProject, config.follow_margin})
-          .error;
+    if (config.dev_error) return config.dev_error(model, split);
     std::vector<const Example*> exs;
     for (const auto& ex : split.examples) exs.push_back(&ex);
     const Eigen::Matrix3Xd pred = BaselinePredictor(model).Predict(exs);
     std::vector<double> err;
     for (size_t i = 0; i < exs.size(); ++i)
-      err.push_back(BlockDistance(pred.col(static_cast<Eigen::Index>(i)),
-                                  predicts == "source" ? exs[i]->source : exs[i]->target));
+      err.push_back(BlockDistance(pred.col(static_cast<Eigen::Index>(i)), Gold(*exs[i], predicts)));
     return Summarize(err);
   }
 
   json Identity() const {
     json id = {{"name", config.name},       {"seed", config.seed},
-            {"predicts", predicts},      {"min_word_count", config.min_word_count},
+            {"predicts", QuantityName(predicts)}, {"min_word_count", config.min_word_count},
             {"clip_norm", config.clip_norm}, {"shuffle", config.shuffle},
             {"lr", config.adam.learning_rate}, {"vocab", model.config.vocab},
             {"embed", model.config.embed}, {"hidden", model.config.hidden},
             {"dropout", model.config.dropout}, {"embed_init", model.config.embed_init},
             {"board_features", model.config.board_features},
             {"advice_dim", model.config.advice_dim}, {"advice_fraction", config.advice_fraction},
-            {"advice", model.advice}, {"grounding_fingerprint", model.grounding_fingerprint},
+            {"advice", AdviceProtocolName(model.advice)}, {"grounding_fingerprint", model.grounding_fingerprint},
             {"max_train_moves", config.max_train_moves}};
     if (config.select_with_follow) {  // absent in older checkpoints
       id["select_with_follow"] = true;
@@ -212,13 +210,13 @@ struct Trainer {
   }
 };
 
-void TrainOne(const TrainConfig& config, const std::string& predicts, const Vocabulary& vocab,
+void TrainOne(const TrainConfig& config, Quantity predicts, const Vocabulary& vocab,
               const Split& train, const Split& dev, const fs::path& out_dir, const ProgressFn& progress,
               std::mutex* progress_mutex, std::vector<EpochRecord>* history, int* best_epoch) {
   Trainer tr(config, predicts, vocab);
   const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config.slots, config.max_train_moves);
-  const fs::path ckpt = out_dir / (predicts + ".ckpt");
-  const fs::path best_path = out_dir / (predicts + ".blkm");
+  const fs::path ckpt = ModelDir(out_dir).Checkpoint(predicts);
+  const fs::path best_path = ModelDir(out_dir).Model(predicts);
   tr.LoadCheckpoint(ckpt);
   const int first = static_cast<int>(tr.history.size()) + 1;
   BaselineModel best = tr.model;
@@ -265,6 +263,8 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
                           const fs::path& out_dir, const ProgressFn& progress) {
   if (config.epochs < 1) throw std::invalid_argument("--epochs must be at least 1 (got " + std::to_string(config.epochs) + ")");
   if (config.threads < 1) throw std::invalid_argument("--threads must be at least 1 (got " + std::to_string(config.threads) + ")");
+  if (config.advice != nullptr && !config.dev_error)
+    throw std::invalid_argument("advice models are chosen on dev by a test-time protocol: TrainConfig::dev_error is unset");
   std::error_code ec;
   fs::create_directories(out_dir, ec);
   if (!fs::is_directory(out_dir)) throw std::runtime_error(out_dir.string() + ": cannot create output directory");
@@ -275,9 +275,11 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
   auto run = [&](int which) {
     try {
       if (which == 0)
-        TrainOne(config, "source", vocab, train, dev, out_dir, progress, &mu, &result.source_history, &result.source_best_epoch);
+        TrainOne(config, Quantity::kSource, vocab, train, dev, out_dir, progress, &mu, &result.source_history,
+                 &result.source_best_epoch);
       else
-        TrainOne(config, "target", vocab, train, dev, out_dir, progress, &mu, &result.target_history, &result.target_best_epoch);
+        TrainOne(config, Quantity::kTarget, vocab, train, dev, out_dir, progress, &mu, &result.target_history,
+                 &result.target_best_epoch);
     } catch (...) {
       errors[which] = std::current_exception();
     }
@@ -299,11 +301,11 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
               {"vocab", vocab.size()},
               {"source", {{"best_epoch", result.source_best_epoch}, {"history", Trainer::HistoryJson(result.source_history)}}},
               {"target", {{"best_epoch", result.target_best_epoch}, {"history", Trainer::HistoryJson(result.target_history)}}}};
-  WriteFileAtomic(out_dir / "train_log.json", log.dump(2) + "\n");
+  WriteFileAtomic(ModelDir(out_dir).TrainLog(), log.dump(2) + "\n");
   return result;
 }
 
-std::vector<double> TrainBaselineInMemory(const TrainConfig& config, const std::string& predicts,
+std::vector<double> TrainBaselineInMemory(const TrainConfig& config, Quantity predicts,
                                           const Split& train, BaselineModel* model) {
   const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
   Trainer tr(config, predicts, vocab);

@@ -41,7 +41,7 @@ TEST(AdviceLanguage, TestParaphrasesAreDisjointFromTrainingTemplates) {
   const std::set<std::string> a(train.begin(), train.end());
   for (const auto& s : test) EXPECT_EQ(a.count(s), 0u) << s;
   Rng rng(2);
-  const std::string s = RestrictiveSentence(RegionName::kLowerLeft, AdviceSubject::kTarget, SentenceSet::kTrain, &rng);
+  const std::string s = RestrictiveSentence(RegionName::kLowerLeft, Quantity::kTarget, SentenceSet::kTrain, &rng);
   EXPECT_TRUE(s.find("lower left") != std::string::npos || s.find("bottom left") != std::string::npos) << s;
   const auto ctrain = AllCorrectiveSentences(SentenceSet::kTrain);
   const std::set<std::string> ca(ctrain.begin(), ctrain.end());
@@ -109,6 +109,23 @@ TEST(Grounding, ShortTrainingAlreadyGroundsHeldOutParaphrases) {
   EXPECT_GT(e.accuracy, 0.9) << "600 steps; the full run is measured by `blocks eval-grounding`";
 }
 
+TEST(Grounding, ASentenceIsReadOnceAndAPointsValueDoesNotDependOnTheOthers) {
+  const auto& m = SmallGrounding();
+  const GroundedAdvice a(m, "The target is in the upper right.");
+  ASSERT_TRUE(a.understood()) << a.reason();
+  EXPECT_EQ(a.features(), AdviceFeatures(m, a.text())) << "the features the end-to-end model reads";
+  const Eigen::Vector3d p(0.31, 0.0762, 0.42), q(-0.5, 0.2286, 0.1);
+  const double alone = a.InsideProbability({p})[0];
+  EXPECT_EQ(a.InsideProbability({q, p, q, q, q})[1], alone);
+  EXPECT_EQ(Ground(m, a.text(), p).inside_probability, alone);
+  EXPECT_THROW(a.Corrected({p}), std::invalid_argument) << "a restrictive reading names no direction";
+  EXPECT_THROW(a.InsideProbability({Eigen::Vector3d(0, NAN, 0)}), std::invalid_argument);
+  // The image overlay reads the same value: the upper right quadrant's cells.
+  const auto cells = RegionCells(a, 16);
+  EXPECT_GT(cells.size(), 40u);
+  for (const auto& c : cells) EXPECT_GT(c.x_max + c.z_max, 0.0);
+}
+
 TEST(Grounding, UngroundableAdviceIsReportedNotUsed) {
   const auto& m = SmallGrounding();
   const Eigen::Vector3d p(0.3, 0.0762, 0.3);
@@ -147,8 +164,8 @@ TEST(Grounding, FollowingAdviceMovesAPredictionIntoTheAdvisedQuadrant) {
     const Eigen::Vector3d p(rng.Uniform(-0.75, 0.75), 0.0762, rng.Uniform(-0.75, 0.75));
     const RegionName q = std::array{RegionName::kUpperLeft, RegionName::kUpperRight, RegionName::kLowerLeft,
                                     RegionName::kLowerRight}[static_cast<size_t>(k % 4)];
-    const std::string advice = RestrictiveSentence(q, AdviceSubject::kTarget, SentenceSet::kTrain, &rng);
-    const FollowResult f = FollowRestrictiveAdvice(m, advice, p, margin);
+    const std::string advice = RestrictiveSentence(q, Quantity::kTarget, SentenceSet::kTrain, &rng);
+    const FollowResult f = FollowRestrictiveAdvice(GroundedAdvice(m, advice), p, margin);
     ASSERT_TRUE(f.understood) << advice << ": " << f.reason;
     const Region r = RegionOf(q);
     EXPECT_TRUE(r.Contains(f.point)) << advice << ": (" << p.transpose() << ") -> (" << f.point.transpose() << ")";
@@ -165,10 +182,11 @@ TEST(Grounding, FollowingAdviceMovesAPredictionIntoTheAdvisedQuadrant) {
     moved += f.moved;
   }
   EXPECT_GT(moved, 20) << "three in four random points start outside the advised quadrant";
-  EXPECT_THROW(FollowRestrictiveAdvice(m, "in the upper left", Eigen::Vector3d(NAN, 0, 0)), std::invalid_argument);
-  EXPECT_FALSE(FollowRestrictiveAdvice(m, "florp", Eigen::Vector3d(0.1, 0.0762, 0.1)).understood);
+  EXPECT_THROW(FollowRestrictiveAdvice(GroundedAdvice(m, "in the upper left"), Eigen::Vector3d(NAN, 0, 0)), std::invalid_argument);
+  EXPECT_FALSE(FollowRestrictiveAdvice(GroundedAdvice(m, "florp"), Eigen::Vector3d(0.1, 0.0762, 0.1)).understood);
   // Off the board: first onto it.
-  const FollowResult off = FollowRestrictiveAdvice(m, "The target is in the upper right.", Eigen::Vector3d(1.5, 0.0762, 0.6), margin);
+  const FollowResult off =
+      FollowRestrictiveAdvice(GroundedAdvice(m, "The target is in the upper right."), Eigen::Vector3d(1.5, 0.0762, 0.6), margin);
   EXPECT_TRUE(RegionOf(RegionName::kUpperRight).Contains(off.point)) << off.point.transpose();
   EXPECT_TRUE(off.moved);
 }
@@ -179,10 +197,10 @@ TEST(Grounding, FollowingKeepsTheMarginFromTheRegionsBordersWithTheBoard) {
   // boundary and confidence band (~0.1 m) plus a grid step.
   const GroundingModel& m = FollowGrounding();
   const double tol = 0.1 + kFollowGridStep;
-  const std::string advice = "The target is in the upper right.";  // x > 0, z > 0
+  const GroundedAdvice advice(m, "The target is in the upper right.");  // x > 0, z > 0
   for (const Eigen::Vector3d& p : {Eigen::Vector3d(-0.5, 0.0762, -0.5), Eigen::Vector3d(0.1, 0.0762, 0.6),
                                   Eigen::Vector3d(0.6, 0.0762, -0.7), Eigen::Vector3d(0.0, 0.0762, 0.0)}) {
-    const FollowResult f = FollowRestrictiveAdvice(m, advice, p);
+    const FollowResult f = FollowRestrictiveAdvice(advice, p);
     ASSERT_TRUE(f.understood) << f.reason;
     EXPECT_TRUE(f.moved) << p.transpose();
     EXPECT_GT(f.point.x(), kFollowMargin - tol) << p.transpose() << " -> " << f.point.transpose();
@@ -192,7 +210,7 @@ TEST(Grounding, FollowingKeepsTheMarginFromTheRegionsBordersWithTheBoard) {
   }
   // Near the board's corner is well inside: kept.
   const Eigen::Vector3d corner(0.75, 0.0762, 0.7);
-  const FollowResult kept = FollowRestrictiveAdvice(m, advice, corner);
+  const FollowResult kept = FollowRestrictiveAdvice(advice, corner);
   ASSERT_TRUE(kept.understood);
   EXPECT_FALSE(kept.moved);
   EXPECT_EQ(kept.point, corner);
@@ -249,7 +267,7 @@ TEST(AdviceModel, FollowingByConditioningKeepsTheNetworksBeliefInsideTheRegion) 
   b.offset.setZero();
   b.prediction = w.xyz.leftCols(3) * b.block_probs.head(3);
   const FollowResult f =
-      FollowByConditioning(FollowGrounding(), "The target is in the upper right.", w, b, kBlockInsideMargin);
+      FollowByConditioning(GroundedAdvice(FollowGrounding(), "The target is in the upper right."), w, b, kBlockInsideMargin);
   ASSERT_TRUE(f.understood) << f.reason;
   // Renormalised over the two upper-right votes: (0.15 * 0.3 + 0.05 * 0.5) / 0.2 = 0.35 in x and z,
   // inside with the margin, so kept there. (With the default margin, 0.32 m, this fuzzy test model
@@ -272,9 +290,9 @@ TEST(AdviceModel, M5TrainingLeavesTheFrozenGroundingUnchanged) {
   c.max_train_moves = 4;
   c.advice = &setup;
   BaselineModel m;
-  const auto losses = TrainBaselineInMemory(c, "target", train, &m);
+  const auto losses = TrainBaselineInMemory(c, Quantity::kTarget, train, &m);
   EXPECT_EQ(m.config.advice_dim, g.config.fc);
-  EXPECT_EQ(m.advice, "M5");
+  EXPECT_EQ(m.advice, AdviceProtocol::kM5);
   EXPECT_EQ(m.grounding_fingerprint, before);
   EXPECT_EQ(GroundingFingerprint(g), before) << "the grounding model must stay frozen";
   EXPECT_NE(m.params.advice.w.norm(), 0.0f);
@@ -286,11 +304,10 @@ TEST(AdviceModel, M5TrainingLeavesTheFrozenGroundingUnchanged) {
     setup.AddSentences(m.vocabulary, {"The target is in the lower left."}, b);
   });
   EXPECT_GT((plain - advised).norm(), 0.0);
-  // The from-centre ablation is of projection; with conditioning it is refused, not ignored.
-  FollowOptions ablation;
-  ablation.style = FollowStyle::kCondition;
-  ablation.from_board_centre = true;
-  EXPECT_THROW(EvaluateWithAdvice(m, setup, train, AdviceMode::kWhenWrong, 1, &g, ablation), std::invalid_argument);
+  // Grounded advice enters exactly as the tabulated template sentence does.
+  const GroundedAdvice read(g, "The target is in the lower left.");
+  const Eigen::Matrix3Xd grounded = pred.Predict(exs, [&](BaselineBatch<float>* b, size_t) { setup.AddAdvice({&read}, b); });
+  EXPECT_EQ(grounded, advised);
 }
 
 TEST(AdviceModel, M4AppendsAdviceTokensAfterTheSeparator) {

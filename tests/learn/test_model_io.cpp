@@ -22,7 +22,7 @@ class ModelFile : public ::testing::Test {
     model_.config.vocab = model_.vocabulary.size();
     model_.config.embed = 3;
     model_.config.hidden = 4;
-    model_.predicts = "target";
+    model_.predicts = Quantity::kTarget;
     model_.epoch = 7;
     Rng rng(3);
     model_.params.Init(model_.config, &rng);
@@ -51,7 +51,7 @@ class ModelFile : public ::testing::Test {
 
 TEST_F(ModelFile, RoundTripsExactly) {
   const BaselineModel m = LoadBaselineModel(path_);
-  EXPECT_EQ(m.predicts, "target");
+  EXPECT_EQ(m.predicts, Quantity::kTarget);
   EXPECT_EQ(m.epoch, 7);
   EXPECT_EQ(m.vocabulary.words(), model_.vocabulary.words());
   auto a = m.params;

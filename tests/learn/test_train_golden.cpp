@@ -26,8 +26,8 @@ TrainConfig TinyConfig() {
 
 TEST(TrainGolden, TinyRunMatchesCommittedLosses) {
   const Split train = LoadSplit(DataDir(), "train");
-  const auto a = TrainBaselineInMemory(TinyConfig(), "source", train, nullptr);
-  const auto b = TrainBaselineInMemory(TinyConfig(), "source", train, nullptr);
+  const auto a = TrainBaselineInMemory(TinyConfig(), Quantity::kSource, train, nullptr);
+  const auto b = TrainBaselineInMemory(TinyConfig(), Quantity::kSource, train, nullptr);
   ASSERT_EQ(a.size(), 3u);
   EXPECT_EQ(a, b) << "same seed, same thread count must give identical losses";
   // Committed from the first run of this build (m^2). A change to the data pipeline,

@@ -192,11 +192,12 @@ TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
       ASSERT_EQ(r.code, 0) << r.output;
       std::ifstream in(out / "episode.json");
       const nlohmann::json rec = nlohmann::json::parse(in);
-      EXPECT_EQ(rec["advice"]["applies_to"], "target") << advice;
+      ASSERT_EQ(rec["target"]["advice"].size(), 1u) << advice << ": applies to the target";
+      EXPECT_TRUE(rec["source"]["advice"].empty()) << advice;
       const double x = rec["physics"]["rest_position"][0], z = rec["physics"]["rest_position"][2];
       EXPECT_TRUE((x >= 0) == (gx >= 0) && (z >= 0) == (gz >= 0))
           << "test " << index << ", \"" << advice << "\": block at rest at x " << x << ", z " << z;
-      moved += rec["advice"]["moved_into_region"].get<bool>();
+      moved += rec["target"]["advice"][0]["moved"].get<bool>();
       ++episodes;
       fs::remove_all(out);
     }
@@ -204,6 +205,18 @@ TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
   }
   EXPECT_GT(moved, 0) << "a one-epoch network's advised prediction is often outside; following must have acted";
   EXPECT_EQ(episodes, 16);
+  // A held-out phrasing that names "the block" reaches the target model when told it is about the
+  // target (it used to be routed by its words to the source model).
+  const fs::path out = Temp("follow_about");
+  const CliRun r = Blocks("episode --models " + m5.string() + " --split test --index 90 --advice \"The block's region is "
+                          "the lower left.\" --advice-about target --out " + out.string() + kData);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("restrictive advice about the target"), std::string::npos) << r.output;
+  const nlohmann::json rec = nlohmann::json::parse(std::ifstream(out / "episode.json"));
+  EXPECT_EQ(rec["target"]["advice"].size(), 1u);
+  EXPECT_TRUE(rec["source"]["advice"].empty());
+  EXPECT_TRUE(rec["physics"]["placed_in_advised_region"].get<bool>());
+  fs::remove_all(out);
   fs::remove_all(g);
   fs::remove_all(m5);
 }

@@ -4,11 +4,12 @@
 
 #include <fstream>
 
-#include "../../tools/convert.h"
+#include "blocks/agent/convert.h"
 #include "../../tools/scene_file.h"
 #include "blocks/sim/simulator.h"
 
 namespace blocks::tools {
+using agent::ToSimPositions;
 namespace {
 
 namespace fs = std::filesystem;

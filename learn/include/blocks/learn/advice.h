@@ -8,6 +8,7 @@
 
 #include <Eigen/Core>
 
+#include "blocks/learn/data.h"
 #include "blocks/learn/tensor.h"
 
 namespace blocks::learn {
@@ -42,10 +43,12 @@ const char* DirectionWord(Direction d);
 bool Follows(Direction d, const Eigen::Vector3d& from, const Eigen::Vector3d& moved, double margin = 0.0);
 
 enum class SentenceSet { kTrain, kTest };  // templates vs held-out paraphrases
-enum class AdviceSubject { kSource, kTarget };
 
 // "The target is in the lower left." (train) / "The block's region is the lower left." (test).
-std::string RestrictiveSentence(RegionName region, AdviceSubject subject, SentenceSet set, Rng* rng);
+// `subject` names the coordinate in templates that name one ("block" for the source, "target");
+// some held-out paraphrases name neither, or say "the block's region" for either, so the
+// coordinate advice is about travels beside its sentence (it is not read back from the text).
+std::string RestrictiveSentence(RegionName region, Quantity subject, SentenceSet set, Rng* rng);
 // "Move down." (train) / "Shift it down." (test).
 std::string CorrectiveSentence(Direction d, SentenceSet set, Rng* rng);
 
@@ -53,6 +56,16 @@ std::string CorrectiveSentence(Direction d, SentenceSet set, Rng* rng);
 // lower left", "the left half"): a direction word and no region word (in, half, part, area,
 // region, quadrant, corner, side, upper, lower, top, bottom).
 bool IsCorrectiveAdvice(const std::string& text);
+
+// What typed advice is about, from its words: the source when it names the block or the source
+// ("block", "source") and not the target ("target"); otherwise the target. `named` tells whether
+// the text named either (a sentence like "In the lower left." names neither, and is taken to be
+// about the target).
+struct AdviceSubjectReading {
+  Quantity about = Quantity::kTarget;
+  bool named = false;
+};
+AdviceSubjectReading ReadAdviceSubject(const std::string& text);
 
 // Every sentence the templates can produce (for vocabularies and tests).
 std::vector<std::string> AllRestrictiveSentences(SentenceSet set);

@@ -106,23 +106,36 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
                       const BaselineBatch<T>& batch, const BaselineCache<T>& cache,
                       BaselineParams<T>* grads, const std::type_identity_t<Mat<T>>* dprediction = nullptr);
 
+// The advice an end-to-end model was trained to take (the paper's rows):
+//   kNone: the baseline (M2).
+//   kM4: advice tokens follow the instruction's, read jointly (no pre-training).
+//   kM5: restrictive advice through the frozen pre-trained restrictive grounding model's features.
+//   kM6: corrective advice through the frozen corrective grounding model's features.
+enum class AdviceProtocol { kNone, kM4, kM5, kM6 };
+const char* AdviceProtocolName(AdviceProtocol p);  // "none", "M4", "M5", "M6" (model files)
+AdviceProtocol ParseAdviceProtocol(const std::string& name);  // throws std::invalid_argument
+
 // A trained model: what it predicts, its configuration, vocabulary and float parameters.
 struct BaselineModel {
   std::string name = "M2";       // row label in evaluation tables
-  std::string predicts = "source";  // "source" or "target"
+  Quantity predicts = Quantity::kSource;
   BaselineConfig config;
   Vocabulary vocabulary;
   BaselineParams<float> params;
   int epoch = 0;                 // epoch that was selected on dev
   double dev_mean = 0.0;         // its dev mean error (block lengths)
-  std::string advice = "none";   // "none", "M4" or "M5"
-  uint32_t grounding_fingerprint = 0;  // M5: GroundingFingerprint of the frozen grounding model
+  AdviceProtocol advice = AdviceProtocol::kNone;
+  uint32_t grounding_fingerprint = 0;  // M5, M6: GroundingFingerprint of the frozen grounding model
 };
 
-// Encodes examples into a batch for `predicts` = "source" | "target". Throws on an empty
-// instruction (naming it).
+// Encodes examples into a batch for the `predicts` coordinate. Throws on an empty instruction
+// (naming it).
 BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
-                               const std::string& predicts, int slots);
+                               Quantity predicts, int slots);
+
+// A typed instruction on a board as an example (no gold). Throws std::invalid_argument naming
+// the block for a non-finite coordinate.
+Example ExampleFor(const World& world, const std::string& instruction);
 
 // Inference for a fixed model: tabulates the LSTM's input projection wx * embedding + b for every
 // vocabulary word once, so a prediction costs only the recurrent part. Holds a reference to the

@@ -15,6 +15,13 @@ namespace blocks::learn {
 inline constexpr double kBlockSide = 0.1524;  // m, the cube's edge
 inline constexpr int kMaxBlocks = 20;          // world slots (the labelled data has 20 blocks)
 
+// What a model predicts, and what advice is about: the block to move or where it goes.
+enum class Quantity { kSource, kTarget };
+inline constexpr Quantity kQuantities[2] = {Quantity::kSource, Quantity::kTarget};
+const char* QuantityName(Quantity q);  // "source", "target" (the model-file and record spelling)
+// The inverse; throws std::invalid_argument naming the value.
+Quantity ParseQuantity(const std::string& name);
+
 // One board state: up to kMaxBlocks block centres in metres. x right, y up, z towards the top
 // of the images.
 struct World {
@@ -32,6 +39,9 @@ struct Example {
   int move = 0;                    // index of the move in the task's notes
   int line = 0;                    // 1-based line of the task in the file
 };
+
+// The gold coordinate of `q`.
+inline const Eigen::Vector3d& Gold(const Example& ex, Quantity q) { return q == Quantity::kSource ? ex.source : ex.target; }
 
 // A move groups the 9 instructions written for it; the baseline's minibatch is one move.
 struct Split {

@@ -118,9 +118,43 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
 // Fresh uniform random points on the board (any level) with sentences from `set`.
 GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n, uint64_t seed);
 
-// Grounding of one free-text advice for one point. `understood` is false (with `reason`) when
-// the text has no words or unknown words, or when the model is not confident about it over the
-// board (restrictive: mean |p - 0.5| over a probe grid below 0.4).
+// An advice sentence read once by a grounding model (the sentence's LSTM runs once): whether the
+// model understood it, its advice features, and what it says about any point -- for restrictive
+// advice the region (the inside probability of points), for corrective advice the corrected
+// point. This is the one value that the end-to-end model's advice input, following, physical
+// placement and the image overlay all read. It refers to `model`, which must outlive it.
+// `understood` is false (with `reason`) when the text is empty, longer than kMaxAdviceChars, has
+// no region or direction word, or (restrictive) when the model is not confident about it over the
+// board (mean |p - 0.5| over a 9 x 9 probe grid at table height below 0.4).
+class GroundedAdvice {
+ public:
+  static constexpr size_t kMaxAdviceChars = 200;
+  GroundedAdvice(const GroundingModel& model, std::string text);
+  const std::string& text() const { return text_; }
+  const GroundingModel& model() const { return *model_; }
+  GroundingKind kind() const { return model_->config.kind; }
+  bool understood() const { return understood_; }
+  // Why not understood, or notes when understood (ignored unknown words); empty otherwise.
+  const std::string& reason() const { return reason_; }
+  // (F) advice features of the frozen model (empty when the text has no words).
+  const Eigen::VectorXf& features() const { return features_; }
+  // Restrictive advice: P(inside) per point. A point's value does not depend on the others asked
+  // with it. Throws std::invalid_argument for corrective advice or a non-finite point.
+  std::vector<double> InsideProbability(const std::vector<Eigen::Vector3d>& points) const;
+  // Corrective advice: the coordinate that follows the advice from each point (m). Throws like
+  // InsideProbability.
+  std::vector<Eigen::Vector3d> Corrected(const std::vector<Eigen::Vector3d>& points) const;
+
+ private:
+  MatF Head(const std::vector<Eigen::Vector3d>& points) const;  // (outputs, N)
+  const GroundingModel* model_;
+  std::string text_;
+  bool understood_ = false;
+  std::string reason_;
+  Eigen::VectorXf features_;
+};
+
+// Grounding of one free-text advice for one point (GroundedAdvice, for `blocks ground` and tests).
 struct GroundResult {
   bool understood = false;
   std::string reason;
@@ -128,15 +162,6 @@ struct GroundResult {
   Eigen::Vector3d corrected = Eigen::Vector3d::Zero();  // corrective, m
 };
 GroundResult Ground(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point);
-
-// The same for many points in one forward pass (the sentence is encoded once).
-struct GroundResults {
-  bool understood = false;
-  std::string reason;
-  std::vector<double> inside_probability;   // restrictive, per point
-  std::vector<Eigen::Vector3d> corrected;   // corrective, per point, m
-};
-GroundResults Ground(const GroundingModel& m, const std::string& advice, const std::vector<Eigen::Vector3d>& points);
 
 // Following restrictive advice: the region is wherever the grounding model says "inside" with
 // probability above `kFollowConfidence` (on a grid of `kFollowGridStep` over the board, at the
@@ -160,19 +185,23 @@ struct FollowResult {
   bool moved = false;            // the point was outside the region (with the margin)
   Eigen::Vector3d point = Eigen::Vector3d::Zero();  // m, the followed point
 };
-// Throws std::invalid_argument for a corrective model or a non-finite point.
-FollowResult FollowRestrictiveAdvice(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point,
+// Throws std::invalid_argument for corrective advice, a bad margin or a non-finite point.
+FollowResult FollowRestrictiveAdvice(const GroundedAdvice& advice, const Eigen::Vector3d& point,
                                      double margin = kFollowMargin);
 
 // Whether each point is accepted by restrictive advice with `margin` to spare (as
-// FollowRestrictiveAdvice decides), in one forward pass. Throws like FollowRestrictiveAdvice.
+// FollowRestrictiveAdvice decides). Throws like FollowRestrictiveAdvice.
 struct RegionCheck {
   bool understood = false;
   std::string reason;
   std::vector<bool> accepted;  // per point (empty when not understood)
 };
-RegionCheck CheckInsideWithMargin(const GroundingModel& m, const std::string& advice,
-                                  const std::vector<Eigen::Vector3d>& points, double margin);
+RegionCheck CheckInsideWithMargin(const GroundedAdvice& advice, const std::vector<Eigen::Vector3d>& points,
+                                  double margin);
+
+// The region restrictive advice names, as the board's cells (a `cells` x `cells` grid, at table
+// height) the model puts inside with p > 0.5: what an image shows.
+std::vector<Region> RegionCells(const GroundedAdvice& advice, int cells);
 
 // Advice features (F) of one sentence with the frozen model; throws on an empty sentence.
 Eigen::VectorXf AdviceFeatures(const GroundingModel& m, const std::string& advice);

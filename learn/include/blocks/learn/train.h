@@ -9,6 +9,7 @@
 
 #include "blocks/learn/advice_model.h"
 #include "blocks/learn/baseline.h"
+#include "blocks/learn/metric.h"
 #include "blocks/learn/optim.h"
 
 namespace blocks::learn {
@@ -25,12 +26,17 @@ struct TrainConfig {
   BaselineConfig model;      // vocab is filled in from the data
   int max_train_moves = -1;  // for tiny runs: use only the first N training moves (-1 = all)
   // Advice models (M4, M5): each epoch a fresh random `advice_fraction` of the training examples
-  // gets correct quadrant advice; dev selection uses the advice-when-wrong protocol.
+  // gets correct quadrant advice.
   const AdviceSetup* advice = nullptr;
   double advice_fraction = 0.5;
-  // M5: dev selection also follows the advice (FollowRestrictiveAdvice), as the deployed agent does.
+  // The dev error an epoch is chosen by. Null: the model's own predictions. Advice models are
+  // chosen by the test-time protocol, which the agent layer runs (agent::DevSelection): a person
+  // advising where the prediction is wrong, and, with `select_with_follow`, the agent following
+  // that advice with `follow_margin`. The two fields describe the selection in the checkpoint's
+  // identity, so a resumed run selects with the same agent.
+  std::function<ErrorSummary(const BaselineModel&, const Split&)> dev_error;
   bool select_with_follow = false;
-  double follow_margin = kFollowMargin;  // m, FollowOptions::margin of that selection
+  double follow_margin = kFollowMargin;  // m
 };
 
 struct EpochRecord {
@@ -42,7 +48,7 @@ struct EpochRecord {
 };
 
 struct ProgressEvent {
-  std::string predicts;  // "source" / "target"
+  Quantity predicts = Quantity::kSource;
   EpochRecord record;
   int epochs = 0;
   double eta_seconds = 0.0;
@@ -65,7 +71,7 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
 
 // Trains one model in memory; the tiny golden run and the benchmark use it. Returns the mean
 // training loss of each epoch.
-std::vector<double> TrainBaselineInMemory(const TrainConfig& config, const std::string& predicts,
+std::vector<double> TrainBaselineInMemory(const TrainConfig& config, Quantity predicts,
                                           const Split& train, BaselineModel* model);
 
 // Train instructions' words seen >= min_count times, plus (for M4) the advice templates' words.

@@ -1,4 +1,5 @@
-// Plain-data conversions between learn/ and sim/ types: the two libraries never see each other.
+// Plain-data conversions between learn/ and sim/ types: the two libraries never see each other;
+// the agent layer is where they meet.
 #pragma once
 
 #include <vector>
@@ -8,7 +9,7 @@
 #include "blocks/learn/data.h"
 #include "blocks/sim/types.h"
 
-namespace blocks::tools {
+namespace blocks::agent {
 
 inline sim::Vec3 ToSim(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
@@ -28,4 +29,4 @@ inline std::vector<sim::Vec3> ToSimPositions(const learn::World& w) {
   return out;
 }
 
-}  // namespace blocks::tools
+}  // namespace blocks::agent

@@ -1,0 +1,351 @@
+// The agent layer without the program: records and their JSON, advised moves on a hand-made
+// scene, each advice source, the interactive session, and the two routing defects it fixed.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <set>
+
+#include "../../data_dir.h"
+#include "blocks/agent/episode.h"
+#include "blocks/agent/evaluate.h"
+#include "blocks/agent/protocol.h"
+#include "blocks/agent/session.h"
+#include "blocks/learn/model_dir.h"
+#include "blocks/learn/model_io.h"
+#include "blocks/learn/train.h"
+
+namespace blocks::agent {
+namespace {
+
+namespace fs = std::filesystem;
+using learn::Quantity;
+using learn::RegionName;
+
+// A model directory as `blocks train advice --protocol M5` writes it, from tiny in-memory runs:
+// a restrictive grounding model (3,000 steps: its boundaries are good enough to follow), a
+// corrective one, and a one-epoch M5 pair on a few training moves. ctest runs every test in its
+// own process, so the directory is built once per test binary (keyed by its modification time)
+// into a temporary folder and renamed into place; a concurrent builder's copy is as good.
+void BuildTinyM5(const fs::path& d) {
+    fs::create_directories(d);
+    const learn::ModelDir layout(d);
+    learn::GroundingTrainConfig gc;
+    gc.steps = 3000;
+    gc.coordinate_scale = 200;
+    gc.final_lr_fraction = 0.01;
+    const learn::GroundingModel g = learn::TrainGrounding(learn::GroundingKind::kRestrictive, gc, nullptr);
+    learn::SaveGroundingModel(layout.Grounding(learn::GroundingKind::kRestrictive), g);
+    learn::GroundingTrainConfig cc;
+    cc.steps = 300;
+    learn::SaveGroundingModel(layout.Grounding(learn::GroundingKind::kCorrective),
+                              learn::TrainGrounding(learn::GroundingKind::kCorrective, cc, nullptr));
+    const learn::AdviceSetup setup(learn::AdviceProtocol::kM5, &g);
+    const learn::Split train = learn::LoadSplit(testing::DataDir(), "train");
+    learn::TrainConfig c;
+    c.name = "M5";
+    c.epochs = 1;
+    c.model.embed = 16;
+    c.model.hidden = 16;
+    c.max_train_moves = 20;
+    c.advice = &setup;
+    for (const auto q : learn::kQuantities) {
+      learn::BaselineModel m;
+      learn::TrainBaselineInMemory(c, q, train, &m);
+      learn::SaveBaselineModel(layout.Model(q), m);
+    }
+}
+
+const fs::path& TinyM5Dir() {
+  static const fs::path dir = [] {
+    const auto stamp = fs::last_write_time("/proc/self/exe").time_since_epoch().count();
+    const fs::path d = fs::temp_directory_path() / ("blocks_agent_tiny_m5_" + std::to_string(stamp));
+    if (learn::ModelDir(d).Trained() || fs::exists(d / "target.blkm")) return d;
+    const fs::path tmp = d.string() + ".tmp." + std::to_string(::getpid());
+    fs::remove_all(tmp);
+    BuildTinyM5(tmp);
+    std::error_code ec;
+    fs::rename(tmp, d, ec);
+    if (ec) fs::remove_all(tmp);  // another process got there first
+    return d;
+  }();
+  return dir;
+}
+
+const ModelSet& TinyM5() {
+  static const ModelSet m = ModelSet::Load(TinyM5Dir());
+  return m;
+}
+
+// Four blocks on the table, one per quadrant, none near the centre lines.
+learn::World HandMadeBoard() {
+  learn::World w;
+  w.num_blocks = 4;
+  w.xyz.leftCols(4) << 0.5, -0.5, 0.45, -0.3,  //
+      0.0762, 0.0762, 0.0762, 0.0762,          //
+      0.5, 0.45, -0.4, -0.6;
+  return w;
+}
+
+EpisodeRequest HandMadeRequest(const std::string& advice, std::optional<Quantity> about) {
+  EpisodeRequest r;
+  r.world = HandMadeBoard();
+  r.context.name = "hand-made";
+  r.context.instruction = "Move the block in the upper right to the lower left.";
+  r.context.gold = GoldMove{r.world.xyz.col(0), Eigen::Vector3d(-0.55, 0.0762, -0.2), 0};
+  if (!advice.empty()) {
+    GivenAdvice g;
+    g.text.text = advice;
+    g.text.kind = KindOfText(advice);
+    g.about = about;
+    r.advice.push_back(g);
+  }
+  return r;
+}
+
+TEST(Agent, AnAdvisedMoveOnAHandMadeSceneEndsInsideTheAdvisedRegion) {
+  EpisodeRequest req = HandMadeRequest("The target is in the lower left.", Quantity::kTarget);
+  req.advice[0].text.named_region = learn::RegionOf(RegionName::kLowerLeft);
+  const EpisodeResult e = RunEpisode(TinyM5(), req, FollowSettings{});
+  const MoveRecord& r = e.record;
+  ASSERT_EQ(r.target.advice.size(), 1u);
+  EXPECT_TRUE(r.source.advice.empty());
+  EXPECT_TRUE(r.target.advice[0].followed);
+  EXPECT_TRUE(r.physics.placed_in_advised_region);
+  EXPECT_TRUE(r.physics.placement_found);
+  EXPECT_LT(r.physics.rest.x(), 0.0) << "at rest in the lower left";
+  EXPECT_LT(r.physics.rest.z(), 0.0) << "at rest in the lower left";
+  EXPECT_NEAR(r.physics.rest.y(), 0.0762, 0.01) << "on the table: the lower left quadrant holds a clear spot";
+  EXPECT_EQ(r.physics.fallen, 0);
+  EXPECT_EQ(r.RestInAdvisedRegion(), std::optional<bool>(true));
+  EXPECT_EQ(e.after.blocks.size(), 4u);
+  // Without following, the one-epoch network's own advised point is used as it is.
+  FollowSettings off;
+  off.enabled = false;
+  const MoveRecord n = RunEpisode(TinyM5(), req, off).record;
+  EXPECT_FALSE(n.target.advice[0].followed);
+  EXPECT_FALSE(n.physics.placed_in_advised_region);
+  EXPECT_EQ(n.target.prediction, n.target.advice[0].network);
+}
+
+TEST(Agent, ARecordRoundTripsThroughItsJson) {
+  EpisodeRequest req = HandMadeRequest("The target is in the lower left.", Quantity::kTarget);
+  req.advice[0].text.named_region = learn::RegionOf(RegionName::kLowerLeft);
+  MoveRecord r = RunEpisode(TinyM5(), req, FollowSettings{}).record;
+  r.images = {"before.png", "after.png"};
+  const nlohmann::json j = ToJson(r);
+  const MoveRecord back = MoveRecordFromJson(j);
+  EXPECT_EQ(ToJson(back), j);
+  EXPECT_EQ(back.target.advice[0].named_region->x_max, 0.0);
+  EXPECT_EQ(back.physics.rest, r.physics.rest);
+  EXPECT_DOUBLE_EQ(back.PlacementErrorVsGold(), r.PlacementErrorVsGold());
+  // A record of the wrong shape names the field.
+  nlohmann::json bad = j;
+  bad["physics"].erase("rest_position");
+  try {
+    MoveRecordFromJson(bad);
+    ADD_FAILURE() << "accepted a record without physics.rest_position";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("physics.rest_position"), std::string::npos) << e.what();
+  }
+  bad = j;
+  bad["target"]["advice"][0]["kind"] = "sideways";
+  EXPECT_THROW(MoveRecordFromJson(bad), std::runtime_error);
+}
+
+TEST(Agent, TargetAdviceInAHeldOutPhrasingReachesTheTargetModel) {
+  // "The block's region is the ..." is a held-out paraphrase used for either coordinate; a person
+  // advising the target says so. (Before the agent layer, the text was routed by its words, to
+  // the source model.)
+  const EpisodeResult e = RunEpisode(TinyM5(), HandMadeRequest("The block's region is the lower left.", Quantity::kTarget),
+                                     FollowSettings{});
+  ASSERT_EQ(e.record.target.advice.size(), 1u);
+  EXPECT_TRUE(e.record.source.advice.empty());
+  EXPECT_LT(e.record.physics.rest.x(), 0.0);
+  EXPECT_LT(e.record.physics.rest.z(), 0.0);
+  // Typed with no subject given, the words decide: "block" names the block to move.
+  const EpisodeResult typed =
+      RunEpisode(TinyM5(), HandMadeRequest("The block's region is the lower left.", std::nullopt), FollowSettings{});
+  EXPECT_EQ(typed.record.source.advice.size(), 1u);
+  // Every sentence the person says about the target goes to the target model.
+  const learn::Split dev = learn::LoadSplit(testing::DataDir(), "dev");
+  std::vector<const learn::Example*> exs;
+  for (size_t i = 0; i < 40; ++i) exs.push_back(&dev.examples[i]);
+  RestrictivePerson person(AdviceMode::kAlways, 2);
+  const auto plans = PlanWithSource(TinyM5().Coordinate(Quantity::kTarget), exs, &person, FollowSettings{});
+  int block_phrasing = 0;
+  for (const auto& p : plans) {
+    ASSERT_EQ(p.steps.size(), 1u);
+    EXPECT_EQ(p.about, Quantity::kTarget);
+    block_phrasing += p.steps[0].advice.text().find("block's region") != std::string::npos;
+  }
+  EXPECT_GT(block_phrasing, 0) << "the sample holds the ambiguous phrasing";
+}
+
+TEST(AdviceSources, TheRestrictivePersonNamesTheGoldQuadrantOnceWhereThePredictionIsWrong) {
+  const learn::Split dev = learn::LoadSplit(testing::DataDir(), "dev");
+  std::vector<const learn::Example*> exs;
+  for (const auto& ex : dev.examples) exs.push_back(&ex);
+  const CoordinateModel m = TinyM5().Coordinate(Quantity::kSource);
+  const auto unadvised = PredictUnadvised(m, exs);
+  RestrictivePerson person(AdviceMode::kWhenWrong, 1);
+  const auto all = learn::AllRestrictiveSentences(learn::SentenceSet::kTest);
+  const std::set<std::string> held_out(all.begin(), all.end());
+  int given = 0, wrong = 0;
+  for (size_t i = 0; i < exs.size(); ++i) {
+    CoordinatePlan p;
+    p.about = Quantity::kSource;
+    p.unadvised = unadvised[i];
+    const RegionName gold = learn::QuadrantOf(exs[i]->source);
+    const bool is_wrong = learn::QuadrantOf(p.point()) != gold;
+    wrong += is_wrong;
+    const auto t = person.Next({*exs[i], Quantity::kSource, p, 0});
+    EXPECT_EQ(t.has_value(), is_wrong) << i;
+    if (!t) continue;
+    ++given;
+    EXPECT_EQ(t->origin, AdviceOrigin::kPerson);
+    EXPECT_EQ(t->kind, AdviceKind::kRestrictive);
+    ASSERT_TRUE(t->named_region);
+    EXPECT_TRUE(t->named_region->Contains(exs[i]->source));
+    EXPECT_EQ(held_out.count(t->text), 1u) << t->text << ": not a held-out paraphrase";
+    const auto words = learn::Tokenize(t->text);
+    auto has = [&](const char* a, const char* b) {
+      return std::find(words.begin(), words.end(), a) != words.end() || std::find(words.begin(), words.end(), b) != words.end();
+    };
+    EXPECT_TRUE(exs[i]->source.z() >= 0 ? has("upper", "top") : has("lower", "bottom")) << t->text;
+    EXPECT_TRUE(has(exs[i]->source.x() >= 0 ? "right" : "left", "-")) << t->text;
+    EXPECT_FALSE(person.Next({*exs[i], Quantity::kSource, p, 1}).has_value()) << "advice is given once";
+  }
+  EXPECT_EQ(given, wrong);
+  EXPECT_GT(given, 0);
+  // Through the evaluation: the same count, and following puts every advised point inside.
+  RestrictivePerson again(AdviceMode::kWhenWrong, 1);
+  const CoordinateEval ev = EvaluateCoordinate(m, dev, &again, FollowSettings{});
+  EXPECT_EQ(ev.advised, wrong);
+  EXPECT_EQ(ev.inside, ev.advised) << "followed advice lands in the advised quadrant";
+  EXPECT_LT(ev.error.mean, ev.without.mean);
+}
+
+TEST(AdviceSources, TheCorrectivePersonPointsTowardsGoldAlongTheFartherAxis) {
+  EXPECT_EQ(CorrectivePerson::DirectionTowards({0, 0, 0}, {0.5, 0, 0.2}), learn::Direction::kRight);
+  EXPECT_EQ(CorrectivePerson::DirectionTowards({0, 0, 0}, {-0.5, 0, 0.2}), learn::Direction::kLeft);
+  EXPECT_EQ(CorrectivePerson::DirectionTowards({0, 0, 0}, {0.1, 0, 0.3}), learn::Direction::kUp);
+  EXPECT_EQ(CorrectivePerson::DirectionTowards({0, 0, 0.4}, {0.1, 0, -0.3}), learn::Direction::kDown);
+  const learn::World board = HandMadeBoard();
+  learn::Example ex = learn::ExampleFor(board, "Move it.");
+  ex.source = Eigen::Vector3d(-0.5, 0.0762, -0.5);
+  CoordinatePlan p;
+  p.about = Quantity::kSource;
+  p.unadvised.prediction = Eigen::Vector3d(0.4, 0.0762, -0.45);  // lower right: wrong quadrant, gold is to the left
+  CorrectivePerson person(3);
+  const auto t = person.Next({ex, Quantity::kSource, p, 0});
+  ASSERT_TRUE(t);
+  EXPECT_EQ(t->kind, AdviceKind::kCorrective);
+  EXPECT_TRUE(learn::IsCorrectiveAdvice(t->text)) << t->text;
+  EXPECT_NE(t->text.find("left"), std::string::npos) << t->text;
+  EXPECT_FALSE(person.Next({ex, Quantity::kSource, p, 1}));
+  p.unadvised.prediction = Eigen::Vector3d(-0.1, 0.0762, -0.1);  // right quadrant: no advice
+  EXPECT_FALSE(person.Next({ex, Quantity::kSource, p, 0}));
+  // The corrective reading moves the point the way the person said.
+  const Advice a = ReadAdvice(TinyM5().Coordinate(Quantity::kSource), *t, Quantity::kSource);
+  CoordinateAdvice held;
+  held.Add(a);
+  const CoordinatePlan moved = PlanOne(TinyM5().Coordinate(Quantity::kSource), board, "Move the block.", held, {});
+  EXPECT_LT(moved.point().x(), moved.unadvised.prediction.x());
+}
+
+TEST(AdviceSources, RetryTriesTheNextQuadrantOnlyWhenThePersonSaysSo) {
+  learn::World w;
+  w.num_blocks = 3;
+  w.xyz.leftCols(3) << -0.5, 0.5, 0.5,  //
+      0.0762, 0.0762, 0.0762,           //
+      0.5, 0.5, -0.5;
+  learn::Example ex = learn::ExampleFor(w, "Move it.");
+  ex.target = Eigen::Vector3d(0.5, 0.0762, -0.5);  // lower right
+  CoordinatePlan p;
+  p.about = Quantity::kTarget;
+  p.unadvised.block_probs = Eigen::VectorXd::Zero(20);
+  p.unadvised.block_probs.head(3) << 0.2, 0.5, 0.3;  // upper right, then lower right, then upper left
+  p.unadvised.prediction = Eigen::Vector3d(0.3, 0.0762, 0.3);
+  RetrySource retry;
+  const auto first = retry.Next({ex, Quantity::kTarget, p, 0});
+  ASSERT_TRUE(first);
+  EXPECT_EQ(first->origin, AdviceOrigin::kSelfGenerated);
+  EXPECT_EQ(first->text, "The target is in the upper right.");
+  // The advised prediction lands in the upper right, the gold is in the lower right: "retry".
+  AdvisedStep s;
+  s.point = Eigen::Vector3d(0.4, 0.0762, 0.4);
+  p.steps.push_back(s);
+  const auto second = retry.Next({ex, Quantity::kTarget, p, 1});
+  ASSERT_TRUE(second);
+  EXPECT_EQ(second->origin, AdviceOrigin::kRetry);
+  EXPECT_EQ(second->text, "The target is in the lower right.");
+  // Right quadrant now: no more.
+  p.steps.back().point = Eigen::Vector3d(0.4, 0.0762, -0.4);
+  EXPECT_FALSE(retry.Next({ex, Quantity::kTarget, p, 2}));
+  p.steps.back().point = Eigen::Vector3d(-0.4, 0.0762, 0.4);
+  EXPECT_FALSE(retry.Next({ex, Quantity::kTarget, p, 2})) << "two tries by default";
+  EXPECT_EQ(RetrySource::NextQuadrant(w, p.unadvised, {RegionName::kUpperRight, RegionName::kLowerRight}),
+            std::optional<RegionName>(RegionName::kUpperLeft));
+}
+
+TEST(Session, AdviceAboutEachCoordinateHoldsUntilTheMoveIsExecuted) {
+  Session s(TinyM5(), HandMadeBoard(), FollowSettings{});
+  EXPECT_EQ(s.Classify("the target is in the lower right"), LineKind::kInstruction) << "no instruction yet";
+  s.SetInstruction("Move the block in the upper left to the lower right.");
+  EXPECT_EQ(s.Classify("the block you should move is in the upper left"), LineKind::kRestrictiveAdvice);
+  const Advice& a = s.Advise("the block you should move is in the upper left");
+  EXPECT_EQ(a.about, Quantity::kSource);
+  const Advice& b = s.Advise("the target is in the lower right");
+  EXPECT_EQ(b.about, Quantity::kTarget);
+  ASSERT_NE(s.plan().source.restrictive(), nullptr) << "source advice kept after target advice";
+  ASSERT_NE(s.plan().target.restrictive(), nullptr);
+  const MoveRecord r = s.Go();
+  ASSERT_EQ(r.source.advice.size(), 1u);
+  ASSERT_EQ(r.target.advice.size(), 1u);
+  EXPECT_LT(r.source.prediction.x(), 0.0) << "the followed source advice: upper left";
+  EXPECT_GT(r.source.prediction.z(), 0.0);
+  EXPECT_EQ(r.physics.grasped_block, 1) << "the upper-left block";
+  EXPECT_GT(r.physics.rest.x(), 0.0);
+  EXPECT_LT(r.physics.rest.z(), 0.0);
+  EXPECT_FALSE(s.has_instruction());
+  EXPECT_THROW(s.Go(), std::invalid_argument);
+}
+
+TEST(Session, LinesAreTakenForWhatTheyRead) {
+  Session s(TinyM5(), HandMadeBoard(), FollowSettings{});
+  EXPECT_EQ(s.Classify("  "), LineKind::kEmpty);
+  EXPECT_EQ(s.Classify("quit"), LineKind::kQuit);
+  EXPECT_EQ(s.Classify("GO"), LineKind::kGo);
+  EXPECT_EQ(s.Classify("retry"), LineKind::kRetry);
+  EXPECT_THROW(s.Advise("in the lower left"), std::invalid_argument) << "advice needs an instruction";
+  s.SetInstruction("Move the top block to the left.");
+  EXPECT_EQ(s.Classify("move it down"), LineKind::kCorrectiveAdvice);
+  EXPECT_EQ(s.Classify("In the upper right."), LineKind::kRestrictiveAdvice);
+  EXPECT_EQ(s.Classify("florp"), LineKind::kRestrictiveAdvice) << "meant as advice; Advise says why not";
+  EXPECT_THROW(s.Advise("florp"), std::invalid_argument);
+  EXPECT_EQ(s.Classify("Move the block on the far right onto the stack in the middle"), LineKind::kInstruction);
+  const RegionName rejected = learn::QuadrantOf(s.plan().target.point());
+  const auto retried = s.Retry();
+  ASSERT_TRUE(retried);
+  EXPECT_EQ(retried->given.origin, AdviceOrigin::kRetry);
+  ASSERT_TRUE(retried->given.named_region);
+  const learn::Region& named = *retried->given.named_region;
+  EXPECT_NE(learn::QuadrantOf(Eigen::Vector3d((named.x_min + named.x_max) / 2, 0, (named.z_min + named.z_max) / 2)), rejected)
+      << "retry leaves the rejected quadrant";
+  EXPECT_TRUE(retried->given.named_region->Contains(s.plan().target.point())) << "and follows the new one";
+  EXPECT_THROW(s.SetInstruction(" "), std::invalid_argument);
+}
+
+TEST(Agent, AGoldReplayLandsOnTheRecordedTarget) {
+  const learn::Split dev = learn::LoadSplit(testing::DataDir(), "dev");
+  const GoldReplay g = ReplayGoldMove(dev.examples[0], "dev");
+  EXPECT_LT(g.rest_error, 0.25);
+  EXPECT_EQ(g.record.physics.grasped_block, dev.examples[0].moved_block);
+  EXPECT_TRUE(g.record.source.advice.empty());
+}
+
+}  // namespace
+}  // namespace blocks::agent

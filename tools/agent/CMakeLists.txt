@@ -1,0 +1,18 @@
+# The agent layer: where learn/ and sim/ meet. One home for the episode -- the models a run uses,
+# the advice sources, planning with advice and following, stable placement, executing a move and
+# its record. Commands in tools/ parse options, call it, print and render; it never renders.
+add_library(blocks_agent
+  src/models.cpp
+  src/advice.cpp
+  src/protocol.cpp
+  src/plan.cpp
+  src/evaluate.cpp
+  src/episode.cpp
+  src/record.cpp
+  src/session.cpp
+  src/scene.cpp
+)
+target_include_directories(blocks_agent PUBLIC include PRIVATE src)
+target_link_libraries(blocks_agent
+  PUBLIC blocks_learn blocks_sim nlohmann_json::nlohmann_json
+  PRIVATE blocks_warnings)

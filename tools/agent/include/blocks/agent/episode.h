@@ -1,0 +1,169 @@
+// Executing a planned move in physics, and its record: what was predicted, what advice was given
+// and how it was followed, where the block was put down and came to rest, and the errors. The
+// record's JSON is written and read in one place (record.cpp).
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "blocks/agent/models.h"
+#include "blocks/agent/plan.h"
+#include "blocks/agent/protocol.h"
+#include "blocks/learn/data.h"
+#include "blocks/sim/simulator.h"
+#include "blocks/sim/types.h"
+
+namespace blocks::agent {
+
+struct GoldMove {
+  Eigen::Vector3d source = Eigen::Vector3d::Zero();  // m
+  Eigen::Vector3d target = Eigen::Vector3d::Zero();  // m
+  int block = -1;  // the moved block's index, -1 when unknown
+};
+
+// A coordinate as recorded: the network alone, each advice step, and the final point.
+struct CoordinateRecord {
+  Eigen::Vector3d unadvised = Eigen::Vector3d::Zero();  // m
+  Eigen::Vector3d prediction = Eigen::Vector3d::Zero(); // m, final
+  struct Step {
+    std::string text;
+    AdviceKind kind = AdviceKind::kRestrictive;
+    AdviceOrigin origin = AdviceOrigin::kTyped;
+    std::optional<learn::Region> named_region;
+    Eigen::Vector3d network = Eigen::Vector3d::Zero();  // m
+    Eigen::Vector3d point = Eigen::Vector3d::Zero();    // m
+    bool followed = false;
+    bool moved = false;
+  };
+  std::vector<Step> advice;
+  // The region the final restrictive advice named, when its sentence was generated to name one.
+  std::optional<learn::Region> AdvisedRegion() const;
+};
+
+struct PhysicsRecord {
+  int grasped_block = -1;
+  Eigen::Vector3d placement = Eigen::Vector3d::Zero();  // m, where the block was lowered (x-z)
+  bool placed_in_advised_region = false;  // followed target advice: a stable spot inside its region was sought
+  bool placement_found = false;           // ... and found (else the followed target itself)
+  Eigen::Vector3d rest = Eigen::Vector3d::Zero();       // m
+  bool target_clamped = false;
+  double max_other_displacement = 0;  // block lengths
+  int fallen = 0;
+  bool settled = false;
+  double sim_seconds = 0;   // s simulated
+  double wall_seconds = 0;  // s
+};
+
+struct MoveRecord {
+  std::string name;          // e.g. "test 90"
+  int index = -1;            // example index in its split, -1 for none
+  std::string task;          // the corpus task, "" for none
+  int move = -1;
+  std::string instruction;
+  std::string models;        // model directory, "" for gold moves
+  Protocol protocol = Protocol::kNone;
+  CoordinateRecord source, target;
+  std::optional<GoldMove> gold;
+  PhysicsRecord physics;
+  std::vector<std::string> images;  // written beside the record by the command
+  const CoordinateRecord& of(learn::Quantity q) const { return q == learn::Quantity::kSource ? source : target; }
+  // Errors (block lengths); need gold.
+  double ModelError(learn::Quantity q) const;
+  double PlacementErrorVsGold() const;
+  double PlacementErrorVsPrediction() const;
+  // Whether the block came to rest in the region the target advice named (nullopt: no such advice).
+  std::optional<bool> RestInAdvisedRegion() const;
+};
+
+nlohmann::json ToJson(const MoveRecord& r);
+// Throws std::runtime_error naming the missing or mistyped field.
+MoveRecord MoveRecordFromJson(const nlohmann::json& j);
+
+// What RunMove needs besides the plan.
+struct MoveContext {
+  std::string name;
+  int index = -1;
+  std::string task;
+  int move = -1;
+  std::string instruction;
+  std::string models;
+  Protocol protocol = Protocol::kNone;
+  std::optional<GoldMove> gold;
+};
+
+// Executes the plan in `simulator` (its current state is the board): grasps the top block of the
+// stack nearest the source point; where the target followed restrictive advice, lowers the block
+// at the nearest stable spot that the advice's region holds whole (StablePlacementInAdvice),
+// otherwise at the target point; records the move.
+MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveContext& context);
+
+// Following advice about the target, the block goes down at the stable placement (clear table or
+// a stack's top, sim::StablePlacements) nearest `target` that the advice's region holds whole
+// (learn::CheckInsideWithMargin, learn::kBlockInsideMargin): lowered half onto another block, it
+// would tip off, possibly out of the region. nullopt when no such placement exists.
+std::optional<Eigen::Vector3d> StablePlacementInAdvice(const sim::Simulator& simulator, int moving_block,
+                                                     const Eigen::Vector3d& target, const learn::GroundedAdvice& advice);
+
+// An episode on a recorded board: a fresh simulator, settled, the plan executed. The states before
+// and after the move are kept for images.
+struct EpisodeResult {
+  MoveRecord record;
+  sim::WorldModel world_model;
+  sim::WorldState before, after;
+  MovePlan plan;  // with the grounded advice (for the image overlay)
+};
+EpisodeResult RunEpisode(const learn::World& world, const MovePlan& plan, const MoveContext& context);
+
+// An episode of one instruction with the models, and the advice given to them (typed, or from a
+// person who knows the gold move): read, planned, executed in a fresh simulator.
+struct GivenAdvice {
+  AdviceText text;
+  // The coordinate it is about; nullopt: from its words (learn::ReadAdviceSubject).
+  std::optional<learn::Quantity> about;
+};
+struct EpisodeRequest {
+  learn::World world;
+  MoveContext context;  // instruction, name, gold (optional)
+  std::vector<GivenAdvice> advice;
+};
+// Throws std::invalid_argument for an empty instruction, advice the models cannot take or do not
+// understand (naming it), or a board the simulator refuses (naming the block).
+EpisodeResult RunEpisode(const ModelSet& models, const EpisodeRequest& request, const FollowSettings& follow);
+
+// A gold move replayed: the recorded board settled, the recorded move executed. `initial_settle`:
+// the largest distance (block lengths) a block moved while the recorded board settled.
+struct GoldReplay {
+  MoveRecord record;
+  double initial_settle = 0;
+  double rest_error = 0;  // block lengths, rest position vs recorded target
+};
+GoldReplay ReplayGoldMove(const learn::Example& example, const std::string& split);
+
+// The plan of a recorded move: its gold source and target, no advice.
+MovePlan GoldPlan(const learn::Example& example);
+MoveContext ContextOf(const learn::Example& example, const std::string& split, int index);
+
+}  // namespace blocks::agent
+
+namespace blocks::agent {
+
+// What a batch of episodes (simulate, merge) adds up to.
+struct RunSummary {
+  int episodes = 0;
+  learn::ErrorSummary model_source, model_target;       // block lengths
+  learn::ErrorSummary placement_vs_gold, placement_vs_prediction, max_other_displacement;
+  int blocks_fallen = 0;
+  int grasped_gold_block = 0;
+  int targets_clamped = 0;
+  int target_advice_given = 0;      // episodes whose target got advice naming a region
+  int rest_in_advised_region = 0;   // ... and whose block came to rest inside it
+};
+// Throws std::invalid_argument for no records or a record without gold.
+RunSummary Summarize(const std::vector<MoveRecord>& records);
+nlohmann::json ToJson(const RunSummary& s);
+
+}  // namespace blocks::agent

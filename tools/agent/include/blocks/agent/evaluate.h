@@ -1,0 +1,43 @@
+// Evaluation of a protocol over a split, and the dev error advice models are chosen by during
+// training: the same planning as every episode, without the physics.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "blocks/agent/models.h"
+#include "blocks/agent/plan.h"
+#include "blocks/agent/protocol.h"
+#include "blocks/learn/metric.h"
+#include "blocks/learn/train.h"
+
+namespace blocks::agent {
+
+// One coordinate over a split.
+struct CoordinateEval {
+  learn::ErrorSummary error;    // final points
+  learn::ErrorSummary network;  // the networks' own last predictions (before following)
+  learn::ErrorSummary without;  // the network alone, no advice
+  int advised = 0;              // examples given advice
+  int inside = 0;               // advised final points inside the region the advice named
+  int inside_network = 0;       // the same for the network's predictions
+  int followed_moved = 0;       // advised predictions that following moved
+  std::vector<CoordinatePlan> plans;  // per example
+  double inside_rate() const { return advised > 0 ? static_cast<double>(inside) / advised : 0.0; }
+  double inside_network_rate() const { return advised > 0 ? static_cast<double>(inside_network) / advised : 0.0; }
+};
+
+// The source of a protocol for one coordinate (null for kNone). `seed` fixes a person's choice
+// of sentences.
+std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mode, uint64_t seed);
+
+// Plans and scores one coordinate of every example of `split`.
+CoordinateEval EvaluateCoordinate(const CoordinateModel& model, const learn::Split& split, AdviceSource* source,
+                                  const FollowSettings& follow);
+
+// TrainConfig::dev_error for advice models: the restrictive person, advice where the prediction is
+// wrong, sentences seeded by `seed`; the agent follows the advice when `follow` (with `margin`).
+std::function<learn::ErrorSummary(const learn::BaselineModel&, const learn::Split&)> DevSelection(
+    const learn::AdviceSetup& setup, uint64_t seed, bool follow, double margin);
+
+}  // namespace blocks::agent

@@ -1,0 +1,58 @@
+// The set of models a run uses, loaded once from a model directory (learn::ModelDir): the source
+// and target networks with their predictors, how they take advice, and the grounding models that
+// read advice sentences.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "blocks/learn/advice_model.h"
+#include "blocks/learn/baseline.h"
+#include "blocks/learn/grounding.h"
+
+namespace blocks::agent {
+
+// What planning needs for one coordinate. Non-owning; the pointees outlive it.
+struct CoordinateModel {
+  const learn::BaselinePredictor* predictor = nullptr;
+  const learn::AdviceSetup* setup = nullptr;            // how the network takes advice; null: it takes none
+  const learn::GroundingModel* restrictive = nullptr;   // reads restrictive advice (following, placement, images)
+  const learn::GroundingModel* corrective = nullptr;    // reads corrective advice ("move it down")
+  learn::Quantity about() const { return predictor->model().predicts; }
+};
+
+struct LoadOptions {
+  int threads = 1;              // single-instruction prediction threads (learn::LstmEngine); never changes a result
+  std::string corrective_file;  // a corrective grounding model; "" = DIR/corrective.blkm when present
+};
+
+class ModelSet {
+ public:
+  // Throws std::runtime_error naming the directory or file: missing files, models that predict
+  // the wrong quantity, source and target trained for different advice, an M5 pair whose
+  // restrictive.blkm is not the grounding model it was trained with (fingerprint), or a
+  // corrective file of the wrong kind.
+  static ModelSet Load(const std::filesystem::path& dir, const LoadOptions& options = {});
+
+  const std::filesystem::path& dir() const { return dir_; }
+  const std::string& name() const { return source_->name; }  // the row label (M2, M5, M5-board, ...)
+  learn::AdviceProtocol advice() const { return source_->advice; }
+  bool TakesAdvice() const { return setup_ != nullptr; }
+  const learn::BaselineModel& model(learn::Quantity q) const { return q == learn::Quantity::kSource ? *source_ : *target_; }
+  const learn::BaselinePredictor& predictor(learn::Quantity q) const {
+    return q == learn::Quantity::kSource ? *source_predictor_ : *target_predictor_;
+  }
+  const learn::GroundingModel* restrictive() const { return restrictive_.get(); }
+  const learn::GroundingModel* corrective() const { return corrective_.get(); }
+  CoordinateModel Coordinate(learn::Quantity q) const;
+
+ private:
+  std::filesystem::path dir_;
+  std::unique_ptr<learn::BaselineModel> source_, target_;
+  std::unique_ptr<learn::GroundingModel> restrictive_, corrective_;
+  std::unique_ptr<learn::AdviceSetup> setup_;
+  std::unique_ptr<learn::BaselinePredictor> source_predictor_, target_predictor_;
+};
+
+}  // namespace blocks::agent

@@ -1,0 +1,74 @@
+// An interactive session on one table: instructions, advice about either coordinate (held until
+// the move is executed), retry, and moves executed one after another on the same simulated board.
+// The terminal front end (`blocks interactive`) only reads lines, prints and renders.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "blocks/agent/advice.h"
+#include "blocks/agent/episode.h"
+#include "blocks/agent/models.h"
+#include "blocks/agent/plan.h"
+#include "blocks/sim/simulator.h"
+
+namespace blocks::agent {
+
+// What a typed line is taken to be.
+enum class LineKind {
+  kEmpty,
+  kQuit,
+  kGo,
+  kRetry,
+  kRestrictiveAdvice,  // names a region: advice about the source or the target
+  kCorrectiveAdvice,   // names a direction: "move it down"
+  kInstruction,        // anything else
+};
+const char* LineKindName(LineKind k);
+
+class Session {
+ public:
+  Session(const ModelSet& models, const learn::World& board, const FollowSettings& follow);
+
+  // Takes the line for what it reads as: a command, advice (only after an instruction, short,
+  // and naming a region or a direction) or an instruction.
+  LineKind Classify(const std::string& line) const;
+
+  // A new instruction: drops the advice of the previous one and predicts. Throws
+  // std::invalid_argument for an empty instruction.
+  void SetInstruction(const std::string& instruction);
+  // Reads advice (its subject from its words, learn::ReadAdviceSubject), adds it to that
+  // coordinate's advice and replans. Throws std::invalid_argument (nothing changes) when there is
+  // no instruction, the models cannot take it, or it is not understood.
+  const Advice& Advise(const std::string& text);
+  // The person says the target's region is wrong: advice for the network's next most likely
+  // quadrant not tried yet (RetrySource::NextQuadrant). nullopt when every quadrant was tried.
+  // Throws std::invalid_argument without an instruction or for models that take no advice.
+  std::optional<Advice> Retry();
+  // Executes the planned move on the board and clears the instruction and its advice.
+  MoveRecord Go();
+
+  bool has_instruction() const { return !instruction_.empty(); }
+  const std::string& instruction() const { return instruction_; }
+  const MovePlan& plan() const { return plan_; }
+  const CoordinateAdvice& advice(learn::Quantity q) const { return q == learn::Quantity::kSource ? source_advice_ : target_advice_; }
+  const sim::Simulator& simulator() const { return *simulator_; }
+  int moves() const { return moves_; }
+  // The block the current source point would grasp.
+  int GraspedBlock() const;
+
+ private:
+  void Replan();
+  const ModelSet& models_;
+  FollowSettings follow_;
+  std::unique_ptr<sim::Simulator> simulator_;
+  std::string instruction_;
+  CoordinateAdvice source_advice_, target_advice_;
+  std::vector<learn::RegionName> tried_;  // retry: target quadrants rejected or tried
+  MovePlan plan_;
+  int moves_ = 0;
+};
+
+}  // namespace blocks::agent

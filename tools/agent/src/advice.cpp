@@ -1,0 +1,70 @@
+#include "blocks/agent/advice.h"
+
+#include <stdexcept>
+
+namespace blocks::agent {
+
+const char* AdviceKindName(AdviceKind k) { return k == AdviceKind::kRestrictive ? "restrictive" : "corrective"; }
+
+AdviceKind ParseAdviceKind(const std::string& name) {
+  if (name == "restrictive") return AdviceKind::kRestrictive;
+  if (name == "corrective") return AdviceKind::kCorrective;
+  throw std::invalid_argument("advice kind '" + name + "' (restrictive or corrective)");
+}
+
+const char* AdviceOriginName(AdviceOrigin o) {
+  switch (o) {
+    case AdviceOrigin::kTyped: return "typed";
+    case AdviceOrigin::kPerson: return "person";
+    case AdviceOrigin::kRetry: return "retry";
+    case AdviceOrigin::kSelfGenerated: return "self-generated";
+  }
+  return "?";
+}
+
+AdviceOrigin ParseAdviceOrigin(const std::string& name) {
+  for (const auto o : {AdviceOrigin::kTyped, AdviceOrigin::kPerson, AdviceOrigin::kRetry, AdviceOrigin::kSelfGenerated})
+    if (name == AdviceOriginName(o)) return o;
+  throw std::invalid_argument("advice origin '" + name + "'");
+}
+
+AdviceKind KindOfText(const std::string& text) {
+  return learn::IsCorrectiveAdvice(text) ? AdviceKind::kCorrective : AdviceKind::kRestrictive;
+}
+
+Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity about) {
+  Advice a;
+  a.about = about;
+  const std::string quoted = "advice \"" + text.text + "\"";
+  if (text.kind == AdviceKind::kRestrictive) {
+    if (model.setup == nullptr)
+      throw std::invalid_argument(quoted + ": these models take no advice (train advice --protocol M5)");
+    if (model.restrictive != nullptr) {
+      auto g = std::make_shared<learn::GroundedAdvice>(*model.restrictive, text.text);
+      if (!g->understood()) throw std::invalid_argument(quoted + " not understood: " + g->reason());
+      a.grounded = std::move(g);
+    } else if (text.text.find_first_not_of(" \t\r\n") == std::string::npos) {
+      throw std::invalid_argument("empty advice");
+    }
+  } else {
+    if (model.corrective == nullptr)
+      throw std::invalid_argument(quoted + ": corrective advice needs a corrective grounding model (blocks train "
+                                  "grounding --kind corrective, then --corrective FILE or DIR/corrective.blkm)");
+    auto g = std::make_shared<learn::GroundedAdvice>(*model.corrective, text.text);
+    if (!g->understood()) throw std::invalid_argument(quoted + " not understood: " + g->reason());
+    a.grounded = std::move(g);
+  }
+  a.given = std::move(text);
+  return a;
+}
+
+void CoordinateAdvice::Add(Advice a) {
+  if (a.kind() == AdviceKind::kRestrictive) {
+    restrictive = std::move(a);
+    corrections.clear();
+  } else {
+    corrections.push_back(std::move(a));
+  }
+}
+
+}  // namespace blocks::agent

@@ -1,0 +1,59 @@
+#include "blocks/agent/evaluate.h"
+
+#include "blocks/learn/metric.h"
+
+namespace blocks::agent {
+
+std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mode, uint64_t seed) {
+  switch (protocol) {
+    case Protocol::kNone: return nullptr;
+    case Protocol::kRestrictive: return std::make_unique<RestrictivePerson>(mode, seed);
+  }
+  return nullptr;
+}
+
+CoordinateEval EvaluateCoordinate(const CoordinateModel& model, const learn::Split& split, AdviceSource* source,
+                                  const FollowSettings& follow) {
+  std::vector<const learn::Example*> exs;
+  for (const auto& ex : split.examples) exs.push_back(&ex);
+  CoordinateEval r;
+  r.plans = PlanWithSource(model, exs, source, follow);
+  const learn::Quantity q = model.about();
+  std::vector<double> final_e, network_e, without_e;
+  for (size_t i = 0; i < exs.size(); ++i) {
+    const CoordinatePlan& p = r.plans[i];
+    const Eigen::Vector3d& gold = learn::Gold(*exs[i], q);
+    final_e.push_back(learn::BlockDistance(p.point(), gold));
+    network_e.push_back(learn::BlockDistance(p.network(), gold));
+    without_e.push_back(learn::BlockDistance(p.unadvised.prediction, gold));
+    if (!p.advised()) continue;
+    ++r.advised;
+    for (const auto& s : p.steps) r.followed_moved += s.moved && s.advice.kind() == AdviceKind::kRestrictive;
+    if (const AdvisedStep* s = p.restrictive(); s != nullptr && s->advice.given.named_region) {
+      r.inside += s->advice.given.named_region->Contains(p.point());
+      r.inside_network += s->advice.given.named_region->Contains(p.network());
+    }
+  }
+  r.error = learn::Summarize(final_e);
+  r.network = learn::Summarize(network_e);
+  r.without = learn::Summarize(without_e);
+  return r;
+}
+
+std::function<learn::ErrorSummary(const learn::BaselineModel&, const learn::Split&)> DevSelection(
+    const learn::AdviceSetup& setup, uint64_t seed, bool follow, double margin) {
+  return [&setup, seed, follow, margin](const learn::BaselineModel& model, const learn::Split& dev) {
+    const learn::BaselinePredictor predictor(model);
+    CoordinateModel m;
+    m.predictor = &predictor;
+    m.setup = &setup;
+    m.restrictive = setup.grounding();
+    FollowSettings f;
+    f.enabled = follow;
+    f.options.margin = margin;
+    RestrictivePerson person(AdviceMode::kWhenWrong, seed);
+    return EvaluateCoordinate(m, dev, &person, f).error;
+  };
+}
+
+}  // namespace blocks::agent

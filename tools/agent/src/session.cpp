@@ -1,0 +1,154 @@
+#include "blocks/agent/session.h"
+
+#include <algorithm>
+#include <cctype>
+#include <stdexcept>
+
+#include "blocks/agent/convert.h"
+#include "blocks/agent/protocol.h"
+#include "blocks/learn/tokenizer.h"
+
+namespace blocks::agent {
+
+using learn::Quantity;
+
+namespace {
+
+std::string Trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r\n");
+  if (b == std::string::npos) return "";
+  return s.substr(b, s.find_last_not_of(" \t\r\n") - b + 1);
+}
+
+std::string Lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+}  // namespace
+
+const char* LineKindName(LineKind k) {
+  switch (k) {
+    case LineKind::kEmpty: return "empty";
+    case LineKind::kQuit: return "quit";
+    case LineKind::kGo: return "go";
+    case LineKind::kRetry: return "retry";
+    case LineKind::kRestrictiveAdvice: return "restrictive advice";
+    case LineKind::kCorrectiveAdvice: return "corrective advice";
+    case LineKind::kInstruction: return "instruction";
+  }
+  return "?";
+}
+
+Session::Session(const ModelSet& models, const learn::World& board, const FollowSettings& follow)
+    : models_(models), follow_(follow) {
+  simulator_ = std::make_unique<sim::Simulator>(sim::WorldModel{}, ToSimPositions(board));
+  simulator_->Settle();
+}
+
+LineKind Session::Classify(const std::string& line) const {
+  const std::string text = Trim(line);
+  const std::string cmd = Lower(text);
+  if (text.empty()) return LineKind::kEmpty;
+  if (cmd == "quit" || cmd == "exit") return LineKind::kQuit;
+  if (cmd == "go") return LineKind::kGo;
+  if (cmd == "retry") return LineKind::kRetry;
+  // Advice is a short sentence, given after an instruction.
+  const auto tokens = learn::Tokenize(text);
+  if (!has_instruction() || tokens.size() > 10) return LineKind::kInstruction;
+  if (learn::IsCorrectiveAdvice(text)) return LineKind::kCorrectiveAdvice;
+  // A short line that does not say "move" (or is very short) is meant as advice even when the
+  // grounding model does not understand it: Advise says why.
+  const bool meant_as_advice = cmd.find("move") == std::string::npos || tokens.size() <= 3;
+  if (models_.restrictive() != nullptr) {
+    if (learn::GroundedAdvice(*models_.restrictive(), text).understood() || meant_as_advice)
+      return LineKind::kRestrictiveAdvice;
+    return LineKind::kInstruction;
+  }
+  static const std::vector<std::string> kRegionWords = {"left", "right", "top", "bottom", "upper", "lower"};
+  const bool names_region = std::any_of(tokens.begin(), tokens.end(), [](const std::string& t) {
+    return std::find(kRegionWords.begin(), kRegionWords.end(), t) != kRegionWords.end();
+  });
+  if (names_region && meant_as_advice) return LineKind::kRestrictiveAdvice;
+  return LineKind::kInstruction;
+}
+
+void Session::Replan() {
+  const learn::World w = WorldFromState(simulator_->State());
+  MovePlan p;
+  p.source = PlanOne(models_.Coordinate(Quantity::kSource), w, instruction_, source_advice_, follow_);
+  p.target = PlanOne(models_.Coordinate(Quantity::kTarget), w, instruction_, target_advice_, follow_);
+  plan_ = std::move(p);
+}
+
+void Session::SetInstruction(const std::string& instruction) {
+  const std::string text = Trim(instruction);
+  if (text.empty()) throw std::invalid_argument("empty instruction");
+  instruction_ = text;
+  source_advice_ = {};
+  target_advice_ = {};
+  tried_.clear();
+  try {
+    Replan();
+  } catch (...) {
+    instruction_.clear();
+    throw;
+  }
+}
+
+const Advice& Session::Advise(const std::string& text) {
+  if (!has_instruction()) throw std::invalid_argument("advice needs an instruction first");
+  const Quantity about = learn::ReadAdviceSubject(text).about;
+  AdviceText t;
+  t.text = Trim(text);
+  t.kind = KindOfText(t.text);
+  t.origin = AdviceOrigin::kTyped;
+  const AdviceKind kind = t.kind;
+  CoordinateAdvice& held = about == Quantity::kSource ? source_advice_ : target_advice_;
+  const CoordinateAdvice before = held;
+  held.Add(ReadAdvice(models_.Coordinate(about), std::move(t), about));
+  try {
+    Replan();
+  } catch (...) {
+    held = before;
+    throw;
+  }
+  return kind == AdviceKind::kRestrictive ? *held.restrictive : held.corrections.back();
+}
+
+std::optional<Advice> Session::Retry() {
+  if (!has_instruction()) throw std::invalid_argument("nothing to retry: type an instruction first");
+  if (!models_.TakesAdvice())
+    throw std::invalid_argument("these models take no advice (train advice --protocol M5); \"retry\" needs them");
+  const learn::World w = WorldFromState(simulator_->State());
+  if (tried_.empty()) tried_.push_back(learn::QuadrantOf(plan_.target.point()));  // the person rejected it
+  const auto next = RetrySource::NextQuadrant(w, plan_.target.unadvised, tried_);
+  if (!next) return std::nullopt;
+  tried_.push_back(*next);
+  Advice a = ReadAdvice(models_.Coordinate(Quantity::kTarget),
+                        RetrySource::SentenceFor(*next, Quantity::kTarget, AdviceOrigin::kRetry), Quantity::kTarget);
+  target_advice_.Add(a);
+  Replan();
+  return a;
+}
+
+int Session::GraspedBlock() const { return simulator_->ChooseSourceBlock(ToSim(plan_.source.point())); }
+
+MoveRecord Session::Go() {
+  if (!has_instruction()) throw std::invalid_argument("nothing to execute: type an instruction first");
+  MoveContext c;
+  c.name = "interactive move " + std::to_string(moves_);
+  c.index = moves_;
+  c.instruction = instruction_;
+  c.models = models_.dir().string();
+  MoveRecord r = RunMove(*simulator_, plan_, c);
+  ++moves_;
+  instruction_.clear();
+  source_advice_ = {};
+  target_advice_ = {};
+  tried_.clear();
+  plan_ = {};
+  return r;
+}
+
+}  // namespace blocks::agent
