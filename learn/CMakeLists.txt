@@ -12,6 +12,7 @@ add_library(blocks_learn
   src/grounding.cpp
   src/advice_model.cpp
   src/rng.cpp
+  src/region_classifier.cpp
 )
 target_include_directories(blocks_learn PUBLIC include PRIVATE src)
 target_link_libraries(blocks_learn

@@ -14,6 +14,7 @@ blocks_test(test_model_io learn/test_model_io.cpp)
 blocks_test(test_train_golden learn/test_train_golden.cpp)
 blocks_test(test_advice learn/test_advice.cpp)
 blocks_test(test_lstm_engine learn/test_lstm_engine.cpp)
+blocks_test(test_regions learn/test_regions.cpp)
 target_link_libraries(test_train_golden PRIVATE nlohmann_json::nlohmann_json)
 
 set(BLOCKS_TEST_LIBS blocks_sim)

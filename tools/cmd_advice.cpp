@@ -32,6 +32,12 @@ void PrintEval(const learn::GroundingModel& m, int n, uint64_t seed) {
   const char* what = m.config.kind == learn::GroundingKind::kRestrictive ? "accuracy" : "follow rate";
   std::printf("%s grounding %s on fresh uniform random points: train templates %.4f%% (n=%d), held-out paraphrases %.4f%% (n=%d)\n",
               learn::GroundingKindName(m.config.kind), what, 100 * train.accuracy, train.n, 100 * test.accuracy, test.n);
+  if (m.config.centred_squares) {
+    const auto sq_train = learn::EvaluateGrounding(m, learn::SentenceSet::kTrain, n, seed + 2, true);
+    const auto sq_test = learn::EvaluateGrounding(m, learn::SentenceSet::kTest, n, seed + 3, true);
+    std::printf("  input-specific squares alone: train templates %.4f%% (n=%d), held-out paraphrases %.4f%% (n=%d)\n",
+                100 * sq_train.accuracy, sq_train.n, 100 * sq_test.accuracy, sq_test.n);
+  }
 }
 
 void RunTrainGrounding(const TrainGroundingOpts& o) {
@@ -115,6 +121,8 @@ void RegisterAdvice(CLI::App* app) {
   tg->add_option("--final-lr", o->config.final_lr_fraction, "Final learning rate as a fraction of the first (linear decay)")
       ->check(CLI::Range(0.0, 1.0));
   tg->add_option("--eval-points", o->eval_points, "Points for the final accuracy")->check(CLI::PositiveNumber);
+  tg->add_flag("--centred-squares", o->config.centred_squares,
+               "Restrictive: the language also names input-specific squares by their centre (M9)");
   tg->callback([o] { RunTrainGrounding(*o); });
 
   auto* g = app->add_subcommand("ground", "Ground one advice sentence at one point");

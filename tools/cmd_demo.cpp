@@ -128,7 +128,7 @@ void RunDemo(const DemoOptions& o) {
     correct.text.text = learn::RestrictiveSentence(learn::QuadrantOf(ex.target), learn::Quantity::kTarget,
                                                    learn::SentenceSet::kTest, &rng);
     correct.text.origin = agent::AdviceOrigin::kPerson;
-    correct.text.named_region = learn::RegionOf(learn::QuadrantOf(ex.target));
+    correct.text.named_region = learn::RegionSet{{learn::RegionOf(learn::QuadrantOf(ex.target))}};
     correct.about = learn::Quantity::kTarget;
     struct Run {
       const char* label;
@@ -143,16 +143,10 @@ void RunDemo(const DemoOptions& o) {
       if (r.advised) req.advice.push_back(correct);
       const fs::path d = fs::path(o.out) / ("move" + std::to_string(i) + "_" + r.label);
       MakeOutputDirectory(d);
-      agent::EpisodeResult e = agent::RunEpisode(*r.models, req, follow);
-      const EpisodeImages im = RenderEpisode(renderer, e, ro);
-      for (const char* f : {"before.png", "after.png", "episode.png"}) e.record.images.push_back((d / f).string());
-      render::WritePng(e.record.images[0], im.before, im.text);
-      render::WritePng(e.record.images[1], im.after, im.text);
-      render::WritePng(e.record.images[2], render::SideBySide({im.before, im.after}), im.text);
-      learn::WriteFileAtomic(d / "episode.json", agent::ToJson(e.record).dump(2) + "\n");
+      const agent::MoveRecord rec = WriteEpisodeFolder(renderer, agent::RunEpisode(*r.models, req, follow), ro, d);
       std::printf("%-22s %-18s %8.2f %8.2f %10.2f %6d\n", d.filename().c_str(), r.label,
-                  e.record.ModelError(learn::Quantity::kSource), e.record.ModelError(learn::Quantity::kTarget),
-                  e.record.PlacementErrorVsGold(), e.record.physics.fallen);
+                  rec.ModelError(learn::Quantity::kSource), rec.ModelError(learn::Quantity::kTarget),
+                  rec.PlacementErrorVsGold(), rec.physics.fallen);
     }
     std::printf("  instruction: %s\n  advice given to M5+advice: %s\n", ex.instruction.c_str(), correct.text.text.c_str());
   }

@@ -61,20 +61,15 @@ void RunEpisodeCommand(const EpisodeOpts& o) {
   agent::FollowSettings follow;
   follow.enabled = !o.no_follow;
   MakeOutputDirectory(o.out);
-  agent::EpisodeResult e = agent::RunEpisode(models, req, follow);
+  const agent::EpisodeResult e = agent::RunEpisode(models, req, follow);
   render::Renderer renderer;
   render::RenderOptions ro;
   ro.width = ro.height = o.size;
   ro.view = o.view == "top" ? render::View::kTop : render::View::kPerspective;
-  const EpisodeImages images = RenderEpisode(renderer, e, ro);
-  for (const char* f : {"before.png", "after.png", "episode.png"}) e.record.images.push_back((fs::path(o.out) / f).string());
-  render::WritePng(e.record.images[0], images.before, images.text);
-  render::WritePng(e.record.images[1], images.after, images.text);
-  render::WritePng(e.record.images[2], render::SideBySide({images.before, images.after}), images.text);
-  const nlohmann::json j = agent::ToJson(e.record);
-  learn::WriteFileAtomic(fs::path(o.out) / "episode.json", j.dump(2) + "\n");
+  const agent::MoveRecord r = WriteEpisodeFolder(renderer, e, ro, o.out);
+  const nlohmann::json j = agent::ToJson(r);
   for (const auto q : learn::kQuantities)
-    for (const auto& s : e.record.of(q).advice)
+    for (const auto& s : r.of(q).advice)
       std::printf("advice \"%s\": %s advice about the %s%s\n", s.text.c_str(), agent::AdviceKindName(s.kind),
                   learn::QuantityName(q), s.moved ? "; the network's prediction was moved to follow it" : "");
   std::printf("%s\n", j.dump(2).c_str());

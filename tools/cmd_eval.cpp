@@ -57,14 +57,16 @@ void RunEval(const EvalOptions& o) {
       // With a restrictive grounding model (M5), also the agent that follows its advice
       // (learn::FollowRestrictiveAdvice), as a separate "+follow" row: the network is the same, and
       // one evaluation gives both rows.
-      const bool can_follow = pair.restrictive() != nullptr;
+      const agent::Protocol protocol = agent::DefaultProtocol(pair.advice());
+      const bool can_follow = protocol == agent::Protocol::kCorrective ? pair.corrective() != nullptr : pair.restrictive() != nullptr;
       follow.enabled = can_follow;
       using SourceTarget = std::pair<agent::CoordinateEval, agent::CoordinateEval>;
       std::vector<std::pair<agent::AdviceMode, SourceTarget>> by_mode;
       for (const auto mode : {agent::AdviceMode::kWhenWrong, agent::AdviceMode::kAlways}) {
-        agent::RestrictivePerson source_person(mode, o.seed), target_person(mode, o.seed + 1);
-        by_mode.emplace_back(mode, SourceTarget{agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, &source_person, follow),
-                                                agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, &target_person, follow)});
+        const auto source_person = agent::MakeAdviceSource(protocol, mode, o.seed, pair.Coordinate(learn::Quantity::kSource));
+        const auto target_person = agent::MakeAdviceSource(protocol, mode, o.seed + 1, pair.Coordinate(learn::Quantity::kTarget));
+        by_mode.emplace_back(mode, SourceTarget{agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, source_person.get(), follow),
+                                                agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, target_person.get(), follow)});
       }
       for (const bool with_follow : {false, true}) {
         if (with_follow && !can_follow) continue;

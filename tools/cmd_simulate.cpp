@@ -32,7 +32,7 @@ std::atomic<bool> g_interrupted{false};
 extern "C" void OnSigint(int) { g_interrupted = true; }
 
 struct SimulateOpts {
-  std::string models, split = "test", protocol = "none", out, data, shard = "0/1";
+  std::string models, split = "test", protocol = "none", out, data, shard = "0/1", regions;
   bool images = false;
   bool no_follow = false;
   int jobs = 1;
@@ -107,18 +107,23 @@ std::pair<int, int> ParseShard(const std::string& s) {
 
 void RunSimulate(const SimulateOpts& o) {
   const auto [shard, shards] = ParseShard(o.shard);
-  const agent::ModelSet models = agent::ModelSet::Load(o.models);
+  agent::LoadOptions lo;
+  lo.regions_dir = o.regions;
+  const agent::ModelSet models = agent::ModelSet::Load(o.models, lo);
   const agent::Protocol protocol = agent::ParseProtocol(o.protocol);
-  if (protocol != agent::Protocol::kNone && !models.TakesAdvice())
-    throw std::invalid_argument(o.models + ": --protocol " + o.protocol + " needs advice models (train advice --protocol M5)");
+  if (!agent::ProtocolFits(protocol, models.advice()))
+    throw std::invalid_argument(o.models + ": --protocol " + o.protocol + " needs models trained for it (these: " +
+                                learn::AdviceProtocolName(models.advice()) + ")");
   const learn::Split split = learn::LoadSplit(ResolveData(o.data), o.split);
   MakeOutputDirectory(o.out);
   agent::FollowSettings follow;
   // Following needs the restrictive grounding model (M5 has it; M4 does not).
-  follow.enabled = protocol != agent::Protocol::kNone && !o.no_follow && models.restrictive() != nullptr;
-  const json meta = {{"models", fs::absolute(o.models).lexically_normal().string()}, {"split", o.split},
+  follow.enabled = protocol != agent::Protocol::kNone && !o.no_follow &&
+                   (protocol == agent::Protocol::kCorrective ? models.corrective() : models.restrictive()) != nullptr;
+  json meta = {{"models", fs::absolute(o.models).lexically_normal().string()}, {"split", o.split},
                      {"protocol", o.protocol}, {"shard", o.shard}, {"images", o.images},
                      {"follow", follow.enabled}};
+  if (!o.regions.empty()) meta["regions"] = fs::absolute(o.regions).lexically_normal().string();
   const fs::path meta_file = fs::path(o.out) / "run.json";
   if (fs::exists(meta_file)) {
     std::ifstream in(meta_file);
@@ -139,7 +144,7 @@ void RunSimulate(const SimulateOpts& o) {
   for (const auto& ex : split.examples) exs.push_back(&ex);
   std::vector<agent::MovePlan> plans(exs.size());
   for (const auto q : learn::kQuantities) {
-    const auto source = agent::MakeAdviceSource(protocol, agent::AdviceMode::kWhenWrong, q == learn::Quantity::kSource ? 1 : 2);
+    const auto source = agent::MakeAdviceSource(protocol, agent::AdviceMode::kWhenWrong, q == learn::Quantity::kSource ? 1 : 2, models.Coordinate(q));
     const auto p = agent::PlanWithSource(models.Coordinate(q), exs, source.get(), follow);
     for (size_t i = 0; i < exs.size(); ++i) plans[i].of(q) = p[i];
   }
@@ -267,8 +272,10 @@ void RegisterSimulate(CLI::App* app) {
   auto o = std::make_shared<SimulateOpts>();
   cmd->add_option("--models", o->models, "Model directory")->required();
   cmd->add_option("--split", o->split, "dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
-  cmd->add_option("--protocol", o->protocol, "none, or M5 (advice where the prediction is in the wrong quadrant)")
-      ->check(CLI::IsMember({"none", "M5"}));
+  cmd->add_option("--protocol", o->protocol, "none; M4 or M5: a person names the gold quadrant, M6: a person says which way to move (each where the "
+                  "prediction is in the wrong quadrant); M7: the region classifier's quadrant, with retry; M8: its top two")
+      ->check(CLI::IsMember({"none", "M4", "M5", "M6", "M7", "M8"}));
+  cmd->add_option("--regions", o->regions, "M7, M8: directory of the region classifiers (default: the models')");
   cmd->add_option("--out", o->out, "Output directory (resumes an interrupted run)")->required();
   cmd->add_option("--data", o->data, "Data directory");
   cmd->add_flag("--images", o->images, "Also render images/episode_N.png");

@@ -4,6 +4,8 @@
 #include "blocks/agent/evaluate.h"
 #include "blocks/learn/grounding.h"
 #include "blocks/learn/model_dir.h"
+#include "blocks/learn/model_io.h"
+#include "blocks/learn/region_classifier.h"
 #include "blocks/learn/train.h"
 #include "cli_util.h"
 #include "commands.h"
@@ -16,8 +18,9 @@ struct TrainOptions {
   std::string out;
   std::string data;
   learn::TrainConfig config;
-  std::string protocol;   // advice models: M4 or M5
-  std::string grounding;  // M5: restrictive grounding model file
+  std::string protocol;   // advice models: M4, M5 or M6
+  std::string grounding;  // M5: restrictive grounding model file; M6: corrective
+  std::string init;       // M6: the trained M2 directory to continue from
 };
 
 void RunTrainBaseline(const TrainOptions& o) {
@@ -27,15 +30,35 @@ void RunTrainBaseline(const TrainOptions& o) {
   learn::TrainConfig config = o.config;
   std::unique_ptr<learn::GroundingModel> grounding;
   std::unique_ptr<learn::AdviceSetup> advice;
+  learn::BaselineModel init[2];
   if (!o.protocol.empty()) {
+    const learn::AdviceProtocol protocol = learn::ParseAdviceProtocol(o.protocol);
     std::filesystem::create_directories(o.out);
-    if (o.protocol == "M5") {
-      if (o.grounding.empty()) throw std::invalid_argument("M5 needs --grounding FILE (a restrictive grounding model)");
+    if (protocol == learn::AdviceProtocol::kM5 || protocol == learn::AdviceProtocol::kM6) {
+      const auto kind = protocol == learn::AdviceProtocol::kM5 ? learn::GroundingKind::kRestrictive : learn::GroundingKind::kCorrective;
+      if (o.grounding.empty())
+        throw std::invalid_argument(o.protocol + " needs --grounding FILE (a " + learn::GroundingKindName(kind) + " grounding model)");
       grounding = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(o.grounding));
+      if (grounding->config.kind != kind)
+        throw std::invalid_argument(o.grounding + ": a " + learn::GroundingKindName(grounding->config.kind) + " grounding model; " +
+                                    o.protocol + " needs a " + learn::GroundingKindName(kind) + " one");
       // The frozen grounding model travels with the end-to-end model.
-      learn::SaveGroundingModel(learn::ModelDir(o.out).Grounding(learn::GroundingKind::kRestrictive), *grounding);
+      learn::SaveGroundingModel(learn::ModelDir(o.out).Grounding(kind), *grounding);
     }
-    advice = std::make_unique<learn::AdviceSetup>(learn::ParseAdviceProtocol(o.protocol), grounding.get());
+    if (protocol == learn::AdviceProtocol::kM6) {
+      // The paper's first iteration is a trained M2 pair; the second continues it with advice.
+      if (o.init.empty()) throw std::invalid_argument("M6 needs --init DIR (a trained M2 pair to continue)");
+      for (const auto q : learn::kQuantities) {
+        init[static_cast<int>(q)] = learn::LoadBaselineModel(learn::ModelDir(o.init).Model(q));
+        if (init[static_cast<int>(q)].advice != learn::AdviceProtocol::kNone)
+          throw std::invalid_argument(o.init + ": --init takes a model pair trained without advice (M2)");
+        config.init[static_cast<int>(q)] = &init[static_cast<int>(q)];
+      }
+      config.model = init[0].config;
+    } else if (!o.init.empty()) {
+      throw std::invalid_argument("--init continues a trained pair with corrective advice (--protocol M6)");
+    }
+    advice = std::make_unique<learn::AdviceSetup>(protocol, grounding.get());
     config.advice = advice.get();
     // The epoch is chosen by the test-time protocol: a person advising where the prediction is wrong.
     config.dev_error = agent::DevSelection(*advice, config.seed, config.select_with_follow, config.follow_margin);
@@ -81,6 +104,33 @@ void AddCommonOptions(CLI::App* base, TrainOptions* o) {
   base->add_option("--lr", o->config.adam.learning_rate, "Adam learning rate")->check(CLI::PositiveNumber);
 }
 
+struct RegionOptions {
+  std::string out, data;
+  learn::RegionTrainConfig config;
+};
+
+void RunTrainRegions(const RegionOptions& o) {
+  const auto dir = ResolveData(o.data);
+  const learn::Split train = learn::LoadSplit(dir, "train");
+  const learn::Split dev = learn::LoadSplit(dir, "dev");
+  std::printf("training the region classifiers (source and target): %zu train / %zu dev instructions, %d epochs, "
+              "lr %g, seed %llu -> %s\n",
+              train.examples.size(), dev.examples.size(), o.config.epochs, o.config.adam.learning_rate,
+              static_cast<unsigned long long>(o.config.seed), o.out.c_str());
+  std::fflush(stdout);
+  const auto r = learn::TrainRegionClassifiers(o.config, train, dev, o.out,
+                                               [](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta) {
+                                                 std::printf("[%s] epoch %3d/%d  loss %.4f  dev top-1 %.3f top-2 %.3f  %.1fs/epoch  ETA %s\n",
+                                                             learn::QuantityName(q), e.epoch, epochs, e.train_loss,
+                                                             e.dev_accuracy, e.dev_top2, e.seconds, FormatDuration(eta).c_str());
+                                                 std::fflush(stdout);
+                                               });
+  const learn::ModelDir layout(o.out);
+  std::printf("selected on dev: source epoch %d, target epoch %d; wrote %s, %s, %s\n", r.best_epoch[0], r.best_epoch[1],
+              layout.RegionClassifier(learn::Quantity::kSource).c_str(), layout.RegionClassifier(learn::Quantity::kTarget).c_str(),
+              layout.RegionLog().c_str());
+}
+
 }  // namespace
 
 void RegisterTrain(CLI::App* app) {
@@ -94,10 +144,16 @@ void RegisterTrain(CLI::App* app) {
   auto* adv = train->add_subcommand("advice", "End-to-end restrictive-advice models (paper rows M4, M5)");
   auto a = std::make_shared<TrainOptions>();
   AddCommonOptions(adv, a.get());
-  adv->add_option("--protocol", a->protocol, "M4 (advice tokens, no pre-training) or M5 (pre-trained grounding)")
+  adv->add_option("--protocol", a->protocol,
+                  "M4 (advice tokens, no pre-training), M5 (restrictive advice through pre-trained grounding) or M6 "
+                  "(corrective advice through pre-trained grounding, continuing a trained M2 pair)")
       ->required()
-      ->check(CLI::IsMember({"M4", "M5"}));
-  adv->add_option("--grounding", a->grounding, "M5: restrictive grounding model file (blocks train grounding)");
+      ->check(CLI::IsMember({"M4", "M5", "M6"}));
+  adv->add_option("--grounding", a->grounding,
+                  "M5: restrictive, M6: corrective grounding model file (blocks train grounding)");
+  adv->add_option("--init", a->init, "M6: the trained M2 directory whose models the second iteration continues");
+  adv->add_flag("--advise-when-wrong", a->config.advise_when_wrong,
+                "M6: advise the examples whose current prediction is in the wrong quadrant (not a random fraction)");
   adv->add_option("--advice-fraction", a->config.advice_fraction, "Fraction of training examples advised per epoch")
       ->check(CLI::Range(0.0, 1.0));
   adv->add_flag("--select-with-follow", a->config.select_with_follow,
@@ -105,6 +161,19 @@ void RegisterTrain(CLI::App* app) {
   adv->add_option("--follow-margin", a->config.follow_margin,
                   "With --select-with-follow: how far inside the advised region (m) a followed prediction must lie")
       ->check(CLI::Range(0.0, learn::kBoardHalf));
+  auto* reg = train->add_subcommand("regions", "The region classifiers that self-generate advice (paper's A1-A3, M7-M8)");
+  auto r = std::make_shared<RegionOptions>();
+  reg->add_option("--out", r->out, "Output directory (resumes from its checkpoints)")->required();
+  reg->add_option("--data", r->data, "Data directory");
+  reg->add_option("--epochs", r->config.epochs, "Epochs")->check(CLI::PositiveNumber);
+  reg->add_option("--seed", r->config.seed, "Random seed");
+  reg->add_option("--threads", r->config.threads, "Threads (2: source and target classifiers train concurrently)")
+      ->check(CLI::Range(1, 64));
+  reg->add_option("--lr", r->config.adam.learning_rate, "Adam learning rate (the paper: 1e-4)")->check(CLI::PositiveNumber);
+  reg->add_option("--dropout", r->config.model.dropout, "Dropout on the LSTM's last hidden state")->check(CLI::Range(0.0, 0.9));
+  reg->add_option("--min-count", r->config.min_word_count, "Train words seen fewer times map to <unk>")->check(CLI::PositiveNumber);
+  reg->callback([r] { RunTrainRegions(*r); });
+
   adv->callback([a] {
     if (a->config.select_with_follow && a->protocol != "M5")
       throw std::invalid_argument("--select-with-follow needs --protocol M5 (following uses its grounding model)");

@@ -2,6 +2,8 @@
 
 #include <cstdio>
 
+#include "blocks/learn/model_io.h"
+
 namespace blocks::tools {
 
 std::vector<std::string> EpisodeCaption(const agent::MoveRecord& r, const std::string& label) {
@@ -34,6 +36,18 @@ EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResu
     for (const auto& s : e.record.of(q).advice) advice += (advice.empty() ? "" : " / ") + s.text;
   out.text = {{"Instruction", e.record.instruction}, {"Advice", advice}, {"Episode", agent::ToJson(e.record).dump()}};
   return out;
+}
+
+agent::MoveRecord WriteEpisodeFolder(render::Renderer& renderer, const agent::EpisodeResult& e,
+                                     const render::RenderOptions& options, const std::filesystem::path& dir) {
+  const EpisodeImages im = RenderEpisode(renderer, e, options);
+  agent::MoveRecord r = e.record;
+  for (const char* f : {"before.png", "after.png", "episode.png"}) r.images.push_back((dir / f).string());
+  render::WritePng(r.images[0], im.before, im.text);
+  render::WritePng(r.images[1], im.after, im.text);
+  render::WritePng(r.images[2], render::SideBySide({im.before, im.after}), im.text);
+  learn::WriteFileAtomic(dir / "episode.json", agent::ToJson(r).dump(2) + "\n");
+  return r;
 }
 
 }  // namespace blocks::tools

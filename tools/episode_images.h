@@ -23,6 +23,11 @@ struct EpisodeImages {
 EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResult& episode,
                             const render::RenderOptions& options);
 
+// An episode's folder: before.png, after.png, episode.png (side by side) and episode.json (the
+// record, naming its images). Returns the record as written.
+agent::MoveRecord WriteEpisodeFolder(render::Renderer& renderer, const agent::EpisodeResult& episode,
+                                     const render::RenderOptions& options, const std::filesystem::path& dir);
+
 // One board state with the plan's marks (interactive: the prediction before the move).
 render::Image RenderState(render::Renderer& renderer, const sim::WorldModel& world_model, const sim::WorldState& state,
                           const agent::SceneMarks& marks, const agent::MovePlan* plan,

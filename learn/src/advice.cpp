@@ -1,6 +1,7 @@
 #include "blocks/learn/advice.h"
 
 #include <algorithm>
+#include <cmath>
 #include <set>
 #include <stdexcept>
 
@@ -18,6 +19,15 @@ const std::vector<std::string> kRestrictiveTrain = {
 const std::vector<std::string> kRestrictiveTest = {
     "The block's region is the {}.", "You will find it in the {}.", "Somewhere in the {}.",
     "The <s> lies in the {}.",        "Check the {} area.",
+};
+// {x} and {z} are the centre's coordinates in centimetres.
+const std::vector<std::string> kCentredTrain = {
+    "The <s> is in the 80 cm square around x {x}, z {z}.", "Within 40 cm of x {x}, z {z}.",
+    "The <s> is near x {x} and z {z}.", "Around x {x}, z {z}.",
+};
+const std::vector<std::string> kCentredTest = {
+    "The <s> lies in the square centred at x {x}, z {z}.", "Look close to x {x} and z {z}.",
+    "Somewhere near x {x}, z {z}.",
 };
 const std::vector<std::string> kCorrectiveTrain = {"Move {}.", "Move it {}.", "Go {}.", "Further {}.", "{}."};
 const std::vector<std::string> kCorrectiveTest = {"Shift it {}.", "Push it {} a bit.", "Needs to go {}."};
@@ -126,6 +136,23 @@ bool Follows(Direction d, const Eigen::Vector3d& from, const Eigen::Vector3d& mo
   return false;
 }
 
+Direction DirectionTowards(const Eigen::Vector3d& from, const Eigen::Vector3d& gold) {
+  const double dx = gold.x() - from.x(), dz = gold.z() - from.z();
+  if (std::abs(dx) >= std::abs(dz)) return dx >= 0 ? Direction::kRight : Direction::kLeft;
+  return dz >= 0 ? Direction::kUp : Direction::kDown;
+}
+
+std::optional<Direction> DirectionOf(const std::string& text) {
+  std::optional<Direction> found;
+  for (const auto& t : Tokenize(text))
+    for (int d = 0; d < kNumDirections; ++d)
+      if (t == DirectionWord(static_cast<Direction>(d))) {
+        if (found && *found != static_cast<Direction>(d)) return std::nullopt;
+        found = static_cast<Direction>(d);
+      }
+  return found;
+}
+
 std::string RestrictiveSentence(RegionName region, Quantity subject, SentenceSet set, Rng* rng) {
   const auto& templates = set == SentenceSet::kTrain ? kRestrictiveTrain : kRestrictiveTest;
   const auto& phrases = Phrases()[static_cast<size_t>(region)];
@@ -148,6 +175,50 @@ std::vector<std::string> AllRestrictiveSentences(SentenceSet set) {
           const std::string f = Fill(t, ph, s);
           if (std::find(out.begin(), out.end(), f) == out.end()) out.push_back(f);
         }
+  return out;
+}
+
+CentredSquare CentredSquare::Around(const Eigen::Vector3d& p) {
+  const Region r = PointCentredRegion(p);
+  CentredSquare s;
+  s.x_cm = static_cast<int>(std::lround(50 * (r.x_min + r.x_max)));  // centre in cm
+  s.z_cm = static_cast<int>(std::lround(50 * (r.z_min + r.z_max)));
+  return s;
+}
+
+Region CentredSquare::region() const {
+  const double half = kBoardHalf / 2;
+  Region r;
+  r.x_min = x_cm / 100.0 - half;
+  r.x_max = x_cm / 100.0 + half;
+  r.z_min = z_cm / 100.0 - half;
+  r.z_max = z_cm / 100.0 + half;
+  return r;
+}
+
+std::string CentredSentence(const CentredSquare& square, Quantity subject, SentenceSet set, Rng* rng) {
+  const auto& templates = set == SentenceSet::kTrain ? kCentredTrain : kCentredTest;
+  std::string t = templates[static_cast<size_t>(rng->Below(static_cast<int>(templates.size())))];
+  t.replace(t.find("{x}"), 3, std::to_string(square.x_cm));
+  t.replace(t.find("{z}"), 3, std::to_string(square.z_cm));
+  const auto s = t.find("<s>");
+  if (s != std::string::npos) t.replace(s, 3, SubjectWord(subject));
+  return t;
+}
+
+std::vector<std::string> CentredVocabularySentences(SentenceSet set) {
+  std::vector<std::string> out;
+  for (const auto& t : set == SentenceSet::kTrain ? kCentredTrain : kCentredTest)
+    for (const char* subject : {"block", "target"}) {
+      std::string f = t;
+      if (const auto at = f.find("<s>"); at != std::string::npos) f.replace(at, 3, subject);
+      f.replace(f.find("{x}"), 3, "0");
+      f.replace(f.find("{z}"), 3, "-1");
+      out.push_back(f);
+    }
+  std::string numbers;
+  for (int v = 0; v <= 40; ++v) numbers += std::to_string(v) + " ";
+  out.push_back(numbers);
   return out;
 }
 

@@ -7,14 +7,17 @@ namespace blocks::learn {
 
 AdviceSetup::AdviceSetup(AdviceProtocol protocol, const GroundingModel* grounding)
     : protocol_(protocol), grounding_(grounding) {
-  if (protocol != AdviceProtocol::kM4 && protocol != AdviceProtocol::kM5)
+  if (protocol == AdviceProtocol::kNone)
     throw std::invalid_argument(std::string("no advice setup for protocol ") + AdviceProtocolName(protocol));
-  if (protocol == AdviceProtocol::kM5) {
-    if (grounding == nullptr) throw std::invalid_argument("M5 needs a restrictive grounding model");
-    if (grounding->config.kind != GroundingKind::kRestrictive)
-      throw std::invalid_argument("M5 needs a restrictive grounding model, not a corrective one");
+  if (TakesFeatures()) {
+    const GroundingKind want = protocol == AdviceProtocol::kM5 ? GroundingKind::kRestrictive : GroundingKind::kCorrective;
+    if (grounding == nullptr || grounding->config.kind != want)
+      throw std::invalid_argument(std::string(AdviceProtocolName(protocol)) + " needs a " + GroundingKindName(want) +
+                                  " grounding model" + (grounding == nullptr ? "" : std::string(", not a ") +
+                                                                                        GroundingKindName(grounding->config.kind) + " one"));
     for (SentenceSet set : {SentenceSet::kTrain, SentenceSet::kTest})
-      for (const auto& s : AllRestrictiveSentences(set)) features_[s] = Features(s);
+      for (const auto& s : want == GroundingKind::kRestrictive ? AllRestrictiveSentences(set) : AllCorrectiveSentences(set))
+        features_[s] = Features(s);
   }
 }
 
@@ -39,13 +42,14 @@ Eigen::VectorXf AdviceSetup::Features(const std::string& sentence) const {
 void AdviceSetup::AddAdvice(const std::vector<const GroundedAdvice*>& advice, BaselineBatch<float>* batch) const {
   const int nb = batch->size();
   BLOCKS_CHECK(static_cast<int>(advice.size()) == nb, "one advice (or none) per example");
-  BLOCKS_CHECK(protocol_ == AdviceProtocol::kM5, "grounded advice enters M5 models (M4 reads the sentence's tokens)");
+  BLOCKS_CHECK(TakesFeatures(), "grounded advice enters M5 and M6 models (M4 reads the sentence's tokens)");
   batch->advice = MatF::Zero(advice_dim(), nb);
   batch->has_advice.assign(static_cast<size_t>(nb), 0);
   for (int b = 0; b < nb; ++b) {
     const GroundedAdvice* a = advice[static_cast<size_t>(b)];
     if (a == nullptr) continue;
     BLOCKS_CHECK(&a->model() == grounding_, "advice read by another grounding model than the setup's");
+    BLOCKS_CHECK(a->features().size() == advice_dim(), "advice without features (a disjunction?) given to the network");
     batch->advice.col(b) = Normalised(a->features());
     batch->has_advice[static_cast<size_t>(b)] = 1;
   }
@@ -55,14 +59,14 @@ void AdviceSetup::AddSentences(const Vocabulary& vocabulary, const std::vector<s
                                BaselineBatch<float>* batch) const {
   const int nb = batch->size();
   BLOCKS_CHECK(static_cast<int>(sentences.size()) == nb, "one advice sentence (or \"\") per example");
-  if (protocol_ == AdviceProtocol::kM5) {
+  if (TakesFeatures()) {
     batch->advice = MatF::Zero(advice_dim(), nb);
     batch->has_advice.assign(static_cast<size_t>(nb), 0);
   }
   for (int b = 0; b < nb; ++b) {
     const std::string& s = sentences[static_cast<size_t>(b)];
     if (s.empty()) continue;
-    if (protocol_ == AdviceProtocol::kM5) {
+    if (TakesFeatures()) {
       const auto it = features_.find(s);
       batch->advice.col(b) = it != features_.end() ? it->second : Features(s);
       batch->has_advice[static_cast<size_t>(b)] = 1;
@@ -84,6 +88,15 @@ void AdviceSetup::AddQuadrantAdvice(const Vocabulary& vocabulary, const std::vec
   }
   AddSentences(vocabulary, sentences, batch);
   if (given != nullptr) *given = sentences;
+}
+
+void AdviceSetup::AddCorrectiveAdvice(const std::vector<Direction>& directions, const std::vector<int>& give,
+                                      SentenceSet set, Rng* rng, BaselineBatch<float>* batch) const {
+  BLOCKS_CHECK(protocol_ == AdviceProtocol::kM6, "corrective advice enters M6 models");
+  std::vector<std::string> sentences(directions.size());
+  for (size_t b = 0; b < directions.size(); ++b)
+    if (give[b]) sentences[b] = CorrectiveSentence(directions[b], set, rng);
+  AddSentences(Vocabulary(), sentences, batch);
 }
 
 std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, const BaselinePredictor::Breakdown& b) {

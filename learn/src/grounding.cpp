@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <regex>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <tuple>
@@ -191,7 +192,7 @@ struct Sampled {
 };
 
 GroundingBatch<float> SampleBatch(const GroundingModel& m, int sentences, int points, SentenceSet set, Rng* rng,
-                                  bool balanced) {
+                                  bool balanced, bool centred_only = false) {
   GroundingBatch<float> b;
   b.points.resize(3, sentences * points);
   b.corrective_goal.resize(3, sentences * points);
@@ -199,7 +200,16 @@ GroundingBatch<float> SampleBatch(const GroundingModel& m, int sentences, int po
     std::string text;
     int label_base = 0;
     Region region;
-    if (m.config.kind == GroundingKind::kRestrictive) {
+    // (Models without squares draw exactly as before squares existed.)
+    const bool square = m.config.kind == GroundingKind::kRestrictive && m.config.centred_squares &&
+                        (centred_only || rng->Below(2) == 0);
+    if (square) {
+      CentredSquare sq;
+      sq.x_cm = rng->Below(81) - 40;
+      sq.z_cm = rng->Below(81) - 40;
+      region = sq.region();
+      text = CentredSentence(sq, rng->Below(2) == 0 ? Quantity::kSource : Quantity::kTarget, set, rng);
+    } else if (m.config.kind == GroundingKind::kRestrictive) {
       const auto name = static_cast<RegionName>(rng->Below(kNumRegionNames));
       region = RegionOf(name);
       text = RestrictiveSentence(name, rng->Below(2) == 0 ? Quantity::kSource : Quantity::kTarget, set, rng);
@@ -249,11 +259,13 @@ double BatchAccuracy(const GroundingModel& m, const GroundingBatch<float>& b, co
 
 }  // namespace
 
-Vocabulary GroundingVocabulary(GroundingKind kind) {
+Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares) {
   std::vector<std::vector<std::string>> sentences;
   for (const auto& s : kind == GroundingKind::kRestrictive ? AllRestrictiveSentences(SentenceSet::kTrain)
                                                            : AllCorrectiveSentences(SentenceSet::kTrain))
     sentences.push_back(Tokenize(s));
+  if (centred_squares)
+    for (const auto& s : CentredVocabularySentences(SentenceSet::kTrain)) sentences.push_back(Tokenize(s));
   return Vocabulary::Build(sentences, 1);
 }
 
@@ -262,7 +274,10 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   GroundingModel m;
   m.config.kind = kind;
   m.config.coordinate_scale = tc.coordinate_scale;
-  m.vocabulary = GroundingVocabulary(kind);
+  if (tc.centred_squares && kind != GroundingKind::kRestrictive)
+    throw std::invalid_argument("input-specific squares are restrictive advice");
+  m.config.centred_squares = tc.centred_squares;
+  m.vocabulary = GroundingVocabulary(kind, tc.centred_squares);
   m.config.vocab = m.vocabulary.size();
   Rng init(MixSeed({tc.seed, 0x6A0u, static_cast<uint64_t>(kind)}));
   m.params.Init(m.config, &init);
@@ -299,14 +314,15 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   return m;
 }
 
-GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n, uint64_t seed) {
+GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n, uint64_t seed, bool centred_only) {
+  if (centred_only && !m.config.centred_squares) throw std::invalid_argument("the model's language has no input-specific squares");
   Rng rng(MixSeed({seed, 0xE7A1u}));
   GroundingCache<float> cache;
   GroundingEval e;
   double ok = 0;
   const int per = 10;
   for (int done = 0; done < n; done += 32 * per) {
-    const auto b = SampleBatch(m, 32, per, set, &rng, false);
+    const auto b = SampleBatch(m, 32, per, set, &rng, false, centred_only);
     GroundingForward(m.config, m.params, b, &cache);
     ok += BatchAccuracy(m, b, cache) * static_cast<double>(b.points.cols());
     e.n += static_cast<int>(b.points.cols());
@@ -347,14 +363,43 @@ GroundedAdvice::GroundedAdvice(const GroundingModel& model, std::string text) : 
     reason_ = "empty advice";
     return;
   }
+  {
+    const auto tokens = Tokenize(text_);
+    if (std::find(tokens.begin(), tokens.end(), "or") != tokens.end()) {
+      if (kind() != GroundingKind::kRestrictive) {
+        reason_ = "corrective advice names one direction, not a choice of directions";
+        return;
+      }
+      static const std::regex kOr("\\bor\\b", std::regex::icase);
+      for (std::sregex_token_iterator it(text_.begin(), text_.end(), kOr, -1), end; it != end; ++it) {
+        parts_.emplace_back(model, it->str());
+        if (!parts_.back().understood()) {
+          reason_ = "\"" + parts_.back().text() + "\" (one of the choices) is not understood: " + parts_.back().reason();
+          parts_.clear();
+          return;
+        }
+      }
+      if (parts_.size() < 2) {
+        parts_.clear();
+        reason_ = "\"or\" joins no two regions";
+        return;
+      }
+      understood_ = true;
+      return;
+    }
+  }
   features_ = AdviceFeatures(model, text_);
   // Function words outside the vocabulary are harmless (the test paraphrases have them); the
   // advice must still contain a region or direction word the model knows.
   static const std::vector<std::string> kContent = {"left", "right", "top", "bottom", "upper", "lower", "up", "down"};
   bool content = false;
-  for (const auto& t : Tokenize(text_)) content |= std::find(kContent.begin(), kContent.end(), t) != kContent.end();
+  for (const auto& t : Tokenize(text_)) {
+    content |= std::find(kContent.begin(), kContent.end(), t) != kContent.end();
+    content |= model.config.centred_squares && (t == "x" || t == "z");  // a square's centre
+  }
   if (!content) {
-    reason_ = "no region or direction word (left, right, top, bottom, upper, lower, up, down)" +
+    reason_ = std::string("no region or direction word (left, right, top, bottom, upper, lower, up, down") +
+              (model.config.centred_squares ? "; or a square's centre: x, z)" : ")") +
               (unknown.empty() ? std::string() : "; unknown words: " + unknown);
     return;
   }
@@ -383,31 +428,34 @@ MatF GroundedAdvice::Head(const std::vector<Eigen::Vector3d>& points) const {
   const GroundingParams<float>& p = model_->params;
   const auto scale = static_cast<float>(cfg.coordinate_scale);
   const auto n = static_cast<Eigen::Index>(points.size());
-  MatF out(cfg.outputs(), n);
-  VecF sum(cfg.fc), o(cfg.outputs());
-  // Column by column, so that a point's value does not depend on the batch it is asked in.
+  // The point part of GroundingForward, with the sentence's features computed once.
+  MatF sum_pre(cfg.fc, n), sum, out;
   for (Eigen::Index i = 0; i < n; ++i) {
     const Eigen::Vector3d& pt = points[static_cast<size_t>(i)];
     if (!pt.allFinite()) throw std::invalid_argument("point is not finite");
     const Eigen::Vector3f sc = pt.cast<float>() * scale;
-    sum = features_ + p.axis_x.w * sc.x() + p.axis_x.b + p.axis_y.w * sc.y() + p.axis_y.b + p.axis_z.w * sc.z() +
-          p.axis_z.b;
-    sum = sum.cwiseMax(0.0f);
-    o.noalias() = p.out.w * sum;
-    o += p.out.b;
-    if (cfg.kind == GroundingKind::kRestrictive) {
-      const Eigen::ArrayXf e = (o.array() - o.maxCoeff()).exp();
-      out.col(i) = (e / e.sum()).matrix();
-    } else {
-      out.col(i) = o;
-    }
+    sum_pre.col(i) = features_ + p.axis_x.w * sc.x() + p.axis_x.b + p.axis_y.w * sc.y() + p.axis_y.b +
+                     p.axis_z.w * sc.z() + p.axis_z.b;
   }
-  return out;
+  LeakyReluForward(sum_pre, 0.0, &sum);
+  LinearForward(p.out, sum, &out);
+  if (cfg.kind != GroundingKind::kRestrictive) return out;
+  MatF probs;
+  SoftmaxForward(out, static_cast<const MatF*>(nullptr), &probs);
+  return probs;
 }
 
 std::vector<double> GroundedAdvice::InsideProbability(const std::vector<Eigen::Vector3d>& points) const {
   if (kind() != GroundingKind::kRestrictive)
     throw std::invalid_argument("\"" + text_ + "\" is read by a corrective model: it names no region");
+  if (!parts_.empty()) {
+    std::vector<double> r(points.size(), 0.0);
+    for (const auto& part : parts_) {
+      const auto p = part.InsideProbability(points);
+      for (size_t k = 0; k < r.size(); ++k) r[k] = std::max(r[k], p[k]);
+    }
+    return r;
+  }
   if (features_.size() == 0) throw std::invalid_argument("advice \"" + text_ + "\" has no words");
   const MatF out = Head(points);
   std::vector<double> r(points.size());
@@ -595,6 +643,7 @@ void SaveGroundingModel(const std::filesystem::path& path, const GroundingModel&
   f.kind = "grounding-model";
   f.metadata = json{{"kind", GroundingKindName(m.config.kind)}, {"vocab", m.config.vocab}, {"embed", m.config.embed},
                     {"hidden", m.config.hidden}, {"fc", m.config.fc}, {"coordinate_scale", m.config.coordinate_scale},
+                    {"centred_squares", m.config.centred_squares},
                     {"steps", m.steps}}
                    .dump();
   f.words = m.vocabulary.words();
@@ -617,6 +666,7 @@ GroundingModel LoadGroundingModel(const std::filesystem::path& path) {
     m.config.hidden = meta.at("hidden").get<int>();
     m.config.fc = meta.at("fc").get<int>();
     m.config.coordinate_scale = meta.at("coordinate_scale").get<double>();
+    m.config.centred_squares = meta.value("centred_squares", false);
     m.steps = meta.at("steps").get<int64_t>();
     m.vocabulary = Vocabulary::FromWords(f.words);
   } catch (const std::exception& e) {

@@ -1,5 +1,7 @@
 #include "blocks/learn/model_io.h"
 
+#include "blocks/learn/optim.h"
+
 #include <unistd.h>
 #include <zlib.h>
 
@@ -216,6 +218,38 @@ void CopyTensors(const TensorFile& f, const TensorList<float>& params, const fs:
                                std::to_string(t.tensor->rows()) + "x" + std::to_string(t.tensor->cols()));
     *t.tensor = stored;
   }
+}
+
+void AppendWithAdam(const TensorList<float>& params, const AdamState& adam, TensorFile* f) {
+  BLOCKS_CHECK(adam.m.size() == params.size() && adam.v.size() == params.size(), "Adam state of other parameters");
+  for (size_t i = 0; i < params.size(); ++i) {
+    f->tensors.push_back({params[i].name, *params[i].tensor});
+    f->tensors.push_back({"adam.m." + params[i].name, adam.m[i]});
+    f->tensors.push_back({"adam.v." + params[i].name, adam.v[i]});
+  }
+}
+
+void ReadWithAdam(const TensorFile& f, const fs::path& path, const TensorList<float>& params, AdamState* adam) {
+  BLOCKS_CHECK(adam->m.size() == params.size() && adam->v.size() == params.size(), "Adam state of other parameters");
+  CopyTensors(f, params, path);
+  for (size_t i = 0; i < params.size(); ++i) {
+    for (auto [prefix, moment] : {std::pair{"adam.m.", &adam->m[i]}, std::pair{"adam.v.", &adam->v[i]}}) {
+      const MatF& stored = f.Get(prefix + params[i].name, path);
+      if (stored.rows() != params[i].tensor->rows() || stored.cols() != params[i].tensor->cols())
+        throw std::runtime_error(path.string() + ": tensor '" + prefix + params[i].name + "' has the wrong shape");
+      *moment = stored;
+    }
+  }
+}
+
+uint32_t ModelFingerprint(const BaselineModel& model) {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  const std::string config = ConfigJson(model.config).dump();
+  crc = crc32(crc, reinterpret_cast<const Bytef*>(config.data()), static_cast<uInt>(config.size()));
+  auto p = model.params;
+  for (const auto& t : p.List())
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(t.tensor->data()), static_cast<uInt>(t.tensor->size() * sizeof(float)));
+  return static_cast<uint32_t>(crc);
 }
 
 void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {

@@ -78,9 +78,24 @@ struct Trainer {
     }
     Rng rng(MixSeed({c.seed, Stream(), 0xC0FFEEu}));
     model.params.Init(model.config, &rng);
+    if (const BaselineModel* init = c.init[static_cast<int>(p)]; init != nullptr) {
+      // The first iteration's parameters; the advice layer is new (initialised above).
+      if (init->predicts != p) throw std::invalid_argument("the initial " + std::string(QuantityName(p)) + " model predicts the " + QuantityName(init->predicts));
+      if (init->vocabulary.words() != vocab.words())
+        throw std::invalid_argument("the initial models' vocabulary differs from this training data's (min count?)");
+      BaselineConfig ic = init->config;
+      ic.advice_dim = model.config.advice_dim;
+      if (ic.embed != model.config.embed || ic.hidden != model.config.hidden || ic.board_features != model.config.board_features)
+        throw std::invalid_argument("the initial models have another architecture");
+      const LinearParams<float> advice_layer = model.params.advice;
+      model.params = init->params;
+      model.params.advice = advice_layer;
+      init_fingerprint = ModelFingerprint(*init);
+    }
     grads.Resize(model.config);
     adam.Init(model.params.List());
   }
+  uint32_t init_fingerprint = 0;
 
   uint64_t Stream() const { return predicts == Quantity::kSource ? 1u : 2u; }  // per-model random streams
 
@@ -90,8 +105,24 @@ struct Trainer {
     Rng rng(MixSeed({config.seed, Stream(), static_cast<uint64_t>(epoch)}));
     // Advice: exactly advice_fraction of the examples, chosen afresh each epoch (own stream).
     Rng advice_rng(MixSeed({config.seed, Stream(), static_cast<uint64_t>(epoch), 0xAD71CEu}));
+    // M6: the direction from the current model's unadvised prediction towards gold.
+    std::vector<Direction> directions;
+    std::vector<int> wrong;  // the current prediction lies in the wrong quadrant
+    if (config.advice != nullptr && config.advice->protocol() == AdviceProtocol::kM6) {
+      std::vector<const Example*> all;
+      for (const auto& exs : moves.examples) all.insert(all.end(), exs.begin(), exs.end());
+      const Eigen::Matrix3Xd now = BaselinePredictor(model).Predict(all);
+      for (size_t i = 0; i < all.size(); ++i) {
+        const Eigen::Vector3d p = now.col(static_cast<Eigen::Index>(i));
+        directions.push_back(DirectionTowards(p, Gold(*all[i], predicts)));
+        wrong.push_back(QuadrantOf(p) != QuadrantOf(Gold(*all[i], predicts)));
+      }
+    }
     std::vector<int> give;
-    if (config.advice != nullptr) {
+    if (config.advice != nullptr && config.advise_when_wrong) {
+      BLOCKS_CHECK(!wrong.empty(), "advising where wrong needs the current predictions (M6)");
+      give = wrong;
+    } else if (config.advice != nullptr) {
       give.assign(static_cast<size_t>(moves.total), 0);
       const int k = static_cast<int>(config.advice_fraction * moves.total);
       for (int i = 0; i < k; ++i) give[static_cast<size_t>(i)] = 1;
@@ -115,8 +146,14 @@ struct Trainer {
         advised = batches[i];
         const std::vector<int> g(give.begin() + static_cast<std::ptrdiff_t>(first[i]),
                                  give.begin() + static_cast<std::ptrdiff_t>(first[i] + moves.examples[i].size()));
-        config.advice->AddQuadrantAdvice(model.vocabulary, moves.examples[i], predicts, g, SentenceSet::kTrain,
-                                         &advice_rng, &advised);
+        if (directions.empty()) {
+          config.advice->AddQuadrantAdvice(model.vocabulary, moves.examples[i], predicts, g, SentenceSet::kTrain,
+                                           &advice_rng, &advised);
+        } else {
+          const std::vector<Direction> d(directions.begin() + static_cast<std::ptrdiff_t>(first[i]),
+                                         directions.begin() + static_cast<std::ptrdiff_t>(first[i] + moves.examples[i].size()));
+          config.advice->AddCorrectiveAdvice(d, g, SentenceSet::kTrain, &advice_rng, &advised);
+        }
         batch_ptr = &advised;
       }
       const auto& batch = *batch_ptr;
@@ -152,6 +189,8 @@ struct Trainer {
             {"advice_dim", model.config.advice_dim}, {"advice_fraction", config.advice_fraction},
             {"advice", AdviceProtocolName(model.advice)}, {"grounding_fingerprint", model.grounding_fingerprint},
             {"max_train_moves", config.max_train_moves}};
+    if (init_fingerprint != 0) id["init_fingerprint"] = init_fingerprint;  // M6: the first iteration's model
+    if (config.advise_when_wrong) id["advise_when_wrong"] = true;
     if (config.select_with_follow) {  // absent in older checkpoints
       id["select_with_follow"] = true;
       id["follow_margin"] = config.follow_margin;  // a resumed run must select with the same agent
@@ -174,12 +213,7 @@ struct Trainer {
                       {"best_dev", best_dev}, {"adam_step", adam.step}}
                      .dump();
     f.words = model.vocabulary.words();
-    auto list = model.params.List();
-    for (size_t i = 0; i < list.size(); ++i) {
-      f.tensors.push_back({list[i].name, *list[i].tensor});
-      f.tensors.push_back({"adam.m." + list[i].name, adam.m[i]});
-      f.tensors.push_back({"adam.v." + list[i].name, adam.v[i]});
-    }
+    AppendWithAdam(model.params.List(), adam, &f);
     WriteTensorFile(path, f);
   }
 
@@ -193,12 +227,7 @@ struct Trainer {
       throw std::runtime_error(path.string() + ": checkpoint of a different configuration (" +
                                meta.at("identity").dump() + " vs " + Identity().dump() +
                                "); use a fresh --out directory");
-    auto list = model.params.List();
-    for (size_t i = 0; i < list.size(); ++i) {
-      *list[i].tensor = f.Get(list[i].name, path);
-      adam.m[i] = f.Get("adam.m." + list[i].name, path);
-      adam.v[i] = f.Get("adam.v." + list[i].name, path);
-    }
+    ReadWithAdam(f, path, model.params.List(), &adam);
     adam.step = meta.at("adam_step").get<int64_t>();
     best_epoch = meta.at("best_epoch").get<int>();
     best_dev = meta.at("best_dev").is_null() ? std::numeric_limits<double>::infinity() : meta.at("best_dev").get<double>();

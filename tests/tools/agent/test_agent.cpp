@@ -15,6 +15,7 @@
 #include "blocks/agent/session.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
+#include "blocks/learn/region_classifier.h"
 #include "blocks/learn/train.h"
 
 namespace blocks::agent {
@@ -107,7 +108,7 @@ EpisodeRequest HandMadeRequest(const std::string& advice, std::optional<Quantity
 
 TEST(Agent, AnAdvisedMoveOnAHandMadeSceneEndsInsideTheAdvisedRegion) {
   EpisodeRequest req = HandMadeRequest("The target is in the lower left.", Quantity::kTarget);
-  req.advice[0].text.named_region = learn::RegionOf(RegionName::kLowerLeft);
+  req.advice[0].text.named_region = learn::RegionSet{{learn::RegionOf(RegionName::kLowerLeft)}};
   const EpisodeResult e = RunEpisode(TinyM5(), req, FollowSettings{});
   const MoveRecord& r = e.record;
   ASSERT_EQ(r.target.advice.size(), 1u);
@@ -132,13 +133,13 @@ TEST(Agent, AnAdvisedMoveOnAHandMadeSceneEndsInsideTheAdvisedRegion) {
 
 TEST(Agent, ARecordRoundTripsThroughItsJson) {
   EpisodeRequest req = HandMadeRequest("The target is in the lower left.", Quantity::kTarget);
-  req.advice[0].text.named_region = learn::RegionOf(RegionName::kLowerLeft);
+  req.advice[0].text.named_region = learn::RegionSet{{learn::RegionOf(RegionName::kLowerLeft)}};
   MoveRecord r = RunEpisode(TinyM5(), req, FollowSettings{}).record;
   r.images = {"before.png", "after.png"};
   const nlohmann::json j = ToJson(r);
   const MoveRecord back = MoveRecordFromJson(j);
   EXPECT_EQ(ToJson(back), j);
-  EXPECT_EQ(back.target.advice[0].named_region->x_max, 0.0);
+  EXPECT_EQ(back.target.advice[0].named_region->parts.at(0).x_max, 0.0);
   EXPECT_EQ(back.physics.rest, r.physics.rest);
   EXPECT_DOUBLE_EQ(back.PlacementErrorVsGold(), r.PlacementErrorVsGold());
   // A record of the wrong shape names the field.
@@ -229,17 +230,17 @@ TEST(AdviceSources, TheRestrictivePersonNamesTheGoldQuadrantOnceWhereThePredicti
 }
 
 TEST(AdviceSources, TheCorrectivePersonPointsTowardsGoldAlongTheFartherAxis) {
-  EXPECT_EQ(CorrectivePerson::DirectionTowards({0, 0, 0}, {0.5, 0, 0.2}), learn::Direction::kRight);
-  EXPECT_EQ(CorrectivePerson::DirectionTowards({0, 0, 0}, {-0.5, 0, 0.2}), learn::Direction::kLeft);
-  EXPECT_EQ(CorrectivePerson::DirectionTowards({0, 0, 0}, {0.1, 0, 0.3}), learn::Direction::kUp);
-  EXPECT_EQ(CorrectivePerson::DirectionTowards({0, 0, 0.4}, {0.1, 0, -0.3}), learn::Direction::kDown);
+  EXPECT_EQ(learn::DirectionTowards({0, 0, 0}, {0.5, 0, 0.2}), learn::Direction::kRight);
+  EXPECT_EQ(learn::DirectionTowards({0, 0, 0}, {-0.5, 0, 0.2}), learn::Direction::kLeft);
+  EXPECT_EQ(learn::DirectionTowards({0, 0, 0}, {0.1, 0, 0.3}), learn::Direction::kUp);
+  EXPECT_EQ(learn::DirectionTowards({0, 0, 0.4}, {0.1, 0, -0.3}), learn::Direction::kDown);
   const learn::World board = HandMadeBoard();
   learn::Example ex = learn::ExampleFor(board, "Move it.");
   ex.source = Eigen::Vector3d(-0.5, 0.0762, -0.5);
   CoordinatePlan p;
   p.about = Quantity::kSource;
   p.unadvised.prediction = Eigen::Vector3d(0.4, 0.0762, -0.45);  // lower right: wrong quadrant, gold is to the left
-  CorrectivePerson person(3);
+  CorrectivePerson person(AdviceMode::kWhenWrong, 3);
   const auto t = person.Next({ex, Quantity::kSource, p, 0});
   ASSERT_TRUE(t);
   EXPECT_EQ(t->kind, AdviceKind::kCorrective);
@@ -291,6 +292,80 @@ TEST(AdviceSources, RetryTriesTheNextQuadrantOnlyWhenThePersonSaysSo) {
             std::optional<RegionName>(RegionName::kUpperLeft));
 }
 
+TEST(AdviceSources, TheTopTwoQuadrantsAreAHalfOrAChoiceOfTwoDiagonalOnes) {
+  const AdviceText half = TopTwoSource::SentenceFor(RegionName::kUpperLeft, RegionName::kLowerLeft, Quantity::kTarget);
+  EXPECT_EQ(half.text, "The target is in the left half.");
+  ASSERT_EQ(half.named_region->parts.size(), 1u);
+  EXPECT_EQ(half.named_region->parts[0].x_max, 0.0);
+  EXPECT_EQ(TopTwoSource::SentenceFor(RegionName::kLowerRight, RegionName::kLowerLeft, Quantity::kSource).text,
+            "The block is in the bottom half.");
+  const AdviceText diagonal = TopTwoSource::SentenceFor(RegionName::kUpperRight, RegionName::kLowerLeft, Quantity::kTarget);
+  EXPECT_EQ(diagonal.text, "The target is in the upper right or the lower left.");
+  EXPECT_EQ(diagonal.named_region->parts.size(), 2u);
+  // Grounded as a disjunction: inside either quadrant, followed into the nearer one, never read
+  // by the network.
+  const learn::GroundedAdvice g(*TinyM5().restrictive(), diagonal.text);
+  ASSERT_TRUE(g.understood()) << g.reason();
+  EXPECT_TRUE(g.disjunction());
+  const auto p = g.InsideProbability({{0.5, 0.0762, 0.5}, {-0.5, 0.0762, -0.5}, {0.5, 0.0762, -0.5}, {-0.5, 0.0762, 0.5}});
+  EXPECT_GT(p[0], 0.9);
+  EXPECT_GT(p[1], 0.9);
+  EXPECT_LT(p[2], 0.1);
+  EXPECT_LT(p[3], 0.1);
+  CoordinateAdvice held;
+  held.Add(ReadAdvice(TinyM5().Coordinate(Quantity::kTarget), diagonal, Quantity::kTarget));
+  const CoordinatePlan plan = PlanOne(TinyM5().Coordinate(Quantity::kTarget), HandMadeBoard(), "Move it to the corner.", held, {});
+  ASSERT_EQ(plan.steps.size(), 1u);
+  EXPECT_EQ(plan.steps[0].network, plan.unadvised.prediction) << "no network reads a disjunction";
+  EXPECT_TRUE(diagonal.named_region->Contains(plan.point())) << plan.point().transpose();
+  EXPECT_FALSE(learn::GroundedAdvice(*TinyM5().restrictive(), "The target is in the upper right or the florp.").understood());
+}
+
+TEST(AdviceSources, RetryAndTopTwoReadTheRegionClassifier) {
+  const learn::Split train = learn::LoadSplit(testing::DataDir(), "train");
+  learn::RegionTrainConfig c;
+  c.epochs = 2;
+  c.model.embed = 8;
+  c.model.hidden = 8;
+  c.max_train_moves = 10;
+  learn::RegionClassifierModel classifier;
+  learn::TrainRegionClassifierInMemory(c, Quantity::kTarget, train, &classifier);
+  const learn::Example& ex = train.examples[0];
+  const auto ranking = ClassifierRanking(classifier, ex);
+  ASSERT_EQ(ranking.size(), 4u);
+  CoordinatePlan p;
+  p.about = Quantity::kTarget;
+  p.unadvised = PredictUnadvised(TinyM5().Coordinate(Quantity::kTarget), {&ex})[0];
+  RetrySource retry(2, &classifier);
+  const auto first = retry.Next({ex, Quantity::kTarget, p, 0});
+  ASSERT_TRUE(first);
+  EXPECT_TRUE(first->named_region->Contains(
+      Eigen::Vector3d((learn::RegionOf(ranking[0]).x_min + learn::RegionOf(ranking[0]).x_max) / 2, 0,
+                      (learn::RegionOf(ranking[0]).z_min + learn::RegionOf(ranking[0]).z_max) / 2)));
+  TopTwoSource top(classifier);
+  const auto two = top.Next({ex, Quantity::kTarget, p, 0});
+  ASSERT_TRUE(two);
+  EXPECT_EQ(two->text, TopTwoSource::SentenceFor(ranking[0], ranking[1], Quantity::kTarget).text);
+  EXPECT_FALSE(top.Next({ex, Quantity::kTarget, p, 1})) << "said once";
+  // Through the planner: every example gets the advice, retry at most once.
+  std::vector<const learn::Example*> exs;
+  for (size_t i = 0; i < 27; ++i) exs.push_back(&train.examples[i]);
+  CoordinateModel m = TinyM5().Coordinate(Quantity::kTarget);
+  m.regions = &classifier;
+  const auto source = MakeAdviceSource(Protocol::kRetry, AdviceMode::kWhenWrong, 1, m);
+  const auto plans = PlanWithSource(m, exs, source.get(), FollowSettings{});
+  int retried = 0;
+  for (size_t i = 0; i < exs.size(); ++i) {
+    ASSERT_EQ(plans[i].steps.size(), 1u);
+    const bool again = plans[i].steps[0].advice.given.origin == AdviceOrigin::kRetry;
+    retried += again;
+  }
+  EXPECT_EQ(retried, static_cast<RetrySource*>(source.get())->retries());
+  EXPECT_THROW(MakeAdviceSource(Protocol::kTopTwo, AdviceMode::kWhenWrong, 1, TinyM5().Coordinate(Quantity::kTarget)),
+               std::invalid_argument)
+      << "no classifier";
+}
+
 TEST(Session, AdviceAboutEachCoordinateHoldsUntilTheMoveIsExecuted) {
   Session s(TinyM5(), HandMadeBoard(), FollowSettings{});
   EXPECT_EQ(s.Classify("the target is in the lower right"), LineKind::kInstruction) << "no instruction yet";
@@ -332,7 +407,7 @@ TEST(Session, LinesAreTakenForWhatTheyRead) {
   ASSERT_TRUE(retried);
   EXPECT_EQ(retried->given.origin, AdviceOrigin::kRetry);
   ASSERT_TRUE(retried->given.named_region);
-  const learn::Region& named = *retried->given.named_region;
+  const learn::Region& named = retried->given.named_region->parts.at(0);
   EXPECT_NE(learn::QuadrantOf(Eigen::Vector3d((named.x_min + named.x_max) / 2, 0, (named.z_min + named.z_max) / 2)), rejected)
       << "retry leaves the rejected quadrant";
   EXPECT_TRUE(retried->given.named_region->Contains(s.plan().target.point())) << "and follows the new one";

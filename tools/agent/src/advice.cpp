@@ -37,7 +37,7 @@ Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity
   a.about = about;
   const std::string quoted = "advice \"" + text.text + "\"";
   if (text.kind == AdviceKind::kRestrictive) {
-    if (model.setup == nullptr)
+    if (model.setup == nullptr || model.setup->protocol() == learn::AdviceProtocol::kM6)
       throw std::invalid_argument(quoted + ": these models take no advice (train advice --protocol M5)");
     if (model.restrictive != nullptr) {
       auto g = std::make_shared<learn::GroundedAdvice>(*model.restrictive, text.text);

@@ -4,10 +4,17 @@
 
 namespace blocks::agent {
 
-std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mode, uint64_t seed) {
+std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mode, uint64_t seed,
+                                               const CoordinateModel& model) {
+  if ((protocol == Protocol::kRetry || protocol == Protocol::kTopTwo) && model.regions == nullptr)
+    throw std::invalid_argument(std::string(ProtocolName(protocol)) + " self-generates advice with a region classifier of the " +
+                                learn::QuantityName(model.about()) + " (blocks train regions; --regions DIR)");
   switch (protocol) {
     case Protocol::kNone: return nullptr;
     case Protocol::kRestrictive: return std::make_unique<RestrictivePerson>(mode, seed);
+    case Protocol::kCorrective: return std::make_unique<CorrectivePerson>(mode, seed);
+    case Protocol::kRetry: return std::make_unique<RetrySource>(2, model.regions);
+    case Protocol::kTopTwo: return std::make_unique<TopTwoSource>(*model.regions);
   }
   return nullptr;
 }
@@ -47,12 +54,13 @@ std::function<learn::ErrorSummary(const learn::BaselineModel&, const learn::Spli
     CoordinateModel m;
     m.predictor = &predictor;
     m.setup = &setup;
-    m.restrictive = setup.grounding();
+    m.restrictive = setup.protocol() == learn::AdviceProtocol::kM5 ? setup.grounding() : nullptr;
     FollowSettings f;
     f.enabled = follow;
     f.options.margin = margin;
-    RestrictivePerson person(AdviceMode::kWhenWrong, seed);
-    return EvaluateCoordinate(m, dev, &person, f).error;
+    if (setup.protocol() == learn::AdviceProtocol::kM6) m.corrective = setup.grounding();
+    const auto person = MakeAdviceSource(DefaultProtocol(setup.protocol()), AdviceMode::kWhenWrong, seed, m);
+    return EvaluateCoordinate(m, dev, person.get(), f).error;
   };
 }
 

@@ -22,30 +22,46 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   const learn::AdviceProtocol kind = m.source_->advice;
   if (m.target_->advice != kind)
     throw std::runtime_error(dir.string() + ": source and target models use different advice protocols");
-  if (kind == learn::AdviceProtocol::kM5) {
-    const fs::path g = layout.Grounding(learn::GroundingKind::kRestrictive);
-    m.restrictive_ = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(g));
-    const uint32_t fp = learn::GroundingFingerprint(*m.restrictive_);
-    for (const auto* model : {m.source_.get(), m.target_.get()})
-      if (model->grounding_fingerprint != fp || model->config.advice_dim != m.restrictive_->config.fc)
+  // The frozen grounding model an M5 (restrictive) or M6 (corrective) pair was trained with.
+  auto frozen = [&](learn::GroundingKind k) {
+    const fs::path g = layout.Grounding(k);
+    auto model = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(g));
+    if (model->config.kind != k) throw std::runtime_error(g.string() + ": not a " + learn::GroundingKindName(k) + " grounding model");
+    const uint32_t fp = learn::GroundingFingerprint(*model);
+    for (const auto* e2e : {m.source_.get(), m.target_.get()})
+      if (e2e->grounding_fingerprint != fp || e2e->config.advice_dim != model->config.fc)
         throw std::runtime_error(g.string() + ": grounding model does not match the end-to-end " +
-                                 learn::QuantityName(model->predicts) + " model (fingerprint " + std::to_string(fp) +
-                                 ", trained with " + std::to_string(model->grounding_fingerprint) + ")");
+                                 learn::QuantityName(e2e->predicts) + " model (fingerprint " + std::to_string(fp) +
+                                 ", trained with " + std::to_string(e2e->grounding_fingerprint) + ")");
+    return model;
+  };
+  if (kind == learn::AdviceProtocol::kM5) m.restrictive_ = frozen(learn::GroundingKind::kRestrictive);
+  if (kind == learn::AdviceProtocol::kM6) {
+    if (!options.corrective_file.empty())
+      throw std::invalid_argument(dir.string() + ": M6 models read corrective advice with the grounding model they were "
+                                  "trained with (DIR/corrective.blkm); --corrective cannot replace it");
+    m.corrective_ = frozen(learn::GroundingKind::kCorrective);
   }
-  if (kind == learn::AdviceProtocol::kM4 || kind == learn::AdviceProtocol::kM5)
-    m.setup_ = std::make_unique<learn::AdviceSetup>(kind, m.restrictive_.get());
-  else if (kind != learn::AdviceProtocol::kNone)
-    throw std::runtime_error(dir.string() + ": models trained for advice protocol " + learn::AdviceProtocolName(kind) +
-                             ", which this build cannot run");
+  if (kind != learn::AdviceProtocol::kNone)
+    m.setup_ = std::make_unique<learn::AdviceSetup>(kind, kind == learn::AdviceProtocol::kM6 ? m.corrective_.get()
+                                                                                             : m.restrictive_.get());
   // A corrective grounding model acts on a predicted coordinate, so any model pair can take it.
   const fs::path c = options.corrective_file.empty() ? layout.Grounding(learn::GroundingKind::kCorrective)
                                                      : fs::path(options.corrective_file);
-  if (!options.corrective_file.empty() || fs::exists(c)) {
+  if (m.corrective_ == nullptr && (!options.corrective_file.empty() || fs::exists(c))) {
     m.corrective_ = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(c));
     if (m.corrective_->config.kind != learn::GroundingKind::kCorrective)
       throw std::invalid_argument(c.string() + ": not a corrective grounding model (" +
                                   learn::GroundingKindName(m.corrective_->config.kind) + ")");
   }
+  const learn::ModelDir regions(options.regions_dir.empty() ? dir : fs::path(options.regions_dir));
+  if (!options.regions_dir.empty() || regions.RegionsTrained())
+    for (const auto q : learn::kQuantities) {
+      auto r = std::make_unique<learn::RegionClassifierModel>(learn::LoadRegionClassifier(regions.RegionClassifier(q)));
+      if (r->predicts != q)
+        throw std::runtime_error(regions.RegionClassifier(q).string() + ": a classifier of the " + learn::QuantityName(r->predicts));
+      m.regions_[static_cast<int>(q)] = std::move(r);
+    }
   m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.source_, options.threads);
   m.target_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.target_, options.threads);
   return m;
@@ -57,6 +73,7 @@ CoordinateModel ModelSet::Coordinate(Quantity q) const {
   c.setup = setup_.get();
   c.restrictive = restrictive_.get();
   c.corrective = corrective_.get();
+  c.regions = regions_[static_cast<int>(q)].get();
   return c;
 }
 

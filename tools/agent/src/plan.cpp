@@ -18,6 +18,12 @@ bool InsideOnTable(const learn::Region& r, const Eigen::Vector3d& p) {
   return below(r.x_min, p.x()) && above(r.x_max, p.x()) && below(r.z_min, p.z()) && above(r.z_max, p.z());
 }
 
+bool InsideOnTable(const learn::RegionSet& region, const Eigen::Vector3d& p) {
+  for (const auto& r : region.parts)
+    if (InsideOnTable(r, p)) return true;
+  return false;
+}
+
 std::vector<BaselinePredictor::Breakdown> PredictUnadvised(const CoordinateModel& model,
                                                           const std::vector<const learn::Example*>& examples) {
   return model.predictor->PredictBreakdowns(examples);
@@ -25,8 +31,19 @@ std::vector<BaselinePredictor::Breakdown> PredictUnadvised(const CoordinateModel
 
 namespace {
 
-// The network's breakdowns with each example's restrictive advice (none where absent): one
-// batched pass over all the examples, as training and evaluation always ran it.
+// The advice the network itself reads, if any: restrictive advice for M4 and M5, the first
+// correction for M6 (it was trained with a direction relative to its unadvised prediction).
+const Advice* NetworkAdvice(const CoordinateModel& model, const CoordinateAdvice& a) {
+  if (model.setup == nullptr) return nullptr;
+  if (model.setup->protocol() == learn::AdviceProtocol::kM6) return a.corrections.empty() ? nullptr : &a.corrections[0];
+  // A disjunction ("the upper left or the lower right") is followed, not read: no network was
+  // trained on one.
+  if (!a.restrictive || (a.restrictive->grounded != nullptr && a.restrictive->grounded->disjunction())) return nullptr;
+  return &*a.restrictive;
+}
+
+// The network's breakdowns with each example's advice (none where absent): one batched pass over
+// all the examples, as training and evaluation always ran it.
 std::vector<BaselinePredictor::Breakdown> PredictAdvised(const CoordinateModel& model,
                                                         const std::vector<const learn::Example*>& examples,
                                                         const std::vector<CoordinateAdvice>& advice) {
@@ -34,15 +51,15 @@ std::vector<BaselinePredictor::Breakdown> PredictAdvised(const CoordinateModel& 
   const learn::Vocabulary& vocabulary = model.predictor->model().vocabulary;
   return model.predictor->PredictBreakdowns(examples, [&](learn::BaselineBatch<float>* batch, size_t first) {
     const auto n = static_cast<size_t>(batch->size());
-    if (setup.protocol() == learn::AdviceProtocol::kM4) {
+    if (!setup.TakesFeatures()) {
       std::vector<std::string> texts(n);
       for (size_t k = 0; k < n; ++k)
-        if (advice[first + k].restrictive) texts[k] = advice[first + k].restrictive->text();
+        if (const Advice* a = NetworkAdvice(model, advice[first + k])) texts[k] = a->text();
       setup.AddSentences(vocabulary, texts, batch);
     } else {
       std::vector<const learn::GroundedAdvice*> grounded(n, nullptr);
       for (size_t k = 0; k < n; ++k)
-        if (advice[first + k].restrictive) grounded[k] = advice[first + k].restrictive->grounded.get();
+        if (const Advice* a = NetworkAdvice(model, advice[first + k])) grounded[k] = a->grounded.get();
       setup.AddAdvice(grounded, batch);
     }
   });
@@ -68,15 +85,27 @@ AdvisedStep RestrictiveStep(const Advice& a, const learn::World& world, const Ba
   return s;
 }
 
-AdvisedStep CorrectiveStep(const Advice& a, const Eigen::Vector3d& before) {
+// Corrective advice from `before`. A network that read it (M6) gives `network`; the agent keeps
+// it if it moved the way the advice says and otherwise (like a network that cannot read it) takes
+// the corrective grounding model's corrected point; without following, the network's own point
+// stands.
+AdvisedStep CorrectiveStep(const Advice& a, const Eigen::Vector3d& before, const Eigen::Vector3d* network,
+                           const FollowSettings& follow) {
   AdvisedStep s;
   s.advice = a;
-  s.network = before;  // no network here takes corrective advice: the grounding model moves the point
+  s.network = network != nullptr ? *network : before;
+  s.point = s.network;
   BLOCKS_CHECK(a.grounded != nullptr && a.grounded->kind() == learn::GroundingKind::kCorrective,
                "corrective advice without its corrective reading");
+  if (network != nullptr && !follow.enabled) return s;
+  const auto d = learn::DirectionOf(a.text());
+  if (network != nullptr && d && learn::Follows(*d, before, *network)) {
+    s.followed = true;
+    return s;
+  }
   s.point = a.grounded->Corrected({before})[0];
   s.followed = true;
-  s.moved = s.point != before;
+  s.moved = true;
   return s;
 }
 
@@ -87,23 +116,30 @@ std::vector<CoordinatePlan> Replan(const CoordinateModel& model, const std::vect
                                    const std::vector<BaselinePredictor::Breakdown>& unadvised,
                                    const FollowSettings& follow) {
   BLOCKS_CHECK(advice.size() == examples.size() && unadvised.size() == examples.size(), "one advice and prediction per example");
-  bool any_restrictive = false;
-  for (const auto& a : advice) any_restrictive |= a.restrictive.has_value();
+  bool any_restrictive = false, any_network = false;
+  for (const auto& a : advice) {
+    any_restrictive |= a.restrictive.has_value();
+    any_network |= NetworkAdvice(model, a) != nullptr;
+  }
   if (any_restrictive && follow.enabled && follow.options.from_board_centre &&
       follow.options.style == learn::FollowStyle::kCondition)
     throw std::invalid_argument("following from the board centre ablates projection; conditioning reads no advised point");
+  if (any_restrictive && (model.setup == nullptr || model.setup->protocol() == learn::AdviceProtocol::kM6))
+    throw std::invalid_argument("these models take no restrictive advice");
   std::vector<BaselinePredictor::Breakdown> advised;
-  if (any_restrictive) {
-    if (model.setup == nullptr) throw std::invalid_argument("these models take no restrictive advice");
-    advised = PredictAdvised(model, examples, advice);
-  }
+  if (any_network) advised = PredictAdvised(model, examples, advice);
   std::vector<CoordinatePlan> plans(examples.size());
   for (size_t i = 0; i < examples.size(); ++i) {
     CoordinatePlan& p = plans[i];
     p.about = model.about();
     p.unadvised = unadvised[i];
-    if (advice[i].restrictive) p.steps.push_back(RestrictiveStep(*advice[i].restrictive, examples[i]->world, advised[i], follow));
-    for (const Advice& c : advice[i].corrections) p.steps.push_back(CorrectiveStep(c, p.point()));
+    const Advice* read = NetworkAdvice(model, advice[i]);
+    if (advice[i].restrictive)
+      p.steps.push_back(RestrictiveStep(*advice[i].restrictive, examples[i]->world, read != nullptr ? advised[i] : unadvised[i], follow));
+    for (const Advice& c : advice[i].corrections) {
+      const Eigen::Vector3d before = p.point();
+      p.steps.push_back(CorrectiveStep(c, before, read == &c ? &advised[i].prediction : nullptr, follow));
+    }
   }
   return plans;
 }

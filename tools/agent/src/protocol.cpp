@@ -14,6 +14,9 @@ const char* ProtocolName(Protocol p) {
   switch (p) {
     case Protocol::kNone: return "none";
     case Protocol::kRestrictive: return "M5";
+    case Protocol::kCorrective: return "M6";
+    case Protocol::kRetry: return "M7";
+    case Protocol::kTopTwo: return "M8";
   }
   return "?";
 }
@@ -21,7 +24,31 @@ const char* ProtocolName(Protocol p) {
 Protocol ParseProtocol(const std::string& name) {
   if (name == "none") return Protocol::kNone;
   if (name == "M5" || name == "M4") return Protocol::kRestrictive;
-  throw std::invalid_argument("protocol '" + name + "' (none, M4 or M5)");
+  if (name == "M6") return Protocol::kCorrective;
+  if (name == "M7") return Protocol::kRetry;
+  if (name == "M8") return Protocol::kTopTwo;
+  throw std::invalid_argument("protocol '" + name + "' (none, M4, M5, M6, M7 or M8)");
+}
+
+bool ProtocolFits(Protocol protocol, learn::AdviceProtocol trained_for) {
+  switch (protocol) {
+    case Protocol::kNone: return true;
+    case Protocol::kCorrective: return trained_for == learn::AdviceProtocol::kM6;
+    case Protocol::kRestrictive:
+    case Protocol::kRetry:
+    case Protocol::kTopTwo: return trained_for == learn::AdviceProtocol::kM4 || trained_for == learn::AdviceProtocol::kM5;
+  }
+  return false;
+}
+
+Protocol DefaultProtocol(learn::AdviceProtocol trained_for) {
+  switch (trained_for) {
+    case learn::AdviceProtocol::kNone: return Protocol::kNone;
+    case learn::AdviceProtocol::kM4:
+    case learn::AdviceProtocol::kM5: return Protocol::kRestrictive;
+    case learn::AdviceProtocol::kM6: return Protocol::kCorrective;
+  }
+  return Protocol::kNone;
 }
 
 RestrictivePerson::RestrictivePerson(AdviceMode mode, uint64_t seed) : mode_(mode), rng_(learn::MixSeed({seed, 0xADu})) {}
@@ -35,24 +62,18 @@ std::optional<AdviceText> RestrictivePerson::Next(const AdviceQuery& q) {
   t.text = learn::RestrictiveSentence(quadrant, q.about, learn::SentenceSet::kTest, &rng_);
   t.kind = AdviceKind::kRestrictive;
   t.origin = AdviceOrigin::kPerson;
-  t.named_region = learn::RegionOf(quadrant);
+  t.named_region = learn::RegionSet{{learn::RegionOf(quadrant)}};
   return t;
 }
 
-CorrectivePerson::CorrectivePerson(uint64_t seed) : rng_(learn::MixSeed({seed, 0xC0u})) {}
-
-learn::Direction CorrectivePerson::DirectionTowards(const Eigen::Vector3d& from, const Eigen::Vector3d& gold) {
-  const double dx = gold.x() - from.x(), dz = gold.z() - from.z();
-  if (std::abs(dx) >= std::abs(dz)) return dx >= 0 ? learn::Direction::kRight : learn::Direction::kLeft;
-  return dz >= 0 ? learn::Direction::kUp : learn::Direction::kDown;
-}
+CorrectivePerson::CorrectivePerson(AdviceMode mode, uint64_t seed) : mode_(mode), rng_(learn::MixSeed({seed, 0xC0u})) {}
 
 std::optional<AdviceText> CorrectivePerson::Next(const AdviceQuery& q) {
   if (q.round > 0) return std::nullopt;
   const Eigen::Vector3d& gold = learn::Gold(q.example, q.about);
-  if (learn::QuadrantOf(q.plan.point()) == learn::QuadrantOf(gold)) return std::nullopt;
+  if (mode_ == AdviceMode::kWhenWrong && learn::QuadrantOf(q.plan.point()) == learn::QuadrantOf(gold)) return std::nullopt;
   AdviceText t;
-  t.text = learn::CorrectiveSentence(DirectionTowards(q.plan.point(), gold), learn::SentenceSet::kTest, &rng_);
+  t.text = learn::CorrectiveSentence(learn::DirectionTowards(q.plan.point(), gold), learn::SentenceSet::kTest, &rng_);
   t.kind = AdviceKind::kCorrective;
   t.origin = AdviceOrigin::kPerson;
   return t;
@@ -70,24 +91,61 @@ AdviceText RetrySource::SentenceFor(RegionName q, Quantity about, AdviceOrigin o
   t.text = std::string("The ") + (about == Quantity::kSource ? "block" : "target") + " is in the " + learn::RegionPhrase(q) + ".";
   t.kind = AdviceKind::kRestrictive;
   t.origin = origin;
-  t.named_region = learn::RegionOf(q);
+  t.named_region = learn::RegionSet{{learn::RegionOf(q)}};
   return t;
+}
+
+std::vector<RegionName> ClassifierRanking(const learn::RegionClassifierModel& classifier, const learn::Example& ex) {
+  std::vector<RegionName> r;
+  for (const auto& [q, p] : learn::RankedQuadrants(learn::QuadrantProbabilities(classifier, {&ex})[0])) r.push_back(q);
+  return r;
+}
+
+std::vector<RegionName> RetrySource::Ranking(const AdviceQuery& q) {
+  if (classifier_ != nullptr) return ClassifierRanking(*classifier_, q.example);
+  std::vector<RegionName> r;
+  for (const auto& [name, mass] : learn::RankQuadrants(q.example.world, q.plan.unadvised)) r.push_back(name);
+  return r;
 }
 
 std::optional<AdviceText> RetrySource::Next(const AdviceQuery& q) {
   if (q.round >= max_tries_) return std::nullopt;
-  std::vector<RegionName> tried;
-  if (q.round > 0) {
-    // The person looks at the prediction the last advice led to: right quadrant, no retry.
-    if (learn::QuadrantOf(q.plan.point()) == learn::QuadrantOf(learn::Gold(q.example, q.about))) return std::nullopt;
-    for (const auto& [name, mass] : learn::RankQuadrants(q.example.world, q.plan.unadvised)) {
-      if (static_cast<int>(tried.size()) == q.round) break;
-      tried.push_back(name);
-    }
+  // The person looks at the prediction the last advice led to: right quadrant, no retry.
+  if (q.round > 0 && learn::QuadrantOf(q.plan.point()) == learn::QuadrantOf(learn::Gold(q.example, q.about))) return std::nullopt;
+  const std::vector<RegionName> ranking = Ranking(q);
+  if (q.round >= static_cast<int>(ranking.size())) return std::nullopt;
+  if (q.round > 0) ++retries_;
+  return SentenceFor(ranking[static_cast<size_t>(q.round)], q.about, q.round == 0 ? AdviceOrigin::kSelfGenerated : AdviceOrigin::kRetry);
+}
+
+AdviceText TopTwoSource::SentenceFor(RegionName best, RegionName second, Quantity about) {
+  auto centre = [](RegionName q) {
+    const learn::Region r = learn::RegionOf(q);
+    return Eigen::Vector2d((r.x_min + r.x_max) / 2, (r.z_min + r.z_max) / 2);
+  };
+  const Eigen::Vector2d cb = centre(best), cs = centre(second);
+  const std::string subject = about == Quantity::kSource ? "block" : "target";
+  AdviceText t;
+  t.kind = AdviceKind::kRestrictive;
+  t.origin = AdviceOrigin::kSelfGenerated;
+  if (cb.x() == cs.x() || cb.y() == cs.y()) {  // adjacent: the half they make
+    const RegionName half = cb.x() == cs.x() ? (cb.x() < 0 ? RegionName::kLeft : RegionName::kRight)
+                                             : (cb.y() < 0 ? RegionName::kBottom : RegionName::kTop);
+    t.text = "The " + subject + " is in the " + learn::RegionPhrase(half) + ".";
+    t.named_region = learn::RegionSet{{learn::RegionOf(half)}};
+  } else {
+    t.text = "The " + subject + " is in the " + learn::RegionPhrase(best) + " or the " + learn::RegionPhrase(second) + ".";
+    t.named_region = learn::RegionSet{{learn::RegionOf(best), learn::RegionOf(second)}};
   }
-  const auto next = NextQuadrant(q.example.world, q.plan.unadvised, tried);
-  if (!next) return std::nullopt;
-  return SentenceFor(*next, q.about, q.round == 0 ? AdviceOrigin::kSelfGenerated : AdviceOrigin::kRetry);
+  return t;
+}
+
+std::optional<AdviceText> TopTwoSource::Next(const AdviceQuery& q) {
+  if (q.round > 0) return std::nullopt;
+  const std::vector<RegionName> ranking = ClassifierRanking(classifier_, q.example);
+  AdviceText t = SentenceFor(ranking[0], ranking[1], q.about);
+  diagonal_ += t.named_region->parts.size() == 2;
+  return t;
 }
 
 std::vector<CoordinatePlan> PlanWithSource(const CoordinateModel& model, const std::vector<const learn::Example*>& examples,

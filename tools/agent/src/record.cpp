@@ -57,7 +57,10 @@ json CoordinateJson(const CoordinateRecord& c) {
     json a = {{"text", s.text},         {"kind", AdviceKindName(s.kind)}, {"origin", AdviceOriginName(s.origin)},
               {"network", Point(s.network)}, {"point", Point(s.point)},  {"followed", s.followed},
               {"moved", s.moved}};
-    if (s.named_region) a["named_region"] = RegionJson(*s.named_region);
+    if (s.named_region) {
+      a["named_region"] = json::array();
+      for (const auto& r : s.named_region->parts) a["named_region"].push_back(RegionJson(r));
+    }
     steps.push_back(std::move(a));
   }
   return {{"unadvised", Point(c.unadvised)}, {"advice", steps}, {"prediction", Point(c.prediction)}};
@@ -79,7 +82,13 @@ CoordinateRecord ReadCoordinate(const Reader& r) {
     } catch (const std::invalid_argument& e) {
       throw std::runtime_error("record: " + s.path + ": " + e.what());
     }
-    if (s.Has("named_region")) st.named_region = ReadRegion(s.Sub("named_region"));
+    if (s.Has("named_region")) {
+      const json& parts = s.At("named_region");
+      if (!parts.is_array()) throw std::runtime_error("record: field '" + s.path + "named_region' is not a list");
+      st.named_region = learn::RegionSet{};
+      for (size_t k = 0; k < parts.size(); ++k)
+        st.named_region->parts.push_back(ReadRegion(Reader{parts[k], s.path + "named_region[" + std::to_string(k) + "]."}));
+    }
     st.network = s.Point("network");
     st.point = s.Point("point");
     st.followed = s.Get<bool>("followed");
@@ -91,8 +100,8 @@ CoordinateRecord ReadCoordinate(const Reader& r) {
 
 }  // namespace
 
-std::optional<learn::Region> CoordinateRecord::AdvisedRegion() const {
-  std::optional<learn::Region> r;
+std::optional<learn::RegionSet> CoordinateRecord::AdvisedRegion() const {
+  std::optional<learn::RegionSet> r;
   for (const auto& s : advice)
     if (s.kind == AdviceKind::kRestrictive) r = s.named_region;
   return r;

@@ -122,7 +122,14 @@ std::optional<Advice> Session::Retry() {
     throw std::invalid_argument("these models take no advice (train advice --protocol M5); \"retry\" needs them");
   const learn::World w = WorldFromState(simulator_->State());
   if (tried_.empty()) tried_.push_back(learn::QuadrantOf(plan_.target.point()));  // the person rejected it
-  const auto next = RetrySource::NextQuadrant(w, plan_.target.unadvised, tried_);
+  std::optional<learn::RegionName> next;
+  if (const learn::RegionClassifierModel* c = models_.regions(Quantity::kTarget); c != nullptr) {
+    // The paper's retry: the region classifier's next most likely quadrant.
+    for (const auto q : ClassifierRanking(*c, learn::ExampleFor(w, instruction_)))
+      if (!next && std::find(tried_.begin(), tried_.end(), q) == tried_.end()) next = q;
+  } else {
+    next = RetrySource::NextQuadrant(w, plan_.target.unadvised, tried_);
+  }
   if (!next) return std::nullopt;
   tried_.push_back(*next);
   Advice a = ReadAdvice(models_.Coordinate(Quantity::kTarget),

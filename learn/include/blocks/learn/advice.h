@@ -3,6 +3,7 @@
 // testing, so that grounding accuracy measures generalisation, not memorisation.
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -13,6 +14,8 @@
 
 namespace blocks::learn {
 
+enum class SentenceSet { kTrain, kTest };  // templates vs held-out paraphrases
+
 inline constexpr double kBoardHalf = 0.8;  // m, the corpus's blocks lie within x, z in [-0.8, 0.8]
 
 // An axis-aligned rectangle on the board (x-z plane), metres.
@@ -20,6 +23,16 @@ struct Region {
   double x_min = -kBoardHalf, x_max = kBoardHalf, z_min = -kBoardHalf, z_max = kBoardHalf;
   bool Contains(const Eigen::Vector3d& p) const {
     return p.x() >= x_min && p.x() <= x_max && p.z() >= z_min && p.z() <= z_max;
+  }
+};
+
+// A union of rectangles: what a sentence names (a quadrant, a half, two diagonal quadrants).
+struct RegionSet {
+  std::vector<Region> parts;
+  bool Contains(const Eigen::Vector3d& p) const {
+    for (const auto& r : parts)
+      if (r.Contains(p)) return true;
+    return false;
   }
 };
 
@@ -36,13 +49,27 @@ bool IsQuadrant(RegionName name);
 // input-specific protocol, M9).
 Region PointCentredRegion(const Eigen::Vector3d& p);
 
+// Input-specific regions in words: the square's centre in whole centimetres, as the advice
+// names it ("The target is in the 80 cm square around x 32, z -41."). The centre of
+// PointCentredRegion(p), rounded: |x|, |z| <= 40 cm.
+struct CentredSquare {
+  int x_cm = 0, z_cm = 0;
+  static CentredSquare Around(const Eigen::Vector3d& p);
+  Region region() const;  // the square the sentence names
+};
+std::string CentredSentence(const CentredSquare& square, Quantity subject, SentenceSet set, Rng* rng);
+
 enum class Direction { kUp, kDown, kLeft, kRight };
 inline constexpr int kNumDirections = 4;
 const char* DirectionWord(Direction d);
 // True if `moved` lies in direction `d` of `from` (strictly, by more than `margin` m).
 bool Follows(Direction d, const Eigen::Vector3d& from, const Eigen::Vector3d& moved, double margin = 0.0);
-
-enum class SentenceSet { kTrain, kTest };  // templates vs held-out paraphrases
+// The direction that moves `from` towards `gold`: along the axis where they are farther apart
+// (x: left / right, z: up / down; ties go to x). What the corrective person says (M6).
+Direction DirectionTowards(const Eigen::Vector3d& from, const Eigen::Vector3d& gold);
+// The direction a sentence names: its one direction word (up, down, left, right); nullopt for
+// none or several.
+std::optional<Direction> DirectionOf(const std::string& text);
 
 // "The target is in the lower left." (train) / "The block's region is the lower left." (test).
 // `subject` names the coordinate in templates that name one ("block" for the source, "target");
@@ -69,6 +96,9 @@ AdviceSubjectReading ReadAdviceSubject(const std::string& text);
 
 // Every sentence the templates can produce (for vocabularies and tests).
 std::vector<std::string> AllRestrictiveSentences(SentenceSet set);
+// One sentence of every centred-square template and every number the sentences use, so that a
+// vocabulary built from them covers every square.
+std::vector<std::string> CentredVocabularySentences(SentenceSet set);
 std::vector<std::string> AllCorrectiveSentences(SentenceSet set);
 
 }  // namespace blocks::learn

@@ -22,20 +22,25 @@ inline constexpr const char* kAdviceSeparator = "|";
 // Immutable after construction, so the source and target trainers can share it across threads.
 class AdviceSetup {
  public:
-  // M5 needs the restrictive grounding model (features of every template sentence are tabulated
-  // once); M4 none. Throws std::invalid_argument otherwise.
+  // M5 needs the restrictive grounding model, M6 the corrective one (features of every template
+  // sentence are tabulated once); M4 none. Throws std::invalid_argument otherwise.
   AdviceSetup(AdviceProtocol protocol, const GroundingModel* grounding);
   AdviceProtocol protocol() const { return protocol_; }
   const GroundingModel* grounding() const { return grounding_; }
-  int advice_dim() const { return protocol_ == AdviceProtocol::kM5 ? grounding_->config.fc : 0; }
+  // The network reads features of the frozen grounding model (M5, M6), not advice tokens (M4).
+  bool TakesFeatures() const { return protocol_ == AdviceProtocol::kM5 || protocol_ == AdviceProtocol::kM6; }
+  int advice_dim() const { return TakesFeatures() ? grounding_->config.fc : 0; }
   // Gives correct quadrant advice about each example's gold coordinate where give[b] is set.
   void AddQuadrantAdvice(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
                          Quantity predicts, const std::vector<int>& give, SentenceSet set, Rng* rng,
                          BaselineBatch<float>* batch, std::vector<std::string>* given = nullptr) const;
+  // M6: corrective advice in direction `directions[b]` where give[b] is set.
+  void AddCorrectiveAdvice(const std::vector<Direction>& directions, const std::vector<int>& give, SentenceSet set,
+                           Rng* rng, BaselineBatch<float>* batch) const;
   // The same with explicit sentences; "" = no advice.
   void AddSentences(const Vocabulary& vocabulary, const std::vector<std::string>& sentences,
                     BaselineBatch<float>* batch) const;
-  // M5: advice already read by this setup's grounding model; nullptr = none.
+  // M5, M6: advice already read by this setup's grounding model; nullptr = none.
   void AddAdvice(const std::vector<const GroundedAdvice*>& advice, BaselineBatch<float>* batch) const;
 
  private:

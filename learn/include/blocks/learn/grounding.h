@@ -28,6 +28,9 @@ struct GroundingConfig {
   int hidden = 256;
   int fc = 100;
   double coordinate_scale = 10.0;  // 1/m: coordinates enter in decimetres so boundaries can be sharp
+  // Restrictive: the language also names input-specific squares by their centre in centimetres
+  // (CentredSentence, M9), half of the training sentences.
+  bool centred_squares = false;
   int outputs() const { return kind == GroundingKind::kRestrictive ? 2 : 3; }
 };
 
@@ -101,6 +104,7 @@ struct GroundingTrainConfig {
   uint64_t seed = 1;
   double coordinate_scale = 10.0;  // see GroundingConfig
   double final_lr_fraction = 1.0;  // learning rate decays linearly to this fraction of the start
+  bool centred_squares = false;    // see GroundingConfig
 };
 
 struct GroundingEval {
@@ -109,14 +113,15 @@ struct GroundingEval {
 };
 
 // Vocabulary of the training templates (test paraphrases may hold words outside it: <unk>).
-Vocabulary GroundingVocabulary(GroundingKind kind);
+Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares = false);
 
 // progress(step, loss, accuracy on fresh train-template examples) every `report_every` steps.
 GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc,
                               const std::function<void(int64_t, double, double)>& progress, int report_every = 500);
 
-// Fresh uniform random points on the board (any level) with sentences from `set`.
-GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n, uint64_t seed);
+// Fresh uniform random points on the board (any level) with sentences from `set`: every kind the
+// model's language has, or (`centred_only`) input-specific squares alone.
+GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n, uint64_t seed, bool centred_only = false);
 
 // An advice sentence read once by a grounding model (the sentence's LSTM runs once): whether the
 // model understood it, its advice features, and what it says about any point -- for restrictive
@@ -126,6 +131,10 @@ GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n,
 // `understood` is false (with `reason`) when the text is empty, longer than kMaxAdviceChars, has
 // no region or direction word, or (restrictive) when the model is not confident about it over the
 // board (mean |p - 0.5| over a 9 x 9 probe grid at table height below 0.4).
+// A restrictive sentence of clauses joined by "or" ("The target is in the upper left or the
+// lower right.") is a disjunction: each clause is read on its own and a point is inside when it
+// is inside any of them. A disjunction has no features: no end-to-end model was trained to read
+// one (only following and placement use it).
 class GroundedAdvice {
  public:
   static constexpr size_t kMaxAdviceChars = 200;
@@ -136,8 +145,9 @@ class GroundedAdvice {
   bool understood() const { return understood_; }
   // Why not understood, or notes when understood (ignored unknown words); empty otherwise.
   const std::string& reason() const { return reason_; }
-  // (F) advice features of the frozen model (empty when the text has no words).
+  // (F) advice features of the frozen model (empty when the text has no words, or a disjunction).
   const Eigen::VectorXf& features() const { return features_; }
+  bool disjunction() const { return !parts_.empty(); }
   // Restrictive advice: P(inside) per point. A point's value does not depend on the others asked
   // with it. Throws std::invalid_argument for corrective advice or a non-finite point.
   std::vector<double> InsideProbability(const std::vector<Eigen::Vector3d>& points) const;
@@ -152,6 +162,7 @@ class GroundedAdvice {
   bool understood_ = false;
   std::string reason_;
   Eigen::VectorXf features_;
+  std::vector<GroundedAdvice> parts_;  // the clauses of a disjunction
 };
 
 // Grounding of one free-text advice for one point (GroundedAdvice, for `blocks ground` and tests).

@@ -40,6 +40,16 @@ void CopyTensors(const TensorFile& file, const TensorList<float>& params, const 
 // unsupported version, checksum mismatch).
 TensorFile ReadTensorFile(const std::filesystem::path& path);
 
+// Training checkpoints: every parameter with its Adam moments ("adam.m.NAME", "adam.v.NAME").
+struct AdamState;
+void AppendWithAdam(const TensorList<float>& params, const AdamState& adam, TensorFile* file);
+// Reads them back into `params` and `adam` (shapes checked); throws naming the file and tensor.
+void ReadWithAdam(const TensorFile& file, const std::filesystem::path& path, const TensorList<float>& params,
+                  AdamState* adam);
+
+// CRC-32 of a model's configuration and parameters (ties a continued training to its start).
+uint32_t ModelFingerprint(const BaselineModel& model);
+
 void SaveBaselineModel(const std::filesystem::path& path, const BaselineModel& model);
 // Also checks that every tensor has the shape the stored configuration implies.
 BaselineModel LoadBaselineModel(const std::filesystem::path& path);

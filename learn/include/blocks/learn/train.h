@@ -29,6 +29,14 @@ struct TrainConfig {
   // gets correct quadrant advice.
   const AdviceSetup* advice = nullptr;
   double advice_fraction = 0.5;
+  // M6, the second of the paper's two iterations: start from these trained models (source,
+  // target; the first iteration, an M2 pair) and continue training with corrective advice. Each
+  // epoch the advised examples are told the direction that moves the model's current unadvised
+  // prediction towards gold (DirectionTowards). Their vocabulary is kept.
+  const BaselineModel* init[2] = {nullptr, nullptr};
+  // M6: advise exactly the examples whose current prediction lies in the wrong quadrant (as the
+  // test-time person does) instead of a random `advice_fraction`.
+  bool advise_when_wrong = false;
   // The dev error an epoch is chosen by. Null: the model's own predictions. Advice models are
   // chosen by the test-time protocol, which the agent layer runs (agent::DevSelection): a person
   // advising where the prediction is wrong, and, with `select_with_follow`, the agent following

@@ -33,7 +33,7 @@ struct AdviceText {
   AdviceOrigin origin = AdviceOrigin::kTyped;
   // The region a generated sentence means to name (the person's gold quadrant, a classifier's
   // quadrant): records say whether the block ended inside it. Unknown for typed advice.
-  std::optional<learn::Region> named_region;
+  std::optional<learn::RegionSet> named_region;
 };
 
 struct Advice {

@@ -33,7 +33,7 @@ struct CoordinateRecord {
     std::string text;
     AdviceKind kind = AdviceKind::kRestrictive;
     AdviceOrigin origin = AdviceOrigin::kTyped;
-    std::optional<learn::Region> named_region;
+    std::optional<learn::RegionSet> named_region;
     Eigen::Vector3d network = Eigen::Vector3d::Zero();  // m
     Eigen::Vector3d point = Eigen::Vector3d::Zero();    // m
     bool followed = false;
@@ -41,7 +41,7 @@ struct CoordinateRecord {
   };
   std::vector<Step> advice;
   // The region the final restrictive advice named, when its sentence was generated to name one.
-  std::optional<learn::Region> AdvisedRegion() const;
+  std::optional<learn::RegionSet> AdvisedRegion() const;
 };
 
 struct PhysicsRecord {

@@ -28,15 +28,18 @@ struct CoordinateEval {
 };
 
 // The source of a protocol for one coordinate (null for kNone). `seed` fixes a person's choice
-// of sentences.
-std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mode, uint64_t seed);
+// of sentences. M7 and M8 need the coordinate's region classifier (throws std::invalid_argument
+// naming it when `model` has none).
+std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mode, uint64_t seed,
+                                               const CoordinateModel& model);
 
 // Plans and scores one coordinate of every example of `split`.
 CoordinateEval EvaluateCoordinate(const CoordinateModel& model, const learn::Split& split, AdviceSource* source,
                                   const FollowSettings& follow);
 
-// TrainConfig::dev_error for advice models: the restrictive person, advice where the prediction is
-// wrong, sentences seeded by `seed`; the agent follows the advice when `follow` (with `margin`).
+// TrainConfig::dev_error for advice models: the model's person (DefaultProtocol), advice where the
+// prediction is wrong, sentences seeded by `seed`; the agent follows the advice when `follow`
+// (restrictive advice with `margin`).
 std::function<learn::ErrorSummary(const learn::BaselineModel&, const learn::Split&)> DevSelection(
     const learn::AdviceSetup& setup, uint64_t seed, bool follow, double margin);
 

@@ -10,6 +10,7 @@
 #include "blocks/learn/advice_model.h"
 #include "blocks/learn/baseline.h"
 #include "blocks/learn/grounding.h"
+#include "blocks/learn/region_classifier.h"
 
 namespace blocks::agent {
 
@@ -19,12 +20,14 @@ struct CoordinateModel {
   const learn::AdviceSetup* setup = nullptr;            // how the network takes advice; null: it takes none
   const learn::GroundingModel* restrictive = nullptr;   // reads restrictive advice (following, placement, images)
   const learn::GroundingModel* corrective = nullptr;    // reads corrective advice ("move it down")
+  const learn::RegionClassifierModel* regions = nullptr;  // self-generates restrictive advice (M7, M8)
   learn::Quantity about() const { return predictor->model().predicts; }
 };
 
 struct LoadOptions {
   int threads = 1;              // single-instruction prediction threads (learn::LstmEngine); never changes a result
   std::string corrective_file;  // a corrective grounding model; "" = DIR/corrective.blkm when present
+  std::string regions_dir;      // region classifiers (regions_*.blkm); "" = DIR's when present
 };
 
 class ModelSet {
@@ -45,6 +48,7 @@ class ModelSet {
   }
   const learn::GroundingModel* restrictive() const { return restrictive_.get(); }
   const learn::GroundingModel* corrective() const { return corrective_.get(); }
+  const learn::RegionClassifierModel* regions(learn::Quantity q) const { return regions_[static_cast<int>(q)].get(); }
   CoordinateModel Coordinate(learn::Quantity q) const;
 
  private:
@@ -52,6 +56,7 @@ class ModelSet {
   std::unique_ptr<learn::BaselineModel> source_, target_;
   std::unique_ptr<learn::GroundingModel> restrictive_, corrective_;
   std::unique_ptr<learn::AdviceSetup> setup_;
+  std::unique_ptr<learn::RegionClassifierModel> regions_[2];
   std::unique_ptr<learn::BaselinePredictor> source_predictor_, target_predictor_;
 };
 

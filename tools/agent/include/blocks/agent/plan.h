@@ -68,5 +68,6 @@ CoordinatePlan PlanOne(const CoordinateModel& model, const learn::World& world, 
 // Whether a point lies in a region the advice names, on the table: a region's side that lies on
 // the board's edge reaches the table's edge (the table is larger than the corpus's board).
 bool InsideOnTable(const learn::Region& region, const Eigen::Vector3d& p);
+bool InsideOnTable(const learn::RegionSet& region, const Eigen::Vector3d& p);
 
 }  // namespace blocks::agent

@@ -20,9 +20,12 @@ namespace blocks::agent {
 enum class Protocol {
   kNone,         // no advice (M2)
   kRestrictive,  // M4, M5: a person names the gold quadrant where the prediction is in the wrong one
+  kCorrective,   // M6: a person says which way to move the prediction where its quadrant is wrong
+  kRetry,        // M7: the region classifier's best quadrant; the person may say "retry" once
+  kTopTwo,       // M8: the classifier's two best quadrants as one region; nobody is asked
 };
-const char* ProtocolName(Protocol p);  // "none", "M5"
-// "none", "M5"; "M4" is the same person (the model decides how advice enters). Throws
+const char* ProtocolName(Protocol p);  // "none", "M5", "M6", "M7", "M8"
+// The names above; "M4" is the M5 person (the model decides how advice enters). Throws
 // std::invalid_argument naming the value and the choices.
 Protocol ParseProtocol(const std::string& name);
 
@@ -57,36 +60,67 @@ class RestrictivePerson : public AdviceSource {
   learn::Rng rng_;
 };
 
-// A person who knows the gold move and, where the prediction's quadrant is wrong, says which way
-// to move it: along the axis where the prediction is farther from gold (x: left/right, z:
-// up/down; ties go to x), in a held-out paraphrase ("Shift it down."), once.
+// A person who knows the gold move and, where the prediction's quadrant is wrong (or always),
+// says which way to move it: learn::DirectionTowards (along the axis where the prediction is
+// farther from gold), in a held-out paraphrase ("Shift it down."), once.
 class CorrectivePerson : public AdviceSource {
  public:
-  explicit CorrectivePerson(uint64_t seed);
+  CorrectivePerson(AdviceMode mode, uint64_t seed);
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
-  // The direction rule on its own.
-  static learn::Direction DirectionTowards(const Eigen::Vector3d& from, const Eigen::Vector3d& gold);
 
  private:
+  AdviceMode mode_;
   learn::Rng rng_;
 };
 
-// Retry: the agent advises itself with its most likely quadrant; where the person sees the
+// The protocol a model pair is evaluated with by default: its person (M4, M5: restrictive; M6:
+// corrective), or none.
+Protocol DefaultProtocol(learn::AdviceProtocol trained_for);
+// Whether models trained for `trained_for` can run `protocol`: restrictive advice (M5, M7, M8)
+// needs M4 or M5 models, corrective advice (M6) M6 models.
+bool ProtocolFits(Protocol protocol, learn::AdviceProtocol trained_for);
+
+// Retry (M7): the agent advises itself with its most likely quadrant; where the person sees the
 // resulting prediction in the wrong quadrant and says "retry", the next most likely one, and so
-// on, up to `max_tries` quadrants. The ranking is the network's own reference-block softmax
-// (learn::RankQuadrants of the unadvised breakdown).
+// on, up to `max_tries` quadrants. The ranking is the region classifier's when given (the
+// paper's), else the network's own reference-block softmax (learn::RankQuadrants of the
+// unadvised breakdown).
 class RetrySource : public AdviceSource {
  public:
-  explicit RetrySource(int max_tries = 2) : max_tries_(max_tries) {}
+  explicit RetrySource(int max_tries = 2, const learn::RegionClassifierModel* classifier = nullptr)
+      : max_tries_(max_tries), classifier_(classifier) {}
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
   // The most likely quadrant not yet tried (nullopt when all are).
   static std::optional<learn::RegionName> NextQuadrant(const learn::World& world, const learn::BaselinePredictor::Breakdown& b,
                                                        const std::vector<learn::RegionName>& tried);
   // The sentence the agent says to itself about quadrant `q`.
   static AdviceText SentenceFor(learn::RegionName q, learn::Quantity about, AdviceOrigin origin);
+  int retries() const { return retries_; }  // how often the person said "retry"
 
  private:
+  std::vector<learn::RegionName> Ranking(const AdviceQuery& q);
   int max_tries_;
+  const learn::RegionClassifierModel* classifier_;
+  int retries_ = 0;
+};
+
+// The classifier's ranking of the quadrants for one example (best first).
+std::vector<learn::RegionName> ClassifierRanking(const learn::RegionClassifierModel& classifier, const learn::Example& ex);
+
+// M8: the classifier's two most likely quadrants as one region, said by the agent to itself.
+// Two adjacent quadrants are the half they make ("The target is in the left half."); two
+// diagonal ones are said as a choice ("The target is in the upper left or the lower right.") and
+// grounded as a disjunction (learn::GroundedAdvice: inside either clause).
+class TopTwoSource : public AdviceSource {
+ public:
+  explicit TopTwoSource(const learn::RegionClassifierModel& classifier) : classifier_(classifier) {}
+  std::optional<AdviceText> Next(const AdviceQuery& query) override;
+  static AdviceText SentenceFor(learn::RegionName best, learn::RegionName second, learn::Quantity about);
+  int diagonal() const { return diagonal_; }  // how many were two diagonal quadrants
+
+ private:
+  const learn::RegionClassifierModel& classifier_;
+  int diagonal_ = 0;
 };
 
 // Plans one coordinate of `examples` with `source` (null: none): the network alone, then rounds
