@@ -14,6 +14,9 @@ add_executable(blocks
   cmd_interactive.cpp
   cmd_simulate.cpp
   episode_images.cpp
+  recipes.cpp
+  table.cpp
+  cmd_table.cpp
   scene_file.cpp
   cli_util.cpp
 )

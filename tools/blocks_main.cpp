@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterEpisode(&app);
   blocks::tools::RegisterInteractive(&app);
   blocks::tools::RegisterSimulate(&app);
+  blocks::tools::RegisterTable(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

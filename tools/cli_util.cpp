@@ -1,5 +1,9 @@
 #include "cli_util.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -28,6 +32,42 @@ std::string FormatDuration(double seconds) {
   else
     std::snprintf(buf, sizeof buf, "%lds", s);
   return buf;
+}
+
+DirectoryLock::DirectoryLock(const fs::path& dir) {
+  MakeOutputDirectory(dir);
+  const fs::path file = dir / ".lock";
+  fd_ = ::open(file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw std::runtime_error(file.string() + ": cannot open the lock file");
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    char buf[32] = {};
+    const ssize_t n = ::pread(fd_, buf, sizeof buf - 1, 0);
+    ::close(fd_);
+    fd_ = -1;
+    const std::string holder = n > 0 ? std::string(buf, static_cast<size_t>(n)) : std::string("?");
+    throw std::runtime_error(dir.string() + " is in use by another run (pid " + holder.substr(0, holder.find('\n')) +
+                             "); wait for it or use another directory");
+  }
+  const std::string pid = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd_, 0) != 0 || ::pwrite(fd_, pid.data(), pid.size(), 0) != static_cast<ssize_t>(pid.size()))
+    throw std::runtime_error(file.string() + ": cannot write the lock file");
+}
+
+DirectoryLock::~DirectoryLock() {
+  if (fd_ >= 0) ::close(fd_);  // releases the lock
+}
+
+void PrintEpoch(const learn::ProgressEvent& ev) {
+  std::printf("[%s] epoch %3d/%d  loss %.5f  dev mean %.3f median %.3f%s  %.1fs/epoch  ETA %s\n",
+              learn::QuantityName(ev.predicts), ev.record.epoch, ev.epochs, ev.record.train_loss, ev.record.dev_mean,
+              ev.record.dev_median, ev.improved ? " *" : "  ", ev.record.seconds, FormatDuration(ev.eta_seconds).c_str());
+  std::fflush(stdout);
+}
+
+void PrintRegionEpoch(learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta) {
+  std::printf("[%s] epoch %3d/%d  loss %.4f  dev top-1 %.3f top-2 %.3f  %.1fs/epoch  ETA %s\n", learn::QuantityName(q),
+              e.epoch, epochs, e.train_loss, e.dev_accuracy, e.dev_top2, e.seconds, FormatDuration(eta).c_str());
+  std::fflush(stdout);
 }
 
 void MakeOutputDirectory(const fs::path& dir) {

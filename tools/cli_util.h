@@ -5,6 +5,9 @@
 #include <optional>
 #include <string>
 
+#include "blocks/learn/region_classifier.h"
+#include "blocks/learn/train.h"
+
 namespace blocks::tools {
 
 // "--data" as given (empty = not given) resolved through learn::FindDataDir.
@@ -17,6 +20,24 @@ int InteractiveThreads();
 
 // Creates `dir` (and parents) or throws naming it.
 void MakeOutputDirectory(const std::filesystem::path& dir);
+
+// An exclusive lock on a directory for the object's lifetime: flock() on DIR/.lock, which holds
+// the holder's pid. Throws std::runtime_error naming the directory and the holder's pid when
+// another process has it. The kernel drops the lock when the process ends, even by SIGKILL.
+class DirectoryLock {
+ public:
+  explicit DirectoryLock(const std::filesystem::path& dir);
+  ~DirectoryLock();
+  DirectoryLock(const DirectoryLock&) = delete;
+  DirectoryLock& operator=(const DirectoryLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
+// One line per training epoch (train baseline/advice, table, demo).
+void PrintEpoch(const learn::ProgressEvent& ev);
+void PrintRegionEpoch(learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta_seconds);
 
 // Published numbers of the paper's Table 1, for reference rows.
 struct PaperRow {

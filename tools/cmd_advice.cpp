@@ -8,6 +8,7 @@
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
 #include "commands.h"
+#include "recipes.h"
 
 namespace blocks::tools {
 
@@ -41,19 +42,7 @@ void PrintEval(const learn::GroundingModel& m, int n, uint64_t seed) {
 }
 
 void RunTrainGrounding(const TrainGroundingOpts& o) {
-  fs::create_directories(o.out);
-  if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
-  const fs::path path = learn::ModelDir(o.out).Grounding(KindOf(o.kind));
-  const auto t0 = std::chrono::steady_clock::now();
-  const auto m = learn::TrainGrounding(KindOf(o.kind), o.config, [&](int64_t step, double loss, double acc) {
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::printf("[%s] step %6lld/%d  loss %.5f  train-batch accuracy %.4f  ETA %s\n", o.kind.c_str(),
-                static_cast<long long>(step), o.config.steps, loss, acc,
-                FormatDuration(s / static_cast<double>(step) * static_cast<double>(o.config.steps - step)).c_str());
-    std::fflush(stdout);
-  });
-  learn::SaveGroundingModel(path, m);
-  std::printf("wrote %s\n", path.c_str());
+  const auto m = TrainGroundingFile(KindOf(o.kind), o.config, learn::ModelDir(o.out).Grounding(KindOf(o.kind)));
   PrintEval(m, o.eval_points, o.config.seed + 1000);
 }
 

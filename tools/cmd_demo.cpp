@@ -81,7 +81,7 @@ void RunDemo(const DemoOptions& o) {
     cfg.epochs = o.advice_epochs;
     cfg.threads = o.threads;
     cfg.advice = &setup;
-    cfg.dev_error = agent::DevSelection(setup, cfg.seed, cfg.select_with_follow, cfg.follow_margin);
+    cfg.dev_error = agent::DevSelection(setup, agent::Protocol::kRestrictive, cfg.seed, cfg.select_with_follow, cfg.follow_margin);
     learn::TrainBaseline(cfg, train, dev, m5_dir, Progress);
     std::printf("\n");
   }

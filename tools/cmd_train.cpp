@@ -9,6 +9,7 @@
 #include "blocks/learn/train.h"
 #include "cli_util.h"
 #include "commands.h"
+#include "recipes.h"
 
 namespace blocks::tools {
 
@@ -25,55 +26,13 @@ struct TrainOptions {
 
 void RunTrainBaseline(const TrainOptions& o) {
   const auto dir = ResolveData(o.data);
-  const learn::Split train = learn::LoadSplit(dir, "train");
-  const learn::Split dev = learn::LoadSplit(dir, "dev");
-  learn::TrainConfig config = o.config;
-  std::unique_ptr<learn::GroundingModel> grounding;
-  std::unique_ptr<learn::AdviceSetup> advice;
-  learn::BaselineModel init[2];
-  if (!o.protocol.empty()) {
-    const learn::AdviceProtocol protocol = learn::ParseAdviceProtocol(o.protocol);
-    std::filesystem::create_directories(o.out);
-    if (protocol == learn::AdviceProtocol::kM5 || protocol == learn::AdviceProtocol::kM6) {
-      const auto kind = protocol == learn::AdviceProtocol::kM5 ? learn::GroundingKind::kRestrictive : learn::GroundingKind::kCorrective;
-      if (o.grounding.empty())
-        throw std::invalid_argument(o.protocol + " needs --grounding FILE (a " + learn::GroundingKindName(kind) + " grounding model)");
-      grounding = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(o.grounding));
-      if (grounding->config.kind != kind)
-        throw std::invalid_argument(o.grounding + ": a " + learn::GroundingKindName(grounding->config.kind) + " grounding model; " +
-                                    o.protocol + " needs a " + learn::GroundingKindName(kind) + " one");
-      // The frozen grounding model travels with the end-to-end model.
-      learn::SaveGroundingModel(learn::ModelDir(o.out).Grounding(kind), *grounding);
-    }
-    if (protocol == learn::AdviceProtocol::kM6) {
-      // The paper's first iteration is a trained M2 pair; the second continues it with advice.
-      if (o.init.empty()) throw std::invalid_argument("M6 needs --init DIR (a trained M2 pair to continue)");
-      for (const auto q : learn::kQuantities) {
-        init[static_cast<int>(q)] = learn::LoadBaselineModel(learn::ModelDir(o.init).Model(q));
-        if (init[static_cast<int>(q)].advice != learn::AdviceProtocol::kNone)
-          throw std::invalid_argument(o.init + ": --init takes a model pair trained without advice (M2)");
-        config.init[static_cast<int>(q)] = &init[static_cast<int>(q)];
-      }
-      config.model = init[0].config;
-    } else if (!o.init.empty()) {
-      throw std::invalid_argument("--init continues a trained pair with corrective advice (--protocol M6)");
-    }
-    advice = std::make_unique<learn::AdviceSetup>(protocol, grounding.get());
-    config.advice = advice.get();
-    // The epoch is chosen by the test-time protocol: a person advising where the prediction is wrong.
-    config.dev_error = agent::DevSelection(*advice, config.seed, config.select_with_follow, config.follow_margin);
-  }
-  std::printf("training %s (source and target models): %zu train / %zu dev instructions, %d epochs, seed %llu, "
-              "%d thread(s) -> %s\n",
-              config.name.c_str(), train.examples.size(), dev.examples.size(), config.epochs,
-              static_cast<unsigned long long>(config.seed), config.threads, o.out.c_str());
-  std::fflush(stdout);
-  const auto result = learn::TrainBaseline(config, train, dev, o.out, [](const learn::ProgressEvent& ev) {
-    std::printf("[%s] epoch %3d/%d  loss %.5f  dev mean %.3f median %.3f%s  %.1fs/epoch  ETA %s\n",
-                learn::QuantityName(ev.predicts), ev.record.epoch, ev.epochs, ev.record.train_loss, ev.record.dev_mean,
-                ev.record.dev_median, ev.improved ? " *" : "  ", ev.record.seconds, FormatDuration(ev.eta_seconds).c_str());
-    std::fflush(stdout);
-  });
+  const Splits data{learn::LoadSplit(dir, "train"), learn::LoadSplit(dir, "dev")};
+  PairRecipe recipe;
+  recipe.config = o.config;
+  recipe.protocol = o.protocol.empty() ? learn::AdviceProtocol::kNone : learn::ParseAdviceProtocol(o.protocol);
+  recipe.grounding = o.grounding;
+  recipe.init_dir = o.init;
+  const auto result = TrainPair(recipe, data, o.out);
   auto best = [](const std::vector<learn::EpochRecord>& h, int epoch) {
     for (const auto& r : h)
       if (r.epoch == epoch) return r;
@@ -118,13 +77,7 @@ void RunTrainRegions(const RegionOptions& o) {
               train.examples.size(), dev.examples.size(), o.config.epochs, o.config.adam.learning_rate,
               static_cast<unsigned long long>(o.config.seed), o.out.c_str());
   std::fflush(stdout);
-  const auto r = learn::TrainRegionClassifiers(o.config, train, dev, o.out,
-                                               [](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta) {
-                                                 std::printf("[%s] epoch %3d/%d  loss %.4f  dev top-1 %.3f top-2 %.3f  %.1fs/epoch  ETA %s\n",
-                                                             learn::QuantityName(q), e.epoch, epochs, e.train_loss,
-                                                             e.dev_accuracy, e.dev_top2, e.seconds, FormatDuration(eta).c_str());
-                                                 std::fflush(stdout);
-                                               });
+  const auto r = learn::TrainRegionClassifiers(o.config, train, dev, o.out, PrintRegionEpoch);
   const learn::ModelDir layout(o.out);
   std::printf("selected on dev: source epoch %d, target epoch %d; wrote %s, %s, %s\n", r.best_epoch[0], r.best_epoch[1],
               layout.RegionClassifier(learn::Quantity::kSource).c_str(), layout.RegionClassifier(learn::Quantity::kTarget).c_str(),
@@ -152,6 +105,12 @@ void RegisterTrain(CLI::App* app) {
   adv->add_option("--grounding", a->grounding,
                   "M5: restrictive, M6: corrective grounding model file (blocks train grounding)");
   adv->add_option("--init", a->init, "M6: the trained M2 directory whose models the second iteration continues");
+  adv->add_flag("--centred-squares", a->config.centred_squares,
+                "M5 (the paper's M9): train with input-specific squares around the gold coordinate; the epoch is "
+                "chosen with squares around the network's own prediction");
+  adv->add_option("--square-jitter", a->config.square_jitter,
+                  "With --centred-squares: shift each training square by up to this much (m) in x and z")
+      ->check(CLI::Range(0.0, 0.4));
   adv->add_flag("--advise-when-wrong", a->config.advise_when_wrong,
                 "M6: advise the examples whose current prediction is in the wrong quadrant (not a random fraction)");
   adv->add_option("--advice-fraction", a->config.advice_fraction, "Fraction of training examples advised per epoch")

@@ -16,7 +16,8 @@ void RegisterRender(CLI::App* app);
 void RegisterAdvice(CLI::App* app);
 void RegisterEpisode(CLI::App* app);
 void RegisterInteractive(CLI::App* app);
-void RegisterSimulate(CLI::App* app);  // after RegisterTrain: adds `train grounding`
+void RegisterSimulate(CLI::App* app);
+void RegisterTable(CLI::App* app);
 void RegisterBenchRender(CLI::App* bench);  // adds `bench render` to the bench command
 
 }  // namespace blocks::tools

@@ -198,7 +198,7 @@ Region CentredSquare::region() const {
 
 std::string CentredSentence(const CentredSquare& square, Quantity subject, SentenceSet set, Rng* rng) {
   const auto& templates = set == SentenceSet::kTrain ? kCentredTrain : kCentredTest;
-  std::string t = templates[static_cast<size_t>(rng->Below(static_cast<int>(templates.size())))];
+  std::string t = templates[rng == nullptr ? 0 : static_cast<size_t>(rng->Below(static_cast<int>(templates.size())))];
   t.replace(t.find("{x}"), 3, std::to_string(square.x_cm));
   t.replace(t.find("{z}"), 3, std::to_string(square.z_cm));
   const auto s = t.find("<s>");

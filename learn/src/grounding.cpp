@@ -366,6 +366,7 @@ GroundedAdvice::GroundedAdvice(const GroundingModel& model, std::string text) : 
   {
     const auto tokens = Tokenize(text_);
     if (std::find(tokens.begin(), tokens.end(), "or") != tokens.end()) {
+      disjunction_ = true;
       if (kind() != GroundingKind::kRestrictive) {
         reason_ = "corrective advice names one direction, not a choice of directions";
         return;
@@ -448,7 +449,8 @@ MatF GroundedAdvice::Head(const std::vector<Eigen::Vector3d>& points) const {
 std::vector<double> GroundedAdvice::InsideProbability(const std::vector<Eigen::Vector3d>& points) const {
   if (kind() != GroundingKind::kRestrictive)
     throw std::invalid_argument("\"" + text_ + "\" is read by a corrective model: it names no region");
-  if (!parts_.empty()) {
+  if (disjunction_) {
+    if (parts_.empty()) throw std::invalid_argument("advice \"" + text_ + "\" is not understood: " + reason_);
     std::vector<double> r(points.size(), 0.0);
     for (const auto& part : parts_) {
       const auto p = part.InsideProbability(points);

@@ -146,7 +146,17 @@ struct Trainer {
         advised = batches[i];
         const std::vector<int> g(give.begin() + static_cast<std::ptrdiff_t>(first[i]),
                                  give.begin() + static_cast<std::ptrdiff_t>(first[i] + moves.examples[i].size()));
-        if (directions.empty()) {
+        if (config.centred_squares) {
+          std::vector<std::string> sentences(g.size());
+          for (size_t k = 0; k < g.size(); ++k) {
+            if (!g[k]) continue;
+            const Eigen::Vector3d shift(advice_rng.Uniform(-config.square_jitter, config.square_jitter), 0,
+                                        advice_rng.Uniform(-config.square_jitter, config.square_jitter));
+            const CentredSquare sq = CentredSquare::Around(Gold(*moves.examples[i][k], predicts) + shift);
+            sentences[k] = CentredSentence(sq, predicts, SentenceSet::kTrain, &advice_rng);
+          }
+          config.advice->AddSentences(model.vocabulary, sentences, &advised);
+        } else if (directions.empty()) {
           config.advice->AddQuadrantAdvice(model.vocabulary, moves.examples[i], predicts, g, SentenceSet::kTrain,
                                            &advice_rng, &advised);
         } else {
@@ -191,6 +201,10 @@ struct Trainer {
             {"max_train_moves", config.max_train_moves}};
     if (init_fingerprint != 0) id["init_fingerprint"] = init_fingerprint;  // M6: the first iteration's model
     if (config.advise_when_wrong) id["advise_when_wrong"] = true;
+    if (config.centred_squares) {
+      id["centred_squares"] = true;
+      id["square_jitter"] = config.square_jitter;
+    }
     if (config.select_with_follow) {  // absent in older checkpoints
       id["select_with_follow"] = true;
       id["follow_margin"] = config.follow_margin;  // a resumed run must select with the same agent

@@ -41,7 +41,10 @@ Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity
       throw std::invalid_argument(quoted + ": these models take no advice (train advice --protocol M5)");
     if (model.restrictive != nullptr) {
       auto g = std::make_shared<learn::GroundedAdvice>(*model.restrictive, text.text);
-      if (!g->understood()) throw std::invalid_argument(quoted + " not understood: " + g->reason());
+      // Typed advice the model does not understand is refused; a generated sentence is what it
+      // is (the network reads it all the same; a weak grounding model then cannot follow it).
+      if (!g->understood() && text.origin == AdviceOrigin::kTyped)
+        throw std::invalid_argument(quoted + " not understood: " + g->reason());
       a.grounded = std::move(g);
     } else if (text.text.find_first_not_of(" \t\r\n") == std::string::npos) {
       throw std::invalid_argument("empty advice");
@@ -51,7 +54,8 @@ Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity
       throw std::invalid_argument(quoted + ": corrective advice needs a corrective grounding model (blocks train "
                                   "grounding --kind corrective, then --corrective FILE or DIR/corrective.blkm)");
     auto g = std::make_shared<learn::GroundedAdvice>(*model.corrective, text.text);
-    if (!g->understood()) throw std::invalid_argument(quoted + " not understood: " + g->reason());
+    if (!g->understood() && text.origin == AdviceOrigin::kTyped)
+      throw std::invalid_argument(quoted + " not understood: " + g->reason());
     a.grounded = std::move(g);
   }
   a.given = std::move(text);

@@ -15,6 +15,7 @@ std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mod
     case Protocol::kCorrective: return std::make_unique<CorrectivePerson>(mode, seed);
     case Protocol::kRetry: return std::make_unique<RetrySource>(2, model.regions);
     case Protocol::kTopTwo: return std::make_unique<TopTwoSource>(*model.regions);
+    case Protocol::kInputSpecific: return std::make_unique<InputSpecificSource>();
   }
   return nullptr;
 }
@@ -48,8 +49,11 @@ CoordinateEval EvaluateCoordinate(const CoordinateModel& model, const learn::Spl
 }
 
 std::function<learn::ErrorSummary(const learn::BaselineModel&, const learn::Split&)> DevSelection(
-    const learn::AdviceSetup& setup, uint64_t seed, bool follow, double margin) {
-  return [&setup, seed, follow, margin](const learn::BaselineModel& model, const learn::Split& dev) {
+    const learn::AdviceSetup& setup, Protocol protocol, uint64_t seed, bool follow, double margin) {
+  if (!ProtocolFits(protocol, setup.protocol()))
+    throw std::invalid_argument(std::string("dev selection by protocol ") + ProtocolName(protocol) + " for " +
+                                learn::AdviceProtocolName(setup.protocol()) + " models");
+  return [&setup, protocol, seed, follow, margin](const learn::BaselineModel& model, const learn::Split& dev) {
     const learn::BaselinePredictor predictor(model);
     CoordinateModel m;
     m.predictor = &predictor;
@@ -59,7 +63,7 @@ std::function<learn::ErrorSummary(const learn::BaselineModel&, const learn::Spli
     f.enabled = follow;
     f.options.margin = margin;
     if (setup.protocol() == learn::AdviceProtocol::kM6) m.corrective = setup.grounding();
-    const auto person = MakeAdviceSource(DefaultProtocol(setup.protocol()), AdviceMode::kWhenWrong, seed, m);
+    const auto person = MakeAdviceSource(protocol, AdviceMode::kWhenWrong, seed, m);
     return EvaluateCoordinate(m, dev, person.get(), f).error;
   };
 }

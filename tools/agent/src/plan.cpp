@@ -71,7 +71,7 @@ AdvisedStep RestrictiveStep(const Advice& a, const learn::World& world, const Ba
   s.advice = a;
   s.network = advised.prediction;
   s.point = s.network;
-  if (!follow.enabled || a.grounded == nullptr) return s;
+  if (!follow.enabled || a.grounded == nullptr || !a.grounded->understood()) return s;
   const learn::FollowOptions& o = follow.options;
   Eigen::Vector3d from = s.network;
   if (o.from_board_centre) from = Eigen::Vector3d(0, from.y(), 0);
@@ -98,6 +98,7 @@ AdvisedStep CorrectiveStep(const Advice& a, const Eigen::Vector3d& before, const
   BLOCKS_CHECK(a.grounded != nullptr && a.grounded->kind() == learn::GroundingKind::kCorrective,
                "corrective advice without its corrective reading");
   if (network != nullptr && !follow.enabled) return s;
+  if (!a.grounded->understood()) return s;  // generated advice a weak grounding model cannot read
   const auto d = learn::DirectionOf(a.text());
   if (network != nullptr && d && learn::Follows(*d, before, *network)) {
     s.followed = true;

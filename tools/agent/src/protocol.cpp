@@ -17,6 +17,7 @@ const char* ProtocolName(Protocol p) {
     case Protocol::kCorrective: return "M6";
     case Protocol::kRetry: return "M7";
     case Protocol::kTopTwo: return "M8";
+    case Protocol::kInputSpecific: return "M9";
   }
   return "?";
 }
@@ -27,7 +28,8 @@ Protocol ParseProtocol(const std::string& name) {
   if (name == "M6") return Protocol::kCorrective;
   if (name == "M7") return Protocol::kRetry;
   if (name == "M8") return Protocol::kTopTwo;
-  throw std::invalid_argument("protocol '" + name + "' (none, M4, M5, M6, M7 or M8)");
+  if (name == "M9") return Protocol::kInputSpecific;
+  throw std::invalid_argument("protocol '" + name + "' (none, M4, M5, M6, M7, M8 or M9)");
 }
 
 bool ProtocolFits(Protocol protocol, learn::AdviceProtocol trained_for) {
@@ -36,7 +38,8 @@ bool ProtocolFits(Protocol protocol, learn::AdviceProtocol trained_for) {
     case Protocol::kCorrective: return trained_for == learn::AdviceProtocol::kM6;
     case Protocol::kRestrictive:
     case Protocol::kRetry:
-    case Protocol::kTopTwo: return trained_for == learn::AdviceProtocol::kM4 || trained_for == learn::AdviceProtocol::kM5;
+    case Protocol::kTopTwo:
+    case Protocol::kInputSpecific: return trained_for == learn::AdviceProtocol::kM4 || trained_for == learn::AdviceProtocol::kM5;
   }
   return false;
 }
@@ -146,6 +149,21 @@ std::optional<AdviceText> TopTwoSource::Next(const AdviceQuery& q) {
   AdviceText t = SentenceFor(ranking[0], ranking[1], q.about);
   diagonal_ += t.named_region->parts.size() == 2;
   return t;
+}
+
+AdviceText InputSpecificSource::SentenceFor(const Eigen::Vector3d& centre, Quantity about) {
+  const learn::CentredSquare sq = learn::CentredSquare::Around(centre);
+  AdviceText t;
+  t.text = learn::CentredSentence(sq, about, learn::SentenceSet::kTrain, nullptr);  // the agent's own words
+  t.kind = AdviceKind::kRestrictive;
+  t.origin = AdviceOrigin::kSelfGenerated;
+  t.named_region = learn::RegionSet{{sq.region()}};
+  return t;
+}
+
+std::optional<AdviceText> InputSpecificSource::Next(const AdviceQuery& q) {
+  if (q.round > 0) return std::nullopt;
+  return SentenceFor(q.plan.unadvised.prediction, q.about);
 }
 
 std::vector<CoordinatePlan> PlanWithSource(const CoordinateModel& model, const std::vector<const learn::Example*>& examples,

@@ -57,6 +57,7 @@ struct CentredSquare {
   static CentredSquare Around(const Eigen::Vector3d& p);
   Region region() const;  // the square the sentence names
 };
+// `rng` picks the template; nullptr: the set's first.
 std::string CentredSentence(const CentredSquare& square, Quantity subject, SentenceSet set, Rng* rng);
 
 enum class Direction { kUp, kDown, kLeft, kRight };

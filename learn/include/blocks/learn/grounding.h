@@ -147,7 +147,7 @@ class GroundedAdvice {
   const std::string& reason() const { return reason_; }
   // (F) advice features of the frozen model (empty when the text has no words, or a disjunction).
   const Eigen::VectorXf& features() const { return features_; }
-  bool disjunction() const { return !parts_.empty(); }
+  bool disjunction() const { return disjunction_; }
   // Restrictive advice: P(inside) per point. A point's value does not depend on the others asked
   // with it. Throws std::invalid_argument for corrective advice or a non-finite point.
   std::vector<double> InsideProbability(const std::vector<Eigen::Vector3d>& points) const;
@@ -162,7 +162,8 @@ class GroundedAdvice {
   bool understood_ = false;
   std::string reason_;
   Eigen::VectorXf features_;
-  std::vector<GroundedAdvice> parts_;  // the clauses of a disjunction
+  bool disjunction_ = false;
+  std::vector<GroundedAdvice> parts_;  // the clauses of a disjunction (empty when not understood)
 };
 
 // Grounding of one free-text advice for one point (GroundedAdvice, for `blocks ground` and tests).

@@ -34,6 +34,12 @@ struct TrainConfig {
   // epoch the advised examples are told the direction that moves the model's current unadvised
   // prediction towards gold (DirectionTowards). Their vocabulary is kept.
   const BaselineModel* init[2] = {nullptr, nullptr};
+  // Restrictive advice in training names the gold's quadrant (M4, M5), or (M9) an input-specific
+  // square around the gold coordinate shifted by a uniform random offset of up to `square_jitter`
+  // m in x and z (0: centred on the gold, as the paper's released code trains it), so the square
+  // holds the gold anywhere inside it, as a square centred on a prediction does.
+  bool centred_squares = false;
+  double square_jitter = 0.0;  // m
   // M6: advise exactly the examples whose current prediction lies in the wrong quadrant (as the
   // test-time person does) instead of a random `advice_fraction`.
   bool advise_when_wrong = false;

@@ -48,8 +48,9 @@ struct Advice {
 
 // Reads advice about `about` with the grounding model of its kind. Throws std::invalid_argument
 // naming the text and why when the models cannot use it: they take no advice and have no
-// grounding model for it, the grounding model does not understand it, or restrictive advice for a
-// network that takes none.
+// grounding model for it, the grounding model does not understand typed advice, or restrictive
+// advice for a network that takes none. Generated advice the grounding model does not understand
+// is kept (the network reads its features; it is not followed).
 Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity about);
 
 // Typed text's kind: corrective when learn::IsCorrectiveAdvice, else restrictive.

@@ -37,10 +37,10 @@ std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mod
 CoordinateEval EvaluateCoordinate(const CoordinateModel& model, const learn::Split& split, AdviceSource* source,
                                   const FollowSettings& follow);
 
-// TrainConfig::dev_error for advice models: the model's person (DefaultProtocol), advice where the
-// prediction is wrong, sentences seeded by `seed`; the agent follows the advice when `follow`
-// (restrictive advice with `margin`).
+// TrainConfig::dev_error for advice models: the test-time protocol (a person advises where the
+// prediction is wrong, sentences seeded by `seed`; or M9's squares); the agent follows the advice
+// when `follow` (restrictive advice with `margin`).
 std::function<learn::ErrorSummary(const learn::BaselineModel&, const learn::Split&)> DevSelection(
-    const learn::AdviceSetup& setup, uint64_t seed, bool follow, double margin);
+    const learn::AdviceSetup& setup, Protocol protocol, uint64_t seed, bool follow, double margin);
 
 }  // namespace blocks::agent

@@ -23,8 +23,9 @@ enum class Protocol {
   kCorrective,   // M6: a person says which way to move the prediction where its quadrant is wrong
   kRetry,        // M7: the region classifier's best quadrant; the person may say "retry" once
   kTopTwo,       // M8: the classifier's two best quadrants as one region; nobody is asked
+  kInputSpecific,  // M9: a quadrant-sized square around the network's own prediction; nobody is asked
 };
-const char* ProtocolName(Protocol p);  // "none", "M5", "M6", "M7", "M8"
+const char* ProtocolName(Protocol p);  // "none", "M5", "M6", "M7", "M8", "M9"
 // The names above; "M4" is the M5 person (the model decides how advice enters). Throws
 // std::invalid_argument naming the value and the choices.
 Protocol ParseProtocol(const std::string& name);
@@ -71,6 +72,15 @@ class CorrectivePerson : public AdviceSource {
  private:
   AdviceMode mode_;
   learn::Rng rng_;
+};
+
+// M9: the agent advises itself with the quadrant-sized square around the network's own unadvised
+// prediction, kept on the board (learn::CentredSquare; "The target is in the 80 cm square around
+// x 32, z -41."). Needs a grounding model whose language has the squares.
+class InputSpecificSource : public AdviceSource {
+ public:
+  std::optional<AdviceText> Next(const AdviceQuery& query) override;
+  static AdviceText SentenceFor(const Eigen::Vector3d& centre, learn::Quantity about);
 };
 
 // The protocol a model pair is evaluated with by default: its person (M4, M5: restrictive; M6:

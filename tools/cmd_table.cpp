@@ -1,0 +1,24 @@
+// `blocks table --out DIR [--seeds 3]`: the paper's Tables 1 and 2 (tools/table.h).
+#include "commands.h"
+#include "table.h"
+
+namespace blocks::tools {
+
+void RegisterTable(CLI::App* app) {
+  auto* cmd = app->add_subcommand("table", "Tables 1 and 2 of the paper: trains what is not cached, evaluates every row on test");
+  auto o = std::make_shared<TableOptions>();
+  auto* out = cmd->add_option("--out", o->out, "Output directory (models/ is the cache; table1.json, table2.json, tables.md)");
+  out->required();
+  cmd->add_option("--data", o->data, "Data directory");
+  cmd->add_option("--seeds", o->seeds, "Seeds per model")->check(CLI::Range(1, 10));
+  cmd->add_option("--threads", o->threads, "Threads (2: source and target models train concurrently)")->check(CLI::Range(1, 64));
+  cmd->add_flag("!--no-board", o->board, "Leave out the board-aware variants (M2-board, M5-board)");
+  cmd->add_flag("!--no-train", o->train, "Evaluate only what is cached; fail if a model is missing");
+  cmd->add_option("--epochs", o->epochs, "Smoke tests: every model trains this many epochs (not the recipe)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--grounding-steps", o->grounding_steps, "Smoke tests: every grounding model trains this many steps")
+      ->check(CLI::NonNegativeNumber);
+  cmd->callback([o] { RunTable(*o); });
+}
+
+}  // namespace blocks::tools

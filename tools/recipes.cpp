@@ -1,0 +1,82 @@
+#include "recipes.h"
+
+#include <chrono>
+#include <cstdio>
+#include <memory>
+
+#include "blocks/agent/evaluate.h"
+#include "blocks/learn/model_dir.h"
+#include "blocks/learn/model_io.h"
+#include "cli_util.h"
+
+namespace blocks::tools {
+
+namespace fs = std::filesystem;
+
+learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
+  learn::TrainConfig config = r.config;
+  std::unique_ptr<learn::GroundingModel> grounding;
+  std::unique_ptr<learn::AdviceSetup> advice;
+  learn::BaselineModel init[2];
+  const learn::ModelDir layout(out);
+  if (r.protocol != learn::AdviceProtocol::kNone) {
+    MakeOutputDirectory(out);
+    if (r.protocol == learn::AdviceProtocol::kM5 || r.protocol == learn::AdviceProtocol::kM6) {
+      const auto kind = r.protocol == learn::AdviceProtocol::kM5 ? learn::GroundingKind::kRestrictive : learn::GroundingKind::kCorrective;
+      const char* name = learn::AdviceProtocolName(r.protocol);
+      if (r.grounding.empty())
+        throw std::invalid_argument(std::string(name) + " needs --grounding FILE (a " + learn::GroundingKindName(kind) + " grounding model)");
+      grounding = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(r.grounding));
+      if (grounding->config.kind != kind)
+        throw std::invalid_argument(r.grounding.string() + ": a " + learn::GroundingKindName(grounding->config.kind) +
+                                    " grounding model; " + name + " needs a " + learn::GroundingKindName(kind) + " one");
+      // The frozen grounding model travels with the end-to-end model.
+      learn::SaveGroundingModel(layout.Grounding(kind), *grounding);
+    }
+    if (r.protocol == learn::AdviceProtocol::kM6) {
+      // The paper's first iteration is a trained M2 pair; the second continues it with advice.
+      if (r.init_dir.empty()) throw std::invalid_argument("M6 needs --init DIR (a trained M2 pair to continue)");
+      for (const auto q : learn::kQuantities) {
+        init[static_cast<int>(q)] = learn::LoadBaselineModel(learn::ModelDir(r.init_dir).Model(q));
+        if (init[static_cast<int>(q)].advice != learn::AdviceProtocol::kNone)
+          throw std::invalid_argument(r.init_dir.string() + ": --init takes a model pair trained without advice (M2)");
+        config.init[static_cast<int>(q)] = &init[static_cast<int>(q)];
+      }
+      config.model = init[0].config;
+    } else if (!r.init_dir.empty()) {
+      throw std::invalid_argument("--init continues a trained pair with corrective advice (--protocol M6)");
+    }
+    if (config.centred_squares && (r.protocol != learn::AdviceProtocol::kM5 || !grounding->config.centred_squares))
+      throw std::invalid_argument("--centred-squares trains an M5 model with a grounding model whose language has the "
+                                  "squares (train grounding --centred-squares)");
+    advice = std::make_unique<learn::AdviceSetup>(r.protocol, grounding.get());
+    config.advice = advice.get();
+    config.dev_error = agent::DevSelection(
+        *advice, config.centred_squares ? agent::Protocol::kInputSpecific : agent::DefaultProtocol(r.protocol), config.seed,
+        config.select_with_follow, config.follow_margin);
+  }
+  std::printf("training %s (source and target models): %zu train / %zu dev instructions, %d epochs, seed %llu, "
+              "%d thread(s) -> %s\n",
+              config.name.c_str(), data.train.examples.size(), data.dev.examples.size(), config.epochs,
+              static_cast<unsigned long long>(config.seed), config.threads, out.c_str());
+  std::fflush(stdout);
+  return learn::TrainBaseline(config, data.train, data.dev, out, PrintEpoch);
+}
+
+learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
+                                         const fs::path& file) {
+  if (file.has_parent_path()) MakeOutputDirectory(file.parent_path());
+  const auto t0 = std::chrono::steady_clock::now();
+  const learn::GroundingModel m = learn::TrainGrounding(kind, config, [&](int64_t step, double loss, double acc) {
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("[%s] step %6lld/%d  loss %.5f  train-batch accuracy %.4f  ETA %s\n", learn::GroundingKindName(kind),
+                static_cast<long long>(step), config.steps, loss, acc,
+                FormatDuration(s / static_cast<double>(step) * static_cast<double>(config.steps - step)).c_str());
+    std::fflush(stdout);
+  });
+  learn::SaveGroundingModel(file, m);
+  std::printf("wrote %s\n", file.c_str());
+  return m;
+}
+
+}  // namespace blocks::tools

@@ -1,0 +1,38 @@
+// How a model directory is trained: one function per kind, shared by `blocks train` and
+// `blocks table` (which trains whatever its directory does not hold yet). Every step resumes from
+// its checkpoints.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+#include "blocks/learn/data.h"
+#include "blocks/learn/grounding.h"
+#include "blocks/learn/region_classifier.h"
+#include "blocks/learn/train.h"
+
+namespace blocks::tools {
+
+struct Splits {
+  learn::Split train, dev;
+};
+
+// An end-to-end pair. `protocol` kNone: the baseline (M2, M2-board). M4: advice tokens. M5:
+// restrictive advice read by `grounding` (copied into the directory as the frozen model; with
+// config.centred_squares: input-specific squares, the paper's M9). M6: corrective advice read by
+// `grounding`, continuing the pair in `init_dir`. The epoch is chosen on dev by the matching
+// test-time protocol (agent::DevSelection). Prints one line per epoch.
+struct PairRecipe {
+  learn::TrainConfig config;
+  learn::AdviceProtocol protocol = learn::AdviceProtocol::kNone;
+  std::filesystem::path grounding;  // M5, M6
+  std::filesystem::path init_dir;   // M6
+};
+learn::TrainResult TrainPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out);
+
+// A grounding model written to `file` (atomically; grounding training has no checkpoints, an
+// interrupted run starts again). Prints progress every 500 steps.
+learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
+                                         const std::filesystem::path& file);
+
+}  // namespace blocks::tools

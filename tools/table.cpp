@@ -1,0 +1,351 @@
+#include "table.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "blocks/agent/evaluate.h"
+#include "blocks/agent/models.h"
+#include "blocks/learn/model_dir.h"
+#include "blocks/learn/model_io.h"
+#include "cli_util.h"
+#include "recipes.h"
+
+namespace blocks::tools {
+
+namespace fs = std::filesystem;
+using learn::Quantity;
+using nlohmann::json;
+
+namespace {
+
+// The recipes (docs/RESULTS.md has the choices behind each number).
+constexpr int kRestrictiveGroundingSteps = 100000;
+constexpr int kCorrectiveGroundingSteps = 5000;
+constexpr int kSquaresGroundingSteps = 200000;
+constexpr int kM6Epochs = 30;       // the second iteration
+constexpr double kM9Jitter = 0.0;   // m; see RESULTS (chosen on dev)
+constexpr int kBoardFeatures = 32;
+
+struct MeanSd {
+  double mean = 0, sd = 0;
+};
+MeanSd Stat(const std::vector<double>& v) {
+  MeanSd s;
+  for (double x : v) s.mean += x;
+  s.mean /= static_cast<double>(v.size());
+  if (v.size() > 1) {
+    double sq = 0;
+    for (double x : v) sq += (x - s.mean) * (x - s.mean);
+    s.sd = std::sqrt(sq / static_cast<double>(v.size() - 1));  // sample sd
+  }
+  return s;
+}
+
+// One row of Table 1: a model family, the protocol it is evaluated with, and whether the agent
+// follows its advice.
+struct RowSpec {
+  const char* row;      // the paper's row id
+  const char* variant;  // network, +follow, board-aware network, board-aware +follow
+  const char* family;   // model directory prefix (DIR/models/FAMILY-seedS)
+  agent::Protocol protocol;
+  bool follow;
+  bool regions;  // needs the region classifiers of the seed
+};
+
+class Table {
+ public:
+  explicit Table(const TableOptions& o) : o_(o), models_(o.out / "models") {}
+
+  void Run() {
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto data_dir = ResolveData(o_.data);
+    data_.train = learn::LoadSplit(data_dir, "train");
+    data_.dev = learn::LoadSplit(data_dir, "dev");
+    test_ = learn::LoadSplit(data_dir, "test");
+    TrainAll();
+    const double trained = Since(t0);
+    const json t1 = Table1(), t2 = Table2();
+    learn::WriteFileAtomic(o_.out / "table1.json", t1.dump(2) + "\n");
+    learn::WriteFileAtomic(o_.out / "table2.json", t2.dump(2) + "\n");
+    const std::string md = Markdown(t1, t2);
+    learn::WriteFileAtomic(o_.out / "tables.md", md);
+    std::printf("\n%s\nwrote %s/table1.json, table2.json, tables.md (%s training, %s in all)\n", md.c_str(), o_.out.c_str(),
+                FormatDuration(trained).c_str(), FormatDuration(Since(t0)).c_str());
+  }
+
+ private:
+  static double Since(std::chrono::steady_clock::time_point t) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+  }
+  fs::path Dir(const std::string& family, int seed) const { return models_ / (family + "-seed" + std::to_string(seed)); }
+  fs::path GroundingFile(learn::GroundingKind k) const { return models_ / "grounding" / (std::string(learn::GroundingKindName(k)) + ".blkm"); }
+  fs::path SquaresFile() const { return models_ / "squares" / "restrictive.blkm"; }
+
+  // A step of the recipe: skipped when its output is there.
+  void Step(const std::string& what, bool done, const std::function<void()>& train) {
+    ++step_;
+    if (done) {
+      std::printf("[%d] %s: cached\n", step_, what.c_str());
+      return;
+    }
+    if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
+    std::printf("[%d] %s: training\n", step_, what.c_str());
+    std::fflush(stdout);
+    train();
+  }
+
+  learn::TrainConfig Base(int seed, const char* name) const {
+    learn::TrainConfig c;
+    c.name = name;
+    c.seed = static_cast<uint64_t>(seed);
+    c.threads = o_.threads;
+    if (o_.epochs > 0) c.epochs = o_.epochs;
+    return c;
+  }
+
+  void Pair(const std::string& family, int seed, PairRecipe r) {
+    const fs::path dir = Dir(family, seed);
+    Step(dir.filename().string(), learn::ModelDir(dir).Trained(), [&] { TrainPair(r, data_, dir); });
+  }
+
+  int Steps(int recipe) const { return o_.grounding_steps > 0 ? o_.grounding_steps : recipe; }
+
+  void TrainAll() {
+    learn::GroundingTrainConfig rg;
+    rg.steps = Steps(kRestrictiveGroundingSteps);
+    rg.coordinate_scale = 200;
+    rg.final_lr_fraction = 0.01;
+    Step("restrictive grounding", fs::exists(GroundingFile(learn::GroundingKind::kRestrictive)),
+         [&] { TrainGroundingFile(learn::GroundingKind::kRestrictive, rg, GroundingFile(learn::GroundingKind::kRestrictive)); });
+    learn::GroundingTrainConfig cg;
+    cg.steps = Steps(kCorrectiveGroundingSteps);
+    Step("corrective grounding", fs::exists(GroundingFile(learn::GroundingKind::kCorrective)),
+         [&] { TrainGroundingFile(learn::GroundingKind::kCorrective, cg, GroundingFile(learn::GroundingKind::kCorrective)); });
+    learn::GroundingTrainConfig sg = rg;
+    sg.steps = Steps(kSquaresGroundingSteps);
+    sg.centred_squares = true;
+    Step("input-specific-square grounding", fs::exists(SquaresFile()),
+         [&] { TrainGroundingFile(learn::GroundingKind::kRestrictive, sg, SquaresFile()); });
+    for (int s = 1; s <= o_.seeds; ++s) {
+      Pair("m2", s, {Base(s, "M2"), learn::AdviceProtocol::kNone, {}, {}});
+      if (o_.board) {
+        PairRecipe b{Base(s, "M2-board"), learn::AdviceProtocol::kNone, {}, {}};
+        b.config.model.board_features = kBoardFeatures;
+        Pair("board", s, b);
+      }
+      Pair("m4", s, {Base(s, "M4"), learn::AdviceProtocol::kM4, {}, {}});
+      Pair("m5", s, {Base(s, "M5"), learn::AdviceProtocol::kM5, GroundingFile(learn::GroundingKind::kRestrictive), {}});
+      if (o_.board) {
+        PairRecipe b{Base(s, "M5-board"), learn::AdviceProtocol::kM5, GroundingFile(learn::GroundingKind::kRestrictive), {}};
+        b.config.model.board_features = kBoardFeatures;
+        Pair("m5board", s, b);
+      }
+      PairRecipe m6{Base(s, "M6"), learn::AdviceProtocol::kM6, GroundingFile(learn::GroundingKind::kCorrective), Dir("m2", s)};
+      m6.config.epochs = o_.epochs > 0 ? o_.epochs : kM6Epochs;
+      m6.config.advise_when_wrong = true;
+      Pair("m6", s, m6);
+      PairRecipe m9{Base(s, "M9"), learn::AdviceProtocol::kM5, SquaresFile(), {}};
+      m9.config.centred_squares = true;
+      m9.config.square_jitter = kM9Jitter;
+      Pair("m9", s, m9);
+      const fs::path rd = Dir("regions", s);
+      Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), [&] {
+        learn::RegionTrainConfig rc;
+        rc.seed = static_cast<uint64_t>(s);
+        rc.threads = o_.threads;
+        if (o_.epochs > 0) rc.epochs = o_.epochs;
+        learn::TrainRegionClassifiers(rc, data_.train, data_.dev, rd, PrintRegionEpoch);
+      });
+    }
+  }
+
+  std::vector<RowSpec> Rows() const {
+    using agent::Protocol;
+    std::vector<RowSpec> r = {
+        {"M2", "network", "m2", Protocol::kNone, false, false},
+        {"M4", "network", "m4", Protocol::kRestrictive, false, false},
+        {"M5", "network", "m5", Protocol::kRestrictive, false, false},
+        {"M5", "+follow", "m5", Protocol::kRestrictive, true, false},
+        {"M6", "network", "m6", Protocol::kCorrective, false, false},
+        {"M6", "+follow", "m6", Protocol::kCorrective, true, false},
+        {"M7", "network", "m5", Protocol::kRetry, false, true},
+        {"M7", "+follow", "m5", Protocol::kRetry, true, true},
+        {"M8", "network", "m5", Protocol::kTopTwo, false, true},
+        {"M8", "+follow", "m5", Protocol::kTopTwo, true, true},
+        {"M9", "network", "m9", Protocol::kInputSpecific, false, false},
+        {"M9", "+follow", "m9", Protocol::kInputSpecific, true, false},
+    };
+    if (o_.board) {
+      r.insert(r.begin() + 1, {"M2", "board-aware network", "board", Protocol::kNone, false, false});
+      r.insert(r.begin() + 5, {"M5", "board-aware network", "m5board", Protocol::kRestrictive, false, false});
+      r.insert(r.begin() + 6, {"M5", "board-aware +follow", "m5board", Protocol::kRestrictive, true, false});
+    }
+    return r;
+  }
+
+  static const char* RowName(const std::string& row) {
+    static const std::map<std::string, const char*> kNames = {
+        {"M1", "Bisk et al. (2016)"},        {"M2", "baseline (Bisk et al. 2016)"},
+        {"M4", "restrictive advice, no pre-training"}, {"M5", "4-region restrictive advice"},
+        {"M6", "corrective advice"},         {"M7", "4-region retry advice"},
+        {"M8", "2-region self-generated advice"}, {"M9", "input-specific self-generated advice"}};
+    return kNames.at(row);
+  }
+
+  static json PaperJson(const std::string& row) {
+    const auto p = FindPaperRow(row);
+    return {{"source", {{"median", p->source_median}, {"mean", p->source_mean}}},
+            {"target", {{"median", p->target_median}, {"mean", p->target_mean}}}};
+  }
+
+  json Table1() const {
+    json rows = json::array();
+    rows.push_back({{"row", "M1"}, {"variant", "paper"}, {"name", RowName("M1")}, {"paper", PaperJson("M1")}, {"ours", nullptr}});
+    for (const RowSpec& spec : Rows()) {
+      std::map<std::string, std::vector<double>> v;  // source.median, ...
+      std::vector<double> advised, retries;
+      for (int s = 1; s <= o_.seeds; ++s) {
+        agent::LoadOptions lo;
+        if (spec.regions) lo.regions_dir = Dir("regions", s).string();
+        const agent::ModelSet models = agent::ModelSet::Load(Dir(spec.family, s), lo);
+        agent::FollowSettings follow;
+        follow.enabled = spec.follow;
+        agent::CoordinateEval ev[2];
+        int retried = 0;
+        for (const auto q : learn::kQuantities) {
+          const auto coordinate = models.Coordinate(q);
+          const auto source = agent::MakeAdviceSource(spec.protocol, agent::AdviceMode::kWhenWrong, q == Quantity::kSource ? 1 : 2, coordinate);
+          ev[static_cast<int>(q)] = agent::EvaluateCoordinate(coordinate, test_, source.get(), follow);
+          if (const auto* retry = dynamic_cast<const agent::RetrySource*>(source.get())) retried += retry->retries();
+        }
+        for (const auto q : learn::kQuantities) {
+          const auto& e = ev[static_cast<int>(q)].error;
+          v[std::string(learn::QuantityName(q)) + ".median"].push_back(e.median);
+          v[std::string(learn::QuantityName(q)) + ".mean"].push_back(e.mean);
+        }
+        int any = 0;
+        for (size_t i = 0; i < test_.examples.size(); ++i) any += ev[0].plans[i].advised() || ev[1].plans[i].advised();
+        advised.push_back(any);
+        retries.push_back(retried);
+      }
+      json ours;
+      for (const char* q : {"source", "target"}) {
+        const MeanSd med = Stat(v[std::string(q) + ".median"]), mean = Stat(v[std::string(q) + ".mean"]);
+        ours[q] = {{"median", med.mean}, {"mean", mean.mean}, {"median_sd", med.sd}, {"mean_sd", mean.sd},
+                   {"per_seed", {{"median", v[std::string(q) + ".median"]}, {"mean", v[std::string(q) + ".mean"]}}}};
+      }
+      json row = {{"row", spec.row}, {"variant", spec.variant}, {"name", RowName(spec.row)}, {"paper", PaperJson(spec.row)},
+                  {"ours", ours}, {"advised", Stat(advised).mean}, {"seeds", o_.seeds}};
+      if (spec.protocol == agent::Protocol::kRetry) row["retries"] = Stat(retries).mean;
+      rows.push_back(row);
+      std::printf("%-4s %-22s source %.2f / %.2f  target %.2f / %.2f  advised %.0f\n", spec.row, spec.variant,
+                  ours["source"]["median"].get<double>(), ours["source"]["mean"].get<double>(),
+                  ours["target"]["median"].get<double>(), ours["target"]["mean"].get<double>(), Stat(advised).mean);
+      std::fflush(stdout);
+    }
+    return {{"split", "test"}, {"n", test_.examples.size()}, {"rows", rows}};
+  }
+
+  json Table2() const {
+    std::vector<const learn::Example*> exs;
+    for (const auto& ex : test_.examples) exs.push_back(&ex);
+    std::map<std::string, std::vector<double>> acc;  // "A1.source", ...
+    for (int s = 1; s <= o_.seeds; ++s) {
+      const agent::ModelSet m2 = agent::ModelSet::Load(Dir("m2", s));
+      for (const auto q : learn::kQuantities) {
+        const auto classifier = learn::LoadRegionClassifier(learn::ModelDir(Dir("regions", s)).RegionClassifier(q));
+        const auto probs = learn::QuadrantProbabilities(classifier, exs);
+        const auto own = agent::PredictUnadvised(m2.Coordinate(q), exs);
+        int a1 = 0, a2 = 0, a3 = 0;
+        for (size_t i = 0; i < exs.size(); ++i) {
+          const Eigen::Vector3d& gold = learn::Gold(*exs[i], q);
+          const auto ranked = learn::RankedQuadrants(probs[i]);
+          a1 += ranked[0].first == learn::QuadrantOf(gold);
+          a2 += ranked[0].first == learn::QuadrantOf(gold) || ranked[1].first == learn::QuadrantOf(gold);
+          a3 += learn::CentredSquare::Around(own[i].prediction).region().Contains(gold);
+        }
+        const double n = static_cast<double>(exs.size());
+        const std::string side = learn::QuantityName(q);
+        acc["A1." + side].push_back(a1 / n);
+        acc["A2." + side].push_back(a2 / n);
+        acc["A3." + side].push_back(a3 / n);
+      }
+    }
+    struct Paper {
+      const char* row;
+      const char* name;
+      double source, target;
+    };
+    const Paper paper[] = {{"A1", "4 regions, top-1", 0.47, 0.40},
+                           {"A2", "4 regions, top-2", 0.73, 0.70},
+                           {"A3", "4 regions, input-specific (a square around M2's prediction)", 0.67, 0.62}};
+    json rows = json::array();
+    for (const Paper& p : paper) {
+      const MeanSd s = Stat(acc[std::string(p.row) + ".source"]), t = Stat(acc[std::string(p.row) + ".target"]);
+      rows.push_back({{"row", p.row},
+                      {"name", p.name},
+                      {"paper", {{"source", p.source}, {"target", p.target}}},
+                      {"ours", {{"source", s.mean}, {"target", t.mean}, {"source_sd", s.sd}, {"target_sd", t.sd},
+                                {"per_seed", {{"source", acc[std::string(p.row) + ".source"]}, {"target", acc[std::string(p.row) + ".target"]}}}}},
+                      {"seeds", o_.seeds}});
+    }
+    return {{"split", "test"}, {"n", test_.examples.size()}, {"rows", rows}};
+  }
+
+  static std::string Markdown(const json& t1, const json& t2) {
+    std::ostringstream md;
+    char buf[512];
+    md << "## Table 1 (test, " << t1["n"] << " instructions; block lengths; ours: mean ± sd over seeds)\n\n"
+       << "| row | variant | source median (paper / ours) | source mean | target median | target mean | advised |\n"
+       << "| --- | --- | --- | --- | --- | --- | --- |\n";
+    for (const auto& r : t1["rows"]) {
+      std::string cells;
+      for (const char* q : {"source", "target"})
+        for (const char* k : {"median", "mean"}) {
+          const double paper = r["paper"][q][k];
+          if (r["ours"].is_null()) {
+            std::snprintf(buf, sizeof buf, " %.2f / — |", paper);
+          } else {
+            std::snprintf(buf, sizeof buf, " %.2f / %.2f ± %.2f |", paper, r["ours"][q][k].get<double>(),
+                          r["ours"][q][std::string(k) + "_sd"].get<double>());
+          }
+          cells += buf;
+        }
+      std::string advised = r.contains("advised") ? std::to_string(static_cast<int>(std::lround(r["advised"].get<double>()))) : "";
+      if (r.contains("retries")) advised += " (retries " + std::to_string(static_cast<int>(std::lround(r["retries"].get<double>()))) + ")";
+      md << "| " << r["row"].get<std::string>() << " " << r["name"].get<std::string>() << " | " << r["variant"].get<std::string>()
+         << " |" << cells << " " << advised << " |\n";
+    }
+    md << "\n## Table 2 (test; accuracy of self-generated advice, paper / ours)\n\n| row | source | target |\n| --- | --- | --- |\n";
+    for (const auto& r : t2["rows"]) {
+      std::snprintf(buf, sizeof buf, "| %s %s | %.0f%% / %.1f%% ± %.1f | %.0f%% / %.1f%% ± %.1f |\n", r["row"].get<std::string>().c_str(),
+                    r["name"].get<std::string>().c_str(), 100 * r["paper"]["source"].get<double>(),
+                    100 * r["ours"]["source"].get<double>(), 100 * r["ours"]["source_sd"].get<double>(),
+                    100 * r["paper"]["target"].get<double>(), 100 * r["ours"]["target"].get<double>(),
+                    100 * r["ours"]["target_sd"].get<double>());
+      md << buf;
+    }
+    return md.str();
+  }
+
+  TableOptions o_;
+  fs::path models_;
+  Splits data_;
+  learn::Split test_;
+  int step_ = 0;
+};
+
+}  // namespace
+
+void RunTable(const TableOptions& options) {
+  if (options.seeds < 1) throw std::invalid_argument("--seeds must be at least 1");
+  const DirectoryLock lock(options.out);  // two tables on one folder would train the same models twice
+  Table(options).Run();
+}
+
+}  // namespace blocks::tools

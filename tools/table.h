@@ -1,0 +1,27 @@
+// `blocks table`: the paper's Tables 1 and 2 from nothing. Trains every model the rows need that
+// DIR/models/ does not hold yet (each step resumable), evaluates every row on test with the
+// epochs chosen on dev, and writes DIR/table1.json, DIR/table2.json and DIR/tables.md with the
+// paper's number beside ours.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+namespace blocks::tools {
+
+struct TableOptions {
+  std::filesystem::path out;
+  std::string data;
+  int seeds = 3;
+  int threads = 2;
+  bool board = true;  // the board-aware variants (M2-board, M5-board)
+  bool train = true;  // false: evaluate what is cached, refuse to train
+  // Smoke tests only (the numbers are then not the recipe's): every pair and classifier trains
+  // this many epochs, every grounding model this many steps; 0 = the recipe.
+  int epochs = 0;
+  int grounding_steps = 0;
+};
+
+void RunTable(const TableOptions& options);
+
+}  // namespace blocks::tools
