@@ -38,3 +38,9 @@ blocks_test(test_scenes tools/test_scenes.cpp ${PROJECT_SOURCE_DIR}/tools/scene_
 
 set(BLOCKS_TEST_LIBS blocks_agent)
 blocks_test(test_agent tools/agent/test_agent.cpp)
+
+set(BLOCKS_TEST_LIBS "")
+blocks_test(test_reliability tools/test_reliability.cpp)
+add_dependencies(test_reliability blocks)
+target_link_libraries(test_reliability PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(test_reliability PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")

@@ -1,8 +1,12 @@
 #include "cli_util.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/file.h>
 #include <unistd.h>
+
+#include <cerrno>
+#include <cstdlib>
 
 #include <array>
 #include <cmath>
@@ -55,6 +59,51 @@ DirectoryLock::DirectoryLock(const fs::path& dir) {
 
 DirectoryLock::~DirectoryLock() {
   if (fd_ >= 0) ::close(fd_);  // releases the lock
+}
+
+namespace {
+
+bool ProcessAlive(long pid) { return pid > 0 && (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM); }
+
+// DIR.tmp.PID and DIR.old.PID of processes that are gone.
+void RemoveStaleSiblings(const fs::path& dir) {
+  const fs::path parent = dir.has_parent_path() ? dir.parent_path() : fs::path(".");
+  const std::string name = dir.filename().string();
+  std::error_code ec;
+  if (!fs::is_directory(parent, ec)) return;
+  for (const auto& e : fs::directory_iterator(parent, ec)) {
+    const std::string f = e.path().filename().string();
+    for (const char* kind : {".tmp.", ".old."}) {
+      const std::string prefix = name + kind;
+      if (f.rfind(prefix, 0) != 0) continue;
+      char* end = nullptr;
+      const long pid = std::strtol(f.c_str() + prefix.size(), &end, 10);
+      if (end != nullptr && *end == '\0' && !ProcessAlive(pid)) fs::remove_all(e.path(), ec);
+    }
+  }
+}
+
+}  // namespace
+
+void WriteFolderAtomically(const fs::path& dir, const std::string& marker, const std::function<void(const fs::path&)>& write) {
+  RemoveStaleSiblings(dir);
+  std::error_code ec;
+  if (fs::exists(dir) && (!fs::is_directory(dir) || (!fs::is_empty(dir, ec) && !fs::exists(dir / marker))))
+    throw std::runtime_error(dir.string() + " exists and is not an output folder of this command (no " + marker +
+                             "); give a new or empty --out");
+  const std::string pid = std::to_string(::getpid());
+  const fs::path tmp = dir.string() + ".tmp." + pid, old = dir.string() + ".old." + pid;
+  fs::remove_all(tmp, ec);
+  MakeOutputDirectory(tmp);
+  try {
+    write(tmp);
+  } catch (...) {
+    fs::remove_all(tmp, ec);
+    throw;
+  }
+  if (fs::exists(dir)) fs::rename(dir, old);
+  fs::rename(tmp, dir);
+  fs::remove_all(old, ec);
 }
 
 void PrintEpoch(const learn::ProgressEvent& ev) {

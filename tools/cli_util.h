@@ -2,6 +2,7 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 
@@ -34,6 +35,14 @@ class DirectoryLock {
  private:
   int fd_ = -1;
 };
+
+// Writes a whole folder at once: `write` fills a temporary sibling (DIR.tmp.PID), which then
+// replaces DIR (an existing DIR is moved aside to DIR.old.PID and removed), so an interrupted run
+// leaves the old folder or the new one, never a mix. An existing DIR must hold `marker` (it is a
+// folder of ours) or be empty; otherwise it is refused, naming it. Leftovers of killed runs
+// (siblings DIR.tmp.P / DIR.old.P of processes no longer running) are removed first.
+void WriteFolderAtomically(const std::filesystem::path& dir, const std::string& marker,
+                           const std::function<void(const std::filesystem::path& tmp)>& write);
 
 // One line per training epoch (train baseline/advice, table, demo).
 void PrintEpoch(const learn::ProgressEvent& ev);

@@ -1,4 +1,5 @@
 // `blocks train grounding`, `blocks ground`, `blocks eval-grounding`.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <sstream>
@@ -74,13 +75,17 @@ void RunGround(const GroundOpts& o) {
   if (kinds.empty()) throw std::runtime_error(o.models + ": no restrictive.blkm or corrective.blkm");
   // Restrictive advice names regions; corrective advice names directions. Try the kind whose
   // words the advice uses: a direction word alone ("move down") is corrective.
+  // The kind the words say (a direction and no region word: corrective), unless --kind is given.
+  if (o.kind.empty()) {
+    const std::string said = learn::IsCorrectiveAdvice(o.advice) ? "corrective" : "restrictive";
+    if (std::find(kinds.begin(), kinds.end(), said) == kinds.end())
+      throw std::runtime_error(o.models + ": \"" + o.advice + "\" is " + said + " advice and there is no " + said + ".blkm");
+    kinds = {said};
+  }
   for (const auto& k : kinds) {
     const auto m = learn::LoadGroundingModel(learn::ModelDir(o.models).Grounding(KindOf(k)));
     const auto r = learn::Ground(m, o.advice, p);
-    if (!r.understood) {
-      std::printf("%s: not understood: %s\n", k.c_str(), r.reason.c_str());
-      continue;
-    }
+    if (!r.understood) throw std::invalid_argument(k + " advice \"" + o.advice + "\" not understood: " + r.reason);
     if (m.config.kind == learn::GroundingKind::kRestrictive)
       std::printf("%s: P(point inside the advised region) = %.4f%s%s\n", k.c_str(), r.inside_probability,
                   r.reason.empty() ? "" : "; ", r.reason.c_str());
@@ -110,8 +115,11 @@ void RegisterAdvice(CLI::App* app) {
   tg->add_option("--final-lr", o->config.final_lr_fraction, "Final learning rate as a fraction of the first (linear decay)")
       ->check(CLI::Range(0.0, 1.0));
   tg->add_option("--eval-points", o->eval_points, "Points for the final accuracy")->check(CLI::PositiveNumber);
+  tg->add_option("--points-per-sentence", o->config.points_per_sentence, "Points per sentence in a step")->check(CLI::Range(2, 1024));
   tg->add_flag("--centred-squares", o->config.centred_squares,
                "Restrictive: the language also names input-specific squares by their centre (M9)");
+  tg->add_option("--square-step", o->config.square_step_cm, "With --centred-squares: the centres' grid (cm, a divisor of 40)")
+      ->check(CLI::IsMember({1, 2, 4, 5, 8, 10, 20, 40}));
   tg->callback([o] { RunTrainGrounding(*o); });
 
   auto* g = app->add_subcommand("ground", "Ground one advice sentence at one point");

@@ -142,7 +142,6 @@ void RunDemo(const DemoOptions& o) {
       req.context.name = "test move " + std::to_string(i) + " " + r.label;
       if (r.advised) req.advice.push_back(correct);
       const fs::path d = fs::path(o.out) / ("move" + std::to_string(i) + "_" + r.label);
-      MakeOutputDirectory(d);
       const agent::MoveRecord rec = WriteEpisodeFolder(renderer, agent::RunEpisode(*r.models, req, follow), ro, d);
       std::printf("%-22s %-18s %8.2f %8.2f %10.2f %6d\n", d.filename().c_str(), r.label,
                   rec.ModelError(learn::Quantity::kSource), rec.ModelError(learn::Quantity::kTarget),

@@ -60,7 +60,6 @@ void RunEpisodeCommand(const EpisodeOpts& o) {
   }
   agent::FollowSettings follow;
   follow.enabled = !o.no_follow;
-  MakeOutputDirectory(o.out);
   const agent::EpisodeResult e = agent::RunEpisode(models, req, follow);
   render::Renderer renderer;
   render::RenderOptions ro;
@@ -82,7 +81,7 @@ void RegisterEpisode(CLI::App* app) {
   auto o = std::make_shared<EpisodeOpts>();
   cmd->add_option("--models", o->models, "Model directory (source.blkm, target.blkm[, restrictive.blkm])")->required();
   cmd->add_option("--scene", o->scene, "Scene file");
-  cmd->add_option("--instruction", o->instruction, "Instruction text (default: the scene's or the data's)");
+  auto* instruction = cmd->add_option("--instruction", o->instruction, "Instruction text (default: the scene's or the data's)");
   cmd->add_option("--data", o->data, "Data directory");
   cmd->add_option("--split", o->split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
   cmd->add_option("--index", o->index, "Instruction index in the split")->check(CLI::NonNegativeNumber);
@@ -95,7 +94,11 @@ void RegisterEpisode(CLI::App* app) {
   cmd->add_option("--view", o->view, "top or perspective")->check(CLI::IsMember({"top", "perspective"}));
   cmd->add_option("--size", o->size, "Image side in px")->check(CLI::Range(16, 4096));
   cmd->add_option("--out", o->out, "Output directory")->required();
-  cmd->callback([o] { RunEpisodeCommand(*o); });
+  cmd->callback([o, instruction] {
+    if (instruction->count() > 0 && o->instruction.find_first_not_of(" \t\r\n") == std::string::npos)
+      throw std::invalid_argument("--instruction is empty");
+    RunEpisodeCommand(*o);
+  });
 }
 
 }  // namespace blocks::tools

@@ -140,7 +140,10 @@ void RunInteractive(const InteractiveOpts& o) {
           continue;
         }
         case agent::LineKind::kInstruction:
+          if (!session.has_instruction() && session.ReadsLikeAdvice(line))
+            std::printf("this reads like advice, but there is no instruction yet: taken as the instruction\n");
           session.SetInstruction(line);
+          std::printf("instruction: %s\n", session.instruction().c_str());
           print_prediction();
           continue;
       }

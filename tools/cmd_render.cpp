@@ -5,6 +5,7 @@
 
 #include "blocks/render/renderer.h"
 #include "blocks/sim/render_scene.h"
+#include "blocks/sim/simulator.h"
 #include "cli_util.h"
 #include "commands.h"
 #include "scene_file.h"
@@ -45,6 +46,12 @@ void AddSourceOptions(CLI::App* cmd, SceneSource* s) {
 render::Scene MakeScene(const SceneFile& sf) {
   std::vector<sim::Vec3> positions;
   for (const auto& b : sf.blocks) positions.push_back({b[0], b[1], b[2]});
+  // The board the simulator would accept (no overlaps, on the table), as `episode` checks it.
+  try {
+    sim::ValidateBlocks(sim::WorldModel{}, positions);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument((sf.name.empty() ? std::string("scene") : sf.name) + ": " + e.what());
+  }
   render::Scene scene;
   sim::FillRenderScene(sim::WorldModel{}, sim::StateFromPositions(positions), -1, &scene);
   for (size_t i = 0; i < sf.colours.size() && i < scene.blocks.size(); ++i)

@@ -96,6 +96,16 @@ void WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const
   std::printf("wrote %s/summary.json and %s/error_cdf.png\n", dir.c_str(), dir.c_str());
 }
 
+json ReadRunJson(const fs::path& file) {
+  std::ifstream in(file);
+  if (!in) throw std::runtime_error(file.string() + ": cannot read");
+  try {
+    return json::parse(in);
+  } catch (const json::exception& e) {
+    throw std::runtime_error(file.string() + ": not a run description: " + e.what());
+  }
+}
+
 std::pair<int, int> ParseShard(const std::string& s) {
   int i = -1, n = -1;
   char slash = 0;
@@ -115,25 +125,31 @@ void RunSimulate(const SimulateOpts& o) {
     throw std::invalid_argument(o.models + ": --protocol " + o.protocol + " needs models trained for it (these: " +
                                 learn::AdviceProtocolName(models.advice()) + ")");
   const learn::Split split = learn::LoadSplit(ResolveData(o.data), o.split);
-  MakeOutputDirectory(o.out);
+  // One run per folder: a second one would write every episode again.
+  const DirectoryLock folder_lock(o.out);
   agent::FollowSettings follow;
   // Following needs the restrictive grounding model (M5 has it; M4 does not).
   follow.enabled = protocol != agent::Protocol::kNone && !o.no_follow &&
                    (protocol == agent::Protocol::kCorrective ? models.corrective() : models.restrictive()) != nullptr;
   json meta = {{"models", fs::absolute(o.models).lexically_normal().string()}, {"split", o.split},
                      {"protocol", o.protocol}, {"shard", o.shard}, {"images", o.images},
-                     {"follow", follow.enabled}};
+                     {"follow", follow.enabled},
+                     // The run's identity: a resume must be of the same models and data.
+                     {"model_fingerprints", models.Fingerprint()}, {"data_crc32", split.checksum},
+                     {"split_size", split.examples.size()}};
   if (!o.regions.empty()) meta["regions"] = fs::absolute(o.regions).lexically_normal().string();
   const fs::path meta_file = fs::path(o.out) / "run.json";
+  const fs::path lines = fs::path(o.out) / "episodes.jsonl";
   if (fs::exists(meta_file)) {
-    std::ifstream in(meta_file);
-    const json old = json::parse(in);
+    const json old = ReadRunJson(meta_file);
     if (old != meta)
-      throw std::runtime_error(o.out + " holds another run (" + old.dump() + "); use a fresh --out directory");
+      throw std::runtime_error(o.out + " holds another run (" + old.dump() + ", this one is " + meta.dump() +
+                               "); use a fresh --out directory");
   } else {
+    if (fs::exists(lines))
+      throw std::runtime_error(lines.string() + " was not written by simulate (no run.json beside it); use a fresh --out directory");
     learn::WriteFileAtomic(meta_file, meta.dump(2) + "\n");
   }
-  const fs::path lines = fs::path(o.out) / "episodes.jsonl";
   std::vector<agent::MoveRecord> done = ReadEpisodes(lines, true);
   std::set<int> have;
   for (const auto& e : done) have.insert(e.index);
@@ -232,28 +248,44 @@ void RunSimulate(const SimulateOpts& o) {
 struct MergeOpts {
   std::vector<std::string> shards;
   std::string out;
+  bool allow_partial = false;
 };
 
 void RunMerge(const MergeOpts& o) {
   std::map<int, agent::MoveRecord> by_index;
+  std::map<int, std::string> from;  // index -> shard directory
   json meta;
   for (const auto& d : o.shards) {
+    const fs::path run = fs::path(d) / "run.json";
+    if (!fs::exists(run)) throw std::runtime_error(d + ": no run.json (not a simulate output directory)");
+    json m = ReadRunJson(run);
+    m.erase("shard");
+    m.erase("episodes_per_s_last_run");
+    if (!meta.is_null() && m != meta) throw std::runtime_error(d + ": a run of other models, split, data or protocol");
+    meta = m;
     for (auto& e : ReadEpisodes(fs::path(d) / "episodes.jsonl", false)) {
       const int i = e.index;
-      auto it = by_index.find(i);
-      if (it != by_index.end() &&
-          (it->second.source.prediction != e.source.prediction || it->second.target.prediction != e.target.prediction))
-        throw std::runtime_error(d + ": episode " + std::to_string(i) + " differs from another shard's");
+      if (const auto it = from.find(i); it != from.end())
+        throw std::runtime_error(d + ": episode " + std::to_string(i) + " is also in " + it->second +
+                                 " (a shard given twice, or two runs of one shard)");
+      from[i] = d;
       by_index[i] = std::move(e);
     }
-    std::ifstream in(fs::path(d) / "run.json");
-    if (!in) throw std::runtime_error(d + ": no run.json (not a simulate output directory)");
-    json m = json::parse(in);
-    m.erase("shard");
-    if (!meta.is_null() && m != meta) throw std::runtime_error(d + ": a run of other models, split or protocol");
-    meta = m;
   }
-  MakeOutputDirectory(o.out);
+  // Every episode of the split exactly once.
+  const int n = meta.value("split_size", -1);
+  std::vector<int> missing;
+  for (int i = 0; i < n; ++i)
+    if (!by_index.count(i)) missing.push_back(i);
+  if (n < 0 || !missing.empty()) {
+    std::string msg = n < 0 ? std::string("the shards do not say how large their split is (run.json of an older simulate)")
+                            : std::to_string(missing.size()) + " of " + std::to_string(n) + " episodes are missing (first: " +
+                                  std::to_string(missing.front()) + "): a shard is incomplete or was not given";
+    if (!o.allow_partial) throw std::runtime_error(msg + "; finish the shards, or --allow-partial");
+    std::fprintf(stderr, "blocks: warning: %s; merging %zu episodes anyway (--allow-partial)\n", msg.c_str(), by_index.size());
+    meta["partial"] = true;
+  }
+  const DirectoryLock folder_lock(o.out);
   std::string all;
   std::vector<agent::MoveRecord> eps;
   for (auto& [i, e] : by_index) {
@@ -288,6 +320,7 @@ void RegisterSimulate(CLI::App* app) {
   auto m = std::make_shared<MergeOpts>();
   merge->add_option("shards", m->shards, "Shard output directories")->required();
   merge->add_option("--out", m->out, "Merged output directory")->required();
+  merge->add_flag("--allow-partial", m->allow_partial, "Merge even when episodes are missing (with a warning)");
   merge->callback([m] { RunMerge(*m); });
 }
 

@@ -3,6 +3,7 @@
 #include <cstdio>
 
 #include "blocks/learn/model_io.h"
+#include "cli_util.h"
 
 namespace blocks::tools {
 
@@ -43,10 +44,12 @@ agent::MoveRecord WriteEpisodeFolder(render::Renderer& renderer, const agent::Ep
   const EpisodeImages im = RenderEpisode(renderer, e, options);
   agent::MoveRecord r = e.record;
   for (const char* f : {"before.png", "after.png", "episode.png"}) r.images.push_back((dir / f).string());
-  render::WritePng(r.images[0], im.before, im.text);
-  render::WritePng(r.images[1], im.after, im.text);
-  render::WritePng(r.images[2], render::SideBySide({im.before, im.after}), im.text);
-  learn::WriteFileAtomic(dir / "episode.json", agent::ToJson(r).dump(2) + "\n");
+  WriteFolderAtomically(dir, "episode.json", [&](const std::filesystem::path& tmp) {
+    render::WritePng(tmp / "before.png", im.before, im.text);
+    render::WritePng(tmp / "after.png", im.after, im.text);
+    render::WritePng(tmp / "episode.png", render::SideBySide({im.before, im.after}), im.text);
+    learn::WriteFileAtomic(tmp / "episode.json", agent::ToJson(r).dump(2) + "\n");
+  });
   return r;
 }
 

@@ -24,7 +24,7 @@ EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResu
                             const render::RenderOptions& options);
 
 // An episode's folder: before.png, after.png, episode.png (side by side) and episode.json (the
-// record, naming its images). Returns the record as written.
+// record, naming its images), written whole (WriteFolderAtomically). Returns the record as written.
 agent::MoveRecord WriteEpisodeFolder(render::Renderer& renderer, const agent::EpisodeResult& episode,
                                      const render::RenderOptions& options, const std::filesystem::path& dir);
 

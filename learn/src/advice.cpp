@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <set>
 #include <stdexcept>
 
@@ -59,15 +60,56 @@ bool IsCorrectiveAdvice(const std::string& text) {
   static const std::set<std::string> kRegionWords = {"in",     "half",  "part",  "area",  "region", "quadrant",
                                                       "corner", "side",  "upper", "lower", "top",    "bottom"};
   bool direction = false;
-  for (const auto& t : Tokenize(text)) {
+  for (const auto& t : TokenizeAdvice(text)) {
     if (kRegionWords.count(t)) return false;
     direction |= kDirections.count(t) > 0;
   }
   return direction;
 }
 
+std::optional<std::string> RefusedAdvice(const std::string& text) {
+  const auto t = TokenizeAdvice(text);
+  static const std::set<std::string> kNegations = {"not", "no", "never", "nowhere", "except", "outside", "without",
+                                                   "neither", "nor", "anywhere"};
+  static const std::set<std::string> kContracted = {"isn", "doesn", "aren", "won", "can", "don", "wasn", "shouldn", "couldn"};
+  for (size_t i = 0; i < t.size(); ++i) {
+    const bool contraction = i + 2 < t.size() && kContracted.count(t[i]) && t[i + 1] == "'" && t[i + 2] == "t";
+    if (kNegations.count(t[i]) || contraction)
+      return "it negates (\"" + (contraction ? t[i] + "'t" : t[i]) +
+             "\"): advice says where the block or target is, or which way to move it";
+  }
+  // Region mentions: runs of region words ("upper left", "left half"), top/bottom read as upper/lower.
+  static const std::map<std::string, std::string> kRegionWords = {{"upper", "upper"}, {"top", "upper"}, {"lower", "lower"},
+                                                                  {"bottom", "lower"}, {"left", "left"}, {"right", "right"},
+                                                                  {"up", "up"}, {"down", "down"}};
+  std::set<std::string> mentions;
+  std::string run;
+  auto close = [&] {
+    if (!run.empty()) mentions.insert(run);
+    run.clear();
+  };
+  for (const auto& w : t) {
+    const auto it = kRegionWords.find(w);
+    if (it == kRegionWords.end()) {
+      close();
+      continue;
+    }
+    run += (run.empty() ? "" : " ") + it->second;
+  }
+  close();
+  const bool choice = std::find(t.begin(), t.end(), "or") != t.end();
+  if (mentions.size() >= 2 && !choice) {
+    std::string names;
+    for (const auto& m : mentions) names += (names.empty() ? "" : ", ") + m;
+    const bool directions = IsCorrectiveAdvice(text);
+    return std::string(directions ? "it names two directions (" : "it names two regions (") + names +
+           (directions ? "): say one" : "): say one, or join them with \"or\"");
+  }
+  return std::nullopt;
+}
+
 AdviceSubjectReading ReadAdviceSubject(const std::string& text) {
-  const auto t = Tokenize(text);
+  const auto t = TokenizeAdvice(text);
   auto has = [&](const char* w) { return std::find(t.begin(), t.end(), w) != t.end(); };
   AdviceSubjectReading r;
   if (has("target")) {
@@ -144,7 +186,7 @@ Direction DirectionTowards(const Eigen::Vector3d& from, const Eigen::Vector3d& g
 
 std::optional<Direction> DirectionOf(const std::string& text) {
   std::optional<Direction> found;
-  for (const auto& t : Tokenize(text))
+  for (const auto& t : TokenizeAdvice(text))
     for (int d = 0; d < kNumDirections; ++d)
       if (t == DirectionWord(static_cast<Direction>(d))) {
         if (found && *found != static_cast<Direction>(d)) return std::nullopt;
@@ -178,11 +220,12 @@ std::vector<std::string> AllRestrictiveSentences(SentenceSet set) {
   return out;
 }
 
-CentredSquare CentredSquare::Around(const Eigen::Vector3d& p) {
+CentredSquare CentredSquare::Around(const Eigen::Vector3d& p, int step_cm) {
+  if (step_cm < 1 || 40 % step_cm != 0) throw std::invalid_argument("square grid step " + std::to_string(step_cm) + " cm (a divisor of 40)");
   const Region r = PointCentredRegion(p);
-  CentredSquare s;
-  s.x_cm = static_cast<int>(std::lround(50 * (r.x_min + r.x_max)));  // centre in cm
-  s.z_cm = static_cast<int>(std::lround(50 * (r.z_min + r.z_max)));
+  CentredSquare s;  // the centre in cm, on the grid
+  s.x_cm = step_cm * static_cast<int>(std::lround(50 * (r.x_min + r.x_max) / step_cm));
+  s.z_cm = step_cm * static_cast<int>(std::lround(50 * (r.z_min + r.z_max) / step_cm));
   return s;
 }
 
@@ -206,7 +249,7 @@ std::string CentredSentence(const CentredSquare& square, Quantity subject, Sente
   return t;
 }
 
-std::vector<std::string> CentredVocabularySentences(SentenceSet set) {
+std::vector<std::string> CentredVocabularySentences(SentenceSet set, int step_cm) {
   std::vector<std::string> out;
   for (const auto& t : set == SentenceSet::kTrain ? kCentredTrain : kCentredTest)
     for (const char* subject : {"block", "target"}) {
@@ -217,7 +260,7 @@ std::vector<std::string> CentredVocabularySentences(SentenceSet set) {
       out.push_back(f);
     }
   std::string numbers;
-  for (int v = 0; v <= 40; ++v) numbers += std::to_string(v) + " ";
+  for (int v = 0; v <= 40; v += step_cm) numbers += std::to_string(v) + " ";
   out.push_back(numbers);
   return out;
 }

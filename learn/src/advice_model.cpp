@@ -73,7 +73,7 @@ void AdviceSetup::AddSentences(const Vocabulary& vocabulary, const std::vector<s
     } else {
       auto& tokens = batch->tokens[static_cast<size_t>(b)];
       tokens.push_back(vocabulary.Id(kAdviceSeparator));
-      for (int id : vocabulary.Encode(Tokenize(s))) tokens.push_back(id);
+      for (int id : vocabulary.Encode(TokenizeAdvice(s))) tokens.push_back(id);
     }
   }
 }

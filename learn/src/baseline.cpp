@@ -323,6 +323,9 @@ void BaselinePredictor::Run(const std::vector<const Example*>& examples, const D
 
 Example ExampleFor(const World& world, const std::string& instruction) {
   if (instruction.find_first_not_of(" \t\r\n") == std::string::npos) throw std::invalid_argument("empty instruction");
+  if (instruction.size() > kMaxInstructionChars)
+    throw std::invalid_argument("the instruction has " + std::to_string(instruction.size()) + " characters (at most " +
+                                std::to_string(kMaxInstructionChars) + ")");
   for (int k = 0; k < world.num_blocks; ++k)
     if (!world.xyz.col(k).allFinite())
       throw std::invalid_argument("block " + std::to_string(k) + " has a non-finite coordinate");

@@ -33,7 +33,13 @@ std::string ReadMaybeGzip(const fs::path& file) {
     if (n == 0) break;
     out.append(buf, static_cast<size_t>(n));
   }
-  gzclose(gz);
+  // A stream cut short reads like a short file; zlib tells them apart at the end.
+  int err = Z_OK;
+  const std::string msg = gzerror(gz, &err);
+  const int closed = gzclose(gz);
+  if ((err != Z_OK && err != Z_STREAM_END) || closed == Z_BUF_ERROR)
+    throw std::runtime_error(file.string() + ": the gzip stream ends early or is corrupt (" +
+                             (err != Z_OK ? msg : std::string("unexpected end of file")) + "); download it again");
   return out;
 }
 
@@ -56,6 +62,13 @@ Eigen::Vector3d ReadBlock(const json& b, const fs::path& file, int line, int sta
     if (!std::isfinite(p[k]))
       Fail(file, line, "state " + std::to_string(state) + " block " + std::to_string(index) +
                            " has a non-finite coordinate");
+  }
+  if (std::abs(p.x()) > kMaxAbsXZ || std::abs(p.z()) > kMaxAbsXZ || p.y() < kMinHeight || p.y() > kMaxHeight) {
+    std::ostringstream os;
+    os << "state " << state << " block " << index << " at (" << p.x() << ", " << p.y() << ", " << p.z()
+       << ") m is outside the table's box (|x|, |z| <= " << kMaxAbsXZ << " m, " << kMinHeight << " <= y <= " << kMaxHeight
+       << " m)";
+    Fail(file, line, os.str());
   }
   return p;
 }
@@ -116,6 +129,9 @@ void ParseTask(const json& task, const fs::path& file, int line, Split* split) {
       const std::string s = text.get<std::string>();
       if (s.find_first_not_of(" \t\r\n") == std::string::npos)
         Fail(file, line, where + "instruction " + std::to_string(i) + " is empty");
+      if (s.size() > kMaxInstructionChars)
+        Fail(file, line, where + "instruction " + std::to_string(i) + " has " + std::to_string(s.size()) +
+                             " characters (at most " + std::to_string(kMaxInstructionChars) + ")");
       Example ex;
       ex.world = world;
       ex.source = a[moved];
@@ -147,6 +163,8 @@ Split LoadSplitFile(const fs::path& file, const std::string& name) {
   Split split;
   split.name = name;
   split.file = file;
+  split.checksum = static_cast<uint32_t>(crc32(crc32(0L, Z_NULL, 0), reinterpret_cast<const Bytef*>(text.data()),
+                                               static_cast<uInt>(text.size())));
   size_t pos = 0;
   int line = 0;
   while (pos < text.size()) {

@@ -204,9 +204,10 @@ GroundingBatch<float> SampleBatch(const GroundingModel& m, int sentences, int po
     const bool square = m.config.kind == GroundingKind::kRestrictive && m.config.centred_squares &&
                         (centred_only || rng->Below(2) == 0);
     if (square) {
+      const int step = m.config.square_step_cm, n = 80 / step + 1;
       CentredSquare sq;
-      sq.x_cm = rng->Below(81) - 40;
-      sq.z_cm = rng->Below(81) - 40;
+      sq.x_cm = step * rng->Below(n) - 40;
+      sq.z_cm = step * rng->Below(n) - 40;
       region = sq.region();
       text = CentredSentence(sq, rng->Below(2) == 0 ? Quantity::kSource : Quantity::kTarget, set, rng);
     } else if (m.config.kind == GroundingKind::kRestrictive) {
@@ -217,7 +218,7 @@ GroundingBatch<float> SampleBatch(const GroundingModel& m, int sentences, int po
       label_base = rng->Below(kNumDirections);
       text = CorrectiveSentence(static_cast<Direction>(label_base), set, rng);
     }
-    b.tokens.push_back(m.vocabulary.Encode(Tokenize(text)));
+    b.tokens.push_back(m.vocabulary.Encode(TokenizeAdvice(text)));
     for (int k = 0; k < points; ++k) {
       const int i = s * points + k;
       Eigen::Vector3d p;
@@ -259,13 +260,13 @@ double BatchAccuracy(const GroundingModel& m, const GroundingBatch<float>& b, co
 
 }  // namespace
 
-Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares) {
+Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares, int square_step_cm) {
   std::vector<std::vector<std::string>> sentences;
   for (const auto& s : kind == GroundingKind::kRestrictive ? AllRestrictiveSentences(SentenceSet::kTrain)
                                                            : AllCorrectiveSentences(SentenceSet::kTrain))
     sentences.push_back(Tokenize(s));
   if (centred_squares)
-    for (const auto& s : CentredVocabularySentences(SentenceSet::kTrain)) sentences.push_back(Tokenize(s));
+    for (const auto& s : CentredVocabularySentences(SentenceSet::kTrain, square_step_cm)) sentences.push_back(Tokenize(s));
   return Vocabulary::Build(sentences, 1);
 }
 
@@ -276,8 +277,11 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   m.config.coordinate_scale = tc.coordinate_scale;
   if (tc.centred_squares && kind != GroundingKind::kRestrictive)
     throw std::invalid_argument("input-specific squares are restrictive advice");
+  if (tc.square_step_cm < 1 || 40 % tc.square_step_cm != 0)
+    throw std::invalid_argument("square grid step " + std::to_string(tc.square_step_cm) + " cm (a divisor of 40)");
   m.config.centred_squares = tc.centred_squares;
-  m.vocabulary = GroundingVocabulary(kind, tc.centred_squares);
+  m.config.square_step_cm = tc.square_step_cm;
+  m.vocabulary = GroundingVocabulary(kind, tc.centred_squares, tc.square_step_cm);
   m.config.vocab = m.vocabulary.size();
   Rng init(MixSeed({tc.seed, 0x6A0u, static_cast<uint64_t>(kind)}));
   m.params.Init(m.config, &init);
@@ -334,7 +338,7 @@ GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n,
 namespace {
 
 std::vector<int> EncodeAdvice(const GroundingModel& m, const std::string& advice, std::string* unknown) {
-  const auto tokens = Tokenize(advice);
+  const auto tokens = TokenizeAdvice(advice);
   if (unknown != nullptr) {
     for (const auto& t : tokens)
       if (m.vocabulary.Id(t) == Vocabulary::kUnknown) *unknown += (unknown->empty() ? "" : ", ") + t;
@@ -363,8 +367,12 @@ GroundedAdvice::GroundedAdvice(const GroundingModel& model, std::string text) : 
     reason_ = "empty advice";
     return;
   }
+  if (const auto refused = RefusedAdvice(text_)) {
+    reason_ = *refused;
+    return;
+  }
   {
-    const auto tokens = Tokenize(text_);
+    const auto tokens = TokenizeAdvice(text_);
     if (std::find(tokens.begin(), tokens.end(), "or") != tokens.end()) {
       disjunction_ = true;
       if (kind() != GroundingKind::kRestrictive) {
@@ -394,7 +402,7 @@ GroundedAdvice::GroundedAdvice(const GroundingModel& model, std::string text) : 
   // advice must still contain a region or direction word the model knows.
   static const std::vector<std::string> kContent = {"left", "right", "top", "bottom", "upper", "lower", "up", "down"};
   bool content = false;
-  for (const auto& t : Tokenize(text_)) {
+  for (const auto& t : TokenizeAdvice(text_)) {
     content |= std::find(kContent.begin(), kContent.end(), t) != kContent.end();
     content |= model.config.centred_squares && (t == "x" || t == "z");  // a square's centre
   }
@@ -646,6 +654,7 @@ void SaveGroundingModel(const std::filesystem::path& path, const GroundingModel&
   f.metadata = json{{"kind", GroundingKindName(m.config.kind)}, {"vocab", m.config.vocab}, {"embed", m.config.embed},
                     {"hidden", m.config.hidden}, {"fc", m.config.fc}, {"coordinate_scale", m.config.coordinate_scale},
                     {"centred_squares", m.config.centred_squares},
+                    {"square_step_cm", m.config.square_step_cm},
                     {"steps", m.steps}}
                    .dump();
   f.words = m.vocabulary.words();
@@ -669,6 +678,8 @@ GroundingModel LoadGroundingModel(const std::filesystem::path& path) {
     m.config.fc = meta.at("fc").get<int>();
     m.config.coordinate_scale = meta.at("coordinate_scale").get<double>();
     m.config.centred_squares = meta.value("centred_squares", false);
+    m.config.square_step_cm = meta.value("square_step_cm", 1);
+    if (m.config.square_step_cm < 1 || 40 % m.config.square_step_cm != 0) throw std::runtime_error("square_step_cm");
     m.steps = meta.at("steps").get<int64_t>();
     m.vocabulary = Vocabulary::FromWords(f.words);
   } catch (const std::exception& e) {

@@ -242,14 +242,19 @@ void ReadWithAdam(const TensorFile& f, const fs::path& path, const TensorList<fl
   }
 }
 
+uint32_t TensorsFingerprint(const TensorList<float>& tensors, uint32_t seed) {
+  uLong crc = seed;
+  for (const auto& t : tensors)
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(t.tensor->data()), static_cast<uInt>(t.tensor->size() * sizeof(float)));
+  return static_cast<uint32_t>(crc);
+}
+
 uint32_t ModelFingerprint(const BaselineModel& model) {
   uLong crc = crc32(0L, Z_NULL, 0);
   const std::string config = ConfigJson(model.config).dump();
   crc = crc32(crc, reinterpret_cast<const Bytef*>(config.data()), static_cast<uInt>(config.size()));
   auto p = model.params;
-  for (const auto& t : p.List())
-    crc = crc32(crc, reinterpret_cast<const Bytef*>(t.tensor->data()), static_cast<uInt>(t.tensor->size() * sizeof(float)));
-  return static_cast<uint32_t>(crc);
+  return TensorsFingerprint(p.List(), static_cast<uint32_t>(crc));
 }
 
 void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {

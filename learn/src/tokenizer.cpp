@@ -29,6 +29,13 @@ std::vector<std::string> Tokenize(std::string_view text) {
   return tokens;
 }
 
+std::vector<std::string> TokenizeAdvice(std::string_view text) {
+  std::string t(text);
+  for (size_t i = 0; i < t.size(); ++i)
+    if (t[i] == '-' && !(i + 1 < t.size() && std::isdigit(static_cast<unsigned char>(t[i + 1])))) t[i] = ' ';
+  return Tokenize(t);
+}
+
 Vocabulary::Vocabulary() {
   words_.push_back(kUnknownWord);
   ids_[kUnknownWord] = kUnknown;

@@ -152,7 +152,8 @@ struct Trainer {
             if (!g[k]) continue;
             const Eigen::Vector3d shift(advice_rng.Uniform(-config.square_jitter, config.square_jitter), 0,
                                         advice_rng.Uniform(-config.square_jitter, config.square_jitter));
-            const CentredSquare sq = CentredSquare::Around(Gold(*moves.examples[i][k], predicts) + shift);
+            const CentredSquare sq = CentredSquare::Around(Gold(*moves.examples[i][k], predicts) + shift,
+                                                           config.advice->grounding()->config.square_step_cm);
             sentences[k] = CentredSentence(sq, predicts, SentenceSet::kTrain, &advice_rng);
           }
           config.advice->AddSentences(model.vocabulary, sentences, &advised);

@@ -245,9 +245,22 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
 
   Image img;
   img.width = o.width;
+  // The caption strip stays readable and bounded whatever the text: long lines are cut, and at
+  // most kMaxCaptionLines wrapped lines are drawn.
   std::vector<std::string> wrapped;
-  for (const auto& line : scene.caption)
-    for (auto& piece : im.text.Wrap(line, o.caption_line_height, o.width - 12)) wrapped.push_back(std::move(piece));
+  for (const auto& line : scene.caption) {
+    std::string text = line;
+    if (text.size() > kMaxCaptionLineChars) {
+      size_t cut = kMaxCaptionLineChars;
+      while (cut > 0 && (static_cast<unsigned char>(text[cut]) & 0xC0) == 0x80) --cut;  // not inside a UTF-8 sequence
+      text = text.substr(0, cut) + "...";
+    }
+    for (auto& piece : im.text.Wrap(text, o.caption_line_height, o.width - 12)) wrapped.push_back(std::move(piece));
+  }
+  if (wrapped.size() > kMaxCaptionLines) {
+    wrapped.resize(kMaxCaptionLines);
+    wrapped.back() = "...";
+  }
   const int lines = static_cast<int>(wrapped.size());
   const int strip = lines > 0 ? lines * o.caption_line_height + 8 : 0;
   img.height = o.height + strip;

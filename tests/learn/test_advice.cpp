@@ -7,6 +7,7 @@
 
 #include <set>
 
+#include "../data_dir.h"
 #include "blocks/learn/advice_model.h"
 #include "blocks/learn/grounding.h"
 #include "blocks/learn/train.h"
@@ -230,6 +231,33 @@ TEST(AdviceLanguage, CorrectiveAndRestrictiveAdviceAreToldApart) {
   }
 }
 
+TEST(AdviceLanguage, NegationsAndTwoRegionsAreRefusedNotMisread) {
+  for (const char* bad : {"not in the upper left", "The target isn't in the lower right.", "Anywhere except the left half.",
+                          "Outside the top right.", "the upper left and the lower right", "Move it left and up."})
+    EXPECT_TRUE(RefusedAdvice(bad).has_value()) << bad;
+  EXPECT_NE(RefusedAdvice("the upper left and the lower right")->find("upper left"), std::string::npos);
+  EXPECT_FALSE(RefusedAdvice("The target is in the upper left or the lower right.")) << "a choice (M8)";
+  for (const auto set : {SentenceSet::kTrain, SentenceSet::kTest}) {
+    for (const auto& r : AllRestrictiveSentences(set)) EXPECT_FALSE(RefusedAdvice(r)) << r;
+    for (const auto& c : AllCorrectiveSentences(set)) EXPECT_FALSE(RefusedAdvice(c)) << c;
+    Rng rng(4);
+    for (int k = 0; k < 20; ++k) {
+      const std::string sq = CentredSentence({rng.Below(81) - 40, rng.Below(81) - 40}, Quantity::kTarget, set, &rng);
+      EXPECT_FALSE(RefusedAdvice(sq)) << sq;
+    }
+  }
+  // Hyphens join words in advice; before a digit they are a minus sign.
+  EXPECT_EQ(TokenizeAdvice("lower-left"), (std::vector<std::string>{"lower", "left"}));
+  EXPECT_EQ(TokenizeAdvice("z -41"), (std::vector<std::string>{"z", "-", "41"}));
+  EXPECT_EQ(Tokenize("lower-left").size(), 3u) << "instructions keep their hyphens (the models' vocabularies do)";
+  const GroundedAdvice refused(SmallGrounding(), "not in the upper left");
+  EXPECT_FALSE(refused.understood());
+  EXPECT_NE(refused.reason().find("negates"), std::string::npos) << refused.reason();
+  const GroundedAdvice hyphen(SmallGrounding(), "The target is in the lower-left.");
+  EXPECT_TRUE(hyphen.understood()) << hyphen.reason();
+  EXPECT_EQ(hyphen.reason().find("unknown"), std::string::npos) << hyphen.reason();
+}
+
 TEST(AdviceModel, QuadrantsAreRankedByTheBlockSoftmaxMassAfterTheOffset) {
   World w;
   w.num_blocks = 3;
@@ -282,7 +310,7 @@ TEST(AdviceModel, M5TrainingLeavesTheFrozenGroundingUnchanged) {
   const GroundingModel& g = SmallGrounding();
   const uint32_t before = GroundingFingerprint(g);
   const AdviceSetup setup(AdviceProtocol::kM5, &g);
-  const Split train = LoadSplit(std::filesystem::path(BLOCKS_SOURCE_DIR) / ".." / "shared" / "data" / "bisk2016", "train");
+  const Split train = LoadSplit(blocks::testing::DataDir(), "train");
   TrainConfig c;
   c.epochs = 2;
   c.model.embed = 8;

@@ -3,6 +3,7 @@
 
 #include <fstream>
 
+#include "../data_dir.h"
 #include "blocks/learn/data.h"
 #include "blocks/learn/metric.h"
 #include "blocks/learn/tokenizer.h"
@@ -12,7 +13,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path DataDir() { return fs::path(BLOCKS_SOURCE_DIR) / ".." / "shared" / "data" / "bisk2016"; }
+using blocks::testing::DataDir;
 
 TEST(Data, SplitCountsAreThePublishedOnes) {
   for (const auto& [name, n, moves] : std::vector<std::tuple<std::string, size_t, size_t>>{
@@ -131,6 +132,35 @@ TEST_F(MalformedData, MissingFieldsAndBadIndicesAreErrors) {
   EXPECT_NE(ErrorOf(R"({"states": [[[0,0.0762,0]]], "notes": [{"start": 0, "finish": 3, "notes": ["a"]}]})")
                 .find("outside the 1 states"),
             std::string::npos);
+}
+
+TEST_F(MalformedData, AbsurdFiniteCoordinatesAndOverlongInstructionsAreErrors) {
+  std::string e = ErrorOf(Task("[[1e308, 0.0762, 0.0]]", R"("a")"));
+  EXPECT_NE(e.find(":1: state 0 block 0 at (1e+308, 0.0762, 0) m is outside the table's box"), std::string::npos) << e;
+  e = ErrorOf(Task("[[0.0, 0.0762, 0.0], [50, -3, 50]]", R"("a")"));
+  EXPECT_NE(e.find("state 0 block 1 at (50, -3, 50)"), std::string::npos) << e;
+  EXPECT_NE(ErrorOf(Task("[[0.0, 0.0762, 0.0]]", "\"" + std::string(kMaxInstructionChars + 1, 'a') + "\"")).find("characters (at most"),
+            std::string::npos);
+}
+
+TEST(Data, ATruncatedGzipSplitIsAnErrorNamingTheFile) {
+  // The first 3306 bytes of the dev split: whole JSON lines of the first tasks, then a cut.
+  const fs::path full = DataDir() / "devset_blank.json.gz";
+  const fs::path cut = fs::temp_directory_path() / "blocks_dev_cut.json.gz";
+  {
+    std::ifstream in(full, std::ios::binary);
+    std::string bytes(3306, '\0');
+    in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    std::ofstream(cut, std::ios::binary).write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  }
+  try {
+    LoadSplitFile(cut, "dev");
+    ADD_FAILURE() << "a truncated split loaded";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(cut.string()), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("gzip stream ends early"), std::string::npos) << e.what();
+  }
+  fs::remove(cut);
 }
 
 TEST(DataDir, MissingDirectoryGivesAClearError) {

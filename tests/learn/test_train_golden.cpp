@@ -5,6 +5,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "../data_dir.h"
 #include "blocks/learn/train.h"
 
 namespace blocks::learn {
@@ -12,7 +13,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path DataDir() { return fs::path(BLOCKS_SOURCE_DIR) / ".." / "shared" / "data" / "bisk2016"; }
+using blocks::testing::DataDir;
 
 TrainConfig TinyConfig() {
   TrainConfig c;

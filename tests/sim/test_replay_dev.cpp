@@ -2,6 +2,7 @@
 // moved block comes to rest at its recorded target (regression bounds on placement error).
 #include <gtest/gtest.h>
 
+#include "../data_dir.h"
 #include "blocks/learn/data.h"
 #include "blocks/sim/simulator.h"
 
@@ -11,8 +12,7 @@ namespace {
 sim::Vec3 ToSim(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 TEST(ReplayDev, GoldMovesLandOnTheirRecordedTargets) {
-  const learn::Split dev =
-      learn::LoadSplit(std::filesystem::path(BLOCKS_SOURCE_DIR) / ".." / "shared" / "data" / "bisk2016", "dev");
+  const learn::Split dev = learn::LoadSplit(testing::DataDir(), "dev");
   double worst_settle = 0, worst_rest = 0, worst_other = 0;
   for (const auto& [begin, end] : dev.moves) {
     const learn::Example& ex = dev.examples[static_cast<size_t>(begin)];

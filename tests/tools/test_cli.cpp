@@ -13,6 +13,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "../data_dir.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -34,7 +36,8 @@ CliRun Blocks(const std::string& args) {
   return r;
 }
 
-const std::string kData = std::string(" --data ") + BLOCKS_SOURCE_DIR + "/../shared/data/bisk2016";
+// The corpus as the program finds it, passed explicitly.
+std::string DataFlag() { return " --data " + blocks::testing::DataDir().string(); }
 
 fs::path Temp(const std::string& name) {
   const fs::path p = fs::temp_directory_path() / ("blocks_cli_" + name);
@@ -62,17 +65,17 @@ TEST(Cli, MissingDataDirectoryIsNamed) {
 }
 
 TEST(Cli, MissingModelDirectoryIsNamed) {
-  const CliRun r = Blocks("eval --models /nonexistent/models --split dev" + kData);
+  const CliRun r = Blocks("eval --models /nonexistent/models --split dev" + DataFlag());
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("/nonexistent/models"), std::string::npos) << r.output;
 }
 
 TEST(Cli, RenderRejectsBadSizesAndIndices) {
   const fs::path out = Temp("render");
-  CliRun r = Blocks("render --split dev --index 0 --width 0 --out " + out.string() + kData);
+  CliRun r = Blocks("render --split dev --index 0 --width 0 --out " + out.string() + DataFlag());
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("image size"), std::string::npos) << r.output;
-  r = Blocks("render --split dev --index 99999 --out " + out.string() + kData);
+  r = Blocks("render --split dev --index 99999 --out " + out.string() + DataFlag());
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("--index 99999"), std::string::npos) << r.output;
   if (fs::exists(out)) {
@@ -95,20 +98,20 @@ TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
   ASSERT_EQ(Blocks("train grounding --kind restrictive --steps 800 --coordinate-scale 50 --eval-points 100 --seed 1 --out " + g1.string()).code, 0);
   ASSERT_EQ(Blocks("train grounding --kind restrictive --steps 30 --eval-points 100 --seed 2 --out " + g2.string()).code, 0);
   CliRun r = Blocks("ground --models " + g1.string() + " --advice \"florp wibble\" --point 0.1,0.0762,0.1");
-  EXPECT_EQ(r.code, 0);
+  EXPECT_EQ(r.code, 2) << "not understanding is an error";
   EXPECT_NE(r.output.find("not understood"), std::string::npos) << r.output;
   r = Blocks("ground --models " + g1.string() + " --advice \"in the top left\" --point nan,0,0");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("--point"), std::string::npos) << r.output;
   ASSERT_EQ(Blocks("train advice --protocol M5 --epochs 1 --grounding " + (g1 / "restrictive.blkm").string() + " --out " +
-                   m5.string() + kData)
+                   m5.string() + DataFlag())
                 .code,
             0);
-  EXPECT_EQ(Blocks("eval --split dev --models " + m5.string() + kData).code, 0);
+  EXPECT_EQ(Blocks("eval --split dev --models " + m5.string() + DataFlag()).code, 0);
   // The follow-from-centre ablation moves every advised prediction (the board centre lies on every
   // quadrant's border); it ablates projection only; the margin must fit on the board.
   const fs::path ablation = Temp("ablation.json");
-  ASSERT_EQ(Blocks("eval --split dev --follow-from-centre --json " + ablation.string() + " --models " + m5.string() + kData).code, 0);
+  ASSERT_EQ(Blocks("eval --split dev --follow-from-centre --json " + ablation.string() + " --models " + m5.string() + DataFlag()).code, 0);
   int follow_rows = 0;
   const nlohmann::json ablation_rows = nlohmann::json::parse(std::ifstream(ablation))["rows"];
   for (const auto& row : ablation_rows) {
@@ -120,16 +123,16 @@ TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
   }
   EXPECT_EQ(follow_rows, 2) << "when wrong, always";
   fs::remove(ablation);
-  r = Blocks("eval --split dev --follow-from-centre --follow-style condition --models " + m5.string() + kData);
+  r = Blocks("eval --split dev --follow-from-centre --follow-style condition --models " + m5.string() + DataFlag());
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("--follow-from-centre"), std::string::npos) << r.output;
-  EXPECT_NE(Blocks("eval --split dev --follow-margin 0.9 --models " + m5.string() + kData).code, 0);
+  EXPECT_NE(Blocks("eval --split dev --follow-margin 0.9 --models " + m5.string() + DataFlag()).code, 0);
   // A scripted interactive session: instruction, advice, corrective advice (first without a
   // corrective model, then with one), retry, go.
   const fs::path script = Temp("script.txt"), images = Temp("interactive"), gc = Temp("gc");
   std::ofstream(script) << "Move the top left block to the bottom right corner.\nthe target is in the lower right\n"
                            "florp\nmove it down\nretry\ngo\nquit\n";
-  r = Blocks("interactive --models " + m5.string() + " --split dev --index 0 --out " + images.string() + kData + " < " +
+  r = Blocks("interactive --models " + m5.string() + " --split dev --index 0 --out " + images.string() + DataFlag() + " < " +
              script.string());
   EXPECT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("corrective advice needs a corrective grounding model"), std::string::npos) << r.output;
@@ -143,24 +146,24 @@ TEST(Cli, GroundingMismatchAndUngroundableAdviceAreReported) {
   ASSERT_EQ(Blocks("train grounding --kind corrective --steps 300 --eval-points 100 --seed 1 --out " + gc.string()).code, 0);
   std::ofstream(script) << "Move the top left block to the bottom right corner.\nmove it down\nquit\n";
   r = Blocks("interactive --models " + m5.string() + " --corrective " + (gc / "corrective.blkm").string() +
-             " --split dev --index 0 --out " + images.string() + kData + " < " + script.string());
+             " --split dev --index 0 --out " + images.string() + DataFlag() + " < " + script.string());
   EXPECT_EQ(r.code, 0) << r.output;
   const size_t first = r.output.find("prediction:"), second = r.output.find("prediction:", first + 1);
   ASSERT_NE(second, std::string::npos) << r.output;
   EXPECT_NE(r.output.substr(first, 80), r.output.substr(second, 80)) << "the correction moved the target";
   EXPECT_EQ(CountPngs(images), 2) << "prediction, corrected";
   r = Blocks("interactive --models " + m5.string() + " --corrective " + (g1 / "restrictive.blkm").string() +
-             " --split dev --index 0 --out " + images.string() + kData + " < " + script.string());
+             " --split dev --index 0 --out " + images.string() + DataFlag() + " < " + script.string());
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("not a corrective grounding model"), std::string::npos) << r.output;
   fs::remove_all(gc);
   fs::remove_all(images);
   fs::remove(script);
   fs::copy_file(g2 / "restrictive.blkm", m5 / "restrictive.blkm", fs::copy_options::overwrite_existing);
-  r = Blocks("eval --split dev --models " + m5.string() + kData);
+  r = Blocks("eval --split dev --models " + m5.string() + DataFlag());
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("does not match"), std::string::npos) << r.output;
-  r = Blocks("episode --models " + m5.string() + " --split dev --index 0 --advice \"\" --out " + Temp("ep").string() + kData);
+  r = Blocks("episode --models " + m5.string() + " --split dev --index 0 --advice \"\" --out " + Temp("ep").string() + DataFlag());
   EXPECT_EQ(r.code, 2) << "mismatch is caught before any episode";
   for (const auto& p : {g1, g2, m5}) fs::remove_all(p);
 }
@@ -172,14 +175,14 @@ TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
   ASSERT_EQ(Blocks("train grounding --kind restrictive --steps 3000 --coordinate-scale 200 --final-lr 0.01 "
                    "--eval-points 100 --seed 3 --out " + g.string()).code, 0);
   ASSERT_EQ(Blocks("train advice --protocol M5 --epochs 1 --grounding " + (g / "restrictive.blkm").string() + " --out " +
-                   m5.string() + kData).code, 0);
+                   m5.string() + DataFlag()).code, 0);
   // One held-out paraphrase and one training template per episode.
   const std::array<std::string, 2> forms = {"Somewhere in the ", "The target is in the "};
   int moved = 0, episodes = 0;
   for (const int index : {0, 90, 180, 270, 360, 450, 540, 630}) {
     const fs::path plain = Temp("follow_plain");
     ASSERT_EQ(Blocks("episode --models " + m5.string() + " --split test --index " + std::to_string(index) + " --out " +
-                     plain.string() + kData).code, 0);
+                     plain.string() + DataFlag()).code, 0);
     std::ifstream in0(plain / "episode.json");
     const nlohmann::json first = nlohmann::json::parse(in0);
     const double gx = first["gold"]["target"][0], gz = first["gold"]["target"][2];
@@ -188,7 +191,7 @@ TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
       const fs::path out = Temp("follow_ep");
       const std::string advice = form + quadrant + ".";
       const CliRun r = Blocks("episode --models " + m5.string() + " --split test --index " + std::to_string(index) +
-                              " --advice \"" + advice + "\" --out " + out.string() + kData);
+                              " --advice \"" + advice + "\" --out " + out.string() + DataFlag());
       ASSERT_EQ(r.code, 0) << r.output;
       std::ifstream in(out / "episode.json");
       const nlohmann::json rec = nlohmann::json::parse(in);
@@ -209,7 +212,7 @@ TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
   // target (it used to be routed by its words to the source model).
   const fs::path out = Temp("follow_about");
   const CliRun r = Blocks("episode --models " + m5.string() + " --split test --index 90 --advice \"The block's region is "
-                          "the lower left.\" --advice-about target --out " + out.string() + kData);
+                          "the lower left.\" --advice-about target --out " + out.string() + DataFlag());
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("restrictive advice about the target"), std::string::npos) << r.output;
   const nlohmann::json rec = nlohmann::json::parse(std::ifstream(out / "episode.json"));
@@ -231,10 +234,10 @@ size_t CountLines(const fs::path& f) {
 
 TEST(Cli, SimulateSurvivesCtrlCAndResumesWithoutLosingOrDuplicatingEpisodes) {
   const fs::path models = Temp("sim_models"), out = Temp("sim_out");
-  ASSERT_EQ(Blocks("train baseline --epochs 1 --out " + models.string() + kData).code, 0);
+  ASSERT_EQ(Blocks("train baseline --epochs 1 --out " + models.string() + DataFlag()).code, 0);
   // Start a run, interrupt it once some episodes are written.
   const std::string cmd = std::string(BLOCKS_BINARY) + " simulate --split dev --jobs 1 --models " + models.string() +
-                          " --out " + out.string() + kData + " > /dev/null 2>&1 & echo $!";
+                          " --out " + out.string() + DataFlag() + " > /dev/null 2>&1 & echo $!";
   FILE* p = popen(cmd.c_str(), "r");
   ASSERT_NE(p, nullptr);
   int pid = 0;
@@ -247,7 +250,7 @@ TEST(Cli, SimulateSurvivesCtrlCAndResumesWithoutLosingOrDuplicatingEpisodes) {
   EXPECT_GE(partial, 20u);
   EXPECT_LT(partial, 360u) << "the run should have been interrupted before the end";
   // Resume.
-  const CliRun r = Blocks("simulate --split dev --jobs 2 --models " + models.string() + " --out " + out.string() + kData);
+  const CliRun r = Blocks("simulate --split dev --jobs 2 --models " + models.string() + " --out " + out.string() + DataFlag());
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find(std::to_string(partial) + " already done"), std::string::npos) << r.output;
   std::ifstream in(out / "episodes.jsonl");
@@ -266,8 +269,8 @@ TEST(Cli, SimulateSurvivesCtrlCAndResumesWithoutLosingOrDuplicatingEpisodes) {
   EXPECT_TRUE(fs::exists(out / "error_cdf.png"));
   // Shards merge into the same set.
   const fs::path s0 = Temp("shard0"), s1 = Temp("shard1"), merged = Temp("merged");
-  ASSERT_EQ(Blocks("simulate --split dev --shard 0/2 --models " + models.string() + " --out " + s0.string() + kData).code, 0);
-  ASSERT_EQ(Blocks("simulate --split dev --shard 1/2 --models " + models.string() + " --out " + s1.string() + kData).code, 0);
+  ASSERT_EQ(Blocks("simulate --split dev --shard 0/2 --models " + models.string() + " --out " + s0.string() + DataFlag()).code, 0);
+  ASSERT_EQ(Blocks("simulate --split dev --shard 1/2 --models " + models.string() + " --out " + s1.string() + DataFlag()).code, 0);
   ASSERT_EQ(Blocks("merge " + s0.string() + " " + s1.string() + " --out " + merged.string()).code, 0);
   EXPECT_EQ(CountLines(merged / "episodes.jsonl"), 360u);
   for (const auto& d : {models, out, s0, s1, merged}) fs::remove_all(d);

@@ -9,6 +9,7 @@
 #include <set>
 
 #include "../../data_dir.h"
+#include "../../fixture_dir.h"
 #include "blocks/agent/episode.h"
 #include "blocks/agent/evaluate.h"
 #include "blocks/agent/protocol.h"
@@ -27,9 +28,7 @@ using learn::RegionName;
 
 // A model directory as `blocks train advice --protocol M5` writes it, from tiny in-memory runs:
 // a restrictive grounding model (3,000 steps: its boundaries are good enough to follow), a
-// corrective one, and a one-epoch M5 pair on a few training moves. ctest runs every test in its
-// own process, so the directory is built once per test binary (keyed by its modification time)
-// into a temporary folder and renamed into place; a concurrent builder's copy is as good.
+// corrective one, and a one-epoch M5 pair on a few training moves (built once per test binary).
 void BuildTinyM5(const fs::path& d) {
     fs::create_directories(d);
     const learn::ModelDir layout(d);
@@ -60,18 +59,7 @@ void BuildTinyM5(const fs::path& d) {
 }
 
 const fs::path& TinyM5Dir() {
-  static const fs::path dir = [] {
-    const auto stamp = fs::last_write_time("/proc/self/exe").time_since_epoch().count();
-    const fs::path d = fs::temp_directory_path() / ("blocks_agent_tiny_m5_" + std::to_string(stamp));
-    if (learn::ModelDir(d).Trained() || fs::exists(d / "target.blkm")) return d;
-    const fs::path tmp = d.string() + ".tmp." + std::to_string(::getpid());
-    fs::remove_all(tmp);
-    BuildTinyM5(tmp);
-    std::error_code ec;
-    fs::rename(tmp, d, ec);
-    if (ec) fs::remove_all(tmp);  // another process got there first
-    return d;
-  }();
+  static const fs::path dir = testing::CachedFixture("tiny_m5", BuildTinyM5);
   return dir;
 }
 

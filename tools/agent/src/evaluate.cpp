@@ -15,7 +15,11 @@ std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mod
     case Protocol::kCorrective: return std::make_unique<CorrectivePerson>(mode, seed);
     case Protocol::kRetry: return std::make_unique<RetrySource>(2, model.regions);
     case Protocol::kTopTwo: return std::make_unique<TopTwoSource>(*model.regions);
-    case Protocol::kInputSpecific: return std::make_unique<InputSpecificSource>();
+    case Protocol::kInputSpecific:
+      if (model.restrictive == nullptr || !model.restrictive->config.centred_squares)
+        throw std::invalid_argument("M9 advises with input-specific squares: the models' grounding model must read them "
+                                    "(train grounding --centred-squares)");
+      return std::make_unique<InputSpecificSource>(model.restrictive->config.square_step_cm);
   }
   return nullptr;
 }

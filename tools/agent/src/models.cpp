@@ -4,6 +4,7 @@
 
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
+#include "blocks/learn/region_classifier.h"
 
 namespace blocks::agent {
 
@@ -65,6 +66,19 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.source_, options.threads);
   m.target_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.target_, options.threads);
   return m;
+}
+
+std::string ModelSet::Fingerprint() const {
+  std::string s = "source=" + std::to_string(learn::ModelFingerprint(*source_)) + ",target=" +
+                  std::to_string(learn::ModelFingerprint(*target_));
+  if (restrictive_) s += ",restrictive=" + std::to_string(learn::GroundingFingerprint(*restrictive_));
+  if (corrective_) s += ",corrective=" + std::to_string(learn::GroundingFingerprint(*corrective_));
+  for (const auto q : learn::kQuantities)
+    if (regions_[static_cast<int>(q)]) {
+      auto p = regions_[static_cast<int>(q)]->params;
+      s += ",regions_" + std::string(learn::QuantityName(q)) + "=" + std::to_string(learn::TensorsFingerprint(p.List()));
+    }
+  return s;
 }
 
 CoordinateModel ModelSet::Coordinate(Quantity q) const {

@@ -151,8 +151,8 @@ std::optional<AdviceText> TopTwoSource::Next(const AdviceQuery& q) {
   return t;
 }
 
-AdviceText InputSpecificSource::SentenceFor(const Eigen::Vector3d& centre, Quantity about) {
-  const learn::CentredSquare sq = learn::CentredSquare::Around(centre);
+AdviceText InputSpecificSource::SentenceFor(const Eigen::Vector3d& centre, Quantity about, int step_cm) {
+  const learn::CentredSquare sq = learn::CentredSquare::Around(centre, step_cm);
   AdviceText t;
   t.text = learn::CentredSentence(sq, about, learn::SentenceSet::kTrain, nullptr);  // the agent's own words
   t.kind = AdviceKind::kRestrictive;
@@ -163,7 +163,7 @@ AdviceText InputSpecificSource::SentenceFor(const Eigen::Vector3d& centre, Quant
 
 std::optional<AdviceText> InputSpecificSource::Next(const AdviceQuery& q) {
   if (q.round > 0) return std::nullopt;
-  return SentenceFor(q.plan.unadvised.prediction, q.about);
+  return SentenceFor(q.plan.unadvised.prediction, q.about, step_cm_);
 }
 
 std::vector<CoordinatePlan> PlanWithSource(const CoordinateModel& model, const std::vector<const learn::Example*>& examples,

@@ -54,7 +54,7 @@ LineKind Session::Classify(const std::string& line) const {
   if (cmd == "go") return LineKind::kGo;
   if (cmd == "retry") return LineKind::kRetry;
   // Advice is a short sentence, given after an instruction.
-  const auto tokens = learn::Tokenize(text);
+  const auto tokens = learn::TokenizeAdvice(text);
   if (!has_instruction() || tokens.size() > 10) return LineKind::kInstruction;
   if (learn::IsCorrectiveAdvice(text)) return LineKind::kCorrectiveAdvice;
   // A short line that does not say "move" (or is very short) is meant as advice even when the
@@ -71,6 +71,14 @@ LineKind Session::Classify(const std::string& line) const {
   });
   if (names_region && meant_as_advice) return LineKind::kRestrictiveAdvice;
   return LineKind::kInstruction;
+}
+
+bool Session::ReadsLikeAdvice(const std::string& line) const {
+  const auto tokens = learn::TokenizeAdvice(line);
+  static const std::vector<std::string> kWords = {"left", "right", "top", "bottom", "upper", "lower", "up", "down"};
+  return tokens.size() <= 10 && std::any_of(tokens.begin(), tokens.end(), [](const std::string& t) {
+           return std::find(kWords.begin(), kWords.end(), t) != kWords.end();
+         });
 }
 
 void Session::Replan() {

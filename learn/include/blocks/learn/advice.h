@@ -49,12 +49,12 @@ bool IsQuadrant(RegionName name);
 // input-specific protocol, M9).
 Region PointCentredRegion(const Eigen::Vector3d& p);
 
-// Input-specific regions in words: the square's centre in whole centimetres, as the advice
-// names it ("The target is in the 80 cm square around x 32, z -41."). The centre of
-// PointCentredRegion(p), rounded: |x|, |z| <= 40 cm.
+// Input-specific regions in words: the square's centre in centimetres, as the advice names it
+// ("The target is in the 80 cm square around x 32, z -41."). The centre of PointCentredRegion(p),
+// rounded to a multiple of `step_cm`: |x|, |z| <= 40 cm.
 struct CentredSquare {
   int x_cm = 0, z_cm = 0;
-  static CentredSquare Around(const Eigen::Vector3d& p);
+  static CentredSquare Around(const Eigen::Vector3d& p, int step_cm = 1);
   Region region() const;  // the square the sentence names
 };
 // `rng` picks the template; nullptr: the set's first.
@@ -95,11 +95,16 @@ struct AdviceSubjectReading {
 };
 AdviceSubjectReading ReadAdviceSubject(const std::string& text);
 
+// Why advice is refused rather than misread, or nullopt: it negates ("not in the upper left",
+// "isn't", "except", "outside"), it names two regions without "or" ("the upper left and the lower
+// right"; with "or" it is a choice, M8), or it names two directions ("move it left and up").
+std::optional<std::string> RefusedAdvice(const std::string& text);
+
 // Every sentence the templates can produce (for vocabularies and tests).
 std::vector<std::string> AllRestrictiveSentences(SentenceSet set);
 // One sentence of every centred-square template and every number the sentences use, so that a
 // vocabulary built from them covers every square.
-std::vector<std::string> CentredVocabularySentences(SentenceSet set);
+std::vector<std::string> CentredVocabularySentences(SentenceSet set, int step_cm = 1);
 std::vector<std::string> AllCorrectiveSentences(SentenceSet set);
 
 }  // namespace blocks::learn

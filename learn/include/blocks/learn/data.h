@@ -14,6 +14,14 @@ namespace blocks::learn {
 
 inline constexpr double kBlockSide = 0.1524;  // m, the cube's edge
 inline constexpr int kMaxBlocks = 20;          // world slots (the labelled data has 20 blocks)
+// The box a block coordinate must lie in to be loaded: on the 2 m x 2 m table (|x|, |z| <= 1 m)
+// and between the table top and a stack of 20 blocks (the corpus has |x|, |z| <= 0.8 m and
+// 0.0762 <= y <= 0.6858 m). Anything outside is a broken file, not a board.
+inline constexpr double kMaxAbsXZ = 1.0;     // m
+inline constexpr double kMinHeight = 0.06;   // m
+inline constexpr double kMaxHeight = 3.1;    // m
+// Instructions longer than this are refused (the corpus's longest has 510 characters).
+inline constexpr size_t kMaxInstructionChars = 2000;
 
 // What a model predicts, and what advice is about: the block to move or where it goes.
 enum class Quantity { kSource, kTarget };
@@ -49,11 +57,13 @@ struct Split {
   std::filesystem::path file;
   std::vector<Example> examples;
   std::vector<std::pair<int, int>> moves;  // [begin, end) into examples
+  uint32_t checksum = 0;                   // CRC-32 of the file's (decompressed) text: which data a result is of
 };
 
 // Reads `<dir>/<split>set_blank.json.gz` (split = train|dev|test). Throws std::runtime_error naming
-// the file and line on malformed input (bad JSON, missing fields, NaN coordinates, empty
-// instructions, a move whose states do not differ).
+// the file and line on malformed input (bad JSON, missing fields, NaN coordinates or ones outside
+// the box above, empty or overlong instructions, a move whose states do not differ) and on a
+// truncated or corrupt gzip stream.
 Split LoadSplit(const std::filesystem::path& dir, const std::string& split);
 
 // Reads any gzip'd (or plain) JSON Lines file of tasks.

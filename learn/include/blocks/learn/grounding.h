@@ -31,6 +31,7 @@ struct GroundingConfig {
   // Restrictive: the language also names input-specific squares by their centre in centimetres
   // (CentredSentence, M9), half of the training sentences.
   bool centred_squares = false;
+  int square_step_cm = 1;  // the squares' centres lie on this grid (cm)
   int outputs() const { return kind == GroundingKind::kRestrictive ? 2 : 3; }
 };
 
@@ -105,6 +106,7 @@ struct GroundingTrainConfig {
   double coordinate_scale = 10.0;  // see GroundingConfig
   double final_lr_fraction = 1.0;  // learning rate decays linearly to this fraction of the start
   bool centred_squares = false;    // see GroundingConfig
+  int square_step_cm = 1;
 };
 
 struct GroundingEval {
@@ -113,7 +115,7 @@ struct GroundingEval {
 };
 
 // Vocabulary of the training templates (test paraphrases may hold words outside it: <unk>).
-Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares = false);
+Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares = false, int square_step_cm = 1);
 
 // progress(step, loss, accuracy on fresh train-template examples) every `report_every` steps.
 GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc,

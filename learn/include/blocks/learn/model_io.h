@@ -49,6 +49,8 @@ void ReadWithAdam(const TensorFile& file, const std::filesystem::path& path, con
 
 // CRC-32 of a model's configuration and parameters (ties a continued training to its start).
 uint32_t ModelFingerprint(const BaselineModel& model);
+// CRC-32 of tensors' values, in order.
+uint32_t TensorsFingerprint(const TensorList<float>& tensors, uint32_t seed = 0);
 
 void SaveBaselineModel(const std::filesystem::path& path, const BaselineModel& model);
 // Also checks that every tensor has the shape the stored configuration implies.

@@ -12,6 +12,11 @@ namespace blocks::learn {
 // {"the", "block", "'", "s", "top", "."}. Digits stay inside tokens ("2nd").
 std::vector<std::string> Tokenize(std::string_view text);
 
+// Advice sentences: as Tokenize, but a hyphen joining words separates them ("lower-left" ->
+// {"lower", "left"}); before a digit it stays a minus sign ("-41" -> {"-", "41"}). (Instructions
+// keep Tokenize: the trained models' vocabularies hold their hyphens.)
+std::vector<std::string> TokenizeAdvice(std::string_view text);
+
 class Vocabulary {
  public:
   static constexpr int kUnknown = 0;  // id of the unknown-word token

@@ -20,6 +20,9 @@ struct Image {
 };
 
 inline constexpr int kMaxImageSide = 8192;  // px
+// Caption lines longer than this are cut ("..."); at most this many wrapped lines are drawn.
+inline constexpr size_t kMaxCaptionLineChars = 400;
+inline constexpr size_t kMaxCaptionLines = 12;
 
 class Renderer {
  public:

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <filesystem>
+#include <cstdint>
 #include <memory>
 #include <string>
 
@@ -50,6 +51,8 @@ class ModelSet {
   const learn::GroundingModel* corrective() const { return corrective_.get(); }
   const learn::RegionClassifierModel* regions(learn::Quantity q) const { return regions_[static_cast<int>(q)].get(); }
   CoordinateModel Coordinate(learn::Quantity q) const;
+  // What a run's results are of: every model's fingerprint (CRC-32), as "source=...,target=...".
+  std::string Fingerprint() const;
 
  private:
   std::filesystem::path dir_;

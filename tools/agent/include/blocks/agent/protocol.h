@@ -79,8 +79,13 @@ class CorrectivePerson : public AdviceSource {
 // x 32, z -41."). Needs a grounding model whose language has the squares.
 class InputSpecificSource : public AdviceSource {
  public:
+  // `step_cm`: the grid the grounding model's squares lie on (GroundingConfig::square_step_cm).
+  explicit InputSpecificSource(int step_cm = 1) : step_cm_(step_cm) {}
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
-  static AdviceText SentenceFor(const Eigen::Vector3d& centre, learn::Quantity about);
+  static AdviceText SentenceFor(const Eigen::Vector3d& centre, learn::Quantity about, int step_cm);
+
+ private:
+  int step_cm_;
 };
 
 // The protocol a model pair is evaluated with by default: its person (M4, M5: restrictive; M6:

@@ -35,6 +35,8 @@ class Session {
   // Takes the line for what it reads as: a command, advice (only after an instruction, short,
   // and naming a region or a direction) or an instruction.
   LineKind Classify(const std::string& line) const;
+  // A short line with a region or direction word: advice, were there an instruction.
+  bool ReadsLikeAdvice(const std::string& line) const;
 
   // A new instruction: drops the advice of the previous one and predicts. Throws
   // std::invalid_argument for an empty instruction.

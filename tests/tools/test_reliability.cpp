@@ -1,0 +1,245 @@
+// The defects a hostile test found (issue 13), each as the user met them: through the program.
+#include <gtest/gtest.h>
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <thread>
+
+#include "../data_dir.h"
+#include "../fixture_dir.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CliRun {
+  int code;
+  std::string output;
+};
+
+CliRun Blocks(const std::string& args) {
+  const std::string cmd = std::string(BLOCKS_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  CliRun r{-1, ""};
+  if (p == nullptr) return r;
+  std::array<char, 4096> buf{};
+  while (fgets(buf.data(), buf.size(), p) != nullptr) r.output += buf.data();
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+std::string DataFlag() { return " --data " + blocks::testing::DataDir().string(); }
+
+fs::path Temp(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("blocks_rel_" + name);
+  fs::remove_all(p);
+  return p;
+}
+
+// A one-epoch baseline and a short-trained M5 with its grounding model, once per test binary.
+const fs::path& Models() {
+  static const fs::path dir = blocks::testing::CachedFixture("reliability_models", [](const fs::path& d) {
+    EXPECT_EQ(Blocks("train baseline --epochs 1 --out " + (d / "m2").string() + DataFlag()).code, 0);
+    EXPECT_EQ(Blocks("train grounding --kind restrictive --steps 3000 --coordinate-scale 200 --final-lr 0.01 --eval-points 100 "
+                     "--out " + (d / "g").string()).code, 0);
+    EXPECT_EQ(Blocks("train advice --protocol M5 --epochs 1 --grounding " + (d / "g" / "restrictive.blkm").string() + " --out " +
+                     (d / "m5").string() + DataFlag()).code, 0);
+  });
+  return dir;
+}
+
+size_t CountLines(const fs::path& f) {
+  std::ifstream in(f);
+  size_t n = 0;
+  std::string line;
+  while (std::getline(in, line)) ++n;
+  return n;
+}
+
+int Spawn(const std::string& args) {
+  const std::string cmd = std::string(BLOCKS_BINARY) + " " + args + " > /dev/null 2>&1 & echo $!";
+  FILE* p = popen(cmd.c_str(), "r");
+  int pid = 0;
+  if (p == nullptr || fscanf(p, "%d", &pid) != 1) pid = 0;
+  if (p != nullptr) pclose(p);
+  return pid;
+}
+
+void WaitGone(int pid) {
+  for (int i = 0; i < 500 && kill(pid, 0) == 0; ++i) usleep(20000);
+}
+
+TEST(Reliability, TwoSimulateRunsOnOneFolderTheSecondIsRefusedNamingTheFirst) {
+  const fs::path out = Temp("sim_twice");
+  const std::string args = "simulate --split dev --jobs 1 --models " + (Models() / "m2").string() + " --out " + out.string() + DataFlag();
+  const int first = Spawn(args);
+  ASSERT_GT(first, 0);
+  for (int i = 0; i < 300 && CountLines(out / "episodes.jsonl") < 5; ++i) usleep(20000);
+  const CliRun second = Blocks(args);
+  EXPECT_EQ(second.code, 2) << second.output;
+  EXPECT_NE(second.output.find("in use by another run (pid " + std::to_string(first) + ")"), std::string::npos) << second.output;
+  WaitGone(first);
+  // No episode written twice.
+  std::set<int> seen;
+  std::ifstream in(out / "episodes.jsonl");
+  std::string line;
+  size_t lines = 0;
+  while (std::getline(in, line)) {
+    ++lines;
+    seen.insert(nlohmann::json::parse(line)["index"].get<int>());
+  }
+  EXPECT_EQ(lines, 360u);
+  EXPECT_EQ(seen.size(), 360u);
+  fs::remove_all(out);
+}
+
+TEST(Reliability, ResumeRefusesEpisodesItDidNotWrite) {
+  const fs::path out = Temp("sim_foreign");
+  fs::create_directories(out);
+  std::ofstream(out / "episodes.jsonl") << "{}\n";
+  CliRun r = Blocks("simulate --split dev --models " + (Models() / "m2").string() + " --out " + out.string() + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("was not written by simulate"), std::string::npos) << r.output;
+  // A run of other models in the folder is refused too.
+  fs::remove_all(out);
+  ASSERT_EQ(Blocks("simulate --split dev --shard 0/40 --models " + (Models() / "m2").string() + " --out " + out.string() + DataFlag()).code, 0);
+  r = Blocks("simulate --split dev --shard 0/40 --protocol M5 --models " + (Models() / "m5").string() + " --out " + out.string() + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("holds another run"), std::string::npos) << r.output;
+  fs::remove_all(out);
+}
+
+TEST(Reliability, MergeRefusesIncompleteShardsUnlessTold) {
+  const fs::path s0 = Temp("shard0"), s1 = Temp("shard1"), merged = Temp("merged");
+  const std::string m = " --models " + (Models() / "m2").string() + DataFlag();
+  ASSERT_EQ(Blocks("simulate --split dev --shard 0/2 --out " + s0.string() + m).code, 0);
+  ASSERT_EQ(Blocks("simulate --split dev --shard 1/2 --out " + s1.string() + m).code, 0);
+  // Shard 0 cut short, as an interrupted run leaves it (whole lines).
+  {
+    std::ifstream in(s0 / "episodes.jsonl");
+    std::string line, kept;
+    for (int i = 0; i < 120 && std::getline(in, line); ++i) kept += line + "\n";
+    in.close();
+    std::ofstream(s0 / "episodes.jsonl") << kept;
+  }
+  CliRun r = Blocks("merge " + s0.string() + " " + s1.string() + " --out " + merged.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("60 of 360 episodes are missing"), std::string::npos) << r.output;
+  r = Blocks("merge " + s0.string() + " " + s1.string() + " --allow-partial --out " + merged.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("warning"), std::string::npos) << r.output;
+  EXPECT_EQ(CountLines(merged / "episodes.jsonl"), 300u);
+  r = Blocks("merge " + s1.string() + " " + s1.string() + " --out " + Temp("merged2").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("is also in"), std::string::npos) << r.output;
+  for (const auto& d : {s0, s1, merged}) fs::remove_all(d);
+}
+
+TEST(Reliability, AdviceThatNegatesOrNamesTwoRegionsIsRefusedAndHyphensAreWords) {
+  const fs::path out = Temp("advice_ep");
+  const std::string e = "episode --split test --index 0 --models " + (Models() / "m5").string() + DataFlag() + " --out " + out.string();
+  CliRun r = Blocks(e + " --advice \"The target is not in the upper left.\"");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("negates"), std::string::npos) << r.output;
+  r = Blocks(e + " --advice \"the upper left and the lower right\"");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("two regions"), std::string::npos) << r.output;
+  r = Blocks(e + " --advice \"The target is in the lower-left.\"");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("restrictive advice about the target"), std::string::npos) << r.output;
+  // `ground` reads a direction as corrective advice, and fails when it does not understand.
+  r = Blocks("ground --models " + (Models() / "g").string() + " --advice \"move it to the left a bit\" --point 0,0.0762,0");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("corrective advice"), std::string::npos) << r.output;
+  r = Blocks("ground --models " + (Models() / "g").string() + " --advice \"florp\" --point 0,0.0762,0");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("not understood"), std::string::npos) << r.output;
+  fs::remove_all(out);
+}
+
+TEST(Reliability, RenderValidatesTheSceneAsEpisodeDoes) {
+  const fs::path f = Temp("overlap.json");
+  std::ofstream(f) << R"({"format": "blocks-scene-1", "blocks": [{"position": [0, 0.0762, 0]}, {"position": [0.05, 0.0762, 0]}]})";
+  CliRun r = Blocks("render --scene " + f.string() + " --out " + Temp("render_overlap").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("overlap"), std::string::npos) << r.output;
+  std::ofstream(f) << R"({"format": "blocks-scene-1", "blocks": [{"position": [1.5, 0.0762, 0]}]})";
+  r = Blocks("render --scene " + f.string() + " --out " + Temp("render_off").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("off the table"), std::string::npos) << r.output;
+  fs::remove(f);
+}
+
+TEST(Reliability, AKilledEpisodeLeavesTheOldFolderOrTheNewOneNeverAMix) {
+  const fs::path out = Temp("killed_ep");
+  const std::string e = "episode --split test --models " + (Models() / "m2").string() + DataFlag() + " --out " + out.string();
+  ASSERT_EQ(Blocks(e + " --index 0").code, 0);
+  for (int k = 0; k < 12; ++k) {
+    const int pid = Spawn(e + " --index " + std::to_string(90 * (k % 8)));
+    usleep(static_cast<useconds_t>(20000 * k));  // a different moment of the run each time
+    kill(pid, SIGKILL);
+    WaitGone(pid);
+    // Whatever the moment: a whole episode folder, its record naming its own images.
+    ASSERT_TRUE(fs::exists(out / "episode.json")) << "kill " << k;
+    const auto rec = nlohmann::json::parse(std::ifstream(out / "episode.json"));
+    for (const auto& img : rec["images"]) EXPECT_TRUE(fs::exists(img.get<std::string>())) << img;
+    int files = 0;
+    for (const auto& f : fs::directory_iterator(out)) {
+      ++files;
+      EXPECT_EQ(f.path().string().find(".tmp."), std::string::npos) << f.path();
+    }
+    EXPECT_EQ(files, 4) << "episode.json and three images";
+  }
+  // The killed runs' temporary folders are cleaned by the next run.
+  ASSERT_EQ(Blocks(e + " --index 1").code, 0);
+  for (const auto& f : fs::directory_iterator(out.parent_path()))
+    EXPECT_EQ(f.path().filename().string().rfind(out.filename().string() + ".tmp.", 0), std::string::npos) << f.path();
+  // A folder that is not an episode folder is never replaced.
+  const fs::path mine = Temp("not_an_episode");
+  fs::create_directories(mine);
+  std::ofstream(mine / "notes.txt") << "mine";
+  const CliRun r = Blocks("episode --split test --index 0 --models " + (Models() / "m2").string() + DataFlag() + " --out " + mine.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(fs::exists(mine / "notes.txt"));
+  fs::remove_all(out);
+  fs::remove_all(mine);
+}
+
+TEST(Reliability, InteractiveSaysWhatItTookALineToBe) {
+  const fs::path script = Temp("script.txt"), images = Temp("interactive");
+  std::ofstream(script) << "the target is in the lower left\nMove the top block to the left.\nquit\n";
+  const CliRun r = Blocks("interactive --models " + (Models() / "m5").string() + " --split dev --index 0 --out " +
+                          images.string() + DataFlag() + " < " + script.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("reads like advice, but there is no instruction yet"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("instruction: Move the top block to the left."), std::string::npos) << r.output;
+  fs::remove(script);
+  fs::remove_all(images);
+}
+
+TEST(Reliability, OverlongAndEmptyInstructionsAndBadCommandLinesAreErrors) {
+  const fs::path out = Temp("long_ep");
+  const std::string e = "episode --split test --index 0 --models " + (Models() / "m2").string() + DataFlag() + " --out " + out.string();
+  CliRun r = Blocks(e + " --instruction \"" + std::string(5000, 'a') + "\"");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("characters (at most"), std::string::npos) << r.output.substr(0, 300);
+  r = Blocks(e + " --instruction \"\"");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("--instruction is empty"), std::string::npos) << r.output;
+  r = Blocks("eval --split nope --models x");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_EQ(Blocks("--help").code, 0);
+  EXPECT_FALSE(fs::exists(out));
+}
+
+}  // namespace
