@@ -44,3 +44,5 @@ blocks_test(test_reliability tools/test_reliability.cpp)
 add_dependencies(test_reliability blocks)
 target_link_libraries(test_reliability PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_reliability PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
+
+add_subdirectory(fuzz)

@@ -28,6 +28,8 @@ struct EvalOptions {
   std::string follow_style = "project";
   double follow_margin = learn::kFollowMargin;  // m
   bool follow_from_centre = false;
+  std::string protocol;  // "" = the models' own person (DefaultProtocol)
+  std::string regions;   // region classifiers for M7, M8
 };
 
 void RunEval(const EvalOptions& o) {
@@ -49,7 +51,9 @@ void RunEval(const EvalOptions& o) {
   follow.options.margin = o.follow_margin;
   follow.options.from_board_centre = o.follow_from_centre;
   for (const auto& m : o.models) {
-    const agent::ModelSet pair = agent::ModelSet::Load(m);
+    agent::LoadOptions lo;
+    lo.regions_dir = o.regions;
+    const agent::ModelSet pair = agent::ModelSet::Load(m, lo);
     const std::string& model_name = pair.name();
     if (pair.TakesAdvice()) {
       // Advice models: the protocol a person follows (advice only where the unadvised prediction is
@@ -57,7 +61,10 @@ void RunEval(const EvalOptions& o) {
       // With a restrictive grounding model (M5), also the agent that follows its advice
       // (learn::FollowRestrictiveAdvice), as a separate "+follow" row: the network is the same, and
       // one evaluation gives both rows.
-      const agent::Protocol protocol = agent::DefaultProtocol(pair.advice());
+      const agent::Protocol protocol = o.protocol.empty() ? agent::DefaultProtocol(pair.advice()) : agent::ParseProtocol(o.protocol);
+      if (!agent::ProtocolFits(protocol, pair.advice()))
+        throw std::invalid_argument(m + ": --protocol " + o.protocol + " needs models trained for it (these: " +
+                                    learn::AdviceProtocolName(pair.advice()) + ")");
       const bool can_follow = protocol == agent::Protocol::kCorrective ? pair.corrective() != nullptr : pair.restrictive() != nullptr;
       follow.enabled = can_follow;
       using SourceTarget = std::pair<agent::CoordinateEval, agent::CoordinateEval>;
@@ -174,6 +181,10 @@ void RegisterEval(CLI::App* app) {
   eval->add_option("--follow-margin", o->follow_margin,
                    "How far inside the advised region (m) a followed prediction must lie")
       ->check(CLI::Range(0.0, learn::kBoardHalf));
+  eval->add_option("--protocol", o->protocol,
+                   "Advice protocol (default: the models' own person: M5 for M4/M5 models, M6 for M6): M5, M6, M7, M8 or M9")
+      ->check(CLI::IsMember({"M4", "M5", "M6", "M7", "M8", "M9"}));
+  eval->add_option("--regions", o->regions, "M7, M8: directory of the region classifiers");
   eval->add_flag("--follow-from-centre", o->follow_from_centre,
                  "Ablation: +follow rows follow from the board centre instead of the network's advised point");
   eval->callback([o] {

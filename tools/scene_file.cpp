@@ -41,9 +41,15 @@ std::array<double, 3> Triple(const json& j, const fs::path& p, const std::string
 SceneFile LoadSceneFile(const fs::path& path) {
   std::ifstream in(path);
   if (!in) Fail(path, "cannot open");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ParseSceneText(ss.str(), path);
+}
+
+SceneFile ParseSceneText(const std::string& text, const fs::path& path) {
   json j;
   try {
-    j = json::parse(in);
+    j = json::parse(text);
   } catch (const json::exception& e) {
     Fail(path, std::string("malformed JSON: ") + e.what());
   }

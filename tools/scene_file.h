@@ -28,6 +28,7 @@ struct SceneFile {
 // Throws std::runtime_error naming the file and the offending field or value (unknown fields,
 // wrong types, non-finite numbers, more than 20 blocks, empty instruction text).
 SceneFile LoadSceneFile(const std::filesystem::path& path);
+SceneFile ParseSceneText(const std::string& text, const std::filesystem::path& path);  // `path` names it in errors
 void SaveSceneFile(const std::filesystem::path& path, const SceneFile& scene);  // atomic
 
 // A dataset example's board (and its instruction with the gold move).

@@ -1,6 +1,10 @@
 #include "table.h"
 
+#include <atomic>
 #include <chrono>
+#include <mutex>
+#include <thread>
+#include <tuple>
 #include <cmath>
 #include <cstdio>
 #include <functional>
@@ -26,10 +30,33 @@ namespace {
 // The recipes (docs/RESULTS.md has the choices behind each number).
 constexpr int kRestrictiveGroundingSteps = 100000;
 constexpr int kCorrectiveGroundingSteps = 5000;
-constexpr int kSquaresGroundingSteps = 200000;
+constexpr int kSquaresGroundingSteps = 150000;
+constexpr int kSquaresPointsPerSentence = 32;
 constexpr int kM6Epochs = 30;       // the second iteration
-constexpr double kM9Jitter = 0.0;   // m; see RESULTS (chosen on dev)
+constexpr double kM9Jitter = 0.4;   // m; chosen on dev (seed 1, mean of the four +follow numbers: 3.55 vs 3.60 at 0, board-aware 2.96 vs 3.08); RESULTS
 constexpr int kBoardFeatures = 32;
+
+// Runs the jobs on up to `threads` threads; the first exception is rethrown after all finished.
+void RunParallel(const std::vector<std::function<void()>>& jobs, int threads) {
+  std::atomic<size_t> next{0};
+  std::exception_ptr error;
+  std::mutex mu;
+  auto worker = [&] {
+    for (size_t i = next++; i < jobs.size(); i = next++) {
+      try {
+        jobs[i]();
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mu);
+        if (!error) error = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < std::min<int>(threads, static_cast<int>(jobs.size())); ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
+}
 
 struct MeanSd {
   double mean = 0, sd = 0;
@@ -116,21 +143,27 @@ class Table {
   int Steps(int recipe) const { return o_.grounding_steps > 0 ? o_.grounding_steps : recipe; }
 
   void TrainAll() {
+    // The grounding models train on one thread each: two at a time.
     learn::GroundingTrainConfig rg;
     rg.steps = Steps(kRestrictiveGroundingSteps);
     rg.coordinate_scale = 200;
     rg.final_lr_fraction = 0.01;
-    Step("restrictive grounding", fs::exists(GroundingFile(learn::GroundingKind::kRestrictive)),
-         [&] { TrainGroundingFile(learn::GroundingKind::kRestrictive, rg, GroundingFile(learn::GroundingKind::kRestrictive)); });
     learn::GroundingTrainConfig cg;
     cg.steps = Steps(kCorrectiveGroundingSteps);
-    Step("corrective grounding", fs::exists(GroundingFile(learn::GroundingKind::kCorrective)),
-         [&] { TrainGroundingFile(learn::GroundingKind::kCorrective, cg, GroundingFile(learn::GroundingKind::kCorrective)); });
     learn::GroundingTrainConfig sg = rg;
     sg.steps = Steps(kSquaresGroundingSteps);
     sg.centred_squares = true;
-    Step("input-specific-square grounding", fs::exists(SquaresFile()),
-         [&] { TrainGroundingFile(learn::GroundingKind::kRestrictive, sg, SquaresFile()); });
+    sg.points_per_sentence = kSquaresPointsPerSentence;
+    const std::vector<std::tuple<std::string, learn::GroundingKind, learn::GroundingTrainConfig, fs::path>> groundings = {
+        {"restrictive grounding", learn::GroundingKind::kRestrictive, rg, GroundingFile(learn::GroundingKind::kRestrictive)},
+        {"input-specific-square grounding", learn::GroundingKind::kRestrictive, sg, SquaresFile()},
+        {"corrective grounding", learn::GroundingKind::kCorrective, cg, GroundingFile(learn::GroundingKind::kCorrective)}};
+    std::vector<std::function<void()>> jobs;
+    for (const auto& [what, kind, config, file] : groundings)
+      Step(what, fs::exists(file), [&, kind = kind, config = config, file = file] {
+        jobs.push_back([kind, config, file] { TrainGroundingFile(kind, config, file); });
+      });
+    RunParallel(jobs, o_.threads);
     for (int s = 1; s <= o_.seeds; ++s) {
       Pair("m2", s, {Base(s, "M2"), learn::AdviceProtocol::kNone, {}, {}});
       if (o_.board) {
@@ -153,6 +186,12 @@ class Table {
       m9.config.centred_squares = true;
       m9.config.square_jitter = kM9Jitter;
       Pair("m9", s, m9);
+      if (o_.board) {
+        PairRecipe b = m9;
+        b.config.name = "M9-board";
+        b.config.model.board_features = kBoardFeatures;
+        Pair("m9board", s, b);
+      }
       const fs::path rd = Dir("regions", s);
       Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), [&] {
         learn::RegionTrainConfig rc;
@@ -180,10 +219,24 @@ class Table {
         {"M9", "network", "m9", Protocol::kInputSpecific, false, false},
         {"M9", "+follow", "m9", Protocol::kInputSpecific, true, false},
     };
-    if (o_.board) {
-      r.insert(r.begin() + 1, {"M2", "board-aware network", "board", Protocol::kNone, false, false});
-      r.insert(r.begin() + 5, {"M5", "board-aware network", "m5board", Protocol::kRestrictive, false, false});
-      r.insert(r.begin() + 6, {"M5", "board-aware +follow", "m5board", Protocol::kRestrictive, true, false});
+    if (!o_.board) return r;
+    // Each board-aware variant after its row's faithful ones.
+    const std::vector<RowSpec> board = {
+        {"M2", "board-aware network", "board", Protocol::kNone, false, false},
+        {"M5", "board-aware network", "m5board", Protocol::kRestrictive, false, false},
+        {"M5", "board-aware +follow", "m5board", Protocol::kRestrictive, true, false},
+        {"M7", "board-aware network", "m5board", Protocol::kRetry, false, true},
+        {"M7", "board-aware +follow", "m5board", Protocol::kRetry, true, true},
+        {"M8", "board-aware network", "m5board", Protocol::kTopTwo, false, true},
+        {"M8", "board-aware +follow", "m5board", Protocol::kTopTwo, true, true},
+        {"M9", "board-aware network", "m9board", Protocol::kInputSpecific, false, false},
+        {"M9", "board-aware +follow", "m9board", Protocol::kInputSpecific, true, false},
+    };
+    for (const RowSpec& b : board) {
+      size_t at = 0;
+      for (size_t i = 0; i < r.size(); ++i)
+        if (std::string(r[i].row) == b.row) at = i + 1;
+      r.insert(r.begin() + static_cast<std::ptrdiff_t>(at), b);
     }
     return r;
   }

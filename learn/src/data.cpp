@@ -158,8 +158,9 @@ Quantity ParseQuantity(const std::string& name) {
   throw std::invalid_argument("'" + name + "' is neither source nor target");
 }
 
-Split LoadSplitFile(const fs::path& file, const std::string& name) {
-  const std::string text = ReadMaybeGzip(file);
+Split LoadSplitFile(const fs::path& file, const std::string& name) { return ParseSplitText(ReadMaybeGzip(file), file, name); }
+
+Split ParseSplitText(const std::string& text, const fs::path& file, const std::string& name) {
   Split split;
   split.name = name;
   split.file = file;

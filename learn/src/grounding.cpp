@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <regex>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <tuple>
@@ -379,9 +378,17 @@ GroundedAdvice::GroundedAdvice(const GroundingModel& model, std::string text) : 
         reason_ = "corrective advice names one direction, not a choice of directions";
         return;
       }
-      static const std::regex kOr("\\bor\\b", std::regex::icase);
-      for (std::sregex_token_iterator it(text_.begin(), text_.end(), kOr, -1), end; it != end; ++it) {
-        parts_.emplace_back(model, it->str());
+      // The clauses are the tokens between the "or"s (each strictly shorter than the whole).
+      std::vector<std::string> clauses(1);
+      for (const auto& t : tokens) {
+        if (t == "or") {
+          clauses.emplace_back();
+        } else {
+          clauses.back() += (clauses.back().empty() ? "" : " ") + t;
+        }
+      }
+      for (const auto& clause : clauses) {
+        parts_.emplace_back(model, clause);
         if (!parts_.back().understood()) {
           reason_ = "\"" + parts_.back().text() + "\" (one of the choices) is not understood: " + parts_.back().reason();
           parts_.clear();
@@ -663,8 +670,9 @@ void SaveGroundingModel(const std::filesystem::path& path, const GroundingModel&
   WriteTensorFile(path, f);
 }
 
-GroundingModel LoadGroundingModel(const std::filesystem::path& path) {
-  const TensorFile f = ReadTensorFile(path);
+GroundingModel LoadGroundingModel(const std::filesystem::path& path) { return GroundingModelFromFile(ReadTensorFile(path), path); }
+
+GroundingModel GroundingModelFromFile(const TensorFile& f, const std::filesystem::path& path) {
   if (f.kind != "grounding-model") throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a grounding model");
   GroundingModel m;
   try {
@@ -672,11 +680,12 @@ GroundingModel LoadGroundingModel(const std::filesystem::path& path) {
     const std::string kind = meta.at("kind").get<std::string>();
     if (kind != "restrictive" && kind != "corrective") throw std::runtime_error("kind '" + kind + "'");
     m.config.kind = kind == "restrictive" ? GroundingKind::kRestrictive : GroundingKind::kCorrective;
-    m.config.vocab = meta.at("vocab").get<int>();
-    m.config.embed = meta.at("embed").get<int>();
-    m.config.hidden = meta.at("hidden").get<int>();
-    m.config.fc = meta.at("fc").get<int>();
+    m.config.vocab = CheckedDimension("vocab", meta.at("vocab").get<int>(), 1, kMaxVocabulary);
+    m.config.embed = CheckedDimension("embed", meta.at("embed").get<int>(), 1, kMaxModelWidth);
+    m.config.hidden = CheckedDimension("hidden", meta.at("hidden").get<int>(), 1, kMaxModelWidth);
+    m.config.fc = CheckedDimension("fc", meta.at("fc").get<int>(), 1, kMaxModelWidth);
     m.config.coordinate_scale = meta.at("coordinate_scale").get<double>();
+    if (!(m.config.coordinate_scale > 0 && m.config.coordinate_scale < 1e6)) throw std::runtime_error("coordinate_scale out of range");
     m.config.centred_squares = meta.value("centred_squares", false);
     m.config.square_step_cm = meta.value("square_step_cm", 1);
     if (m.config.square_step_cm < 1 || 40 % m.config.square_step_cm != 0) throw std::runtime_error("square_step_cm");

@@ -6,6 +6,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -136,12 +137,22 @@ void WriteTensorFile(const fs::path& path, const TensorFile& file) {
   WriteFileAtomic(path, w.bytes());
 }
 
+int CheckedDimension(const char* name, int value, int lo, int hi) {
+  if (value < lo || value > hi)
+    throw std::runtime_error(std::string(name) + " = " + std::to_string(value) + " outside [" + std::to_string(lo) + ", " +
+                             std::to_string(hi) + "]");
+  return value;
+}
+
 TensorFile ReadTensorFile(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(path.string() + ": cannot open (" + std::strerror(errno) + ")");
   std::ostringstream ss;
   ss << in.rdbuf();
-  const std::string bytes = ss.str();
+  return ParseTensorFile(ss.str(), path);
+}
+
+TensorFile ParseTensorFile(const std::string& bytes, const fs::path& path) {
   if (bytes.size() < sizeof kTensorFileMagic + 8)
     throw std::runtime_error(path.string() + ": truncated (" + std::to_string(bytes.size()) + " bytes)");
   if (std::memcmp(bytes.data(), kTensorFileMagic, sizeof kTensorFileMagic) != 0)
@@ -192,15 +203,16 @@ json ConfigJson(const BaselineConfig& c) {
 
 BaselineConfig ConfigFromJson(const json& j) {
   BaselineConfig c;
-  c.vocab = j.at("vocab").get<int>();
-  c.embed = j.at("embed").get<int>();
-  c.hidden = j.at("hidden").get<int>();
-  c.slots = j.at("slots").get<int>();
-  c.directions = j.at("directions").get<int>();
+  c.vocab = CheckedDimension("vocab", j.at("vocab").get<int>(), 1, kMaxVocabulary);
+  c.embed = CheckedDimension("embed", j.at("embed").get<int>(), 1, kMaxModelWidth);
+  c.hidden = CheckedDimension("hidden", j.at("hidden").get<int>(), 1, kMaxModelWidth);
+  c.slots = CheckedDimension("slots", j.at("slots").get<int>(), 1, kMaxBlocks);
+  c.directions = CheckedDimension("directions", j.at("directions").get<int>(), 1, 64);
   c.dropout = j.at("dropout").get<double>();
   c.embed_init = j.at("embed_init").get<double>();
-  c.board_features = j.value("board_features", 0);
-  c.advice_dim = j.value("advice_dim", 0);
+  c.board_features = CheckedDimension("board_features", j.value("board_features", 0), 0, kMaxModelWidth);
+  c.advice_dim = CheckedDimension("advice_dim", j.value("advice_dim", 0), 0, kMaxModelWidth);
+  if (!(c.dropout >= 0 && c.dropout < 1) || !std::isfinite(c.embed_init)) throw std::runtime_error("dropout or embed_init out of range");
   return c;
 }
 
@@ -274,8 +286,9 @@ void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {
   WriteTensorFile(path, f);
 }
 
-BaselineModel LoadBaselineModel(const fs::path& path) {
-  const TensorFile f = ReadTensorFile(path);
+BaselineModel LoadBaselineModel(const fs::path& path) { return BaselineModelFromFile(ReadTensorFile(path), path); }
+
+BaselineModel BaselineModelFromFile(const TensorFile& f, const fs::path& path) {
   if (f.kind != "baseline-model")
     throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a baseline model");
   BaselineModel m;

@@ -395,18 +395,19 @@ void SaveRegionClassifier(const fs::path& path, const RegionClassifierModel& m) 
   WriteTensorFile(path, f);
 }
 
-RegionClassifierModel LoadRegionClassifier(const fs::path& path) {
-  const TensorFile f = ReadTensorFile(path);
+RegionClassifierModel LoadRegionClassifier(const fs::path& path) { return RegionClassifierFromFile(ReadTensorFile(path), path); }
+
+RegionClassifierModel RegionClassifierFromFile(const TensorFile& f, const fs::path& path) {
   if (f.kind != "region-classifier") throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a region classifier");
   RegionClassifierModel m;
   try {
     const json meta = json::parse(f.metadata);
     m.predicts = ParseQuantity(meta.at("predicts").get<std::string>());
-    m.config.vocab = meta.at("vocab").get<int>();
-    m.config.embed = meta.at("embed").get<int>();
-    m.config.hidden = meta.at("hidden").get<int>();
-    m.config.slots = meta.at("slots").get<int>();
-    m.config.board = meta.at("board").get<int>();
+    m.config.vocab = CheckedDimension("vocab", meta.at("vocab").get<int>(), 1, kMaxVocabulary);
+    m.config.embed = CheckedDimension("embed", meta.at("embed").get<int>(), 1, kMaxModelWidth);
+    m.config.hidden = CheckedDimension("hidden", meta.at("hidden").get<int>(), 1, kMaxModelWidth);
+    m.config.slots = CheckedDimension("slots", meta.at("slots").get<int>(), 1, kMaxBlocks);
+    m.config.board = CheckedDimension("board", meta.at("board").get<int>(), 1, kMaxModelWidth);
     m.config.dropout = meta.at("dropout").get<double>();
     m.config.leaky_slope = meta.at("leaky_slope").get<double>();
     m.epoch = meta.at("epoch").get<int>();

@@ -68,6 +68,8 @@ Split LoadSplit(const std::filesystem::path& dir, const std::string& split);
 
 // Reads any gzip'd (or plain) JSON Lines file of tasks.
 Split LoadSplitFile(const std::filesystem::path& file, const std::string& name);
+// The same from the text (`file` names it in errors).
+Split ParseSplitText(const std::string& text, const std::filesystem::path& file, const std::string& name);
 
 // The data directory: the explicit flag, then $BLOCKS_DATA, then ./data/, then
 // ../shared/data/bisk2016/. Returns the first that holds trainset_blank.json.gz, or throws

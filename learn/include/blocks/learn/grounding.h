@@ -225,5 +225,7 @@ uint32_t GroundingFingerprint(const GroundingModel& m);
 
 void SaveGroundingModel(const std::filesystem::path& path, const GroundingModel& m);
 GroundingModel LoadGroundingModel(const std::filesystem::path& path);
+struct TensorFile;
+GroundingModel GroundingModelFromFile(const TensorFile& file, const std::filesystem::path& path);
 
 }  // namespace blocks::learn

@@ -30,6 +30,12 @@ struct TensorFile {
   const MatF& Get(const std::string& name, const std::filesystem::path& file) const;  // throws
 };
 
+// A model dimension read from a file, checked before anything is allocated: throws
+// std::runtime_error("NAME = V outside [LO, HI]").
+int CheckedDimension(const char* name, int value, int lo, int hi);
+inline constexpr int kMaxModelWidth = 4096;     // embedding, hidden, FC sizes
+inline constexpr int kMaxVocabulary = 1000000;
+
 void WriteTensorFile(const std::filesystem::path& path, const TensorFile& file);
 
 // Copies the file's tensors into `params` by name, checking every shape against the one the
@@ -39,6 +45,8 @@ void CopyTensors(const TensorFile& file, const TensorList<float>& params, const 
 // Throws std::runtime_error naming the file and the problem (missing, truncated, bad magic,
 // unsupported version, checksum mismatch).
 TensorFile ReadTensorFile(const std::filesystem::path& path);
+// The same from bytes already read (`path` names them in errors).
+TensorFile ParseTensorFile(const std::string& bytes, const std::filesystem::path& path);
 
 // Training checkpoints: every parameter with its Adam moments ("adam.m.NAME", "adam.v.NAME").
 struct AdamState;
@@ -55,6 +63,7 @@ uint32_t TensorsFingerprint(const TensorList<float>& tensors, uint32_t seed = 0)
 void SaveBaselineModel(const std::filesystem::path& path, const BaselineModel& model);
 // Also checks that every tensor has the shape the stored configuration implies.
 BaselineModel LoadBaselineModel(const std::filesystem::path& path);
+BaselineModel BaselineModelFromFile(const TensorFile& file, const std::filesystem::path& path);
 
 // Writes `bytes` to `path` atomically (temporary file in the same directory, then rename).
 void WriteFileAtomic(const std::filesystem::path& path, const std::string& bytes);

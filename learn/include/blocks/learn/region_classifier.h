@@ -139,5 +139,7 @@ std::vector<double> TrainRegionClassifierInMemory(const RegionTrainConfig& confi
 
 void SaveRegionClassifier(const std::filesystem::path& path, const RegionClassifierModel& m);
 RegionClassifierModel LoadRegionClassifier(const std::filesystem::path& path);
+struct TensorFile;
+RegionClassifierModel RegionClassifierFromFile(const TensorFile& file, const std::filesystem::path& path);
 
 }  // namespace blocks::learn

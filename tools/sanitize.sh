@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# The test suite under the sanitizers: every test with AddressSanitizer + UBSan
+# (-DBLOCKS_SANITIZE=ON, build-asan/), and the threaded tests with ThreadSanitizer
+# (-DBLOCKS_SANITIZE_THREAD=ON, build-tsan/: the LSTM engine, simulate --jobs 2, training on two
+# threads). Usage: tools/sanitize.sh [asan|tsan|both]   (default both). Exits non-zero on any report.
+set -euo pipefail
+WHICH="${1:-both}"
+cd "$(dirname "$0")/.."
+export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+export TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1
+if [ "$WHICH" = asan ] || [ "$WHICH" = both ]; then
+  cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBLOCKS_SANITIZE=ON > /dev/null
+  cmake --build build-asan -j"$(nproc)"
+  ctest --test-dir build-asan --output-on-failure -j"$(nproc)" --timeout 3000
+fi
+if [ "$WHICH" = tsan ] || [ "$WHICH" = both ]; then
+  cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBLOCKS_SANITIZE_THREAD=ON > /dev/null
+  cmake --build build-tsan -j"$(nproc)"
+  ctest --test-dir build-tsan --output-on-failure -j"$(nproc)" --timeout 3000 \
+    -R 'LstmEngine|TrainGolden|Cli.SimulateSurvives|Reliability.TwoSimulate'
+fi
