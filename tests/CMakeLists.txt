@@ -40,6 +40,7 @@ set(BLOCKS_TEST_LIBS blocks_agent)
 blocks_test(test_agent tools/agent/test_agent.cpp)
 
 set(BLOCKS_TEST_LIBS "")
+blocks_test(test_fetch_data tools/test_fetch_data.cpp)
 blocks_test(test_reliability tools/test_reliability.cpp)
 add_dependencies(test_reliability blocks)
 target_link_libraries(test_reliability PRIVATE nlohmann_json::nlohmann_json)

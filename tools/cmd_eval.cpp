@@ -183,7 +183,7 @@ void RegisterEval(CLI::App* app) {
       ->check(CLI::Range(0.0, learn::kBoardHalf));
   eval->add_option("--protocol", o->protocol,
                    "Advice protocol (default: the models' own person: M5 for M4/M5 models, M6 for M6): M5, M6, M7, M8 or M9")
-      ->check(CLI::IsMember({"M4", "M5", "M6", "M7", "M8", "M9"}));
+      ->check(CLI::IsMember(std::vector<std::string>(agent::ProtocolNames().begin() + 1, agent::ProtocolNames().end())));
   eval->add_option("--regions", o->regions, "M7, M8: directory of the region classifiers");
   eval->add_flag("--follow-from-centre", o->follow_from_centre,
                  "Ablation: +follow rows follow from the board centre instead of the network's advised point");

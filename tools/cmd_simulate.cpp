@@ -125,6 +125,13 @@ void RunSimulate(const SimulateOpts& o) {
     throw std::invalid_argument(o.models + ": --protocol " + o.protocol + " needs models trained for it (these: " +
                                 learn::AdviceProtocolName(models.advice()) + ")");
   const learn::Split split = learn::LoadSplit(ResolveData(o.data), o.split);
+  // The advice sources before the folder is touched: a protocol these models cannot serve is
+  // refused with nothing written. The person's sentences are seeded 1 (source) and 2 (target),
+  // as `blocks eval` seeds them.
+  std::vector<std::unique_ptr<agent::AdviceSource>> sources;
+  for (const auto q : learn::kQuantities)
+    sources.push_back(agent::MakeAdviceSource(protocol, agent::AdviceMode::kWhenWrong, q == learn::Quantity::kSource ? 1 : 2,
+                                              models.Coordinate(q)));
   // One run per folder: a second one would write every episode again.
   const DirectoryLock folder_lock(o.out);
   agent::FollowSettings follow;
@@ -154,14 +161,12 @@ void RunSimulate(const SimulateOpts& o) {
   std::set<int> have;
   for (const auto& e : done) have.insert(e.index);
 
-  // Plans for the whole split at once (batched), with the protocol's advice: the person's
-  // sentences are seeded 1 (source) and 2 (target), as `blocks eval` seeds them.
+  // Plans for the whole split at once (batched), with the protocol's advice.
   std::vector<const learn::Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);
   std::vector<agent::MovePlan> plans(exs.size());
   for (const auto q : learn::kQuantities) {
-    const auto source = agent::MakeAdviceSource(protocol, agent::AdviceMode::kWhenWrong, q == learn::Quantity::kSource ? 1 : 2, models.Coordinate(q));
-    const auto p = agent::PlanWithSource(models.Coordinate(q), exs, source.get(), follow);
+    const auto p = agent::PlanWithSource(models.Coordinate(q), exs, sources[static_cast<size_t>(q)].get(), follow);
     for (size_t i = 0; i < exs.size(); ++i) plans[i].of(q) = p[i];
   }
   std::vector<int> todo;
@@ -305,8 +310,9 @@ void RegisterSimulate(CLI::App* app) {
   cmd->add_option("--models", o->models, "Model directory")->required();
   cmd->add_option("--split", o->split, "dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
   cmd->add_option("--protocol", o->protocol, "none; M4 or M5: a person names the gold quadrant, M6: a person says which way to move (each where the "
-                  "prediction is in the wrong quadrant); M7: the region classifier's quadrant, with retry; M8: its top two")
-      ->check(CLI::IsMember({"none", "M4", "M5", "M6", "M7", "M8"}));
+                  "prediction is in the wrong quadrant); M7: the region classifier's quadrant, with retry; M8: its top two; "
+                  "M9: the quadrant-sized square centred at the baseline's own prediction")
+      ->check(CLI::IsMember(agent::ProtocolNames()));
   cmd->add_option("--regions", o->regions, "M7, M8: directory of the region classifiers (default: the models')");
   cmd->add_option("--out", o->out, "Output directory (resumes an interrupted run)")->required();
   cmd->add_option("--data", o->data, "Data directory");

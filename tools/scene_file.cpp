@@ -46,6 +46,10 @@ SceneFile LoadSceneFile(const fs::path& path) {
   return ParseSceneText(ss.str(), path);
 }
 
+namespace {
+SceneFile SceneFromJson(const json& j, const fs::path& path);
+}  // namespace
+
 SceneFile ParseSceneText(const std::string& text, const fs::path& path) {
   json j;
   try {
@@ -53,11 +57,23 @@ SceneFile ParseSceneText(const std::string& text, const fs::path& path) {
   } catch (const json::exception& e) {
     Fail(path, std::string("malformed JSON: ") + e.what());
   }
+  try {
+    return SceneFromJson(j, path);
+  } catch (const json::exception& e) {  // a field of a type the checks did not foresee
+    Fail(path, std::string("unexpected JSON: ") + e.what());
+  }
+}
+
+namespace {
+SceneFile SceneFromJson(const json& j, const fs::path& path) {
   if (!j.is_object()) Fail(path, "a scene must be a JSON object");
   OnlyKeys(j, {"format", "name", "blocks", "instructions"}, path, "scene");
-  if (j.value("format", "") != kFormat) Fail(path, std::string("'format' must be \"") + kFormat + "\"");
+  // json::value would throw a bare type_error on a field of the wrong type.
+  if (!j.contains("format") || !j["format"].is_string() || j["format"].get<std::string>() != kFormat)
+    Fail(path, std::string("'format' must be \"") + kFormat + "\"");
+  if (j.contains("name") && !j["name"].is_string()) Fail(path, "'name' must be a string");
   SceneFile s;
-  s.name = j.value("name", path.stem().string());
+  s.name = j.contains("name") ? j["name"].get<std::string>() : path.stem().string();
   if (!j.contains("blocks") || !j["blocks"].is_array() || j["blocks"].empty()) Fail(path, "'blocks' must be a non-empty list");
   if (j["blocks"].size() > static_cast<size_t>(learn::kMaxBlocks))
     Fail(path, "has " + std::to_string(j["blocks"].size()) + " blocks (at most " + std::to_string(learn::kMaxBlocks) + ")");
@@ -95,6 +111,7 @@ SceneFile ParseSceneText(const std::string& text, const fs::path& path) {
   }
   return s;
 }
+}  // namespace
 
 void SaveSceneFile(const fs::path& path, const SceneFile& s) {
   json j;

@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Installs the Debian 12 packages advice-blocks needs and builds it into build/.
+# Installs the Debian 12 packages advice-blocks needs, builds it into build/, and fetches and
+# verifies the corpus into ./data when the program would find none ($BLOCKS_DATA, ./data,
+# ../shared/data/bisk2016; tools/fetch_data.sh says what to download by hand when offline).
 # Usage: tools/setup.sh            (run as root or with sudo available)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,3 +17,11 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release ${BLOCKS_CMAKE_ARGS:-}
 cmake --build build -j"$(nproc)"
+have_data=""
+for d in "${BLOCKS_DATA:-}" data ../shared/data/bisk2016; do
+  if [ -n "$d" ] && [ -f "$d/trainset_blank.json.gz" ]; then have_data="$d"; break; fi
+done
+if [ -z "$have_data" ]; then
+  echo "no corpus found (\$BLOCKS_DATA, ./data, ../shared/data/bisk2016): fetching it into ./data"
+  tools/fetch_data.sh data
+fi

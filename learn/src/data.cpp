@@ -90,7 +90,8 @@ void ParseTask(const json& task, const fs::path& file, int line, Split* split) {
       blocks.push_back(ReadBlock(st[b], file, line, static_cast<int>(s), static_cast<int>(b)));
     states.push_back(std::move(blocks));
   }
-  const std::string name = task.value("filename", "line" + std::to_string(line));
+  if (task.contains("filename") && !task["filename"].is_string()) Fail(file, line, "'filename' must be a string");
+  const std::string name = task.contains("filename") ? task["filename"].get<std::string>() : "line" + std::to_string(line);
   for (size_t m = 0; m < task["notes"].size(); ++m) {
     const json& note = task["notes"][m];
     const std::string where = "move " + std::to_string(m) + ": ";
@@ -181,7 +182,11 @@ Split ParseSplitText(const std::string& text, const fs::path& file, const std::s
     } catch (const json::exception& e) {  // parse errors and number overflow
       Fail(file, line, std::string("malformed JSON: ") + e.what());
     }
-    ParseTask(task, file, line, &split);
+    try {
+      ParseTask(task, file, line, &split);
+    } catch (const json::exception& e) {  // a field of a type the checks above did not foresee
+      Fail(file, line, std::string("unexpected JSON: ") + e.what());
+    }
   }
   if (split.examples.empty()) throw std::runtime_error(file.string() + ": holds no instructions");
   return split;

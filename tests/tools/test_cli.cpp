@@ -13,37 +13,21 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "../cli_run.h"
 #include "../data_dir.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct CliRun {
-  int code;
-  std::string output;
-};
-
-CliRun Blocks(const std::string& args) {
-  const std::string cmd = std::string(BLOCKS_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  CliRun r{-1, ""};
-  if (p == nullptr) return r;
-  std::array<char, 4096> buf{};
-  while (fgets(buf.data(), buf.size(), p) != nullptr) r.output += buf.data();
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using blocks::testing::Blocks;
+using blocks::testing::CliRun;
+using blocks::testing::CountLines;
 
 // The corpus as the program finds it, passed explicitly.
 std::string DataFlag() { return " --data " + blocks::testing::DataDir().string(); }
 
-fs::path Temp(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("blocks_cli_" + name);
-  fs::remove_all(p);
-  return p;
-}
+fs::path Temp(const std::string& name) { return blocks::testing::FreshTemp("blocks_cli_", name); }
 
 // PNG files in `dir`, each checked for the PNG signature.
 int CountPngs(const fs::path& dir) {
@@ -224,13 +208,6 @@ TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
   fs::remove_all(m5);
 }
 
-size_t CountLines(const fs::path& f) {
-  std::ifstream in(f);
-  size_t n = 0;
-  std::string line;
-  while (std::getline(in, line)) ++n;
-  return n;
-}
 
 TEST(Cli, SimulateSurvivesCtrlCAndResumesWithoutLosingOrDuplicatingEpisodes) {
   const fs::path models = Temp("sim_models"), out = Temp("sim_out");

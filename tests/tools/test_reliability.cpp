@@ -14,6 +14,7 @@
 #include <set>
 #include <thread>
 
+#include "../cli_run.h"
 #include "../data_dir.h"
 #include "../fixture_dir.h"
 
@@ -21,30 +22,15 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct CliRun {
-  int code;
-  std::string output;
-};
-
-CliRun Blocks(const std::string& args) {
-  const std::string cmd = std::string(BLOCKS_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  CliRun r{-1, ""};
-  if (p == nullptr) return r;
-  std::array<char, 4096> buf{};
-  while (fgets(buf.data(), buf.size(), p) != nullptr) r.output += buf.data();
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using blocks::testing::Blocks;
+using blocks::testing::CliRun;
+using blocks::testing::CountLines;
+using blocks::testing::Spawn;
+using blocks::testing::WaitGone;
 
 std::string DataFlag() { return " --data " + blocks::testing::DataDir().string(); }
 
-fs::path Temp(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("blocks_rel_" + name);
-  fs::remove_all(p);
-  return p;
-}
+fs::path Temp(const std::string& name) { return blocks::testing::FreshTemp("blocks_rel_", name); }
 
 // A one-epoch baseline and a short-trained M5 with its grounding model, once per test binary.
 const fs::path& Models() {
@@ -58,26 +44,7 @@ const fs::path& Models() {
   return dir;
 }
 
-size_t CountLines(const fs::path& f) {
-  std::ifstream in(f);
-  size_t n = 0;
-  std::string line;
-  while (std::getline(in, line)) ++n;
-  return n;
-}
 
-int Spawn(const std::string& args) {
-  const std::string cmd = std::string(BLOCKS_BINARY) + " " + args + " > /dev/null 2>&1 & echo $!";
-  FILE* p = popen(cmd.c_str(), "r");
-  int pid = 0;
-  if (p == nullptr || fscanf(p, "%d", &pid) != 1) pid = 0;
-  if (p != nullptr) pclose(p);
-  return pid;
-}
-
-void WaitGone(int pid) {
-  for (int i = 0; i < 500 && kill(pid, 0) == 0; ++i) usleep(20000);
-}
 
 TEST(Reliability, TwoSimulateRunsOnOneFolderTheSecondIsRefusedNamingTheFirst) {
   const fs::path out = Temp("sim_twice");
@@ -119,6 +86,20 @@ TEST(Reliability, ResumeRefusesEpisodesItDidNotWrite) {
   fs::remove_all(out);
 }
 
+// simulate takes every protocol the agent knows (M9 was missing from its list), and one these
+// models cannot serve is refused before the output folder is touched.
+TEST(Reliability, SimulateTakesEveryProtocolAndRefusesAnUnservableOneWritingNothing) {
+  const fs::path out = Temp("sim_m9");
+  CliRun r = Blocks("simulate --split dev --shard 0/40 --protocol M9 --models " + (Models() / "m5").string() + " --out " +
+                    out.string() + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("input-specific squares"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out)) << "nothing is written for a refused run";
+  r = Blocks("simulate --split dev --shard 0/40 --protocol M10 --models " + (Models() / "m5").string() + " --out " + out.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("M9"), std::string::npos) << "the list of protocols names M9: " << r.output;
+}
+
 TEST(Reliability, MergeRefusesIncompleteShardsUnlessTold) {
   const fs::path s0 = Temp("shard0"), s1 = Temp("shard1"), merged = Temp("merged");
   const std::string m = " --models " + (Models() / "m2").string() + DataFlag();
@@ -142,6 +123,22 @@ TEST(Reliability, MergeRefusesIncompleteShardsUnlessTold) {
   r = Blocks("merge " + s1.string() + " " + s1.string() + " --out " + Temp("merged2").string());
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("is also in"), std::string::npos) << r.output;
+  // A line of the wrong schema is named by file and line (it used to be read through operator[]
+  // on a const json: undefined behaviour).
+  {
+    std::ifstream in(s1 / "episodes.jsonl");
+    std::string first, line, rest;
+    std::getline(in, first);
+    std::getline(in, line);
+    while (std::getline(in, line)) rest += line + "\n";
+    in.close();
+    std::ofstream(s1 / "episodes.jsonl") << first << "\n" << R"({"index": "seven", "split": 3})" << "\n" << rest;
+  }
+  const fs::path merged3 = Temp("merged3");
+  r = Blocks("merge " + s1.string() + " --allow-partial --out " + merged3.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("episodes.jsonl:2: not an episode record"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(merged3));
   for (const auto& d : {s0, s1, merged}) fs::remove_all(d);
 }
 

@@ -32,6 +32,11 @@ Protocol ParseProtocol(const std::string& name) {
   throw std::invalid_argument("protocol '" + name + "' (none, M4, M5, M6, M7, M8 or M9)");
 }
 
+const std::vector<std::string>& ProtocolNames() {
+  static const std::vector<std::string> names = {"none", "M4", "M5", "M6", "M7", "M8", "M9"};
+  return names;
+}
+
 bool ProtocolFits(Protocol protocol, learn::AdviceProtocol trained_for) {
   switch (protocol) {
     case Protocol::kNone: return true;

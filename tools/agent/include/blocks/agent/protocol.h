@@ -29,6 +29,8 @@ const char* ProtocolName(Protocol p);  // "none", "M5", "M6", "M7", "M8", "M9"
 // The names above; "M4" is the M5 person (the model decides how advice enters). Throws
 // std::invalid_argument naming the value and the choices.
 Protocol ParseProtocol(const std::string& name);
+// Every name ParseProtocol takes, for command-line checks: "none", "M4" (as M5), "M5" … "M9".
+const std::vector<std::string>& ProtocolNames();
 
 // When the simulated person gives advice: where the unadvised prediction lies in the wrong
 // quadrant (the paper's test protocol), or always.

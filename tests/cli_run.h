@@ -1,0 +1,67 @@
+// Running the `blocks` program (or any shell command) from a test: its exit code and its merged
+// stdout and stderr, a background start that returns the pid, and small file helpers.
+#pragma once
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+namespace blocks::testing {
+
+struct CliRun {
+  int code;  // exit code; -1 when the command could not run or was killed by a signal
+  std::string output;
+};
+
+inline CliRun RunShell(const std::string& command) {
+  FILE* p = popen((command + " 2>&1").c_str(), "r");
+  CliRun r{-1, ""};
+  if (p == nullptr) return r;
+  std::array<char, 4096> buf{};
+  while (fgets(buf.data(), buf.size(), p) != nullptr) r.output += buf.data();
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+#ifdef BLOCKS_BINARY
+inline CliRun Blocks(const std::string& args) { return RunShell(std::string(BLOCKS_BINARY) + " " + args); }
+
+// Starts `blocks ARGS` in the background (output discarded); returns its pid, 0 on failure.
+inline int Spawn(const std::string& args) {
+  const std::string cmd = std::string(BLOCKS_BINARY) + " " + args + " > /dev/null 2>&1 & echo $!";
+  FILE* p = popen(cmd.c_str(), "r");
+  int pid = 0;
+  if (p == nullptr || fscanf(p, "%d", &pid) != 1) pid = 0;
+  if (p != nullptr) pclose(p);
+  return pid;
+}
+#endif
+
+// Waits up to 10 s for a process to be gone.
+inline void WaitGone(int pid) {
+  for (int i = 0; i < 500 && kill(pid, 0) == 0; ++i) usleep(20000);
+}
+
+inline size_t CountLines(const std::filesystem::path& f) {
+  std::ifstream in(f);
+  size_t n = 0;
+  std::string line;
+  while (std::getline(in, line)) ++n;
+  return n;
+}
+
+// A fresh (removed) path in the temporary folder.
+inline std::filesystem::path FreshTemp(const std::string& prefix, const std::string& name) {
+  const std::filesystem::path p = std::filesystem::temp_directory_path() / (prefix + name);
+  std::filesystem::remove_all(p);
+  return p;
+}
+
+}  // namespace blocks::testing
