@@ -17,6 +17,7 @@ add_executable(blocks
   recipes.cpp
   table.cpp
   cmd_table.cpp
+  cmd_task.cpp
   scene_file.cpp
   cli_util.cpp
 )

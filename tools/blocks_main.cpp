@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterInteractive(&app);
   blocks::tools::RegisterSimulate(&app);
   blocks::tools::RegisterTable(&app);
+  blocks::tools::RegisterTask(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -8,7 +8,10 @@
 #include <cerrno>
 #include <cstdlib>
 
+#include <algorithm>
 #include <array>
+#include <atomic>
+#include <mutex>
 #include <cmath>
 #include <cstdio>
 #include <thread>
@@ -139,6 +142,27 @@ const std::optional<PaperRow> FindPaperRow(const std::string& id) {
   for (const auto& r : kRows)
     if (id == r.id) return r;
   return std::nullopt;
+}
+
+void RunParallel(size_t n, int threads, const std::function<void(size_t)>& job) {
+  std::atomic<size_t> next{0};
+  std::exception_ptr error;
+  std::mutex mu;
+  auto worker = [&] {
+    for (size_t i = next++; i < n; i = next++) {
+      try {
+        job(i);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mu);
+        if (!error) error = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < std::min<int>(threads, static_cast<int>(n)); ++t) pool.emplace_back(worker);
+  worker();
+  for (auto& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
 }
 
 }  // namespace blocks::tools

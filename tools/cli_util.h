@@ -5,6 +5,7 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "blocks/learn/region_classifier.h"
 #include "blocks/learn/train.h"
@@ -45,6 +46,10 @@ void WriteFolderAtomically(const std::filesystem::path& dir, const std::string& 
                            const std::function<void(const std::filesystem::path& tmp)>& write);
 
 // One line per training epoch (train baseline/advice, table, demo).
+// Calls job(i) for i in [0, n) on up to `threads` threads (the caller's among them); the first
+// exception is rethrown after all finished.
+void RunParallel(size_t n, int threads, const std::function<void(size_t)>& job);
+
 void PrintEpoch(const learn::ProgressEvent& ev);
 void PrintRegionEpoch(learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta_seconds);
 

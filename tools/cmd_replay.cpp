@@ -1,5 +1,6 @@
 // `blocks replay`: executes every gold move of the corpus in the physics simulator and checks
 // where the block comes to rest against the recorded next state.
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -8,6 +9,7 @@
 #include <thread>
 
 #include "blocks/agent/episode.h"
+#include "blocks/agent/task.h"
 #include "blocks/learn/data.h"
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
@@ -23,6 +25,7 @@ struct ReplayOptions {
   std::string json_file;
   int jobs = 1;
   bool per_instruction = false;
+  bool whole_tasks = false;
 };
 
 struct ReplayRecord {
@@ -82,11 +85,82 @@ std::string Reason(const ReplayRecord& r) {
   return why;
 }
 
-void RunReplay(const ReplayOptions& o) {
+std::vector<learn::Split> LoadSplits(const ReplayOptions& o) {
   const auto dir = ResolveData(o.data);
   std::vector<learn::Split> splits;
   for (const char* s : {"train", "dev", "test"})
     if (o.split == "all" || o.split == s) splits.push_back(learn::LoadSplit(dir, s));
+  return splits;
+}
+
+// Why a whole gold task did not end where the data says: the worst block at the end, when its
+// drift first passed 0.25 block lengths, and what fell.
+std::string TaskReason(const agent::TaskRun& r) {
+  if (r.FinalDriftMax() <= 0.25) return "";
+  const auto& last = r.moves.back().drift;
+  const int worst = static_cast<int>(std::max_element(last.begin(), last.end()) - last.begin());
+  int first = -1;
+  for (size_t m = 0; m < r.moves.size() && first < 0; ++m)
+    if (r.moves[m].drift[static_cast<size_t>(worst)] > 0.25) first = static_cast<int>(m);
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "block %d ends %.2f block lengths from the recorded final state (over 0.25 from move %d on, "
+                "when block %d was moved); %d block(s) fell in the task", worst, last[static_cast<size_t>(worst)], first,
+                r.moves[static_cast<size_t>(first)].record.gold->block, r.Fallen());
+  return buf;
+}
+
+void RunWholeTasks(const ReplayOptions& o) {
+  const std::vector<learn::Split> splits = LoadSplits(o);
+  std::vector<std::pair<int, int>> work;  // (split, task)
+  for (int s = 0; s < static_cast<int>(splits.size()); ++s)
+    for (int t = 0; t < static_cast<int>(splits[s].tasks.size()); ++t) work.emplace_back(s, t);
+  std::vector<agent::TaskRun> runs(work.size());
+  const auto t0 = std::chrono::steady_clock::now();
+  std::atomic<int> done{0};
+  std::mutex print;
+  RunParallel(work.size(), o.jobs, [&](size_t i) {
+    runs[i] = agent::RunTask(splits[static_cast<size_t>(work[i].first)], work[i].second, agent::TaskMover{});
+    const int d = ++done;
+    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::lock_guard<std::mutex> lock(print);
+    std::fprintf(stderr, "\r  %d/%zu tasks  ETA %s   ", d, work.size(), FormatDuration(el / d * (static_cast<double>(work.size()) - d)).c_str());
+  });
+  std::fprintf(stderr, "\n");
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const agent::TaskSummary sum = agent::SummarizeTasks(runs);
+  nlohmann::json failures = nlohmann::json::array(), tasks = nlohmann::json::array();
+  for (const auto& r : runs) {
+    const std::string why = TaskReason(r);
+    if (!why.empty()) failures.push_back({{"task", r.split + " " + r.task}, {"reason", why}});
+    nlohmann::json drift = nlohmann::json::array();
+    for (const auto& m : r.moves) drift.push_back(m.drift_max);
+    tasks.push_back({{"task", r.split + " " + r.task}, {"initial_settle", r.initial_settle}, {"drift_max_by_move", drift},
+                     {"fallen", r.Fallen()}});
+  }
+  std::printf("replayed %d whole gold tasks (%s), the board carried over from move to move, with %d job(s) in %.1f s\n",
+              sum.runs, o.split.c_str(), o.jobs, wall);
+  std::printf("  every block within 0.25 block lengths of the recorded final state: %d of %d tasks\n", sum.runs_within_0_25, sum.runs);
+  std::printf("  mean drift after each move (block lengths):");
+  for (double d : sum.drift_mean_by_move) std::printf(" %.3f", d);
+  std::printf("\n  worst block after each move, mean over tasks:");
+  for (double d : sum.drift_max_by_move) std::printf(" %.3f", d);
+  std::printf("\n");
+  for (const auto& f : failures)
+    std::printf("  %s: %s\n", f["task"].get<std::string>().c_str(), f["reason"].get<std::string>().c_str());
+  if (!o.json_file.empty()) {
+    nlohmann::json j = agent::ToJson(sum);
+    j["tasks"] = sum.runs;
+    j["tasks_within_0_25"] = sum.runs_within_0_25;
+    j["failures"] = failures;
+    j["per_task"] = tasks;
+    j["split"] = o.split;
+    learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+  }
+}
+
+void RunReplay(const ReplayOptions& o) {
+  if (o.whole_tasks) return RunWholeTasks(o);
+  const std::vector<learn::Split> splits = LoadSplits(o);
   std::vector<std::pair<int, int>> work;  // (split, move)
   for (int s = 0; s < static_cast<int>(splits.size()); ++s)
     if (o.per_instruction) {
@@ -96,15 +170,8 @@ void RunReplay(const ReplayOptions& o) {
       for (const auto& m : splits[s].moves) work.emplace_back(s, m.first);
     }
   std::vector<ReplayRecord> records(work.size());
-  std::atomic<size_t> next{0};
   const auto t0 = std::chrono::steady_clock::now();
-  auto worker = [&] {
-    for (size_t i = next++; i < work.size(); i = next++) records[i] = ReplayOne(splits[work[i].first], work[i].second);
-  };
-  std::vector<std::thread> threads;
-  for (int j = 1; j < o.jobs; ++j) threads.emplace_back(worker);
-  worker();
-  for (auto& t : threads) t.join();
+  RunParallel(work.size(), o.jobs, [&](size_t i) { records[i] = ReplayOne(splits[work[i].first], work[i].second); });
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   int within = 0, undisturbed = 0, picked = 0, settle_ok = 0;
   double sim_wall = 0;
@@ -152,6 +219,9 @@ void RegisterReplay(CLI::App* app) {
   replay->add_option("--json", o->json_file, "Write the summary and failures as JSON");
   replay->add_option("--jobs", o->jobs, "Parallel episodes")->check(CLI::Range(1, 64));
   replay->add_flag("--per-instruction", o->per_instruction, "One episode per instruction instead of per move (benchmark)");
+  replay->add_flag("--whole-tasks", o->whole_tasks,
+                   "Each task's ten moves one after another in one simulator (the board carried over); drift per move")
+      ->excludes("--per-instruction");
   replay->callback([o] { RunReplay(*o); });
 }
 

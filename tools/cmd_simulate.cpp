@@ -18,6 +18,7 @@
 #include "blocks/learn/model_io.h"
 #include "blocks/render/plot.h"
 #include "cli_util.h"
+#include "task_batch.h"
 #include "commands.h"
 #include "episode_images.h"
 
@@ -35,6 +36,7 @@ struct SimulateOpts {
   std::string models, split = "test", protocol = "none", out, data, shard = "0/1", regions;
   bool images = false;
   bool no_follow = false;
+  bool whole_tasks = false;
   int jobs = 1;
 };
 
@@ -134,10 +136,7 @@ void RunSimulate(const SimulateOpts& o) {
                                               models.Coordinate(q)));
   // One run per folder: a second one would write every episode again.
   const DirectoryLock folder_lock(o.out);
-  agent::FollowSettings follow;
-  // Following needs the restrictive grounding model (M5 has it; M4 does not).
-  follow.enabled = protocol != agent::Protocol::kNone && !o.no_follow &&
-                   (protocol == agent::Protocol::kCorrective ? models.corrective() : models.restrictive()) != nullptr;
+  const agent::FollowSettings follow = agent::FollowFor(protocol, models, o.no_follow);
   json meta = {{"models", fs::absolute(o.models).lexically_normal().string()}, {"split", o.split},
                      {"protocol", o.protocol}, {"shard", o.shard}, {"images", o.images},
                      {"follow", follow.enabled},
@@ -320,7 +319,23 @@ void RegisterSimulate(CLI::App* app) {
   cmd->add_flag("--no-follow", o->no_follow, "M5: use the network's advised predictions as they are (no FollowRestrictiveAdvice)");
   cmd->add_option("--jobs", o->jobs, "Parallel episodes")->check(CLI::Range(1, 64));
   cmd->add_option("--shard", o->shard, "i/n: run only episodes with index % n == i (for batch schedulers)");
-  cmd->callback([o] { RunSimulate(*o); });
+  cmd->add_flag("--whole-tasks", o->whole_tasks,
+                "Every task's moves one after another in one simulator (the board carried over), for each of the 9 "
+                "instruction sets; per-move error, drift and fallen blocks (tasks.json, summary.json)")
+      ->excludes("--images");
+  cmd->callback([o] {
+    if (!o->whole_tasks) return RunSimulate(*o);
+    if (o->shard != "0/1" || !o->regions.empty()) throw std::invalid_argument("--whole-tasks takes no --shard or --regions");
+    WholeTaskOptions w;
+    w.models = o->models;
+    w.protocol = o->protocol;
+    w.split = o->split;
+    w.data = o->data;
+    w.out = o->out;
+    w.no_follow = o->no_follow;
+    w.jobs = o->jobs;
+    SimulateWholeTasks(w);
+  });
 
   auto* merge = app->add_subcommand("merge", "Join the output directories of simulate shards");
   auto m = std::make_shared<MergeOpts>();

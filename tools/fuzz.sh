@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Fuzzes the loaders and the advice language with libFuzzer (clang, ASan + UBSan).
-# Usage: tools/fuzz.sh [SECONDS_PER_TARGET]   (default 600)
+# Usage: tools/fuzz.sh [SECONDS_PER_TARGET [TARGET...]]   (default 600; targets: corpus scene
+#        model_file advice)
 # Builds build-fuzz/, makes seed corpora from the real files (corpus lines, scenes/*.json, small
 # model files, the advice templates), runs each target for SECONDS and writes
 # build-fuzz/fuzz-report.txt: target, seconds, executions, findings. A crashing input lands in
@@ -8,6 +9,9 @@
 # runs as a test in every build (FuzzRegressions.TARGET).
 set -euo pipefail
 SECS="${1:-600}"
+shift || true
+TARGETS=("$@")
+[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(corpus scene model_file advice)
 cd "$(dirname "$0")/.."
 ROOT="$PWD"
 if ! command -v clang++ >/dev/null; then
@@ -33,18 +37,23 @@ if [ -n "$DATA" ] && [ -f "$DATA/devset_blank.json.gz" ]; then
 fi
 cp scenes/*.json "$SEEDS/scene/"
 REPORT="$B/fuzz-report.txt"
-echo "# tools/fuzz.sh $SECS on $(date -u +%Y-%m-%dT%H:%MZ), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)" > "$REPORT"
+[ -f "$REPORT" ] && cat "$REPORT" >> "$B/fuzz-report-history.txt"
+echo "# tools/fuzz.sh $SECS ${TARGETS[*]} on $(date -u +%Y-%m-%dT%H:%MZ), $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)" > "$REPORT"
 printf '%-12s %8s %14s %s\n' target seconds executions findings >> "$REPORT"
-for t in corpus scene model_file advice; do
+# libFuzzer stops at the first crash: "seconds" is the time it actually ran.
+for t in "${TARGETS[@]}"; do
+  rm -rf "$B/artifacts/$t"  # findings of this run only (earlier ones are committed regressions)
   mkdir -p "$B/corpus/$t" "$B/artifacts/$t"
   seeds="$SEEDS/$t"; [ -d "$seeds" ] || seeds=""
   log="$B/fuzz-$t.log"
   set +e
+  t0=$(date +%s)
   "$B/tests/fuzz/fuzz_$t" -max_total_time="$SECS" -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 \
     -artifact_prefix="$B/artifacts/$t/" "$B/corpus/$t" $seeds "$ROOT/tests/fuzz/regressions/$t" > "$log" 2>&1
   set -e
+  ran=$(( $(date +%s) - t0 ))
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
   found=$(ls "$B/artifacts/$t" | wc -l)
-  printf '%-12s %8s %14s %s\n' "$t" "$SECS" "$execs" "$found" >> "$REPORT"
+  printf '%-12s %8s %14s %s\n' "$t" "$ran" "$execs" "$found" >> "$REPORT"
 done
 cat "$REPORT"

@@ -36,28 +36,6 @@ constexpr int kM6Epochs = 30;       // the second iteration
 constexpr double kM9Jitter = 0.4;   // m; chosen on dev (seed 1, mean of the four +follow numbers: 3.55 vs 3.60 at 0, board-aware 2.96 vs 3.08); RESULTS
 constexpr int kBoardFeatures = 32;
 
-// Runs the jobs on up to `threads` threads; the first exception is rethrown after all finished.
-void RunParallel(const std::vector<std::function<void()>>& jobs, int threads) {
-  std::atomic<size_t> next{0};
-  std::exception_ptr error;
-  std::mutex mu;
-  auto worker = [&] {
-    for (size_t i = next++; i < jobs.size(); i = next++) {
-      try {
-        jobs[i]();
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(mu);
-        if (!error) error = std::current_exception();
-      }
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int t = 1; t < std::min<int>(threads, static_cast<int>(jobs.size())); ++t) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
-}
-
 struct MeanSd {
   double mean = 0, sd = 0;
 };
@@ -163,7 +141,7 @@ class Table {
       Step(what, fs::exists(file), [&, kind = kind, config = config, file = file] {
         jobs.push_back([kind, config, file] { TrainGroundingFile(kind, config, file); });
       });
-    RunParallel(jobs, o_.threads);
+    RunParallel(jobs.size(), o_.threads, [&](size_t i) { jobs[i](); });
     for (int s = 1; s <= o_.seeds; ++s) {
       Pair("m2", s, {Base(s, "M2"), learn::AdviceProtocol::kNone, {}, {}});
       if (o_.board) {

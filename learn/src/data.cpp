@@ -92,6 +92,15 @@ void ParseTask(const json& task, const fs::path& file, int line, Split* split) {
   }
   if (task.contains("filename") && !task["filename"].is_string()) Fail(file, line, "'filename' must be a string");
   const std::string name = task.contains("filename") ? task["filename"].get<std::string>() : "line" + std::to_string(line);
+  Task recorded;
+  recorded.name = name;
+  recorded.line = line;
+  for (const auto& st : states) {
+    World w;
+    w.num_blocks = static_cast<int>(st.size());
+    for (size_t k = 0; k < st.size(); ++k) w.xyz.col(static_cast<Eigen::Index>(k)) = st[k];
+    recorded.states.push_back(w);
+  }
   for (size_t m = 0; m < task["notes"].size(); ++m) {
     const json& note = task["notes"][m];
     const std::string where = "move " + std::to_string(m) + ": ";
@@ -120,9 +129,7 @@ void ParseTask(const json& task, const fs::path& file, int line, Split* split) {
       }
     }
     if (moved < 0) Fail(file, line, where + "no block moved between states");
-    World world;
-    world.num_blocks = static_cast<int>(a.size());
-    for (size_t k = 0; k < a.size(); ++k) world.xyz.col(static_cast<Eigen::Index>(k)) = a[k];
+    const World& world = recorded.states[static_cast<size_t>(start)];
     const int begin = static_cast<int>(split->examples.size());
     for (size_t i = 0; i < note["notes"].size(); ++i) {
       const json& text = note["notes"][i];
@@ -146,7 +153,9 @@ void ParseTask(const json& task, const fs::path& file, int line, Split* split) {
     }
     const int end = static_cast<int>(split->examples.size());
     if (end > begin) split->moves.emplace_back(begin, end);
+    recorded.moves.push_back({start, finish, moved, begin, end});
   }
+  split->tasks.push_back(std::move(recorded));
 }
 
 }  // namespace

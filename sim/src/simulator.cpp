@@ -293,7 +293,8 @@ MoveResult Simulator::ExecuteMove(const MoveRequest& request) {
     r.displacement.push_back(d);
     if (static_cast<int>(i) == r.moved_block) continue;
     r.max_other_displacement = std::max(r.max_other_displacement, d);
-    if (Toppled(end.blocks[i].orientation) ||
+    // Fell during this move: a block lying on its side since an earlier move is not counted again.
+    if ((Toppled(end.blocks[i].orientation) && !Toppled(start.blocks[i].orientation)) ||
         end.blocks[i].position.y < start.blocks[i].position.y - model_.block_side / 2)
       ++r.fallen;
   }

@@ -253,4 +253,31 @@ TEST(Cli, SimulateSurvivesCtrlCAndResumesWithoutLosingOrDuplicatingEpisodes) {
   for (const auto& d : {models, out, s0, s1, merged}) fs::remove_all(d);
 }
 
+TEST(Cli, WholeGoldTasksEndOnTheRecordedStatesAndTaskWritesAnImagePerState) {
+  const fs::path json_file = Temp("whole.json"), out = Temp("task0");
+  CliRun r = Blocks("replay --whole-tasks --split dev --jobs 2 --json " + json_file.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto j = nlohmann::json::parse(std::ifstream(json_file));
+  EXPECT_EQ(j.at("tasks").get<int>(), 4);
+  EXPECT_EQ(j.at("tasks_within_0_25").get<int>(), 4);
+  ASSERT_EQ(j.at("drift_by_move").size(), 10u);
+  for (const auto& d : j.at("drift_by_move")) EXPECT_LT(d.get<double>(), 0.1);
+  EXPECT_TRUE(j.at("failures").empty());
+  r = Blocks("task --split dev --index 2 --gold --size 128 --out " + out.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto t = nlohmann::json::parse(std::ifstream(out / "task.json"));
+  EXPECT_EQ(t.at("moves").size(), 10u);
+  ASSERT_EQ(t.at("images").size(), 11u);
+  for (const auto& img : t.at("images")) EXPECT_TRUE(fs::exists(img.get<std::string>())) << img;
+  r = Blocks("task --split dev --index 2 --out " + Temp("task_none").string() + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("either --gold or --models"), std::string::npos) << r.output;
+  r = Blocks("task --split dev --index 4 --gold --out " + Temp("task_none").string() + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("task 4 outside the dev split (0..3)"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(Temp("task_none")));
+  fs::remove_all(out);
+  fs::remove(json_file);
+}
+
 }  // namespace

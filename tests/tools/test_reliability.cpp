@@ -212,6 +212,34 @@ TEST(Reliability, AKilledEpisodeLeavesTheOldFolderOrTheNewOneNeverAMix) {
   fs::remove_all(mine);
 }
 
+// kill -9 at any moment of simulate: each episode is one write() of a whole line, a torn last
+// line (the kill landing inside a write, simulated here by appending half a record) is cut off
+// on resume, and the resumed run ends with every episode exactly once.
+TEST(Reliability, ASimulateKilledWithSigkillResumesWithNothingLostOrDuplicated) {
+  const fs::path out = Temp("sim_killed");
+  const std::string run = "simulate --split dev --jobs 2 --models " + (Models() / "m2").string() + " --out " + out.string() + DataFlag();
+  for (int k = 0; k < 3; ++k) {
+    const int pid = Spawn(run);
+    ASSERT_GT(pid, 0);
+    for (int i = 0; i < 500 && CountLines(out / "episodes.jsonl") < static_cast<size_t>(30 * (k + 1)); ++i) usleep(10000);
+    kill(pid, SIGKILL);
+    WaitGone(pid);
+  }
+  const size_t before = CountLines(out / "episodes.jsonl");
+  ASSERT_LT(before, 360u) << "the runs should have been killed before the end";
+  std::ofstream(out / "episodes.jsonl", std::ios::app) << R"({"index": 5, "split": "dev", "instruc)";
+  const CliRun r = Blocks(run);
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::ifstream in(out / "episodes.jsonl");
+  std::set<int> seen;
+  size_t lines = 0;
+  for (std::string line; std::getline(in, line); ++lines) seen.insert(nlohmann::json::parse(line).at("index").get<int>());
+  EXPECT_EQ(lines, 360u);
+  EXPECT_EQ(seen.size(), 360u) << "no episode lost or duplicated";
+  EXPECT_TRUE(fs::exists(out / "summary.json"));
+  fs::remove_all(out);
+}
+
 TEST(Reliability, InteractiveSaysWhatItTookALineToBe) {
   const fs::path script = Temp("script.txt"), images = Temp("interactive");
   std::ofstream(script) << "the target is in the lower left\nMove the top block to the left.\nquit\n";

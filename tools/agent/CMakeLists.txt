@@ -11,6 +11,7 @@ add_library(blocks_agent
   src/record.cpp
   src/session.cpp
   src/scene.cpp
+  src/task.cpp
 )
 target_include_directories(blocks_agent PUBLIC include PRIVATE src)
 target_link_libraries(blocks_agent

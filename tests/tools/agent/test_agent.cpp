@@ -10,14 +10,17 @@
 
 #include "../../data_dir.h"
 #include "../../fixture_dir.h"
+#include "blocks/agent/convert.h"
 #include "blocks/agent/episode.h"
 #include "blocks/agent/evaluate.h"
 #include "blocks/agent/protocol.h"
 #include "blocks/agent/session.h"
+#include "blocks/agent/task.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/region_classifier.h"
 #include "blocks/learn/train.h"
+#include "blocks/sim/simulator.h"
 
 namespace blocks::agent {
 namespace {
@@ -408,6 +411,63 @@ TEST(Agent, AGoldReplayLandsOnTheRecordedTarget) {
   EXPECT_LT(g.rest_error, 0.25);
   EXPECT_EQ(g.record.physics.grasped_block, dev.examples[0].moved_block);
   EXPECT_TRUE(g.record.source.advice.empty());
+}
+
+TEST(WholeTasks, TheLoaderKeepsEachTasksStatesAndMoves) {
+  const learn::Split test = learn::LoadSplit(testing::DataDir(), "test");
+  ASSERT_EQ(test.tasks.size(), 8u);
+  for (const learn::Task& t : test.tasks) {
+    ASSERT_EQ(t.states.size(), 11u) << t.name;
+    ASSERT_EQ(t.moves.size(), 10u) << t.name;
+    for (const auto& m : t.moves) {
+      ASSERT_EQ(m.end - m.begin, 9) << t.name;
+      const learn::Example& ex = test.examples[static_cast<size_t>(m.begin)];
+      EXPECT_EQ(ex.task, t.name);
+      EXPECT_EQ(ex.moved_block, m.moved_block);
+      EXPECT_EQ((ex.source - t.states[static_cast<size_t>(m.start)].xyz.col(m.moved_block)).norm(), 0.0);
+      EXPECT_EQ((ex.target - t.states[static_cast<size_t>(m.finish)].xyz.col(m.moved_block)).norm(), 0.0);
+    }
+  }
+}
+
+TEST(WholeTasks, GoldMovesInOneSimulatorEndOnTheRecordedFinalState) {
+  const learn::Split dev = learn::LoadSplit(testing::DataDir(), "dev");
+  const TaskRun run = RunTask(dev, 0, TaskMover{});
+  ASSERT_EQ(run.moves.size(), 10u);
+  ASSERT_EQ(run.states.size(), 11u);
+  EXPECT_LT(run.FinalDriftMax(), 0.25);
+  for (const auto& m : run.moves) {
+    EXPECT_EQ(m.record.physics.grasped_block, m.record.gold->block) << m.record.name;
+    EXPECT_LT(m.record.PlacementErrorVsGold(), 0.25) << m.record.name;
+  }
+  // The board is carried over: each move starts where the previous one left the blocks.
+  EXPECT_NE(sim::HashState(run.states[0]), sim::HashState(run.states[10]));
+  const TaskSummary s = SummarizeTasks({run});
+  EXPECT_EQ(s.runs_within_0_25, 1);
+  EXPECT_EQ(s.drift_mean_by_move.size(), 10u);
+  EXPECT_THROW(RunTask(dev, 4, TaskMover{}), std::invalid_argument);
+}
+
+TEST(WholeTasks, AModelsMovesChangeTheBoardTheNextInstructionIsReadOn) {
+  const learn::Split dev = learn::LoadSplit(testing::DataDir(), "dev");
+  TaskMover mover;
+  mover.models = &TinyM5();
+  mover.protocol = Protocol::kRestrictive;
+  mover.instruction_set = 3;
+  const TaskRun run = RunTask(dev, 1, mover);
+  ASSERT_EQ(run.moves.size(), 10u);
+  const learn::Task& task = dev.tasks[1];
+  for (size_t m = 0; m < run.moves.size(); ++m) {
+    const MoveRecord& r = run.moves[m].record;
+    EXPECT_EQ(r.instruction, dev.examples[static_cast<size_t>(task.moves[m].begin + 3)].instruction);
+    // The gold source is where the recorded block is now, on the board the model left.
+    EXPECT_LT((r.gold->source - FromSim(run.states[m].blocks[static_cast<size_t>(r.gold->block)].position)).norm(), 1e-12);
+    EXPECT_EQ((r.gold->target - task.states[static_cast<size_t>(task.moves[m].finish)].xyz.col(r.gold->block)).norm(), 0.0);
+  }
+  // A one-epoch model misplaces blocks: the board drifts from the recorded one.
+  EXPECT_GT(run.FinalDriftMax(), 0.25);
+  mover.instruction_set = 9;
+  EXPECT_THROW(RunTask(dev, 1, mover), std::invalid_argument);
 }
 
 }  // namespace

@@ -4,6 +4,13 @@
 
 namespace blocks::agent {
 
+FollowSettings FollowFor(Protocol protocol, const ModelSet& models, bool no_follow) {
+  FollowSettings f;
+  f.enabled = protocol != Protocol::kNone && !no_follow &&
+              (protocol == Protocol::kCorrective ? models.corrective() : models.restrictive()) != nullptr;
+  return f;
+}
+
 std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mode, uint64_t seed,
                                                const CoordinateModel& model) {
   if ((protocol == Protocol::kRetry || protocol == Protocol::kTopTwo) && model.regions == nullptr)

@@ -51,12 +51,27 @@ struct Example {
 // The gold coordinate of `q`.
 inline const Eigen::Vector3d& Gold(const Example& ex, Quantity q) { return q == Quantity::kSource ? ex.source : ex.target; }
 
+// A corpus task as it was recorded: a sequence of board states joined by moves (the blank corpus:
+// 11 states, 10 moves). Block k of one state is block k of the next (the index is the identity).
+struct Task {
+  std::string name;  // `filename`
+  int line = 0;      // 1-based line in the file
+  std::vector<World> states;
+  struct Move {
+    int start = 0, finish = 0;    // indices into states
+    int moved_block = -1;         // as Example::moved_block
+    int begin = 0, end = 0;       // [begin, end) into Split::examples: its instructions
+  };
+  std::vector<Move> moves;
+};
+
 // A move groups the 9 instructions written for it; the baseline's minibatch is one move.
 struct Split {
   std::string name;
   std::filesystem::path file;
   std::vector<Example> examples;
   std::vector<std::pair<int, int>> moves;  // [begin, end) into examples
+  std::vector<Task> tasks;                 // in file order
   uint32_t checksum = 0;                   // CRC-32 of the file's (decompressed) text: which data a result is of
 };
 
