@@ -18,6 +18,8 @@ add_executable(blocks
   table.cpp
   cmd_table.cpp
   cmd_task.cpp
+  cmd_view.cpp
+  episode_log.cpp
   scene_file.cpp
   cli_util.cpp
 )

@@ -26,6 +26,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterSimulate(&app);
   blocks::tools::RegisterTable(&app);
   blocks::tools::RegisterTask(&app);
+  blocks::tools::RegisterView(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -18,6 +18,7 @@
 #include "blocks/learn/model_io.h"
 #include "blocks/render/plot.h"
 #include "cli_util.h"
+#include "episode_log.h"
 #include "task_batch.h"
 #include "commands.h"
 #include "episode_images.h"
@@ -40,35 +41,6 @@ struct SimulateOpts {
   int jobs = 1;
 };
 
-
-// Reads complete JSON lines as records; a torn last line (an interrupted write) is cut off the file.
-std::vector<agent::MoveRecord> ReadEpisodes(const fs::path& file, bool repair) {
-  std::vector<agent::MoveRecord> out;
-  if (!fs::exists(file)) return out;
-  std::ifstream in(file, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string text = ss.str();
-  size_t pos = 0, good = 0;
-  int line = 0;
-  while (pos < text.size()) {
-    const size_t end = text.find('\n', pos);
-    ++line;
-    if (end == std::string::npos) break;  // torn line
-    try {
-      out.push_back(agent::MoveRecordFromJson(json::parse(text.substr(pos, end - pos))));
-    } catch (const std::exception& e) {
-      throw std::runtime_error(file.string() + ":" + std::to_string(line) + ": not an episode record: " + e.what());
-    }
-    pos = end + 1;
-    good = pos;
-  }
-  if (good < text.size()) {
-    if (!repair) throw std::runtime_error(file.string() + ": ends in a torn line (re-run simulate to repair it)");
-    fs::resize_file(file, good);
-  }
-  return out;
-}
 
 void WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const json& meta) {
   std::sort(eps.begin(), eps.end(), [](const auto& a, const auto& b) { return a.index < b.index; });
@@ -156,7 +128,7 @@ void RunSimulate(const SimulateOpts& o) {
       throw std::runtime_error(lines.string() + " was not written by simulate (no run.json beside it); use a fresh --out directory");
     learn::WriteFileAtomic(meta_file, meta.dump(2) + "\n");
   }
-  std::vector<agent::MoveRecord> done = ReadEpisodes(lines, true);
+  std::vector<agent::MoveRecord> done = ReadEpisodeLog(lines, true);
   std::set<int> have;
   for (const auto& e : done) have.insert(e.index);
 
@@ -267,7 +239,7 @@ void RunMerge(const MergeOpts& o) {
     m.erase("episodes_per_s_last_run");
     if (!meta.is_null() && m != meta) throw std::runtime_error(d + ": a run of other models, split, data or protocol");
     meta = m;
-    for (auto& e : ReadEpisodes(fs::path(d) / "episodes.jsonl", false)) {
+    for (auto& e : ReadEpisodeLog(fs::path(d) / "episodes.jsonl", false)) {
       const int i = e.index;
       if (const auto it = from.find(i); it != from.end())
         throw std::runtime_error(d + ": episode " + std::to_string(i) + " is also in " + it->second +

@@ -19,6 +19,7 @@ void RegisterInteractive(CLI::App* app);
 void RegisterSimulate(CLI::App* app);
 void RegisterTable(CLI::App* app);
 void RegisterTask(CLI::App* app);
+void RegisterView(CLI::App* app);
 void RegisterBenchRender(CLI::App* bench);  // adds `bench render` to the bench command
 
 }  // namespace blocks::tools
