@@ -224,10 +224,9 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
   glLightfv(GL_LIGHT0, GL_DIFFUSE, diffuse);
   glScaled(1, 1, -1);
   DrawTable(scene);
-  for (const auto& b : scene.blocks) DrawBlock(b, scene.block_side);
-  // Overlays: drawn last, over everything, so they stay visible.
+  // Advice regions are painted on the table, under the blocks: a translucent overlay drawn over
+  // them would change their colours (a green block inside a blue region would look teal).
   glDisable(GL_LIGHTING);
-  glDisable(GL_DEPTH_TEST);
   glEnable(GL_BLEND);
   glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA);
   for (const auto& r : scene.regions) {
@@ -240,6 +239,11 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
     glEnd();
   }
   glDisable(GL_BLEND);
+  glEnable(GL_LIGHTING);
+  for (const auto& b : scene.blocks) DrawBlock(b, scene.block_side);
+  // Markers: drawn last, over everything, so they stay visible.
+  glDisable(GL_LIGHTING);
+  glDisable(GL_DEPTH_TEST);
   for (const auto& m : scene.markers) DrawMarker(m, o.view == View::kTop ? 5.0 : m.position[1]);
   glFinish();
 

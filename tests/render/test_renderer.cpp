@@ -107,6 +107,49 @@ TEST_F(RendererTest, AdviceRegionTintsExactlyItsRectangle) {
   EXPECT_EQ(outside_changed, 0) << "no pixel outside the region changes";
 }
 
+// The region is painted on the table under the blocks: a block inside it keeps its palette colour
+// (a translucent overlay drawn over the blocks used to turn a green block inside a blue region
+// teal), in the top view and in the perspective view.
+TEST_F(RendererTest, ABlockInsideAnAdviceRegionKeepsItsColour) {
+  for (const View view : {View::kTop, View::kPerspective}) {
+    RenderOptions o;
+    o.view = view;
+    Scene s = OneBlock(0.4, 0.4, {0.17f, 0.63f, 0.17f});
+    const Image plain = renderer_->Render(s, o);
+    Region r;
+    r.x_min = 0.0;
+    r.x_max = 0.8;
+    r.z_min = 0.0;
+    r.z_max = 0.8;
+    s.regions.push_back(r);
+    const Image tinted = renderer_->Render(s, o);
+    // The block's faces: pixels whose 3x3 neighbourhood is the block's green (its silhouette's
+    // rim, where the bottom edge meets the painted table, is left out).
+    auto green = [&](int x, int y) {
+      const auto a = plain.At(x, y);
+      return a[1] > a[0] + 60 && a[1] > a[2] + 60;
+    };
+    int block_pixels = 0, block_changed = 0;
+    for (int y = 1; y < 511; ++y)
+      for (int x = 1; x < 511; ++x) {
+        bool interior = true;
+        for (int dy = -1; dy <= 1 && interior; ++dy)
+          for (int dx = -1; dx <= 1 && interior; ++dx) interior = green(x + dx, y + dy);
+        if (!interior) continue;
+        ++block_pixels;
+        block_changed += tinted.At(x, y) != plain.At(x, y);
+      }
+    EXPECT_GT(block_pixels, 200) << "view " << static_cast<int>(view);
+    EXPECT_EQ(block_changed, 0) << "view " << static_cast<int>(view) << ": the block's pixels keep their colour";
+    if (view == View::kTop) {
+      const auto [cx, cy] = TopPixel(0.4, 0.4);
+      EXPECT_EQ(tinted.At(cx, cy), plain.At(cx, cy)) << "centre pixel of the block";
+      const auto [tx, ty] = TopPixel(0.7, 0.1);
+      EXPECT_NE(tinted.At(tx, ty), plain.At(tx, ty)) << "the table inside the region is tinted";
+    }
+  }
+}
+
 std::string Bytes(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   std::stringstream ss;
