@@ -223,6 +223,20 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
   glLightfv(GL_LIGHT0, GL_AMBIENT, ambient);
   glLightfv(GL_LIGHT0, GL_DIFFUSE, diffuse);
   glScaled(1, 1, -1);
+  // Where the labels land: the points projected with this frame's matrices (window y is up).
+  std::vector<std::array<double, 2>> label_px;
+  {
+    GLdouble mv[16], pr[16];
+    glGetDoublev(GL_MODELVIEW_MATRIX, mv);
+    glGetDoublev(GL_PROJECTION_MATRIX, pr);
+    for (const auto& l : scene.labels) {
+      const double in[4] = {l.position[0], l.position[1], l.position[2], 1.0};
+      double eye[4], clip[4];
+      for (int r = 0; r < 4; ++r) eye[r] = mv[r] * in[0] + mv[4 + r] * in[1] + mv[8 + r] * in[2] + mv[12 + r] * in[3];
+      for (int r = 0; r < 4; ++r) clip[r] = pr[r] * eye[0] + pr[4 + r] * eye[1] + pr[8 + r] * eye[2] + pr[12 + r] * eye[3];
+      label_px.push_back({(clip[0] / clip[3] * 0.5 + 0.5) * o.width, (0.5 - clip[1] / clip[3] * 0.5) * o.height});
+    }
+  }
   DrawTable(scene);
   // Advice regions are painted on the table, under the blocks: a translucent overlay drawn over
   // them would change their colours (a green block inside a blue region would look teal).
@@ -273,6 +287,18 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
   for (int i = 0; i < lines; ++i)
     im.text.Draw(wrapped[static_cast<size_t>(i)], 6, o.height + 4 + i * o.caption_line_height,
                  o.caption_line_height, &img.rgba, img.width, img.height);
+  if (o.view == View::kTop) {
+    // Stack heights on white patches, a third of a block's width high.
+    const int lh = std::max(10, static_cast<int>(o.width * scene.block_side / (2 * 1.02 * scene.table_half_extent) * 0.55));
+    for (size_t i = 0; i < scene.labels.size(); ++i) {
+      const int w = im.text.Measure(scene.labels[i].text, lh);
+      const int x0 = static_cast<int>(label_px[i][0]) - w / 2 - 2, y0 = static_cast<int>(label_px[i][1]) - lh / 2 - 1;
+      for (int y = std::max(0, y0); y < std::min(o.height, y0 + lh + 2); ++y)
+        for (int x = std::max(0, x0); x < std::min(o.width, x0 + w + 4); ++x)
+          for (int k = 0; k < 3; ++k) img.rgba[(static_cast<size_t>(y) * static_cast<size_t>(img.width) + static_cast<size_t>(x)) * 4 + static_cast<size_t>(k)] = 255;
+      im.text.Draw(scene.labels[i].text, x0 + 2, y0 + 1, lh, &img.rgba, o.width, o.height);
+    }
+  }
   return img;
 }
 

@@ -150,6 +150,27 @@ TEST_F(RendererTest, ABlockInsideAnAdviceRegionKeepsItsColour) {
   }
 }
 
+TEST_F(RendererTest, LabelsAreDrawnOnAWhitePatchAtTheirPointInTheTopView) {
+  Scene s = OneBlock(0.4, 0.4, {0.84f, 0.15f, 0.16f});
+  const Image plain = renderer_->Render(s, RenderOptions{});
+  s.labels.push_back({{0.4, kS, 0.4}, "2"});
+  const Image labelled = renderer_->Render(s, RenderOptions{});
+  const auto [cx, cy] = TopPixel(0.4, 0.4);
+  int white = 0, dark = 0, changed_far = 0;
+  for (int y = cy - 12; y <= cy + 12; ++y)
+    for (int x = cx - 12; x <= cx + 12; ++x) {
+      const auto c = labelled.At(x, y);
+      white += c[0] == 255 && c[1] == 255 && c[2] == 255;
+      dark += c[0] < 90 && c[1] < 90 && c[2] < 90;
+    }
+  for (int y = 0; y < 512; ++y)
+    for (int x = 0; x < 512; ++x)
+      if (std::abs(x - cx) > 20 || std::abs(y - cy) > 20) changed_far += labelled.At(x, y) != plain.At(x, y);
+  EXPECT_GT(white, 40) << "the white patch";
+  EXPECT_GT(dark, 5) << "the digit";
+  EXPECT_EQ(changed_far, 0) << "nothing else changes";
+}
+
 std::string Bytes(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   std::stringstream ss;

@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "blocks/sim/render_scene.h"
 #include "blocks/sim/simulator.h"
 
 namespace blocks::sim {
@@ -110,6 +111,24 @@ TEST(Simulator, DeterministicFinalStateMatchesCommittedHash) {
   const uint64_t a = run();
   EXPECT_EQ(a, run()) << "same scene and moves must give bit-identical states";
   EXPECT_EQ(a, kGoldenHash) << std::hex << "hash 0x" << a;
+}
+
+}  // namespace
+}  // namespace blocks::sim
+
+namespace blocks::sim {
+namespace {
+
+// The render scene labels every stack of two or more with its height, on its top block only.
+TEST(RenderScene, StacksAreLabelledWithTheirHeightOnTheirTopBlock) {
+  const double s = WorldModel{}.block_side;
+  const WorldState state = StateFromPositions({{0.3, s / 2, 0.3}, {0.3, 1.5 * s, 0.3}, {0.3, 2.5 * s, 0.3}, {-0.4, s / 2, 0.1}});
+  render::Scene scene;
+  FillRenderScene(WorldModel{}, state, -1, &scene);
+  ASSERT_EQ(scene.labels.size(), 1u);
+  EXPECT_EQ(scene.labels[0].text, "3");
+  EXPECT_DOUBLE_EQ(scene.labels[0].position[1], 3 * s);
+  EXPECT_DOUBLE_EQ(scene.labels[0].position[0], 0.3);
 }
 
 }  // namespace

@@ -34,6 +34,13 @@ struct Region {  // an axis-aligned rectangle on the table
   Rgba colour{0.1f, 0.3f, 1.0f, 0.35f};               // translucent blue
 };
 
+// A short text drawn in the top view at a point's pixel, on a white patch (the height of a stack,
+// which a top view cannot show otherwise).
+struct Label {
+  std::array<double, 3> position{};  // m
+  std::string text;
+};
+
 struct Scene {
   double table_half_extent = 1.0;  // m
   double board_half_extent = 0.8;  // m, the corpus's board outline
@@ -41,6 +48,7 @@ struct Scene {
   std::vector<SceneBlock> blocks;
   std::vector<Marker> markers;
   std::vector<Region> regions;
+  std::vector<Label> labels;
   std::vector<std::string> caption;  // lines of the caption strip (UTF-8)
 };
 
