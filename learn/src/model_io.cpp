@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
@@ -252,6 +253,45 @@ void ReadWithAdam(const TensorFile& f, const fs::path& path, const TensorList<fl
       *moment = stored;
     }
   }
+}
+
+void WriteCheckpoint(const fs::path& path, const std::string& kind, const std::string& identity,
+                     const CheckpointProgress& progress, const std::vector<std::string>& words,
+                     const TensorList<float>& params, const AdamState& adam) {
+  TensorFile f;
+  f.kind = kind;
+  f.metadata = json{{"identity", json::parse(identity)},
+                    {"history", json::parse(progress.history)},
+                    {"best_epoch", progress.best_epoch},
+                    {"best_dev", progress.best_dev},  // +inf is written as null
+                    {"adam_step", adam.step}}
+                   .dump();
+  f.words = words;
+  AppendWithAdam(params, adam, &f);
+  WriteTensorFile(path, f);
+}
+
+bool ReadCheckpoint(const fs::path& path, const std::string& kind, const std::string& identity,
+                    const std::vector<std::string>& words, const TensorList<float>& params, AdamState* adam,
+                    CheckpointProgress* progress) {
+  if (!fs::exists(path)) return false;
+  const TensorFile f = ReadTensorFile(path);
+  if (f.kind != kind) throw std::runtime_error(path.string() + ": not a " + kind + " (a " + f.kind + ")");
+  try {
+    const json meta = json::parse(f.metadata);
+    if (meta.at("identity") != json::parse(identity) || f.words != words)
+      throw std::runtime_error(path.string() + ": checkpoint of a different configuration (" + meta.at("identity").dump() +
+                               " vs " + identity + "); use a fresh --out directory");
+    ReadWithAdam(f, path, params, adam);
+    adam->step = meta.at("adam_step").get<int64_t>();
+    progress->best_epoch = meta.at("best_epoch").get<int>();
+    progress->best_dev =
+        meta.at("best_dev").is_null() ? std::numeric_limits<double>::infinity() : meta.at("best_dev").get<double>();
+    progress->history = meta.at("history").dump();
+  } catch (const json::exception& e) {
+    throw std::runtime_error(path.string() + ": malformed checkpoint metadata: " + e.what());
+  }
+  return true;
 }
 
 uint32_t TensorsFingerprint(const TensorList<float>& tensors, uint32_t seed) {

@@ -255,30 +255,18 @@ struct RegionTrainer {
   }
 
   void SaveCheckpoint(const fs::path& path) {
-    TensorFile f;
-    f.kind = "region-checkpoint";
-    f.metadata = json{{"identity", Identity()}, {"history", HistoryJson(history)}, {"best_epoch", best_epoch},
-                      {"best_dev", best_dev}, {"adam_step", adam.step}}
-                     .dump();
-    f.words = model.vocabulary.words();
-    AppendWithAdam(model.params.List(), adam, &f);
-    WriteTensorFile(path, f);
+    WriteCheckpoint(path, "region-checkpoint", Identity().dump(), {HistoryJson(history).dump(), best_epoch, best_dev},
+                    model.vocabulary.words(), model.params.List(), adam);
   }
 
   bool LoadCheckpoint(const fs::path& path) {
-    if (!fs::exists(path)) return false;
-    const TensorFile f = ReadTensorFile(path);
-    if (f.kind != "region-checkpoint") throw std::runtime_error(path.string() + ": not a region-classifier checkpoint");
-    const json meta = json::parse(f.metadata);
-    if (meta.at("identity") != Identity() || f.words != model.vocabulary.words())
-      throw std::runtime_error(path.string() + ": checkpoint of a different configuration (" + meta.at("identity").dump() +
-                               " vs " + Identity().dump() + "); use a fresh --out directory");
-    ReadWithAdam(f, path, model.params.List(), &adam);
-    adam.step = meta.at("adam_step").get<int64_t>();
-    best_epoch = meta.at("best_epoch").get<int>();
-    best_dev = meta.at("best_dev").get<double>();
+    CheckpointProgress p;
+    if (!ReadCheckpoint(path, "region-checkpoint", Identity().dump(), model.vocabulary.words(), model.params.List(), &adam, &p))
+      return false;
+    best_epoch = p.best_epoch;
+    best_dev = p.best_dev;
     history.clear();
-    for (const auto& r : meta.at("history"))
+    for (const auto& r : json::parse(p.history))
       history.push_back({r.at("epoch").get<int>(), r.at("train_loss").get<double>(), r.at("dev_accuracy").get<double>(),
                          r.at("dev_top2").get<double>(), r.at("seconds").get<double>()});
     return true;

@@ -222,32 +222,19 @@ struct Trainer {
   }
 
   void SaveCheckpoint(const fs::path& path) {
-    TensorFile f;
-    f.kind = "baseline-checkpoint";
-    f.metadata = json{{"identity", Identity()}, {"history", HistoryJson(history)}, {"best_epoch", best_epoch},
-                      {"best_dev", best_dev}, {"adam_step", adam.step}}
-                     .dump();
-    f.words = model.vocabulary.words();
-    AppendWithAdam(model.params.List(), adam, &f);
-    WriteTensorFile(path, f);
+    WriteCheckpoint(path, "baseline-checkpoint", Identity().dump(), {HistoryJson(history).dump(), best_epoch, best_dev},
+                    model.vocabulary.words(), model.params.List(), adam);
   }
 
   // Returns false when there is no checkpoint; throws when it belongs to another configuration.
   bool LoadCheckpoint(const fs::path& path) {
-    if (!fs::exists(path)) return false;
-    const TensorFile f = ReadTensorFile(path);
-    if (f.kind != "baseline-checkpoint") throw std::runtime_error(path.string() + ": not a training checkpoint");
-    const json meta = json::parse(f.metadata);
-    if (meta.at("identity") != Identity() || f.words != model.vocabulary.words())
-      throw std::runtime_error(path.string() + ": checkpoint of a different configuration (" +
-                               meta.at("identity").dump() + " vs " + Identity().dump() +
-                               "); use a fresh --out directory");
-    ReadWithAdam(f, path, model.params.List(), &adam);
-    adam.step = meta.at("adam_step").get<int64_t>();
-    best_epoch = meta.at("best_epoch").get<int>();
-    best_dev = meta.at("best_dev").is_null() ? std::numeric_limits<double>::infinity() : meta.at("best_dev").get<double>();
+    CheckpointProgress p;
+    if (!ReadCheckpoint(path, "baseline-checkpoint", Identity().dump(), model.vocabulary.words(), model.params.List(), &adam, &p))
+      return false;
+    best_epoch = p.best_epoch;
+    best_dev = p.best_dev;
     history.clear();
-    for (const auto& r : meta.at("history"))
+    for (const auto& r : json::parse(p.history))
       history.push_back({r.at("epoch").get<int>(), r.at("train_loss").get<double>(), r.at("dev_mean").get<double>(),
                          r.at("dev_median").get<double>(), r.at("seconds").get<double>()});
     return true;

@@ -55,6 +55,23 @@ void AppendWithAdam(const TensorList<float>& params, const AdamState& adam, Tens
 void ReadWithAdam(const TensorFile& file, const std::filesystem::path& path, const TensorList<float>& params,
                   AdamState* adam);
 
+// A training run's progress, stored beside its parameters and Adam state in a checkpoint.
+struct CheckpointProgress {
+  std::string history;    // JSON list of epoch records (the trainer's own shape)
+  int best_epoch = 0;
+  double best_dev = 0;    // +inf before the first evaluation
+};
+// Writes a checkpoint of `kind` whose `identity` (JSON: the run's configuration) a resume must
+// match; the Adam step is stored with the moments.
+void WriteCheckpoint(const std::filesystem::path& path, const std::string& kind, const std::string& identity,
+                     const CheckpointProgress& progress, const std::vector<std::string>& words,
+                     const TensorList<float>& params, const AdamState& adam);
+// Reads one back into `params` and `adam`: false when there is none; throws naming the file when it
+// is of another kind, identity or vocabulary ("use a fresh --out directory").
+bool ReadCheckpoint(const std::filesystem::path& path, const std::string& kind, const std::string& identity,
+                    const std::vector<std::string>& words, const TensorList<float>& params, AdamState* adam,
+                    CheckpointProgress* progress);
+
 // CRC-32 of a model's configuration and parameters (ties a continued training to its start).
 uint32_t ModelFingerprint(const BaselineModel& model);
 // CRC-32 of tensors' values, in order.
