@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The test suite under the sanitizers: every test with AddressSanitizer + UBSan
 # (-DBLOCKS_SANITIZE=ON, build-asan/), and the threaded tests with ThreadSanitizer
-# (-DBLOCKS_SANITIZE_THREAD=ON, build-tsan/: the LSTM engine, simulate --jobs 2, training on two
-# threads). Usage: tools/sanitize.sh [asan|tsan|both]   (default both). Exits non-zero on any report.
+# (-DBLOCKS_SANITIZE_THREAD=ON, build-tsan/: the LSTM engine, training on two threads, simulate
+# and replay --whole-tasks with 2 jobs). Usage: tools/sanitize.sh [asan|tsan|both]   (default both). Exits non-zero on any report.
 set -euo pipefail
 WHICH="${1:-both}"
 cd "$(dirname "$0")/.."
@@ -15,7 +15,8 @@ if [ "$WHICH" = asan ] || [ "$WHICH" = both ]; then
 fi
 if [ "$WHICH" = tsan ] || [ "$WHICH" = both ]; then
   cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBLOCKS_SANITIZE_THREAD=ON > /dev/null
-  cmake --build build-tsan -j"$(nproc)"
+  # Only what the threaded tests need (a whole second build would double the time).
+  cmake --build build-tsan -j"$(nproc)" --target blocks test_lstm_engine test_train_golden test_cli test_reliability
   ctest --test-dir build-tsan --output-on-failure -j"$(nproc)" --timeout 3000 \
-    -R 'LstmEngine|TrainGolden|Cli.SimulateSurvives|Reliability.TwoSimulate'
+    -R 'LstmEngine|TrainGolden|Cli.SimulateSurvives|Cli.WholeGold|Reliability.TwoSimulate|Reliability.ASimulateKilled'
 fi
