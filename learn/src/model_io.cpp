@@ -63,6 +63,7 @@ class Reader {
   }
   void Raw(void* p, size_t n, const char* what) {
     Need(n, what);
+    if (n == 0) return;  // an empty tensor's data() may be null, and memcpy must not see it
     std::memcpy(p, bytes_.data() + pos_, n);
     pos_ += n;
   }
