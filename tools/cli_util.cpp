@@ -14,6 +14,7 @@
 #include <mutex>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
 #include <thread>
 
 #include "blocks/learn/data.h"
@@ -142,6 +143,16 @@ const std::optional<PaperRow> FindPaperRow(const std::string& id) {
   for (const auto& r : kRows)
     if (id == r.id) return r;
   return std::nullopt;
+}
+
+nlohmann::json ReadJsonFile(const std::filesystem::path& file, const std::string& what) {
+  std::ifstream in(file);
+  if (!in) throw std::runtime_error(file.string() + ": cannot read");
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(file.string() + ": not " + what + ": " + e.what());
+  }
 }
 
 void RunParallel(size_t n, int threads, const std::function<void(size_t)>& job) {

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "blocks/learn/region_classifier.h"
 #include "blocks/learn/train.h"
 
@@ -22,6 +24,9 @@ int InteractiveThreads();
 
 // Creates `dir` (and parents) or throws naming it.
 void MakeOutputDirectory(const std::filesystem::path& dir);
+
+// Reads a JSON file; throws std::runtime_error naming the file ("cannot read", or "not WHAT: …").
+nlohmann::json ReadJsonFile(const std::filesystem::path& file, const std::string& what);
 
 // An exclusive lock on a directory for the object's lifetime: flock() on DIR/.lock, which holds
 // the holder's pid. Throws std::runtime_error naming the directory and the holder's pid when

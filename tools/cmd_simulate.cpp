@@ -70,15 +70,6 @@ void WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const
   std::printf("wrote %s/summary.json and %s/error_cdf.png\n", dir.c_str(), dir.c_str());
 }
 
-json ReadRunJson(const fs::path& file) {
-  std::ifstream in(file);
-  if (!in) throw std::runtime_error(file.string() + ": cannot read");
-  try {
-    return json::parse(in);
-  } catch (const json::exception& e) {
-    throw std::runtime_error(file.string() + ": not a run description: " + e.what());
-  }
-}
 
 std::pair<int, int> ParseShard(const std::string& s) {
   int i = -1, n = -1;
@@ -119,7 +110,7 @@ void RunSimulate(const SimulateOpts& o) {
   const fs::path meta_file = fs::path(o.out) / "run.json";
   const fs::path lines = fs::path(o.out) / "episodes.jsonl";
   if (fs::exists(meta_file)) {
-    const json old = ReadRunJson(meta_file);
+    const json old = ReadJsonFile(meta_file, "a run description");
     if (old != meta)
       throw std::runtime_error(o.out + " holds another run (" + old.dump() + ", this one is " + meta.dump() +
                                "); use a fresh --out directory");
@@ -234,7 +225,7 @@ void RunMerge(const MergeOpts& o) {
   for (const auto& d : o.shards) {
     const fs::path run = fs::path(d) / "run.json";
     if (!fs::exists(run)) throw std::runtime_error(d + ": no run.json (not a simulate output directory)");
-    json m = ReadRunJson(run);
+    json m = ReadJsonFile(run, "a run description");
     m.erase("shard");
     m.erase("episodes_per_s_last_run");
     if (!meta.is_null() && m != meta) throw std::runtime_error(d + ": a run of other models, split, data or protocol");

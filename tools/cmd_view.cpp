@@ -47,6 +47,11 @@ std::string Link(const fs::path& dir, const std::string& recorded, const std::st
   return "";
 }
 
+// A string field of a summary or task file, "" when absent or of another type.
+std::string Text(const json& j, const char* key) {
+  return j.contains(key) && j[key].is_string() ? j[key].get<std::string>() : std::string();
+}
+
 std::string Cell(double v) {
   char b[64];
   std::snprintf(b, sizeof b, "<td data-v=\"%.6f\">%.2f</td>", v, v);
@@ -84,15 +89,9 @@ std::string SimulatePage(const fs::path& dir, int* rows_out) {
   if (eps.empty()) throw std::invalid_argument(dir.string() + "/episodes.jsonl holds no episodes");
   std::ostringstream head;
   if (fs::exists(dir / "summary.json")) {
-    std::ifstream in(dir / "summary.json");
-    json s;
-    try {
-      s = json::parse(in);
-    } catch (const json::exception& e) {
-      throw std::runtime_error((dir / "summary.json").string() + ": not JSON: " + e.what());
-    }
-    head << "<p>" << Escape(s.value("models", std::string())) << ", " << Escape(s.value("split", std::string()))
-         << ", protocol " << Escape(s.value("protocol", std::string())) << ": " << eps.size() << " episodes.</p>\n";
+    const json s = ReadJsonFile(dir / "summary.json", "JSON");
+    head << "<p>" << Escape(Text(s, "models")) << ", " << Escape(Text(s, "split"))
+         << ", protocol " << Escape(Text(s, "protocol")) << ": " << eps.size() << " episodes.</p>\n";
   } else {
     head << "<p>" << eps.size() << " episodes (no summary.json: the run is unfinished).</p>\n";
   }
@@ -124,17 +123,11 @@ std::string SimulatePage(const fs::path& dir, int* rows_out) {
 }
 
 std::string TaskPage(const fs::path& dir, int* rows_out) {
-  std::ifstream in(dir / "task.json");
-  json t;
-  try {
-    t = json::parse(in);
-  } catch (const json::exception& e) {
-    throw std::runtime_error((dir / "task.json").string() + ": not JSON: " + e.what());
-  }
+  const json t = ReadJsonFile(dir / "task.json", "JSON");
   if (!t.contains("moves") || !t["moves"].is_array()) throw std::runtime_error((dir / "task.json").string() + ": no 'moves' list");
   std::ostringstream head;
-  head << "<p>" << Escape(t.value("split", std::string())) << " " << Escape(t.value("task", std::string())) << ", "
-       << Escape(t.value("mover", std::string())) << ": " << t["moves"].size() << " moves, the board carried over.</p>\n";
+  head << "<p>" << Escape(Text(t, "split")) << " " << Escape(Text(t, "task")) << ", "
+       << Escape(Text(t, "mover")) << ": " << t["moves"].size() << " moves, the board carried over.</p>\n";
   std::vector<std::string> images;
   if (t.contains("images") && t["images"].is_array())
     for (const auto& i : t["images"]) images.push_back(i.is_string() ? i.get<std::string>() : "");
@@ -145,7 +138,7 @@ std::string TaskPage(const fs::path& dir, int* rows_out) {
     std::ostringstream c;
     c << "<td data-v=\"" << m + 1 << "\">" << m + 1 << "</td><td>" << Escape(r.instruction) << "</td>"
       << Cell(r.ModelError(learn::Quantity::kSource)) << Cell(r.ModelError(learn::Quantity::kTarget))
-      << Cell(r.PlacementErrorVsGold()) << Cell(mv.value("drift_max", 0.0)) << "<td>";
+      << Cell(r.PlacementErrorVsGold()) << Cell(mv.contains("drift_max") && mv["drift_max"].is_number() ? mv["drift_max"].get<double>() : 0.0) << "<td>";
     char name[32];
     for (size_t k : {m, m + 1}) {
       std::snprintf(name, sizeof name, "state_%02zu.png", k);
@@ -156,7 +149,7 @@ std::string TaskPage(const fs::path& dir, int* rows_out) {
     rows.push_back({c.str()});
   }
   *rows_out = static_cast<int>(rows.size());
-  return Page("task: " + t.value("task", dir.filename().string()), head.str(),
+  return Page("task: " + (Text(t, "task").empty() ? dir.filename().string() : Text(t, "task")), head.str(),
               {"move", "instruction", "source error", "target error", "placement vs gold", "worst drift", "before / after"}, rows);
 }
 
