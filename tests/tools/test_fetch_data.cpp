@@ -24,15 +24,16 @@ CliRun Fetch(const std::string& url, const fs::path& dir) {
                   dir.string() + "'");
 }
 
-fs::path Mirror() {
-  const fs::path mirror = FreshTemp("blocks_fetch_", "mirror");
+// Each test has its own mirror: ctest runs them in parallel and one corrupts its copy.
+fs::path Mirror(const std::string& name) {
+  const fs::path mirror = FreshTemp("blocks_fetch_", name);
   fs::create_directories(mirror);
   for (const char* f : kFiles) fs::copy_file(blocks::testing::DataDir() / f, mirror / f);
   return mirror;
 }
 
 TEST(FetchData, DownloadsFromAMirrorAndVerifiesTheChecksums) {
-  const fs::path mirror = Mirror(), out = FreshTemp("blocks_fetch_", "out");
+  const fs::path mirror = Mirror("mirror_good"), out = FreshTemp("blocks_fetch_", "out");
   CliRun r = Fetch("file://" + mirror.string(), out);
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("[1/6] downloading"), std::string::npos) << r.output;
@@ -50,7 +51,7 @@ TEST(FetchData, DownloadsFromAMirrorAndVerifiesTheChecksums) {
 }
 
 TEST(FetchData, ACorruptedFileIsRefusedAndOfflineItSaysWhatToFetch) {
-  const fs::path mirror = Mirror(), out = FreshTemp("blocks_fetch_", "bad");
+  const fs::path mirror = Mirror("mirror_bad"), out = FreshTemp("blocks_fetch_", "bad");
   std::ofstream(mirror / "devset_blank.json.gz", std::ios::app) << "x";
   CliRun r = Fetch("file://" + mirror.string(), out);
   EXPECT_EQ(r.code, 4) << r.output;
