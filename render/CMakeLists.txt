@@ -6,16 +6,19 @@ target_include_directories(blocks_render_scene INTERFACE include)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 find_package(PNG REQUIRED)
 find_package(Freetype REQUIRED)
+find_package(GIF 5 REQUIRED)
 
 add_library(blocks_render
   src/renderer.cpp
   src/png_io.cpp
+  src/gif_io.cpp
+  src/atomic_file.cpp
   src/text.cpp
   src/plot.cpp
 )
 target_include_directories(blocks_render PUBLIC include PRIVATE src)
 target_link_libraries(blocks_render
   PUBLIC blocks_render_scene
-  PRIVATE PkgConfig::OSMESA PNG::PNG Freetype::Freetype blocks_warnings)
+  PRIVATE PkgConfig::OSMESA PNG::PNG GIF::GIF Freetype::Freetype blocks_warnings)
 target_compile_definitions(blocks_render PRIVATE
   BLOCKS_DEFAULT_FONT="/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf")

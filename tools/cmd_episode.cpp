@@ -19,6 +19,7 @@ struct EpisodeOpts {
   int index = -1;
   int size = 512;
   bool no_follow = false;
+  bool animate = false;
 };
 
 void RunEpisodeCommand(const EpisodeOpts& o) {
@@ -60,7 +61,7 @@ void RunEpisodeCommand(const EpisodeOpts& o) {
   }
   agent::FollowSettings follow;
   follow.enabled = !o.no_follow;
-  const agent::EpisodeResult e = agent::RunEpisode(models, req, follow);
+  const agent::EpisodeResult e = agent::RunEpisode(models, req, follow, o.animate ? agent::Frames::kAnimate : agent::Frames::kNone);
   render::Renderer renderer;
   render::RenderOptions ro;
   ro.width = ro.height = o.size;
@@ -93,6 +94,7 @@ void RegisterEpisode(CLI::App* app) {
   cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
   cmd->add_option("--view", o->view, "top or perspective")->check(CLI::IsMember({"top", "perspective"}));
   cmd->add_option("--size", o->size, "Image side in px")->check(CLI::Range(16, 4096));
+  cmd->add_flag("--animate", o->animate, "Also write episode.gif: the move in physics, in the perspective view");
   cmd->add_option("--out", o->out, "Output directory")->required();
   cmd->callback([o, instruction] {
     if (instruction->count() > 0 && o->instruction.find_first_not_of(" \t\r\n") == std::string::npos)

@@ -36,6 +36,7 @@ extern "C" void OnSigint(int) { g_interrupted = true; }
 struct SimulateOpts {
   std::string models, split = "test", protocol = "none", out, data, shard = "0/1", regions;
   bool images = false;
+  bool animate = false;
   bool no_follow = false;
   bool whole_tasks = false;
   int jobs = 1;
@@ -106,6 +107,7 @@ void RunSimulate(const SimulateOpts& o) {
                      // The run's identity: a resume must be of the same models and data.
                      {"model_fingerprints", models.Fingerprint()}, {"data_crc32", split.checksum},
                      {"split_size", split.examples.size()}};
+  if (o.animate) meta["animate"] = true;  // only when set: earlier runs' identities stay valid
   if (!o.regions.empty()) meta["regions"] = fs::absolute(o.regions).lexically_normal().string();
   const fs::path meta_file = fs::path(o.out) / "run.json";
   const fs::path lines = fs::path(o.out) / "episodes.jsonl";
@@ -157,14 +159,20 @@ void RunSimulate(const SimulateOpts& o) {
         agent::MoveContext c = agent::ContextOf(ex, o.split, i);
         c.models = models.dir().string();
         c.protocol = protocol;
-        agent::EpisodeResult e = agent::RunEpisode(ex.world, plans[static_cast<size_t>(i)], c);
+        agent::EpisodeResult e = agent::RunEpisode(ex.world, plans[static_cast<size_t>(i)], c,
+                                                   o.animate ? agent::Frames::kAnimate : agent::Frames::kNone);
         if (renderer) {
           const fs::path d = fs::path(o.out) / "images";
           fs::create_directories(d);
           const EpisodeImages im = RenderEpisode(*renderer, e, render::RenderOptions{});
           const fs::path img = d / ("episode_" + std::to_string(i) + ".png");
-          render::WritePng(img, render::SideBySide({im.before, im.after}), im.text);
+          render::WritePng(img, im.Sheet(), im.text);
           e.record.images = {img.string()};
+          if (o.animate) {
+            const fs::path gif = d / ("episode_" + std::to_string(i) + ".gif");
+            render::WriteGif(gif, AnimateMove(*renderer, e.world_model, e.frames, e.record, &e.plan, "episode " + std::to_string(i), 512));
+            e.record.images.push_back(gif.string());
+          }
         }
         rec = std::move(e.record);
       } catch (const std::exception& e) {
@@ -278,7 +286,9 @@ void RegisterSimulate(CLI::App* app) {
   cmd->add_option("--regions", o->regions, "M7, M8: directory of the region classifiers (default: the models')");
   cmd->add_option("--out", o->out, "Output directory (resumes an interrupted run)")->required();
   cmd->add_option("--data", o->data, "Data directory");
-  cmd->add_flag("--images", o->images, "Also render images/episode_N.png");
+  auto* images = cmd->add_flag("--images", o->images, "Also render images/episode_N.png");
+  cmd->add_flag("--animate", o->animate, "With --images: also images/episode_N.gif, the move in physics (perspective view)")
+      ->needs(images);
   cmd->add_flag("--no-follow", o->no_follow, "M5: use the network's advised predictions as they are (no FollowRestrictiveAdvice)");
   cmd->add_option("--jobs", o->jobs, "Parallel episodes")->check(CLI::Range(1, 64));
   cmd->add_option("--shard", o->shard, "i/n: run only episodes with index % n == i (for batch schedulers)");

@@ -26,6 +26,7 @@ struct TaskOpts {
   int size = 512;
   bool gold = false;
   bool no_images = false;
+  bool animate = false;
 };
 
 void PrintPerMove(const agent::TaskSummary& s, bool gold) {
@@ -62,6 +63,7 @@ void RunTaskCommand(const TaskOpts& o) {
     mover.follow = agent::FollowFor(mover.protocol, *models, o.batch.no_follow);
     mover.instruction_set = o.instruction_set;
   }
+  if (o.animate) mover.frames = agent::Frames::kAnimate;
   const agent::TaskRun run = agent::RunTask(split, o.index, mover);
   json j = agent::ToJson(run);
   WriteFolderAtomically(o.batch.out, "task.json", [&](const fs::path& tmp) {
@@ -83,7 +85,17 @@ void RunTaskCommand(const TaskOpts& o) {
         render::WritePng(tmp / name, im, {{"Task", run.split + " " + run.task}});
         images.push_back((fs::path(o.batch.out) / name).string());
       }
+      json animations = json::array();
+      for (size_t m = 0; o.animate && m < run.moves.size(); ++m) {
+        char name[32];
+        std::snprintf(name, sizeof name, "move_%02zu.gif", m + 1);
+        const agent::TaskMoveRecord& mv = run.moves[m];
+        render::WriteGif(tmp / name, AnimateMove(renderer, run.world_model, mv.frames, mv.record, &mv.plan,
+                                                 "move " + std::to_string(m + 1), o.size));
+        animations.push_back((fs::path(o.batch.out) / name).string());
+      }
       j["images"] = images;
+      if (o.animate) j["animations"] = animations;
     }
     learn::WriteFileAtomic(tmp / "task.json", j.dump(2) + "\n");
   });
@@ -92,7 +104,8 @@ void RunTaskCommand(const TaskOpts& o) {
               run.split.c_str(), run.task.c_str(), o.gold ? "gold moves" : ("instruction set " + std::to_string(o.instruction_set)).c_str(),
               run.moves.size(), run.Fallen(), run.FinalDriftMax());
   PrintPerMove(s, o.gold);
-  std::printf("wrote %s/task.json%s\n", o.batch.out.c_str(), o.no_images ? "" : " and state_00..NN.png");
+  std::printf("wrote %s/task.json%s%s\n", o.batch.out.c_str(), o.no_images ? "" : " and state_00..NN.png",
+              o.animate ? " and move_01..NN.gif" : "");
 }
 
 }  // namespace
@@ -174,7 +187,8 @@ void RegisterTask(CLI::App* app) {
   cmd->add_option("--out", o->batch.out, "Output folder (task.json, state_NN.png)")->required();
   cmd->add_option("--data", o->batch.data, "Data directory");
   cmd->add_option("--size", o->size, "Image size (px)")->check(CLI::Range(64, 4096));
-  cmd->add_flag("--no-images", o->no_images, "Only task.json");
+  auto* no_images = cmd->add_flag("--no-images", o->no_images, "Only task.json");
+  cmd->add_flag("--animate", o->animate, "Also move_NN.gif: each move in physics (perspective view)")->excludes(no_images);
   cmd->callback([o] { RunTaskCommand(*o); });
 }
 

@@ -1,6 +1,9 @@
 #include "episode_images.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
+#include <stdexcept>
 
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
@@ -11,13 +14,12 @@ std::vector<std::string> EpisodeCaption(const agent::MoveRecord& r, const std::s
   std::vector<std::string> caption = {label + ": " + r.instruction};
   for (const auto q : learn::kQuantities)
     for (const auto& s : r.of(q).advice) caption.push_back(std::string(learn::QuantityName(q)) + " advice: " + s.text);
-  std::string legend = "x = predicted source, o = predicted target";
-  if (r.gold) {
-    char buf[64];
-    std::snprintf(buf, sizeof buf, "%.2f", r.ModelError(learn::Quantity::kTarget));
-    legend += std::string(", squares = gold; target error ") + buf + " bl";
+  if (r.gold) {  // the markers' legend is drawn by the renderer (agent::EpisodeScene fills it)
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "source error %.2f, target error %.2f block lengths", r.ModelError(learn::Quantity::kSource),
+                  r.ModelError(learn::Quantity::kTarget));
+    caption.push_back(buf);
   }
-  caption.push_back(legend);
   return caption;
 }
 
@@ -32,6 +34,13 @@ EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResu
   EpisodeImages out;
   out.before = RenderState(renderer, e.world_model, e.before, marks, &e.plan, EpisodeCaption(e.record, "before"), options);
   out.after = RenderState(renderer, e.world_model, e.after, marks, &e.plan, EpisodeCaption(e.record, "after"), options);
+  render::RenderOptions po = options;
+  po.view = options.view == render::View::kTop ? render::View::kPerspective : render::View::kTop;
+  for (auto [state, image] : {std::pair{&e.before, &out.before_perspective}, std::pair{&e.after, &out.after_perspective}}) {
+    render::Scene sc = agent::EpisodeScene(e.world_model, *state, marks, &e.plan, {});
+    sc.legend.clear();  // beside the captioned view, which has it
+    *image = renderer.Render(sc, po);
+  }
   std::string advice;
   for (const auto q : learn::kQuantities)
     for (const auto& s : e.record.of(q).advice) advice += (advice.empty() ? "" : " / ") + s.text;
@@ -39,15 +48,45 @@ EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResu
   return out;
 }
 
+render::Animation AnimateMove(render::Renderer& renderer, const sim::WorldModel& world_model,
+                              const std::vector<sim::MoveFrame>& frames, const agent::MoveRecord& record,
+                              const agent::MovePlan* plan, const std::string& label, int size) {
+  if (frames.empty()) throw std::invalid_argument(record.name + ": the move kept no frames to animate");
+  render::RenderOptions ro;
+  ro.width = ro.height = size;
+  ro.view = render::View::kPerspective;
+  const agent::SceneMarks marks = agent::MarksOf(record);
+  render::Animation a;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const std::vector<std::string> caption = {label + ": " + record.instruction,
+                                              std::string("phase: ") + sim::MovePhaseName(frames[i].phase)};
+    a.frames.push_back(RenderState(renderer, world_model, frames[i].state, marks, plan, caption, ro));
+    // Each frame is shown until the next one's simulated time.
+    const double dt = i + 1 < frames.size() ? frames[i + 1].state.time - frames[i].state.time : 0.0;
+    a.delays_cs.push_back(std::max(2, static_cast<int>(std::lround(100 * dt))));
+  }
+  a.delays_cs.front() = std::max(a.delays_cs.front(), kAnimationHoldFirst);
+  a.delays_cs.back() = kAnimationHoldLast;
+  return a;
+}
+
+render::Image EpisodeImages::Sheet() const {
+  return render::Stacked({render::SideBySide({before, before_perspective}), render::SideBySide({after, after_perspective})});
+}
+
 agent::MoveRecord WriteEpisodeFolder(render::Renderer& renderer, const agent::EpisodeResult& e,
                                      const render::RenderOptions& options, const std::filesystem::path& dir) {
   const EpisodeImages im = RenderEpisode(renderer, e, options);
   agent::MoveRecord r = e.record;
   for (const char* f : {"before.png", "after.png", "episode.png"}) r.images.push_back((dir / f).string());
+  if (!e.frames.empty()) r.images.push_back((dir / "episode.gif").string());
   WriteFolderAtomically(dir, "episode.json", [&](const std::filesystem::path& tmp) {
+    if (!e.frames.empty())
+      render::WriteGif(tmp / "episode.gif", AnimateMove(renderer, e.world_model, e.frames, e.record, &e.plan, "episode",
+                                                        std::max(options.width, options.height)));
     render::WritePng(tmp / "before.png", im.before, im.text);
     render::WritePng(tmp / "after.png", im.after, im.text);
-    render::WritePng(tmp / "episode.png", render::SideBySide({im.before, im.after}), im.text);
+    render::WritePng(tmp / "episode.png", im.Sheet(), im.text);
     learn::WriteFileAtomic(tmp / "episode.json", agent::ToJson(r).dump(2) + "\n");
   });
   return r;

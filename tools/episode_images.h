@@ -8,23 +8,38 @@
 
 #include "blocks/agent/episode.h"
 #include "blocks/agent/scene.h"
+#include "blocks/render/gif.h"
 #include "blocks/render/renderer.h"
 
 namespace blocks::tools {
 
 // The caption of an episode: "<label>: instruction", one line per advice sentence, and (with a
-// gold move) the legend with the target error.
+// gold move) the source and target errors. The markers' legend is the scene's (EpisodeScene).
 std::vector<std::string> EpisodeCaption(const agent::MoveRecord& record, const std::string& label);
 
 struct EpisodeImages {
-  render::Image before, after;
+  render::Image before, after;                          // the top view, with caption and legend
+  render::Image before_perspective, after_perspective;  // the same boards in perspective, no caption
+  // episode.png: before above after, each row the top view beside the perspective view.
+  render::Image Sheet() const;
   std::map<std::string, std::string> text;  // PNG text chunks: instruction, advice, the record
 };
 EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResult& episode,
                             const render::RenderOptions& options);
 
-// An episode's folder: before.png, after.png, episode.png (side by side) and episode.json (the
-// record, naming its images), written whole (WriteFolderAtomically). Returns the record as written.
+// The physical execution of a move as an animation: its frames (sim::MoveRecording, from the
+// simulator's own steps) drawn in the perspective view at `size` px with the move's marks, at the
+// frames' simulated pace (real time); the grasp frame is held kAnimationHoldFirst, the settled
+// board kAnimationHoldLast. The caption names the phase (grasp, lift, carry, lower, settle).
+inline constexpr int kAnimationHoldFirst = 60;  // cs
+inline constexpr int kAnimationHoldLast = 100;  // cs
+render::Animation AnimateMove(render::Renderer& renderer, const sim::WorldModel& world_model,
+                              const std::vector<sim::MoveFrame>& frames, const agent::MoveRecord& record,
+                              const agent::MovePlan* plan, const std::string& label, int size);
+
+// An episode's folder: before.png, after.png, episode.png (side by side), episode.gif when the
+// episode kept its frames (agent::Frames::kAnimate), and episode.json (the record, naming its
+// images), written whole (WriteFolderAtomically). Returns the record as written.
 agent::MoveRecord WriteEpisodeFolder(render::Renderer& renderer, const agent::EpisodeResult& episode,
                                      const render::RenderOptions& options, const std::filesystem::path& dir);
 

@@ -1,11 +1,11 @@
 #include <png.h>
-#include <unistd.h>
 
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <stdexcept>
 
+#include "atomic_file.h"
 #include "blocks/render/renderer.h"
 
 namespace blocks::render {
@@ -25,27 +25,25 @@ struct FileCloser {
 void WritePng(const fs::path& path, const Image& image, const std::map<std::string, std::string>& text) {
   if (image.width < 1 || image.height < 1 || image.rgba.size() != static_cast<size_t>(image.width) * image.height * 4)
     throw std::invalid_argument(path.string() + ": image has inconsistent size");
-  const fs::path dir = path.parent_path().empty() ? fs::path(".") : path.parent_path();
-  std::error_code ec;
-  if (!fs::is_directory(dir, ec)) throw std::runtime_error(path.string() + ": directory " + dir.string() + " does not exist");
-  const fs::path tmp = path.string() + ".tmp." + std::to_string(::getpid());
-  std::unique_ptr<FILE, FileCloser> f(std::fopen(tmp.c_str(), "wb"));
-  if (!f) throw std::runtime_error(path.string() + ": cannot write (" + std::strerror(errno) + ")");
+  // Encoded in memory, then written whole (WriteFileAtomically).
+  std::vector<uint8_t> bytes;
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
   png_infop info = png != nullptr ? png_create_info_struct(png) : nullptr;
   if (png == nullptr || info == nullptr) {
     png_destroy_write_struct(&png, &info);
-    f.reset();
-    fs::remove(tmp, ec);
     throw std::runtime_error("libpng: out of memory");
   }
   if (setjmp(png_jmpbuf(png))) {
     png_destroy_write_struct(&png, &info);
-    f.reset();
-    fs::remove(tmp, ec);
-    throw std::runtime_error(path.string() + ": PNG write failed (disk full?)");
+    throw std::runtime_error(path.string() + ": PNG encoding failed");
   }
-  png_init_io(png, f.get());
+  png_set_write_fn(
+      png, &bytes,
+      [](png_structp p, png_bytep data, png_size_t n) {
+        auto* out = static_cast<std::vector<uint8_t>*>(png_get_io_ptr(p));
+        out->insert(out->end(), data, data + n);
+      },
+      nullptr);
   png_set_IHDR(png, info, static_cast<png_uint_32>(image.width), static_cast<png_uint_32>(image.height), 8,
                PNG_COLOR_TYPE_RGBA, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_set_compression_level(png, 3);  // fast; images are small
@@ -64,17 +62,7 @@ void WritePng(const fs::path& path, const Image& image, const std::map<std::stri
     png_write_row(png, const_cast<png_bytep>(image.rgba.data() + static_cast<size_t>(y) * image.width * 4));
   png_write_end(png, info);
   png_destroy_write_struct(&png, &info);
-  if (std::fflush(f.get()) != 0) {
-    f.reset();
-    fs::remove(tmp, ec);
-    throw std::runtime_error(path.string() + ": write failed");
-  }
-  f.reset();
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw std::runtime_error(path.string() + ": cannot rename the temporary file into place");
-  }
+  WriteFileAtomically(path, bytes);
 }
 
 Image ReadPng(const fs::path& path, std::map<std::string, std::string>* text) {

@@ -77,7 +77,7 @@ void DrawBlock(const SceneBlock& b, double side) {
 void DrawTable(const Scene& s) {
   const double t = s.table_half_extent;
   glDisable(GL_LIGHTING);
-  glColor3f(0.93f, 0.91f, 0.86f);
+  glColor3f(kTableColour[0], kTableColour[1], kTableColour[2]);
   glBegin(GL_QUADS);
   glVertex3d(-t, 0, -t);
   glVertex3d(t, 0, -t);
@@ -106,6 +106,45 @@ void DrawTable(const Scene& s) {
   glVertex3d(b, 0.001, b);
   glVertex3d(-b, 0.001, b);
   glEnd();
+  glEnable(GL_LIGHTING);
+}
+
+// Soft shadows: under every block, on the table, a dark square of the block's footprint fading
+// to nothing a third of a side beyond it, fainter the higher the block's bottom is (so a carried
+// block's shadow shows where it is above the table, and stacks stand on a darker patch).
+constexpr float kShadowAlpha = 0.32f;
+constexpr double kShadowFade = 0.35;   // m of height over which the shadow fades by 1/e
+constexpr double kShadowSpread = 0.35; // of a side, beyond the footprint
+void DrawShadows(const Scene& s) {
+  glDisable(GL_LIGHTING);
+  glEnable(GL_BLEND);
+  glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA);
+  glDepthMask(GL_FALSE);  // shadows never hide what is drawn after them
+  glShadeModel(GL_SMOOTH);
+  const double h = s.block_side / 2, out = h + kShadowSpread * s.block_side, y = 0.003;
+  for (const auto& b : s.blocks) {
+    const double height = std::max(0.0, b.position[1] - h);
+    const float a = kShadowAlpha * static_cast<float>(std::exp(-height / kShadowFade));
+    const double x = b.position[0], z = b.position[2];
+    const double inner[4][2] = {{x - h, z - h}, {x + h, z - h}, {x + h, z + h}, {x - h, z + h}};
+    const double outer[4][2] = {{x - out, z - out}, {x + out, z - out}, {x + out, z + out}, {x - out, z + out}};
+    glBegin(GL_QUADS);
+    glColor4f(0, 0, 0, a);
+    for (const auto& p : inner) glVertex3d(p[0], y, p[1]);
+    for (int k = 0; k < 4; ++k) {  // the fading ring, one quad per side
+      const int n = (k + 1) % 4;
+      glColor4f(0, 0, 0, a);
+      glVertex3d(inner[k][0], y, inner[k][1]);
+      glVertex3d(inner[n][0], y, inner[n][1]);
+      glColor4f(0, 0, 0, 0);
+      glVertex3d(outer[n][0], y, outer[n][1]);
+      glVertex3d(outer[k][0], y, outer[k][1]);
+    }
+    glEnd();
+  }
+  glShadeModel(GL_FLAT);
+  glDepthMask(GL_TRUE);
+  glDisable(GL_BLEND);
   glEnable(GL_LIGHTING);
 }
 
@@ -139,6 +178,71 @@ void DrawMarker(const Marker& m, double y) {
       glEnd();
       break;
   }
+}
+
+// The legend's glyphs, drawn straight into the image (2-D, after GL): `size` px square at (x0, y0).
+void DrawGlyph(const LegendEntry& e, int x0, int y0, int size, Image* img) {
+  auto put = [&](int x, int y) {
+    if (x < 0 || y < 0 || x >= img->width || y >= img->height) return;
+    uint8_t* p = img->rgba.data() + (static_cast<size_t>(y) * static_cast<size_t>(img->width) + static_cast<size_t>(x)) * 4;
+    for (int k = 0; k < 3; ++k) p[k] = static_cast<uint8_t>(std::lround(255 * std::clamp(e.colour[static_cast<size_t>(k)], 0.0f, 1.0f)));
+  };
+  const double c = (size - 1) / 2.0, r = size / 2.0 - 1;
+  for (int y = 0; y < size; ++y)
+    for (int x = 0; x < size; ++x) {
+      const double dx = x - c, dy = y - c;
+      bool on = false;
+      switch (e.shape) {
+        case MarkerShape::kCross: on = std::abs(std::abs(dx) - std::abs(dy)) < 1.5; break;
+        case MarkerShape::kCircle: on = std::abs(std::hypot(dx, dy) - r) < 1.2; break;
+        case MarkerShape::kSquare:
+          on = e.filled || std::max(std::abs(dx), std::abs(dy)) > r - 1.5;
+          break;
+      }
+      if (on) put(x0 + x, y0 + y);
+    }
+}
+
+constexpr double kNear = 0.1;  // m, the perspective camera's near plane
+
+struct Frustum {
+  double left, right, bottom, top;  // at the near plane, m
+};
+
+// The perspective view framed on the board: the smallest window (at the near plane, centred
+// padding to the image's aspect) that holds the board's corners and, above its far edge, a stack
+// kFrameHeight high -- the same frame for every image of a scene's table, so an animation's
+// camera stays still. Uses the current modelview matrix (the camera).
+constexpr double kFrameHeight = 0.35;  // m, a little over two blocks
+Frustum FitPerspective(const Scene& scene, double aspect) {
+  GLdouble mv[16];
+  glGetDoublev(GL_MODELVIEW_MATRIX, mv);
+  // The board and a block's width around it (the table beyond may run off the image's sides).
+  const double t = std::min(scene.table_half_extent, scene.board_half_extent + scene.block_side);
+  double l = 1e9, r = -1e9, b = 1e9, top = -1e9;
+  for (int i = 0; i < 8; ++i) {
+    const double p[3] = {(i & 1) ? t : -t, (i & 4) ? kFrameHeight : 0.0, (i & 2) ? t : -t};
+    if ((i & 4) && p[2] > 0) continue;  // the height counts at the far edge only (mirrored z: far is -z here)
+    double eye[3];
+    for (int k = 0; k < 3; ++k) eye[k] = mv[k] * p[0] + mv[4 + k] * p[1] + mv[8 + k] * p[2] + mv[12 + k];
+    const double x = kNear * eye[0] / -eye[2], y = kNear * eye[1] / -eye[2];
+    l = std::min(l, x);
+    r = std::max(r, x);
+    b = std::min(b, y);
+    top = std::max(top, y);
+  }
+  // A 2% margin, then widen the narrow side to the image's aspect.
+  const double mx = 0.02 * (r - l), my = 0.02 * (top - b);
+  l -= mx, r += mx, b -= my, top += my;
+  const double w = r - l, h = top - b;
+  if (w / h < aspect) {
+    const double extra = (h * aspect - w) / 2;
+    l -= extra, r += extra;
+  } else {
+    const double extra = (w / aspect - h) / 2;
+    b -= extra, top += extra;
+  }
+  return {l, r, b, top};
 }
 
 }  // namespace
@@ -187,17 +291,6 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
   glDisable(GL_CULL_FACE);
   glEnable(GL_NORMALIZE);
   glShadeModel(GL_FLAT);
-  glMatrixMode(GL_PROJECTION);
-  glLoadIdentity();
-  const double aspect = static_cast<double>(o.width) / o.height;
-  const double e = scene.table_half_extent * 1.02;
-  if (o.view == View::kTop) {
-    glOrtho(-e * std::max(1.0, aspect), e * std::max(1.0, aspect), -e / std::min(1.0, aspect), e / std::min(1.0, aspect), 0.1, 20);
-  } else {
-    const double n = 0.1, fovy = 40.0 * kPi / 180;
-    const double top = n * std::tan(fovy / 2);
-    glFrustum(-top * aspect, top * aspect, -top, top, n, 20);
-  }
   glMatrixMode(GL_MODELVIEW);
   glLoadIdentity();
   // The data's frame is left-handed (x right, y up, +z to the top of the images); GL's is
@@ -205,7 +298,18 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
   if (o.view == View::kTop)
     LookAt(0, 10, 0, 0, 0, 0, 0, 0, -1);
   else
-    LookAt(0, 1.85, 2.05, 0, 0, -0.08, 0, 1, 0);
+    LookAt(0, 2.72, 1.27, 0, 0, 0, 0, 1, 0);  // 3 m away, 65 degrees above the table
+  glMatrixMode(GL_PROJECTION);
+  glLoadIdentity();
+  const double aspect = static_cast<double>(o.width) / o.height;
+  const double e = scene.table_half_extent * 1.02;
+  if (o.view == View::kTop) {
+    glOrtho(-e * std::max(1.0, aspect), e * std::max(1.0, aspect), -e / std::min(1.0, aspect), e / std::min(1.0, aspect), 0.1, 20);
+  } else {
+    const Frustum f = FitPerspective(scene, aspect);
+    glFrustum(f.left, f.right, f.bottom, f.top, kNear, 20);
+  }
+  glMatrixMode(GL_MODELVIEW);
   // Light fixed in the scene (set before the mirror so it is not mirrored twice).
   glEnable(GL_LIGHTING);
   glEnable(GL_LIGHT0);
@@ -254,6 +358,7 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
   }
   glDisable(GL_BLEND);
   glEnable(GL_LIGHTING);
+  DrawShadows(scene);
   for (const auto& b : scene.blocks) DrawBlock(b, scene.block_side);
   // Markers: drawn last, over everything, so they stay visible.
   glDisable(GL_LIGHTING);
@@ -279,24 +384,44 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
     wrapped.resize(kMaxCaptionLines);
     wrapped.back() = "...";
   }
-  const int lines = static_cast<int>(wrapped.size());
-  const int strip = lines > 0 ? lines * o.caption_line_height + 8 : 0;
+  // The legend: glyph and text per entry, left to right, a new row when the next would not fit.
+  const int lh = o.caption_line_height, glyph = std::max(6, lh - 6);
+  struct Placed {
+    int x, row;
+  };
+  std::vector<Placed> placed;
+  int legend_rows = 0;
+  for (int i = 0, x = 6; i < static_cast<int>(scene.legend.size()); ++i) {
+    const int w = glyph + 4 + im.text.Measure(scene.legend[static_cast<size_t>(i)].text, lh) + 14;
+    if (legend_rows == 0 || (x + w > o.width - 6 && x > 6)) {
+      ++legend_rows;
+      x = 6;
+    }
+    placed.push_back({x, legend_rows - 1});
+    x += w;
+  }
+  const int lines = static_cast<int>(wrapped.size()) + legend_rows;
+  const int strip = lines > 0 ? lines * lh + 8 : 0;
   img.height = o.height + strip;
   img.rgba.assign(static_cast<size_t>(img.width) * static_cast<size_t>(img.height) * 4, 255);
   std::copy(im.buffer.begin(), im.buffer.end(), img.rgba.begin());
-  for (int i = 0; i < lines; ++i)
-    im.text.Draw(wrapped[static_cast<size_t>(i)], 6, o.height + 4 + i * o.caption_line_height,
-                 o.caption_line_height, &img.rgba, img.width, img.height);
+  for (size_t i = 0; i < wrapped.size(); ++i)
+    im.text.Draw(wrapped[i], 6, o.height + 4 + static_cast<int>(i) * lh, lh, &img.rgba, img.width, img.height);
+  for (size_t i = 0; i < placed.size(); ++i) {
+    const int y = o.height + 4 + (static_cast<int>(wrapped.size()) + placed[i].row) * lh;
+    DrawGlyph(scene.legend[i], placed[i].x, y + (lh - glyph) / 2, glyph, &img);
+    im.text.Draw(scene.legend[i].text, placed[i].x + glyph + 4, y, lh, &img.rgba, img.width, img.height);
+  }
   if (o.view == View::kTop) {
     // Stack heights on white patches, a third of a block's width high.
-    const int lh = std::max(10, static_cast<int>(o.width * scene.block_side / (2 * 1.02 * scene.table_half_extent) * 0.55));
+    const int label_h = std::max(10, static_cast<int>(o.width * scene.block_side / (2 * 1.02 * scene.table_half_extent) * 0.55));
     for (size_t i = 0; i < scene.labels.size(); ++i) {
-      const int w = im.text.Measure(scene.labels[i].text, lh);
-      const int x0 = static_cast<int>(label_px[i][0]) - w / 2 - 2, y0 = static_cast<int>(label_px[i][1]) - lh / 2 - 1;
-      for (int y = std::max(0, y0); y < std::min(o.height, y0 + lh + 2); ++y)
+      const int w = im.text.Measure(scene.labels[i].text, label_h);
+      const int x0 = static_cast<int>(label_px[i][0]) - w / 2 - 2, y0 = static_cast<int>(label_px[i][1]) - label_h / 2 - 1;
+      for (int y = std::max(0, y0); y < std::min(o.height, y0 + label_h + 2); ++y)
         for (int x = std::max(0, x0); x < std::min(o.width, x0 + w + 4); ++x)
           for (int k = 0; k < 3; ++k) img.rgba[(static_cast<size_t>(y) * static_cast<size_t>(img.width) + static_cast<size_t>(x)) * 4 + static_cast<size_t>(k)] = 255;
-      im.text.Draw(scene.labels[i].text, x0 + 2, y0 + 1, lh, &img.rgba, o.width, o.height);
+      im.text.Draw(scene.labels[i].text, x0 + 2, y0 + 1, label_h, &img.rgba, o.width, o.height);
     }
   }
   return img;
@@ -317,6 +442,25 @@ Image SideBySide(const std::vector<Image>& images, int gap) {
       std::copy_n(im.rgba.begin() + static_cast<std::ptrdiff_t>(y) * im.width * 4, im.width * 4,
                   out.rgba.begin() + (static_cast<std::ptrdiff_t>(y) * out.width + x0) * 4);
     x0 += im.width + gap;
+  }
+  return out;
+}
+
+Image Stacked(const std::vector<Image>& images, int gap) {
+  if (images.empty()) throw std::invalid_argument("Stacked: no images");
+  Image out;
+  for (const auto& im : images) {
+    out.width = std::max(out.width, im.width);
+    out.height += im.height;
+  }
+  out.height += gap * static_cast<int>(images.size() - 1);
+  out.rgba.assign(static_cast<size_t>(out.width) * static_cast<size_t>(out.height) * 4, 255);
+  int y0 = 0;
+  for (const auto& im : images) {
+    for (int y = 0; y < im.height; ++y)
+      std::copy_n(im.rgba.begin() + static_cast<std::ptrdiff_t>(y) * im.width * 4, im.width * 4,
+                  out.rgba.begin() + static_cast<std::ptrdiff_t>(y0 + y) * out.width * 4);
+    y0 += im.height + gap;
   }
   return out;
 }

@@ -148,10 +148,30 @@ Simulator::~Simulator() = default;
 
 int Simulator::num_blocks() const { return static_cast<int>(bullet_->blocks.size()); }
 
+const char* MovePhaseName(MovePhase phase) {
+  switch (phase) {
+    case MovePhase::kGrasp: return "grasp";
+    case MovePhase::kLift: return "lift";
+    case MovePhase::kCarry: return "carry";
+    case MovePhase::kLower: return "lower";
+    case MovePhase::kSettle: return "settle";
+  }
+  return "?";
+}
+
 void Simulator::Step() {
   bullet_->world->stepSimulation(static_cast<btScalar>(model_.time_step), 0);  // one fixed step
   time_ += model_.time_step;
   ++steps_;
+  // Half a step of slack: frame times stay on the step grid without drifting a step late.
+  if (recording_ != nullptr && time_ - last_frame_time_ >= recording_->frame_interval - model_.time_step / 2) RecordFrame();
+}
+
+void Simulator::SetPhase(MovePhase phase) { phase_ = phase; }
+
+void Simulator::RecordFrame() {
+  recording_->frames.push_back({phase_, State()});
+  last_frame_time_ = time_;
 }
 
 WorldState Simulator::State() const {
@@ -212,9 +232,22 @@ int Simulator::ChooseSourceBlock(const Vec3& source) const {
   return top;
 }
 
-MoveResult Simulator::ExecuteMove(const MoveRequest& request) {
+MoveResult Simulator::ExecuteMove(const MoveRequest& request, MoveRecording* recording) {
   const auto wall0 = std::chrono::steady_clock::now();
   if (!Finite(request.target)) throw std::invalid_argument("target point " + Describe(request.target) + " is not finite");
+  if (recording != nullptr && !(recording->frame_interval > 0))
+    throw std::invalid_argument("frame interval " + std::to_string(recording->frame_interval) + " s is not positive");
+  // Recording stops however the move ends (a throw below leaves no dangling pointer).
+  struct StopRecording {
+    Simulator* s;
+    ~StopRecording() { s->recording_ = nullptr; }
+  } stop{this};
+  recording_ = recording;
+  phase_ = MovePhase::kGrasp;
+  if (recording_ != nullptr) {
+    recording_->frames.clear();
+    RecordFrame();
+  }
   MoveResult r;
   const WorldState start = State();
   const double t0 = time_;
@@ -262,7 +295,9 @@ MoveResult Simulator::ExecuteMove(const MoveRequest& request) {
   };
   const Vec3 up{r.grasp_point.x, carry_y, r.grasp_point.z};
   const Vec3 over{r.clamped_target.x, carry_y, r.clamped_target.z};
+  SetPhase(MovePhase::kLift);
   drive(r.grasp_point, up, model_.lift_speed);
+  SetPhase(MovePhase::kCarry);
   drive(up, over, model_.transfer_speed);
   // Find what is under the target: sweep the (slightly narrowed) block straight down.
   btTransform from(rot, ToBt(over));
@@ -272,7 +307,9 @@ MoveResult Simulator::ExecuteMove(const MoveRequest& request) {
   double rest_y = model_.block_side / 2;
   if (cb.hasHit()) rest_y = std::max(rest_y, over.y + cb.m_closestHitFraction * (to.getOrigin().y() - over.y));
   r.release_point = {over.x, rest_y + model_.release_gap, over.z};
+  SetPhase(MovePhase::kLower);
   drive(over, r.release_point, model_.lower_speed);
+  SetPhase(MovePhase::kSettle);
 
   // Release: the block becomes dynamic again, at rest.
   bullet_->world->removeRigidBody(held);
@@ -287,6 +324,7 @@ MoveResult Simulator::ExecuteMove(const MoveRequest& request) {
   r.settled = Settle();
 
   const WorldState end = State();
+  if (recording_ != nullptr && recording_->frames.back().state.steps != end.steps) RecordFrame();
   r.rest_position = end.blocks[static_cast<size_t>(r.moved_block)].position;
   for (size_t i = 0; i < end.blocks.size(); ++i) {
     const double d = Distance(start.blocks[i].position, end.blocks[i].position);

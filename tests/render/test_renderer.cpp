@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
@@ -176,6 +177,86 @@ std::string Bytes(const fs::path& p) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+// Soft shadows: the table just beside a resting block is darker than the bare table (which keeps
+// its exact colour away from blocks), and a block carried high casts a fainter shadow.
+TEST_F(RendererTest, ABlockCastsASoftShadowThatFadesWithHeight) {
+  const std::array<uint8_t, 4> table = {static_cast<uint8_t>(std::lround(255 * kTableColour[0])),
+                                        static_cast<uint8_t>(std::lround(255 * kTableColour[1])),
+                                        static_cast<uint8_t>(std::lround(255 * kTableColour[2])), 255};
+  Scene s = OneBlock(0.3, 0.3, {0.9f, 0.9f, 0.1f});
+  const Image resting = renderer_->Render(s, RenderOptions{});
+  s.blocks[0].position[1] = kS / 2 + 0.4;  // carried 0.4 m above the table
+  const Image carried = renderer_->Render(s, RenderOptions{});
+  // A point a tenth of a side beyond the block's -x face (inside the shadow's fading ring), on a
+  // row through the block's centre; and a far point.
+  const auto [bx, by] = TopPixel(0.3 - kS * 0.6, 0.3);
+  const auto [fx, fy] = TopPixel(-0.55, -0.45);
+  EXPECT_EQ(resting.At(fx, fy), table) << "the bare table far from the block";
+  const auto near = resting.At(bx, by), high = carried.At(bx, by);
+  EXPECT_LT(int(near[0]) + 20, int(table[0])) << "no shadow beside the resting block at (" << bx << "," << by << ")";
+  EXPECT_GT(int(high[0]), int(near[0]) + 5) << "the carried block's shadow is not fainter";
+  EXPECT_LT(int(high[0]), int(table[0])) << "the carried block casts no shadow at all";
+}
+
+// The perspective view is framed on the board: its four corners are inside the image, and the
+// board spans most of the image's width (the old camera left a quarter of the image empty).
+TEST_F(RendererTest, ThePerspectiveViewIsFramedOnTheBoard) {
+  RenderOptions o;
+  o.view = View::kPerspective;
+  const Image img = renderer_->Render(OneBlock(0, 0, {0.9f, 0.1f, 0.1f}), o);
+  // The board outline is drawn in (0.45, 0.42, 0.38); find its extent.
+  int x0 = img.width, x1 = -1, y0 = img.height, y1 = -1;
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; ++x) {
+      const auto c = img.At(x, y);
+      if (std::abs(c[0] - 115) < 12 && std::abs(c[1] - 107) < 12 && std::abs(c[2] - 97) < 12) {
+        x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+      }
+    }
+  ASSERT_GE(x1, 0) << "no board outline in the perspective view";
+  EXPECT_GT(x0, 0);
+  EXPECT_LT(x1, img.width - 1);
+  EXPECT_GT(y0, 0);
+  EXPECT_LT(y1, img.height - 1);
+  // Framed with a block's width around the board: its near edge spans about 80% of the width.
+  EXPECT_GT(x1 - x0, img.width * 75 / 100) << "the board spans " << x1 - x0 << " of " << img.width << " px";
+  EXPECT_GT(y1 - y0, img.height * 60 / 100) << "the board spans " << y1 - y0 << " of " << img.height << " rows";
+  // At most a fifth of the rows above the board hold nothing but background.
+  int empty_rows = 0;
+  for (int y = 0; y < img.height; ++y) {
+    bool empty = true;
+    for (int x = 0; x < img.width && empty; ++x) empty = img.At(x, y) == std::array<uint8_t, 4>{255, 255, 255, 255};
+    empty_rows += empty;
+  }
+  EXPECT_LT(empty_rows, img.height / 5) << empty_rows << " empty rows";
+}
+
+// The legend is drawn in the image: each entry's glyph in its colour on a row under the caption,
+// and nothing of it without entries.
+TEST_F(RendererTest, TheLegendDrawsEachMarkersGlyphInItsColourUnderTheCaption) {
+  Scene s = OneBlock(0, 0, {0.5f, 0.5f, 0.5f});
+  s.caption = {"caption"};
+  const Image plain = renderer_->Render(s, RenderOptions{});
+  s.legend.push_back({MarkerShape::kSquare, false, {0.85f, 0.1f, 0.1f}, "gold target"});
+  s.legend.push_back({MarkerShape::kSquare, true, {0.1f, 0.3f, 1.0f}, "target advice region"});
+  const Image with = renderer_->Render(s, RenderOptions{});
+  EXPECT_EQ(with.height, plain.height + RenderOptions{}.caption_line_height) << "one legend row";
+  int red = 0, blue = 0;
+  for (int y = plain.height - 4; y < with.height; ++y)
+    for (int x = 0; x < with.width; ++x) {
+      const auto c = with.At(x, y);
+      red += c[0] == 217 && c[1] == 26 && c[2] == 26;
+      blue += c[0] == 26 && c[1] == 77 && c[2] == 255;
+    }
+  EXPECT_GT(red, 20) << "the gold-target square's outline";
+  // Same glyph size: a filled square has 1.8 times its 2-px outline's pixels at 12 px.
+  EXPECT_GT(blue, red * 3 / 2) << "the region swatch is filled";
+  int plain_red = 0;
+  for (int y = 512; y < plain.height; ++y)
+    for (int x = 0; x < plain.width; ++x) plain_red += plain.At(x, y)[0] == 217 && plain.At(x, y)[1] == 26;
+  EXPECT_EQ(plain_red, 0) << "a legend drawn without entries";
 }
 
 TEST_F(RendererTest, SameSceneGivesByteIdenticalPngsAndTextChunks) {

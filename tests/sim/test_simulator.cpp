@@ -113,6 +113,50 @@ TEST(Simulator, DeterministicFinalStateMatchesCommittedHash) {
   EXPECT_EQ(a, kGoldenHash) << std::hex << "hash 0x" << a;
 }
 
+// An animation's frames come from the move's own steps: recording them does not change the
+// physics (same final hash), the phases come in order, the first frame is the board at grasp and
+// the last the settled board, and the frames are a frame interval apart in simulated time.
+TEST(Simulator, RecordingAMoveKeepsItsPhysicsAndItsPhasesInOrder) {
+  auto run = [](MoveRecording* rec) {
+    Simulator s(WorldModel{}, {At(0, 0, 0), At(0, 1, 0), At(0.4, 0, 0.2), At(-0.5, 0, 0.5)});
+    s.Settle();
+    const WorldState start = s.State();
+    s.ExecuteMove({At(-0.5, 0, 0.5), At(0.1 * kS, 2, 0)}, rec);
+    if (rec != nullptr) {
+      EXPECT_EQ(HashState(rec->frames.front().state), HashState(start));
+      EXPECT_EQ(HashState(rec->frames.back().state), HashState(s.State()));
+    }
+    return HashState(s.State());
+  };
+  MoveRecording rec;
+  rec.frame_interval = 1.0 / 20;
+  EXPECT_EQ(run(&rec), run(nullptr));
+  ASSERT_GE(rec.frames.size(), 10u);
+  EXPECT_EQ(rec.frames.front().phase, MovePhase::kGrasp);
+  EXPECT_EQ(rec.frames.back().phase, MovePhase::kSettle);
+  std::vector<MovePhase> seen;
+  for (size_t i = 0; i < rec.frames.size(); ++i) {
+    const MovePhase p = rec.frames[i].phase;
+    if (i > 0) {
+      EXPECT_GE(static_cast<int>(p), static_cast<int>(rec.frames[i - 1].phase)) << "frame " << i;
+    }
+    if (seen.empty() || seen.back() != p) seen.push_back(p);
+    if (i > 0 && i + 1 < rec.frames.size()) {
+      EXPECT_NEAR(rec.frames[i].state.time - rec.frames[i - 1].state.time, rec.frame_interval, WorldModel{}.time_step)
+          << "frame " << i;
+    }
+  }
+  EXPECT_EQ(seen, (std::vector<MovePhase>{MovePhase::kGrasp, MovePhase::kLift, MovePhase::kCarry, MovePhase::kLower,
+                                          MovePhase::kSettle}));
+  // The held block rises during the lift and is above the tower's top when carried.
+  double highest = 0;
+  for (const auto& f : rec.frames) highest = std::max(highest, f.state.blocks[3].position.y);
+  EXPECT_GT(highest, At(0, 2, 0).y);
+  rec.frame_interval = 0;
+  Simulator s(WorldModel{}, {At(0, 0, 0)});
+  EXPECT_THROW(s.ExecuteMove({At(0, 0, 0), At(0.3, 0, 0)}, &rec), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace blocks::sim
 

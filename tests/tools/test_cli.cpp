@@ -7,6 +7,7 @@
 #include <signal.h>
 
 #include <array>
+#include <cmath>
 #include <set>
 #include <cstdio>
 #include <filesystem>
@@ -14,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "../cli_run.h"
+#include "blocks/render/gif.h"
 #include "../data_dir.h"
 
 namespace {
@@ -203,6 +205,14 @@ TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
   EXPECT_EQ(rec["target"]["advice"].size(), 1u);
   EXPECT_TRUE(rec["source"]["advice"].empty());
   EXPECT_TRUE(rec["physics"]["placed_in_advised_region"].get<bool>());
+  // --animate adds the move's GIF to the folder and to the record's images.
+  const fs::path anim = Temp("follow_anim");
+  ASSERT_EQ(Blocks("episode --models " + m5.string() + " --split test --index 90 --animate --size 256 --out " + anim.string() +
+                   DataFlag()).code, 0);
+  const nlohmann::json arec = nlohmann::json::parse(std::ifstream(anim / "episode.json"));
+  EXPECT_EQ(arec["images"].back().get<std::string>(), (anim / "episode.gif").string());
+  EXPECT_GT(blocks::render::ReadGif(anim / "episode.gif").frames.size(), 10u);
+  fs::remove_all(anim);
   fs::remove_all(out);
   fs::remove_all(g);
   fs::remove_all(m5);
@@ -278,6 +288,49 @@ TEST(Cli, WholeGoldTasksEndOnTheRecordedStatesAndTaskWritesAnImagePerState) {
   EXPECT_FALSE(fs::exists(Temp("task_none")));
   fs::remove_all(out);
   fs::remove(json_file);
+}
+
+// Pixels of exactly this colour: the grasped block's highlight outline (drawn unlit).
+std::pair<double, double> Centroid(const blocks::render::Image& im, std::array<uint8_t, 3> c, int* count) {
+  double sx = 0, sy = 0;
+  *count = 0;
+  for (int y = 0; y < im.height; ++y)
+    for (int x = 0; x < im.width; ++x) {
+      const auto p = im.At(x, y);
+      if (p[0] == c[0] && p[1] == c[1] && p[2] == c[2]) sx += x, sy += y, ++*count;
+    }
+  return {sx / std::max(1, *count), sy / std::max(1, *count)};
+}
+
+// The animation of a move, decoded: frames from the simulator's steps at 20 per second, 512 px
+// wide, held at the start and the end, 2-5 s long, and the grasped block (its highlight outline)
+// is somewhere else in the last frame than in the first.
+TEST(Cli, TaskAnimationsDecodeToTheMovesFramesWithTheGraspedBlockMoving) {
+  const fs::path out = Temp("task_anim");
+  const CliRun r = Blocks("task --split dev --index 1 --gold --animate --out " + out.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto t = nlohmann::json::parse(std::ifstream(out / "task.json"));
+  ASSERT_EQ(t.at("animations").size(), 10u);
+  for (const auto& a : t.at("animations")) EXPECT_TRUE(fs::exists(a.get<std::string>())) << a;
+  const blocks::render::Animation a = blocks::render::ReadGif(out / "move_01.gif");
+  ASSERT_GE(a.frames.size(), 15u);
+  EXPECT_EQ(a.frames[0].width, 512);
+  EXPECT_GT(a.frames[0].height, 512) << "the board and its caption";
+  int total = 0;
+  for (int d : a.delays_cs) total += d;
+  EXPECT_GE(total, 200);
+  EXPECT_LE(total, 500);
+  EXPECT_GE(a.delays_cs.front(), 60) << "the grasp frame is held";
+  EXPECT_GE(a.delays_cs.back(), 100) << "the settled board is held";
+  int n0 = 0, n1 = 0;
+  const auto [x0, y0] = Centroid(a.frames.front(), {255, 217, 0}, &n0);
+  const auto [x1, y1] = Centroid(a.frames.back(), {255, 217, 0}, &n1);
+  ASSERT_GT(n0, 20) << "the grasped block's outline in the first frame";
+  ASSERT_GT(n1, 20) << "the grasped block's outline in the last frame";
+  EXPECT_GT(std::hypot(x1 - x0, y1 - y0), 20) << "the grasped block did not move: (" << x0 << "," << y0 << ") -> (" << x1 << ","
+                                              << y1 << ")";
+  EXPECT_NE(a.frames.front().rgba, a.frames.back().rgba);
+  fs::remove_all(out);
 }
 
 }  // namespace

@@ -44,7 +44,7 @@ std::optional<Eigen::Vector3d> StablePlacementInAdvice(const sim::Simulator& sim
   return candidates[static_cast<size_t>(it - check.accepted.begin())];
 }
 
-MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveContext& c) {
+MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveContext& c, sim::MoveRecording* recording) {
   MoveRecord r;
   r.name = c.name;
   r.index = c.index;
@@ -68,7 +68,7 @@ MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveCo
       r.physics.placement_found = true;
     }
   }
-  const sim::MoveResult m = simulator.ExecuteMove({ToSim(src), ToSim(place)});
+  const sim::MoveResult m = simulator.ExecuteMove({ToSim(src), ToSim(place)}, recording);
   r.physics.grasped_block = m.moved_block;
   r.physics.placement = place;
   r.physics.rest = FromSim(m.rest_position);
@@ -81,18 +81,21 @@ MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveCo
   return r;
 }
 
-EpisodeResult RunEpisode(const learn::World& world, const MovePlan& plan, const MoveContext& context) {
+EpisodeResult RunEpisode(const learn::World& world, const MovePlan& plan, const MoveContext& context, Frames frames) {
   EpisodeResult e;
   sim::Simulator s(e.world_model, ToSimPositions(world));
   s.Settle();
   e.before = s.State();
-  e.record = RunMove(s, plan, context);
+  sim::MoveRecording recording;
+  e.record = RunMove(s, plan, context, frames == Frames::kAnimate ? &recording : nullptr);
+  e.frames = std::move(recording.frames);
   e.after = s.State();
   e.plan = plan;
   return e;
 }
 
-EpisodeResult RunEpisode(const ModelSet& models, const EpisodeRequest& request, const FollowSettings& follow) {
+EpisodeResult RunEpisode(const ModelSet& models, const EpisodeRequest& request, const FollowSettings& follow,
+                         Frames frames) {
   CoordinateAdvice advice[2];
   for (const GivenAdvice& g : request.advice) {
     const learn::Quantity about = g.about ? *g.about : learn::ReadAdviceSubject(g.text.text).about;
@@ -103,7 +106,7 @@ EpisodeResult RunEpisode(const ModelSet& models, const EpisodeRequest& request, 
     plan.of(q) = PlanOne(models.Coordinate(q), request.world, request.context.instruction, advice[static_cast<int>(q)], follow);
   MoveContext c = request.context;
   c.models = models.dir().string();
-  return RunEpisode(request.world, plan, c);
+  return RunEpisode(request.world, plan, c, frames);
 }
 
 MovePlan GoldPlan(const learn::Example& ex) {

@@ -78,7 +78,9 @@ TaskRun RunTask(const learn::Split& split, int task_index, const TaskMover& move
     c.models = run.models;
     c.protocol = run.protocol;
     TaskMoveRecord r;
-    r.record = RunMove(s, plan, c);
+    sim::MoveRecording recording;
+    r.record = RunMove(s, plan, c, mover.frames == Frames::kAnimate ? &recording : nullptr);
+    r.frames = std::move(recording.frames);
     r.plan = std::move(plan);
     run.states.push_back(s.State());
     const sim::WorldState& now = run.states.back();

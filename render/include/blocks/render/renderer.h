@@ -42,6 +42,8 @@ class Renderer {
 
 // Places images left to right on a white background (heights may differ).
 Image SideBySide(const std::vector<Image>& images, int gap = 8);
+// Places images top to bottom on a white background (widths may differ).
+Image Stacked(const std::vector<Image>& images, int gap = 8);
 
 // Writes a PNG with tEXt chunks (key -> value), atomically: a temporary file in the same
 // directory, then rename. Throws std::runtime_error naming the path when it cannot be written.

@@ -41,6 +41,15 @@ struct Label {
   std::string text;
 };
 
+// One entry of the legend row under the caption: the marker's glyph (or, filled, a region's
+// swatch) in its colour, then its meaning.
+struct LegendEntry {
+  MarkerShape shape = MarkerShape::kCross;
+  bool filled = false;  // a filled square: an advice region's colour
+  Rgb colour{0, 0, 0};
+  std::string text;
+};
+
 struct Scene {
   double table_half_extent = 1.0;  // m
   double board_half_extent = 0.8;  // m, the corpus's board outline
@@ -50,7 +59,16 @@ struct Scene {
   std::vector<Region> regions;
   std::vector<Label> labels;
   std::vector<std::string> caption;  // lines of the caption strip (UTF-8)
+  std::vector<LegendEntry> legend;   // drawn as one row below the caption (wrapping if need be)
 };
+
+inline constexpr Rgb kTableColour = {0.93f, 0.91f, 0.86f};
+
+// What a translucent region looks like painted on the bare table (for a legend swatch).
+inline Rgb OnTable(const Rgba& c) {
+  return {c[3] * c[0] + (1 - c[3]) * kTableColour[0], c[3] * c[1] + (1 - c[3]) * kTableColour[1],
+          c[3] * c[2] + (1 - c[3]) * kTableColour[2]};
+}
 
 enum class View { kTop, kPerspective };
 

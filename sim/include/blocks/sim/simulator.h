@@ -24,8 +24,9 @@ class Simulator {
 
   // Grasps the top block of the stack nearest to `request.source` (x-z distance), lifts it,
   // carries it above everything, lowers it at the target's x-z onto whatever is there, releases
-  // and settles. Throws std::invalid_argument on non-finite points.
-  MoveResult ExecuteMove(const MoveRequest& request);
+  // and settles. Throws std::invalid_argument on non-finite points (or a frame_interval that is
+  // not positive). With `recording`, its frames are replaced by the move's (MoveRecording).
+  MoveResult ExecuteMove(const MoveRequest& request, MoveRecording* recording = nullptr);
 
   const WorldModel& model() const { return model_; }
   WorldState State() const;
@@ -40,7 +41,12 @@ class Simulator {
   std::unique_ptr<Bullet> bullet_;
   double time_ = 0.0;
   int64_t steps_ = 0;
+  MoveRecording* recording_ = nullptr;  // during ExecuteMove only
+  MovePhase phase_ = MovePhase::kGrasp;
+  double last_frame_time_ = 0.0;  // s
   void Step();
+  void SetPhase(MovePhase phase);
+  void RecordFrame();
 };
 
 // FNV-1a over the bit patterns of every pose: a determinism fingerprint.

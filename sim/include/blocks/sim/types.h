@@ -58,6 +58,23 @@ struct MoveRequest {
   Vec3 target;  // m, predicted target point: the block is lowered at its x-z
 };
 
+// The stages of a move, in order: the start state (grasp), the gripper lifting, carrying and
+// lowering the held block, and the blocks settling after release.
+enum class MovePhase { kGrasp, kLift, kCarry, kLower, kSettle };
+const char* MovePhaseName(MovePhase phase);
+
+struct MoveFrame {
+  MovePhase phase = MovePhase::kGrasp;
+  WorldState state;
+};
+
+// Frames of a move for an animation, sampled from the simulator's own steps (recording does not
+// change the physics). The first frame is the state at grasp, the last the settled state.
+struct MoveRecording {
+  double frame_interval = 1.0 / 20.0;  // s simulated between frames
+  std::vector<MoveFrame> frames;
+};
+
 struct MoveResult {
   int moved_block = -1;             // index of the grasped block
   Vec3 grasp_point;                 // m, its position when grasped

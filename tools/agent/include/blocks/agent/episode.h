@@ -98,8 +98,10 @@ struct MoveContext {
 // Executes the plan in `simulator` (its current state is the board): grasps the top block of the
 // stack nearest the source point; where the target followed restrictive advice, lowers the block
 // at the nearest stable spot that the advice's region holds whole (StablePlacementInAdvice),
-// otherwise at the target point; records the move.
-MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveContext& context);
+// otherwise at the target point; records the move. With `recording`, the move's frames for an
+// animation (sim::MoveRecording).
+MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveContext& context,
+                   sim::MoveRecording* recording = nullptr);
 
 // Following advice about the target, the block goes down at the stable placement (clear table or
 // a stack's top, sim::StablePlacements) nearest `target` that the advice's region holds whole
@@ -115,8 +117,11 @@ struct EpisodeResult {
   sim::WorldModel world_model;
   sim::WorldState before, after;
   MovePlan plan;  // with the grounded advice (for the image overlay)
+  std::vector<sim::MoveFrame> frames;  // the move's animation frames, when asked for (kAnimate)
 };
-EpisodeResult RunEpisode(const learn::World& world, const MovePlan& plan, const MoveContext& context);
+enum class Frames { kNone, kAnimate };
+EpisodeResult RunEpisode(const learn::World& world, const MovePlan& plan, const MoveContext& context,
+                         Frames frames = Frames::kNone);
 
 // An episode of one instruction with the models, and the advice given to them (typed, or from a
 // person who knows the gold move): read, planned, executed in a fresh simulator.
@@ -132,7 +137,8 @@ struct EpisodeRequest {
 };
 // Throws std::invalid_argument for an empty instruction, advice the models cannot take or do not
 // understand (naming it), or a board the simulator refuses (naming the block).
-EpisodeResult RunEpisode(const ModelSet& models, const EpisodeRequest& request, const FollowSettings& follow);
+EpisodeResult RunEpisode(const ModelSet& models, const EpisodeRequest& request, const FollowSettings& follow,
+                         Frames frames = Frames::kNone);
 
 // A gold move replayed: the recorded board settled, the recorded move executed. `initial_settle`:
 // the largest distance (block lengths) a block moved while the recorded board settled.

@@ -32,6 +32,7 @@ struct TaskMover {
   FollowSettings follow;
   // The k-th instruction of every move (the corpus has 9 per move; 0..8). Ignored for gold moves.
   int instruction_set = 0;
+  Frames frames = Frames::kNone;  // kAnimate: keep every move's animation frames
 };
 
 struct TaskMoveRecord {
@@ -40,6 +41,7 @@ struct TaskMoveRecord {
   // Block lengths: every block's simulated position after the move vs the recorded next state.
   std::vector<double> drift;
   double drift_mean = 0, drift_max = 0;
+  std::vector<sim::MoveFrame> frames;  // with TaskMover::frames == kAnimate
 };
 
 struct TaskRun {
