@@ -47,6 +47,12 @@ std::string Link(const fs::path& dir, const std::string& recorded, const std::st
   return "";
 }
 
+// A move's animation: a link under the row's images (the GIF is not inlined: 720 of them would
+// all play at once).
+std::string AnimationLink(const std::string& gif) {
+  return "<br><a class=\"anim\" href=\"" + Escape(gif) + "\">animation</a>";
+}
+
 // A string field of a summary or task file, "" when absent or of another type.
 std::string Text(const json& j, const char* key) {
   return j.contains(key) && j[key].is_string() ? j[key].get<std::string>() : std::string();
@@ -113,6 +119,8 @@ std::string SimulatePage(const fs::path& dir, int* rows_out) {
     c << "<td>" << Escape(advice) << "</td><td data-v=\"" << e.physics.fallen << "\">" << e.physics.fallen << "</td><td>";
     const std::string img = Link(dir, e.images.empty() ? "" : e.images[0], "images/episode_" + std::to_string(e.index) + ".png");
     if (!img.empty()) c << "<a href=\"" << Escape(img) << "\"><img class=\"thumb\" src=\"" << Escape(img) << "\" alt=\"episode\"></a>";
+    const std::string gif = Link(dir, e.images.size() > 1 ? e.images[1] : "", "images/episode_" + std::to_string(e.index) + ".gif");
+    if (!gif.empty()) c << AnimationLink(gif);
     c << "</td>";
     rows.push_back({c.str()});
   }
@@ -131,6 +139,9 @@ std::string TaskPage(const fs::path& dir, int* rows_out) {
   std::vector<std::string> images;
   if (t.contains("images") && t["images"].is_array())
     for (const auto& i : t["images"]) images.push_back(i.is_string() ? i.get<std::string>() : "");
+  std::vector<std::string> animations;
+  if (t.contains("animations") && t["animations"].is_array())
+    for (const auto& i : t["animations"]) animations.push_back(i.is_string() ? i.get<std::string>() : "");
   std::vector<Row> rows;
   for (size_t m = 0; m < t["moves"].size(); ++m) {
     const json& mv = t["moves"][m];
@@ -145,6 +156,9 @@ std::string TaskPage(const fs::path& dir, int* rows_out) {
       const std::string img = Link(dir, k < images.size() ? images[k] : "", name);
       if (!img.empty()) c << "<a href=\"" << Escape(img) << "\"><img class=\"thumb\" src=\"" << Escape(img) << "\" alt=\"state\"></a>";
     }
+    std::snprintf(name, sizeof name, "move_%02zu.gif", m + 1);
+    const std::string gif = Link(dir, m < animations.size() ? animations[m] : "", name);
+    if (!gif.empty()) c << AnimationLink(gif);
     c << "</td>";
     rows.push_back({c.str()});
   }

@@ -5,7 +5,7 @@
 # Usage: tools/setup.sh            (run as root or with sudo available)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-PACKAGES=(build-essential cmake pkg-config libbullet-dev libeigen3-dev libosmesa6-dev libpng-dev
+PACKAGES=(build-essential cmake pkg-config libbullet-dev libeigen3-dev libosmesa6-dev libpng-dev libgif-dev
           libgtest-dev nlohmann-json3-dev libcli11-dev zlib1g-dev libfreetype-dev fonts-dejavu-core
           curl ca-certificates)
 missing=()

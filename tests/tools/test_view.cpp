@@ -48,7 +48,7 @@ TEST(View, ASimulateFolderPageLinksItsImagesAndTheCdf) {
     ASSERT_EQ(Blocks("train baseline --epochs 1 --out " + d.string() + DataFlag()).code, 0);
   });
   const fs::path out = Temp("sim");
-  ASSERT_EQ(Blocks("simulate --split dev --shard 0/30 --images --models " + models.string() + " --out " + out.string() + DataFlag()).code, 0);
+  ASSERT_EQ(Blocks("simulate --split dev --shard 0/30 --images --animate --models " + models.string() + " --out " + out.string() + DataFlag()).code, 0);
   CliRun r = Blocks("view " + out.string());
   ASSERT_EQ(r.code, 0) << r.output;
   const std::string html = Read(out / "index.html");
@@ -56,7 +56,8 @@ TEST(View, ASimulateFolderPageLinksItsImagesAndTheCdf) {
   const auto links = Links(html);
   std::set<std::string> distinct(links.begin(), links.end());
   EXPECT_TRUE(distinct.count("error_cdf.png"));
-  EXPECT_GE(distinct.size(), 13u) << "the CDF and every episode's image";
+  EXPECT_GE(distinct.size(), 25u) << "the CDF and every episode's image and animation";
+  EXPECT_EQ(Count(html, ".gif\""), 12u) << "an animation link per episode";
   for (const auto& l : links) {
     EXPECT_EQ(l.find(".."), std::string::npos) << l;
     EXPECT_TRUE(fs::exists(out / l)) << l;
@@ -70,10 +71,11 @@ TEST(View, ASimulateFolderPageLinksItsImagesAndTheCdf) {
 
 TEST(View, ATaskFolderPageHasAMovePerRowAndOtherFoldersAreRefused) {
   const fs::path out = Temp("task");
-  ASSERT_EQ(Blocks("task --split dev --index 0 --gold --size 96 --out " + out.string() + DataFlag()).code, 0);
+  ASSERT_EQ(Blocks("task --split dev --index 0 --gold --animate --size 96 --out " + out.string() + DataFlag()).code, 0);
   ASSERT_EQ(Blocks("view " + out.string()).code, 0);
   const std::string html = Read(out / "index.html");
   EXPECT_EQ(Count(html, "<tr>") - 1, 10u);
+  EXPECT_EQ(Count(html, "move_"), 10u) << "each move's animation linked";
   for (const auto& l : Links(html)) EXPECT_TRUE(fs::exists(out / l)) << l;
   const fs::path other = Temp("other");
   fs::create_directories(other);

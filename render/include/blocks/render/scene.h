@@ -79,7 +79,7 @@ struct RenderOptions {
   int caption_line_height = 18;  // px
 };
 
-// Ten well-separated colours (Tableau 10), by block index; documented in render/README.md.
+// Ten well-separated colours (Tableau 10), by block index; documented in docs/IMAGES.md.
 inline Rgb PaletteColour(int index) {
   static constexpr std::array<Rgb, 10> kPalette = {{{0.12f, 0.47f, 0.71f},
                                                     {1.00f, 0.50f, 0.05f},
