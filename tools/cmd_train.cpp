@@ -22,6 +22,8 @@ struct TrainOptions {
   std::string protocol;   // advice models: M4, M5 or M6
   std::string grounding;  // M5: restrictive grounding model file; M6: corrective
   std::string init;       // M6: the trained M2 directory to continue from
+  std::string absent_slots = "auto";  // baseline: auto = Bisk's padding for the faithful model, masked for board-aware
+  double loss_scale = 0;              // baseline: 0 = auto (1/2 faithful, 1 board-aware)
 };
 
 void RunTrainBaseline(const TrainOptions& o) {
@@ -29,6 +31,13 @@ void RunTrainBaseline(const TrainOptions& o) {
   const Splits data{learn::LoadSplit(dir, "train"), learn::LoadSplit(dir, "dev")};
   PairRecipe recipe;
   recipe.config = o.config;
+  if (o.protocol.empty()) {
+    learn::BaselineConfig& m = recipe.config.model;
+    const bool faithful = m.board_features == 0;
+    m.absent_slots = o.absent_slots == "auto" ? (faithful ? learn::AbsentSlots::kBiskPadding : learn::AbsentSlots::kMasked)
+                                              : learn::ParseAbsentSlots(o.absent_slots);
+    m.loss_scale = o.loss_scale > 0 ? o.loss_scale : (faithful ? 0.5 : 1.0);
+  }
   recipe.protocol = o.protocol.empty() ? learn::AdviceProtocol::kNone : learn::ParseAdviceProtocol(o.protocol);
   recipe.grounding = o.grounding;
   recipe.init_dir = o.init;
@@ -92,6 +101,13 @@ void RegisterTrain(CLI::App* app) {
   auto* base = train->add_subcommand("baseline", "The Bisk et al. (2016) end-to-end model (paper row M2)");
   auto o = std::make_shared<TrainOptions>();
   AddCommonOptions(base, o.get());
+  base->add_option("--absent-slots", o->absent_slots,
+                   "auto (bisk_padding for the faithful model, masked for board-aware), masked (no weight on slots without a "
+                   "block) or bisk_padding (as Bisk's code: (-1,-1,-1) in an unmasked softmax)")
+      ->check(CLI::IsMember({"auto", "masked", "bisk_padding"}));
+  base->add_option("--loss-scale", o->loss_scale, "Loss = scale x squared error (default: 1/2, Bisk's quadloss, for the "
+                   "faithful model; 1 for board-aware)")
+      ->check(CLI::Range(0.01, 100.0));
   base->callback([o] { RunTrainBaseline(*o); });
 
   auto* adv = train->add_subcommand("advice", "End-to-end restrictive-advice models (paper rows M4, M5)");

@@ -143,7 +143,9 @@ class Table {
       });
     RunParallel(jobs.size(), o_.threads, [&](size_t i) { jobs[i](); });
     for (int s = 1; s <= o_.seeds; ++s) {
-      Pair("m2", s, {Base(s, "M2"), learn::AdviceProtocol::kNone, {}, {}});
+      PairRecipe m2{Base(s, "M2"), learn::AdviceProtocol::kNone, {}, {}};
+      learn::MakeBiskFaithful(&m2.config.model);
+      Pair("m2", s, m2);
       if (o_.board) {
         PairRecipe b{Base(s, "M2-board"), learn::AdviceProtocol::kNone, {}, {}};
         b.config.model.board_features = kBoardFeatures;

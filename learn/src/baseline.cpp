@@ -92,7 +92,7 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
   for (int b = 0; b < nb; ++b)
     c.prediction.col(b).noalias() +=
         batch.world.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots) * c.block_probs.col(b);
-  return (c.prediction - batch.gold).colwise().squaredNorm().sum() / static_cast<T>(nb);
+  return static_cast<T>(config.loss_scale) * (c.prediction - batch.gold).colwise().squaredNorm().sum() / static_cast<T>(nb);
 }
 
 }  // namespace
@@ -131,7 +131,8 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
                       BaselineParams<T>* grads, const std::type_identity_t<Mat<T>>* dprediction) {
   const int nb = batch.size();
   Mat<T> dpred = dprediction != nullptr ? *dprediction
-                                        : Mat<T>((T(2) / static_cast<T>(nb)) * (c.prediction - batch.gold));
+                                        : Mat<T>((T(2) * static_cast<T>(config.loss_scale) / static_cast<T>(nb)) *
+                                                 (c.prediction - batch.gold));
   // Offset branch.
   grads->offsets.noalias() += dpred * c.dir_probs.transpose();
   Mat<T> ddir_probs = params.offsets.transpose() * dpred;
@@ -246,12 +247,29 @@ AdviceProtocol ParseAdviceProtocol(const std::string& name) {
   throw std::invalid_argument("advice protocol '" + name + "' (none, M4, M5 or M6)");
 }
 
+const char* AbsentSlotsName(AbsentSlots a) {
+  return a == AbsentSlots::kMasked ? "masked" : "bisk_padding";
+}
+
+AbsentSlots ParseAbsentSlots(const std::string& name) {
+  for (const auto a : {AbsentSlots::kMasked, AbsentSlots::kBiskPadding})
+    if (name == AbsentSlotsName(a)) return a;
+  throw std::invalid_argument("absent slots '" + name + "' (masked or bisk_padding)");
+}
+
 BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
-                               Quantity predicts, int slots) {
+                               Quantity predicts, const BaselineConfig& config) {
   BaselineBatch<float> batch;
+  const int slots = config.slots;
+  const bool padded = config.absent_slots == AbsentSlots::kBiskPadding;
   const auto nb = static_cast<Eigen::Index>(examples.size());
-  batch.world.setZero(3, slots * nb);
-  batch.slot_mask.setZero(slots, nb);
+  if (padded) {
+    batch.world.setConstant(3, slots * nb, static_cast<float>(kBiskPaddingCoordinate));
+    batch.slot_mask.setOnes(slots, nb);  // no mask: the padding is a point like any other
+  } else {
+    batch.world.setZero(3, slots * nb);
+    batch.slot_mask.setZero(slots, nb);
+  }
   batch.gold.resize(3, nb);
   batch.features.resize(kBlockFeatureDim, slots * nb);
   for (Eigen::Index b = 0; b < nb; ++b) {
@@ -309,7 +327,7 @@ void BaselinePredictor::Run(const std::vector<const Example*>& examples, const D
   for (size_t i = 0; i < examples.size(); i += kChunk) {
     const auto first = examples.begin() + static_cast<std::ptrdiff_t>(i);
     const std::vector<const Example*> chunk(first, first + static_cast<std::ptrdiff_t>(std::min(kChunk, examples.size() - i)));
-    auto batch = MakeBatch(model_.vocabulary, chunk, model_.predicts, model_.config.slots);
+    auto batch = MakeBatch(model_.vocabulary, chunk, model_.predicts, model_.config);
     if (decorate) decorate(&batch, i);
     BaselineForwardTabulated(model_.config, model_.params, word_gates_, batch, &cache,
                              chunk.size() == 1 ? Engine() : nullptr);

@@ -200,7 +200,8 @@ namespace {
 json ConfigJson(const BaselineConfig& c) {
   return {{"vocab", c.vocab},     {"embed", c.embed},           {"hidden", c.hidden},
           {"slots", c.slots},     {"directions", c.directions}, {"dropout", c.dropout},
-          {"embed_init", c.embed_init}, {"board_features", c.board_features}, {"advice_dim", c.advice_dim}};
+          {"embed_init", c.embed_init}, {"board_features", c.board_features}, {"advice_dim", c.advice_dim},
+          {"absent_slots", AbsentSlotsName(c.absent_slots)}, {"loss_scale", c.loss_scale}};
 }
 
 BaselineConfig ConfigFromJson(const json& j) {
@@ -214,6 +215,10 @@ BaselineConfig ConfigFromJson(const json& j) {
   c.embed_init = j.at("embed_init").get<double>();
   c.board_features = CheckedDimension("board_features", j.value("board_features", 0), 0, kMaxModelWidth);
   c.advice_dim = CheckedDimension("advice_dim", j.value("advice_dim", 0), 0, kMaxModelWidth);
+  // Files written before these fields: the masked softmax and the plain squared error.
+  c.absent_slots = ParseAbsentSlots(j.value("absent_slots", std::string("masked")));
+  c.loss_scale = j.value("loss_scale", 1.0);
+  if (!(c.loss_scale > 0 && c.loss_scale <= 100)) throw std::runtime_error("loss_scale out of range");
   if (!(c.dropout >= 0 && c.dropout < 1) || !std::isfinite(c.embed_init)) throw std::runtime_error("dropout or embed_init out of range");
   return c;
 }

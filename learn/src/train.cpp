@@ -40,14 +40,14 @@ struct EncodedMoves {
   int total = 0;
 };
 
-EncodedMoves EncodeMoves(const Vocabulary& vocab, const Split& split, Quantity predicts, int slots,
+EncodedMoves EncodeMoves(const Vocabulary& vocab, const Split& split, Quantity predicts, const BaselineConfig& model,
                          int max_moves) {
   EncodedMoves e;
   const size_t n = max_moves < 0 ? split.moves.size() : std::min(split.moves.size(), static_cast<size_t>(max_moves));
   for (size_t m = 0; m < n; ++m) {
     std::vector<const Example*> exs;
     for (int i = split.moves[m].first; i < split.moves[m].second; ++i) exs.push_back(&split.examples[i]);
-    e.batches.push_back(MakeBatch(vocab, exs, predicts, slots));
+    e.batches.push_back(MakeBatch(vocab, exs, predicts, model));
     e.examples.push_back(exs);
     e.total += static_cast<int>(exs.size());
   }
@@ -201,6 +201,9 @@ struct Trainer {
             {"advice", AdviceProtocolName(model.advice)}, {"grounding_fingerprint", model.grounding_fingerprint},
             {"max_train_moves", config.max_train_moves}};
     if (init_fingerprint != 0) id["init_fingerprint"] = init_fingerprint;  // M6: the first iteration's model
+    // Only when not the defaults: checkpoints written before these options stay resumable.
+    if (model.config.absent_slots != AbsentSlots::kMasked) id["absent_slots"] = AbsentSlotsName(model.config.absent_slots);
+    if (model.config.loss_scale != 1.0) id["loss_scale"] = model.config.loss_scale;
     if (config.advise_when_wrong) id["advise_when_wrong"] = true;
     if (config.centred_squares) {
       id["centred_squares"] = true;
@@ -245,7 +248,7 @@ void TrainOne(const TrainConfig& config, Quantity predicts, const Vocabulary& vo
               const Split& train, const Split& dev, const fs::path& out_dir, const ProgressFn& progress,
               std::mutex* progress_mutex, std::vector<EpochRecord>* history, int* best_epoch) {
   Trainer tr(config, predicts, vocab);
-  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config.slots, config.max_train_moves);
+  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config, config.max_train_moves);
   const fs::path ckpt = ModelDir(out_dir).Checkpoint(predicts);
   const fs::path best_path = ModelDir(out_dir).Model(predicts);
   tr.LoadCheckpoint(ckpt);
@@ -340,7 +343,7 @@ std::vector<double> TrainBaselineInMemory(const TrainConfig& config, Quantity pr
                                           const Split& train, BaselineModel* model) {
   const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
   Trainer tr(config, predicts, vocab);
-  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config.slots, config.max_train_moves);
+  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config, config.max_train_moves);
   std::vector<double> losses;
   for (int epoch = 1; epoch <= config.epochs; ++epoch) losses.push_back(tr.RunEpoch(batches, epoch));
   if (model != nullptr) *model = tr.model;

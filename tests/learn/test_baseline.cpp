@@ -65,6 +65,59 @@ TEST_P(BaselineGrad, WholeModelMatchesFiniteDifferences) {
 INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, BaselineGrad,
                          ::testing::Combine(::testing::Bool(), ::testing::Bool(), ::testing::Bool()));
 
+// The faithful model as Bisk's code has it: padded slots in an unmasked softmax, the 1/2 quadloss.
+TEST(BaselineGradBiskPadding, WholeModelMatchesFiniteDifferences) {
+  BaselineConfig c = TinyConfig();
+  MakeBiskFaithful(&c);
+  Rng rng(21);
+  BaselineParams<double> p, g;
+  p.Init(c, &rng);
+  p.lstm.wx *= 2.0;
+  g.Resize(c);
+  auto batch = TinyBatch(c, &rng);
+  batch.world.setConstant(kBiskPaddingCoordinate);  // then the real blocks over it
+  batch.world.leftCols(4) = RandomMat(3, 4, &rng, 0.8);
+  batch.slot_mask.setOnes();
+  const MatD mask = SampleDropoutMask<double>(c.hidden, batch.size(), 0.3, &rng);
+  BaselineCache<double> cache;
+  const double loss = BaselineForward(c, p, batch, &mask, &cache);
+  EXPECT_NEAR(loss, 0.5 * (cache.prediction - batch.gold).colwise().squaredNorm().sum() / batch.size(), 1e-12);
+  BaselineBackward(c, p, batch, cache, &g);
+  ExpectGradientsMatch(p.List(), g.List(), [&] {
+    BaselineCache<double> cc;
+    return BaselineForward(c, p, batch, &mask, &cc);
+  });
+}
+
+TEST(Baseline, BiskPaddingFillsAbsentSlotsWithMinusOneAndWeighsThem) {
+  BaselineModel m;
+  m.config = TinyConfig();
+  m.config.vocab = 3;
+  Example ex;
+  ex.instruction = "a b";
+  ex.world.num_blocks = 2;
+  ex.world.xyz.col(0) << 0.1, 0.0762, 0.2;
+  ex.world.xyz.col(1) << -0.3, 0.0762, 0.4;
+  ex.source = ex.world.xyz.col(0);
+  ex.target << 0.5, 0.0762, 0.5;
+  m.vocabulary = Vocabulary::Build({{"a", "b"}}, 1);
+  const BaselineBatch<float> masked = MakeBatch(m.vocabulary, {&ex}, Quantity::kSource, m.config);
+  EXPECT_EQ(masked.slot_mask.sum(), 2.0f);
+  EXPECT_EQ(masked.world.col(5).norm(), 0.0f);
+  MakeBiskFaithful(&m.config);
+  const BaselineBatch<float> padded = MakeBatch(m.vocabulary, {&ex}, Quantity::kSource, m.config);
+  EXPECT_EQ(padded.slot_mask.sum(), static_cast<float>(m.config.slots)) << "no mask";
+  for (int k = 2; k < m.config.slots; ++k)
+    EXPECT_EQ(padded.world.col(k), Eigen::Vector3f::Constant(-1.0f)) << "slot " << k;
+  EXPECT_EQ(padded.world.col(1), ex.world.xyz.col(1).cast<float>());
+  BaselineParams<float> p;
+  Rng rng(3);
+  p.Init(m.config, &rng);
+  BaselineCache<float> cache;
+  BaselineForward(m.config, p, padded, nullptr, &cache);
+  EXPECT_GT(cache.block_probs(5, 0), 0.0f) << "a padded slot gets weight in the unmasked softmax";
+}
+
 TEST(BlockFeatures, DescribeStacksAndRanks) {
   World w;
   w.num_blocks = 3;

@@ -21,6 +21,16 @@
 
 namespace blocks::learn {
 
+// How the softmax over block slots treats slots without a block.
+//   kMasked: they get no weight (this project's first baseline; the board-aware variant).
+//   kBiskPadding: as Bisk's code has it -- the preprocessed blank data fills the absent slots with
+//     (-1, -1, -1) and RNN-STxyz.jl's softmax runs over all of them with no mask, so the padding
+//     is a point the model can learn to use as an anchor.
+enum class AbsentSlots { kMasked, kBiskPadding };
+const char* AbsentSlotsName(AbsentSlots a);       // "masked", "bisk_padding" (model files)
+AbsentSlots ParseAbsentSlots(const std::string& name);  // throws std::invalid_argument
+inline constexpr double kBiskPaddingCoordinate = -1.0;
+
 struct BaselineConfig {
   int vocab = 0;
   int embed = 256;
@@ -37,7 +47,18 @@ struct BaselineConfig {
   // > 0: the end-to-end advice model (M5): (advice_dim) features of an advice sentence from the
   // frozen grounding model -> FC (H) -> added to the last hidden state, before dropout.
   int advice_dim = 0;
+  AbsentSlots absent_slots = AbsentSlots::kMasked;
+  // The loss is loss_scale * ||prediction - gold||^2 (m^2), the mean over the batch. Bisk's Knet
+  // quadloss is 1/2 of the squared norm, which changes when the gradient-norm clip acts.
+  double loss_scale = 1.0;
 };
+
+// The faithful M2 exactly as Bisk's public code trains it: padded absent slots in an unmasked
+// softmax and the 1/2 quadloss.
+inline void MakeBiskFaithful(BaselineConfig* c) {
+  c->absent_slots = AbsentSlots::kBiskPadding;
+  c->loss_scale = 0.5;
+}
 
 inline constexpr int kBlockFeatureDim = 10;
 // Per-slot board features (kBlockFeatureDim, slots), zero for empty slots: x/0.8, z/0.8, level
@@ -93,7 +114,7 @@ struct BaselineCache {
 };
 
 // Forward pass. `dropout_mask` (H, B) of {0, 1/(1-p)} or nullptr for no dropout (test time).
-// Returns the loss: mean over the batch of the squared Euclidean error (m^2).
+// Returns the loss: loss_scale times the mean over the batch of the squared Euclidean error (m^2).
 template <typename T>
 T BaselineForward(const BaselineConfig& config, const BaselineParams<T>& params,
                   const BaselineBatch<T>& batch, const std::type_identity_t<Mat<T>>* dropout_mask,
@@ -128,10 +149,10 @@ struct BaselineModel {
   uint32_t grounding_fingerprint = 0;  // M5, M6: GroundingFingerprint of the frozen grounding model
 };
 
-// Encodes examples into a batch for the `predicts` coordinate. Throws on an empty instruction
-// (naming it).
+// Encodes examples into a batch for the `predicts` coordinate, the absent slots as the config
+// says (AbsentSlots). Throws on an empty instruction (naming it).
 BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,
-                               Quantity predicts, int slots);
+                               Quantity predicts, const BaselineConfig& config);
 
 // A typed instruction on a board as an example (no gold). Throws std::invalid_argument naming
 // the block for a non-finite coordinate.
