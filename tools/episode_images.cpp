@@ -36,7 +36,7 @@ EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResu
   out.after = RenderState(renderer, e.world_model, e.after, marks, &e.plan, EpisodeCaption(e.record, "after"), options);
   render::RenderOptions po = options;
   po.view = options.view == render::View::kTop ? render::View::kPerspective : render::View::kTop;
-  for (auto [state, image] : {std::pair{&e.before, &out.before_perspective}, std::pair{&e.after, &out.after_perspective}}) {
+  for (auto [state, image] : {std::pair{&e.before, &out.before_other_view}, std::pair{&e.after, &out.after_other_view}}) {
     render::Scene sc = agent::EpisodeScene(e.world_model, *state, marks, &e.plan, {});
     sc.legend.clear();  // beside the captioned view, which has it
     *image = renderer.Render(sc, po);
@@ -71,7 +71,7 @@ render::Animation AnimateMove(render::Renderer& renderer, const sim::WorldModel&
 }
 
 render::Image EpisodeImages::Sheet() const {
-  return render::Stacked({render::SideBySide({before, before_perspective}), render::SideBySide({after, after_perspective})});
+  return render::Stacked({render::SideBySide({before, before_other_view}), render::SideBySide({after, after_other_view})});
 }
 
 agent::MoveRecord WriteEpisodeFolder(render::Renderer& renderer, const agent::EpisodeResult& e,

@@ -18,8 +18,8 @@ namespace blocks::tools {
 std::vector<std::string> EpisodeCaption(const agent::MoveRecord& record, const std::string& label);
 
 struct EpisodeImages {
-  render::Image before, after;                          // the top view, with caption and legend
-  render::Image before_perspective, after_perspective;  // the same boards in perspective, no caption
+  render::Image before, after;  // the requested view (top by default), with caption and legend
+  render::Image before_other_view, after_other_view;  // the same boards in the other view (perspective beside top), no caption
   // episode.png: before above after, each row the top view beside the perspective view.
   render::Image Sheet() const;
   std::map<std::string, std::string> text;  // PNG text chunks: instruction, advice, the record
