@@ -19,7 +19,7 @@ done
 [ -f "$W/m5/train_log.json" ] || "$B" train advice --protocol M5 --epochs 1 --grounding "$W/g/restrictive.blkm" --out "$W/m5" --data "$D" > /dev/null
 
 # Outputs of an earlier run of this script would turn its rows into resumes.
-rm -rf "$W"/{r1,r2,r3,r4,r5,r6,r7,e1,e2,e3,e4,e5,e6,e7,e8,e9,s0,s1,s3,s4,merged,twice,i1,x,t,m5x,g2,m2t,foreign,mine}
+rm -rf "$W"/{r1,r2,r3,r4,r5,r6,r7,e1,e2,e3,e4,e5,e6,e7,e8,e9,s0,s1,s3,s4,s5,t2,merged,twice,i1,x,t,m5x,g2,m2t,foreign,mine}
 mkdir -p "$W/foreign"; echo '{}' > "$W/foreign/episodes.jsonl"
 mkdir -p "$W/mine"; echo mine > "$W/mine/notes.txt"
 echo "| # | input | command (W = work folder, D = corpus) | exit | message |"
@@ -96,3 +96,5 @@ row "shard outside its count" "$B" simulate --models "$W/m2" --split dev --shard
 row "zero jobs" "$B" simulate --models "$W/m2" --split dev --jobs 0 --out "$W/s4" --data "$D"
 row "episode --advice-about something unknown" "$B" episode --models "$W/m5" --split test --index 0 --advice "in the upper left" --advice-about colour --out "$W/e9" --data "$D"
 row "table --seeds 0" "$B" table --out "$W/t" --seeds 0 --data "$D"
+row "simulate --animate without --images" "$B" simulate --models "$W/m2" --split dev --animate --out "$W/s5" --data "$D"
+row "task --animate with --no-images" "$B" task --split dev --index 0 --gold --animate --no-images --out "$W/t2" --data "$D"
