@@ -44,9 +44,13 @@ inline int Spawn(const std::string& args) {
 }
 #endif
 
-// Waits up to 10 s for a process to be gone.
+// Generous limits: a sanitizer build on a loaded machine runs 10-50 times slower, and these
+// waits return as soon as the condition holds.
+inline constexpr int kWaitSeconds = 600;
+
+// Waits (up to kWaitSeconds) for a process to be gone.
 inline void WaitGone(int pid) {
-  for (int i = 0; i < 500 && kill(pid, 0) == 0; ++i) usleep(20000);
+  for (int i = 0; i < kWaitSeconds * 50 && kill(pid, 0) == 0; ++i) usleep(20000);
 }
 
 inline size_t CountLines(const std::filesystem::path& f) {
@@ -55,6 +59,11 @@ inline size_t CountLines(const std::filesystem::path& f) {
   std::string line;
   while (std::getline(in, line)) ++n;
   return n;
+}
+
+// Waits (up to kWaitSeconds) until `f` has at least `lines` lines, or the process `pid` is gone.
+inline void WaitForLines(const std::filesystem::path& f, size_t lines, int pid) {
+  for (int i = 0; i < kWaitSeconds * 100 && CountLines(f) < lines && kill(pid, 0) == 0; ++i) usleep(10000);
 }
 
 // A fresh (removed) path in the temporary folder.

@@ -8,7 +8,7 @@ WHICH="${1:-both}"
 cd "$(dirname "$0")/.."
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 export LSAN_OPTIONS="suppressions=$PWD/tools/lsan.supp"  # leaks inside libOSMesa
-export TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tools/tsan.supp"  # races inside libOSMesa
 if [ "$WHICH" = asan ] || [ "$WHICH" = both ]; then
   cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBLOCKS_SANITIZE=ON > /dev/null
   cmake --build build-asan -j"$(nproc)"

@@ -230,9 +230,9 @@ TEST(Cli, SimulateSurvivesCtrlCAndResumesWithoutLosingOrDuplicatingEpisodes) {
   int pid = 0;
   ASSERT_EQ(fscanf(p, "%d", &pid), 1);
   pclose(p);
-  for (int i = 0; i < 200 && CountLines(out / "episodes.jsonl") < 20; ++i) usleep(20000);
+  blocks::testing::WaitForLines(out / "episodes.jsonl", 20, pid);
   kill(pid, SIGINT);
-  for (int i = 0; i < 200 && kill(pid, 0) == 0; ++i) usleep(20000);
+  blocks::testing::WaitGone(pid);
   const size_t partial = CountLines(out / "episodes.jsonl");
   EXPECT_GE(partial, 20u);
   EXPECT_LT(partial, 360u) << "the run should have been interrupted before the end";

@@ -48,10 +48,13 @@ const fs::path& Models() {
 
 TEST(Reliability, TwoSimulateRunsOnOneFolderTheSecondIsRefusedNamingTheFirst) {
   const fs::path out = Temp("sim_twice");
-  const std::string args = "simulate --split dev --jobs 1 --models " + (Models() / "m2").string() + " --out " + out.string() + DataFlag();
+  // With images the first run takes ~20 s: it is still running when the second starts, even on a
+  // loaded machine (without them it could finish the 360 episodes first and the second resume).
+  const std::string args =
+      "simulate --split dev --jobs 1 --images --models " + (Models() / "m2").string() + " --out " + out.string() + DataFlag();
   const int first = Spawn(args);
   ASSERT_GT(first, 0);
-  for (int i = 0; i < 300 && CountLines(out / "episodes.jsonl") < 5; ++i) usleep(20000);
+  blocks::testing::WaitForLines(out / "episodes.jsonl", 5, first);
   const CliRun second = Blocks(args);
   EXPECT_EQ(second.code, 2) << second.output;
   EXPECT_NE(second.output.find("in use by another run (pid " + std::to_string(first) + ")"), std::string::npos) << second.output;
@@ -221,7 +224,7 @@ TEST(Reliability, ASimulateKilledWithSigkillResumesWithNothingLostOrDuplicated) 
   for (int k = 0; k < 3; ++k) {
     const int pid = Spawn(run);
     ASSERT_GT(pid, 0);
-    for (int i = 0; i < 500 && CountLines(out / "episodes.jsonl") < static_cast<size_t>(30 * (k + 1)); ++i) usleep(10000);
+    blocks::testing::WaitForLines(out / "episodes.jsonl", static_cast<size_t>(30 * (k + 1)), pid);
     kill(pid, SIGKILL);
     WaitGone(pid);
   }
