@@ -32,11 +32,11 @@ void RunTrainBaseline(const TrainOptions& o) {
   PairRecipe recipe;
   recipe.config = o.config;
   if (o.protocol.empty()) {
+    // The faithful model defaults to Bisk's recipe; the board-aware one keeps the masked defaults.
     learn::BaselineConfig& m = recipe.config.model;
-    const bool faithful = m.board_features == 0;
-    m.absent_slots = o.absent_slots == "auto" ? (faithful ? learn::AbsentSlots::kBiskPadding : learn::AbsentSlots::kMasked)
-                                              : learn::ParseAbsentSlots(o.absent_slots);
-    m.loss_scale = o.loss_scale > 0 ? o.loss_scale : (faithful ? 0.5 : 1.0);
+    if (m.board_features == 0) learn::MakeBiskFaithful(&m);
+    if (o.absent_slots != "auto") m.absent_slots = learn::ParseAbsentSlots(o.absent_slots);
+    if (o.loss_scale > 0) m.loss_scale = o.loss_scale;
   }
   recipe.protocol = o.protocol.empty() ? learn::AdviceProtocol::kNone : learn::ParseAdviceProtocol(o.protocol);
   recipe.grounding = o.grounding;

@@ -47,6 +47,14 @@ std::string Link(const fs::path& dir, const std::string& recorded, const std::st
   return "";
 }
 
+// A list of strings of a task file ("" for an entry of another type; empty when absent).
+std::vector<std::string> Texts(const json& j, const char* key) {
+  std::vector<std::string> out;
+  if (j.contains(key) && j[key].is_array())
+    for (const auto& i : j[key]) out.push_back(i.is_string() ? i.get<std::string>() : "");
+  return out;
+}
+
 // A move's animation: a link under the row's images (the GIF is not inlined: 720 of them would
 // all play at once).
 std::string AnimationLink(const std::string& gif) {
@@ -136,12 +144,7 @@ std::string TaskPage(const fs::path& dir, int* rows_out) {
   std::ostringstream head;
   head << "<p>" << Escape(Text(t, "split")) << " " << Escape(Text(t, "task")) << ", "
        << Escape(Text(t, "mover")) << ": " << t["moves"].size() << " moves, the board carried over.</p>\n";
-  std::vector<std::string> images;
-  if (t.contains("images") && t["images"].is_array())
-    for (const auto& i : t["images"]) images.push_back(i.is_string() ? i.get<std::string>() : "");
-  std::vector<std::string> animations;
-  if (t.contains("animations") && t["animations"].is_array())
-    for (const auto& i : t["animations"]) animations.push_back(i.is_string() ? i.get<std::string>() : "");
+  const std::vector<std::string> images = Texts(t, "images"), animations = Texts(t, "animations");
   std::vector<Row> rows;
   for (size_t m = 0; m < t["moves"].size(); ++m) {
     const json& mv = t["moves"][m];

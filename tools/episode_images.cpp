@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "blocks/learn/model_io.h"
+#include "blocks/sim/render_scene.h"
 #include "cli_util.h"
 
 namespace blocks::tools {
@@ -31,16 +32,24 @@ render::Image RenderState(render::Renderer& renderer, const sim::WorldModel& wor
 
 EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResult& e, const render::RenderOptions& options) {
   const agent::SceneMarks marks = agent::MarksOf(e.record);
-  EpisodeImages out;
-  out.before = RenderState(renderer, e.world_model, e.before, marks, &e.plan, EpisodeCaption(e.record, "before"), options);
-  out.after = RenderState(renderer, e.world_model, e.after, marks, &e.plan, EpisodeCaption(e.record, "after"), options);
+  // One scene for the four images: its marks and advice regions (the grounding model evaluated
+  // on a grid) are the same; only the blocks, the caption and the legend change.
+  render::Scene sc = agent::EpisodeScene(e.world_model, e.before, marks, &e.plan, {});
+  const std::vector<render::LegendEntry> legend = sc.legend;
+  auto draw = [&](const sim::WorldState& state, std::vector<std::string> caption, const render::RenderOptions& o) {
+    sim::FillRenderScene(e.world_model, state, marks.highlighted, &sc);
+    // The legend goes with the caption; the view beside the captioned one has neither.
+    sc.legend = caption.empty() ? std::vector<render::LegendEntry>{} : legend;
+    sc.caption = std::move(caption);
+    return renderer.Render(sc, o);
+  };
   render::RenderOptions po = options;
   po.view = options.view == render::View::kTop ? render::View::kPerspective : render::View::kTop;
-  for (auto [state, image] : {std::pair{&e.before, &out.before_other_view}, std::pair{&e.after, &out.after_other_view}}) {
-    render::Scene sc = agent::EpisodeScene(e.world_model, *state, marks, &e.plan, {});
-    sc.legend.clear();  // beside the captioned view, which has it
-    *image = renderer.Render(sc, po);
-  }
+  EpisodeImages out;
+  out.before = draw(e.before, EpisodeCaption(e.record, "before"), options);
+  out.after = draw(e.after, EpisodeCaption(e.record, "after"), options);
+  out.before_other_view = draw(e.before, {}, po);
+  out.after_other_view = draw(e.after, {}, po);
   std::string advice;
   for (const auto q : learn::kQuantities)
     for (const auto& s : e.record.of(q).advice) advice += (advice.empty() ? "" : " / ") + s.text;
@@ -56,11 +65,13 @@ render::Animation AnimateMove(render::Renderer& renderer, const sim::WorldModel&
   ro.width = ro.height = size;
   ro.view = render::View::kPerspective;
   const agent::SceneMarks marks = agent::MarksOf(record);
+  // The marks and advice regions are built once; each frame refills only the blocks.
+  render::Scene sc = agent::EpisodeScene(world_model, frames[0].state, marks, plan, {});
   render::Animation a;
   for (size_t i = 0; i < frames.size(); ++i) {
-    const std::vector<std::string> caption = {label + ": " + record.instruction,
-                                              std::string("phase: ") + sim::MovePhaseName(frames[i].phase)};
-    a.frames.push_back(RenderState(renderer, world_model, frames[i].state, marks, plan, caption, ro));
+    sim::FillRenderScene(world_model, frames[i].state, marks.highlighted, &sc);
+    sc.caption = {label + ": " + record.instruction, std::string("phase: ") + sim::MovePhaseName(frames[i].phase)};
+    a.frames.push_back(renderer.Render(sc, ro));
     // Each frame is shown until the next one's simulated time.
     const double dt = i + 1 < frames.size() ? frames[i + 1].state.time - frames[i].state.time : 0.0;
     a.delays_cs.push_back(std::max(2, static_cast<int>(std::lround(100 * dt))));

@@ -116,13 +116,12 @@ class Table {
   void Pair(const std::string& family, int seed, PairRecipe r) {
     const fs::path dir = Dir(family, seed);
     const bool trained = learn::ModelDir(dir).Trained();
-    if (trained) {
+    if (trained && r.protocol == learn::AdviceProtocol::kNone) {
       // A pair trained by another recipe (an earlier version's masked M2) is not silently reused.
       for (const auto q : learn::kQuantities) {
         const learn::BaselineConfig have = learn::LoadBaselineModel(learn::ModelDir(dir).Model(q)).config;
         const learn::BaselineConfig& want = r.config.model;
-        if (r.protocol == learn::AdviceProtocol::kNone &&
-            (have.absent_slots != want.absent_slots || have.loss_scale != want.loss_scale || have.board_features != want.board_features))
+        if (have.absent_slots != want.absent_slots || have.loss_scale != want.loss_scale || have.board_features != want.board_features)
           throw std::runtime_error(dir.string() + ": trained with another recipe (absent slots " +
                                    learn::AbsentSlotsName(have.absent_slots) + ", loss scale " + std::to_string(have.loss_scale) +
                                    "; this table's is " + learn::AbsentSlotsName(want.absent_slots) + ", " +

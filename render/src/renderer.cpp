@@ -427,42 +427,34 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
   return img;
 }
 
-Image SideBySide(const std::vector<Image>& images, int gap) {
-  if (images.empty()) throw std::invalid_argument("SideBySide: no images");
+namespace {
+
+// Images one after another on a white background, left to right or top to bottom; the other
+// side is the largest image's.
+Image Tile(const std::vector<Image>& images, int gap, bool across, const char* what) {
+  if (images.empty()) throw std::invalid_argument(std::string(what) + ": no images");
   Image out;
   for (const auto& im : images) {
-    out.width += im.width;
-    out.height = std::max(out.height, im.height);
+    out.width = across ? out.width + im.width : std::max(out.width, im.width);
+    out.height = across ? std::max(out.height, im.height) : out.height + im.height;
   }
-  out.width += gap * static_cast<int>(images.size() - 1);
+  (across ? out.width : out.height) += gap * static_cast<int>(images.size() - 1);
   out.rgba.assign(static_cast<size_t>(out.width) * static_cast<size_t>(out.height) * 4, 255);
-  int x0 = 0;
+  int offset = 0;  // px, of the next image along the tiling direction
   for (const auto& im : images) {
+    const int x0 = across ? offset : 0, y0 = across ? 0 : offset;
     for (int y = 0; y < im.height; ++y)
       std::copy_n(im.rgba.begin() + static_cast<std::ptrdiff_t>(y) * im.width * 4, im.width * 4,
-                  out.rgba.begin() + (static_cast<std::ptrdiff_t>(y) * out.width + x0) * 4);
-    x0 += im.width + gap;
+                  out.rgba.begin() + (static_cast<std::ptrdiff_t>(y0 + y) * out.width + x0) * 4);
+    offset += (across ? im.width : im.height) + gap;
   }
   return out;
 }
 
-Image Stacked(const std::vector<Image>& images, int gap) {
-  if (images.empty()) throw std::invalid_argument("Stacked: no images");
-  Image out;
-  for (const auto& im : images) {
-    out.width = std::max(out.width, im.width);
-    out.height += im.height;
-  }
-  out.height += gap * static_cast<int>(images.size() - 1);
-  out.rgba.assign(static_cast<size_t>(out.width) * static_cast<size_t>(out.height) * 4, 255);
-  int y0 = 0;
-  for (const auto& im : images) {
-    for (int y = 0; y < im.height; ++y)
-      std::copy_n(im.rgba.begin() + static_cast<std::ptrdiff_t>(y) * im.width * 4, im.width * 4,
-                  out.rgba.begin() + static_cast<std::ptrdiff_t>(y0 + y) * out.width * 4);
-    y0 += im.height + gap;
-  }
-  return out;
-}
+}  // namespace
+
+Image SideBySide(const std::vector<Image>& images, int gap) { return Tile(images, gap, true, "SideBySide"); }
+
+Image Stacked(const std::vector<Image>& images, int gap) { return Tile(images, gap, false, "Stacked"); }
 
 }  // namespace blocks::render
