@@ -31,7 +31,7 @@ blocks_test(test_gif render/test_gif.cpp)
 set(BLOCKS_TEST_LIBS "")
 blocks_test(test_cli tools/test_cli.cpp)
 add_dependencies(test_cli blocks)
-target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json blocks_render)
+target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json blocks_render blocks_learn)
 target_compile_definitions(test_cli PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
 set(BLOCKS_TEST_LIBS blocks_agent nlohmann_json::nlohmann_json)

@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <array>
+#include <limits>
 #include <atomic>
 #include <mutex>
 #include <cmath>
@@ -130,7 +131,7 @@ void MakeOutputDirectory(const fs::path& dir) {
 }
 
 const std::optional<PaperRow> FindPaperRow(const std::string& id) {
-  static const std::array<PaperRow, 8> kRows = {{
+  static const std::array<PaperRow, 9> kRows = {{
       {"M1", "Bisk et al. (2016), published", 3.29, 3.47, 3.60, 3.70},
       {"M2", "paper's replication of Bisk et al.", 3.13, 3.42, 3.29, 3.50},
       {"M4", "restrictive advice w/o pre-trained model", 3.88, 3.83, 3.56, 3.43},
@@ -139,10 +140,30 @@ const std::optional<PaperRow> FindPaperRow(const std::string& id) {
       {"M7", "4 regions retry advice", 2.41, 3.02, 2.42, 3.14},
       {"M8", "2 regions self-generated advice", 3.01, 3.31, 3.08, 3.36},
       {"M9", "input-specific self-generated advice", 2.87, 3.12, 2.99, 3.26},
+      // The row our no-person model is measured against: the best published model on the blank
+      // corpus without advice (Tan & Bansal 2018, best non-ensemble; its source median is not quoted).
+      {"auto", "Tan & Bansal (2018), no person", std::numeric_limits<double>::quiet_NaN(), 2.21, 2.78, 3.07},
   }};
   for (const auto& r : kRows)
     if (id == r.id) return r;
   return std::nullopt;
+}
+
+std::string FormatPaperRow(const PaperRow& r, int width) {
+  char buf[256];
+  const std::string label = r.id == std::string("auto") ? "Tan & Bansal 2018 (paper)" : std::string(r.id) + " (paper)";
+  std::snprintf(buf, sizeof buf, "%-*s", width, label.c_str());
+  std::string out = buf;
+  const double v[4] = {r.source_median, r.source_mean, r.target_median, r.target_mean};
+  for (int i = 0; i < 4; ++i) {
+    if (std::isnan(v[i]))
+      std::snprintf(buf, sizeof buf, " %8s", "-");
+    else
+      std::snprintf(buf, sizeof buf, " %8.2f", v[i]);
+    out += buf;
+    if (i == 1) out += "  ";
+  }
+  return out;
 }
 
 nlohmann::json ReadJsonFile(const std::filesystem::path& file, const std::string& what) {

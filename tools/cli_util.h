@@ -64,6 +64,8 @@ struct PaperRow {
   const char* label;
   double source_median, source_mean, target_median, target_mean;
 };
-const std::optional<PaperRow> FindPaperRow(const std::string& id);
+const std::optional<PaperRow> FindPaperRow(const std::string& id);  // a NaN figure: not published
+// "<id> (paper)" padded to `width`, then the four figures (a dash where one is not published).
+std::string FormatPaperRow(const PaperRow& row, int width);
 
 }  // namespace blocks::tools

@@ -14,6 +14,7 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "episode_images.h"
+#include "recipes.h"
 
 namespace blocks::tools {
 
@@ -27,6 +28,7 @@ struct DemoOptions {
   std::string cache = "out/models";
   int baseline_epochs = 40;
   int advice_epochs = 30;
+  int auto_epochs = 20;
   int grounding_steps = 6000;
   int threads = 2;
   int episodes = 4;
@@ -85,22 +87,34 @@ void RunDemo(const DemoOptions& o) {
     learn::TrainBaseline(cfg, train, dev, m5_dir, Progress);
     std::printf("\n");
   }
+  const fs::path auto_dir = fs::path(o.cache) / "demo-auto";
+  if (!learn::ModelDir(auto_dir).Trained()) {
+    std::printf("training a quick no-person model (auto, %d epochs; resumable) into %s\n", o.auto_epochs, auto_dir.c_str());
+    learn::TrainConfig cfg;
+    ApplyAutoRecipe(&cfg);
+    cfg.epochs = o.auto_epochs;
+    cfg.threads = o.threads;
+    learn::TrainBaseline(cfg, train, dev, auto_dir, Progress);
+    std::printf("\n");
+  }
   agent::LoadOptions lo;
   lo.threads = InteractiveThreads();
   const agent::ModelSet base = agent::ModelSet::Load(base_dir, lo);
   const agent::ModelSet m5 = agent::ModelSet::Load(m5_dir, lo);
+  const agent::ModelSet no_person = agent::ModelSet::Load(auto_dir, lo);
 
   std::printf("\ntest split (720 instructions), error in block lengths; quick demo models (full runs: docs/RESULTS.md)\n");
   std::printf("%-36s %8s %8s   %8s %8s\n", "model", "src med", "src mean", "tgt med", "tgt mean");
-  for (const char* id : {"M1", "M2", "M5"}) {
-    const auto r = FindPaperRow(id);
-    std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", (std::string(id) + " (paper)").c_str(), r->source_median,
-                r->source_mean, r->target_median, r->target_mean);
+  for (const char* id : {"M1", "M2", "M5", "auto"}) {
+    std::printf("%s\n", FormatPaperRow(*FindPaperRow(id), 35).c_str());
   }
   const agent::FollowSettings follow;
   const auto bs = agent::EvaluateCoordinate(base.Coordinate(learn::Quantity::kSource), test, nullptr, follow).error;
   const auto bt = agent::EvaluateCoordinate(base.Coordinate(learn::Quantity::kTarget), test, nullptr, follow).error;
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M2 ours (demo)", bs.median, bs.mean, bt.median, bt.mean);
+  const auto as = agent::EvaluateCoordinate(no_person.Coordinate(learn::Quantity::kSource), test, nullptr, follow).error;
+  const auto at = agent::EvaluateCoordinate(no_person.Coordinate(learn::Quantity::kTarget), test, nullptr, follow).error;
+  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "auto ours (demo), no person", as.median, as.mean, at.median, at.mean);
   // One evaluation gives the network's advised predictions and the agent that follows its advice
   // (learn::FollowRestrictiveAdvice), as the episodes below run.
   agent::RestrictivePerson source_person(agent::AdviceMode::kWhenWrong, 1), target_person(agent::AdviceMode::kWhenWrong, 2);
@@ -135,7 +149,8 @@ void RunDemo(const DemoOptions& o) {
       const agent::ModelSet* models;
       bool advised;
     };
-    for (const Run& r : {Run{"M2", &base, false}, Run{"M5", &m5, false}, Run{"M5+advice", &m5, true}}) {
+    for (const Run& r : {Run{"M2", &base, false}, Run{"auto", &no_person, false}, Run{"M5", &m5, false},
+                         Run{"M5+advice", &m5, true}}) {
       agent::EpisodeRequest req;
       req.world = ex.world;
       req.context = agent::ContextOf(ex, "test", index);
@@ -163,6 +178,7 @@ void RegisterDemo(CLI::App* app) {
   demo->add_option("--cache", o->cache, "Model cache directory");
   demo->add_option("--baseline-epochs", o->baseline_epochs, "Epochs of the quick baseline")->check(CLI::PositiveNumber);
   demo->add_option("--advice-epochs", o->advice_epochs, "Epochs of the quick M5 model")->check(CLI::PositiveNumber);
+  demo->add_option("--auto-epochs", o->auto_epochs, "Epochs of the quick no-person model (auto)")->check(CLI::PositiveNumber);
   demo->add_option("--grounding-steps", o->grounding_steps, "Steps of the quick grounding model")->check(CLI::PositiveNumber);
   demo->add_option("--threads", o->threads, "Threads")->check(CLI::Range(1, 64));
   demo->add_option("--episodes", o->episodes, "Test moves to run as episodes")->check(CLI::NonNegativeNumber);

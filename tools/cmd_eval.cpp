@@ -39,11 +39,7 @@ void RunEval(const EvalOptions& o) {
   std::printf("%s split, %zu instructions; error in block lengths (0.1524 m)\n", o.split.c_str(), split.examples.size());
   std::printf("%-34s %8s %8s   %8s %8s\n", "", "Source", "", "Target", "");
   std::printf("%-34s %8s %8s   %8s %8s\n", "Model", "Median", "Mean", "Median", "Mean");
-  for (const char* id : {"M1", "M2", "M4", "M5"}) {
-    const auto r = FindPaperRow(id);
-    std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", (std::string(r->id) + " (paper, test)").c_str(), r->source_median,
-                r->source_mean, r->target_median, r->target_mean);
-  }
+  for (const char* id : {"M1", "M2", "M4", "M5", "auto"}) std::printf("%s\n", FormatPaperRow(*FindPaperRow(id), 33).c_str());
   std::map<std::string, std::vector<PairScore>> by_name;  // seeds of one model, for mean +- sd
   std::vector<std::string> names;
   agent::FollowSettings follow;

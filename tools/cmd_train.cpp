@@ -24,6 +24,8 @@ struct TrainOptions {
   std::string init;       // M6: the trained M2 directory to continue from
   std::string absent_slots = "auto";  // baseline: auto = Bisk's padding for the faithful model, masked for board-aware
   double loss_scale = 0;              // baseline: 0 = auto (1/2 faithful, 1 board-aware)
+  std::string features = "relational";  // auto: the block features
+  std::string source_readout = "mode", target_readout = "mode";  // auto
 };
 
 void RunTrainBaseline(const TrainOptions& o) {
@@ -31,7 +33,12 @@ void RunTrainBaseline(const TrainOptions& o) {
   const Splits data{learn::LoadSplit(dir, "train"), learn::LoadSplit(dir, "dev")};
   PairRecipe recipe;
   recipe.config = o.config;
-  if (o.protocol.empty()) {
+  if (o.config.auto_model) {
+    // MakeAuto sets each head's objective (TrainConfig::auto_model); only the feature set is chosen here.
+    recipe.config.auto_features = learn::ParseBlockFeatureSet(o.features);
+    recipe.config.source_readout = learn::ParseMixtureReadout(o.source_readout);
+    recipe.config.target_readout = learn::ParseMixtureReadout(o.target_readout);
+  } else if (o.protocol.empty()) {
     // The faithful model defaults to Bisk's recipe; the board-aware one keeps the masked defaults.
     learn::BaselineConfig& m = recipe.config.model;
     if (m.board_features == 0) learn::MakeBiskFaithful(&m);
@@ -109,6 +116,36 @@ void RegisterTrain(CLI::App* app) {
                    "faithful model; 1 for board-aware)")
       ->check(CLI::Range(0.01, 100.0));
   base->callback([o] { RunTrainBaseline(*o); });
+
+  auto* aut = train->add_subcommand("auto", "The no-person model 'auto': block choice for the source, a reference "
+                                             "mixture with per-block offsets for the target, relational block features");
+  auto m = std::make_shared<TrainOptions>();
+  ApplyAutoRecipe(&m->config);
+  m->features = learn::BlockFeatureSetName(m->config.auto_features);
+  m->source_readout = learn::MixtureReadoutName(m->config.source_readout);
+  m->target_readout = learn::MixtureReadoutName(m->config.target_readout);
+  AddCommonOptions(aut, m.get());
+  aut->add_option("--source-sigma", m->config.source_sigma, "Mixture standard deviation of the source head (block lengths)")
+      ->check(CLI::Range(0.01, 100.0));
+  aut->add_option("--target-sigma", m->config.target_sigma, "Mixture standard deviation of the target head (block lengths)")
+      ->check(CLI::Range(0.01, 100.0));
+  aut->add_option("--source-readout", m->source_readout, "mode (the likeliest block) or mean (the mixture's mean)")
+      ->check(CLI::IsMember({"mode", "mean"}));
+  aut->add_option("--target-readout", m->target_readout, "mode (the likeliest reference's proposal) or mean")
+      ->check(CLI::IsMember({"mode", "mean"}));
+  aut->add_option("--mirror", m->config.mirror, "Also train on every move mirrored left to right (left/right words swapped): true or false")
+      ->default_val(m->config.mirror);
+  aut->add_option("--word-dropout", m->config.word_dropout, "Probability that a training word becomes <unk>")
+      ->check(CLI::Range(0.0, 0.9));
+  aut->add_option("--features", m->features, "Block features: basic (M2-board's 10) or relational (30)")
+      ->check(CLI::IsMember({"basic", "relational"}));
+  aut->add_option("--embed", m->config.model.embed, "Word embedding size")->check(CLI::Range(8, 1024));
+  aut->add_option("--hidden", m->config.model.hidden, "LSTM size")->check(CLI::Range(8, 1024));
+  aut->add_option("--dropout", m->config.model.dropout, "Dropout on the LSTM's last hidden state")->check(CLI::Range(0.0, 0.9));
+  aut->callback([m] {
+    if (m->config.model.board_features < 1) throw std::invalid_argument("train auto needs --board-features >= 1 (it chooses blocks by their features)");
+    RunTrainBaseline(*m);
+  });
 
   auto* adv = train->add_subcommand("advice", "End-to-end restrictive-advice models (paper rows M4, M5)");
   auto a = std::make_shared<TrainOptions>();

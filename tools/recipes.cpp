@@ -13,6 +13,20 @@ namespace blocks::tools {
 
 namespace fs = std::filesystem;
 
+void ApplyAutoRecipe(learn::TrainConfig* c) {
+  c->name = "auto";
+  c->auto_model = true;
+  c->auto_features = learn::BlockFeatureSet::kRelational;
+  c->model.board_features = 64;
+  c->model.embed = 64;
+  c->model.hidden = 128;
+  c->mirror = true;
+  c->word_dropout = 0.2;
+  // Mean readouts: on dev (seed 1) source 3.19 vs 3.40 and target 3.27 vs 3.38 (mean error) with the mode.
+  c->source_readout = learn::MixtureReadout::kMean;
+  c->target_readout = learn::MixtureReadout::kMean;
+}
+
 learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
   learn::TrainConfig config = r.config;
   std::unique_ptr<learn::GroundingModel> grounding;

@@ -1,5 +1,6 @@
 #include "table.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <mutex>
@@ -74,7 +75,17 @@ class Table {
     test_ = learn::LoadSplit(data_dir, "test");
     TrainAll();
     const double trained = Since(t0);
-    const json t1 = Table1(), t2 = Table2();
+    const json t1 = Table1();
+    if (!o_.rows.empty()) {
+      // Some rows only: their own files, so a whole table in the same folder is not overwritten.
+      const std::string md = Markdown(t1, nullptr);
+      learn::WriteFileAtomic(o_.out / "table1_rows.json", t1.dump(2) + "\n");
+      learn::WriteFileAtomic(o_.out / "tables_rows.md", md);
+      std::printf("\n%s\nwrote %s/table1_rows.json, tables_rows.md (%s training, %s in all)\n", md.c_str(), o_.out.c_str(),
+                  FormatDuration(trained).c_str(), FormatDuration(Since(t0)).c_str());
+      return;
+    }
+    const json t2 = Table2();
     learn::WriteFileAtomic(o_.out / "table1.json", t1.dump(2) + "\n");
     learn::WriteFileAtomic(o_.out / "table2.json", t2.dump(2) + "\n");
     const std::string md = Markdown(t1, t2);
@@ -113,7 +124,18 @@ class Table {
     return c;
   }
 
+  // The model families the selected rows evaluate, with what they are trained from (M6 continues M2).
+  bool Needs(const std::string& family) const {
+    if (o_.rows.empty()) return true;
+    for (const RowSpec& r : Rows()) {
+      if (r.family == family || (family == "regions" && r.regions)) return true;
+      if (family == "m2" && std::string(r.family) == "m6") return true;
+    }
+    return false;
+  }
+
   void Pair(const std::string& family, int seed, PairRecipe r) {
+    if (!Needs(family)) return;
     const fs::path dir = Dir(family, seed);
     const bool trained = learn::ModelDir(dir).Trained();
     if (trained && r.protocol == learn::AdviceProtocol::kNone) {
@@ -121,7 +143,9 @@ class Table {
       for (const auto q : learn::kQuantities) {
         const learn::BaselineConfig have = learn::LoadBaselineModel(learn::ModelDir(dir).Model(q)).config;
         const learn::BaselineConfig& want = r.config.model;
-        if (have.absent_slots != want.absent_slots || have.loss_scale != want.loss_scale || have.board_features != want.board_features)
+        const auto objective = r.config.auto_model ? learn::HeadObjective::kReferenceMixture : learn::HeadObjective::kRegression;
+        if (have.absent_slots != want.absent_slots || have.loss_scale != want.loss_scale ||
+            have.board_features != want.board_features || have.objective != objective)
           throw std::runtime_error(dir.string() + ": trained with another recipe (absent slots " +
                                    learn::AbsentSlotsName(have.absent_slots) + ", loss scale " + std::to_string(have.loss_scale) +
                                    "; this table's is " + learn::AbsentSlotsName(want.absent_slots) + ", " +
@@ -149,11 +173,16 @@ class Table {
         {"restrictive grounding", learn::GroundingKind::kRestrictive, rg, GroundingFile(learn::GroundingKind::kRestrictive)},
         {"input-specific-square grounding", learn::GroundingKind::kRestrictive, sg, SquaresFile()},
         {"corrective grounding", learn::GroundingKind::kCorrective, cg, GroundingFile(learn::GroundingKind::kCorrective)}};
+    // Which families read each grounding model (through their recipe's file).
+    const std::vector<std::vector<std::string>> readers = {{"m5", "m5board"}, {"m9", "m9board"}, {"m6"}};
     std::vector<std::function<void()>> jobs;
-    for (const auto& [what, kind, config, file] : groundings)
+    for (size_t g = 0; g < groundings.size(); ++g) {
+      const auto& [what, kind, config, file] = groundings[g];
+      if (std::none_of(readers[g].begin(), readers[g].end(), [&](const std::string& f) { return Needs(f); })) continue;
       Step(what, fs::exists(file), [&, kind = kind, config = config, file = file] {
         jobs.push_back([kind, config, file] { TrainGroundingFile(kind, config, file); });
       });
+    }
     RunParallel(jobs.size(), o_.threads, [&](size_t i) { jobs[i](); });
     for (int s = 1; s <= o_.seeds; ++s) {
       PairRecipe m2{Base(s, "M2"), learn::AdviceProtocol::kNone, {}, {}};
@@ -185,8 +214,12 @@ class Table {
         b.config.model.board_features = kBoardFeatures;
         Pair("m9board", s, b);
       }
+      PairRecipe au{Base(s, "auto"), learn::AdviceProtocol::kNone, {}, {}};
+      ApplyAutoRecipe(&au.config);
+      if (o_.epochs > 0) au.config.epochs = o_.epochs;
+      Pair("auto", s, au);
       const fs::path rd = Dir("regions", s);
-      Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), [&] {
+      if (Needs("regions")) Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), [&] {
         learn::RegionTrainConfig rc;
         rc.seed = static_cast<uint64_t>(s);
         rc.threads = o_.threads;
@@ -211,8 +244,9 @@ class Table {
         {"M8", "+follow", "m5", Protocol::kTopTwo, true, true},
         {"M9", "network", "m9", Protocol::kInputSpecific, false, false},
         {"M9", "+follow", "m9", Protocol::kInputSpecific, true, false},
+        {"auto", "network, no person", "auto", Protocol::kNone, false, false},
     };
-    if (!o_.board) return r;
+    if (!o_.board) return Selected(r);
     // Each board-aware variant after its row's faithful ones.
     const std::vector<RowSpec> board = {
         {"M2", "board-aware network", "board", Protocol::kNone, false, false},
@@ -231,6 +265,12 @@ class Table {
         if (std::string(r[i].row) == b.row) at = i + 1;
       r.insert(r.begin() + static_cast<std::ptrdiff_t>(at), b);
     }
+    return Selected(r);
+  }
+
+  std::vector<RowSpec> Selected(std::vector<RowSpec> r) const {
+    if (o_.rows.empty()) return r;
+    std::erase_if(r, [&](const RowSpec& spec) { return std::find(o_.rows.begin(), o_.rows.end(), spec.row) == o_.rows.end(); });
     return r;
   }
 
@@ -239,14 +279,16 @@ class Table {
         {"M1", "Bisk et al. (2016)"},        {"M2", "baseline (Bisk et al. 2016)"},
         {"M4", "restrictive advice, no pre-training"}, {"M5", "4-region restrictive advice"},
         {"M6", "corrective advice"},         {"M7", "4-region retry advice"},
-        {"M8", "2-region self-generated advice"}, {"M9", "input-specific self-generated advice"}};
+        {"M8", "2-region self-generated advice"}, {"M9", "input-specific self-generated advice"},
+        {"auto", "no person in the loop (this project; paper column: Tan & Bansal 2018)"}};
     return kNames.at(row);
   }
 
   static json PaperJson(const std::string& row) {
     const auto p = FindPaperRow(row);
-    return {{"source", {{"median", p->source_median}, {"mean", p->source_mean}}},
-            {"target", {{"median", p->target_median}, {"mean", p->target_mean}}}};
+    auto value = [](double v) { return std::isnan(v) ? json(nullptr) : json(v); };  // not published
+    return {{"source", {{"median", value(p->source_median)}, {"mean", value(p->source_mean)}}},
+            {"target", {{"median", value(p->target_median)}, {"mean", value(p->target_mean)}}}};
   }
 
   json Table1() const {
@@ -353,11 +395,12 @@ class Table {
       std::string cells;
       for (const char* q : {"source", "target"})
         for (const char* k : {"median", "mean"}) {
-          const double paper = r["paper"][q][k];
+          char paper[32] = "—";
+          if (!r["paper"][q][k].is_null()) std::snprintf(paper, sizeof paper, "%.2f", r["paper"][q][k].get<double>());
           if (r["ours"].is_null()) {
-            std::snprintf(buf, sizeof buf, " %.2f / — |", paper);
+            std::snprintf(buf, sizeof buf, " %s / — |", paper);
           } else {
-            std::snprintf(buf, sizeof buf, " %.2f / %.2f ± %.2f |", paper, r["ours"][q][k].get<double>(),
+            std::snprintf(buf, sizeof buf, " %s / %.2f ± %.2f |", paper, r["ours"][q][k].get<double>(),
                           r["ours"][q][std::string(k) + "_sd"].get<double>());
           }
           cells += buf;
@@ -367,6 +410,7 @@ class Table {
       md << "| " << r["row"].get<std::string>() << " " << r["name"].get<std::string>() << " | " << r["variant"].get<std::string>()
          << " |" << cells << " " << advised << " |\n";
     }
+    if (t2.is_null()) return md.str();  // Table 1's rows only
     md << "\n## Table 2 (test; accuracy of self-generated advice, paper / ours)\n\n| row | source | target |\n| --- | --- | --- |\n";
     for (const auto& r : t2["rows"]) {
       std::snprintf(buf, sizeof buf, "| %s %s | %.0f%% / %.1f%% ± %.1f | %.0f%% / %.1f%% ± %.1f |\n", r["row"].get<std::string>().c_str(),

@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace blocks::tools {
 
@@ -20,6 +21,10 @@ struct TableOptions {
   // this many epochs, every grounding model this many steps; 0 = the recipe.
   int epochs = 0;
   int grounding_steps = 0;
+  // Only these rows of Table 1 (e.g. {"M2", "auto"}), training only the models they need, written
+  // to DIR/table1_rows.json and DIR/tables_rows.md (a whole table's files stay); no Table 2.
+  // Empty: both tables, every row.
+  std::vector<std::string> rows;
 };
 
 void RunTable(const TableOptions& options);

@@ -1,5 +1,8 @@
 #include "blocks/learn/baseline.h"
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace blocks::learn {
@@ -11,13 +14,21 @@ void BaselineParams<T>::Resize(const BaselineConfig& c) {
   block.Resize(c.hidden, c.slots);
   direction.Resize(c.hidden, c.directions);
   offsets.setZero(3, c.directions);
-  feature.Resize(kBlockFeatureDim, c.board_features);
+  feature.Resize(c.FeatureDim(), c.board_features);
   query.Resize(c.hidden, c.board_features);
   advice.Resize(c.advice_dim, c.advice_dim > 0 ? c.hidden : 0);
+  if (c.PerBlockOffset())
+    block_direction.setZero(c.directions, c.board_features);
+  else
+    block_direction.resize(0, 0);
 }
 
 template <typename T>
 void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
+  if (c.objective == HeadObjective::kReferenceMixture && c.absent_slots != AbsentSlots::kMasked)
+    throw std::invalid_argument("the reference mixture needs masked absent slots (a padded slot is no block to choose)");
+  if (!(c.mixture_sigma > 0 && c.mixture_sigma <= 100))
+    throw std::invalid_argument("mixture sigma " + std::to_string(c.mixture_sigma) + " block lengths (in (0, 100])");
   Resize(c);
   FillUniform(&embedding.table, -c.embed_init, c.embed_init, rng);
   lstm.InitUniform(rng);
@@ -30,6 +41,10 @@ void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
     query.InitUniform(rng);
   }
   if (c.advice_dim > 0) advice.InitUniform(rng);
+  if (c.PerBlockOffset()) {
+    const double kb = 1.0 / std::sqrt(static_cast<double>(c.board_features));
+    FillUniform(&block_direction, -kb, kb, rng);
+  }
 }
 
 template <typename T>
@@ -43,6 +58,7 @@ TensorList<T> BaselineParams<T>::List() {
   feature.Append("feature", &list);
   query.Append("query", &list);
   advice.Append("advice", &list);
+  list.push_back({"block_direction", &block_direction});
   return list;
 }
 
@@ -53,6 +69,63 @@ constexpr double kFeatureSlope = 0.01;  // leaky ReLU of the block embeddings
 template <typename T>
 void PackBatch(const BaselineBatch<T>& batch, BaselineCache<T>* c) {
   c->lstm.layout = PackSequences(batch.tokens, &c->order, &c->ids);
+}
+
+// The reference mixture (HeadObjective::kReferenceMixture), after the block and direction softmaxes.
+template <typename T>
+T MixtureForward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
+                 BaselineCache<T>* cache) {
+  BaselineCache<T>& c = *cache;
+  const int nb = batch.size();
+  const int S = config.slots;
+  c.proposals = batch.world;  // (3, S*B)
+  if (config.PerBlockOffset()) {
+    c.block_dir_logits.noalias() = params.block_direction * c.feat;  // (D, S*B)
+    for (int b = 0; b < nb; ++b) c.block_dir_logits.middleCols(static_cast<Eigen::Index>(b) * S, S).colwise() += c.dir_logits.col(b);
+    SoftmaxForward(c.block_dir_logits, static_cast<const Mat<T>*>(nullptr), &c.block_dir_probs);
+    c.proposals.noalias() += params.offsets * c.block_dir_probs;
+  } else if (config.offset) {
+    const Mat<T> offset = params.offsets * c.dir_probs;  // (3, B)
+    for (int b = 0; b < nb; ++b) c.proposals.middleCols(static_cast<Eigen::Index>(b) * S, S).colwise() += offset.col(b);
+  }
+  const T inv2s2 = T(1) / (T(2) * static_cast<T>(config.mixture_sigma * kBlockSide * config.mixture_sigma * kBlockSide));
+  c.prediction.resize(3, nb);
+  c.responsibilities.setZero(S, nb);
+  c.chosen.assign(static_cast<size_t>(nb), 0);
+  T loss = 0;
+  for (int b = 0; b < nb; ++b) {
+    // loss_b = logsumexp_k(logit_k) - logsumexp_k(logit_k - |proposal_k - gold|^2 / (2 sigma^2)), real blocks only.
+    T max_l = -std::numeric_limits<T>::infinity(), max_a = max_l;
+    Eigen::Matrix<T, Eigen::Dynamic, 1> a(S);
+    int best = -1;
+    for (int k = 0; k < S; ++k) {
+      if (batch.slot_mask(k, b) == T(0)) continue;
+      const T l = c.block_logits(k, b);
+      a(k) = l - (c.proposals.col(static_cast<Eigen::Index>(b) * S + k) - batch.gold.col(b)).squaredNorm() * inv2s2;
+      if (best < 0 || l > max_l) {
+        max_l = l;
+        best = k;
+      }
+      max_a = std::max(max_a, a(k));
+    }
+    BLOCKS_CHECK(best >= 0, "an example without blocks");
+    T sum_l = 0, sum_a = 0;
+    for (int k = 0; k < S; ++k) {
+      if (batch.slot_mask(k, b) == T(0)) continue;
+      sum_l += std::exp(c.block_logits(k, b) - max_l);
+      const T e = std::exp(a(k) - max_a);
+      c.responsibilities(k, b) = e;
+      sum_a += e;
+    }
+    c.responsibilities.col(b) /= sum_a;
+    loss += (max_l + std::log(sum_l)) - (max_a + std::log(sum_a));
+    c.chosen[static_cast<size_t>(b)] = best;
+    if (config.readout == MixtureReadout::kMode)
+      c.prediction.col(b) = c.proposals.col(static_cast<Eigen::Index>(b) * S + best);
+    else
+      c.prediction.col(b).noalias() = c.proposals.middleCols(static_cast<Eigen::Index>(b) * S, S) * c.block_probs.col(b);
+  }
+  return loss / static_cast<T>(nb);
 }
 
 // Everything after the LSTM's last hidden state (c.last): advice, dropout, the two softmax heads, the loss.
@@ -88,11 +161,62 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
   SoftmaxForward(c.block_logits, &batch.slot_mask, &c.block_probs);
   LinearForward(params.direction, c.dropped, &c.dir_logits);
   SoftmaxForward(c.dir_logits, static_cast<const Mat<T>*>(nullptr), &c.dir_probs);
+  if (config.objective == HeadObjective::kReferenceMixture) return MixtureForward(config, params, batch, &c);
   c.prediction.noalias() = params.offsets * c.dir_probs;
   for (int b = 0; b < nb; ++b)
     c.prediction.col(b).noalias() +=
         batch.world.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots) * c.block_probs.col(b);
   return static_cast<T>(config.loss_scale) * (c.prediction - batch.gold).colwise().squaredNorm().sum() / static_cast<T>(nb);
+}
+
+// The reference mixture's backward pass down to the block logits, the dropped hidden state (through
+// the direction head) and, with per-block offsets, the block embeddings.
+template <typename T>
+void MixtureBackward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
+                     const BaselineCache<T>& c, BaselineParams<T>* grads, const Mat<T>* dprediction,
+                     Mat<T>* dblock_logits, Mat<T>* ddropped, Mat<T>* dfeat) {
+  const int nb = batch.size();
+  const int S = config.slots;
+  const auto SB = static_cast<Eigen::Index>(S) * nb;
+  Mat<T> dprop = Mat<T>::Zero(3, SB);  // (3, S*B)
+  if (dprediction != nullptr && config.readout == MixtureReadout::kMode) {
+    for (int b = 0; b < nb; ++b) dprop.col(static_cast<Eigen::Index>(b) * S + c.chosen[static_cast<size_t>(b)]) += dprediction->col(b);
+  } else if (dprediction != nullptr) {  // kMean: prediction_b = proposals_b * p_b
+    Mat<T> dprobs(S, nb);
+    for (int b = 0; b < nb; ++b) {
+      dprop.middleCols(static_cast<Eigen::Index>(b) * S, S).noalias() = dprediction->col(b) * c.block_probs.col(b).transpose();
+      dprobs.col(b).noalias() = c.proposals.middleCols(static_cast<Eigen::Index>(b) * S, S).transpose() * dprediction->col(b);
+    }
+    SoftmaxBackward(c.block_probs, dprobs, dblock_logits);
+  } else {
+    const T sigma = static_cast<T>(config.mixture_sigma * kBlockSide);
+    const T scale = T(1) / static_cast<T>(nb);
+    for (int b = 0; b < nb; ++b)
+      for (int k = 0; k < S; ++k) {
+        if (batch.slot_mask(k, b) == T(0)) continue;
+        const T r = c.responsibilities(k, b);
+        (*dblock_logits)(k, b) = scale * (c.block_probs(k, b) - r);
+        const auto j = static_cast<Eigen::Index>(b) * S + k;
+        dprop.col(j) = (scale * r / (sigma * sigma)) * (c.proposals.col(j) - batch.gold.col(b));
+      }
+  }
+  Mat<T> ddir_logits = Mat<T>::Zero(config.directions, nb);
+  if (config.PerBlockOffset()) {
+    grads->offsets.noalias() += dprop * c.block_dir_probs.transpose();
+    const Mat<T> dbdp = params.offsets.transpose() * dprop;  // (D, S*B)
+    Mat<T> dbdl = Mat<T>::Zero(config.directions, SB);
+    SoftmaxBackward(c.block_dir_probs, dbdp, &dbdl);
+    grads->block_direction.noalias() += dbdl * c.feat.transpose();
+    dfeat->noalias() = params.block_direction.transpose() * dbdl;  // (P, S*B)
+    for (int b = 0; b < nb; ++b) ddir_logits.col(b) = dbdl.middleCols(static_cast<Eigen::Index>(b) * S, S).rowwise().sum();
+  } else if (config.offset) {
+    Mat<T> doffset(3, nb);
+    for (int b = 0; b < nb; ++b) doffset.col(b) = dprop.middleCols(static_cast<Eigen::Index>(b) * S, S).rowwise().sum();
+    grads->offsets.noalias() += doffset * c.dir_probs.transpose();
+    const Mat<T> ddir_probs = params.offsets.transpose() * doffset;
+    SoftmaxBackward(c.dir_probs, ddir_probs, &ddir_logits);
+  }
+  LinearBackward(params.direction, c.dropped, ddir_logits, &grads->direction, ddropped);
 }
 
 }  // namespace
@@ -130,30 +254,35 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
                       const BaselineBatch<T>& batch, const BaselineCache<T>& c,
                       BaselineParams<T>* grads, const std::type_identity_t<Mat<T>>* dprediction) {
   const int nb = batch.size();
-  Mat<T> dpred = dprediction != nullptr ? *dprediction
-                                        : Mat<T>((T(2) * static_cast<T>(config.loss_scale) / static_cast<T>(nb)) *
-                                                 (c.prediction - batch.gold));
-  // Offset branch.
-  grads->offsets.noalias() += dpred * c.dir_probs.transpose();
-  Mat<T> ddir_probs = params.offsets.transpose() * dpred;
-  Mat<T> ddir_logits = Mat<T>::Zero(config.directions, nb);
-  SoftmaxBackward(c.dir_probs, ddir_probs, &ddir_logits);
   Mat<T> ddropped = Mat<T>::Zero(config.hidden, nb);
-  LinearBackward(params.direction, c.dropped, ddir_logits, &grads->direction, &ddropped);
-  // Reference branch: ref_b = world_b * p_b.
-  Mat<T> dblock_probs(config.slots, nb);
-  for (int b = 0; b < nb; ++b)
-    dblock_probs.col(b).noalias() =
-        batch.world.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).transpose() * dpred.col(b);
   Mat<T> dblock_logits = Mat<T>::Zero(config.slots, nb);
-  SoftmaxBackward(c.block_probs, dblock_probs, &dblock_logits);
+  Mat<T> dfeat;  // (P, slots*B) from the per-block offsets (PerBlockOffset)
+  if (config.objective == HeadObjective::kReferenceMixture) {
+    MixtureBackward(config, params, batch, c, grads, dprediction, &dblock_logits, &ddropped, &dfeat);
+  } else {
+    const Mat<T> dpred = dprediction != nullptr ? *dprediction
+                                                : Mat<T>((T(2) * static_cast<T>(config.loss_scale) / static_cast<T>(nb)) *
+                                                         (c.prediction - batch.gold));
+    // Offset branch.
+    grads->offsets.noalias() += dpred * c.dir_probs.transpose();
+    Mat<T> ddir_probs = params.offsets.transpose() * dpred;
+    Mat<T> ddir_logits = Mat<T>::Zero(config.directions, nb);
+    SoftmaxBackward(c.dir_probs, ddir_probs, &ddir_logits);
+    LinearBackward(params.direction, c.dropped, ddir_logits, &grads->direction, &ddropped);
+    // Reference branch: ref_b = world_b * p_b.
+    Mat<T> dblock_probs(config.slots, nb);
+    for (int b = 0; b < nb; ++b)
+      dblock_probs.col(b).noalias() =
+          batch.world.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).transpose() * dpred.col(b);
+    SoftmaxBackward(c.block_probs, dblock_probs, &dblock_logits);
+  }
   if (config.board_features > 0) {
     Mat<T> dquery(config.board_features, nb);
-    Mat<T> dfeat(config.board_features, static_cast<Eigen::Index>(config.slots) * nb);
+    if (dfeat.size() == 0) dfeat.setZero(config.board_features, static_cast<Eigen::Index>(config.slots) * nb);
     for (int b = 0; b < nb; ++b) {
       const auto f = c.feat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots);
       dquery.col(b).noalias() = f * dblock_logits.col(b);
-      dfeat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).noalias() =
+      dfeat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).noalias() +=
           c.query.col(b) * dblock_logits.col(b).transpose();
     }
     Mat<T> dfeat_pre = Mat<T>::Zero(dfeat.rows(), dfeat.cols());
@@ -196,10 +325,37 @@ template void BaselineBackward(const BaselineConfig&, const BaselineParams<doubl
                                const BaselineBatch<double>&, const BaselineCache<double>&,
                                BaselineParams<double>*, const MatD*);
 
-Eigen::MatrixXf BlockFeatures(const World& w, int slots) {
-  Eigen::MatrixXf f = Eigen::MatrixXf::Zero(kBlockFeatureDim, slots);
+namespace {
+
+// Groups sorted coordinates into lines (rows or columns): values within half a block of the
+// line's first member share it. Returns each block's line index and the number of lines.
+std::vector<int> Lines(const std::vector<double>& v, int* count) {
+  const int n = static_cast<int>(v.size());
+  std::vector<int> order(static_cast<size_t>(n)), line(static_cast<size_t>(n), 0);
+  for (int k = 0; k < n; ++k) order[static_cast<size_t>(k)] = k;
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return v[static_cast<size_t>(a)] < v[static_cast<size_t>(b)]; });
+  int current = -1;
+  double start = 0.0;
+  for (int k : order) {
+    const double x = v[static_cast<size_t>(k)];
+    if (current < 0 || x - start >= kBlockSide / 2) {
+      ++current;
+      start = x;
+    }
+    line[static_cast<size_t>(k)] = current;
+  }
+  *count = current + 1;
+  return line;
+}
+
+}  // namespace
+
+Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
+  Eigen::MatrixXf f = Eigen::MatrixXf::Zero(BlockFeatureDim(set), slots);
   const int n = w.num_blocks;
   const double s = kBlockSide;
+  std::vector<int> stack_of(static_cast<size_t>(n));
+  int tallest = 0;
   for (int k = 0; k < n; ++k) {
     const Eigen::Vector3d p = w.xyz.col(k);
     int above = 0, stack = 0, left = 0, below_z = 0, row = 0, column = 0;
@@ -227,8 +383,117 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots) {
     f(7, k) = static_cast<float>(row / 10.0);
     f(8, k) = static_cast<float>(column / 10.0);
     f(9, k) = 1.0f;
+    stack_of[static_cast<size_t>(k)] = stack + 1;
+    tallest = std::max(tallest, stack + 1);
+  }
+  if (set == BlockFeatureSet::kBasic || n == 0) return f;
+  // Relational features. Rows are lines of equal z, columns lines of equal x (stacks share both).
+  std::vector<double> xs(static_cast<size_t>(n)), zs(static_cast<size_t>(n));
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (int k = 0; k < n; ++k) {
+    xs[static_cast<size_t>(k)] = w.xyz(0, k);
+    zs[static_cast<size_t>(k)] = w.xyz(2, k);
+    centroid += w.xyz.col(k);
+  }
+  centroid /= n;
+  int rows = 0, columns = 0;
+  const std::vector<int> row_of = Lines(zs, &rows), column_of = Lines(xs, &columns);
+  auto rank = [](int i, int count) { return count > 1 ? static_cast<float>(i) / static_cast<float>(count - 1) : 0.5f; };
+  // Each stack counts once along a row or column: through its first block.
+  std::vector<int> first_of_stack(static_cast<size_t>(n));
+  for (int k = 0; k < n; ++k) {
+    first_of_stack[static_cast<size_t>(k)] = k;
+    for (int j = 0; j < k; ++j)
+      if (std::abs(w.xyz(0, j) - w.xyz(0, k)) < s / 2 && std::abs(w.xyz(2, j) - w.xyz(2, k)) < s / 2) {
+        first_of_stack[static_cast<size_t>(k)] = j;
+        break;
+      }
+  }
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector3d p = w.xyz.col(k);
+    const int r = row_of[static_cast<size_t>(k)], c = column_of[static_cast<size_t>(k)];
+    // Place along its row (by x) and its column (by z), counting one per other stack.
+    int row_before = 0, row_after = 0, col_before = 0, col_after = 0;
+    bool touch_left = false, touch_right = false, touch_back = false, touch_front = false;
+    double nearest = 10.0;
+    for (int j = 0; j < n; ++j) {
+      if (j == k) continue;
+      const Eigen::Vector3d q = w.xyz.col(j);
+      const double dx = q.x() - p.x(), dz = q.z() - p.z();
+      const bool same_stack = std::abs(dx) < s / 2 && std::abs(dz) < s / 2;
+      const bool counts = !same_stack && first_of_stack[static_cast<size_t>(j)] == j;
+      if (row_of[static_cast<size_t>(j)] == r && counts) (dx < 0 ? row_before : row_after) += 1;
+      if (column_of[static_cast<size_t>(j)] == c && counts) (dz < 0 ? col_before : col_after) += 1;
+      // Touching: a neighbour next to it within half a block sideways and at most 1.5 blocks away.
+      if (std::abs(dz) < s / 2 && std::abs(dx) >= s / 2 && std::abs(dx) < 1.5 * s) (dx < 0 ? touch_left : touch_right) = true;
+      if (std::abs(dx) < s / 2 && std::abs(dz) >= s / 2 && std::abs(dz) < 1.5 * s) (dz < 0 ? touch_back : touch_front) = true;
+      if (!same_stack) nearest = std::min(nearest, std::hypot(dx, dz));
+    }
+    const int in_row = row_before + row_after, in_col = col_before + col_after;
+    f(10, k) = rank(r, rows);                                   // 0 = bottom row (small z), 1 = top row
+    f(11, k) = r == 0 ? 1.0f : 0.0f;                            // in the bottom row
+    f(12, k) = r == rows - 1 ? 1.0f : 0.0f;                     // in the top row
+    f(13, k) = rank(c, columns);                                // 0 = leftmost column, 1 = rightmost
+    f(14, k) = c == 0 ? 1.0f : 0.0f;
+    f(15, k) = c == columns - 1 ? 1.0f : 0.0f;
+    f(16, k) = in_row > 0 ? static_cast<float>(row_before) / static_cast<float>(in_row) : 0.5f;  // place in its row
+    f(17, k) = in_row > 0 && row_before == 0 ? 1.0f : 0.0f;     // first (leftmost) of a row of several
+    f(18, k) = in_row > 0 && row_after == 0 ? 1.0f : 0.0f;      // last (rightmost) of a row of several
+    f(19, k) = in_col > 0 ? static_cast<float>(col_before) / static_cast<float>(in_col) : 0.5f;  // place in its column
+    f(20, k) = in_col > 0 && col_before == 0 ? 1.0f : 0.0f;     // lowest of a column of several
+    f(21, k) = in_col > 0 && col_after == 0 ? 1.0f : 0.0f;      // highest of a column of several
+    f(22, k) = touch_left ? 1.0f : 0.0f;
+    f(23, k) = touch_right ? 1.0f : 0.0f;
+    f(24, k) = touch_back ? 1.0f : 0.0f;
+    f(25, k) = touch_front ? 1.0f : 0.0f;
+    f(26, k) = static_cast<float>(std::hypot(p.x(), p.z()) / 0.8);                              // from the board centre
+    f(27, k) = static_cast<float>(std::hypot(p.x() - centroid.x(), p.z() - centroid.z()) / 0.8);  // from the blocks' centre
+    f(28, k) = static_cast<float>(std::min(nearest, 1.6) / 0.8);                                   // to its nearest other stack
+    f(29, k) = stack_of[static_cast<size_t>(k)] == tallest && tallest > 1 ? 1.0f : 0.0f;            // in the tallest stack
+    // Along the diagonals x + z (towards the upper right) and x - z (towards the lower right).
+    int below_sum = 0, above_sum = 0, below_diff = 0, above_diff = 0;
+    for (int j = 0; j < n; ++j) {
+      if (j == k || first_of_stack[static_cast<size_t>(j)] != j) continue;
+      if (std::abs(w.xyz(0, j) - p.x()) < s / 2 && std::abs(w.xyz(2, j) - p.z()) < s / 2) continue;
+      const double sum = w.xyz(0, j) + w.xyz(2, j) - p.x() - p.z(), diff = w.xyz(0, j) - w.xyz(2, j) - p.x() + p.z();
+      (sum < 0 ? below_sum : above_sum) += 1;
+      (diff < 0 ? below_diff : above_diff) += 1;
+    }
+    const float others = static_cast<float>(std::max(1, below_sum + above_sum));
+    f(30, k) = static_cast<float>(below_sum) / others;
+    f(31, k) = above_sum == 0 ? 1.0f : 0.0f;  // the most upper-right stack
+    f(32, k) = below_sum == 0 ? 1.0f : 0.0f;  // the most lower-left
+    f(33, k) = static_cast<float>(below_diff) / others;
+    f(34, k) = above_diff == 0 ? 1.0f : 0.0f;  // the most lower-right
+    f(35, k) = below_diff == 0 ? 1.0f : 0.0f;  // the most upper-left
   }
   return f;
+}
+
+const char* HeadObjectiveName(HeadObjective o) {
+  return o == HeadObjective::kRegression ? "regression" : "reference_mixture";
+}
+
+HeadObjective ParseHeadObjective(const std::string& name) {
+  for (const auto o : {HeadObjective::kRegression, HeadObjective::kReferenceMixture})
+    if (name == HeadObjectiveName(o)) return o;
+  throw std::invalid_argument("head objective '" + name + "' (regression or reference_mixture)");
+}
+
+const char* MixtureReadoutName(MixtureReadout r) { return r == MixtureReadout::kMode ? "mode" : "mean"; }
+
+MixtureReadout ParseMixtureReadout(const std::string& name) {
+  for (const auto r : {MixtureReadout::kMode, MixtureReadout::kMean})
+    if (name == MixtureReadoutName(r)) return r;
+  throw std::invalid_argument("mixture readout '" + name + "' (mode or mean)");
+}
+
+const char* BlockFeatureSetName(BlockFeatureSet s) { return s == BlockFeatureSet::kBasic ? "basic" : "relational"; }
+
+BlockFeatureSet ParseBlockFeatureSet(const std::string& name) {
+  for (const auto s : {BlockFeatureSet::kBasic, BlockFeatureSet::kRelational})
+    if (name == BlockFeatureSetName(s)) return s;
+  throw std::invalid_argument("block features '" + name + "' (basic or relational)");
 }
 
 const char* AdviceProtocolName(AdviceProtocol p) {
@@ -271,7 +536,7 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
     batch.slot_mask.setZero(slots, nb);
   }
   batch.gold.resize(3, nb);
-  batch.features.resize(kBlockFeatureDim, slots * nb);
+  batch.features.resize(config.FeatureDim(), slots * nb);
   for (Eigen::Index b = 0; b < nb; ++b) {
     const Example& ex = *examples[b];
     auto ids = vocabulary.Encode(Tokenize(ex.instruction));
@@ -281,15 +546,32 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
     if (ex.world.num_blocks < 1 || ex.world.num_blocks > slots)
       throw std::invalid_argument("world has " + std::to_string(ex.world.num_blocks) + " blocks; model has " +
                                   std::to_string(slots) + " slots");
+    const Eigen::MatrixXf features = BlockFeatures(ex.world, slots, config.features);
     for (int k = 0; k < ex.world.num_blocks; ++k) {
       batch.world.col(b * slots + k) = ex.world.xyz.col(k).cast<float>();
-      batch.slot_mask(k, b) = 1.0f;
+      batch.slot_mask(k, b) = config.liftable_only && features(3, k) == 0.0f ? 0.0f : 1.0f;  // (3: top of its stack)
     }
     batch.gold.col(b) = Gold(ex, predicts).cast<float>();
-    batch.features.middleCols(b * slots, slots) = BlockFeatures(ex.world, slots);
+    batch.features.middleCols(b * slots, slots) = features;
   }
   return batch;
 }
+
+namespace {
+
+// The offset part of example b's prediction: of its chosen block for the reference mixture.
+Eigen::Vector3d BreakdownOffset(const BaselineConfig& config, const BaselineCache<float>& c, const BaselineBatch<float>& batch,
+                                int b, const MatF& offsets) {
+  if (config.objective != HeadObjective::kReferenceMixture) return (offsets * c.dir_probs.col(b)).cast<double>();
+  if (config.readout == MixtureReadout::kMean) {  // prediction - the reference sum_k p_k w_k
+    const auto S = config.slots;
+    return (c.prediction.col(b) - batch.world.middleCols(static_cast<Eigen::Index>(b) * S, S) * c.block_probs.col(b)).cast<double>();
+  }
+  const auto j = static_cast<Eigen::Index>(b) * config.slots + c.chosen[static_cast<size_t>(b)];
+  return (c.proposals.col(j) - batch.world.col(j)).cast<double>();
+}
+
+}  // namespace
 
 BaselinePredictor::BaselinePredictor(const BaselineModel& model, int threads) : model_(model), threads_(threads) {
   if (threads < 1) throw std::invalid_argument("predictor threads " + std::to_string(threads) + " (>= 1 expected)");
@@ -335,7 +617,7 @@ void BaselinePredictor::Run(const std::vector<const Example*>& examples, const D
     if (breakdowns != nullptr)
       for (Eigen::Index b = 0; b < static_cast<Eigen::Index>(chunk.size()); ++b)
         breakdowns->push_back({cache.prediction.col(b).cast<double>(), cache.block_probs.col(b).cast<double>(),
-                               (model_.params.offsets * cache.dir_probs.col(b)).cast<double>()});
+                               BreakdownOffset(model_.config, cache, batch, static_cast<int>(b), model_.params.offsets)});
   }
 }
 

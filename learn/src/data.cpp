@@ -1,7 +1,10 @@
 #include "blocks/learn/data.h"
 
+#include "blocks/learn/tokenizer.h"
+
 #include <zlib.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <nlohmann/json.hpp>
@@ -225,6 +228,66 @@ fs::path FindDataDir(const std::optional<fs::path>& flag) {
   for (const auto& [label, dir] : tried) msg += " " + dir.string() + " (" + label + ")";
   msg += ". Pass --data DIR or run tools/fetch_data.sh data";
   throw std::runtime_error(msg);
+}
+
+namespace {
+
+const std::pair<const char*, const char*> kMirrorWords[] = {
+    {"left", "right"},           {"leftmost", "rightmost"},   {"lefthand", "righthand"},
+    {"lefts", "rights"},         {"east", "west"},             {"eastern", "western"},
+    {"easternmost", "westernmost"}, {"eastward", "westward"},  {"northeast", "northwest"},
+    {"southeast", "southwest"},  {"northeastern", "northwestern"}, {"southeastern", "southwestern"},
+    {"southeasternmost", "southwesternmost"}, {"northeasternmost", "northwesternmost"},
+    {"clockwise", "counterclockwise"}};
+
+// After "right", these words mean "directly" ("right next to", "right above it").
+bool RightMeansDirectly(const std::string& next) {
+  static const char* const kWords[] = {"next", "above", "below", "beside", "on", "in", "at", "behind", "under",
+                                       "over", "between", "by", "up", "down", "there", "here", "against", "into",
+                                       "onto", "atop", "alongside", "beneath", "near", "where", "after", "before",
+                                       "underneath", "across", "along", "adjacent"};
+  for (const char* w : kWords)
+    if (next == w) return true;
+  return false;
+}
+
+}  // namespace
+
+std::string MirrorInstruction(const std::string& instruction) {
+  const std::vector<std::string> tokens = Tokenize(instruction);
+  std::string out;
+  for (size_t i = 0; i < tokens.size(); ++i) {
+    std::string t = tokens[i];  // (Tokenize splits hyphens off: "lower-left" is three tokens)
+    const bool directly = t == "right" && i + 1 < tokens.size() && RightMeansDirectly(tokens[i + 1]);
+    if (!directly)
+      for (const auto& [a, b] : kMirrorWords)
+        if (t == a || t == b) {
+          t = t == a ? b : a;
+          break;
+        }
+    if (!out.empty()) out += ' ';
+    out += t;
+  }
+  return out;
+}
+
+Example MirrorExample(const Example& ex) {
+  Example m = ex;
+  for (int k = 0; k < m.world.num_blocks; ++k) m.world.xyz(0, k) = -m.world.xyz(0, k);
+  m.source.x() = -m.source.x();
+  m.target.x() = -m.target.x();
+  m.instruction = MirrorInstruction(ex.instruction);
+  m.task = ex.task + " (mirrored)";
+  return m;
+}
+
+Split WithMirroredMoves(const Split& split) {
+  Split out = split;
+  out.name = split.name + "+mirrored";
+  const int n = static_cast<int>(split.examples.size());
+  for (const auto& ex : split.examples) out.examples.push_back(MirrorExample(ex));
+  for (const auto& [b, e] : split.moves) out.moves.emplace_back(b + n, e + n);
+  return out;
 }
 
 }  // namespace blocks::learn

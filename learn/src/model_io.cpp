@@ -198,10 +198,20 @@ TensorFile ParseTensorFile(const std::string& bytes, const fs::path& path) {
 namespace {
 
 json ConfigJson(const BaselineConfig& c) {
-  return {{"vocab", c.vocab},     {"embed", c.embed},           {"hidden", c.hidden},
+  json j = {{"vocab", c.vocab},     {"embed", c.embed},           {"hidden", c.hidden},
           {"slots", c.slots},     {"directions", c.directions}, {"dropout", c.dropout},
           {"embed_init", c.embed_init}, {"board_features", c.board_features}, {"advice_dim", c.advice_dim},
           {"absent_slots", AbsentSlotsName(c.absent_slots)}, {"loss_scale", c.loss_scale}};
+  // Only when not the defaults, so the fingerprints of models written before them stay the same.
+  if (c.objective != HeadObjective::kRegression) {
+    j["objective"] = HeadObjectiveName(c.objective);
+    j["mixture_sigma"] = c.mixture_sigma;
+    j["offset"] = c.offset;
+    j["readout"] = MixtureReadoutName(c.readout);
+    j["liftable_only"] = c.liftable_only;
+  }
+  if (c.features != BlockFeatureSet::kBasic) j["features"] = BlockFeatureSetName(c.features);
+  return j;
 }
 
 BaselineConfig ConfigFromJson(const json& j) {
@@ -219,6 +229,15 @@ BaselineConfig ConfigFromJson(const json& j) {
   c.absent_slots = ParseAbsentSlots(j.value("absent_slots", std::string("masked")));
   c.loss_scale = j.value("loss_scale", 1.0);
   if (!(c.loss_scale > 0 && c.loss_scale <= 100)) throw std::runtime_error("loss_scale out of range");
+  c.objective = ParseHeadObjective(j.value("objective", std::string("regression")));
+  c.mixture_sigma = j.value("mixture_sigma", 1.0);
+  if (!(c.mixture_sigma > 0 && c.mixture_sigma <= 100)) throw std::runtime_error("mixture_sigma out of range");
+  c.offset = j.value("offset", true);
+  c.readout = ParseMixtureReadout(j.value("readout", std::string("mode")));
+  c.liftable_only = j.value("liftable_only", false);
+  c.features = ParseBlockFeatureSet(j.value("features", std::string("basic")));
+  if (c.objective == HeadObjective::kReferenceMixture && c.absent_slots != AbsentSlots::kMasked)
+    throw std::runtime_error("a reference mixture over padded slots");
   if (!(c.dropout >= 0 && c.dropout < 1) || !std::isfinite(c.embed_init)) throw std::runtime_error("dropout or embed_init out of range");
   return c;
 }
@@ -315,9 +334,13 @@ uint32_t ModelFingerprint(const BaselineModel& model) {
   return TensorsFingerprint(p.List(), static_cast<uint32_t>(crc));
 }
 
+const char* ModelKind(const BaselineConfig& config) {
+  return config.objective == HeadObjective::kReferenceMixture ? kAutoModelKind : kBaselineModelKind;
+}
+
 void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {
   TensorFile f;
-  f.kind = "baseline-model";
+  f.kind = ModelKind(model.config);
   f.metadata = json{{"name", model.name},
                     {"predicts", QuantityName(model.predicts)},
                     {"config", ConfigJson(model.config)},
@@ -335,14 +358,16 @@ void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {
 BaselineModel LoadBaselineModel(const fs::path& path) { return BaselineModelFromFile(ReadTensorFile(path), path); }
 
 BaselineModel BaselineModelFromFile(const TensorFile& f, const fs::path& path) {
-  if (f.kind != "baseline-model")
-    throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a baseline model");
+  if (f.kind != kBaselineModelKind && f.kind != kAutoModelKind)
+    throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a baseline or auto model");
   BaselineModel m;
   try {
     const json meta = json::parse(f.metadata);
     m.name = meta.at("name").get<std::string>();
     m.predicts = ParseQuantity(meta.at("predicts").get<std::string>());
     m.config = ConfigFromJson(meta.at("config"));
+    if (f.kind != ModelKind(m.config))
+      throw std::runtime_error("a '" + f.kind + "' with the configuration of a '" + ModelKind(m.config) + "'");
     m.epoch = meta.at("epoch").get<int>();
     m.dev_mean = meta.at("dev_mean").get<double>();
     m.advice = ParseAdviceProtocol(meta.value("advice", "none"));

@@ -69,6 +69,12 @@ struct Trainer {
     model.name = c.name;
     model.predicts = predicts;
     model.config = c.model;
+    if (c.auto_model) {
+      MakeAuto(&model.config, p == Quantity::kSource);
+      model.config.mixture_sigma = p == Quantity::kSource ? c.source_sigma : c.target_sigma;
+      model.config.features = c.auto_features;
+      model.config.readout = p == Quantity::kSource ? c.source_readout : c.target_readout;
+    }
     model.config.vocab = vocab.size();
     model.config.advice_dim = c.advice != nullptr ? c.advice->advice_dim() : 0;
     model.vocabulary = vocab;
@@ -167,6 +173,13 @@ struct Trainer {
         }
         batch_ptr = &advised;
       }
+      if (config.word_dropout > 0) {
+        if (batch_ptr != &advised) advised = *batch_ptr;
+        for (auto& seq : advised.tokens)
+          for (int& id : seq)
+            if (rng.Uniform() < config.word_dropout) id = Vocabulary::kUnknown;
+        batch_ptr = &advised;
+      }
       const auto& batch = *batch_ptr;
       const MatF mask = SampleDropoutMask<float>(model.config.hidden, batch.size(), model.config.dropout, &rng);
       ZeroAll(glist);
@@ -204,7 +217,17 @@ struct Trainer {
     // Only when not the defaults: checkpoints written before these options stay resumable.
     if (model.config.absent_slots != AbsentSlots::kMasked) id["absent_slots"] = AbsentSlotsName(model.config.absent_slots);
     if (model.config.loss_scale != 1.0) id["loss_scale"] = model.config.loss_scale;
+    if (model.config.objective != HeadObjective::kRegression) {
+      id["objective"] = HeadObjectiveName(model.config.objective);
+      id["mixture_sigma"] = model.config.mixture_sigma;
+      id["offset"] = model.config.offset;
+      id["readout"] = MixtureReadoutName(model.config.readout);
+      id["liftable_only"] = model.config.liftable_only;
+    }
+    if (model.config.features != BlockFeatureSet::kBasic) id["features"] = BlockFeatureSetName(model.config.features);
     if (config.advise_when_wrong) id["advise_when_wrong"] = true;
+    if (config.mirror) id["mirror"] = true;
+    if (config.word_dropout > 0) id["word_dropout"] = config.word_dropout;
     if (config.centred_squares) {
       id["centred_squares"] = true;
       id["square_jitter"] = config.square_jitter;
@@ -248,7 +271,8 @@ void TrainOne(const TrainConfig& config, Quantity predicts, const Vocabulary& vo
               const Split& train, const Split& dev, const fs::path& out_dir, const ProgressFn& progress,
               std::mutex* progress_mutex, std::vector<EpochRecord>* history, int* best_epoch) {
   Trainer tr(config, predicts, vocab);
-  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config, config.max_train_moves);
+  const auto batches = EncodeMoves(vocab, config.mirror ? WithMirroredMoves(train) : train, predicts, tr.model.config,
+                                   config.max_train_moves);
   const fs::path ckpt = ModelDir(out_dir).Checkpoint(predicts);
   const fs::path best_path = ModelDir(out_dir).Model(predicts);
   tr.LoadCheckpoint(ckpt);
@@ -343,7 +367,8 @@ std::vector<double> TrainBaselineInMemory(const TrainConfig& config, Quantity pr
                                           const Split& train, BaselineModel* model) {
   const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
   Trainer tr(config, predicts, vocab);
-  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config, config.max_train_moves);
+  const auto batches = EncodeMoves(vocab, config.mirror ? WithMirroredMoves(train) : train, predicts, tr.model.config,
+                                   config.max_train_moves);
   std::vector<double> losses;
   for (int epoch = 1; epoch <= config.epochs; ++epoch) losses.push_back(tr.RunEpoch(batches, epoch));
   if (model != nullptr) *model = tr.model;

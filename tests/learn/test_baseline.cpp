@@ -28,7 +28,7 @@ BaselineBatch<double> TinyBatch(const BaselineConfig& c, Rng* rng) {
   b.slot_mask = MatD::Ones(c.slots, nb);
   b.slot_mask.bottomRows(2).setZero();  // two padded slots per example
   b.gold = RandomMat(3, nb, rng, 0.8);
-  b.features = RandomMat(kBlockFeatureDim, c.slots * nb, rng);
+  b.features = RandomMat(c.FeatureDim(), c.slots * nb, rng);
   return b;
 }
 
@@ -87,6 +87,119 @@ TEST(BaselineGradBiskPadding, WholeModelMatchesFiniteDifferences) {
     BaselineCache<double> cc;
     return BaselineForward(c, p, batch, &mask, &cc);
   });
+}
+
+// The no-person model's reference mixture (random upstream gradient instead of the loss; the head:
+// 0 the source, no offset; 1 the target with per-block offsets; 2 a shared offset, no board features).
+// 3 the target read out by the mixture's mean.
+class AutoGrad : public ::testing::TestWithParam<std::tuple<bool, int>> {};
+
+TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
+  const bool random_upstream = std::get<0>(GetParam());
+  const int head = std::get<1>(GetParam());
+  BaselineConfig c = TinyConfig();
+  c.board_features = 4;
+  MakeAuto(&c, head == 0);
+  c.mixture_sigma = 2.0;  // soft responsibilities at the tiny boards' distances
+  if (head == 2) c.board_features = 0;
+  if (head == 3) c.readout = MixtureReadout::kMean;
+  Rng rng(31 + head);
+  BaselineParams<double> p, g;
+  p.Init(c, &rng);
+  p.lstm.wx *= 2.0;
+  if (c.PerBlockOffset()) p.block_direction *= 3.0;
+  g.Resize(c);
+  auto batch = TinyBatch(c, &rng);
+  batch.gold.col(0) = batch.world.col(1);  // one gold exactly on a block, as every source is
+  const MatD mask = SampleDropoutMask<double>(c.hidden, batch.size(), 0.3, &rng);
+  const MatD up = RandomMat(3, batch.size(), &rng);
+  BaselineCache<double> cache;
+  BaselineForward(c, p, batch, &mask, &cache);
+  EXPECT_EQ(c.PerBlockOffset(), head == 1 || head == 3);
+  BaselineBackward(c, p, batch, cache, &g, random_upstream ? &up : nullptr);
+  ExpectGradientsMatch(p.List(), g.List(), [&] {
+    BaselineCache<double> cc;
+    const double loss = BaselineForward(c, p, batch, &mask, &cc);
+    return random_upstream ? (cc.prediction.array() * up.array()).sum() : loss;
+  });
+}
+INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3)));
+
+TEST(Auto, SourceLossIsTheCrossEntropyOfTheGoldBlockAndPredictsTheLikeliestBlock) {
+  BaselineConfig c = TinyConfig();
+  c.board_features = 4;
+  MakeAuto(&c, true);
+  Rng rng(41);
+  BaselineParams<double> p;
+  p.Init(c, &rng);
+  auto batch = TinyBatch(c, &rng);
+  for (int b = 0; b < batch.size(); ++b)
+    for (int k = 0; k < 4; ++k) batch.world.col(b * c.slots + k) << 0.4 * k - 0.6, 0.0762, 0.3 * b;  // 2.6 blocks apart
+  batch.gold = batch.world(Eigen::all, std::vector<int>{2, c.slots + 0, 2 * c.slots + 3});  // gold blocks 2, 0, 3
+  BaselineCache<double> cache;
+  const double loss = BaselineForward(c, p, batch, nullptr, &cache);
+  double ce = 0;
+  const int gold[] = {2, 0, 3};
+  for (int b = 0; b < batch.size(); ++b) {
+    ce -= std::log(cache.block_probs(gold[b], b));
+    int best = 0;
+    for (int k = 1; k < 4; ++k)
+      if (cache.block_probs(k, b) > cache.block_probs(best, b)) best = k;
+    EXPECT_EQ(cache.chosen[static_cast<size_t>(b)], best);
+    EXPECT_EQ(cache.prediction.col(b), batch.world.col(b * c.slots + best)) << "no offset: exactly the block";
+    EXPECT_EQ(cache.block_probs(4, b) + cache.block_probs(5, b), 0.0) << "absent slots";
+  }
+  EXPECT_NEAR(loss, ce / batch.size(), 1e-9) << "the other blocks are 2.6 blocks = 10 sigma away";
+}
+
+TEST(Auto, PaddedSlotsAreRefused) {
+  BaselineConfig c = TinyConfig();
+  MakeAuto(&c, false);
+  c.absent_slots = AbsentSlots::kBiskPadding;
+  BaselineParams<double> p;
+  Rng rng(1);
+  EXPECT_THROW(p.Init(c, &rng), std::invalid_argument);
+}
+
+TEST(BlockFeatures, RelationalDescribeRowsColumnsNeighboursAndStacks) {
+  // Bottom row (z = -0.5): blocks 0, 1, 2 left to right, 1 and 2 touching; block 3 on block 2;
+  // top row (z = 0.5): block 4 alone.
+  World w;
+  w.num_blocks = 5;
+  const double s = kBlockSide, y = s / 2;
+  w.xyz.col(0) << -0.6, y, -0.5;
+  w.xyz.col(1) << 0.0, y, -0.5;
+  w.xyz.col(2) << s, y, -0.5;
+  w.xyz.col(3) << s, y + s, -0.5;
+  w.xyz.col(4) << 0.3, y, 0.5;
+  const Eigen::MatrixXf f = BlockFeatures(w, 6, BlockFeatureSet::kRelational);
+  ASSERT_EQ(f.rows(), kRelationalFeatureDim);
+  EXPECT_EQ(f.topRows(kBlockFeatureDim), BlockFeatures(w, 6)) << "the basic features come first";
+  for (int k : {0, 1, 2, 3}) {
+    EXPECT_EQ(f(10, k), 0.0f) << "block " << k << " is in the bottom row";
+    EXPECT_EQ(f(11, k), 1.0f);
+    EXPECT_EQ(f(12, k), 0.0f);
+  }
+  EXPECT_EQ(f(10, 4), 1.0f);
+  EXPECT_EQ(f(12, 4), 1.0f) << "top row";
+  EXPECT_EQ(f(17, 0), 1.0f) << "block 0 is the first of its row";
+  EXPECT_EQ(f(18, 0), 0.0f);
+  EXPECT_EQ(f(18, 2), 1.0f) << "block 2 is the last of its row (block 3 is on it, not beside it)";
+  EXPECT_EQ(f(18, 3), 1.0f);
+  EXPECT_EQ(f(16, 1), 0.5f) << "block 1 is in the middle of its row";
+  EXPECT_EQ(f(17, 4) + f(18, 4), 0.0f) << "alone in its row: neither first nor last";
+  EXPECT_EQ(f(23, 1), 1.0f) << "block 2 touches block 1 on the right";
+  EXPECT_EQ(f(22, 2), 1.0f);
+  EXPECT_EQ(f(22, 1) + f(22, 0) + f(23, 0), 0.0f) << "block 0 is 4 blocks from block 1";
+  EXPECT_EQ(f(14, 0), 1.0f) << "leftmost column";
+  EXPECT_EQ(f(15, 4), 1.0f) << "block 4 (x = 0.3) is the rightmost column";
+  EXPECT_EQ(f(15, 2), 0.0f);
+  EXPECT_EQ(f(13, 2), f(13, 3)) << "a stack is one column";
+  EXPECT_EQ(f(29, 2), 1.0f) << "in the tallest stack";
+  EXPECT_EQ(f(29, 3), 1.0f);
+  EXPECT_EQ(f(29, 0), 0.0f);
+  EXPECT_NEAR(f(28, 1), s / 0.8, 1e-6) << "nearest other stack one block away";
+  EXPECT_EQ(f.col(5).norm(), 0.0f) << "empty slot";
 }
 
 TEST(Baseline, BiskPaddingFillsAbsentSlotsWithMinusOneAndWeighsThem) {

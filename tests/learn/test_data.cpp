@@ -163,6 +163,38 @@ TEST(Data, ATruncatedGzipSplitIsAnErrorNamingTheFile) {
   fs::remove(cut);
 }
 
+TEST(Mirror, SwapsLeftAndRightWordsButNotRightMeaningDirectly) {
+  EXPECT_EQ(MirrorInstruction("Move the leftmost block to the right of the stack."),
+            "move the rightmost block to the left of the stack .");
+  EXPECT_EQ(MirrorInstruction("Put it right next to the NorthEast block, left side"),
+            "put it right next to the northwest block , right side");
+  EXPECT_EQ(MirrorInstruction("the top row"), "the top row") << "no left or right word";
+  EXPECT_EQ(MirrorInstruction("the lower-left corner"), "the lower - right corner");
+  const std::string s = "Slide the lower-left block's twin right, then left.";
+  EXPECT_EQ(Tokenize(MirrorInstruction(MirrorInstruction(s))), Tokenize(s)) << "mirroring twice is the identity";
+}
+
+TEST(Mirror, ABoardMirrorsInXAndTheSplitHoldsEveryMoveTwice) {
+  const Split dev = LoadSplit(DataDir(), "dev");
+  const Split both = WithMirroredMoves(dev);
+  ASSERT_EQ(both.examples.size(), 2 * dev.examples.size());
+  ASSERT_EQ(both.moves.size(), 2 * dev.moves.size());
+  const size_t n = dev.examples.size();
+  for (size_t i = 0; i < n; i += 37) {
+    const Example& a = dev.examples[i];
+    const Example& m = both.examples[n + i];
+    EXPECT_EQ(m.world.num_blocks, a.world.num_blocks);
+    for (int k = 0; k < a.world.num_blocks; ++k) {
+      EXPECT_EQ(m.world.xyz(0, k), -a.world.xyz(0, k));
+      EXPECT_EQ(m.world.xyz.col(k).tail<2>(), a.world.xyz.col(k).tail<2>());
+    }
+    EXPECT_EQ(m.source, Eigen::Vector3d(-a.source.x(), a.source.y(), a.source.z()));
+    EXPECT_EQ(m.target, Eigen::Vector3d(-a.target.x(), a.target.y(), a.target.z()));
+    EXPECT_EQ(m.instruction, MirrorInstruction(a.instruction));
+  }
+  EXPECT_EQ(both.moves[dev.moves.size()].first, static_cast<int>(n)) << "the mirrored moves follow the originals";
+}
+
 TEST(DataDir, MissingDirectoryGivesAClearError) {
   try {
     FindDataDir(fs::path("/nonexistent/blocks"));

@@ -62,6 +62,37 @@ TEST_F(ModelFile, RoundTripsExactly) {
   for (const auto& e : fs::directory_iterator(dir_)) EXPECT_EQ(e.path().filename(), "m.blkm") << "stray temp file";
 }
 
+TEST_F(ModelFile, AutoModelsRoundTripUnderTheirOwnKind) {
+  BaselineModel a = model_;
+  a.config.board_features = 5;
+  MakeAuto(&a.config, false);
+  a.config.mixture_sigma = 0.75;
+  Rng rng(4);
+  a.params.Init(a.config, &rng);
+  const fs::path path = dir_ / "auto.blkm";
+  SaveBaselineModel(path, a);
+  EXPECT_EQ(ReadTensorFile(path).kind, kAutoModelKind);
+  EXPECT_EQ(ReadTensorFile(path_).kind, kBaselineModelKind) << "the regression models keep theirs";
+  const BaselineModel m = LoadBaselineModel(path);
+  EXPECT_EQ(m.config.objective, HeadObjective::kReferenceMixture);
+  EXPECT_EQ(m.config.features, BlockFeatureSet::kRelational);
+  EXPECT_EQ(m.config.mixture_sigma, 0.75);
+  EXPECT_TRUE(m.config.offset);
+  EXPECT_EQ(m.params.block_direction, a.params.block_direction);
+  EXPECT_EQ(m.params.feature.w.cols(), kRelationalFeatureDim);
+  EXPECT_EQ(ModelFingerprint(m), ModelFingerprint(a));
+  // A file whose kind disagrees with its configuration (an edited header) is refused by name.
+  TensorFile f = ReadTensorFile(path);
+  f.kind = kBaselineModelKind;
+  try {
+    BaselineModelFromFile(f, path);
+    FAIL() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("auto.blkm"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("auto-model"), std::string::npos) << e.what();
+  }
+}
+
 TEST_F(ModelFile, TruncatedFileIsRejected) {
   const std::string b = Bytes();
   Put(b.substr(0, b.size() / 2));

@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 
 #include "../cli_run.h"
+#include "blocks/learn/model_io.h"
 #include "blocks/render/gif.h"
 #include "../data_dir.h"
 
@@ -218,6 +219,45 @@ TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
   fs::remove_all(m5);
 }
 
+
+// The no-person model end to end: trained by its recipe into files of its own kind, then run by
+// eval, episode, simulate and interactive from its directory.
+TEST(Cli, TheNoPersonModelTrainsAndRunsInEveryCommand) {
+  const fs::path models = Temp("auto_models"), ep = Temp("auto_episode"), sim = Temp("auto_sim"), images = Temp("auto_inter");
+  CliRun r = Blocks("train auto --epochs 2 --out " + models.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  for (const char* q : {"source", "target"}) {
+    const auto m = blocks::learn::LoadBaselineModel(models / (std::string(q) + ".blkm"));
+    EXPECT_EQ(m.name, "auto");
+    EXPECT_EQ(m.config.objective, blocks::learn::HeadObjective::kReferenceMixture) << q;
+    EXPECT_EQ(m.config.features, blocks::learn::BlockFeatureSet::kRelational) << q;
+    EXPECT_EQ(blocks::learn::ReadTensorFile(models / (std::string(q) + ".blkm")).kind, blocks::learn::kAutoModelKind);
+  }
+  const auto log = nlohmann::json::parse(std::ifstream(models / "train_log.json"));
+  EXPECT_EQ(log["source"]["history"].size(), 2u);
+  r = Blocks("eval --split dev --models " + models.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("auto ("), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("Tan & Bansal"), std::string::npos) << r.output;
+  r = Blocks("episode --models " + models.string() + " --split test --index 5 --size 128 --out " + ep.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto rec = nlohmann::json::parse(std::ifstream(ep / "episode.json"));
+  EXPECT_TRUE(rec["physics"]["settled"].get<bool>()) << rec.dump();
+  EXPECT_TRUE(rec["source"]["advice"].empty());
+  r = Blocks("simulate --split dev --shard 0/20 --models " + models.string() + " --out " + sim.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(CountLines(sim / "episodes.jsonl"), 18u);
+  const fs::path script = Temp("auto_script.txt");
+  std::ofstream(script) << "Move the top left block to the bottom right corner.\ngo\nquit\n";
+  r = Blocks("interactive --models " + models.string() + " --split dev --index 0 --out " + images.string() + DataFlag() + " < " +
+             script.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("executed: block"), std::string::npos) << r.output;
+  // A baseline-only option is refused by train auto (it has no faithful variant).
+  EXPECT_EQ(Blocks("train auto --board-features 0 --epochs 1 --out " + Temp("auto_bad").string() + DataFlag()).code, 2);
+  EXPECT_FALSE(fs::exists(Temp("auto_bad") / "source.blkm"));
+  for (const auto& d : {models, ep, sim, images, script}) fs::remove_all(d);
+}
 
 TEST(Cli, SimulateSurvivesCtrlCAndResumesWithoutLosingOrDuplicatingEpisodes) {
   const fs::path models = Temp("sim_models"), out = Temp("sim_out");

@@ -31,6 +31,37 @@ const char* AbsentSlotsName(AbsentSlots a);       // "masked", "bisk_padding" (m
 AbsentSlots ParseAbsentSlots(const std::string& name);  // throws std::invalid_argument
 inline constexpr double kBiskPaddingCoordinate = -1.0;
 
+// How a head turns its block softmax p into a prediction and a loss.
+//   kRegression: Bisk's: prediction = sum_k p_k w_k + offset, loss = loss_scale ||prediction - gold||^2.
+//   kReferenceMixture: this project's no-person model "auto": the instruction chooses one block k
+//     (its position w_k) and each block proposes w_k + o_k, o_k an offset from the instruction and
+//     that block's own features; loss = -log sum_k p_k N(gold; w_k + o_k, sigma^2 I), a mixture
+//     over references, so training needs no reference label (for the source, whose gold is a
+//     block and which has no offset, it is the cross-entropy of choosing that block); the
+//     prediction is the most probable block's proposal.
+enum class HeadObjective { kRegression, kReferenceMixture };
+// How a reference mixture is read at test time: kMode, the most probable block's proposal (best
+// when the choice is sure; the median's readout); kMean, the mixture's mean sum_k p_k (w_k + o_k)
+// (hedges between candidates; lower mean error when the choice is unsure). Chosen on dev.
+enum class MixtureReadout { kMode, kMean };
+const char* MixtureReadoutName(MixtureReadout r);            // "mode", "mean"
+MixtureReadout ParseMixtureReadout(const std::string& name);  // throws std::invalid_argument
+const char* HeadObjectiveName(HeadObjective o);          // "regression", "reference_mixture"
+HeadObjective ParseHeadObjective(const std::string& name);  // throws std::invalid_argument
+
+// Which board features describe each block (BlockFeatures).
+//   kBasic: the 10 of the board-aware M2-board.
+//   kRelational: those and the block's relations to the others -- its row's and column's rank on
+//     the board, its rank inside them and whether it ends them, which neighbours touch it, how far
+//     it is from the board's and the blocks' centre and from its nearest block, whether its stack
+//     is the tallest, its rank along the two diagonals and whether it ends them ("upper right").
+enum class BlockFeatureSet { kBasic, kRelational };
+const char* BlockFeatureSetName(BlockFeatureSet s);            // "basic", "relational"
+BlockFeatureSet ParseBlockFeatureSet(const std::string& name);  // throws std::invalid_argument
+inline constexpr int kBlockFeatureDim = 10;
+inline constexpr int kRelationalFeatureDim = 36;
+inline int BlockFeatureDim(BlockFeatureSet s) { return s == BlockFeatureSet::kBasic ? kBlockFeatureDim : kRelationalFeatureDim; }
+
 struct BaselineConfig {
   int vocab = 0;
   int embed = 256;
@@ -51,7 +82,31 @@ struct BaselineConfig {
   // The loss is loss_scale * ||prediction - gold||^2 (m^2), the mean over the batch. Bisk's Knet
   // quadloss is 1/2 of the squared norm, which changes when the gradient-norm clip acts.
   double loss_scale = 1.0;
+  HeadObjective objective = HeadObjective::kRegression;
+  double mixture_sigma = 1.0;  // block lengths: the mixture's standard deviation (kReferenceMixture)
+  bool offset = true;          // false: the prediction has no offset (the auto source model)
+  MixtureReadout readout = MixtureReadout::kMode;
+  // Only blocks at the top of their stack can be chosen (the auto source: a covered block cannot
+  // be lifted, and no corpus source is covered).
+  bool liftable_only = false;
+  BlockFeatureSet features = BlockFeatureSet::kBasic;
+  // kReferenceMixture with board features: each block's offset uses direction logits
+  // direction(h) + block_direction * feat_k, so "left of it" can depend on where the block is.
+  bool PerBlockOffset() const { return objective == HeadObjective::kReferenceMixture && offset && board_features > 0; }
+  int FeatureDim() const { return BlockFeatureDim(features); }
 };
+
+// The no-person model "auto" (issue 15) of this configuration: board-aware with the relational
+// features, a reference mixture per head; the source has no offset (it is a block).
+inline void MakeAuto(BaselineConfig* c, bool source) {
+  c->objective = HeadObjective::kReferenceMixture;
+  c->features = BlockFeatureSet::kRelational;
+  c->absent_slots = AbsentSlots::kMasked;
+  c->loss_scale = 1.0;
+  c->offset = !source;
+  c->mixture_sigma = source ? 0.25 : 1.0;
+  c->liftable_only = source;
+}
 
 // The faithful M2 exactly as Bisk's public code trains it: padded absent slots in an unmasked
 // softmax and the 1/2 quadloss.
@@ -60,11 +115,11 @@ inline void MakeBiskFaithful(BaselineConfig* c) {
   c->loss_scale = 0.5;
 }
 
-inline constexpr int kBlockFeatureDim = 10;
-// Per-slot board features (kBlockFeatureDim, slots), zero for empty slots: x/0.8, z/0.8, level
-// (0 = on the table), is the top of its stack, stack height/5, rank in x and in z among the blocks
-// (0..1), blocks in the same row and in the same column (/10), and a constant 1.
-Eigen::MatrixXf BlockFeatures(const World& world, int slots);
+// Per-slot board features (BlockFeatureDim(set), slots), zero for empty slots. kBasic: x/0.8,
+// z/0.8, level (0 = on the table), is the top of its stack, stack height/5, rank in x and in z
+// among the blocks (0..1), blocks in the same row and in the same column (/10), and a constant 1.
+// kRelational appends 20 (see BlockFeatureSet; the list is in baseline.cpp).
+Eigen::MatrixXf BlockFeatures(const World& world, int slots, BlockFeatureSet set = BlockFeatureSet::kBasic);
 
 template <typename T>
 struct BaselineParams {
@@ -73,9 +128,10 @@ struct BaselineParams {
   LinearParams<T> block;         // (slots, H)
   LinearParams<T> direction;     // (D, H)
   Mat<T> offsets;                // (3, D) m, no bias
-  LinearParams<T> feature;       // (P, kBlockFeatureDim), P = board_features (0 rows when off)
+  LinearParams<T> feature;       // (P, F), P = board_features (0 rows when off), F = FeatureDim()
   LinearParams<T> query;         // (P, H)
   LinearParams<T> advice;        // (H, A), A = advice_dim (0 columns when off)
+  Mat<T> block_direction;        // (D, P) per-block offset's direction logits, no bias (PerBlockOffset only)
   void Resize(const BaselineConfig& config);
   void Init(const BaselineConfig& config, Rng* rng);
   TensorList<T> List();  // every tensor, named
@@ -88,7 +144,7 @@ struct BaselineBatch {
   Mat<T> world;                          // (3, slots*B) m; example b is block b*slots..
   Mat<T> slot_mask;                      // (slots, B) 1 for a real block, 0 for padding
   Mat<T> gold;                           // (3, B) m
-  Mat<T> features;                       // (kBlockFeatureDim, slots*B), board-aware variant only
+  Mat<T> features;                       // (F, slots*B), board-aware variant only
   Mat<T> advice;                         // (A, B) advice features, advice model only
   std::vector<int> has_advice;           // (B) 1 where the example has advice
   int size() const { return static_cast<int>(tokens.size()); }
@@ -111,17 +167,25 @@ struct BaselineCache {
   Mat<T> dir_logits;         // (D, B)
   Mat<T> dir_probs;          // (D, B)
   Mat<T> prediction;         // (3, B) m
+  // kReferenceMixture:
+  Mat<T> block_dir_logits;   // (D, slots*B) PerBlockOffset: each block's direction logits
+  Mat<T> block_dir_probs;    // (D, slots*B)
+  Mat<T> proposals;          // (3, slots*B) m: w_k + o_k
+  Mat<T> responsibilities;   // (slots, B) posterior of each reference given the gold
+  std::vector<int> chosen;   // (B) the most probable block, whose proposal is the kMode prediction
 };
 
 // Forward pass. `dropout_mask` (H, B) of {0, 1/(1-p)} or nullptr for no dropout (test time).
-// Returns the loss: loss_scale times the mean over the batch of the squared Euclidean error (m^2).
+// Returns the loss, the mean over the batch: kRegression loss_scale times the squared Euclidean
+// error (m^2); kReferenceMixture the negative log-likelihood of the gold under the mixture (nats).
 template <typename T>
 T BaselineForward(const BaselineConfig& config, const BaselineParams<T>& params,
                   const BaselineBatch<T>& batch, const std::type_identity_t<Mat<T>>* dropout_mask,
                   BaselineCache<T>* cache);
 
 // Adds d(loss)/d(params) into `grads`. `dprediction` overrides the loss gradient when not null
-// (gradient checks use a random upstream gradient).
+// (gradient checks use a random upstream gradient; for kReferenceMixture it flows through the
+// chosen block's proposal, the choice itself held fixed).
 template <typename T>
 void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& params,
                       const BaselineBatch<T>& batch, const BaselineCache<T>& cache,
@@ -175,11 +239,12 @@ class BaselinePredictor {
   // One instruction on one world (`decorate` as above, with first = 0). Throws
   // std::invalid_argument on an empty instruction or a non-finite block coordinate.
   Eigen::Vector3d Predict(const World& world, const std::string& instruction, const Decorator& decorate = nullptr) const;
-  // The same, with the two heads' parts: prediction = world * block_probs + offset.
+  // The same, with the two heads' parts: prediction = world * block_probs + offset
+  // (kRegression) or the chosen block's position + offset (kReferenceMixture).
   struct Breakdown {
     Eigen::Vector3d prediction = Eigen::Vector3d::Zero();  // m
     Eigen::VectorXd block_probs;                           // (slots) reference-block softmax
-    Eigen::Vector3d offset = Eigen::Vector3d::Zero();      // m, offsets * direction softmax
+    Eigen::Vector3d offset = Eigen::Vector3d::Zero();      // m, offsets * direction softmax (of the chosen block)
   };
   Breakdown PredictBreakdown(const World& world, const std::string& instruction) const;
   // Breakdowns of many examples (as Predict(examples, decorate)).

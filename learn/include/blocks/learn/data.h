@@ -81,6 +81,15 @@ struct Split {
 // truncated or corrupt gzip stream.
 Split LoadSplit(const std::filesystem::path& dir, const std::string& split);
 
+// Training augmentation: the board mirrored left to right (x -> -x; the board is symmetric) with
+// the instruction's left and right words swapped ("left" <-> "right", "northeast" <-> "northwest",
+// ...; "right" meaning "directly", as in "right next to", is kept). The text is re-joined from its
+// tokens, which Tokenize splits the same way again.
+Example MirrorExample(const Example& ex);
+std::string MirrorInstruction(const std::string& instruction);
+// The split followed by its mirror image: every move twice, the mirrored moves after the originals.
+Split WithMirroredMoves(const Split& split);
+
 // Reads any gzip'd (or plain) JSON Lines file of tasks.
 Split LoadSplitFile(const std::filesystem::path& file, const std::string& name);
 // The same from the text (`file` names it in errors).

@@ -77,6 +77,13 @@ uint32_t ModelFingerprint(const BaselineModel& model);
 // CRC-32 of tensors' values, in order.
 uint32_t TensorsFingerprint(const TensorList<float>& tensors, uint32_t seed = 0);
 
+// File kinds of the models: the Bisk regression heads (M2, M-board, the advice models) and the
+// reference mixture of the no-person model "auto" (a program that predates it refuses the file by
+// its kind instead of misreading it).
+inline constexpr const char* kBaselineModelKind = "baseline-model";
+inline constexpr const char* kAutoModelKind = "auto-model";
+const char* ModelKind(const BaselineConfig& config);
+
 void SaveBaselineModel(const std::filesystem::path& path, const BaselineModel& model);
 // Also checks that every tensor has the shape the stored configuration implies.
 BaselineModel LoadBaselineModel(const std::filesystem::path& path);

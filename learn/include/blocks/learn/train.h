@@ -24,6 +24,17 @@ struct TrainConfig {
   bool shuffle = false;      // move order within an epoch
   AdamConfig adam;
   BaselineConfig model;      // vocab is filled in from the data
+  // The no-person model "auto": each head's configuration is `model` through MakeAuto (the source
+  // a block choice without offset, the target a reference mixture with per-block offsets).
+  bool auto_model = false;
+  // Augmentation and regularisation (defaults off: the faithful recipe has neither).
+  bool mirror = false;         // train on every move and its mirror image (WithMirroredMoves)
+  double word_dropout = 0.0;   // each training word becomes <unk> with this probability
+  double source_sigma = 0.25;  // block lengths: the auto heads' mixture standard deviations
+  double target_sigma = 1.0;
+  BlockFeatureSet auto_features = BlockFeatureSet::kRelational;
+  MixtureReadout source_readout = MixtureReadout::kMode;  // the epoch is chosen on dev with this readout
+  MixtureReadout target_readout = MixtureReadout::kMode;
   int max_train_moves = -1;  // for tiny runs: use only the first N training moves (-1 = all)
   // Advice models (M4, M5): each epoch a fresh random `advice_fraction` of the training examples
   // gets correct quadrant advice.
