@@ -135,6 +135,7 @@ void RegisterTrain(CLI::App* app) {
       ->check(CLI::IsMember({"mode", "mean"}));
   aut->add_option("--mirror", m->config.mirror, "Also train on every move mirrored left to right (left/right words swapped): true or false")
       ->default_val(m->config.mirror);
+  aut->add_option("--attention", m->config.model.attention, "Add an attention-weighted sum of the words' hidden states: true or false");
   aut->add_option("--word-dropout", m->config.word_dropout, "Probability that a training word becomes <unk>")
       ->check(CLI::Range(0.0, 0.9));
   aut->add_option("--features", m->features, "Block features: basic (M2-board's 10) or relational (30)")

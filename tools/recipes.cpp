@@ -20,6 +20,7 @@ void ApplyAutoRecipe(learn::TrainConfig* c) {
   c->model.board_features = 64;
   c->model.embed = 64;
   c->model.hidden = 128;
+  c->model.attention = true;  // dev (seed 1): source 2.09 vs 3.19 without, target 3.11 vs 3.27
   c->mirror = true;
   c->word_dropout = 0.2;
   // Mean readouts: on dev (seed 1) source 3.19 vs 3.40 and target 3.27 vs 3.38 (mean error) with the mode.

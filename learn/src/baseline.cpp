@@ -21,6 +21,10 @@ void BaselineParams<T>::Resize(const BaselineConfig& c) {
     block_direction.setZero(c.directions, c.board_features);
   else
     block_direction.resize(0, 0);
+  if (c.attention)
+    attention.setZero(1, c.hidden);
+  else
+    attention.resize(0, 0);
 }
 
 template <typename T>
@@ -45,6 +49,10 @@ void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
     const double kb = 1.0 / std::sqrt(static_cast<double>(c.board_features));
     FillUniform(&block_direction, -kb, kb, rng);
   }
+  if (c.attention) {
+    const double ka = 1.0 / std::sqrt(static_cast<double>(c.hidden));
+    FillUniform(&attention, -ka, ka, rng);
+  }
 }
 
 template <typename T>
@@ -59,6 +67,7 @@ TensorList<T> BaselineParams<T>::List() {
   query.Append("query", &list);
   advice.Append("advice", &list);
   list.push_back({"block_direction", &block_direction});
+  list.push_back({"attention", &attention});
   return list;
 }
 
@@ -69,6 +78,56 @@ constexpr double kFeatureSlope = 0.01;  // leaky ReLU of the block embeddings
 template <typename T>
 void PackBatch(const BaselineBatch<T>& batch, BaselineCache<T>* c) {
   c->lstm.layout = PackSequences(batch.tokens, &c->order, &c->ids);
+}
+
+// Word attention (BaselineConfig::attention): adds each sequence's attention-weighted hidden states to c.last.
+template <typename T>
+void AttentionForward(const BaselineParams<T>& params, const BaselineBatch<T>& batch, BaselineCache<T>* cache) {
+  BaselineCache<T>& c = *cache;
+  const PackedLayout& layout = c.lstm.layout;
+  const Mat<T> scores = params.attention * c.lstm.h;  // (1, N)
+  c.attention.setZero(1, layout.total);
+  for (size_t j = 0; j < c.order.size(); ++j) {
+    const int b = c.order[j];
+    const int len = static_cast<int>(batch.tokens[static_cast<size_t>(b)].size());
+    T top = -std::numeric_limits<T>::infinity(), sum = 0;
+    for (int t = 0; t < len; ++t) top = std::max(top, scores(0, layout.Column(t, static_cast<int>(j))));
+    for (int t = 0; t < len; ++t) {
+      const int col = layout.Column(t, static_cast<int>(j));
+      c.attention(0, col) = std::exp(scores(0, col) - top);
+      sum += c.attention(0, col);
+    }
+    for (int t = 0; t < len; ++t) {
+      const int col = layout.Column(t, static_cast<int>(j));
+      c.attention(0, col) /= sum;
+      c.last.col(b) += c.attention(0, col) * c.lstm.h.col(col);
+    }
+  }
+}
+
+// Its backward pass: d(last) into the words' hidden states `dh` (H, N) and the attention vector.
+template <typename T>
+void AttentionBackward(const BaselineParams<T>& params, const BaselineBatch<T>& batch, const BaselineCache<T>& c,
+                       const Mat<T>& dlast, BaselineParams<T>* grads, Mat<T>* dh) {
+  const PackedLayout& layout = c.lstm.layout;
+  for (size_t j = 0; j < c.order.size(); ++j) {
+    const int b = c.order[j];
+    const int len = static_cast<int>(batch.tokens[static_cast<size_t>(b)].size());
+    T dot = 0;
+    std::vector<T> da(static_cast<size_t>(len));
+    for (int t = 0; t < len; ++t) {
+      const int col = layout.Column(t, static_cast<int>(j));
+      da[static_cast<size_t>(t)] = dlast.col(b).dot(c.lstm.h.col(col));
+      dot += c.attention(0, col) * da[static_cast<size_t>(t)];
+    }
+    for (int t = 0; t < len; ++t) {
+      const int col = layout.Column(t, static_cast<int>(j));
+      const T a = c.attention(0, col);
+      const T ds = a * (da[static_cast<size_t>(t)] - dot);
+      grads->attention.noalias() += ds * c.lstm.h.col(col).transpose();
+      dh->col(col) += a * dlast.col(b) + ds * params.attention.row(0).transpose();
+    }
+  }
 }
 
 // The reference mixture (HeadObjective::kReferenceMixture), after the block and direction softmaxes.
@@ -229,13 +288,14 @@ T BaselineForward(const BaselineConfig& config, const BaselineParams<T>& params,
   EmbeddingForward(params.embedding, cache->ids, &cache->x);
   LstmForward(params.lstm, cache->x, cache->lstm.layout, &cache->lstm);
   GatherLastHidden(cache->lstm, cache->order, batch.tokens, &cache->last);
+  if (config.attention) AttentionForward(params, batch, cache);
   return HeadsForward(config, params, batch, dropout_mask, cache);
 }
 
 void BaselineForwardTabulated(const BaselineConfig& config, const BaselineParams<float>& params,
                               const MatF& word_gates, const BaselineBatch<float>& batch,
                               BaselineCache<float>* cache, LstmEngine* engine) {
-  if (engine != nullptr && batch.size() == 1) {
+  if (engine != nullptr && batch.size() == 1 && !config.attention) {  // the engine keeps only the last state
     cache->last = engine->LastHidden(batch.tokens[0]);
     HeadsForward(config, params, batch, static_cast<const MatF*>(nullptr), cache);
     return;
@@ -246,6 +306,7 @@ void BaselineForwardTabulated(const BaselineConfig& config, const BaselineParams
   const PackedLayout layout = cache->lstm.layout;
   LstmForwardProjected(params.lstm, std::move(gates), layout, &cache->lstm);
   GatherLastHidden(cache->lstm, cache->order, batch.tokens, &cache->last);
+  if (config.attention) AttentionForward(params, batch, cache);
   HeadsForward(config, params, batch, static_cast<const MatF*>(nullptr), cache);
 }
 
@@ -307,6 +368,7 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
   }
   Mat<T> dh = Mat<T>::Zero(config.hidden, c.lstm.layout.total);
   ScatterLastHidden(c.lstm, c.order, batch.tokens, dlast, &dh);
+  if (config.attention) AttentionBackward(params, batch, c, dlast, grads, &dh);
   Mat<T> dx = Mat<T>::Zero(config.embed, c.lstm.layout.total);
   LstmBackward(params.lstm, c.x, c.lstm, dh, &grads->lstm, &dx);
   EmbeddingBackward(c.ids, dx, &grads->embedding);

@@ -211,6 +211,7 @@ json ConfigJson(const BaselineConfig& c) {
     j["liftable_only"] = c.liftable_only;
   }
   if (c.features != BlockFeatureSet::kBasic) j["features"] = BlockFeatureSetName(c.features);
+  if (c.attention) j["attention"] = true;
   return j;
 }
 
@@ -236,6 +237,7 @@ BaselineConfig ConfigFromJson(const json& j) {
   c.readout = ParseMixtureReadout(j.value("readout", std::string("mode")));
   c.liftable_only = j.value("liftable_only", false);
   c.features = ParseBlockFeatureSet(j.value("features", std::string("basic")));
+  c.attention = j.value("attention", false);
   if (c.objective == HeadObjective::kReferenceMixture && c.absent_slots != AbsentSlots::kMasked)
     throw std::runtime_error("a reference mixture over padded slots");
   if (!(c.dropout >= 0 && c.dropout < 1) || !std::isfinite(c.embed_init)) throw std::runtime_error("dropout or embed_init out of range");

@@ -225,6 +225,7 @@ struct Trainer {
       id["liftable_only"] = model.config.liftable_only;
     }
     if (model.config.features != BlockFeatureSet::kBasic) id["features"] = BlockFeatureSetName(model.config.features);
+    if (model.config.attention) id["attention"] = true;
     if (config.advise_when_wrong) id["advise_when_wrong"] = true;
     if (config.mirror) id["mirror"] = true;
     if (config.word_dropout > 0) id["word_dropout"] = config.word_dropout;

@@ -91,7 +91,7 @@ TEST(BaselineGradBiskPadding, WholeModelMatchesFiniteDifferences) {
 
 // The no-person model's reference mixture (random upstream gradient instead of the loss; the head:
 // 0 the source, no offset; 1 the target with per-block offsets; 2 a shared offset, no board features).
-// 3 the target read out by the mixture's mean.
+// 3 the target read out by the mixture's mean; 4 the target with word attention.
 class AutoGrad : public ::testing::TestWithParam<std::tuple<bool, int>> {};
 
 TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
@@ -103,6 +103,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
   c.mixture_sigma = 2.0;  // soft responsibilities at the tiny boards' distances
   if (head == 2) c.board_features = 0;
   if (head == 3) c.readout = MixtureReadout::kMean;
+  if (head == 4) c.attention = true;
   Rng rng(31 + head);
   BaselineParams<double> p, g;
   p.Init(c, &rng);
@@ -115,7 +116,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
   const MatD up = RandomMat(3, batch.size(), &rng);
   BaselineCache<double> cache;
   BaselineForward(c, p, batch, &mask, &cache);
-  EXPECT_EQ(c.PerBlockOffset(), head == 1 || head == 3);
+  EXPECT_EQ(c.PerBlockOffset(), head == 1 || head == 3 || head == 4);
   BaselineBackward(c, p, batch, cache, &g, random_upstream ? &up : nullptr);
   ExpectGradientsMatch(p.List(), g.List(), [&] {
     BaselineCache<double> cc;
@@ -123,7 +124,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
     return random_upstream ? (cc.prediction.array() * up.array()).sum() : loss;
   });
 }
-INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3)));
+INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4)));
 
 TEST(Auto, SourceLossIsTheCrossEntropyOfTheGoldBlockAndPredictsTheLikeliestBlock) {
   BaselineConfig c = TinyConfig();
@@ -297,6 +298,32 @@ TEST(Baseline, TabulatedInferenceEqualsTheTrainingForward) {
   word_gates.colwise() += m.params.lstm.b.col(0);
   BaselineForwardTabulated(m.config, m.params, word_gates, batch, &b);
   EXPECT_LT((a.prediction - b.prediction).cwiseAbs().maxCoeff(), 1e-5);
+}
+
+TEST(Auto, WordAttentionPredictsTheSameThroughThePredictorAloneAndInABatch) {
+  // The single-instruction engine keeps only the last hidden state; an attention model must not use it.
+  BaselineModel m;
+  m.config = TinyConfig();
+  m.config.board_features = 4;
+  MakeAuto(&m.config, false);
+  m.config.attention = true;
+  m.vocabulary = Vocabulary::Build({{"move", "the", "left", "block", "up"}}, 1);
+  m.config.vocab = m.vocabulary.size();
+  Rng rng(17);
+  m.params.Init(m.config, &rng);
+  m.params.attention *= 20.0;  // sharp enough that dropping it would change the prediction
+  World w;
+  w.num_blocks = 4;
+  for (int k = 0; k < 4; ++k) w.xyz.col(k) << 0.3 * k - 0.4, 0.0762, 0.1 * k;
+  const BaselinePredictor predictor(m, 2);
+  const Eigen::Vector3d one = predictor.Predict(w, "move the left block up");
+  const Example a = ExampleFor(w, "move the left block up"), b = ExampleFor(w, "the block");
+  const Eigen::Matrix3Xd batch = predictor.Predict(std::vector<const Example*>{&a, &b});
+  EXPECT_LT((one - batch.col(0)).norm(), 1e-5);
+  BaselineModel plain = m;
+  plain.config.attention = false;
+  plain.params.attention.resize(0, 0);
+  EXPECT_GT((BaselinePredictor(plain).Predict(w, "move the left block up") - one).norm(), 1e-4) << "attention changes it";
 }
 
 TEST(Baseline, EmptyInstructionIsRejectedWithAClearError) {

@@ -89,6 +89,10 @@ struct BaselineConfig {
   // Only blocks at the top of their stack can be chosen (the auto source: a covered block cannot
   // be lifted, and no corpus source is covered).
   bool liftable_only = false;
+  // The instruction's summary adds an attention-weighted sum of its words' hidden states to the last
+  // one: last_b += sum_t a_bt h_bt, a_b = softmax_t(attention . h_bt), so the heads can read the
+  // words that describe the block rather than only what the LSTM kept at the end.
+  bool attention = false;
   BlockFeatureSet features = BlockFeatureSet::kBasic;
   // kReferenceMixture with board features: each block's offset uses direction logits
   // direction(h) + block_direction * feat_k, so "left of it" can depend on where the block is.
@@ -132,6 +136,7 @@ struct BaselineParams {
   LinearParams<T> query;         // (P, H)
   LinearParams<T> advice;        // (H, A), A = advice_dim (0 columns when off)
   Mat<T> block_direction;        // (D, P) per-block offset's direction logits, no bias (PerBlockOffset only)
+  Mat<T> attention;              // (1, H) word attention scores, no bias (attention only)
   void Resize(const BaselineConfig& config);
   void Init(const BaselineConfig& config, Rng* rng);
   TensorList<T> List();  // every tensor, named
@@ -156,7 +161,8 @@ struct BaselineCache {
   std::vector<int> ids;      // (N) packed word ids
   Mat<T> x;                  // (E, N) packed embeddings
   LstmCache<T> lstm;
-  Mat<T> last;               // (H, B) last word's hidden state (+ advice term where given)
+  Mat<T> last;               // (H, B) last word's hidden state (+ attention, + advice term where given)
+  Mat<T> attention;          // (1, N) packed: each word's attention weight within its sequence
   Mat<T> dropout_mask;       // (H, B)
   Mat<T> dropped;            // (H, B)
   Mat<T> feat_pre;           // (P, slots*B) board-aware variant: block embeddings before/after
