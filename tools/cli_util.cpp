@@ -142,7 +142,8 @@ const std::optional<PaperRow> FindPaperRow(const std::string& id) {
       {"M9", "input-specific self-generated advice", 2.87, 3.12, 2.99, 3.26},
       // The row our no-person model is measured against: the best published model on the blank
       // corpus without advice (Tan & Bansal 2018, best non-ensemble; its source median is not quoted).
-      {"auto", "Tan & Bansal (2018), no person", std::numeric_limits<double>::quiet_NaN(), 2.21, 2.78, 3.07},
+      {"auto", "Tan & Bansal (2018), no person", std::numeric_limits<double>::quiet_NaN(), 2.21, 2.78, 3.07,
+       "Tan & Bansal 2018 (paper)"},
   }};
   for (const auto& r : kRows)
     if (id == r.id) return r;
@@ -151,7 +152,7 @@ const std::optional<PaperRow> FindPaperRow(const std::string& id) {
 
 std::string FormatPaperRow(const PaperRow& r, int width) {
   char buf[256];
-  const std::string label = r.id == std::string("auto") ? "Tan & Bansal 2018 (paper)" : std::string(r.id) + " (paper)";
+  const std::string label = r.cited != nullptr ? r.cited : std::string(r.id) + " (paper)";
   std::snprintf(buf, sizeof buf, "%-*s", width, label.c_str());
   std::string out = buf;
   const double v[4] = {r.source_median, r.source_mean, r.target_median, r.target_mean};

@@ -63,6 +63,7 @@ struct PaperRow {
   const char* id;
   const char* label;
   double source_median, source_mean, target_median, target_mean;
+  const char* cited = nullptr;  // whose figures, when not the advice paper's (printed instead of "<id> (paper)")
 };
 const std::optional<PaperRow> FindPaperRow(const std::string& id);  // a NaN figure: not published
 // "<id> (paper)" padded to `width`, then the four figures (a dash where one is not published).

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <stdexcept>
 
@@ -416,6 +417,10 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
   Eigen::MatrixXf f = Eigen::MatrixXf::Zero(BlockFeatureDim(set), slots);
   const int n = w.num_blocks;
   const double s = kBlockSide;
+  // Two blocks share a stack when they are within half a block in both x and z.
+  auto same_stack = [&](int a, int b) {
+    return std::abs(w.xyz(0, a) - w.xyz(0, b)) < s / 2 && std::abs(w.xyz(2, a) - w.xyz(2, b)) < s / 2;
+  };
   std::vector<int> stack_of(static_cast<size_t>(n));
   int tallest = 0;
   for (int k = 0; k < n; ++k) {
@@ -424,8 +429,7 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
     for (int j = 0; j < n; ++j) {
       if (j == k) continue;
       const Eigen::Vector3d q = w.xyz.col(j);
-      const bool same_xz = std::abs(q.x() - p.x()) < s / 2 && std::abs(q.z() - p.z()) < s / 2;
-      if (same_xz) {
+      if (same_stack(j, k)) {
         ++stack;
         if (q.y() > p.y()) ++above;
       }
@@ -466,7 +470,7 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
   for (int k = 0; k < n; ++k) {
     first_of_stack[static_cast<size_t>(k)] = k;
     for (int j = 0; j < k; ++j)
-      if (std::abs(w.xyz(0, j) - w.xyz(0, k)) < s / 2 && std::abs(w.xyz(2, j) - w.xyz(2, k)) < s / 2) {
+      if (same_stack(j, k)) {
         first_of_stack[static_cast<size_t>(k)] = j;
         break;
       }
@@ -474,22 +478,28 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
   for (int k = 0; k < n; ++k) {
     const Eigen::Vector3d p = w.xyz.col(k);
     const int r = row_of[static_cast<size_t>(k)], c = column_of[static_cast<size_t>(k)];
-    // Place along its row (by x) and its column (by z), counting one per other stack.
+    // Place along its row (by x) and its column (by z).
     int row_before = 0, row_after = 0, col_before = 0, col_after = 0;
+    // Other stacks below and above it along the diagonals x + z (towards the upper right) and x - z
+    // (towards the lower right).
+    int below_sum = 0, above_sum = 0, below_diff = 0, above_diff = 0;
     bool touch_left = false, touch_right = false, touch_back = false, touch_front = false;
     double nearest = 10.0;
     for (int j = 0; j < n; ++j) {
       if (j == k) continue;
       const Eigen::Vector3d q = w.xyz.col(j);
       const double dx = q.x() - p.x(), dz = q.z() - p.z();
-      const bool same_stack = std::abs(dx) < s / 2 && std::abs(dz) < s / 2;
-      const bool counts = !same_stack && first_of_stack[static_cast<size_t>(j)] == j;
-      if (row_of[static_cast<size_t>(j)] == r && counts) (dx < 0 ? row_before : row_after) += 1;
-      if (column_of[static_cast<size_t>(j)] == c && counts) (dz < 0 ? col_before : col_after) += 1;
+      const bool other_stack = !same_stack(j, k);
+      if (other_stack && first_of_stack[static_cast<size_t>(j)] == j) {  // each other stack once
+        if (row_of[static_cast<size_t>(j)] == r) (dx < 0 ? row_before : row_after) += 1;
+        if (column_of[static_cast<size_t>(j)] == c) (dz < 0 ? col_before : col_after) += 1;
+        (q.x() + q.z() - p.x() - p.z() < 0 ? below_sum : above_sum) += 1;
+        (q.x() - q.z() - p.x() + p.z() < 0 ? below_diff : above_diff) += 1;
+      }
       // Touching: a neighbour next to it within half a block sideways and at most 1.5 blocks away.
       if (std::abs(dz) < s / 2 && std::abs(dx) >= s / 2 && std::abs(dx) < 1.5 * s) (dx < 0 ? touch_left : touch_right) = true;
       if (std::abs(dx) < s / 2 && std::abs(dz) >= s / 2 && std::abs(dz) < 1.5 * s) (dz < 0 ? touch_back : touch_front) = true;
-      if (!same_stack) nearest = std::min(nearest, std::hypot(dx, dz));
+      if (other_stack) nearest = std::min(nearest, std::hypot(dx, dz));
     }
     const int in_row = row_before + row_after, in_col = col_before + col_after;
     f(10, k) = rank(r, rows);                                   // 0 = bottom row (small z), 1 = top row
@@ -512,15 +522,6 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
     f(27, k) = static_cast<float>(std::hypot(p.x() - centroid.x(), p.z() - centroid.z()) / 0.8);  // from the blocks' centre
     f(28, k) = static_cast<float>(std::min(nearest, 1.6) / 0.8);                                   // to its nearest other stack
     f(29, k) = stack_of[static_cast<size_t>(k)] == tallest && tallest > 1 ? 1.0f : 0.0f;            // in the tallest stack
-    // Along the diagonals x + z (towards the upper right) and x - z (towards the lower right).
-    int below_sum = 0, above_sum = 0, below_diff = 0, above_diff = 0;
-    for (int j = 0; j < n; ++j) {
-      if (j == k || first_of_stack[static_cast<size_t>(j)] != j) continue;
-      if (std::abs(w.xyz(0, j) - p.x()) < s / 2 && std::abs(w.xyz(2, j) - p.z()) < s / 2) continue;
-      const double sum = w.xyz(0, j) + w.xyz(2, j) - p.x() - p.z(), diff = w.xyz(0, j) - w.xyz(2, j) - p.x() + p.z();
-      (sum < 0 ? below_sum : above_sum) += 1;
-      (diff < 0 ? below_diff : above_diff) += 1;
-    }
     const float others = static_cast<float>(std::max(1, below_sum + above_sum));
     f(30, k) = static_cast<float>(below_sum) / others;
     f(31, k) = above_sum == 0 ? 1.0f : 0.0f;  // the most upper-right stack
@@ -532,30 +533,42 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
   return f;
 }
 
+namespace {
+
+// The enum value whose name (as written in model files and on the command line) is `name`; throws
+// std::invalid_argument naming it and the alternatives ("advice protocol 'x' (none, M4, M5 or M6)").
+template <typename E>
+E ParseByName(const std::string& name, std::initializer_list<E> values, const char* (*name_of)(E), const char* what) {
+  std::string choices;
+  size_t i = 0;
+  for (const E v : values) {
+    if (name == name_of(v)) return v;
+    choices += (i == 0 ? "" : i + 1 == values.size() ? " or " : ", ") + std::string(name_of(v));
+    ++i;
+  }
+  throw std::invalid_argument(std::string(what) + " '" + name + "' (" + choices + ")");
+}
+
+}  // namespace
+
 const char* HeadObjectiveName(HeadObjective o) {
   return o == HeadObjective::kRegression ? "regression" : "reference_mixture";
 }
 
 HeadObjective ParseHeadObjective(const std::string& name) {
-  for (const auto o : {HeadObjective::kRegression, HeadObjective::kReferenceMixture})
-    if (name == HeadObjectiveName(o)) return o;
-  throw std::invalid_argument("head objective '" + name + "' (regression or reference_mixture)");
+  return ParseByName(name, {HeadObjective::kRegression, HeadObjective::kReferenceMixture}, HeadObjectiveName, "head objective");
 }
 
 const char* MixtureReadoutName(MixtureReadout r) { return r == MixtureReadout::kMode ? "mode" : "mean"; }
 
 MixtureReadout ParseMixtureReadout(const std::string& name) {
-  for (const auto r : {MixtureReadout::kMode, MixtureReadout::kMean})
-    if (name == MixtureReadoutName(r)) return r;
-  throw std::invalid_argument("mixture readout '" + name + "' (mode or mean)");
+  return ParseByName(name, {MixtureReadout::kMode, MixtureReadout::kMean}, MixtureReadoutName, "mixture readout");
 }
 
 const char* BlockFeatureSetName(BlockFeatureSet s) { return s == BlockFeatureSet::kBasic ? "basic" : "relational"; }
 
 BlockFeatureSet ParseBlockFeatureSet(const std::string& name) {
-  for (const auto s : {BlockFeatureSet::kBasic, BlockFeatureSet::kRelational})
-    if (name == BlockFeatureSetName(s)) return s;
-  throw std::invalid_argument("block features '" + name + "' (basic or relational)");
+  return ParseByName(name, {BlockFeatureSet::kBasic, BlockFeatureSet::kRelational}, BlockFeatureSetName, "block features");
 }
 
 const char* AdviceProtocolName(AdviceProtocol p) {
@@ -569,9 +582,8 @@ const char* AdviceProtocolName(AdviceProtocol p) {
 }
 
 AdviceProtocol ParseAdviceProtocol(const std::string& name) {
-  for (const auto p : {AdviceProtocol::kNone, AdviceProtocol::kM4, AdviceProtocol::kM5, AdviceProtocol::kM6})
-    if (name == AdviceProtocolName(p)) return p;
-  throw std::invalid_argument("advice protocol '" + name + "' (none, M4, M5 or M6)");
+  return ParseByName(name, {AdviceProtocol::kNone, AdviceProtocol::kM4, AdviceProtocol::kM5, AdviceProtocol::kM6},
+                     AdviceProtocolName, "advice protocol");
 }
 
 const char* AbsentSlotsName(AbsentSlots a) {
@@ -579,9 +591,7 @@ const char* AbsentSlotsName(AbsentSlots a) {
 }
 
 AbsentSlots ParseAbsentSlots(const std::string& name) {
-  for (const auto a : {AbsentSlots::kMasked, AbsentSlots::kBiskPadding})
-    if (name == AbsentSlotsName(a)) return a;
-  throw std::invalid_argument("absent slots '" + name + "' (masked or bisk_padding)");
+  return ParseByName(name, {AbsentSlots::kMasked, AbsentSlots::kBiskPadding}, AbsentSlotsName, "absent slots");
 }
 
 BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<const Example*>& examples,

@@ -1,5 +1,7 @@
 #include "blocks/learn/model_io.h"
 
+#include "config_json.h"
+
 #include "blocks/learn/optim.h"
 
 #include <unistd.h>
@@ -195,6 +197,18 @@ TensorFile ParseTensorFile(const std::string& bytes, const fs::path& path) {
   return f;
 }
 
+void AddNewerConfigFields(const BaselineConfig& c, json* j) {
+  if (c.objective != HeadObjective::kRegression) {
+    (*j)["objective"] = HeadObjectiveName(c.objective);
+    (*j)["mixture_sigma"] = c.mixture_sigma;
+    (*j)["offset"] = c.offset;
+    (*j)["readout"] = MixtureReadoutName(c.readout);
+    (*j)["liftable_only"] = c.liftable_only;
+  }
+  if (c.features != BlockFeatureSet::kBasic) (*j)["features"] = BlockFeatureSetName(c.features);
+  if (c.attention) (*j)["attention"] = true;
+}
+
 namespace {
 
 json ConfigJson(const BaselineConfig& c) {
@@ -202,16 +216,7 @@ json ConfigJson(const BaselineConfig& c) {
           {"slots", c.slots},     {"directions", c.directions}, {"dropout", c.dropout},
           {"embed_init", c.embed_init}, {"board_features", c.board_features}, {"advice_dim", c.advice_dim},
           {"absent_slots", AbsentSlotsName(c.absent_slots)}, {"loss_scale", c.loss_scale}};
-  // Only when not the defaults, so the fingerprints of models written before them stay the same.
-  if (c.objective != HeadObjective::kRegression) {
-    j["objective"] = HeadObjectiveName(c.objective);
-    j["mixture_sigma"] = c.mixture_sigma;
-    j["offset"] = c.offset;
-    j["readout"] = MixtureReadoutName(c.readout);
-    j["liftable_only"] = c.liftable_only;
-  }
-  if (c.features != BlockFeatureSet::kBasic) j["features"] = BlockFeatureSetName(c.features);
-  if (c.attention) j["attention"] = true;
+  AddNewerConfigFields(c, &j);
   return j;
 }
 

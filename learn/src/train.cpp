@@ -9,6 +9,7 @@
 #include "blocks/learn/metric.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
+#include "config_json.h"
 
 namespace blocks::learn {
 
@@ -40,8 +41,13 @@ struct EncodedMoves {
   int total = 0;
 };
 
-EncodedMoves EncodeMoves(const Vocabulary& vocab, const Split& split, Quantity predicts, const BaselineConfig& model,
-                         int max_moves) {
+// The training moves as batches: with TrainConfig::mirror every move and then its mirror image;
+// the first TrainConfig::max_train_moves of them when that is set.
+EncodedMoves EncodeMoves(const Vocabulary& vocab, const Split& train, Quantity predicts, const BaselineConfig& model,
+                         const TrainConfig& config) {
+  const Split mirrored = config.mirror ? WithMirroredMoves(train) : Split{};
+  const Split& split = config.mirror ? mirrored : train;
+  const int max_moves = config.max_train_moves;
   EncodedMoves e;
   const size_t n = max_moves < 0 ? split.moves.size() : std::min(split.moves.size(), static_cast<size_t>(max_moves));
   for (size_t m = 0; m < n; ++m) {
@@ -217,15 +223,7 @@ struct Trainer {
     // Only when not the defaults: checkpoints written before these options stay resumable.
     if (model.config.absent_slots != AbsentSlots::kMasked) id["absent_slots"] = AbsentSlotsName(model.config.absent_slots);
     if (model.config.loss_scale != 1.0) id["loss_scale"] = model.config.loss_scale;
-    if (model.config.objective != HeadObjective::kRegression) {
-      id["objective"] = HeadObjectiveName(model.config.objective);
-      id["mixture_sigma"] = model.config.mixture_sigma;
-      id["offset"] = model.config.offset;
-      id["readout"] = MixtureReadoutName(model.config.readout);
-      id["liftable_only"] = model.config.liftable_only;
-    }
-    if (model.config.features != BlockFeatureSet::kBasic) id["features"] = BlockFeatureSetName(model.config.features);
-    if (model.config.attention) id["attention"] = true;
+    AddNewerConfigFields(model.config, &id);
     if (config.advise_when_wrong) id["advise_when_wrong"] = true;
     if (config.mirror) id["mirror"] = true;
     if (config.word_dropout > 0) id["word_dropout"] = config.word_dropout;
@@ -272,8 +270,7 @@ void TrainOne(const TrainConfig& config, Quantity predicts, const Vocabulary& vo
               const Split& train, const Split& dev, const fs::path& out_dir, const ProgressFn& progress,
               std::mutex* progress_mutex, std::vector<EpochRecord>* history, int* best_epoch) {
   Trainer tr(config, predicts, vocab);
-  const auto batches = EncodeMoves(vocab, config.mirror ? WithMirroredMoves(train) : train, predicts, tr.model.config,
-                                   config.max_train_moves);
+  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config, config);
   const fs::path ckpt = ModelDir(out_dir).Checkpoint(predicts);
   const fs::path best_path = ModelDir(out_dir).Model(predicts);
   tr.LoadCheckpoint(ckpt);
@@ -368,8 +365,7 @@ std::vector<double> TrainBaselineInMemory(const TrainConfig& config, Quantity pr
                                           const Split& train, BaselineModel* model) {
   const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
   Trainer tr(config, predicts, vocab);
-  const auto batches = EncodeMoves(vocab, config.mirror ? WithMirroredMoves(train) : train, predicts, tr.model.config,
-                                   config.max_train_moves);
+  const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config, config);
   std::vector<double> losses;
   for (int epoch = 1; epoch <= config.epochs; ++epoch) losses.push_back(tr.RunEpoch(batches, epoch));
   if (model != nullptr) *model = tr.model;
