@@ -251,11 +251,20 @@ BaselineConfig ConfigFromJson(const json& j) {
 
 }  // namespace
 
+namespace {
+
+// An expected tensor that is empty and that the file does not hold: a part this configuration
+// does not use, in a file written before the part existed.
+bool AbsentAndEmpty(const TensorFile& f, const std::string& name, const MatF& expected) {
+  return expected.size() == 0 &&
+         std::none_of(f.tensors.begin(), f.tensors.end(), [&](const NamedTensor& n) { return n.name == name; });
+}
+
+}  // namespace
+
 void CopyTensors(const TensorFile& f, const TensorList<float>& params, const fs::path& path) {
   for (const auto& t : params) {
-    if (t.tensor->size() == 0 && std::none_of(f.tensors.begin(), f.tensors.end(),
-                                              [&](const NamedTensor& n) { return n.name == t.name; }))
-      continue;
+    if (AbsentAndEmpty(f, t.name, *t.tensor)) continue;
     const MatF& stored = f.Get(t.name, path);
     if (stored.rows() != t.tensor->rows() || stored.cols() != t.tensor->cols())
       throw std::runtime_error(path.string() + ": tensor '" + t.name + "' is " + std::to_string(stored.rows()) + "x" +
@@ -279,6 +288,7 @@ void ReadWithAdam(const TensorFile& f, const fs::path& path, const TensorList<fl
   CopyTensors(f, params, path);
   for (size_t i = 0; i < params.size(); ++i) {
     for (auto [prefix, moment] : {std::pair{"adam.m.", &adam->m[i]}, std::pair{"adam.v.", &adam->v[i]}}) {
+      if (AbsentAndEmpty(f, prefix + params[i].name, *params[i].tensor)) continue;  // its moments are empty too
       const MatF& stored = f.Get(prefix + params[i].name, path);
       if (stored.rows() != params[i].tensor->rows() || stored.cols() != params[i].tensor->cols())
         throw std::runtime_error(path.string() + ": tensor '" + prefix + params[i].name + "' has the wrong shape");

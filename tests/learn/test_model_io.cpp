@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "blocks/learn/model_io.h"
+#include "blocks/learn/optim.h"
 
 namespace blocks::learn {
 namespace {
@@ -91,6 +92,34 @@ TEST_F(ModelFile, AutoModelsRoundTripUnderTheirOwnKind) {
     EXPECT_NE(std::string(e.what()).find("auto.blkm"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("auto-model"), std::string::npos) << e.what();
   }
+}
+
+TEST_F(ModelFile, ACheckpointWrittenBeforeTheNewerEmptyTensorsResumes) {
+  // A baseline checkpoint from before block_direction and attention existed holds neither them nor
+  // their Adam moments; for a configuration where they are empty it must still resume.
+  auto params = model_.params.List();
+  AdamState adam;
+  adam.Init(params);
+  adam.step = 5;
+  const fs::path ckpt = dir_ / "old.ckpt";
+  WriteCheckpoint(ckpt, "baseline-checkpoint", "{\"a\":1}", {"[]", 0, 1.0}, model_.vocabulary.words(), params, adam);
+  TensorFile f = ReadTensorFile(ckpt);
+  const size_t before = f.tensors.size();
+  std::erase_if(f.tensors, [](const NamedTensor& t) {
+    return t.name.find("block_direction") != std::string::npos || t.name.find("attention") != std::string::npos;
+  });
+  ASSERT_EQ(f.tensors.size(), before - 6) << "the two empty tensors and their two moments each";
+  WriteTensorFile(ckpt, f);
+  AdamState back;
+  back.Init(params);
+  CheckpointProgress progress;
+  ASSERT_TRUE(ReadCheckpoint(ckpt, "baseline-checkpoint", "{\"a\":1}", model_.vocabulary.words(), params, &back, &progress));
+  EXPECT_EQ(back.step, 5);
+  // A tensor that is not empty is still required.
+  std::erase_if(f.tensors, [](const NamedTensor& t) { return t.name == "adam.v.offsets"; });
+  WriteTensorFile(ckpt, f);
+  EXPECT_THROW(ReadCheckpoint(ckpt, "baseline-checkpoint", "{\"a\":1}", model_.vocabulary.words(), params, &back, &progress),
+               std::runtime_error);
 }
 
 TEST_F(ModelFile, TruncatedFileIsRejected) {

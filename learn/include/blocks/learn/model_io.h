@@ -51,7 +51,8 @@ TensorFile ParseTensorFile(const std::string& bytes, const std::filesystem::path
 // Training checkpoints: every parameter with its Adam moments ("adam.m.NAME", "adam.v.NAME").
 struct AdamState;
 void AppendWithAdam(const TensorList<float>& params, const AdamState& adam, TensorFile* file);
-// Reads them back into `params` and `adam` (shapes checked); throws naming the file and tensor.
+// Reads them back into `params` and `adam` (shapes checked; an empty parameter and its moments may
+// be absent, as in CopyTensors); throws naming the file and tensor.
 void ReadWithAdam(const TensorFile& file, const std::filesystem::path& path, const TensorList<float>& params,
                   AdamState* adam);
 
