@@ -129,6 +129,12 @@ void RegisterTrain(CLI::App* app) {
       ->check(CLI::Range(0.01, 100.0));
   aut->add_option("--target-sigma", m->config.target_sigma, "Mixture standard deviation of the target head (block lengths)")
       ->check(CLI::Range(0.01, 100.0));
+  aut->add_option("--source-readout-loss", m->config.source_readout_loss,
+                  "Weight of the source readout's distance to gold (block lengths) added to the mixture's loss")
+      ->check(CLI::Range(0.0, 100.0));
+  aut->add_option("--target-readout-loss", m->config.target_readout_loss,
+                  "Weight of the target readout's distance to gold (block lengths) added to the mixture's loss")
+      ->check(CLI::Range(0.0, 100.0));
   aut->add_option("--source-readout", m->source_readout, "mode (the likeliest block) or mean (the mixture's mean)")
       ->check(CLI::IsMember({"mode", "mean"}));
   aut->add_option("--target-readout", m->target_readout, "mode (the likeliest reference's proposal) or mean")
@@ -136,12 +142,16 @@ void RegisterTrain(CLI::App* app) {
   aut->add_option("--mirror", m->config.mirror, "Also train on every move mirrored left to right (left/right words swapped): true or false")
       ->default_val(m->config.mirror);
   aut->add_option("--attention", m->config.model.attention, "Add an attention-weighted sum of the words' hidden states: true or false");
+  aut->add_option("--direction-attention", m->config.model.direction_attention,
+                  "The target's direction head reads its own attention over the words: true or false");
   aut->add_option("--word-dropout", m->config.word_dropout, "Probability that a training word becomes <unk>")
       ->check(CLI::Range(0.0, 0.9));
-  aut->add_option("--features", m->features, "Block features: basic (M2-board's 10) or relational (30)")
+  aut->add_option("--features", m->features, "Block features: basic (M2-board's 10) or relational (36)")
       ->check(CLI::IsMember({"basic", "relational"}));
   aut->add_option("--embed", m->config.model.embed, "Word embedding size")->check(CLI::Range(8, 1024));
   aut->add_option("--hidden", m->config.model.hidden, "LSTM size")->check(CLI::Range(8, 1024));
+  aut->add_option("--target-hidden", m->config.target_hidden, "LSTM size of the target model (0: --hidden)")->check(CLI::Range(0, 1024));
+  aut->add_option("--directions", m->config.model.directions, "Learned offset directions of the target head")->check(CLI::Range(1, 64));
   aut->add_option("--dropout", m->config.model.dropout, "Dropout on the LSTM's last hidden state")->check(CLI::Range(0.0, 0.9));
   aut->callback([m] {
     if (m->config.model.board_features < 1) throw std::invalid_argument("train auto needs --board-features >= 1 (it chooses blocks by their features)");

@@ -26,6 +26,13 @@ void ApplyAutoRecipe(learn::TrainConfig* c) {
   // Mean readouts: on dev (seed 1) source 3.19 vs 3.40 and target 3.27 vs 3.38 (mean error) with the mode.
   c->source_readout = learn::MixtureReadout::kMean;
   c->target_readout = learn::MixtureReadout::kMean;
+  // Dev, seeds 1 and 2 (docs/RESULTS.md): a shuffled move order (source 2.06 vs 2.11), the readout
+  // trained on its distance to gold (with the shuffle: source 1.93 at weight 2, target 3.09 at 1,
+  // vs 2.06 / 3.10 without) and a larger target LSTM (target 2.96 vs 3.09; the source prefers 128).
+  c->shuffle = true;
+  c->source_readout_loss = 2.0;
+  c->target_readout_loss = 1.0;
+  c->target_hidden = 256;
 }
 
 learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out) {

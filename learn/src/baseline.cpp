@@ -26,12 +26,18 @@ void BaselineParams<T>::Resize(const BaselineConfig& c) {
     attention.setZero(1, c.hidden);
   else
     attention.resize(0, 0);
+  if (c.direction_attention)
+    direction_attention.setZero(1, c.hidden);
+  else
+    direction_attention.resize(0, 0);
 }
 
 template <typename T>
 void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
   if (c.objective == HeadObjective::kReferenceMixture && c.absent_slots != AbsentSlots::kMasked)
     throw std::invalid_argument("the reference mixture needs masked absent slots (a padded slot is no block to choose)");
+  if (c.direction_attention && c.advice_dim > 0)
+    throw std::invalid_argument("direction attention with an advice input (the advice term is added to one summary only)");
   if (!(c.mixture_sigma > 0 && c.mixture_sigma <= 100))
     throw std::invalid_argument("mixture sigma " + std::to_string(c.mixture_sigma) + " block lengths (in (0, 100])");
   Resize(c);
@@ -50,10 +56,9 @@ void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
     const double kb = 1.0 / std::sqrt(static_cast<double>(c.board_features));
     FillUniform(&block_direction, -kb, kb, rng);
   }
-  if (c.attention) {
-    const double ka = 1.0 / std::sqrt(static_cast<double>(c.hidden));
-    FillUniform(&attention, -ka, ka, rng);
-  }
+  const double ka = 1.0 / std::sqrt(static_cast<double>(c.hidden));
+  if (c.attention) FillUniform(&attention, -ka, ka, rng);
+  if (c.direction_attention) FillUniform(&direction_attention, -ka, ka, rng);
 }
 
 template <typename T>
@@ -69,6 +74,7 @@ TensorList<T> BaselineParams<T>::List() {
   advice.Append("advice", &list);
   list.push_back({"block_direction", &block_direction});
   list.push_back({"attention", &attention});
+  list.push_back({"direction_attention", &direction_attention});
   return list;
 }
 
@@ -81,13 +87,14 @@ void PackBatch(const BaselineBatch<T>& batch, BaselineCache<T>* c) {
   c->lstm.layout = PackSequences(batch.tokens, &c->order, &c->ids);
 }
 
-// Word attention (BaselineConfig::attention): adds each sequence's attention-weighted hidden states to c.last.
+// Word attention: adds each sequence's hidden states weighted by softmax_t(vector . h_t) to
+// `summary` (H, B); the weights go to `weights` (1, N).
 template <typename T>
-void AttentionForward(const BaselineParams<T>& params, const BaselineBatch<T>& batch, BaselineCache<T>* cache) {
-  BaselineCache<T>& c = *cache;
+void AttentionForward(const Mat<T>& vector, const BaselineBatch<T>& batch, const BaselineCache<T>& c, Mat<T>* weights,
+                      Mat<T>* summary) {
   const PackedLayout& layout = c.lstm.layout;
-  const Mat<T> scores = params.attention * c.lstm.h;  // (1, N)
-  c.attention.setZero(1, layout.total);
+  const Mat<T> scores = vector * c.lstm.h;  // (1, N)
+  weights->setZero(1, layout.total);
   for (size_t j = 0; j < c.order.size(); ++j) {
     const int b = c.order[j];
     const int len = static_cast<int>(batch.tokens[static_cast<size_t>(b)].size());
@@ -95,21 +102,21 @@ void AttentionForward(const BaselineParams<T>& params, const BaselineBatch<T>& b
     for (int t = 0; t < len; ++t) top = std::max(top, scores(0, layout.Column(t, static_cast<int>(j))));
     for (int t = 0; t < len; ++t) {
       const int col = layout.Column(t, static_cast<int>(j));
-      c.attention(0, col) = std::exp(scores(0, col) - top);
-      sum += c.attention(0, col);
+      (*weights)(0, col) = std::exp(scores(0, col) - top);
+      sum += (*weights)(0, col);
     }
     for (int t = 0; t < len; ++t) {
       const int col = layout.Column(t, static_cast<int>(j));
-      c.attention(0, col) /= sum;
-      c.last.col(b) += c.attention(0, col) * c.lstm.h.col(col);
+      (*weights)(0, col) /= sum;
+      summary->col(b) += (*weights)(0, col) * c.lstm.h.col(col);
     }
   }
 }
 
-// Its backward pass: d(last) into the words' hidden states `dh` (H, N) and the attention vector.
+// Its backward pass: d(summary) into the words' hidden states `dh` (H, N) and the vector's gradient.
 template <typename T>
-void AttentionBackward(const BaselineParams<T>& params, const BaselineBatch<T>& batch, const BaselineCache<T>& c,
-                       const Mat<T>& dlast, BaselineParams<T>* grads, Mat<T>* dh) {
+void AttentionBackward(const Mat<T>& vector, const Mat<T>& weights, const BaselineBatch<T>& batch,
+                       const BaselineCache<T>& c, const Mat<T>& dsummary, Mat<T>* dvector, Mat<T>* dh) {
   const PackedLayout& layout = c.lstm.layout;
   for (size_t j = 0; j < c.order.size(); ++j) {
     const int b = c.order[j];
@@ -118,17 +125,35 @@ void AttentionBackward(const BaselineParams<T>& params, const BaselineBatch<T>& 
     std::vector<T> da(static_cast<size_t>(len));
     for (int t = 0; t < len; ++t) {
       const int col = layout.Column(t, static_cast<int>(j));
-      da[static_cast<size_t>(t)] = dlast.col(b).dot(c.lstm.h.col(col));
-      dot += c.attention(0, col) * da[static_cast<size_t>(t)];
+      da[static_cast<size_t>(t)] = dsummary.col(b).dot(c.lstm.h.col(col));
+      dot += weights(0, col) * da[static_cast<size_t>(t)];
     }
     for (int t = 0; t < len; ++t) {
       const int col = layout.Column(t, static_cast<int>(j));
-      const T a = c.attention(0, col);
+      const T a = weights(0, col);
       const T ds = a * (da[static_cast<size_t>(t)] - dot);
-      grads->attention.noalias() += ds * c.lstm.h.col(col).transpose();
-      dh->col(col) += a * dlast.col(b) + ds * params.attention.row(0).transpose();
+      dvector->noalias() += ds * c.lstm.h.col(col).transpose();
+      dh->col(col) += a * dsummary.col(b) + ds * vector.row(0).transpose();
     }
   }
+}
+
+// The summaries after the LSTM: c.last (the last hidden state, + word attention) and, with
+// direction_attention, c.direction_last.
+template <typename T>
+void Summaries(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
+               BaselineCache<T>* c) {
+  if (config.direction_attention) c->direction_last = c->last;
+  if (config.attention) AttentionForward(params.attention, batch, *c, &c->attention, &c->last);
+  if (config.direction_attention)
+    AttentionForward(params.direction_attention, batch, *c, &c->direction_weights, &c->direction_last);
+}
+
+// The readout loss's smoothed distance in block lengths, sqrt(|d|^2 / side^2 + eps^2), of d (3) m.
+template <typename T, typename V>
+T ReadoutDistance(const V& d) {
+  const T side = static_cast<T>(kBlockSide), eps = static_cast<T>(kReadoutLossEps);
+  return std::sqrt(d.squaredNorm() / (side * side) + eps * eps);
 }
 
 // The reference mixture (HeadObjective::kReferenceMixture), after the block and direction softmaxes.
@@ -184,6 +209,7 @@ T MixtureForward(const BaselineConfig& config, const BaselineParams<T>& params, 
       c.prediction.col(b) = c.proposals.col(static_cast<Eigen::Index>(b) * S + best);
     else
       c.prediction.col(b).noalias() = c.proposals.middleCols(static_cast<Eigen::Index>(b) * S, S) * c.block_probs.col(b);
+    if (config.readout_loss > 0) loss += static_cast<T>(config.readout_loss) * ReadoutDistance<T>(c.prediction.col(b) - batch.gold.col(b));
   }
   return loss / static_cast<T>(nb);
 }
@@ -203,9 +229,11 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
   if (dropout_mask != nullptr) {
     c.dropout_mask = *dropout_mask;
     DropoutForward(c.last, c.dropout_mask, &c.dropped);
+    if (config.direction_attention) DropoutForward(c.direction_last, c.dropout_mask, &c.direction_dropped);
   } else {
     c.dropout_mask.resize(0, 0);
     c.dropped = c.last;
+    if (config.direction_attention) c.direction_dropped = c.direction_last;
   }
   if (config.board_features > 0) {
     LinearForward(params.feature, batch.features, &c.feat_pre);
@@ -219,7 +247,7 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
     LinearForward(params.block, c.dropped, &c.block_logits);
   }
   SoftmaxForward(c.block_logits, &batch.slot_mask, &c.block_probs);
-  LinearForward(params.direction, c.dropped, &c.dir_logits);
+  LinearForward(params.direction, config.direction_attention ? c.direction_dropped : c.dropped, &c.dir_logits);
   SoftmaxForward(c.dir_logits, static_cast<const Mat<T>*>(nullptr), &c.dir_probs);
   if (config.objective == HeadObjective::kReferenceMixture) return MixtureForward(config, params, batch, &c);
   c.prediction.noalias() = params.offsets * c.dir_probs;
@@ -229,35 +257,47 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
   return static_cast<T>(config.loss_scale) * (c.prediction - batch.gold).colwise().squaredNorm().sum() / static_cast<T>(nb);
 }
 
-// The reference mixture's backward pass down to the block logits, the dropped hidden state (through
-// the direction head) and, with per-block offsets, the block embeddings.
+// The reference mixture's backward pass down to the block logits, the direction head's dropped
+// summary and, with per-block offsets, the block embeddings.
 template <typename T>
 void MixtureBackward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
                      const BaselineCache<T>& c, BaselineParams<T>* grads, const Mat<T>* dprediction,
-                     Mat<T>* dblock_logits, Mat<T>* ddropped, Mat<T>* dfeat) {
+                     Mat<T>* dblock_logits, Mat<T>* ddirection_dropped, Mat<T>* dfeat) {
   const int nb = batch.size();
   const int S = config.slots;
   const auto SB = static_cast<Eigen::Index>(S) * nb;
   Mat<T> dprop = Mat<T>::Zero(3, SB);  // (3, S*B)
-  if (dprediction != nullptr && config.readout == MixtureReadout::kMode) {
-    for (int b = 0; b < nb; ++b) dprop.col(static_cast<Eigen::Index>(b) * S + c.chosen[static_cast<size_t>(b)]) += dprediction->col(b);
-  } else if (dprediction != nullptr) {  // kMean: prediction_b = proposals_b * p_b
+  // The gradient reaching the prediction: the caller's, or the readout loss's own.
+  Mat<T> dreadout;
+  if (dprediction == nullptr && config.readout_loss > 0) {
+    const T side2 = static_cast<T>(kBlockSide * kBlockSide);
+    dreadout.resize(3, nb);
+    for (int b = 0; b < nb; ++b) {
+      const auto d = c.prediction.col(b) - batch.gold.col(b);
+      dreadout.col(b) = (static_cast<T>(config.readout_loss) / (static_cast<T>(nb) * side2 * ReadoutDistance<T>(d))) * d;
+    }
+  }
+  const Mat<T>* dpred = dprediction != nullptr ? dprediction : (dreadout.size() > 0 ? &dreadout : nullptr);
+  if (dpred != nullptr && config.readout == MixtureReadout::kMode) {
+    for (int b = 0; b < nb; ++b) dprop.col(static_cast<Eigen::Index>(b) * S + c.chosen[static_cast<size_t>(b)]) += dpred->col(b);
+  } else if (dpred != nullptr) {  // kMean: prediction_b = proposals_b * p_b
     Mat<T> dprobs(S, nb);
     for (int b = 0; b < nb; ++b) {
-      dprop.middleCols(static_cast<Eigen::Index>(b) * S, S).noalias() = dprediction->col(b) * c.block_probs.col(b).transpose();
-      dprobs.col(b).noalias() = c.proposals.middleCols(static_cast<Eigen::Index>(b) * S, S).transpose() * dprediction->col(b);
+      dprop.middleCols(static_cast<Eigen::Index>(b) * S, S).noalias() = dpred->col(b) * c.block_probs.col(b).transpose();
+      dprobs.col(b).noalias() = c.proposals.middleCols(static_cast<Eigen::Index>(b) * S, S).transpose() * dpred->col(b);
     }
     SoftmaxBackward(c.block_probs, dprobs, dblock_logits);
-  } else {
+  }
+  if (dprediction == nullptr) {  // the mixture's negative log-likelihood
     const T sigma = static_cast<T>(config.mixture_sigma * kBlockSide);
     const T scale = T(1) / static_cast<T>(nb);
     for (int b = 0; b < nb; ++b)
       for (int k = 0; k < S; ++k) {
         if (batch.slot_mask(k, b) == T(0)) continue;
         const T r = c.responsibilities(k, b);
-        (*dblock_logits)(k, b) = scale * (c.block_probs(k, b) - r);
+        (*dblock_logits)(k, b) += scale * (c.block_probs(k, b) - r);
         const auto j = static_cast<Eigen::Index>(b) * S + k;
-        dprop.col(j) = (scale * r / (sigma * sigma)) * (c.proposals.col(j) - batch.gold.col(b));
+        dprop.col(j) += (scale * r / (sigma * sigma)) * (c.proposals.col(j) - batch.gold.col(b));
       }
   }
   Mat<T> ddir_logits = Mat<T>::Zero(config.directions, nb);
@@ -276,7 +316,8 @@ void MixtureBackward(const BaselineConfig& config, const BaselineParams<T>& para
     const Mat<T> ddir_probs = params.offsets.transpose() * doffset;
     SoftmaxBackward(c.dir_probs, ddir_probs, &ddir_logits);
   }
-  LinearBackward(params.direction, c.dropped, ddir_logits, &grads->direction, ddropped);
+  LinearBackward(params.direction, config.direction_attention ? c.direction_dropped : c.dropped, ddir_logits,
+                 &grads->direction, ddirection_dropped);
 }
 
 }  // namespace
@@ -289,14 +330,14 @@ T BaselineForward(const BaselineConfig& config, const BaselineParams<T>& params,
   EmbeddingForward(params.embedding, cache->ids, &cache->x);
   LstmForward(params.lstm, cache->x, cache->lstm.layout, &cache->lstm);
   GatherLastHidden(cache->lstm, cache->order, batch.tokens, &cache->last);
-  if (config.attention) AttentionForward(params, batch, cache);
+  Summaries(config, params, batch, cache);
   return HeadsForward(config, params, batch, dropout_mask, cache);
 }
 
 void BaselineForwardTabulated(const BaselineConfig& config, const BaselineParams<float>& params,
                               const MatF& word_gates, const BaselineBatch<float>& batch,
                               BaselineCache<float>* cache, LstmEngine* engine) {
-  if (engine != nullptr && batch.size() == 1 && !config.attention) {  // the engine keeps only the last state
+  if (engine != nullptr && batch.size() == 1 && !config.UsesWordStates()) {  // the engine keeps only the last state
     cache->last = engine->LastHidden(batch.tokens[0]);
     HeadsForward(config, params, batch, static_cast<const MatF*>(nullptr), cache);
     return;
@@ -307,7 +348,7 @@ void BaselineForwardTabulated(const BaselineConfig& config, const BaselineParams
   const PackedLayout layout = cache->lstm.layout;
   LstmForwardProjected(params.lstm, std::move(gates), layout, &cache->lstm);
   GatherLastHidden(cache->lstm, cache->order, batch.tokens, &cache->last);
-  if (config.attention) AttentionForward(params, batch, cache);
+  Summaries(config, params, batch, cache);
   HeadsForward(config, params, batch, static_cast<const MatF*>(nullptr), cache);
 }
 
@@ -317,10 +358,12 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
                       BaselineParams<T>* grads, const std::type_identity_t<Mat<T>>* dprediction) {
   const int nb = batch.size();
   Mat<T> ddropped = Mat<T>::Zero(config.hidden, nb);
+  Mat<T> ddirection_dropped = Mat<T>::Zero(config.hidden, config.direction_attention ? nb : 0);
+  Mat<T>* ddir_in = config.direction_attention ? &ddirection_dropped : &ddropped;  // the direction head's input
   Mat<T> dblock_logits = Mat<T>::Zero(config.slots, nb);
   Mat<T> dfeat;  // (P, slots*B) from the per-block offsets (PerBlockOffset)
   if (config.objective == HeadObjective::kReferenceMixture) {
-    MixtureBackward(config, params, batch, c, grads, dprediction, &dblock_logits, &ddropped, &dfeat);
+    MixtureBackward(config, params, batch, c, grads, dprediction, &dblock_logits, ddir_in, &dfeat);
   } else {
     const Mat<T> dpred = dprediction != nullptr ? *dprediction
                                                 : Mat<T>((T(2) * static_cast<T>(config.loss_scale) / static_cast<T>(nb)) *
@@ -330,7 +373,8 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
     Mat<T> ddir_probs = params.offsets.transpose() * dpred;
     Mat<T> ddir_logits = Mat<T>::Zero(config.directions, nb);
     SoftmaxBackward(c.dir_probs, ddir_probs, &ddir_logits);
-    LinearBackward(params.direction, c.dropped, ddir_logits, &grads->direction, &ddropped);
+    LinearBackward(params.direction, config.direction_attention ? c.direction_dropped : c.dropped, ddir_logits,
+                   &grads->direction, ddir_in);
     // Reference branch: ref_b = world_b * p_b.
     Mat<T> dblock_probs(config.slots, nb);
     for (int b = 0; b < nb; ++b)
@@ -354,12 +398,16 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
   } else {
     LinearBackward(params.block, c.dropped, dblock_logits, &grads->block, &ddropped);
   }
-  Mat<T> dlast = Mat<T>::Zero(config.hidden, nb);
-  if (c.dropout_mask.size() > 0) {
-    DropoutBackward(c.dropout_mask, ddropped, &dlast);
-  } else {
-    dlast = ddropped;
-  }
+  // Back through dropout (one mask serves both summaries).
+  const auto undrop = [&](const Mat<T>& d) {
+    Mat<T> out = Mat<T>::Zero(config.hidden, nb);
+    if (c.dropout_mask.size() > 0)
+      DropoutBackward(c.dropout_mask, d, &out);
+    else
+      out = d;
+    return out;
+  };
+  const Mat<T> dlast = undrop(ddropped);
   if (config.advice_dim > 0 && !batch.has_advice.empty()) {
     for (int b = 0; b < nb; ++b)
       if (batch.has_advice[static_cast<size_t>(b)]) {
@@ -369,7 +417,13 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
   }
   Mat<T> dh = Mat<T>::Zero(config.hidden, c.lstm.layout.total);
   ScatterLastHidden(c.lstm, c.order, batch.tokens, dlast, &dh);
-  if (config.attention) AttentionBackward(params, batch, c, dlast, grads, &dh);
+  if (config.attention) AttentionBackward(params.attention, c.attention, batch, c, dlast, &grads->attention, &dh);
+  if (config.direction_attention) {
+    const Mat<T> ddirection_last = undrop(ddirection_dropped);
+    ScatterLastHidden(c.lstm, c.order, batch.tokens, ddirection_last, &dh);
+    AttentionBackward(params.direction_attention, c.direction_weights, batch, c, ddirection_last,
+                      &grads->direction_attention, &dh);
+  }
   Mat<T> dx = Mat<T>::Zero(config.embed, c.lstm.layout.total);
   LstmBackward(params.lstm, c.x, c.lstm, dh, &grads->lstm, &dx);
   EmbeddingBackward(c.ids, dx, &grads->embedding);
@@ -687,9 +741,13 @@ void BaselinePredictor::Run(const std::vector<const Example*>& examples, const D
                              chunk.size() == 1 ? Engine() : nullptr);
     out->middleCols(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(chunk.size())) = cache.prediction.cast<double>();
     if (breakdowns != nullptr)
-      for (Eigen::Index b = 0; b < static_cast<Eigen::Index>(chunk.size()); ++b)
-        breakdowns->push_back({cache.prediction.col(b).cast<double>(), cache.block_probs.col(b).cast<double>(),
-                               BreakdownOffset(model_.config, cache, batch, static_cast<int>(b), model_.params.offsets)});
+      for (Eigen::Index b = 0; b < static_cast<Eigen::Index>(chunk.size()); ++b) {
+        Breakdown d{cache.prediction.col(b).cast<double>(), cache.block_probs.col(b).cast<double>(),
+                    BreakdownOffset(model_.config, cache, batch, static_cast<int>(b), model_.params.offsets), std::nullopt};
+        if (model_.config.objective == HeadObjective::kReferenceMixture)
+          d.likeliest = cache.proposals.col(b * model_.config.slots + cache.chosen[static_cast<size_t>(b)]).cast<double>();
+        breakdowns->push_back(std::move(d));
+      }
   }
 }
 

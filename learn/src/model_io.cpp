@@ -204,9 +204,11 @@ void AddNewerConfigFields(const BaselineConfig& c, json* j) {
     (*j)["offset"] = c.offset;
     (*j)["readout"] = MixtureReadoutName(c.readout);
     (*j)["liftable_only"] = c.liftable_only;
+    if (c.readout_loss > 0) (*j)["readout_loss"] = c.readout_loss;
   }
   if (c.features != BlockFeatureSet::kBasic) (*j)["features"] = BlockFeatureSetName(c.features);
   if (c.attention) (*j)["attention"] = true;
+  if (c.direction_attention) (*j)["direction_attention"] = true;
 }
 
 namespace {
@@ -241,8 +243,12 @@ BaselineConfig ConfigFromJson(const json& j) {
   c.offset = j.value("offset", true);
   c.readout = ParseMixtureReadout(j.value("readout", std::string("mode")));
   c.liftable_only = j.value("liftable_only", false);
+  c.readout_loss = j.value("readout_loss", 0.0);
+  if (!(c.readout_loss >= 0 && c.readout_loss <= 100)) throw std::runtime_error("readout_loss out of range");
   c.features = ParseBlockFeatureSet(j.value("features", std::string("basic")));
   c.attention = j.value("attention", false);
+  c.direction_attention = j.value("direction_attention", false);
+  if (c.direction_attention && c.advice_dim > 0) throw std::runtime_error("direction attention with an advice input");
   if (c.objective == HeadObjective::kReferenceMixture && c.absent_slots != AbsentSlots::kMasked)
     throw std::runtime_error("a reference mixture over padded slots");
   if (!(c.dropout >= 0 && c.dropout < 1) || !std::isfinite(c.embed_init)) throw std::runtime_error("dropout or embed_init out of range");

@@ -80,6 +80,8 @@ struct Trainer {
       model.config.mixture_sigma = p == Quantity::kSource ? c.source_sigma : c.target_sigma;
       model.config.features = c.auto_features;
       model.config.readout = p == Quantity::kSource ? c.source_readout : c.target_readout;
+      model.config.readout_loss = p == Quantity::kSource ? c.source_readout_loss : c.target_readout_loss;
+      if (p == Quantity::kTarget && c.target_hidden > 0) model.config.hidden = c.target_hidden;
     }
     model.config.vocab = vocab.size();
     model.config.advice_dim = c.advice != nullptr ? c.advice->advice_dim() : 0;

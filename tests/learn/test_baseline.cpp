@@ -91,7 +91,8 @@ TEST(BaselineGradBiskPadding, WholeModelMatchesFiniteDifferences) {
 
 // The no-person model's reference mixture (random upstream gradient instead of the loss; the head:
 // 0 the source, no offset; 1 the target with per-block offsets; 2 a shared offset, no board features).
-// 3 the target read out by the mixture's mean; 4 the target with word attention.
+// 3 the target read out by the mixture's mean; 4 the target with word attention; 5, 6 the target and
+// the source with the readout loss on the mean readout; 7, 8 the direction head's own attention.
 class AutoGrad : public ::testing::TestWithParam<std::tuple<bool, int>> {};
 
 TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
@@ -104,11 +105,26 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
   if (head == 2) c.board_features = 0;
   if (head == 3) c.readout = MixtureReadout::kMean;
   if (head == 4) c.attention = true;
+  if (head >= 5) {  // the readout loss on the mean readout: 5 the target, 6 the source
+    MakeAuto(&c, head == 6);
+    c.mixture_sigma = 2.0;
+    c.readout = MixtureReadout::kMean;
+    c.readout_loss = 0.7;
+  }
+  if (head >= 7) {  // the direction head's own attention: 7 with word attention, the mean and the readout loss; 8 alone
+    c.direction_attention = true;
+    c.attention = head == 7;
+    if (head == 8) {
+      c.readout = MixtureReadout::kMode;
+      c.readout_loss = 0.0;
+    }
+  }
   Rng rng(31 + head);
   BaselineParams<double> p, g;
   p.Init(c, &rng);
   p.lstm.wx *= 2.0;
   if (c.PerBlockOffset()) p.block_direction *= 3.0;
+  if (c.direction_attention) p.direction_attention *= 3.0;  // weights far from uniform
   g.Resize(c);
   auto batch = TinyBatch(c, &rng);
   batch.gold.col(0) = batch.world.col(1);  // one gold exactly on a block, as every source is
@@ -116,7 +132,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
   const MatD up = RandomMat(3, batch.size(), &rng);
   BaselineCache<double> cache;
   BaselineForward(c, p, batch, &mask, &cache);
-  EXPECT_EQ(c.PerBlockOffset(), head == 1 || head == 3 || head == 4);
+  EXPECT_EQ(c.PerBlockOffset(), head != 0 && head != 2 && head != 6);
   BaselineBackward(c, p, batch, cache, &g, random_upstream ? &up : nullptr);
   ExpectGradientsMatch(p.List(), g.List(), [&] {
     BaselineCache<double> cc;
@@ -124,7 +140,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
     return random_upstream ? (cc.prediction.array() * up.array()).sum() : loss;
   });
 }
-INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4)));
+INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4, 5, 6, 7, 8)));
 
 TEST(Auto, SourceLossIsTheCrossEntropyOfTheGoldBlockAndPredictsTheLikeliestBlock) {
   BaselineConfig c = TinyConfig();
@@ -151,6 +167,26 @@ TEST(Auto, SourceLossIsTheCrossEntropyOfTheGoldBlockAndPredictsTheLikeliestBlock
     EXPECT_EQ(cache.block_probs(4, b) + cache.block_probs(5, b), 0.0) << "absent slots";
   }
   EXPECT_NEAR(loss, ce / batch.size(), 1e-9) << "the other blocks are 2.6 blocks = 10 sigma away";
+}
+
+TEST(Auto, TheReadoutLossAddsTheWeightedDistanceOfTheReadoutToGoldInBlockLengths) {
+  BaselineConfig c = TinyConfig();
+  c.board_features = 4;
+  MakeAuto(&c, false);
+  c.readout = MixtureReadout::kMean;
+  Rng rng(43);
+  BaselineParams<double> p;
+  p.Init(c, &rng);
+  const auto batch = TinyBatch(c, &rng);
+  BaselineCache<double> plain, with;
+  const double nll = BaselineForward(c, p, batch, nullptr, &plain);
+  c.readout_loss = 0.5;
+  const double loss = BaselineForward(c, p, batch, nullptr, &with);
+  double distance = 0;  // block lengths
+  for (int b = 0; b < batch.size(); ++b) distance += (with.prediction.col(b) - batch.gold.col(b)).norm() / kBlockSide;
+  EXPECT_GT(distance, 1.0);
+  EXPECT_EQ(with.prediction, plain.prediction) << "the loss does not change the prediction";
+  EXPECT_NEAR(loss - nll, 0.5 * distance / batch.size(), 1e-3) << "up to the smoothing at 0";
 }
 
 TEST(Auto, PaddedSlotsAreRefused) {
@@ -315,15 +351,48 @@ TEST(Auto, WordAttentionPredictsTheSameThroughThePredictorAloneAndInABatch) {
   World w;
   w.num_blocks = 4;
   for (int k = 0; k < 4; ++k) w.xyz.col(k) << 0.3 * k - 0.4, 0.0762, 0.1 * k;
-  const BaselinePredictor predictor(m, 2);
-  const Eigen::Vector3d one = predictor.Predict(w, "move the left block up");
   const Example a = ExampleFor(w, "move the left block up"), b = ExampleFor(w, "the block");
-  const Eigen::Matrix3Xd batch = predictor.Predict(std::vector<const Example*>{&a, &b});
-  EXPECT_LT((one - batch.col(0)).norm(), 1e-5);
+  const auto check = [&](const BaselineModel& model, const BaselineModel& without, const char* what) {
+    const BaselinePredictor predictor(model, 2);
+    const Eigen::Vector3d one = predictor.Predict(w, "move the left block up");
+    const Eigen::Matrix3Xd batch = predictor.Predict(std::vector<const Example*>{&a, &b});
+    EXPECT_LT((one - batch.col(0)).norm(), 1e-5) << what;
+    EXPECT_GT((BaselinePredictor(without).Predict(w, "move the left block up") - one).norm(), 1e-4) << what << " changes it";
+  };
   BaselineModel plain = m;
   plain.config.attention = false;
   plain.params.attention.resize(0, 0);
-  EXPECT_GT((BaselinePredictor(plain).Predict(w, "move the left block up") - one).norm(), 1e-4) << "attention changes it";
+  check(m, plain, "word attention");
+  // The direction head's own attention alone (a target with per-block offsets).
+  BaselineModel dir = plain;
+  dir.config.direction_attention = true;
+  dir.params.direction_attention = 20.0 * MatF::Random(1, dir.config.hidden);
+  check(dir, plain, "direction attention");
+}
+
+TEST(Auto, TheMeanReadoutsBreakdownNamesTheLikeliestBlock) {
+  // What a move grasps: the mean of two likely blocks is a point between them, not a block.
+  BaselineModel m;
+  m.config = TinyConfig();
+  m.config.board_features = 4;
+  MakeAuto(&m.config, true);
+  m.config.readout = MixtureReadout::kMean;
+  m.vocabulary = Vocabulary::Build({{"move", "the", "left", "block"}}, 1);
+  m.config.vocab = m.vocabulary.size();
+  Rng rng(19);
+  m.params.Init(m.config, &rng);
+  World w;
+  w.num_blocks = 4;
+  for (int k = 0; k < 4; ++k) w.xyz.col(k) << 0.3 * k - 0.4, 0.0762, 0.1 * k;
+  const auto d = BaselinePredictor(m).PredictBreakdown(w, "move the left block");
+  Eigen::Index best = 0;
+  d.block_probs.head(4).maxCoeff(&best);
+  ASSERT_TRUE(d.likeliest.has_value());
+  EXPECT_LT((*d.likeliest - w.xyz.col(best)).norm(), 1e-6) << "the source has no offset: exactly the block";
+  EXPECT_GT((d.prediction - *d.likeliest).norm(), 1e-3) << "the mean readout hedges between the blocks";
+  BaselineModel regression = m;
+  regression.config.objective = HeadObjective::kRegression;
+  EXPECT_FALSE(BaselinePredictor(regression).PredictBreakdown(w, "move the left block").likeliest.has_value());
 }
 
 TEST(Baseline, EmptyInstructionIsRejectedWithAClearError) {

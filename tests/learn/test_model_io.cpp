@@ -68,6 +68,9 @@ TEST_F(ModelFile, AutoModelsRoundTripUnderTheirOwnKind) {
   a.config.board_features = 5;
   MakeAuto(&a.config, false);
   a.config.mixture_sigma = 0.75;
+  a.config.readout_loss = 1.5;
+  a.config.attention = true;
+  a.config.direction_attention = true;
   Rng rng(4);
   a.params.Init(a.config, &rng);
   const fs::path path = dir_ / "auto.blkm";
@@ -80,6 +83,9 @@ TEST_F(ModelFile, AutoModelsRoundTripUnderTheirOwnKind) {
   EXPECT_EQ(m.config.mixture_sigma, 0.75);
   EXPECT_TRUE(m.config.offset);
   EXPECT_EQ(m.params.block_direction, a.params.block_direction);
+  EXPECT_EQ(m.config.readout_loss, 1.5);
+  EXPECT_TRUE(m.config.direction_attention);
+  EXPECT_EQ(m.params.direction_attention, a.params.direction_attention);
   EXPECT_EQ(m.params.feature.w.cols(), kRelationalFeatureDim);
   EXPECT_EQ(ModelFingerprint(m), ModelFingerprint(a));
   // A file whose kind disagrees with its configuration (an edited header) is refused by name.
@@ -95,8 +101,8 @@ TEST_F(ModelFile, AutoModelsRoundTripUnderTheirOwnKind) {
 }
 
 TEST_F(ModelFile, ACheckpointWrittenBeforeTheNewerEmptyTensorsResumes) {
-  // A baseline checkpoint from before block_direction and attention existed holds neither them nor
-  // their Adam moments; for a configuration where they are empty it must still resume.
+  // A baseline checkpoint from before block_direction, attention and direction_attention existed
+  // holds neither them nor their Adam moments; for a configuration where they are empty it must still resume.
   auto params = model_.params.List();
   AdamState adam;
   adam.Init(params);
@@ -108,7 +114,7 @@ TEST_F(ModelFile, ACheckpointWrittenBeforeTheNewerEmptyTensorsResumes) {
   std::erase_if(f.tensors, [](const NamedTensor& t) {
     return t.name.find("block_direction") != std::string::npos || t.name.find("attention") != std::string::npos;
   });
-  ASSERT_EQ(f.tensors.size(), before - 6) << "the two empty tensors and their two moments each";
+  ASSERT_EQ(f.tensors.size(), before - 9) << "the three empty tensors and their two moments each";
   WriteTensorFile(ckpt, f);
   AdamState back;
   back.Init(params);

@@ -122,6 +122,23 @@ TEST(Agent, AnAdvisedMoveOnAHandMadeSceneEndsInsideTheAdvisedRegion) {
   EXPECT_EQ(n.target.prediction, n.target.advice[0].network);
 }
 
+TEST(Agent, ABlockChoiceSourceGraspsItsLikeliestBlockNotTheBlockNearestItsMeanReadout) {
+  const learn::World w = HandMadeBoard();
+  MovePlan plan;
+  plan.source.about = Quantity::kSource;
+  // The mean readout of 55% block 0 and 45% block 3 lies nearer block 2 than either.
+  plan.source.unadvised.prediction = 0.55 * w.xyz.col(0) + 0.45 * w.xyz.col(3);
+  plan.source.unadvised.likeliest = w.xyz.col(0);
+  plan.target.unadvised.prediction = Eigen::Vector3d(-0.1, 0.0762, 0.1);
+  sim::Simulator s(sim::WorldModel{}, ToSimPositions(w));
+  ASSERT_EQ(s.ChooseSourceBlock(ToSim(plan.source.point())), 2) << "the premise: the mean is nearest block 2";
+  EXPECT_EQ(RunMove(s, plan, MoveContext{}).physics.grasped_block, 0);
+  // Advice about the source replaces the network's choice: its point is grasped.
+  plan.source.steps.push_back(AdvisedStep{});
+  plan.source.steps.back().point = w.xyz.col(3);
+  EXPECT_EQ(plan.source.GraspPoint(), w.xyz.col(3));
+}
+
 TEST(Agent, ARecordRoundTripsThroughItsJson) {
   EpisodeRequest req = HandMadeRequest("The target is in the lower left.", Quantity::kTarget);
   req.advice[0].text.named_region = learn::RegionSet{{learn::RegionOf(RegionName::kLowerLeft)}};

@@ -56,9 +56,9 @@ MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveCo
   r.gold = c.gold;
   r.source = RecordOf(plan.source);
   r.target = RecordOf(plan.target);
-  const Eigen::Vector3d& src = plan.source.point();
   const Eigen::Vector3d& tgt = plan.target.point();
-  const int grasp = simulator.ChooseSourceBlock(ToSim(src));
+  const Eigen::Vector3d& grasp_at = plan.source.GraspPoint();
+  const int grasp = simulator.ChooseSourceBlock(ToSim(grasp_at));
   Eigen::Vector3d place = tgt;
   const AdvisedStep* advised = plan.target.restrictive();
   if (advised != nullptr && advised->followed && advised->advice.grounded != nullptr) {
@@ -68,7 +68,7 @@ MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveCo
       r.physics.placement_found = true;
     }
   }
-  const sim::MoveResult m = simulator.ExecuteMove({ToSim(src), ToSim(place)}, recording);
+  const sim::MoveResult m = simulator.ExecuteMove({ToSim(grasp_at), ToSim(place)}, recording);
   r.physics.grasped_block = m.moved_block;
   r.physics.placement = place;
   r.physics.rest = FromSim(m.rest_position);

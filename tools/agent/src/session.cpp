@@ -147,7 +147,7 @@ std::optional<Advice> Session::Retry() {
   return a;
 }
 
-int Session::GraspedBlock() const { return simulator_->ChooseSourceBlock(ToSim(plan_.source.point())); }
+int Session::GraspedBlock() const { return simulator_->ChooseSourceBlock(ToSim(plan_.source.GraspPoint())); }
 
 MoveRecord Session::Go() {
   if (!has_instruction()) throw std::invalid_argument("nothing to execute: type an instruction first");

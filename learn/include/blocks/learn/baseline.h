@@ -10,6 +10,7 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -58,6 +59,7 @@ HeadObjective ParseHeadObjective(const std::string& name);  // throws std::inval
 enum class BlockFeatureSet { kBasic, kRelational };
 const char* BlockFeatureSetName(BlockFeatureSet s);            // "basic", "relational"
 BlockFeatureSet ParseBlockFeatureSet(const std::string& name);  // throws std::invalid_argument
+inline constexpr double kReadoutLossEps = 0.01;  // block lengths: smooths the distance at 0
 inline constexpr int kBlockFeatureDim = 10;
 inline constexpr int kRelationalFeatureDim = 36;
 inline int BlockFeatureDim(BlockFeatureSet s) { return s == BlockFeatureSet::kBasic ? kBlockFeatureDim : kRelationalFeatureDim; }
@@ -86,6 +88,10 @@ struct BaselineConfig {
   double mixture_sigma = 1.0;  // block lengths: the mixture's standard deviation (kReferenceMixture)
   bool offset = true;          // false: the prediction has no offset (the auto source model)
   MixtureReadout readout = MixtureReadout::kMode;
+  // kReferenceMixture: adds readout_loss * sqrt(|prediction - gold|^2 / side^2 + eps^2) (block
+  // lengths, eps = kReadoutLossEps) to the mixture's negative log-likelihood, so the readout that is
+  // scored (the mean or the mode) is trained on the metric itself, not only the mixture it reads.
+  double readout_loss = 0.0;
   // Only blocks at the top of their stack can be chosen (the auto source: a covered block cannot
   // be lifted, and no corpus source is covered).
   bool liftable_only = false;
@@ -93,6 +99,11 @@ struct BaselineConfig {
   // one: last_b += sum_t a_bt h_bt, a_b = softmax_t(attention . h_bt), so the heads can read the
   // words that describe the block rather than only what the LSTM kept at the end.
   bool attention = false;
+  // The direction head (the target's offset: "left of", "two spaces above") reads its own summary,
+  // last_b + sum_t a'_bt h_bt with its own attention vector, so the words naming the relation
+  // need not share one attention with the words naming the reference block.
+  bool direction_attention = false;
+  bool UsesWordStates() const { return attention || direction_attention; }  // not only the last hidden state
   BlockFeatureSet features = BlockFeatureSet::kBasic;
   // kReferenceMixture with board features: each block's offset uses direction logits
   // direction(h) + block_direction * feat_k, so "left of it" can depend on where the block is.
@@ -110,6 +121,7 @@ inline void MakeAuto(BaselineConfig* c, bool source) {
   c->offset = !source;
   c->mixture_sigma = source ? 0.25 : 1.0;
   c->liftable_only = source;
+  if (source) c->direction_attention = false;  // the source has no offset
 }
 
 // The faithful M2 exactly as Bisk's public code trains it: padded absent slots in an unmasked
@@ -137,6 +149,7 @@ struct BaselineParams {
   LinearParams<T> advice;        // (H, A), A = advice_dim (0 columns when off)
   Mat<T> block_direction;        // (D, P) per-block offset's direction logits, no bias (PerBlockOffset only)
   Mat<T> attention;              // (1, H) word attention scores, no bias (attention only)
+  Mat<T> direction_attention;    // (1, H) the direction head's own (direction_attention only)
   void Resize(const BaselineConfig& config);
   void Init(const BaselineConfig& config, Rng* rng);
   TensorList<T> List();  // every tensor, named
@@ -165,6 +178,10 @@ struct BaselineCache {
   Mat<T> attention;          // (1, N) packed: each word's attention weight within its sequence
   Mat<T> dropout_mask;       // (H, B)
   Mat<T> dropped;            // (H, B)
+  // direction_attention: the direction head's summary, its attention weights and it dropped (same mask).
+  Mat<T> direction_last;       // (H, B)
+  Mat<T> direction_weights;    // (1, N)
+  Mat<T> direction_dropped;    // (H, B)
   Mat<T> feat_pre;           // (P, slots*B) board-aware variant: block embeddings before/after
   Mat<T> feat;               // (P, slots*B)   the leaky ReLU
   Mat<T> query;              // (P, B)
@@ -251,6 +268,9 @@ class BaselinePredictor {
     Eigen::Vector3d prediction = Eigen::Vector3d::Zero();  // m
     Eigen::VectorXd block_probs;                           // (slots) reference-block softmax
     Eigen::Vector3d offset = Eigen::Vector3d::Zero();      // m, offsets * direction softmax (of the chosen block)
+    // kReferenceMixture: the likeliest block's proposal (m), the prediction of the mode readout;
+    // what a move grasps when the mean readout falls between two candidate blocks.
+    std::optional<Eigen::Vector3d> likeliest;
   };
   Breakdown PredictBreakdown(const World& world, const std::string& instruction) const;
   // Breakdowns of many examples (as Predict(examples, decorate)).

@@ -32,6 +32,9 @@ struct TrainConfig {
   double word_dropout = 0.0;   // each training word becomes <unk> with this probability
   double source_sigma = 0.25;  // block lengths: the auto heads' mixture standard deviations
   double target_sigma = 1.0;
+  double source_readout_loss = 0.0;  // the auto heads' BaselineConfig::readout_loss
+  double target_readout_loss = 0.0;
+  int target_hidden = 0;  // > 0: the auto target model's LSTM size (the source keeps model.hidden)
   BlockFeatureSet auto_features = BlockFeatureSet::kRelational;
   MixtureReadout source_readout = MixtureReadout::kMode;  // the epoch is chosen on dev with this readout
   MixtureReadout target_readout = MixtureReadout::kMode;

@@ -39,6 +39,10 @@ struct CoordinatePlan {
   const Eigen::Vector3d& point() const { return steps.empty() ? unadvised.prediction : steps.back().point; }
   // The network's own last prediction (before following), as the "network alone" rows report it.
   const Eigen::Vector3d& network() const { return steps.empty() ? unadvised.prediction : steps.back().network; }
+  // Where a move grasps (the source): a block-choice network's likeliest block when no advice moved
+  // it -- its mean readout, the reported prediction, can fall between two candidate blocks and
+  // the executor would lift whichever is nearest --, else point().
+  const Eigen::Vector3d& GraspPoint() const { return !steps.empty() || !unadvised.likeliest ? point() : *unadvised.likeliest; }
   const AdvisedStep* restrictive() const;  // the restrictive step, if any
   bool advised() const { return !steps.empty(); }
 };
