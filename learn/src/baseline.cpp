@@ -149,6 +149,12 @@ void Summaries(const BaselineConfig& config, const BaselineParams<T>& params, co
     AttentionForward(params.direction_attention, batch, *c, &c->direction_weights, &c->direction_last);
 }
 
+// The direction head's input: its own dropped summary with direction_attention, else the shared one.
+template <typename T>
+const Mat<T>& DirectionInput(const BaselineConfig& config, const BaselineCache<T>& c) {
+  return config.direction_attention ? c.direction_dropped : c.dropped;
+}
+
 // The readout loss's smoothed distance in block lengths, sqrt(|d|^2 / side^2 + eps^2), of d (3) m.
 template <typename T, typename V>
 T ReadoutDistance(const V& d) {
@@ -247,7 +253,7 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
     LinearForward(params.block, c.dropped, &c.block_logits);
   }
   SoftmaxForward(c.block_logits, &batch.slot_mask, &c.block_probs);
-  LinearForward(params.direction, config.direction_attention ? c.direction_dropped : c.dropped, &c.dir_logits);
+  LinearForward(params.direction, DirectionInput(config, c), &c.dir_logits);
   SoftmaxForward(c.dir_logits, static_cast<const Mat<T>*>(nullptr), &c.dir_probs);
   if (config.objective == HeadObjective::kReferenceMixture) return MixtureForward(config, params, batch, &c);
   c.prediction.noalias() = params.offsets * c.dir_probs;
@@ -316,7 +322,7 @@ void MixtureBackward(const BaselineConfig& config, const BaselineParams<T>& para
     const Mat<T> ddir_probs = params.offsets.transpose() * doffset;
     SoftmaxBackward(c.dir_probs, ddir_probs, &ddir_logits);
   }
-  LinearBackward(params.direction, config.direction_attention ? c.direction_dropped : c.dropped, ddir_logits,
+  LinearBackward(params.direction, DirectionInput(config, c), ddir_logits,
                  &grads->direction, ddirection_dropped);
 }
 
@@ -373,7 +379,7 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
     Mat<T> ddir_probs = params.offsets.transpose() * dpred;
     Mat<T> ddir_logits = Mat<T>::Zero(config.directions, nb);
     SoftmaxBackward(c.dir_probs, ddir_probs, &ddir_logits);
-    LinearBackward(params.direction, config.direction_attention ? c.direction_dropped : c.dropped, ddir_logits,
+    LinearBackward(params.direction, DirectionInput(config, c), ddir_logits,
                    &grads->direction, ddir_in);
     // Reference branch: ref_b = world_b * p_b.
     Mat<T> dblock_probs(config.slots, nb);
