@@ -2,6 +2,8 @@
 // evaluates them, and runs a few test episodes with and without advice through physics and the
 // renderer, writing their images to out/demo/.
 #include <algorithm>
+#include <stdexcept>
+#include <string>
 #include <cstdio>
 #include <filesystem>
 
@@ -48,16 +50,28 @@ void RunDemo(const DemoOptions& o) {
   const learn::Split test = learn::LoadSplit(dir, "test");
   const fs::path base_dir = fs::path(o.cache) / "demo-baseline";
   const fs::path m5_dir = fs::path(o.cache) / "demo-m5";
-  if (!learn::ModelDir(base_dir).Trained()) {
-    std::printf("training a quick baseline (M2, %d epochs, %d threads; resumable) into %s\n", o.baseline_epochs,
-                o.threads, base_dir.c_str());
+  const fs::path auto_dir = fs::path(o.cache) / "demo-auto";
+  // A cached model is reused only when its checkpoints are of this recipe (an older version's are
+  // refused, naming the folder, rather than silently evaluated); unfinished runs resume.
+  const auto train_cached = [&](const learn::TrainConfig& cfg, const fs::path& model_dir, const std::string& what) {
+    try {
+      if (learn::FinishedRun(cfg, train, model_dir)) return;
+    } catch (const std::runtime_error& e) {
+      throw std::runtime_error(model_dir.string() + " holds models of another recipe (an earlier version's?); delete it or pass "
+                               "another --cache to train them afresh. " + e.what());
+    }
+    std::printf("training %s into %s\n", what.c_str(), model_dir.c_str());
+    learn::TrainBaseline(cfg, train, dev, model_dir, Progress);
+    std::printf("\n");
+  };
+  {
     learn::TrainConfig cfg;
     cfg.epochs = o.baseline_epochs;
     cfg.threads = o.threads;
-    learn::TrainBaseline(cfg, train, dev, base_dir, Progress);
-    std::printf("\n");
+    train_cached(cfg, base_dir, "a quick baseline (M2, " + std::to_string(o.baseline_epochs) + " epochs, " +
+                                    std::to_string(o.threads) + " threads; resumable)");
   }
-  if (!learn::ModelDir(m5_dir).Trained()) {
+  {
     fs::create_directories(m5_dir);
     const fs::path gpath = learn::ModelDir(m5_dir).Grounding(learn::GroundingKind::kRestrictive);
     learn::GroundingModel g;
@@ -76,7 +90,6 @@ void RunDemo(const DemoOptions& o) {
       learn::SaveGroundingModel(gpath, g);
       std::printf("\n");
     }
-    std::printf("training a quick advice model (M5, %d epochs) into %s\n", o.advice_epochs, m5_dir.c_str());
     const learn::AdviceSetup setup(learn::AdviceProtocol::kM5, &g);
     learn::TrainConfig cfg;
     cfg.name = "M5";
@@ -84,18 +97,14 @@ void RunDemo(const DemoOptions& o) {
     cfg.threads = o.threads;
     cfg.advice = &setup;
     cfg.dev_error = agent::DevSelection(setup, agent::Protocol::kRestrictive, cfg.seed, cfg.select_with_follow, cfg.follow_margin);
-    learn::TrainBaseline(cfg, train, dev, m5_dir, Progress);
-    std::printf("\n");
+    train_cached(cfg, m5_dir, "a quick advice model (M5, " + std::to_string(o.advice_epochs) + " epochs)");
   }
-  const fs::path auto_dir = fs::path(o.cache) / "demo-auto";
-  if (!learn::ModelDir(auto_dir).Trained()) {
-    std::printf("training a quick no-person model (auto, %d epochs; resumable) into %s\n", o.auto_epochs, auto_dir.c_str());
+  {
     learn::TrainConfig cfg;
     ApplyAutoRecipe(&cfg);
     cfg.epochs = o.auto_epochs;
     cfg.threads = o.threads;
-    learn::TrainBaseline(cfg, train, dev, auto_dir, Progress);
-    std::printf("\n");
+    train_cached(cfg, auto_dir, "a quick no-person model (auto, " + std::to_string(o.auto_epochs) + " epochs; resumable)");
   }
   agent::LoadOptions lo;
   lo.threads = InteractiveThreads();

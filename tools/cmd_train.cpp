@@ -77,6 +77,9 @@ void AddCommonOptions(CLI::App* base, TrainOptions* o) {
       ->check(CLI::NonNegativeNumber);
   base->add_flag("--shuffle", o->config.shuffle, "Shuffle the move order every epoch");
   base->add_option("--lr", o->config.adam.learning_rate, "Adam learning rate")->check(CLI::PositiveNumber);
+  base->add_option("--weight-average", o->config.weight_average,
+                   "Decay of a moving average of the parameters, which dev evaluates and the model files hold (0: off)")
+      ->check(CLI::Range(0.0, 0.99999));
 }
 
 struct RegionOptions {
@@ -141,6 +144,10 @@ void RegisterTrain(CLI::App* app) {
       ->check(CLI::IsMember({"mode", "mean"}));
   aut->add_option("--mirror", m->config.mirror, "Also train on every move mirrored left to right (left/right words swapped): true or false")
       ->default_val(m->config.mirror);
+  aut->add_option("--source-mirror-average", m->config.source_mirror_average,
+                  "The source readout averages the prediction with its mirror image's: true or false");
+  aut->add_option("--target-mirror-average", m->config.target_mirror_average,
+                  "The target readout averages the prediction with its mirror image's: true or false");
   aut->add_option("--attention", m->config.model.attention, "Add an attention-weighted sum of the words' hidden states: true or false");
   aut->add_option("--direction-attention", m->config.model.direction_attention,
                   "The target's direction head reads its own attention over the words: true or false");

@@ -137,8 +137,19 @@ class Table {
   void Pair(const std::string& family, int seed, PairRecipe r) {
     if (!Needs(family)) return;
     const fs::path dir = Dir(family, seed);
-    const bool trained = learn::ModelDir(dir).Trained();
+    bool trained = learn::ModelDir(dir).Trained();
     if (trained && r.protocol == learn::AdviceProtocol::kNone) {
+      // With its checkpoints there, a cached pair must be a finished run of this very recipe (every
+      // option, seed and epoch count: the trainer's identity); without them (models copied in),
+      // the configuration check below is what there is.
+      const learn::ModelDir layout(dir);
+      if (fs::exists(layout.Checkpoint(learn::Quantity::kSource)) || fs::exists(layout.Checkpoint(learn::Quantity::kTarget))) {
+        try {
+          trained = learn::FinishedRun(r.config, data_.train, dir);  // false: epochs remain, resumed below
+        } catch (const std::runtime_error& e) {
+          throw std::runtime_error(dir.string() + ": trained with another recipe; move it away to retrain it. " + e.what());
+        }
+      }
       // A pair trained by another recipe (an earlier version's masked M2) is not silently reused.
       for (const auto q : learn::kQuantities) {
         const learn::BaselineConfig have = learn::LoadBaselineModel(learn::ModelDir(dir).Model(q)).config;

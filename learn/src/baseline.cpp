@@ -735,6 +735,45 @@ std::vector<BaselinePredictor::Breakdown> BaselinePredictor::PredictBreakdowns(c
 
 void BaselinePredictor::Run(const std::vector<const Example*>& examples, const Decorator& decorate,
                             Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns) const {
+  if (!model_.config.mirror_average) {
+    RunOnce(examples, decorate, out, breakdowns, nullptr);
+    return;
+  }
+  BLOCKS_CHECK(!decorate, "a mirror-averaged readout takes no advice (the advice is not mirrored)");
+  std::vector<Example> mirrored;
+  mirrored.reserve(examples.size());
+  for (const Example* ex : examples) mirrored.push_back(MirrorExample(*ex));
+  std::vector<const Example*> mirrored_ptrs;
+  for (const Example& ex : mirrored) mirrored_ptrs.push_back(&ex);
+  const bool mixture = model_.config.objective == HeadObjective::kReferenceMixture;
+  Eigen::Matrix3Xd direct, back;
+  std::vector<Breakdown> direct_parts, back_parts;
+  std::vector<Eigen::Matrix3Xd> direct_proposals, back_proposals;
+  const bool parts = breakdowns != nullptr;
+  RunOnce(examples, nullptr, &direct, parts ? &direct_parts : nullptr, parts && mixture ? &direct_proposals : nullptr);
+  RunOnce(mirrored_ptrs, nullptr, &back, parts ? &back_parts : nullptr, parts && mixture ? &back_proposals : nullptr);
+  const Eigen::Vector3d flip(-1.0, 1.0, 1.0);  // the mirror image's x axis, mapped back
+  *out = 0.5 * (direct + flip.asDiagonal() * back);
+  if (!parts) return;
+  for (size_t i = 0; i < examples.size(); ++i) {
+    const Breakdown& a = direct_parts[i];
+    const Breakdown& m = back_parts[i];
+    Breakdown d;
+    d.prediction = out->col(static_cast<Eigen::Index>(i));
+    d.block_probs = 0.5 * (a.block_probs + m.block_probs);
+    d.offset = 0.5 * (a.offset + flip.cwiseProduct(m.offset));
+    if (mixture) {
+      Eigen::Index k = 0;
+      d.block_probs.maxCoeff(&k);
+      d.likeliest = 0.5 * (direct_proposals[i].col(k) + flip.cwiseProduct(back_proposals[i].col(k)));
+    }
+    breakdowns->push_back(std::move(d));
+  }
+}
+
+void BaselinePredictor::RunOnce(const std::vector<const Example*>& examples, const Decorator& decorate,
+                                Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns,
+                                std::vector<Eigen::Matrix3Xd>* proposals) const {
   out->resize(3, static_cast<Eigen::Index>(examples.size()));
   BaselineCache<float> cache;
   constexpr size_t kChunk = 64;
@@ -753,6 +792,8 @@ void BaselinePredictor::Run(const std::vector<const Example*>& examples, const D
         if (model_.config.objective == HeadObjective::kReferenceMixture)
           d.likeliest = cache.proposals.col(b * model_.config.slots + cache.chosen[static_cast<size_t>(b)]).cast<double>();
         breakdowns->push_back(std::move(d));
+        if (proposals != nullptr)  // (3, slots) m: every block's proposal
+          proposals->push_back(cache.proposals.middleCols(b * model_.config.slots, model_.config.slots).cast<double>());
       }
   }
 }

@@ -209,6 +209,7 @@ void AddNewerConfigFields(const BaselineConfig& c, json* j) {
   if (c.features != BlockFeatureSet::kBasic) (*j)["features"] = BlockFeatureSetName(c.features);
   if (c.attention) (*j)["attention"] = true;
   if (c.direction_attention) (*j)["direction_attention"] = true;
+  if (c.mirror_average) (*j)["mirror_average"] = true;
 }
 
 namespace {
@@ -249,6 +250,8 @@ BaselineConfig ConfigFromJson(const json& j) {
   c.attention = j.value("attention", false);
   c.direction_attention = j.value("direction_attention", false);
   if (c.direction_attention && c.advice_dim > 0) throw std::runtime_error("direction attention with an advice input");
+  c.mirror_average = j.value("mirror_average", false);
+  if (c.mirror_average && c.advice_dim > 0) throw std::runtime_error("a mirror-averaged readout with an advice input");
   if (c.objective == HeadObjective::kReferenceMixture && c.absent_slots != AbsentSlots::kMasked)
     throw std::runtime_error("a reference mixture over padded slots");
   if (!(c.dropout >= 0 && c.dropout < 1) || !std::isfinite(c.embed_init)) throw std::runtime_error("dropout or embed_init out of range");
@@ -305,7 +308,7 @@ void ReadWithAdam(const TensorFile& f, const fs::path& path, const TensorList<fl
 
 void WriteCheckpoint(const fs::path& path, const std::string& kind, const std::string& identity,
                      const CheckpointProgress& progress, const std::vector<std::string>& words,
-                     const TensorList<float>& params, const AdamState& adam) {
+                     const TensorList<float>& params, const AdamState& adam, const TensorList<float>& extra) {
   TensorFile f;
   f.kind = kind;
   f.metadata = json{{"identity", json::parse(identity)},
@@ -316,12 +319,13 @@ void WriteCheckpoint(const fs::path& path, const std::string& kind, const std::s
                    .dump();
   f.words = words;
   AppendWithAdam(params, adam, &f);
+  for (const auto& t : extra) f.tensors.push_back({t.name, *t.tensor});
   WriteTensorFile(path, f);
 }
 
 bool ReadCheckpoint(const fs::path& path, const std::string& kind, const std::string& identity,
                     const std::vector<std::string>& words, const TensorList<float>& params, AdamState* adam,
-                    CheckpointProgress* progress) {
+                    CheckpointProgress* progress, const TensorList<float>& extra) {
   if (!fs::exists(path)) return false;
   const TensorFile f = ReadTensorFile(path);
   if (f.kind != kind) throw std::runtime_error(path.string() + ": not a " + kind + " (a " + f.kind + ")");
@@ -331,6 +335,7 @@ bool ReadCheckpoint(const fs::path& path, const std::string& kind, const std::st
       throw std::runtime_error(path.string() + ": checkpoint of a different configuration (" + meta.at("identity").dump() +
                                " vs " + identity + "); use a fresh --out directory");
     ReadWithAdam(f, path, params, adam);
+    CopyTensors(f, extra, path);
     adam->step = meta.at("adam_step").get<int64_t>();
     progress->best_epoch = meta.at("best_epoch").get<int>();
     progress->best_dev =

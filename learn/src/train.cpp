@@ -82,6 +82,7 @@ struct Trainer {
       model.config.readout = p == Quantity::kSource ? c.source_readout : c.target_readout;
       model.config.readout_loss = p == Quantity::kSource ? c.source_readout_loss : c.target_readout_loss;
       if (p == Quantity::kTarget && c.target_hidden > 0) model.config.hidden = c.target_hidden;
+      model.config.mirror_average = p == Quantity::kSource ? c.source_mirror_average : c.target_mirror_average;
     }
     model.config.vocab = vocab.size();
     model.config.advice_dim = c.advice != nullptr ? c.advice->advice_dim() : 0;
@@ -108,8 +109,37 @@ struct Trainer {
     }
     grads.Resize(model.config);
     adam.Init(model.params.List());
+    if (Averaging()) average = model.params;
   }
   uint32_t init_fingerprint = 0;
+  BaselineParams<float> average;  // the moving average of the parameters (TrainConfig::weight_average)
+  BaselineModel scored_;          // the model with the averaged parameters (Scored)
+
+  bool Averaging() const { return config.weight_average > 0; }
+
+  void UpdateAverage() {
+    const double t = static_cast<double>(adam.step);
+    const float d = static_cast<float>(std::min(config.weight_average, (1.0 + t) / (10.0 + t)));
+    const auto avg = average.List();
+    const auto now = model.params.List();
+    for (size_t i = 0; i < avg.size(); ++i) *avg[i].tensor = d * *avg[i].tensor + (1.0f - d) * *now[i].tensor;
+  }
+
+  // What dev evaluates and the model file holds: the trained parameters, or their moving average.
+  const BaselineModel& Scored() {
+    if (!Averaging()) return model;
+    scored_ = model;
+    scored_.params = average;
+    return scored_;
+  }
+
+  // The moving average in a checkpoint, named apart from the parameters.
+  TensorList<float> AverageTensors() {
+    TensorList<float> out;
+    if (!Averaging()) return out;
+    for (auto t : average.List()) out.push_back({"average." + t.name, t.tensor});
+    return out;
+  }
 
   uint64_t Stream() const { return predicts == Quantity::kSource ? 1u : 2u; }  // per-model random streams
 
@@ -195,15 +225,16 @@ struct Trainer {
       BaselineBackward(model.config, model.params, batch, cache, &grads);
       ClipGlobalNorm(glist, config.clip_norm);
       AdamStep(config.adam, params, glist, &adam);
+      if (Averaging()) UpdateAverage();
     }
     return loss_sum / static_cast<double>(batches.size());
   }
 
-  ErrorSummary Evaluate(const Split& split) const {
-    if (config.dev_error) return config.dev_error(model, split);
+  ErrorSummary Evaluate(const BaselineModel& m, const Split& split) const {
+    if (config.dev_error) return config.dev_error(m, split);
     std::vector<const Example*> exs;
     for (const auto& ex : split.examples) exs.push_back(&ex);
-    const Eigen::Matrix3Xd pred = BaselinePredictor(model).Predict(exs);
+    const Eigen::Matrix3Xd pred = BaselinePredictor(m).Predict(exs);
     std::vector<double> err;
     for (size_t i = 0; i < exs.size(); ++i)
       err.push_back(BlockDistance(pred.col(static_cast<Eigen::Index>(i)), Gold(*exs[i], predicts)));
@@ -228,6 +259,7 @@ struct Trainer {
     AddNewerConfigFields(model.config, &id);
     if (config.advise_when_wrong) id["advise_when_wrong"] = true;
     if (config.mirror) id["mirror"] = true;
+    if (Averaging()) id["weight_average"] = config.weight_average;
     if (config.word_dropout > 0) id["word_dropout"] = config.word_dropout;
     if (config.centred_squares) {
       id["centred_squares"] = true;
@@ -250,13 +282,14 @@ struct Trainer {
 
   void SaveCheckpoint(const fs::path& path) {
     WriteCheckpoint(path, "baseline-checkpoint", Identity().dump(), {HistoryJson(history).dump(), best_epoch, best_dev},
-                    model.vocabulary.words(), model.params.List(), adam);
+                    model.vocabulary.words(), model.params.List(), adam, AverageTensors());
   }
 
   // Returns false when there is no checkpoint; throws when it belongs to another configuration.
   bool LoadCheckpoint(const fs::path& path) {
     CheckpointProgress p;
-    if (!ReadCheckpoint(path, "baseline-checkpoint", Identity().dump(), model.vocabulary.words(), model.params.List(), &adam, &p))
+    if (!ReadCheckpoint(path, "baseline-checkpoint", Identity().dump(), model.vocabulary.words(), model.params.List(), &adam, &p,
+                        AverageTensors()))
       return false;
     best_epoch = p.best_epoch;
     best_dev = p.best_dev;
@@ -285,7 +318,7 @@ void TrainOne(const TrainConfig& config, Quantity predicts, const Vocabulary& vo
     EpochRecord rec;
     rec.epoch = epoch;
     rec.train_loss = tr.RunEpoch(batches, epoch);
-    const ErrorSummary d = tr.Evaluate(dev);
+    const ErrorSummary d = tr.Evaluate(tr.Scored(), dev);
     rec.dev_mean = d.mean;
     rec.dev_median = d.median;
     rec.seconds = Seconds(t0, Clock::now());
@@ -297,7 +330,7 @@ void TrainOne(const TrainConfig& config, Quantity predicts, const Vocabulary& vo
       tr.best_epoch = epoch;
       tr.model.epoch = epoch;
       tr.model.dev_mean = d.mean;
-      SaveBaselineModel(best_path, tr.model);  // best model first, then the checkpoint naming it
+      SaveBaselineModel(best_path, tr.Scored());  // best model first, then the checkpoint naming it
     }
     tr.SaveCheckpoint(ckpt);
     if (progress) {
@@ -363,6 +396,18 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
   return result;
 }
 
+bool FinishedRun(const TrainConfig& config, const Split& train, const fs::path& out_dir) {
+  const ModelDir layout(out_dir);
+  if (!layout.Trained()) return false;
+  const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
+  for (const auto q : kQuantities) {
+    Trainer tr(config, q, vocab);
+    if (!tr.LoadCheckpoint(layout.Checkpoint(q))) return false;
+    if (static_cast<int>(tr.history.size()) < config.epochs) return false;
+  }
+  return true;
+}
+
 std::vector<double> TrainBaselineInMemory(const TrainConfig& config, Quantity predicts,
                                           const Split& train, BaselineModel* model) {
   const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
@@ -370,7 +415,7 @@ std::vector<double> TrainBaselineInMemory(const TrainConfig& config, Quantity pr
   const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config, config);
   std::vector<double> losses;
   for (int epoch = 1; epoch <= config.epochs; ++epoch) losses.push_back(tr.RunEpoch(batches, epoch));
-  if (model != nullptr) *model = tr.model;
+  if (model != nullptr) *model = tr.Scored();
   return losses;
 }
 

@@ -1,7 +1,13 @@
 // The whole Bisk baseline model: gradient check and forward-pass properties.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <filesystem>
+
 #include "blocks/learn/baseline.h"
+#include "blocks/learn/data.h"
+#include "blocks/learn/model_io.h"
 #include "gradcheck.h"
 
 namespace blocks::learn {
@@ -393,6 +399,52 @@ TEST(Auto, TheMeanReadoutsBreakdownNamesTheLikeliestBlock) {
   BaselineModel regression = m;
   regression.config.objective = HeadObjective::kRegression;
   EXPECT_FALSE(BaselinePredictor(regression).PredictBreakdown(w, "move the left block").likeliest.has_value());
+}
+
+TEST(Auto, TheMirrorAveragedReadoutIsTheMeanOfBothPassesAndCommutesWithTheMirror) {
+  for (const bool source : {true, false}) {
+    BaselineModel m;
+    m.config = TinyConfig();
+    m.config.board_features = 4;
+    MakeAuto(&m.config, source);
+    m.config.readout = MixtureReadout::kMean;
+    m.vocabulary = Vocabulary::Build({{"move", "the", "left", "right", "block", "of", "it", "put"}}, 1);
+    m.config.vocab = m.vocabulary.size();
+    Rng rng(23);
+    m.params.Init(m.config, &rng);
+    Example ex;
+    ex.world.num_blocks = 5;
+    for (int k = 0; k < 5; ++k) ex.world.xyz.col(k) << 0.27 * k - 0.5, 0.0762, 0.13 * k - 0.2;
+    ex.instruction = "put the left block right of the right block";
+    const Example mirrored = MirrorExample(ex);
+    ASSERT_NE(mirrored.instruction, ex.instruction);
+    const Eigen::Vector3d flip(-1, 1, 1);
+    const Eigen::Vector3d direct = BaselinePredictor(m).Predict({&ex}).col(0);
+    const Eigen::Vector3d back = BaselinePredictor(m).Predict({&mirrored}).col(0);
+    ASSERT_GT((direct - flip.cwiseProduct(back)).norm(), 1e-4) << "an untrained model is not mirror-symmetric";
+    BaselineModel avg = m;
+    avg.config.mirror_average = true;
+    const BaselinePredictor predictor(avg);
+    const Eigen::Vector3d both = predictor.Predict({&ex}).col(0);
+    EXPECT_LT((both - 0.5 * (direct + flip.cwiseProduct(back))).norm(), 1e-9) << "source " << source;
+    // The mirror image's averaged prediction is this one's mirror image.
+    EXPECT_LT((predictor.Predict({&mirrored}).col(0) - flip.cwiseProduct(both)).norm(), 1e-9) << "source " << source;
+    // The breakdown and the single-instruction path agree with the batch.
+    const auto d = predictor.PredictBreakdown(ex.world, ex.instruction);
+    EXPECT_LT((d.prediction - both).norm(), 1e-6);
+    EXPECT_NEAR(d.block_probs.sum(), 1.0, 1e-5);
+    ASSERT_TRUE(d.likeliest.has_value());
+    Eigen::Index best = 0;
+    d.block_probs.maxCoeff(&best);
+    if (source) {
+      EXPECT_LT((*d.likeliest - ex.world.xyz.col(best)).norm(), 1e-6) << "a source proposal is its block";
+    }
+    // The readout is recorded in the model file.
+    const auto path = std::filesystem::temp_directory_path() / ("mirror_average_" + std::to_string(::getpid()) + ".blkm");
+    SaveBaselineModel(path, avg);
+    EXPECT_TRUE(LoadBaselineModel(path).config.mirror_average);
+    std::filesystem::remove(path);
+  }
 }
 
 TEST(Baseline, EmptyInstructionIsRejectedWithAClearError) {

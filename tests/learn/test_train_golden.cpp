@@ -2,6 +2,8 @@
 // count independence.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -70,6 +72,70 @@ TEST(TrainGolden, ResumedRunEqualsUninterruptedAndThreadsDoNotMatter) {
   c.seed = 43;
   EXPECT_THROW(TrainBaseline(c, train, dev, base / "full", nullptr), std::runtime_error);
   fs::remove_all(base);
+}
+
+std::vector<double> Column(const fs::path& dir, const char* which, const char* field) {
+  std::ifstream in(dir / "train_log.json");
+  const auto j = nlohmann::json::parse(in);
+  std::vector<double> out;
+  for (const auto& r : j[which]["history"]) out.push_back(r[field].get<double>());
+  return out;
+}
+
+TEST(TrainGolden, TheWeightAverageIsWhatDevScoresItResumesExactlyAndLeavesTrainingAlone) {
+  const Split train = LoadSplit(DataDir(), "train");
+  Split dev = LoadSplit(DataDir(), "dev");
+  dev.examples.resize(18);
+  const fs::path base = fs::temp_directory_path() / ("blocks_train_average_" + std::to_string(::getpid()));
+  fs::remove_all(base);
+  TrainConfig c = TinyConfig();
+  c.threads = 1;
+  TrainBaseline(c, train, dev, base / "plain", nullptr);
+  c.weight_average = 0.9;
+  TrainBaseline(c, train, dev, base / "full", nullptr);
+  c.epochs = 1;
+  TrainBaseline(c, train, dev, base / "resumed", nullptr);
+  c.epochs = 3;
+  TrainBaseline(c, train, dev, base / "resumed", nullptr);
+  for (const char* which : {"source", "target"}) {
+    // The average is kept beside the optimisation, which it does not touch...
+    EXPECT_EQ(Column(base / "plain", which, "train_loss"), Column(base / "full", which, "train_loss")) << which;
+    // ...and it is what dev scores.
+    const auto plain = Column(base / "plain", which, "dev_mean");
+    const auto averaged = Column(base / "full", which, "dev_mean");
+    for (size_t e = 0; e < plain.size(); ++e) EXPECT_NE(plain[e], averaged[e]) << which << " epoch " << e + 1;
+    // The checkpoint holds the average: a resumed run scores what the uninterrupted one did.
+    EXPECT_EQ(HistoryOf(base / "full", which), HistoryOf(base / "resumed", which)) << which;
+  }
+  // A run without the average does not resume an averaged one's checkpoint.
+  c.weight_average = 0.0;
+  EXPECT_THROW(TrainBaseline(c, train, dev, base / "full", nullptr), std::runtime_error);
+  fs::remove_all(base);
+}
+
+TEST(TrainGolden, AFinishedRunIsRecognisedOnlyForItsOwnConfiguration) {
+  const Split train = LoadSplit(DataDir(), "train");
+  Split dev = LoadSplit(DataDir(), "dev");
+  dev.examples.resize(18);
+  const fs::path dir = fs::temp_directory_path() / ("blocks_finished_run_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  TrainConfig c = TinyConfig();
+  c.epochs = 2;
+  EXPECT_FALSE(FinishedRun(c, train, dir)) << "nothing there";
+  TrainBaseline(c, train, dev, dir, nullptr);
+  EXPECT_TRUE(FinishedRun(c, train, dir));
+  TrainConfig more = c;
+  more.epochs = 3;
+  EXPECT_FALSE(FinishedRun(more, train, dir)) << "an epoch remains: resume, do not reuse";
+  TrainConfig other = c;
+  other.model.dropout = 0.3;  // the same files, another recipe
+  EXPECT_THROW(FinishedRun(other, train, dir), std::runtime_error);
+  other = c;
+  other.shuffle = true;
+  EXPECT_THROW(FinishedRun(other, train, dir), std::runtime_error);
+  fs::remove(dir / "target.ckpt");
+  EXPECT_FALSE(FinishedRun(c, train, dir)) << "a checkpoint is missing";
+  fs::remove_all(dir);
 }
 
 }  // namespace

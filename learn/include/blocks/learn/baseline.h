@@ -103,6 +103,11 @@ struct BaselineConfig {
   // last_b + sum_t a'_bt h_bt with its own attention vector, so the words naming the relation
   // need not share one attention with the words naming the reference block.
   bool direction_attention = false;
+  // Prediction only: the readout is the average of the prediction on the example and, mirrored
+  // back (x -> -x), on its mirror image (MirrorExample: the board and the instruction's left and
+  // right swapped), which a model trained on mirrored moves (TrainConfig::mirror) reads equally.
+  // Both passes see the same slots, so the block probabilities average slot by slot.
+  bool mirror_average = false;
   bool UsesWordStates() const { return attention || direction_attention; }  // not only the last hidden state
   BlockFeatureSet features = BlockFeatureSet::kBasic;
   // kReferenceMixture with board features: each block's offset uses direction logits
@@ -282,6 +287,10 @@ class BaselinePredictor {
   LstmEngine* Engine() const;
   void Run(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
            std::vector<Breakdown>* breakdowns) const;
+  // One forward pass (Run adds the mirror image's for BaselineConfig::mirror_average); `proposals`
+  // (mixture heads) receives each example's (3, slots) block proposals, m.
+  void RunOnce(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
+               std::vector<Breakdown>* breakdowns, std::vector<Eigen::Matrix3Xd>* proposals) const;
 
   const BaselineModel& model_;
   int threads_ = 1;

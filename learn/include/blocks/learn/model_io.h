@@ -64,14 +64,16 @@ struct CheckpointProgress {
 };
 // Writes a checkpoint of `kind` whose `identity` (JSON: the run's configuration) a resume must
 // match; the Adam step is stored with the moments.
+// `extra` (named apart from the parameters, e.g. "average.*"): more state without Adam moments, such
+// as a moving average of the parameters.
 void WriteCheckpoint(const std::filesystem::path& path, const std::string& kind, const std::string& identity,
                      const CheckpointProgress& progress, const std::vector<std::string>& words,
-                     const TensorList<float>& params, const AdamState& adam);
+                     const TensorList<float>& params, const AdamState& adam, const TensorList<float>& extra = {});
 // Reads one back into `params` and `adam`: false when there is none; throws naming the file when it
 // is of another kind, identity or vocabulary ("use a fresh --out directory").
 bool ReadCheckpoint(const std::filesystem::path& path, const std::string& kind, const std::string& identity,
                     const std::vector<std::string>& words, const TensorList<float>& params, AdamState* adam,
-                    CheckpointProgress* progress);
+                    CheckpointProgress* progress, const TensorList<float>& extra = {});
 
 // CRC-32 of a model's configuration and parameters (ties a continued training to its start).
 uint32_t ModelFingerprint(const BaselineModel& model);

@@ -35,6 +35,13 @@ struct TrainConfig {
   double source_readout_loss = 0.0;  // the auto heads' BaselineConfig::readout_loss
   double target_readout_loss = 0.0;
   int target_hidden = 0;  // > 0: the auto target model's LSTM size (the source keeps model.hidden)
+  // The auto heads' BaselineConfig::mirror_average (the readout averaged with the mirror image's).
+  bool source_mirror_average = false;
+  bool target_mirror_average = false;
+  // > 0: the decay d of an exponential moving average of the parameters (Polyak averaging), taken
+  // after every step as avg = d' avg + (1 - d') params with d' = min(d, (1 + t) / (10 + t)) at Adam
+  // step t; the average is what dev evaluates and what the model files hold.
+  double weight_average = 0.0;
   BlockFeatureSet auto_features = BlockFeatureSet::kRelational;
   MixtureReadout source_readout = MixtureReadout::kMode;  // the epoch is chosen on dev with this readout
   MixtureReadout target_readout = MixtureReadout::kMode;
@@ -96,6 +103,14 @@ struct TrainResult {
 // compatible) and `<out>/train_log.json`. Throws if out_dir cannot be written.
 TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const Split& dev,
                           const std::filesystem::path& out_dir, const ProgressFn& progress);
+
+// Whether `out_dir` holds a finished run of exactly this configuration: both models, the log, and
+// both checkpoints with every epoch done. A cache check (demo, table) that looks only at the files
+// would reuse models of an older recipe. False when something is missing or epochs remain (a
+// TrainBaseline call resumes it); throws std::runtime_error naming the checkpoint and both
+// configurations when a checkpoint belongs to another configuration. Advice runs need `config`
+// as TrainPair completes it (its advice setup).
+bool FinishedRun(const TrainConfig& config, const Split& train, const std::filesystem::path& out_dir);
 
 // Trains one model in memory; the tiny golden run and the benchmark use it. Returns the mean
 // training loss of each epoch.
