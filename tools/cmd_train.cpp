@@ -148,6 +148,8 @@ void RegisterTrain(CLI::App* app) {
                   "The source readout averages the prediction with its mirror image's: true or false");
   aut->add_option("--target-mirror-average", m->config.target_mirror_average,
                   "The target readout averages the prediction with its mirror image's: true or false");
+  aut->add_option("--target-source-feature", m->config.target_source_feature,
+                  "The target model reads which block is moved (the source model's likeliest block): true or false");
   aut->add_option("--attention", m->config.model.attention, "Add an attention-weighted sum of the words' hidden states: true or false");
   aut->add_option("--direction-attention", m->config.model.direction_attention,
                   "The target's direction head reads its own attention over the words: true or false");

@@ -684,7 +684,13 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
       batch.slot_mask(k, b) = config.liftable_only && features(3, k) == 0.0f ? 0.0f : 1.0f;  // (3: top of its stack)
     }
     batch.gold.col(b) = Gold(ex, predicts).cast<float>();
-    batch.features.middleCols(b * slots, slots) = features;
+    batch.features.middleCols(b * slots, slots).topRows(features.rows()) = features;
+    if (config.source_feature) {  // the slot of the block nearest ex.source (the source is a block)
+      Eigen::Index k = 0;
+      (ex.world.xyz.leftCols(ex.world.num_blocks).colwise() - ex.source).colwise().squaredNorm().minCoeff(&k);
+      batch.features.row(config.FeatureDim() - 1).segment(b * slots, slots).setZero();
+      batch.features(config.FeatureDim() - 1, b * slots + k) = 1.0f;
+    }
   }
   return batch;
 }
@@ -705,8 +711,15 @@ Eigen::Vector3d BreakdownOffset(const BaselineConfig& config, const BaselineCach
 
 }  // namespace
 
-BaselinePredictor::BaselinePredictor(const BaselineModel& model, int threads) : model_(model), threads_(threads) {
+BaselinePredictor::BaselinePredictor(const BaselineModel& model, int threads, const BaselinePredictor* source)
+    : model_(model), threads_(threads), source_(source) {
   if (threads < 1) throw std::invalid_argument("predictor threads " + std::to_string(threads) + " (>= 1 expected)");
+  if (model.config.source_feature && source == nullptr)
+    throw std::invalid_argument("the " + model.name + " " + QuantityName(model.predicts) +
+                                " model reads the moved block: it needs its source model's predictor");
+  if (source != nullptr && source->model().predicts != Quantity::kSource)
+    throw std::invalid_argument("the source predictor given to the " + model.name + " model predicts the " +
+                                QuantityName(source->model().predicts));
   word_gates_.noalias() = model.params.lstm.wx * model.params.embedding.table;
   word_gates_.colwise() += model.params.lstm.b.col(0);
 }
@@ -735,6 +748,24 @@ std::vector<BaselinePredictor::Breakdown> BaselinePredictor::PredictBreakdowns(c
 
 void BaselinePredictor::Run(const std::vector<const Example*>& examples, const Decorator& decorate,
                             Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns) const {
+  if (model_.config.source_feature) {
+    // The moved block is the one the source model would grasp, never the gold.
+    const std::vector<Breakdown> moved = source_->PredictBreakdowns(examples);
+    std::vector<Example> with_source;
+    with_source.reserve(examples.size());
+    for (size_t i = 0; i < examples.size(); ++i) {
+      with_source.push_back(*examples[i]);
+      with_source.back().source = moved[i].likeliest.value_or(moved[i].prediction);
+    }
+    std::vector<const Example*> ptrs;
+    for (const Example& ex : with_source) ptrs.push_back(&ex);
+    return RunAveraged(ptrs, decorate, out, breakdowns);
+  }
+  RunAveraged(examples, decorate, out, breakdowns);
+}
+
+void BaselinePredictor::RunAveraged(const std::vector<const Example*>& examples, const Decorator& decorate,
+                                    Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns) const {
   if (!model_.config.mirror_average) {
     RunOnce(examples, decorate, out, breakdowns, nullptr);
     return;

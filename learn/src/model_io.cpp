@@ -210,6 +210,7 @@ void AddNewerConfigFields(const BaselineConfig& c, json* j) {
   if (c.attention) (*j)["attention"] = true;
   if (c.direction_attention) (*j)["direction_attention"] = true;
   if (c.mirror_average) (*j)["mirror_average"] = true;
+  if (c.source_feature) (*j)["source_feature"] = true;
 }
 
 namespace {
@@ -251,6 +252,8 @@ BaselineConfig ConfigFromJson(const json& j) {
   c.direction_attention = j.value("direction_attention", false);
   if (c.direction_attention && c.advice_dim > 0) throw std::runtime_error("direction attention with an advice input");
   c.mirror_average = j.value("mirror_average", false);
+  c.source_feature = j.value("source_feature", false);
+  if (c.source_feature && c.board_features < 1) throw std::runtime_error("a source feature without board features");
   if (c.mirror_average && c.advice_dim > 0) throw std::runtime_error("a mirror-averaged readout with an advice input");
   if (c.objective == HeadObjective::kReferenceMixture && c.absent_slots != AbsentSlots::kMasked)
     throw std::runtime_error("a reference mixture over padded slots");

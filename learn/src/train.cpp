@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <mutex>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <thread>
@@ -83,6 +84,7 @@ struct Trainer {
       model.config.readout_loss = p == Quantity::kSource ? c.source_readout_loss : c.target_readout_loss;
       if (p == Quantity::kTarget && c.target_hidden > 0) model.config.hidden = c.target_hidden;
       model.config.mirror_average = p == Quantity::kSource ? c.source_mirror_average : c.target_mirror_average;
+      model.config.source_feature = p == Quantity::kTarget && c.target_source_feature;
     }
     model.config.vocab = vocab.size();
     model.config.advice_dim = c.advice != nullptr ? c.advice->advice_dim() : 0;
@@ -230,11 +232,16 @@ struct Trainer {
     return loss_sum / static_cast<double>(batches.size());
   }
 
+  const BaselineModel* source_model = nullptr;  // source_feature: the trained source model dev reads
+
   ErrorSummary Evaluate(const BaselineModel& m, const Split& split) const {
     if (config.dev_error) return config.dev_error(m, split);
     std::vector<const Example*> exs;
     for (const auto& ex : split.examples) exs.push_back(&ex);
-    const Eigen::Matrix3Xd pred = BaselinePredictor(m).Predict(exs);
+    BLOCKS_CHECK(!m.config.source_feature || source_model != nullptr, "a target model reading the moved block needs the source model");
+    std::optional<BaselinePredictor> source;
+    if (m.config.source_feature) source.emplace(*source_model);
+    const Eigen::Matrix3Xd pred = BaselinePredictor(m, 1, source ? &*source : nullptr).Predict(exs);
     std::vector<double> err;
     for (size_t i = 0; i < exs.size(); ++i)
       err.push_back(BlockDistance(pred.col(static_cast<Eigen::Index>(i)), Gold(*exs[i], predicts)));
@@ -303,8 +310,10 @@ struct Trainer {
 
 void TrainOne(const TrainConfig& config, Quantity predicts, const Vocabulary& vocab,
               const Split& train, const Split& dev, const fs::path& out_dir, const ProgressFn& progress,
-              std::mutex* progress_mutex, std::vector<EpochRecord>* history, int* best_epoch) {
+              std::mutex* progress_mutex, std::vector<EpochRecord>* history, int* best_epoch,
+              const BaselineModel* source_model = nullptr) {
   Trainer tr(config, predicts, vocab);
+  tr.source_model = source_model;
   const auto batches = EncodeMoves(vocab, train, predicts, tr.model.config, config);
   const fs::path ckpt = ModelDir(out_dir).Checkpoint(predicts);
   const fs::path best_path = ModelDir(out_dir).Model(predicts);
@@ -368,20 +377,26 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
       if (which == 0)
         TrainOne(config, Quantity::kSource, vocab, train, dev, out_dir, progress, &mu, &result.source_history,
                  &result.source_best_epoch);
-      else
+      else if (config.auto_model && config.target_source_feature) {
+        const BaselineModel source = LoadBaselineModel(ModelDir(out_dir).Model(Quantity::kSource));
+        TrainOne(config, Quantity::kTarget, vocab, train, dev, out_dir, progress, &mu, &result.target_history,
+                 &result.target_best_epoch, &source);
+      } else {
         TrainOne(config, Quantity::kTarget, vocab, train, dev, out_dir, progress, &mu, &result.target_history,
                  &result.target_best_epoch);
+      }
     } catch (...) {
       errors[which] = std::current_exception();
     }
   };
-  if (config.threads >= 2) {
+  // The target that reads the moved block is chosen on dev with the finished source model.
+  if (config.threads >= 2 && !(config.auto_model && config.target_source_feature)) {
     std::thread t(run, 1);
     run(0);
     t.join();
   } else {
     run(0);
-    run(1);
+    if (!errors[0]) run(1);
   }
   for (auto& e : errors)
     if (e) std::rethrow_exception(e);

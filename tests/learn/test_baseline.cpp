@@ -98,7 +98,8 @@ TEST(BaselineGradBiskPadding, WholeModelMatchesFiniteDifferences) {
 // The no-person model's reference mixture (random upstream gradient instead of the loss; the head:
 // 0 the source, no offset; 1 the target with per-block offsets; 2 a shared offset, no board features).
 // 3 the target read out by the mixture's mean; 4 the target with word attention; 5, 6 the target and
-// the source with the readout loss on the mean readout; 7, 8 the direction head's own attention.
+// the source with the readout loss on the mean readout; 7, 8 the direction head's own attention;
+// 9 the target reading the moved block (one more block feature).
 class AutoGrad : public ::testing::TestWithParam<std::tuple<bool, int>> {};
 
 TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
@@ -125,6 +126,11 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
       c.readout_loss = 0.0;
     }
   }
+  if (head == 9) {
+    c.source_feature = true;
+    c.readout = MixtureReadout::kMean;
+    c.readout_loss = 0.7;
+  }
   Rng rng(31 + head);
   BaselineParams<double> p, g;
   p.Init(c, &rng);
@@ -134,6 +140,10 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
   g.Resize(c);
   auto batch = TinyBatch(c, &rng);
   batch.gold.col(0) = batch.world.col(1);  // one gold exactly on a block, as every source is
+  if (c.source_feature) {
+    batch.features.bottomRows(1).setZero();
+    for (int b = 0; b < batch.size(); ++b) batch.features(c.FeatureDim() - 1, b * c.slots + b) = 1.0;
+  }
   const MatD mask = SampleDropoutMask<double>(c.hidden, batch.size(), 0.3, &rng);
   const MatD up = RandomMat(3, batch.size(), &rng);
   BaselineCache<double> cache;
@@ -146,7 +156,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
     return random_upstream ? (cc.prediction.array() * up.array()).sum() : loss;
   });
 }
-INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4, 5, 6, 7, 8)));
+INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4, 5, 6, 7, 8, 9)));
 
 TEST(Auto, SourceLossIsTheCrossEntropyOfTheGoldBlockAndPredictsTheLikeliestBlock) {
   BaselineConfig c = TinyConfig();
@@ -445,6 +455,59 @@ TEST(Auto, TheMirrorAveragedReadoutIsTheMeanOfBothPassesAndCommutesWithTheMirror
     EXPECT_TRUE(LoadBaselineModel(path).config.mirror_average);
     std::filesystem::remove(path);
   }
+}
+
+TEST(Auto, TheTargetReadsTheMovedBlockFromTheSourceModelNeverFromTheGold) {
+  const auto vocab = Vocabulary::Build({{"move", "the", "left", "block", "onto", "right", "one"}}, 1);
+  BaselineModel source, target;
+  for (BaselineModel* m : {&source, &target}) {
+    m->config = TinyConfig();
+    m->config.board_features = 4;
+    MakeAuto(&m->config, m == &source);
+    m->config.readout = MixtureReadout::kMean;
+    m->predicts = m == &source ? Quantity::kSource : Quantity::kTarget;
+    m->vocabulary = vocab;
+    m->config.vocab = vocab.size();
+  }
+  target.config.source_feature = true;
+  Rng rng(29);
+  source.params.Init(source.config, &rng);
+  target.params.Init(target.config, &rng);
+  target.params.feature.w *= 4.0;  // the moved block's feature matters
+  Example ex;
+  ex.world.num_blocks = 5;
+  for (int k = 0; k < 5; ++k) ex.world.xyz.col(k) << 0.25 * k - 0.5, 0.0762, 0.11 * k - 0.2;
+  ex.instruction = "move the left block onto the right one";
+  ex.source = ex.world.xyz.col(3);
+  // Training batches mark the gold source's slot.
+  const auto batch = MakeBatch(vocab, {&ex}, Quantity::kTarget, target.config);
+  const int last = target.config.FeatureDim() - 1;
+  ASSERT_EQ(last, kRelationalFeatureDim);
+  for (int k = 0; k < target.config.slots; ++k) EXPECT_EQ(batch.features(last, k), k == 3 ? 1.0f : 0.0f) << k;
+  // Prediction needs the source model and reads its likeliest block, whatever the example's gold.
+  EXPECT_THROW(BaselinePredictor{target}, std::invalid_argument);
+  const BaselinePredictor source_predictor(source);
+  const BaselinePredictor predictor(target, 1, &source_predictor);
+  const Eigen::Vector3d moved = *source_predictor.PredictBreakdown(ex.world, ex.instruction).likeliest;
+  Example as_predicted = ex;
+  as_predicted.source = moved;
+  BaselineCache<float> cache;
+  BaselineForward(target.config, target.params, MakeBatch(vocab, {&as_predicted}, Quantity::kTarget, target.config),
+                  nullptr, &cache);
+  const Eigen::Vector3d p = predictor.Predict({&ex}).col(0);
+  EXPECT_LT((p - cache.prediction.col(0).cast<double>()).norm(), 1e-6);
+  for (int k = 0; k < 5; ++k) {
+    Example other = ex;
+    other.source = ex.world.xyz.col(k);
+    EXPECT_EQ(predictor.Predict({&other}).col(0), p) << "the gold source (slot " << k << ") is never read";
+  }
+  // The feature is not inert: another moved block, another target.
+  Example elsewhere = as_predicted;
+  elsewhere.source = ex.world.xyz.col((moved - ex.world.xyz.col(0)).norm() < 1e-4 ? 1 : 0);
+  BaselineForward(target.config, target.params, MakeBatch(vocab, {&elsewhere}, Quantity::kTarget, target.config),
+                  nullptr, &cache);
+  EXPECT_GT((p - cache.prediction.col(0).cast<double>()).norm(), 1e-5);
+  EXPECT_THROW(BaselinePredictor(target, 1, &predictor), std::invalid_argument) << "a target predictor is no source";
 }
 
 TEST(Baseline, EmptyInstructionIsRejectedWithAClearError) {

@@ -64,7 +64,7 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
       m.regions_[static_cast<int>(q)] = std::move(r);
     }
   m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.source_, options.threads);
-  m.target_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.target_, options.threads);
+  m.target_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.target_, options.threads, m.source_predictor_.get());
   return m;
 }
 

@@ -108,12 +108,16 @@ struct BaselineConfig {
   // right swapped), which a model trained on mirrored moves (TrainConfig::mirror) reads equally.
   // Both passes see the same slots, so the block probabilities average slot by slot.
   bool mirror_average = false;
+  // The target model reads which block is moved: one more block feature, 1 on the source block's
+  // slot. Training takes the gold source; prediction the source model's likeliest block
+  // (BaselinePredictor's `source`), the block a move grasps.
+  bool source_feature = false;
   bool UsesWordStates() const { return attention || direction_attention; }  // not only the last hidden state
   BlockFeatureSet features = BlockFeatureSet::kBasic;
   // kReferenceMixture with board features: each block's offset uses direction logits
   // direction(h) + block_direction * feat_k, so "left of it" can depend on where the block is.
   bool PerBlockOffset() const { return objective == HeadObjective::kReferenceMixture && offset && board_features > 0; }
-  int FeatureDim() const { return BlockFeatureDim(features); }
+  int FeatureDim() const { return BlockFeatureDim(features) + (source_feature ? 1 : 0); }
 };
 
 // The no-person model "auto" (issue 15) of this configuration: board-aware with the relational
@@ -256,7 +260,9 @@ Example ExampleFor(const World& world, const std::string& instruction);
 class BaselinePredictor {
  public:
   // `threads` (1 or 2) serve single instructions (see LstmEngine); batches run on the calling thread.
-  explicit BaselinePredictor(const BaselineModel& model, int threads = 1);
+  // A model with BaselineConfig::source_feature needs `source`, the predictor of its source model
+  // (not owned; it must outlive this one).
+  explicit BaselinePredictor(const BaselineModel& model, int threads = 1, const BaselinePredictor* source = nullptr);
   ~BaselinePredictor();
   BaselinePredictor(const BaselinePredictor&) = delete;
   BaselinePredictor& operator=(const BaselinePredictor&) = delete;
@@ -287,6 +293,9 @@ class BaselinePredictor {
   LstmEngine* Engine() const;
   void Run(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
            std::vector<Breakdown>* breakdowns) const;
+  // Run after the moved block is filled in (source_feature): the mirror average, then RunOnce.
+  void RunAveraged(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
+                   std::vector<Breakdown>* breakdowns) const;
   // One forward pass (Run adds the mirror image's for BaselineConfig::mirror_average); `proposals`
   // (mixture heads) receives each example's (3, slots) block proposals, m.
   void RunOnce(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
@@ -294,6 +303,7 @@ class BaselinePredictor {
 
   const BaselineModel& model_;
   int threads_ = 1;
+  const BaselinePredictor* source_ = nullptr;
   MatF word_gates_;  // (4H, V) wx * embedding.table + b
   mutable std::once_flag engine_once_;
   mutable std::unique_ptr<LstmEngine> engine_;
