@@ -150,6 +150,8 @@ void RegisterTrain(CLI::App* app) {
                   "The target readout averages the prediction with its mirror image's: true or false");
   aut->add_option("--target-source-feature", m->config.target_source_feature,
                   "The target model reads which block is moved (the source model's likeliest block): true or false");
+  aut->add_option("--target-landmarks", m->config.target_landmarks,
+                  "The target's references include 9 board points (centre, edges, corners): true or false");
   aut->add_option("--attention", m->config.model.attention, "Add an attention-weighted sum of the words' hidden states: true or false");
   aut->add_option("--direction-attention", m->config.model.direction_attention,
                   "The target's direction head reads its own attention over the words: true or false");

@@ -668,7 +668,7 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
     batch.slot_mask.setZero(slots, nb);
   }
   batch.gold.resize(3, nb);
-  batch.features.resize(config.FeatureDim(), slots * nb);
+  batch.features.setZero(config.FeatureDim(), slots * nb);
   for (Eigen::Index b = 0; b < nb; ++b) {
     const Example& ex = *examples[b];
     auto ids = vocabulary.Encode(Tokenize(ex.instruction));
@@ -688,8 +688,25 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
     if (config.source_feature) {  // the slot of the block nearest ex.source (the source is a block)
       Eigen::Index k = 0;
       (ex.world.xyz.leftCols(ex.world.num_blocks).colwise() - ex.source).colwise().squaredNorm().minCoeff(&k);
-      batch.features.row(config.FeatureDim() - 1).segment(b * slots, slots).setZero();
-      batch.features(config.FeatureDim() - 1, b * slots + k) = 1.0f;
+      batch.features.row(config.SourceFeatureRow()).segment(b * slots, slots).setZero();
+      batch.features(config.SourceFeatureRow(), b * slots + k) = 1.0f;
+    }
+    if (config.landmarks) {
+      if (ex.world.num_blocks + kNumLandmarks > slots)
+        throw std::invalid_argument("world has " + std::to_string(ex.world.num_blocks) + " blocks; a model with " +
+                                    std::to_string(kNumLandmarks) + " landmarks in " + std::to_string(slots) +
+                                    " slots takes at most " + std::to_string(slots - kNumLandmarks));
+      for (int j = 0; j < kNumLandmarks; ++j) {
+        const Eigen::Index col = b * slots + ex.world.num_blocks + j;
+        const float x = static_cast<float>(kLandmarkSpan * (j % 3 - 1)), z = static_cast<float>(kLandmarkSpan * (j / 3 - 1));
+        batch.world.col(col) << x, static_cast<float>(kBlockSide / 2), z;
+        batch.slot_mask(ex.world.num_blocks + j, b) = 1.0f;
+        batch.features.col(col).setZero();
+        batch.features(0, col) = x / 0.8f;  // as BlockFeatures scales a block's x and z
+        batch.features(1, col) = z / 0.8f;
+        batch.features(9, col) = 1.0f;  // the constant
+        batch.features(config.LandmarkFeatureRow(), col) = 1.0f;
+      }
     }
   }
   return batch;

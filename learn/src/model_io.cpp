@@ -211,6 +211,7 @@ void AddNewerConfigFields(const BaselineConfig& c, json* j) {
   if (c.direction_attention) (*j)["direction_attention"] = true;
   if (c.mirror_average) (*j)["mirror_average"] = true;
   if (c.source_feature) (*j)["source_feature"] = true;
+  if (c.landmarks) (*j)["landmarks"] = true;
 }
 
 namespace {
@@ -253,6 +254,9 @@ BaselineConfig ConfigFromJson(const json& j) {
   if (c.direction_attention && c.advice_dim > 0) throw std::runtime_error("direction attention with an advice input");
   c.mirror_average = j.value("mirror_average", false);
   c.source_feature = j.value("source_feature", false);
+  c.landmarks = j.value("landmarks", false);
+  if (c.landmarks && (c.board_features < 1 || c.objective != HeadObjective::kReferenceMixture))
+    throw std::runtime_error("landmarks without a board-aware reference mixture");
   if (c.source_feature && c.board_features < 1) throw std::runtime_error("a source feature without board features");
   if (c.mirror_average && c.advice_dim > 0) throw std::runtime_error("a mirror-averaged readout with an advice input");
   if (c.objective == HeadObjective::kReferenceMixture && c.absent_slots != AbsentSlots::kMasked)

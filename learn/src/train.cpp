@@ -85,6 +85,7 @@ struct Trainer {
       if (p == Quantity::kTarget && c.target_hidden > 0) model.config.hidden = c.target_hidden;
       model.config.mirror_average = p == Quantity::kSource ? c.source_mirror_average : c.target_mirror_average;
       model.config.source_feature = p == Quantity::kTarget && c.target_source_feature;
+      model.config.landmarks = p == Quantity::kTarget && c.target_landmarks;
     }
     model.config.vocab = vocab.size();
     model.config.advice_dim = c.advice != nullptr ? c.advice->advice_dim() : 0;

@@ -99,7 +99,7 @@ TEST(BaselineGradBiskPadding, WholeModelMatchesFiniteDifferences) {
 // 0 the source, no offset; 1 the target with per-block offsets; 2 a shared offset, no board features).
 // 3 the target read out by the mixture's mean; 4 the target with word attention; 5, 6 the target and
 // the source with the readout loss on the mean readout; 7, 8 the direction head's own attention;
-// 9 the target reading the moved block (one more block feature).
+// 9 the target reading the moved block (one more block feature); 10 with landmarks too.
 class AutoGrad : public ::testing::TestWithParam<std::tuple<bool, int>> {};
 
 TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
@@ -126,8 +126,9 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
       c.readout_loss = 0.0;
     }
   }
-  if (head == 9) {
+  if (head >= 9) {
     c.source_feature = true;
+    c.landmarks = head == 10;
     c.readout = MixtureReadout::kMean;
     c.readout_loss = 0.7;
   }
@@ -156,7 +157,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
     return random_upstream ? (cc.prediction.array() * up.array()).sum() : loss;
   });
 }
-INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4, 5, 6, 7, 8, 9)));
+INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10)));
 
 TEST(Auto, SourceLossIsTheCrossEntropyOfTheGoldBlockAndPredictsTheLikeliestBlock) {
   BaselineConfig c = TinyConfig();
@@ -508,6 +509,46 @@ TEST(Auto, TheTargetReadsTheMovedBlockFromTheSourceModelNeverFromTheGold) {
                   nullptr, &cache);
   EXPECT_GT((p - cache.prediction.col(0).cast<double>()).norm(), 1e-5);
   EXPECT_THROW(BaselinePredictor(target, 1, &predictor), std::invalid_argument) << "a target predictor is no source";
+}
+
+TEST(Auto, LandmarksJoinTheBlocksAsReferencesInTheFreeSlots) {
+  BaselineConfig c = TinyConfig();
+  c.slots = kMaxBlocks;
+  c.board_features = 4;
+  MakeAuto(&c, false);
+  c.landmarks = true;
+  c.source_feature = true;
+  ASSERT_EQ(c.FeatureDim(), kRelationalFeatureDim + 2);
+  const auto vocab = Vocabulary::Build({{"put", "it", "in", "the", "centre"}}, 1);
+  Example ex;
+  ex.world.num_blocks = 4;
+  for (int k = 0; k < 4; ++k) ex.world.xyz.col(k) << 0.3 * k - 0.4, 0.0762, -0.1 * k;
+  ex.instruction = "put it in the centre";
+  ex.source = ex.world.xyz.col(2);
+  const auto batch = MakeBatch(vocab, {&ex}, Quantity::kTarget, c);
+  for (int j = 0; j < kNumLandmarks; ++j) {
+    const int slot = 4 + j;
+    EXPECT_EQ(batch.slot_mask(slot, 0), 1.0f) << "landmark " << j << " can be chosen";
+    EXPECT_NEAR(batch.world(0, slot), kLandmarkSpan * (j % 3 - 1), 1e-6);
+    EXPECT_NEAR(batch.world(1, slot), kBlockSide / 2, 1e-6) << "on the table";
+    EXPECT_NEAR(batch.world(2, slot), kLandmarkSpan * (j / 3 - 1), 1e-6);
+    EXPECT_EQ(batch.features(c.LandmarkFeatureRow(), slot), 1.0f);
+    EXPECT_EQ(batch.features(c.SourceFeatureRow(), slot), 0.0f) << "a landmark is never the moved block";
+  }
+  EXPECT_EQ(batch.world.col(8), Eigen::Vector3f(0.0f, static_cast<float>(kBlockSide / 2), 0.0f)) << "the centre";
+  for (int k = 0; k < 4; ++k) {
+    EXPECT_EQ(batch.features(c.LandmarkFeatureRow(), k), 0.0f) << "block " << k << " is no landmark";
+    EXPECT_EQ(batch.features(c.SourceFeatureRow(), k), k == 2 ? 1.0f : 0.0f);
+  }
+  for (int slot = 4 + kNumLandmarks; slot < c.slots; ++slot) EXPECT_EQ(batch.slot_mask(slot, 0), 0.0f) << slot;
+  // A board too full for the landmarks is refused with its numbers, not overwritten.
+  ex.world.num_blocks = c.slots - kNumLandmarks + 1;
+  try {
+    MakeBatch(vocab, {&ex}, Quantity::kTarget, c);
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("landmarks"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Baseline, EmptyInstructionIsRejectedWithAClearError) {

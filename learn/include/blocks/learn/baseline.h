@@ -64,6 +64,10 @@ inline constexpr int kBlockFeatureDim = 10;
 inline constexpr int kRelationalFeatureDim = 36;
 inline int BlockFeatureDim(BlockFeatureSet s) { return s == BlockFeatureSet::kBasic ? kBlockFeatureDim : kRelationalFeatureDim; }
 
+// BaselineConfig::landmarks: a 3 x 3 grid of board points (m) at the table's level.
+inline constexpr int kNumLandmarks = 9;
+inline constexpr double kLandmarkSpan = 0.75;  // m: |x|, |z| of the edge landmarks (the corpus's blocks: |x|, |z| <= 0.8 m)
+
 struct BaselineConfig {
   int vocab = 0;
   int embed = 256;
@@ -112,12 +116,19 @@ struct BaselineConfig {
   // slot. Training takes the gold source; prediction the source model's likeliest block
   // (BaselinePredictor's `source`), the block a move grasps.
   bool source_feature = false;
+  // The target's references include kNumLandmarks fixed board points (the centre, the edges'
+  // midpoints and the corners, on the table) in slots after the blocks, so "the centre of the
+  // table" or "the bottom left corner" need not be said through a block. One more feature: 1 on a
+  // landmark (whose other features are its x and z and the constant).
+  bool landmarks = false;
+  int SourceFeatureRow() const { return BlockFeatureDim(features); }
+  int LandmarkFeatureRow() const { return BlockFeatureDim(features) + (source_feature ? 1 : 0); }
   bool UsesWordStates() const { return attention || direction_attention; }  // not only the last hidden state
   BlockFeatureSet features = BlockFeatureSet::kBasic;
   // kReferenceMixture with board features: each block's offset uses direction logits
   // direction(h) + block_direction * feat_k, so "left of it" can depend on where the block is.
   bool PerBlockOffset() const { return objective == HeadObjective::kReferenceMixture && offset && board_features > 0; }
-  int FeatureDim() const { return BlockFeatureDim(features) + (source_feature ? 1 : 0); }
+  int FeatureDim() const { return BlockFeatureDim(features) + (source_feature ? 1 : 0) + (landmarks ? 1 : 0); }
 };
 
 // The no-person model "auto" (issue 15) of this configuration: board-aware with the relational

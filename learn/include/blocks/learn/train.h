@@ -42,6 +42,7 @@ struct TrainConfig {
   // source in training; on dev (the epoch choice) and after, the trained source model's likeliest
   // block. The source model then trains first and the target after it.
   bool target_source_feature = false;
+  bool target_landmarks = false;  // the auto target's BaselineConfig::landmarks
   // > 0: the decay d of an exponential moving average of the parameters (Polyak averaging), taken
   // after every step as avg = d' avg + (1 - d') params with d' = min(d, (1 + t) / (10 + t)) at Adam
   // step t; the average is what dev evaluates and what the model files hold.
