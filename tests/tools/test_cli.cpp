@@ -51,6 +51,21 @@ TEST(Cli, MissingDataDirectoryIsNamed) {
   EXPECT_NE(r.output.find("/nonexistent/blocks-data"), std::string::npos) << r.output;
 }
 
+TEST(Cli, ADemoCacheOfAnotherRecipeIsRefusedNotReused) {
+  // An earlier version's (here: another seed's) quick baseline in the cache is named, not evaluated
+  // as if it were the demo's.
+  const fs::path cache = Temp("demo_cache");
+  const CliRun t = Blocks("train baseline --out " + (cache / "demo-baseline").string() + " --epochs 1 --seed 7" + DataFlag());
+  ASSERT_EQ(t.code, 0) << t.output;
+  const CliRun r = Blocks("demo --cache " + cache.string() + " --out " + (cache / "out").string() +
+                          " --baseline-epochs 1 --episodes 0" + DataFlag());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find((cache / "demo-baseline").string() + " holds models of another recipe"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"seed\":7"), std::string::npos) << "both configurations are shown: " << r.output;
+  EXPECT_FALSE(fs::exists(cache / "out")) << "nothing was run on the stale models";
+  fs::remove_all(cache);
+}
+
 TEST(Cli, MissingModelDirectoryIsNamed) {
   const CliRun r = Blocks("eval --models /nonexistent/models --split dev" + DataFlag());
   EXPECT_EQ(r.code, 2);
