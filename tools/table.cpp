@@ -140,8 +140,8 @@ class Table {
     bool trained = learn::ModelDir(dir).Trained();
     if (trained && r.protocol == learn::AdviceProtocol::kNone) {
       // With its checkpoints there, a cached pair must be a finished run of this very recipe (every
-      // option, seed and epoch count: the trainer's identity); without them (models copied in),
-      // the configuration check below is what there is.
+      // option and the seed, as the trainer's identity has them, and every epoch done); without
+      // them (models copied in), the configuration check below is what there is.
       const learn::ModelDir layout(dir);
       if (fs::exists(layout.Checkpoint(learn::Quantity::kSource)) || fs::exists(layout.Checkpoint(learn::Quantity::kTarget))) {
         try {

@@ -471,6 +471,10 @@ std::vector<int> Lines(const std::vector<double>& v, int* count) {
   return line;
 }
 
+// Rows of BlockFeatures that MakeBatch also reads or writes, and the length its x, z and distances
+// are measured in.
+constexpr int kFeatureX = 0, kFeatureZ = 1, kFeatureTop = 3, kFeatureConstant = 9;
+constexpr double kFeatureLength = 0.8;  // m: about the board's half width
 }  // namespace
 
 Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
@@ -499,16 +503,16 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
       column += std::abs(q.x() - p.x()) < s / 2;
     }
     const double denom = std::max(1, n - 1);
-    f(0, k) = static_cast<float>(p.x() / 0.8);
-    f(1, k) = static_cast<float>(p.z() / 0.8);
+    f(kFeatureX, k) = static_cast<float>(p.x() / kFeatureLength);
+    f(kFeatureZ, k) = static_cast<float>(p.z() / kFeatureLength);
     f(2, k) = static_cast<float>((p.y() - s / 2) / s);
-    f(3, k) = above == 0 ? 1.0f : 0.0f;
+    f(kFeatureTop, k) = above == 0 ? 1.0f : 0.0f;
     f(4, k) = static_cast<float>((stack + 1) / 5.0);
     f(5, k) = static_cast<float>(left / denom);
     f(6, k) = static_cast<float>(below_z / denom);
     f(7, k) = static_cast<float>(row / 10.0);
     f(8, k) = static_cast<float>(column / 10.0);
-    f(9, k) = 1.0f;
+    f(kFeatureConstant, k) = 1.0f;
     stack_of[static_cast<size_t>(k)] = stack + 1;
     tallest = std::max(tallest, stack + 1);
   }
@@ -578,9 +582,9 @@ Eigen::MatrixXf BlockFeatures(const World& w, int slots, BlockFeatureSet set) {
     f(23, k) = touch_right ? 1.0f : 0.0f;
     f(24, k) = touch_back ? 1.0f : 0.0f;
     f(25, k) = touch_front ? 1.0f : 0.0f;
-    f(26, k) = static_cast<float>(std::hypot(p.x(), p.z()) / 0.8);                              // from the board centre
-    f(27, k) = static_cast<float>(std::hypot(p.x() - centroid.x(), p.z() - centroid.z()) / 0.8);  // from the blocks' centre
-    f(28, k) = static_cast<float>(std::min(nearest, 1.6) / 0.8);                                   // to its nearest other stack
+    f(26, k) = static_cast<float>(std::hypot(p.x(), p.z()) / kFeatureLength);                              // from the board centre
+    f(27, k) = static_cast<float>(std::hypot(p.x() - centroid.x(), p.z() - centroid.z()) / kFeatureLength);  // from the blocks' centre
+    f(28, k) = static_cast<float>(std::min(nearest, 1.6) / kFeatureLength);                                   // to its nearest other stack
     f(29, k) = stack_of[static_cast<size_t>(k)] == tallest && tallest > 1 ? 1.0f : 0.0f;            // in the tallest stack
     const float others = static_cast<float>(std::max(1, below_sum + above_sum));
     f(30, k) = static_cast<float>(below_sum) / others;
@@ -681,14 +685,13 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
     const Eigen::MatrixXf features = BlockFeatures(ex.world, slots, config.features);
     for (int k = 0; k < ex.world.num_blocks; ++k) {
       batch.world.col(b * slots + k) = ex.world.xyz.col(k).cast<float>();
-      batch.slot_mask(k, b) = config.liftable_only && features(3, k) == 0.0f ? 0.0f : 1.0f;  // (3: top of its stack)
+      batch.slot_mask(k, b) = config.liftable_only && features(kFeatureTop, k) == 0.0f ? 0.0f : 1.0f;
     }
     batch.gold.col(b) = Gold(ex, predicts).cast<float>();
     batch.features.middleCols(b * slots, slots).topRows(features.rows()) = features;
     if (config.source_feature) {  // the slot of the block nearest ex.source (the source is a block)
       Eigen::Index k = 0;
       (ex.world.xyz.leftCols(ex.world.num_blocks).colwise() - ex.source).colwise().squaredNorm().minCoeff(&k);
-      batch.features.row(config.SourceFeatureRow()).segment(b * slots, slots).setZero();
       batch.features(config.SourceFeatureRow(), b * slots + k) = 1.0f;
     }
     if (config.landmarks) {
@@ -701,10 +704,9 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
         const float x = static_cast<float>(kLandmarkSpan * (j % 3 - 1)), z = static_cast<float>(kLandmarkSpan * (j / 3 - 1));
         batch.world.col(col) << x, static_cast<float>(kBlockSide / 2), z;
         batch.slot_mask(ex.world.num_blocks + j, b) = 1.0f;
-        batch.features.col(col).setZero();
-        batch.features(0, col) = x / 0.8f;  // as BlockFeatures scales a block's x and z
-        batch.features(1, col) = z / 0.8f;
-        batch.features(9, col) = 1.0f;  // the constant
+        batch.features(kFeatureX, col) = static_cast<float>(x / kFeatureLength);  // the rest stays 0
+        batch.features(kFeatureZ, col) = static_cast<float>(z / kFeatureLength);
+        batch.features(kFeatureConstant, col) = 1.0f;
         batch.features(config.LandmarkFeatureRow(), col) = 1.0f;
       }
     }
@@ -776,7 +778,8 @@ void BaselinePredictor::Run(const std::vector<const Example*>& examples, const D
     }
     std::vector<const Example*> ptrs;
     for (const Example& ex : with_source) ptrs.push_back(&ex);
-    return RunAveraged(ptrs, decorate, out, breakdowns);
+    RunAveraged(ptrs, decorate, out, breakdowns);
+    return;
   }
   RunAveraged(examples, decorate, out, breakdowns);
 }

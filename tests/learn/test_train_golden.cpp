@@ -41,18 +41,42 @@ TEST(TrainGolden, TinyRunMatchesCommittedLosses) {
   EXPECT_LT(a.back(), a.front()) << "tiny run should reduce its training loss";
 }
 
-std::string HistoryOf(const fs::path& dir, const char* which) {
+nlohmann::json History(const fs::path& dir, const char* which) {
   std::ifstream in(dir / "train_log.json");
-  const auto j = nlohmann::json::parse(in);
-  auto h = j[which]["history"];
+  return nlohmann::json::parse(in)[which]["history"];
+}
+
+std::string HistoryOf(const fs::path& dir, const char* which) {
+  auto h = History(dir, which);
   for (auto& r : h) r.erase("seconds");
   return h.dump();
 }
 
-TEST(TrainGolden, ResumedRunEqualsUninterruptedAndThreadsDoNotMatter) {
-  const Split train = LoadSplit(DataDir(), "train");
+std::vector<double> Column(const fs::path& dir, const char* which, const char* field) {
+  std::vector<double> out;
+  for (const auto& r : History(dir, which)) out.push_back(r[field].get<double>());
+  return out;
+}
+
+// The first 18 dev instructions: enough to choose epochs by, quick to evaluate.
+Split TinyDev() {
   Split dev = LoadSplit(DataDir(), "dev");
   dev.examples.resize(18);
+  return dev;
+}
+
+// `c` trained into `dir` as a run stopped after its first epoch and resumed to the end.
+void TrainInterruptedAndResumed(TrainConfig c, const Split& train, const Split& dev, const fs::path& dir) {
+  const int epochs = c.epochs;
+  c.epochs = 1;
+  TrainBaseline(c, train, dev, dir, nullptr);
+  c.epochs = epochs;
+  TrainBaseline(c, train, dev, dir, nullptr);
+}
+
+TEST(TrainGolden, ResumedRunEqualsUninterruptedAndThreadsDoNotMatter) {
+  const Split train = LoadSplit(DataDir(), "train");
+  const Split dev = TinyDev();
   const fs::path base = fs::temp_directory_path() / "blocks_train_resume";
   fs::remove_all(base);
   TrainConfig c = TinyConfig();
@@ -60,10 +84,7 @@ TEST(TrainGolden, ResumedRunEqualsUninterruptedAndThreadsDoNotMatter) {
   TrainBaseline(c, train, dev, base / "full", nullptr);
   c.threads = 2;
   TrainBaseline(c, train, dev, base / "full2", nullptr);
-  c.epochs = 1;
-  TrainBaseline(c, train, dev, base / "resumed", nullptr);
-  c.epochs = 3;
-  TrainBaseline(c, train, dev, base / "resumed", nullptr);
+  TrainInterruptedAndResumed(c, train, dev, base / "resumed");
   for (const char* which : {"source", "target"}) {
     EXPECT_EQ(HistoryOf(base / "full", which), HistoryOf(base / "resumed", which)) << which;
     EXPECT_EQ(HistoryOf(base / "full", which), HistoryOf(base / "full2", which)) << which;
@@ -74,18 +95,9 @@ TEST(TrainGolden, ResumedRunEqualsUninterruptedAndThreadsDoNotMatter) {
   fs::remove_all(base);
 }
 
-std::vector<double> Column(const fs::path& dir, const char* which, const char* field) {
-  std::ifstream in(dir / "train_log.json");
-  const auto j = nlohmann::json::parse(in);
-  std::vector<double> out;
-  for (const auto& r : j[which]["history"]) out.push_back(r[field].get<double>());
-  return out;
-}
-
 TEST(TrainGolden, TheWeightAverageIsWhatDevScoresItResumesExactlyAndLeavesTrainingAlone) {
   const Split train = LoadSplit(DataDir(), "train");
-  Split dev = LoadSplit(DataDir(), "dev");
-  dev.examples.resize(18);
+  const Split dev = TinyDev();
   const fs::path base = fs::temp_directory_path() / ("blocks_train_average_" + std::to_string(::getpid()));
   fs::remove_all(base);
   TrainConfig c = TinyConfig();
@@ -93,10 +105,7 @@ TEST(TrainGolden, TheWeightAverageIsWhatDevScoresItResumesExactlyAndLeavesTraini
   TrainBaseline(c, train, dev, base / "plain", nullptr);
   c.weight_average = 0.9;
   TrainBaseline(c, train, dev, base / "full", nullptr);
-  c.epochs = 1;
-  TrainBaseline(c, train, dev, base / "resumed", nullptr);
-  c.epochs = 3;
-  TrainBaseline(c, train, dev, base / "resumed", nullptr);
+  TrainInterruptedAndResumed(c, train, dev, base / "resumed");
   for (const char* which : {"source", "target"}) {
     // The average is kept beside the optimisation, which it does not touch...
     EXPECT_EQ(Column(base / "plain", which, "train_loss"), Column(base / "full", which, "train_loss")) << which;
@@ -115,8 +124,7 @@ TEST(TrainGolden, TheWeightAverageIsWhatDevScoresItResumesExactlyAndLeavesTraini
 
 TEST(TrainGolden, AFinishedRunIsRecognisedOnlyForItsOwnConfiguration) {
   const Split train = LoadSplit(DataDir(), "train");
-  Split dev = LoadSplit(DataDir(), "dev");
-  dev.examples.resize(18);
+  const Split dev = TinyDev();
   const fs::path dir = fs::temp_directory_path() / ("blocks_finished_run_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   TrainConfig c = TinyConfig();
