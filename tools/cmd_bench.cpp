@@ -80,7 +80,7 @@ void RunBench(const BenchOptions& o) {
   learn::TrainBaselineInMemory(cfg, learn::Quantity::kSource, train, nullptr);
   tt.join();
   const double pair = Since(t0) / o.epochs;
-  // The no-person model "auto" as its recipe trains it (each epoch holds every move and its mirror image).
+  // The no-person model "auto" as its recipe trains it (each epoch holds every move, its mirror image and their flips).
   learn::TrainConfig auto_cfg;
   ApplyAutoRecipe(&auto_cfg);
   auto_cfg.epochs = o.epochs;
@@ -89,8 +89,10 @@ void RunBench(const BenchOptions& o) {
   learn::TrainBaselineInMemory(auto_cfg, learn::Quantity::kSource, train, nullptr);
   ta.join();
   const double auto_pair = Since(t0) / o.epochs;
-  std::printf("auto (no-person model): %.2f s per epoch of both models on 2 cores (%zu moves with their mirror images)\n",
-              auto_pair, 2 * train.moves.size());
+  const learn::Split auto_moves = learn::TrainingMoves(train, auto_cfg);
+  std::printf("auto (no-person model): %.2f s per epoch of both models on 2 cores (%zu moves, %zu instructions, with "
+              "their mirror images and flips)\n",
+              auto_pair, auto_moves.moves.size(), auto_moves.examples.size());
   // The LSTM's forward+backward work: per token 3 GEMV-like products of (4H x (E+H)), 2 FLOP each.
   const double flop_per_epoch = 3.0 * 2.0 * 4 * cfg.model.hidden * (cfg.model.embed + cfg.model.hidden) * tokens;
   std::printf("train epoch (%ld tokens, %.0f GFLOP of LSTM work): %.2f s for one model on 1 core (%.1f GFLOP/s = "
@@ -138,6 +140,8 @@ void RunBench(const BenchOptions& o) {
                       {"epoch_seconds_both_models_2cores", pair},
                       {"model_epoch_seconds_2cores", pair / 2},
                       {"auto_epoch_seconds_both_models_2cores", auto_pair},
+                      {"auto_train_moves", auto_moves.moves.size()},
+                      {"auto_train_instructions", auto_moves.examples.size()},
                       {"lstm_gflops_1core", flop_per_epoch / one / 1e9},
                       {"fraction_of_gemm_1core", flop_per_epoch / one / 1e9 / gemm1},
                       {"predict_ms_per_instruction", latency_ms},

@@ -33,6 +33,10 @@ void ApplyAutoRecipe(learn::TrainConfig* c) {
   c->source_readout_loss = 2.0;
   c->target_readout_loss = 1.0;
   c->target_hidden = 256;
+  // Dev, seeds 1 and 2 (docs/RESULTS.md, fourth round): the top-to-bottom flips of the moves as well
+  // (2,002 of the 4,986 instructions flip) take the source from 1.93 to 1.77 (median 1.33 to 0.82)
+  // and leave the target's mean as it was (2.95 vs 2.96; median 2.51 vs 2.57).
+  c->flip = true;
 }
 
 learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out) {

@@ -16,7 +16,8 @@ namespace blocks::tools {
 // The no-person model "auto" as `train auto`, `table` and `demo` train it by default (the choices
 // were made on dev; docs/RESULTS.md): relational block features embedded in 64 dimensions, a
 // small encoder (embeddings 64, LSTM 128) with word attention, every training move also mirrored
-// left to right, word dropout 0.2, both heads read out by the mixture's mean.
+// left to right and those moves flipped top to bottom where their words allow, word dropout 0.2,
+// both heads read out by the mixture's mean and trained on its distance to gold.
 void ApplyAutoRecipe(learn::TrainConfig* config);
 
 struct Splits {

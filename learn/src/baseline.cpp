@@ -30,6 +30,7 @@ void BaselineParams<T>::Resize(const BaselineConfig& c) {
     direction_attention.setZero(1, c.hidden);
   else
     direction_attention.resize(0, 0);
+  aux_query.Resize(c.hidden, c.SourceAux() ? c.board_features : 0);
 }
 
 template <typename T>
@@ -59,6 +60,7 @@ void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
   const double ka = 1.0 / std::sqrt(static_cast<double>(c.hidden));
   if (c.attention) FillUniform(&attention, -ka, ka, rng);
   if (c.direction_attention) FillUniform(&direction_attention, -ka, ka, rng);
+  if (c.SourceAux()) aux_query.InitUniform(rng);
 }
 
 template <typename T>
@@ -75,6 +77,7 @@ TensorList<T> BaselineParams<T>::List() {
   list.push_back({"block_direction", &block_direction});
   list.push_back({"attention", &attention});
   list.push_back({"direction_attention", &direction_attention});
+  aux_query.Append("aux_query", &list);
   return list;
 }
 
@@ -220,6 +223,32 @@ T MixtureForward(const BaselineConfig& config, const BaselineParams<T>& params, 
   return loss / static_cast<T>(nb);
 }
 
+// SourceAux: source_aux times the mean cross-entropy of the moved block under a softmax over the
+// blocks with the second query; 0 (and nothing cached) without it or without the batch's labels.
+template <typename T>
+T SourceAuxForward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
+                   BaselineCache<T>* cache) {
+  BaselineCache<T>& c = *cache;
+  if (!config.SourceAux() || batch.source_slot.empty()) {
+    c.aux_probs.resize(0, 0);
+    return T(0);
+  }
+  const int nb = batch.size(), S = config.slots;
+  BLOCKS_CHECK(static_cast<int>(batch.source_slot.size()) == nb, "a moved-block slot per example");
+  LinearForward(params.aux_query, c.dropped, &c.aux_query);
+  Mat<T> logits(S, nb);
+  for (int b = 0; b < nb; ++b)
+    logits.col(b).noalias() = c.feat.middleCols(static_cast<Eigen::Index>(b) * S, S).transpose() * c.aux_query.col(b);
+  SoftmaxForward(logits, &batch.slot_mask, &c.aux_probs);
+  T loss = 0;
+  for (int b = 0; b < nb; ++b) {
+    const int k = batch.source_slot[static_cast<size_t>(b)];
+    BLOCKS_CHECK(k >= 0 && k < S && batch.slot_mask(k, b) != T(0), "the moved block's slot holds no block");
+    loss -= std::log(std::max(c.aux_probs(k, b), std::numeric_limits<T>::min()));
+  }
+  return static_cast<T>(config.source_aux) * loss / static_cast<T>(nb);
+}
+
 // Everything after the LSTM's last hidden state (c.last): advice, dropout, the two softmax heads, the loss.
 template <typename T>
 T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
@@ -255,12 +284,13 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
   SoftmaxForward(c.block_logits, &batch.slot_mask, &c.block_probs);
   LinearForward(params.direction, DirectionInput(config, c), &c.dir_logits);
   SoftmaxForward(c.dir_logits, static_cast<const Mat<T>*>(nullptr), &c.dir_probs);
-  if (config.objective == HeadObjective::kReferenceMixture) return MixtureForward(config, params, batch, &c);
+  const T aux = SourceAuxForward(config, params, batch, &c);
+  if (config.objective == HeadObjective::kReferenceMixture) return MixtureForward(config, params, batch, &c) + aux;
   c.prediction.noalias() = params.offsets * c.dir_probs;
   for (int b = 0; b < nb; ++b)
     c.prediction.col(b).noalias() +=
         batch.world.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots) * c.block_probs.col(b);
-  return static_cast<T>(config.loss_scale) * (c.prediction - batch.gold).colwise().squaredNorm().sum() / static_cast<T>(nb);
+  return static_cast<T>(config.loss_scale) * (c.prediction - batch.gold).colwise().squaredNorm().sum() / static_cast<T>(nb) + aux;
 }
 
 // The reference mixture's backward pass down to the block logits, the direction head's dropped
@@ -396,6 +426,19 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
       dquery.col(b).noalias() = f * dblock_logits.col(b);
       dfeat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).noalias() +=
           c.query.col(b) * dblock_logits.col(b).transpose();
+    }
+    if (c.aux_probs.size() > 0 && dprediction == nullptr) {  // the auxiliary loss (a loss term only)
+      const T scale = static_cast<T>(config.source_aux) / static_cast<T>(nb);
+      Mat<T> daux_query(config.board_features, nb);
+      for (int b = 0; b < nb; ++b) {
+        Eigen::Matrix<T, Eigen::Dynamic, 1> dlogits = scale * c.aux_probs.col(b);  // (slots): softmax minus one-hot
+        dlogits(batch.source_slot[static_cast<size_t>(b)]) -= scale;
+        const auto cols = c.feat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots);
+        daux_query.col(b).noalias() = cols * dlogits;
+        dfeat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).noalias() +=
+            c.aux_query.col(b) * dlogits.transpose();
+      }
+      LinearBackward(params.aux_query, c.dropped, daux_query, &grads->aux_query, &ddropped);
     }
     Mat<T> dfeat_pre = Mat<T>::Zero(dfeat.rows(), dfeat.cols());
     LeakyReluBackward(c.feat_pre, dfeat, kFeatureSlope, &dfeat_pre);
@@ -689,10 +732,11 @@ BaselineBatch<float> MakeBatch(const Vocabulary& vocabulary, const std::vector<c
     }
     batch.gold.col(b) = Gold(ex, predicts).cast<float>();
     batch.features.middleCols(b * slots, slots).topRows(features.rows()) = features;
-    if (config.source_feature) {  // the slot of the block nearest ex.source (the source is a block)
+    if (config.source_feature || config.SourceAux()) {  // the slot of the block nearest ex.source (a block)
       Eigen::Index k = 0;
       (ex.world.xyz.leftCols(ex.world.num_blocks).colwise() - ex.source).colwise().squaredNorm().minCoeff(&k);
-      batch.features(config.SourceFeatureRow(), b * slots + k) = 1.0f;
+      if (config.source_feature) batch.features(config.SourceFeatureRow(), b * slots + k) = 1.0f;
+      if (config.SourceAux()) batch.source_slot.push_back(static_cast<int>(k));
     }
     if (config.landmarks) {
       if (ex.world.num_blocks + kNumLandmarks > slots)

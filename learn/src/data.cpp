@@ -5,7 +5,10 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <initializer_list>
+#include <optional>
 #include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -240,6 +243,16 @@ const std::pair<const char*, const char*> kMirrorWords[] = {
     {"southeasternmost", "southwesternmost"}, {"northeasternmost", "northwesternmost"},
     {"clockwise", "counterclockwise"}};
 
+// `t`'s opposite in `pairs` (either side), or `t` itself.
+template <size_t N>
+std::string Opposite(const std::string& t, const std::pair<const char*, const char*> (&pairs)[N]) {
+  for (const auto& [a, b] : pairs) {
+    if (t == a) return b;
+    if (t == b) return a;
+  }
+  return t;
+}
+
 // After "right", these words mean "directly" ("right next to", "right above it").
 bool RightMeansDirectly(const std::string& next) {
   static const char* const kWords[] = {"next", "above", "below", "beside", "on", "in", "at", "behind", "under",
@@ -257,16 +270,10 @@ std::string MirrorInstruction(const std::string& instruction) {
   const std::vector<std::string> tokens = Tokenize(instruction);
   std::string out;
   for (size_t i = 0; i < tokens.size(); ++i) {
-    std::string t = tokens[i];  // (Tokenize splits hyphens off: "lower-left" is three tokens)
+    const std::string& t = tokens[i];  // (Tokenize splits hyphens off: "lower-left" is three tokens)
     const bool directly = t == "right" && i + 1 < tokens.size() && RightMeansDirectly(tokens[i + 1]);
-    if (!directly)
-      for (const auto& [a, b] : kMirrorWords)
-        if (t == a || t == b) {
-          t = t == a ? b : a;
-          break;
-        }
     if (!out.empty()) out += ' ';
-    out += t;
+    out += directly ? t : Opposite(t, kMirrorWords);
   }
   return out;
 }
@@ -279,6 +286,126 @@ Example MirrorExample(const Example& ex) {
   m.instruction = MirrorInstruction(ex.instruction);
   m.task = ex.task + " (mirrored)";
   return m;
+}
+
+namespace {
+
+// The board's vertical words (+z is "up" in the images), each with its opposite.
+const std::pair<const char*, const char*> kFlipWords[] = {
+    {"top", "bottom"},           {"upper", "lower"},           {"up", "down"},
+    {"above", "below"},          {"north", "south"},           {"northern", "southern"},
+    {"northernmost", "southernmost"}, {"topmost", "bottommost"}, {"uppermost", "lowermost"},
+    {"upward", "downward"},      {"upwards", "downwards"},     {"northward", "southward"},
+    {"northeast", "southeast"},  {"northwest", "southwest"},   {"northeastern", "southeastern"},
+    {"northwestern", "southwestern"}};
+
+bool IsOneOf(const std::string& t, std::initializer_list<const char*> words) {
+  for (const char* w : words)
+    if (t == w) return true;
+  return false;
+}
+
+// Words whose vertical sense can be height as well as the board's z, or whose flip is not one word:
+// an instruction with any of them is not flipped.
+bool FlipAmbiguous(const std::string& t) {
+  return IsOneOf(t, {"front", "behind", "back", "forward", "forwards", "backward", "backwards", "highest", "lowest",
+                     "over", "under", "underneath", "beneath", "pick", "picks", "picking", "picked", "lift", "lifted",
+                     "set", "lay", "floor", "ground", "ontop", "upside"});
+}
+
+// Words that say the instruction speaks of stacks: its top/bottom/above/below may then be height.
+bool StackWord(const std::string& t) {
+  return IsOneOf(t, {"stack", "stacks", "stacked", "stacking", "tower", "towers", "pile", "piles", "piled", "tall",
+                     "taller", "tallest", "story", "stories", "level", "levels", "layer", "layers", "vertical",
+                     "vertically", "height", "high", "higher"});
+}
+
+bool HeightSenseWord(const std::string& t) {
+  return IsOneOf(t, {"top", "bottom", "above", "below", "up", "down", "topmost", "bottommost", "uppermost",
+                     "lowermost"});
+}
+
+// Ordinals count rows and columns from one end ("the 2nd block in the 4th column"), which a flip
+// would silently change.
+bool Ordinal(const std::string& t) {
+  if (IsOneOf(t, {"first", "second", "third", "fourth", "fifth", "sixth", "last"})) return true;
+  return t.size() >= 3 && std::isdigit(static_cast<unsigned char>(t[0])) &&
+         IsOneOf(t.substr(t.size() - 2), {"st", "nd", "rd", "th"});
+}
+
+// "top of" names a block's top (height) when a block noun follows before any board noun:
+// "to the top of the right most block", against "the top of the board", "the top of the row".
+bool TopOfMeansHeight(const std::vector<std::string>& tokens, size_t of) {
+  for (size_t j = of + 1; j < tokens.size() && j <= of + 5; ++j) {
+    const std::string& t = tokens[j];
+    if (IsOneOf(t, {"board", "table", "grid", "screen", "picture", "image", "area", "map", "page", "field", "surface",
+                    "frame", "window", "display", "diagram", "workspace", "canvas", "row", "rows", "column",
+                    "columns", "cluster", "group", "line", "chain", "square", "those", "these", "two", "three"}))
+      return false;
+    if (IsOneOf(t, {"block", "blocks", "box", "boxes", "cube", "cubes", "piece", "brick", "one", "it", "them", "tower",
+                    "stack", "pile"}))
+      return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+std::optional<std::string> FlipInstruction(const std::string& instruction) {
+  const std::vector<std::string> tokens = Tokenize(instruction);
+  bool stacks = false, rows = false, ordinal = false;
+  for (const std::string& t : tokens) {
+    stacks = stacks || StackWord(t);
+    rows = rows || IsOneOf(t, {"row", "rows", "column", "columns"});
+    ordinal = ordinal || Ordinal(t);
+  }
+  if (rows && ordinal) return std::nullopt;
+  std::string out;
+  for (size_t i = 0; i < tokens.size(); ++i) {
+    const std::string& t = tokens[i];
+    if (FlipAmbiguous(t)) return std::nullopt;
+    const std::string prev = i > 0 ? tokens[i - 1] : "";
+    bool height = false;  // kept as it is: the word means height, which the flip leaves alone
+    if (t == "top" || t == "bottom") {
+      height = prev == "on" || (prev == "the" && i > 1 && tokens[i - 2] == "on");
+      if (!height && i + 1 < tokens.size() && tokens[i + 1] == "of") height = TopOfMeansHeight(tokens, i + 1);
+      if (height && t == "bottom") return std::nullopt;  // "on the bottom of": unclear which sense
+    }
+    if (t == "up" && IsOneOf(prev, {"line", "lined", "lines", "end", "ends"})) height = true;  // not a direction
+    if (t == "up" || t == "down") {  // "put it down", "set down": placing, not a direction
+      const std::string verb = prev == "it" && i > 1 ? tokens[i - 2] : prev;
+      if (IsOneOf(verb, {"put", "place", "set", "sit", "lay", "drop"})) return std::nullopt;
+    }
+    if (stacks && !height && HeightSenseWord(t)) return std::nullopt;
+    if (!out.empty()) out += ' ';
+    out += height ? t : Opposite(t, kFlipWords);
+  }
+  return out;
+}
+
+std::optional<Example> FlipExample(const Example& ex) {
+  std::optional<std::string> flipped = FlipInstruction(ex.instruction);
+  if (!flipped) return std::nullopt;
+  Example f = ex;
+  for (int k = 0; k < f.world.num_blocks; ++k) f.world.xyz(2, k) = -f.world.xyz(2, k);
+  f.source.z() = -f.source.z();
+  f.target.z() = -f.target.z();
+  f.instruction = std::move(*flipped);
+  f.task = ex.task + " (flipped)";
+  return f;
+}
+
+Split WithFlippedMoves(const Split& split) {
+  Split out = split;
+  out.name = split.name + "+flipped";
+  for (const auto& [b, e] : split.moves) {
+    const int begin = static_cast<int>(out.examples.size());
+    for (int i = b; i < e; ++i)
+      if (std::optional<Example> f = FlipExample(split.examples[i])) out.examples.push_back(std::move(*f));
+    const int end = static_cast<int>(out.examples.size());
+    if (end > begin) out.moves.emplace_back(begin, end);
+  }
+  return out;
 }
 
 Split WithMirroredMoves(const Split& split) {

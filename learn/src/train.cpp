@@ -1,6 +1,7 @@
 #include "blocks/learn/train.h"
 
 #include <chrono>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <nlohmann/json.hpp>
@@ -26,6 +27,11 @@ Vocabulary BuildVocabulary(const Split& train, int min_count, bool with_advice_w
   return Vocabulary::Build(sentences, min_count);
 }
 
+Split TrainingMoves(const Split& train, const TrainConfig& config) {
+  Split split = config.mirror ? WithMirroredMoves(train) : train;
+  return config.flip ? WithFlippedMoves(split) : split;
+}
+
 namespace {
 
 bool UsesAdviceWords(const TrainConfig& c) { return c.advice != nullptr && c.advice->protocol() == AdviceProtocol::kM4; }
@@ -37,19 +43,20 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
 }
 
 struct EncodedMoves {
+  std::unique_ptr<const Split> split;  // the moves trained on, which `examples` points into (held, so never dangling)
   std::vector<BaselineBatch<float>> batches;
   std::vector<std::vector<const Example*>> examples;  // per batch
   int total = 0;
 };
 
-// The training moves as batches: with TrainConfig::mirror every move and then its mirror image;
+// The training moves (TrainingMoves) as batches;
 // the first TrainConfig::max_train_moves of them when that is set.
 EncodedMoves EncodeMoves(const Vocabulary& vocab, const Split& train, Quantity predicts, const BaselineConfig& model,
                          const TrainConfig& config) {
-  const Split mirrored = config.mirror ? WithMirroredMoves(train) : Split{};
-  const Split& split = config.mirror ? mirrored : train;
-  const int max_moves = config.max_train_moves;
   EncodedMoves e;
+  e.split = std::make_unique<const Split>(TrainingMoves(train, config));
+  const Split& split = *e.split;
+  const int max_moves = config.max_train_moves;
   const size_t n = max_moves < 0 ? split.moves.size() : std::min(split.moves.size(), static_cast<size_t>(max_moves));
   for (size_t m = 0; m < n; ++m) {
     std::vector<const Example*> exs;
@@ -86,6 +93,7 @@ struct Trainer {
       model.config.mirror_average = p == Quantity::kSource ? c.source_mirror_average : c.target_mirror_average;
       model.config.source_feature = p == Quantity::kTarget && c.target_source_feature;
       model.config.landmarks = p == Quantity::kTarget && c.target_landmarks;
+      model.config.source_aux = p == Quantity::kTarget ? c.target_source_aux : 0.0;
     }
     model.config.vocab = vocab.size();
     model.config.advice_dim = c.advice != nullptr ? c.advice->advice_dim() : 0;
@@ -267,6 +275,7 @@ struct Trainer {
     AddNewerConfigFields(model.config, &id);
     if (config.advise_when_wrong) id["advise_when_wrong"] = true;
     if (config.mirror) id["mirror"] = true;
+    if (config.flip) id["flip"] = true;
     if (Averaging()) id["weight_average"] = config.weight_average;
     if (config.word_dropout > 0) id["word_dropout"] = config.word_dropout;
     if (config.centred_squares) {

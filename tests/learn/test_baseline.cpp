@@ -99,7 +99,8 @@ TEST(BaselineGradBiskPadding, WholeModelMatchesFiniteDifferences) {
 // 0 the source, no offset; 1 the target with per-block offsets; 2 a shared offset, no board features).
 // 3 the target read out by the mixture's mean; 4 the target with word attention; 5, 6 the target and
 // the source with the readout loss on the mean readout; 7, 8 the direction head's own attention;
-// 9 the target reading the moved block (one more block feature); 10 with landmarks too.
+// 9 the target reading the moved block (one more block feature); 10 with landmarks too; 11 the
+// target with the auxiliary loss of choosing the moved block (source_aux).
 class AutoGrad : public ::testing::TestWithParam<std::tuple<bool, int>> {};
 
 TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
@@ -127,8 +128,9 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
     }
   }
   if (head >= 9) {
-    c.source_feature = true;
+    c.source_feature = head <= 10;
     c.landmarks = head == 10;
+    c.source_aux = head == 11 ? 0.8 : 0.0;
     c.readout = MixtureReadout::kMean;
     c.readout_loss = 0.7;
   }
@@ -141,6 +143,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
   g.Resize(c);
   auto batch = TinyBatch(c, &rng);
   batch.gold.col(0) = batch.world.col(1);  // one gold exactly on a block, as every source is
+  if (c.SourceAux()) batch.source_slot = {0, 3, 2};
   if (c.source_feature) {
     batch.features.bottomRows(1).setZero();
     for (int b = 0; b < batch.size(); ++b) batch.features(c.FeatureDim() - 1, b * c.slots + b) = 1.0;
@@ -157,7 +160,42 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
     return random_upstream ? (cc.prediction.array() * up.array()).sum() : loss;
   });
 }
-INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10)));
+INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11)));
+
+TEST(Auto, TheSourceAuxLossAddsTheMovedBlocksCrossEntropyAndLeavesThePredictionAlone) {
+  BaselineConfig c = TinyConfig();
+  c.board_features = 4;
+  MakeAuto(&c, false);
+  c.readout = MixtureReadout::kMean;
+  c.source_aux = 0.6;
+  Rng rng(41);
+  BaselineParams<double> p;
+  p.Init(c, &rng);
+  ASSERT_EQ(p.aux_query.w.rows(), c.board_features);
+  auto batch = TinyBatch(c, &rng);
+  BaselineCache<double> without, with;
+  const double base = BaselineForward(c, p, batch, static_cast<const MatD*>(nullptr), &without);
+  EXPECT_EQ(without.aux_probs.size(), 0) << "no labels, no auxiliary loss";
+  batch.source_slot = {1, 0, 3};
+  const double total = BaselineForward(c, p, batch, static_cast<const MatD*>(nullptr), &with);
+  double ce = 0;
+  for (int b = 0; b < batch.size(); ++b) {
+    EXPECT_NEAR(with.aux_probs.col(b).sum(), 1.0, 1e-12);
+    EXPECT_EQ(with.aux_probs.col(b).tail(2).norm(), 0.0) << "padded slots get no weight";
+    ce -= std::log(with.aux_probs(batch.source_slot[b], b));
+  }
+  EXPECT_GT(ce, 0.0);
+  EXPECT_NEAR(total - base, c.source_aux * ce / batch.size(), 1e-12);
+  EXPECT_EQ(with.prediction, without.prediction);
+  BaselineConfig off = c;
+  off.source_aux = 0;
+  BaselineParams<double> q;
+  q.Resize(off);
+  EXPECT_EQ(q.aux_query.w.size(), 0) << "off: the model holds no auxiliary query";
+  off = c;
+  off.liftable_only = true;
+  EXPECT_FALSE(off.SourceAux()) << "a liftable-only head has none";
+}
 
 TEST(Auto, SourceLossIsTheCrossEntropyOfTheGoldBlockAndPredictsTheLikeliestBlock) {
   BaselineConfig c = TinyConfig();

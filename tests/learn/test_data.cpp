@@ -195,6 +195,63 @@ TEST(Mirror, ABoardMirrorsInXAndTheSplitHoldsEveryMoveTwice) {
   EXPECT_EQ(both.moves[dev.moves.size()].first, static_cast<int>(n)) << "the mirrored moves follow the originals";
 }
 
+TEST(Flip, SwapsVerticalWordsAndKeepsHeight) {
+  EXPECT_EQ(FlipInstruction("Move the upper-left block to the bottom of the board."),
+            "move the lower - left block to the top of the board .");
+  EXPECT_EQ(FlipInstruction("Slide it north east, then down two spaces"), "slide it south east , then up two spaces");
+  EXPECT_EQ(FlipInstruction("Put the top left block on top of the block below it"),
+            "put the bottom left block on top of the block above it")
+      << "'on top of' is height and stays";
+  EXPECT_EQ(FlipInstruction("move it to the top of the right most block"), "move it to the top of the right most block")
+      << "the top of a block is height";
+  EXPECT_EQ(FlipInstruction("the left row"), "the left row") << "no vertical word";
+  const std::string s = "Take the block below the upper right one and move it up.";
+  const std::optional<std::string> once = FlipInstruction(s);
+  ASSERT_TRUE(once);
+  const std::optional<std::string> twice = FlipInstruction(*once);
+  ASSERT_TRUE(twice);
+  EXPECT_EQ(Tokenize(*twice), Tokenize(s)) << "flipping twice is the identity";
+}
+
+TEST(Flip, InstructionsWhoseWordsCouldMeanHeightAreNotFlipped) {
+  EXPECT_FALSE(FlipInstruction("Move the top block of the tallest stack to the left")) << "stacks: 'top' may be height";
+  EXPECT_FALSE(FlipInstruction("Place it in front of the lone block")) << "front/behind";
+  EXPECT_FALSE(FlipInstruction("Take the 2nd block in the 4th row")) << "rows counted from one end";
+  EXPECT_FALSE(FlipInstruction("Pick the block up and put it down to the left"));
+  EXPECT_TRUE(FlipInstruction("Move the block on the tower to the left")) << "stacks without a vertical word flip";
+}
+
+TEST(Flip, ABoardFlipsInZAndOnlyFlippableInstructionsJoin) {
+  const Split dev = LoadSplit(DataDir(), "dev");
+  const Split both = WithFlippedMoves(dev);
+  const size_t n = dev.examples.size();
+  ASSERT_GT(both.examples.size(), n + n / 5) << "a fifth of the instructions at least can be flipped";
+  ASSERT_LT(both.examples.size(), 2 * n);
+  ASSERT_EQ(both.moves.front(), dev.moves.front());
+  size_t flipped = n;
+  for (size_t m = dev.moves.size(); m < both.moves.size(); ++m) {
+    const auto [b, e] = both.moves[m];
+    ASSERT_EQ(static_cast<size_t>(b), flipped) << "flipped moves follow the originals, in order, with no gap";
+    flipped = e;
+  }
+  ASSERT_EQ(flipped, both.examples.size());
+  size_t found = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const Example& a = dev.examples[i];
+    const std::optional<std::string> text = FlipInstruction(a.instruction);
+    if (!text) continue;
+    const Example& f = both.examples[n + found++];
+    EXPECT_EQ(f.instruction, *text);
+    for (int k = 0; k < a.world.num_blocks; ++k) {
+      EXPECT_EQ(f.world.xyz(2, k), -a.world.xyz(2, k));
+      EXPECT_EQ(f.world.xyz.col(k).head<2>(), a.world.xyz.col(k).head<2>());
+    }
+    EXPECT_EQ(f.source, Eigen::Vector3d(a.source.x(), a.source.y(), -a.source.z()));
+    EXPECT_EQ(f.target, Eigen::Vector3d(a.target.x(), a.target.y(), -a.target.z()));
+  }
+  EXPECT_EQ(n + found, both.examples.size());
+}
+
 TEST(DataDir, MissingDirectoryGivesAClearError) {
   try {
     FindDataDir(fs::path("/nonexistent/blocks"));

@@ -121,6 +121,12 @@ struct BaselineConfig {
   // table" or "the bottom left corner" need not be said through a block. One more feature: 1 on a
   // landmark (whose other features are its x and z and the constant).
   bool landmarks = false;
+  // > 0 (board-aware models): training adds source_aux times the cross-entropy of choosing the moved
+  // block with a second query on the same block embeddings (aux_query), so the target model's
+  // encoder also learns to pick out the block an instruction describes. Prediction does not use it.
+  double source_aux = 0.0;
+  // (Not for a liftable-only head: a prediction's placeholder source may be a covered block.)
+  bool SourceAux() const { return source_aux > 0 && board_features > 0 && !liftable_only; }
   int SourceFeatureRow() const { return BlockFeatureDim(features); }
   int LandmarkFeatureRow() const { return BlockFeatureDim(features) + (source_feature ? 1 : 0); }
   bool UsesWordStates() const { return attention || direction_attention; }  // not only the last hidden state
@@ -170,6 +176,7 @@ struct BaselineParams {
   Mat<T> block_direction;        // (D, P) per-block offset's direction logits, no bias (PerBlockOffset only)
   Mat<T> attention;              // (1, H) word attention scores, no bias (attention only)
   Mat<T> direction_attention;    // (1, H) the direction head's own (direction_attention only)
+  LinearParams<T> aux_query;     // (P, H) the moved block's query (SourceAux only; 0 rows otherwise)
   void Resize(const BaselineConfig& config);
   void Init(const BaselineConfig& config, Rng* rng);
   TensorList<T> List();  // every tensor, named
@@ -185,6 +192,7 @@ struct BaselineBatch {
   Mat<T> features;                       // (F, slots*B), board-aware variant only
   Mat<T> advice;                         // (A, B) advice features, advice model only
   std::vector<int> has_advice;           // (B) 1 where the example has advice
+  std::vector<int> source_slot;          // (B) the moved block's slot (SourceAux; empty: no auxiliary loss)
   int size() const { return static_cast<int>(tokens.size()); }
 };
 
@@ -216,11 +224,15 @@ struct BaselineCache {
   Mat<T> proposals;          // (3, slots*B) m: w_k + o_k
   Mat<T> responsibilities;   // (slots, B) posterior of each reference given the gold
   std::vector<int> chosen;   // (B) the most probable block, whose proposal is the kMode prediction
+  // SourceAux with the batch's source_slot: the moved block's query and softmax over the blocks.
+  Mat<T> aux_query;          // (P, B)
+  Mat<T> aux_probs;          // (slots, B)
 };
 
 // Forward pass. `dropout_mask` (H, B) of {0, 1/(1-p)} or nullptr for no dropout (test time).
 // Returns the loss, the mean over the batch: kRegression loss_scale times the squared Euclidean
-// error (m^2); kReferenceMixture the negative log-likelihood of the gold under the mixture (nats).
+// error (m^2); kReferenceMixture the negative log-likelihood of the gold under the mixture (nats);
+// with SourceAux and the batch's source_slot, plus source_aux times the moved block's cross-entropy.
 template <typename T>
 T BaselineForward(const BaselineConfig& config, const BaselineParams<T>& params,
                   const BaselineBatch<T>& batch, const std::type_identity_t<Mat<T>>* dropout_mask,

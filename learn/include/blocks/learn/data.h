@@ -90,6 +90,18 @@ std::string MirrorInstruction(const std::string& instruction);
 // The split followed by its mirror image: every move twice, the mirrored moves after the originals.
 Split WithMirroredMoves(const Split& split);
 
+// Training augmentation: the board flipped top to bottom (z -> -z) with the instruction's vertical
+// words swapped ("top" <-> "bottom", "upper" <-> "lower", "north" <-> "south", "northeast" <->
+// "southeast", ...). Height keeps its words ("on top of", "the top of the block"). An instruction
+// whose words could mean either (an instruction about stacks that says "top" or "above"; "front",
+// "behind", "over"; ordinals with rows or columns, which count from one end) is not flipped:
+// nullopt. The text is re-joined from its tokens.
+std::optional<std::string> FlipInstruction(const std::string& instruction);
+std::optional<Example> FlipExample(const Example& ex);
+// The split followed by the flipped images of its moves; a move keeps the instructions that flip
+// and is left out when none does.
+Split WithFlippedMoves(const Split& split);
+
 // Reads any gzip'd (or plain) JSON Lines file of tasks.
 Split LoadSplitFile(const std::filesystem::path& file, const std::string& name);
 // The same from the text (`file` names it in errors).

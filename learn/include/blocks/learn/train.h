@@ -29,6 +29,7 @@ struct TrainConfig {
   bool auto_model = false;
   // Augmentation and regularisation (defaults off: the faithful recipe has neither).
   bool mirror = false;         // train on every move and its mirror image (WithMirroredMoves)
+  bool flip = false;           // also on the top-to-bottom flips of those moves (WithFlippedMoves)
   double word_dropout = 0.0;   // each training word becomes <unk> with this probability
   double source_sigma = 0.25;  // block lengths: the auto heads' mixture standard deviations
   double target_sigma = 1.0;
@@ -43,6 +44,7 @@ struct TrainConfig {
   // block. The source model then trains first and the target after it.
   bool target_source_feature = false;
   bool target_landmarks = false;  // the auto target's BaselineConfig::landmarks
+  double target_source_aux = 0.0;  // the auto target's BaselineConfig::source_aux
   // > 0: the decay d of an exponential moving average of the parameters (Polyak averaging), taken
   // after every step as avg = d' avg + (1 - d') params with d' = min(d, (1 + t) / (10 + t)) at Adam
   // step t; the average is what dev evaluates and what the model files hold.
@@ -78,6 +80,10 @@ struct TrainConfig {
   bool select_with_follow = false;
   double follow_margin = kFollowMargin;  // m
 };
+
+// The moves one epoch trains on: `train`, with TrainConfig::mirror followed by its mirror image
+// (WithMirroredMoves), with TrainConfig::flip followed by those moves' top-to-bottom flips (WithFlippedMoves).
+Split TrainingMoves(const Split& train, const TrainConfig& config);
 
 struct EpochRecord {
   int epoch = 0;             // 1-based
