@@ -98,3 +98,5 @@ row "episode --advice-about something unknown" "$B" episode --models "$W/m5" --s
 row "table --seeds 0" "$B" table --out "$W/t" --seeds 0 --data "$D"
 row "simulate --animate without --images" "$B" simulate --models "$W/m2" --split dev --animate --out "$W/s5" --data "$D"
 row "task --animate with --no-images" "$B" task --split dev --index 0 --gold --animate --no-images --out "$W/t2" --data "$D"
+row "train auto, a number for a true-or-false option" "$B" train auto --flip 2 --out "$W/x" --data "$D"
+row "train baseline --epochs 0" "$B" train baseline --epochs 0 --out "$W/x" --data "$D"

@@ -109,12 +109,12 @@ void RegisterAdvice(CLI::App* app) {
   auto o = std::make_shared<TrainGroundingOpts>();
   tg->add_option("--kind", o->kind, "restrictive or corrective")->check(CLI::IsMember({"restrictive", "corrective"}));
   tg->add_option("--out", o->out, "Output directory (writes KIND.blkm)")->required();
-  tg->add_option("--steps", o->config.steps, "Optimisation steps")->check(CLI::PositiveNumber);
+  tg->add_option("--steps", o->config.steps, "Optimisation steps")->check(PositiveNumber());
   tg->add_option("--seed", o->config.seed, "Random seed");
-  tg->add_option("--coordinate-scale", o->config.coordinate_scale, "Input coordinate scale (1/m)")->check(CLI::PositiveNumber);
+  tg->add_option("--coordinate-scale", o->config.coordinate_scale, "Input coordinate scale (1/m)")->check(PositiveNumber());
   tg->add_option("--final-lr", o->config.final_lr_fraction, "Final learning rate as a fraction of the first (linear decay)")
       ->check(CLI::Range(0.0, 1.0));
-  tg->add_option("--eval-points", o->eval_points, "Points for the final accuracy")->check(CLI::PositiveNumber);
+  tg->add_option("--eval-points", o->eval_points, "Points for the final accuracy")->check(PositiveNumber());
   tg->add_option("--points-per-sentence", o->config.points_per_sentence, "Points per sentence in a step")->check(CLI::Range(2, 1024));
   tg->add_flag("--centred-squares", o->config.centred_squares,
                "Restrictive: the language also names input-specific squares by their centre (M9)");
@@ -133,7 +133,7 @@ void RegisterAdvice(CLI::App* app) {
   auto* eg = app->add_subcommand("eval-grounding", "Grounding accuracy on held-out paraphrases and fresh random points");
   auto eo = std::make_shared<EvalGroundingOpts>();
   eg->add_option("--models", eo->models, "Directory with restrictive.blkm and/or corrective.blkm")->required();
-  eg->add_option("--points", eo->points, "Points per sentence set")->check(CLI::PositiveNumber);
+  eg->add_option("--points", eo->points, "Points per sentence set")->check(PositiveNumber());
   eg->add_option("--seed", eo->seed, "Random seed of the evaluation points");
   eg->callback([eo] {
     bool any = false;

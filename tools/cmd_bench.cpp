@@ -158,7 +158,7 @@ void RegisterBench(CLI::App* app) {
   auto* train = bench->add_subcommand("train", "Training epoch time and prediction latency of the baseline");
   auto o = std::make_shared<BenchOptions>();
   train->add_option("--data", o->data, "Data directory");
-  train->add_option("--epochs", o->epochs, "Epochs to time")->check(CLI::PositiveNumber);
+  train->add_option("--epochs", o->epochs, "Epochs to time")->check(PositiveNumber());
   train->add_option("--json", o->json_file, "Write the figures as JSON");
   train->callback([o] { RunBench(*o); });
   RegisterBenchRender(bench);

@@ -99,7 +99,7 @@ void RegisterData(CLI::App* app) {
   stats->add_option("--data", o->data, "Data directory (default: $BLOCKS_DATA, ./data, ../shared/data/bisk2016)");
   stats->add_flag("--json", o->json_stdout, "Print JSON instead of the table");
   stats->add_option("--json-file", o->json_file, "Also write the JSON to this file");
-  stats->add_option("--min-count", o->min_count, "Minimum train count for a word to enter the vocabulary")->check(CLI::PositiveNumber);
+  stats->add_option("--min-count", o->min_count, "Minimum train count for a word to enter the vocabulary")->check(PositiveNumber());
   stats->callback([o] { RunStats(*o); });
 }
 

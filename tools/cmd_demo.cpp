@@ -185,12 +185,12 @@ void RegisterDemo(CLI::App* app) {
   demo->add_option("--data", o->data, "Data directory");
   demo->add_option("--out", o->out, "Output directory for episode images");
   demo->add_option("--cache", o->cache, "Model cache directory");
-  demo->add_option("--baseline-epochs", o->baseline_epochs, "Epochs of the quick baseline")->check(CLI::PositiveNumber);
-  demo->add_option("--advice-epochs", o->advice_epochs, "Epochs of the quick M5 model")->check(CLI::PositiveNumber);
-  demo->add_option("--auto-epochs", o->auto_epochs, "Epochs of the quick no-person model (auto)")->check(CLI::PositiveNumber);
-  demo->add_option("--grounding-steps", o->grounding_steps, "Steps of the quick grounding model")->check(CLI::PositiveNumber);
+  demo->add_option("--baseline-epochs", o->baseline_epochs, "Epochs of the quick baseline")->check(PositiveNumber());
+  demo->add_option("--advice-epochs", o->advice_epochs, "Epochs of the quick M5 model")->check(PositiveNumber());
+  demo->add_option("--auto-epochs", o->auto_epochs, "Epochs of the quick no-person model (auto)")->check(PositiveNumber());
+  demo->add_option("--grounding-steps", o->grounding_steps, "Steps of the quick grounding model")->check(PositiveNumber());
   demo->add_option("--threads", o->threads, "Threads")->check(CLI::Range(1, 64));
-  demo->add_option("--episodes", o->episodes, "Test moves to run as episodes")->check(CLI::NonNegativeNumber);
+  demo->add_option("--episodes", o->episodes, "Test moves to run as episodes")->check(NonNegativeNumber());
   demo->callback([o] { RunDemo(*o); });
 }
 

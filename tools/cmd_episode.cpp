@@ -85,7 +85,7 @@ void RegisterEpisode(CLI::App* app) {
   auto* instruction = cmd->add_option("--instruction", o->instruction, "Instruction text (default: the scene's or the data's)");
   cmd->add_option("--data", o->data, "Data directory");
   cmd->add_option("--split", o->split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
-  cmd->add_option("--index", o->index, "Instruction index in the split")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--index", o->index, "Instruction index in the split")->check(NonNegativeNumber());
   cmd->add_option("--advice", o->advice, "Advice text (advice models; corrective advice needs a corrective model)");
   cmd->add_option("--advice-about", o->advice_about,
                   "What the advice is about: source, target, or auto (from its words: \"block\" or \"source\" "

@@ -163,7 +163,7 @@ void RegisterInteractive(CLI::App* app) {
   cmd->add_option("--scene", o->scene, "Scene file");
   cmd->add_option("--data", o->data, "Data directory");
   cmd->add_option("--split", o->split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
-  cmd->add_option("--index", o->index, "Instruction index whose board to start from")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--index", o->index, "Instruction index whose board to start from")->check(NonNegativeNumber());
   cmd->add_option("--out", o->out, "Directory for the images");
   cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
   cmd->add_option("--corrective", o->corrective, "Corrective grounding model for \"move it down\" (default DIR/corrective.blkm)");

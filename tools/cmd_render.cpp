@@ -40,7 +40,7 @@ void AddSourceOptions(CLI::App* cmd, SceneSource* s) {
   cmd->add_option("--scene", s->scene_file, "Scene file (scenes/README.md)");
   cmd->add_option("--data", s->data, "Data directory");
   cmd->add_option("--split", s->split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
-  cmd->add_option("--index", s->index, "Instruction index in the split")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--index", s->index, "Instruction index in the split")->check(NonNegativeNumber());
 }
 
 render::Scene MakeScene(const SceneFile& sf) {
@@ -157,7 +157,7 @@ void RegisterRender(CLI::App* app) {
 void RegisterBenchRender(CLI::App* bench) {
   auto* cmd = bench->add_subcommand("render", "Milliseconds per image with the GL context reused");
   auto o = std::make_shared<BenchOpts>();
-  cmd->add_option("--images", o->images, "Images per view")->check(CLI::PositiveNumber);
+  cmd->add_option("--images", o->images, "Images per view")->check(PositiveNumber());
   cmd->add_option("--width", o->width, "Width in px");
   cmd->add_option("--height", o->height, "Height in px");
   cmd->add_option("--data", o->data, "Data directory");

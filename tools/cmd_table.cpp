@@ -17,9 +17,9 @@ void RegisterTable(CLI::App* app) {
   cmd->add_option("--rows", o->rows, "Only these rows of Table 1 (M2 M4 M5 M6 M7 M8 M9 auto), no Table 2")
       ->check(CLI::IsMember({"M2", "M4", "M5", "M6", "M7", "M8", "M9", "auto"}));
   cmd->add_option("--epochs", o->epochs, "Smoke tests: every model trains this many epochs (not the recipe)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   cmd->add_option("--grounding-steps", o->grounding_steps, "Smoke tests: every grounding model trains this many steps")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   cmd->callback([o] { RunTable(*o); });
 }
 

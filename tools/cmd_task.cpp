@@ -176,7 +176,7 @@ void RegisterTask(CLI::App* app) {
   auto* cmd = app->add_subcommand("task", "One corpus task's moves one after another in one simulator, the board carried over");
   auto o = std::make_shared<TaskOpts>();
   cmd->add_option("--split", o->batch.split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
-  cmd->add_option("--index", o->index, "Task index in the split (0-based, file order)")->required()->check(CLI::NonNegativeNumber);
+  cmd->add_option("--index", o->index, "Task index in the split (0-based, file order)")->required()->check(NonNegativeNumber());
   cmd->add_flag("--gold", o->gold, "The recorded moves");
   cmd->add_option("--models", o->batch.models, "Model directory: the models' moves");
   cmd->add_option("--protocol", o->batch.protocol, "Advice protocol for --models (as simulate)")

@@ -64,19 +64,19 @@ void RunTrainBaseline(const TrainOptions& o) {
 void AddCommonOptions(CLI::App* base, TrainOptions* o) {
   base->add_option("--out", o->out, "Output directory (resumes from its checkpoints)")->required();
   base->add_option("--data", o->data, "Data directory");
-  base->add_option("--epochs", o->config.epochs, "Epochs")->check(CLI::PositiveNumber);
+  base->add_option("--epochs", o->config.epochs, "Epochs")->check(PositiveNumber());
   base->add_option("--seed", o->config.seed, "Random seed");
   base->add_option("--threads", o->config.threads, "Threads (2: source and target models train concurrently)")
       ->check(CLI::Range(1, 64));
   base->add_option("--name", o->config.name, "Row label of the model in evaluation tables");
   base->add_option("--min-count", o->config.min_word_count, "Train words seen fewer times map to <unk>")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber());
   base->add_option("--board-features", o->config.model.board_features,
                    "0: the faithful Bisk model; P > 0: the board-aware variant (block logits from a "
                    "P-dimensional embedding of each block's board features)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   base->add_flag("--shuffle", o->config.shuffle, "Shuffle the move order every epoch");
-  base->add_option("--lr", o->config.adam.learning_rate, "Adam learning rate")->check(CLI::PositiveNumber);
+  base->add_option("--lr", o->config.adam.learning_rate, "Adam learning rate")->check(PositiveNumber());
   base->add_option("--weight-average", o->config.weight_average,
                    "Decay of a moving average of the parameters, which dev evaluates and the model files hold (0: off)")
       ->check(CLI::Range(0.0, 0.99999));
@@ -143,25 +143,33 @@ void RegisterTrain(CLI::App* app) {
   aut->add_option("--target-readout", m->target_readout, "mode (the likeliest reference's proposal) or mean")
       ->check(CLI::IsMember({"mode", "mean"}));
   aut->add_option("--mirror", m->config.mirror, "Also train on every move mirrored left to right (left/right words swapped): true or false")
-      ->default_val(m->config.mirror);
+      ->default_val(m->config.mirror)
+      ->check(TrueOrFalse());
   aut->add_option("--flip", m->config.flip,
                   "Also train on the top-to-bottom flips of those moves (vertical words swapped; instructions "
                   "whose words could mean height are left out): true or false")
-      ->default_val(m->config.flip);
+      ->default_val(m->config.flip)
+      ->check(TrueOrFalse());
   aut->add_option("--source-mirror-average", m->config.source_mirror_average,
-                  "The source readout averages the prediction with its mirror image's: true or false");
+                  "The source readout averages the prediction with its mirror image's: true or false")
+      ->check(TrueOrFalse());
   aut->add_option("--target-mirror-average", m->config.target_mirror_average,
-                  "The target readout averages the prediction with its mirror image's: true or false");
+                  "The target readout averages the prediction with its mirror image's: true or false")
+      ->check(TrueOrFalse());
   aut->add_option("--target-source-feature", m->config.target_source_feature,
-                  "The target model reads which block is moved (the source model's likeliest block): true or false");
+                  "The target model reads which block is moved (the source model's likeliest block): true or false")
+      ->check(TrueOrFalse());
   aut->add_option("--target-source-aux", m->config.target_source_aux,
                   "Weight of an auxiliary loss that trains the target model to choose the moved block too")
       ->check(CLI::Range(0.0, 100.0));
   aut->add_option("--target-landmarks", m->config.target_landmarks,
-                  "The target's references include 9 board points (centre, edges, corners): true or false");
-  aut->add_option("--attention", m->config.model.attention, "Add an attention-weighted sum of the words' hidden states: true or false");
+                  "The target's references include 9 board points (centre, edges, corners): true or false")
+      ->check(TrueOrFalse());
+  aut->add_option("--attention", m->config.model.attention, "Add an attention-weighted sum of the words' hidden states: true or false")
+      ->check(TrueOrFalse());
   aut->add_option("--direction-attention", m->config.model.direction_attention,
-                  "The target's direction head reads its own attention over the words: true or false");
+                  "The target's direction head reads its own attention over the words: true or false")
+      ->check(TrueOrFalse());
   aut->add_option("--word-dropout", m->config.word_dropout, "Probability that a training word becomes <unk>")
       ->check(CLI::Range(0.0, 0.9));
   aut->add_option("--features", m->features, "Block features: basic (M2-board's 10) or relational (36)")
@@ -206,13 +214,13 @@ void RegisterTrain(CLI::App* app) {
   auto r = std::make_shared<RegionOptions>();
   reg->add_option("--out", r->out, "Output directory (resumes from its checkpoints)")->required();
   reg->add_option("--data", r->data, "Data directory");
-  reg->add_option("--epochs", r->config.epochs, "Epochs")->check(CLI::PositiveNumber);
+  reg->add_option("--epochs", r->config.epochs, "Epochs")->check(PositiveNumber());
   reg->add_option("--seed", r->config.seed, "Random seed");
   reg->add_option("--threads", r->config.threads, "Threads (2: source and target classifiers train concurrently)")
       ->check(CLI::Range(1, 64));
-  reg->add_option("--lr", r->config.adam.learning_rate, "Adam learning rate (the paper: 1e-4)")->check(CLI::PositiveNumber);
+  reg->add_option("--lr", r->config.adam.learning_rate, "Adam learning rate (the paper: 1e-4)")->check(PositiveNumber());
   reg->add_option("--dropout", r->config.model.dropout, "Dropout on the LSTM's last hidden state")->check(CLI::Range(0.0, 0.9));
-  reg->add_option("--min-count", r->config.min_word_count, "Train words seen fewer times map to <unk>")->check(CLI::PositiveNumber);
+  reg->add_option("--min-count", r->config.min_word_count, "Train words seen fewer times map to <unk>")->check(PositiveNumber());
   reg->callback([r] { RunTrainRegions(*r); });
 
   adv->callback([a] {

@@ -4,7 +4,32 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cmath>
+#include <string>
+
 namespace blocks::tools {
+
+// Number checks with a plain message (CLI11's own PositiveNumber says "Value 0 not in range
+// 0.000000 to 1.797...e+308").
+inline CLI::Validator NumberAtLeast(double lowest, bool strictly, const char* what) {
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        double v = 0;
+        size_t used = 0;
+        try {
+          v = std::stod(text, &used);
+        } catch (const std::exception&) {
+          used = 0;
+        }
+        if (used != text.size() || !std::isfinite(v)) return "'" + text + "' is not a finite number";
+        return (strictly ? v > lowest : v >= lowest) ? std::string() : text + " is not " + what;
+      },
+      what);
+}
+inline CLI::Validator PositiveNumber() { return NumberAtLeast(0, true, "a positive number"); }
+inline CLI::Validator NonNegativeNumber() { return NumberAtLeast(0, false, "a number >= 0"); }
+// A bool option's value: CLI11 would take any number ("--mirror 2" as true); only the words the help names.
+inline CLI::Validator TrueOrFalse() { return CLI::IsMember({"true", "false"}); }
 
 void RegisterData(CLI::App* app);
 void RegisterTrain(CLI::App* app);

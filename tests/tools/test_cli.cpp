@@ -66,6 +66,26 @@ TEST(Cli, ADemoCacheOfAnotherRecipeIsRefusedNotReused) {
   fs::remove_all(cache);
 }
 
+TEST(Cli, NumbersAndTrueOrFalseOptionsAreCheckedWithTheValueNamed) {
+  const fs::path out = Temp("bad_options");
+  const struct {
+    const char* args;
+    const char* message;
+  } cases[] = {// (one epoch each, so that an option let through fails quickly)
+               {"train auto --epochs 1 --flip 2", "--flip: 2 not in {true,false}"},  // CLI11 alone takes 2 as true
+               {"train auto --epochs 1 --attention yes", "--attention: yes not in {true,false}"},
+               {"train baseline --epochs 0", "--epochs: 0 is not a positive number"},
+               {"train baseline --epochs 3x", "--epochs: '3x' is not a finite number"},
+               {"train baseline --epochs 1 --lr 1e999", "--lr: '1e999' is not a finite number"},
+               {"render --split dev --index -1", "--index: -1 is not a number >= 0"}};
+  for (const auto& c : cases) {
+    const CliRun r = Blocks(std::string(c.args) + " --out " + out.string() + DataFlag());
+    EXPECT_EQ(r.code, 2) << c.args;
+    EXPECT_NE(r.output.find(c.message), std::string::npos) << c.args << ": " << r.output;
+  }
+  EXPECT_FALSE(fs::exists(out)) << "nothing is trained or written";
+}
+
 TEST(Cli, MissingModelDirectoryIsNamed) {
   const CliRun r = Blocks("eval --models /nonexistent/models --split dev" + DataFlag());
   EXPECT_EQ(r.code, 2);
