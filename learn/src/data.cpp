@@ -305,8 +305,9 @@ bool IsOneOf(const std::string& t, std::initializer_list<const char*> words) {
   return false;
 }
 
-// Words whose vertical sense can be height as well as the board's z, or whose flip is not one word:
-// an instruction with any of them is not flipped.
+// Words whose vertical sense can be height as well as the board's z ("over", "highest"), whose flip
+// is not one word ("in front of" / "behind"), or that go with "up" and "down" meaning lifting and
+// placing ("pick it up", "set it down"): an instruction with any of them is not flipped.
 bool FlipAmbiguous(const std::string& t) {
   return IsOneOf(t, {"front", "behind", "back", "forward", "forwards", "backward", "backwards", "highest", "lowest",
                      "over", "under", "underneath", "beneath", "pick", "picks", "picking", "picked", "lift", "lifted",
