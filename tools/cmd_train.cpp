@@ -142,34 +142,25 @@ void RegisterTrain(CLI::App* app) {
       ->check(CLI::IsMember({"mode", "mean"}));
   aut->add_option("--target-readout", m->target_readout, "mode (the likeliest reference's proposal) or mean")
       ->check(CLI::IsMember({"mode", "mean"}));
-  aut->add_option("--mirror", m->config.mirror, "Also train on every move mirrored left to right (left/right words swapped): true or false")
-      ->default_val(m->config.mirror)
-      ->check(TrueOrFalse());
-  aut->add_option("--flip", m->config.flip,
-                  "Also train on the top-to-bottom flips of those moves (vertical words swapped; instructions "
-                  "whose words could mean height are left out): true or false")
-      ->default_val(m->config.flip)
-      ->check(TrueOrFalse());
-  aut->add_option("--source-mirror-average", m->config.source_mirror_average,
-                  "The source readout averages the prediction with its mirror image's: true or false")
-      ->check(TrueOrFalse());
-  aut->add_option("--target-mirror-average", m->config.target_mirror_average,
-                  "The target readout averages the prediction with its mirror image's: true or false")
-      ->check(TrueOrFalse());
-  aut->add_option("--target-source-feature", m->config.target_source_feature,
-                  "The target model reads which block is moved (the source model's likeliest block): true or false")
-      ->check(TrueOrFalse());
+  AddTrueOrFalse(aut, "--mirror", &m->config.mirror,
+                 "Also train on every move mirrored left to right (left/right words swapped)");
+  AddTrueOrFalse(aut, "--flip", &m->config.flip,
+                 "Also train on the top-to-bottom flips of those moves (vertical words swapped; instructions "
+                 "whose words could mean height are left out)");
+  AddTrueOrFalse(aut, "--source-mirror-average", &m->config.source_mirror_average,
+                 "The source readout averages the prediction with its mirror image's");
+  AddTrueOrFalse(aut, "--target-mirror-average", &m->config.target_mirror_average,
+                 "The target readout averages the prediction with its mirror image's");
+  AddTrueOrFalse(aut, "--target-source-feature", &m->config.target_source_feature,
+                 "The target model reads which block is moved (the source model's likeliest block)");
   aut->add_option("--target-source-aux", m->config.target_source_aux,
                   "Weight of an auxiliary loss that trains the target model to choose the moved block too")
       ->check(CLI::Range(0.0, 100.0));
-  aut->add_option("--target-landmarks", m->config.target_landmarks,
-                  "The target's references include 9 board points (centre, edges, corners): true or false")
-      ->check(TrueOrFalse());
-  aut->add_option("--attention", m->config.model.attention, "Add an attention-weighted sum of the words' hidden states: true or false")
-      ->check(TrueOrFalse());
-  aut->add_option("--direction-attention", m->config.model.direction_attention,
-                  "The target's direction head reads its own attention over the words: true or false")
-      ->check(TrueOrFalse());
+  AddTrueOrFalse(aut, "--target-landmarks", &m->config.target_landmarks,
+                 "The target's references include 9 board points (centre, edges, corners)");
+  AddTrueOrFalse(aut, "--attention", &m->config.model.attention, "Add an attention-weighted sum of the words' hidden states");
+  AddTrueOrFalse(aut, "--direction-attention", &m->config.model.direction_attention,
+                 "The target's direction head reads its own attention over the words");
   aut->add_option("--word-dropout", m->config.word_dropout, "Probability that a training word becomes <unk>")
       ->check(CLI::Range(0.0, 0.9));
   aut->add_option("--features", m->features, "Block features: basic (M2-board's 10) or relational (36)")

@@ -28,8 +28,13 @@ inline CLI::Validator NumberAtLeast(double lowest, bool strictly, const char* wh
 }
 inline CLI::Validator PositiveNumber() { return NumberAtLeast(0, true, "a positive number"); }
 inline CLI::Validator NonNegativeNumber() { return NumberAtLeast(0, false, "a number >= 0"); }
-// A bool option's value: CLI11 would take any number ("--mirror 2" as true); only the words the help names.
-inline CLI::Validator TrueOrFalse() { return CLI::IsMember({"true", "false"}); }
+// An option holding a bool, given as "true" or "false" (CLI11 alone would take any number, "--mirror 2"
+// as true); its help says so and shows the default.
+inline CLI::Option* AddTrueOrFalse(CLI::App* app, const std::string& name, bool* value, const std::string& help) {
+  return app->add_option(name, *value, help + ": true or false")
+      ->default_str(*value ? "true" : "false")
+      ->check(CLI::IsMember({"true", "false"}));
+}
 
 void RegisterData(CLI::App* app);
 void RegisterTrain(CLI::App* app);

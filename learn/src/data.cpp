@@ -253,15 +253,29 @@ std::string Opposite(const std::string& t, const std::pair<const char*, const ch
   return t;
 }
 
+bool IsOneOf(const std::string& t, std::initializer_list<const char*> words) {
+  for (const char* w : words)
+    if (t == w) return true;
+  return false;
+}
+
 // After "right", these words mean "directly" ("right next to", "right above it").
 bool RightMeansDirectly(const std::string& next) {
-  static const char* const kWords[] = {"next", "above", "below", "beside", "on", "in", "at", "behind", "under",
-                                       "over", "between", "by", "up", "down", "there", "here", "against", "into",
-                                       "onto", "atop", "alongside", "beneath", "near", "where", "after", "before",
-                                       "underneath", "across", "along", "adjacent"};
-  for (const char* w : kWords)
-    if (next == w) return true;
-  return false;
+  return IsOneOf(next, {"next", "above", "below", "beside", "on", "in", "at", "behind", "under",
+                        "over", "between", "by", "up", "down", "there", "here", "against", "into",
+                        "onto", "atop", "alongside", "beneath", "near", "where", "after", "before",
+                        "underneath", "across", "along", "adjacent"});
+}
+
+// `ex` reflected across the board's axis `axis` (0: x, 2: z) with the reflected instruction `text`.
+Example Reflected(const Example& ex, int axis, std::string text, const char* what) {
+  Example r = ex;
+  r.world.xyz.row(axis).head(r.world.num_blocks) *= -1.0;
+  r.source(axis) = -r.source(axis);
+  r.target(axis) = -r.target(axis);
+  r.instruction = std::move(text);
+  r.task = ex.task + " (" + what + ")";
+  return r;
 }
 
 }  // namespace
@@ -278,15 +292,7 @@ std::string MirrorInstruction(const std::string& instruction) {
   return out;
 }
 
-Example MirrorExample(const Example& ex) {
-  Example m = ex;
-  for (int k = 0; k < m.world.num_blocks; ++k) m.world.xyz(0, k) = -m.world.xyz(0, k);
-  m.source.x() = -m.source.x();
-  m.target.x() = -m.target.x();
-  m.instruction = MirrorInstruction(ex.instruction);
-  m.task = ex.task + " (mirrored)";
-  return m;
-}
+Example MirrorExample(const Example& ex) { return Reflected(ex, 0, MirrorInstruction(ex.instruction), "mirrored"); }
 
 namespace {
 
@@ -298,12 +304,6 @@ const std::pair<const char*, const char*> kFlipWords[] = {
     {"upward", "downward"},      {"upwards", "downwards"},     {"northward", "southward"},
     {"northeast", "southeast"},  {"northwest", "southwest"},   {"northeastern", "southeastern"},
     {"northwestern", "southwestern"}};
-
-bool IsOneOf(const std::string& t, std::initializer_list<const char*> words) {
-  for (const char* w : words)
-    if (t == w) return true;
-  return false;
-}
 
 // Words whose vertical sense can be height as well as the board's z ("over", "highest"), whose flip
 // is not one word ("in front of" / "behind"), or that go with "up" and "down" meaning lifting and
@@ -387,13 +387,7 @@ std::optional<std::string> FlipInstruction(const std::string& instruction) {
 std::optional<Example> FlipExample(const Example& ex) {
   std::optional<std::string> flipped = FlipInstruction(ex.instruction);
   if (!flipped) return std::nullopt;
-  Example f = ex;
-  for (int k = 0; k < f.world.num_blocks; ++k) f.world.xyz(2, k) = -f.world.xyz(2, k);
-  f.source.z() = -f.source.z();
-  f.target.z() = -f.target.z();
-  f.instruction = std::move(*flipped);
-  f.task = ex.task + " (flipped)";
-  return f;
+  return Reflected(ex, 2, std::move(*flipped), "flipped");
 }
 
 Split WithFlippedMoves(const Split& split) {

@@ -382,25 +382,24 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
   TrainResult result;
   std::mutex mu;
   std::exception_ptr errors[2];
+  // A target that reads the moved block is chosen on dev with the finished source model.
+  const bool reads_moved_block = config.auto_model && config.target_source_feature;
   auto run = [&](int which) {
     try {
       if (which == 0)
         TrainOne(config, Quantity::kSource, vocab, train, dev, out_dir, progress, &mu, &result.source_history,
                  &result.source_best_epoch);
-      else if (config.auto_model && config.target_source_feature) {
-        const BaselineModel source = LoadBaselineModel(ModelDir(out_dir).Model(Quantity::kSource));
+      else {
+        std::optional<BaselineModel> source;  // the finished source model a target reading the moved block needs
+        if (reads_moved_block) source = LoadBaselineModel(ModelDir(out_dir).Model(Quantity::kSource));
         TrainOne(config, Quantity::kTarget, vocab, train, dev, out_dir, progress, &mu, &result.target_history,
-                 &result.target_best_epoch, &source);
-      } else {
-        TrainOne(config, Quantity::kTarget, vocab, train, dev, out_dir, progress, &mu, &result.target_history,
-                 &result.target_best_epoch);
+                 &result.target_best_epoch, source ? &*source : nullptr);
       }
     } catch (...) {
       errors[which] = std::current_exception();
     }
   };
-  // The target that reads the moved block is chosen on dev with the finished source model.
-  if (config.threads >= 2 && !(config.auto_model && config.target_source_feature)) {
+  if (config.threads >= 2 && !reads_moved_block) {
     std::thread t(run, 1);
     run(0);
     t.join();
