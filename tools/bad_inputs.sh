@@ -100,3 +100,5 @@ row "simulate --animate without --images" "$B" simulate --models "$W/m2" --split
 row "task --animate with --no-images" "$B" task --split dev --index 0 --gold --animate --no-images --out "$W/t2" --data "$D"
 row "train auto, a number for a true-or-false option" "$B" train auto --flip 2 --out "$W/x" --data "$D"
 row "train baseline --epochs 0" "$B" train baseline --epochs 0 --out "$W/x" --data "$D"
+row "an advisor that takes advice (an M5 pair)" "$B" eval --models "$W/m5" --protocol M7 --advisor "$W/m5" --split dev --data "$D"
+row "an advisor folder that does not exist" "$B" simulate --models "$W/m5" --protocol M8 --advisor "$W/nowhere" --split dev --out "$W/s6" --data "$D"

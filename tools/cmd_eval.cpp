@@ -30,6 +30,7 @@ struct EvalOptions {
   bool follow_from_centre = false;
   std::string protocol;  // "" = the models' own person (DefaultProtocol)
   std::string regions;   // region classifiers for M7, M8
+  std::string advisor;   // a no-person pair advising M7-M9
 };
 
 void RunEval(const EvalOptions& o) {
@@ -49,6 +50,7 @@ void RunEval(const EvalOptions& o) {
   for (const auto& m : o.models) {
     agent::LoadOptions lo;
     lo.regions_dir = o.regions;
+    lo.advisor_dir = o.advisor;
     const agent::ModelSet pair = agent::ModelSet::Load(m, lo);
     const std::string& model_name = pair.name();
     if (pair.TakesAdvice()) {
@@ -181,6 +183,7 @@ void RegisterEval(CLI::App* app) {
                    "Advice protocol (default: the models' own person: M5 for M4/M5 models, M6 for M6): M5, M6, M7, M8 or M9")
       ->check(CLI::IsMember(std::vector<std::string>(agent::ProtocolNames().begin() + 1, agent::ProtocolNames().end())));
   eval->add_option("--regions", o->regions, "M7, M8: directory of the region classifiers");
+  eval->add_option("--advisor", o->advisor, "M7-M9: a pair that takes no advice (e.g. `train auto`) self-generates the advice: its quadrant mass ranks the quadrants (M7, M8) and its prediction centres the square (M9), in place of the region classifiers and the network's own prediction");
   eval->add_flag("--follow-from-centre", o->follow_from_centre,
                  "Ablation: +follow rows follow from the board centre instead of the network's advised point");
   eval->callback([o] {

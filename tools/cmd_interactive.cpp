@@ -22,7 +22,7 @@ namespace {
 
 struct InteractiveOpts {
   std::string models, scene, data, split = "test", out = "out/interactive";
-  std::string corrective;
+  std::string corrective, advisor;
   int index = -1;
   bool no_follow = false;
 };
@@ -33,6 +33,7 @@ void RunInteractive(const InteractiveOpts& o) {
   agent::LoadOptions lo;
   lo.threads = InteractiveThreads();
   lo.corrective_file = o.corrective;
+  lo.advisor_dir = o.advisor;
   const agent::ModelSet models = agent::ModelSet::Load(o.models, lo);
   learn::World world;
   if (!o.scene.empty()) {
@@ -166,6 +167,7 @@ void RegisterInteractive(CLI::App* app) {
   cmd->add_option("--index", o->index, "Instruction index whose board to start from")->check(NonNegativeNumber());
   cmd->add_option("--out", o->out, "Directory for the images");
   cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
+  cmd->add_option("--advisor", o->advisor, "A pair that takes no advice (e.g. `train auto`) whose quadrant mass ranks the quadrants \"retry\" tries, in place of the region classifier");
   cmd->add_option("--corrective", o->corrective, "Corrective grounding model for \"move it down\" (default DIR/corrective.blkm)");
   cmd->callback([o] { RunInteractive(*o); });
 }

@@ -34,7 +34,7 @@ std::atomic<bool> g_interrupted{false};
 extern "C" void OnSigint(int) { g_interrupted = true; }
 
 struct SimulateOpts {
-  std::string models, split = "test", protocol = "none", out, data, shard = "0/1", regions;
+  std::string models, split = "test", protocol = "none", out, data, shard = "0/1", regions, advisor;
   bool images = false;
   bool animate = false;
   bool no_follow = false;
@@ -85,6 +85,7 @@ void RunSimulate(const SimulateOpts& o) {
   const auto [shard, shards] = ParseShard(o.shard);
   agent::LoadOptions lo;
   lo.regions_dir = o.regions;
+  lo.advisor_dir = o.advisor;
   const agent::ModelSet models = agent::ModelSet::Load(o.models, lo);
   const agent::Protocol protocol = agent::ParseProtocol(o.protocol);
   if (!agent::ProtocolFits(protocol, models.advice()))
@@ -109,6 +110,7 @@ void RunSimulate(const SimulateOpts& o) {
                      {"split_size", split.examples.size()}};
   if (o.animate) meta["animate"] = true;  // only when set: earlier runs' identities stay valid
   if (!o.regions.empty()) meta["regions"] = fs::absolute(o.regions).lexically_normal().string();
+  if (!o.advisor.empty()) meta["advisor"] = fs::absolute(o.advisor).lexically_normal().string();
   const fs::path meta_file = fs::path(o.out) / "run.json";
   const fs::path lines = fs::path(o.out) / "episodes.jsonl";
   if (fs::exists(meta_file)) {
@@ -284,6 +286,7 @@ void RegisterSimulate(CLI::App* app) {
                   "M9: the quadrant-sized square centred at the baseline's own prediction")
       ->check(CLI::IsMember(agent::ProtocolNames()));
   cmd->add_option("--regions", o->regions, "M7, M8: directory of the region classifiers (default: the models')");
+  cmd->add_option("--advisor", o->advisor, "M7-M9: a pair that takes no advice (e.g. `train auto`) self-generates the advice: its quadrant mass ranks the quadrants (M7, M8) and its prediction centres the square (M9), in place of the region classifiers and the network's own prediction");
   cmd->add_option("--out", o->out, "Output directory (resumes an interrupted run)")->required();
   cmd->add_option("--data", o->data, "Data directory");
   auto* images = cmd->add_flag("--images", o->images, "Also render images/episode_N.png");
@@ -298,7 +301,8 @@ void RegisterSimulate(CLI::App* app) {
       ->excludes("--images");
   cmd->callback([o] {
     if (!o->whole_tasks) return RunSimulate(*o);
-    if (o->shard != "0/1" || !o->regions.empty()) throw std::invalid_argument("--whole-tasks takes no --shard or --regions");
+    if (o->shard != "0/1" || !o->regions.empty() || !o->advisor.empty())
+      throw std::invalid_argument("--whole-tasks takes no --shard, --regions or --advisor");
     WholeTaskOptions w;
     w.models = o->models;
     w.protocol = o->protocol;

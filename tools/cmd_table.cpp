@@ -14,8 +14,8 @@ void RegisterTable(CLI::App* app) {
   cmd->add_option("--threads", o->threads, "Threads (2: source and target models train concurrently)")->check(CLI::Range(1, 64));
   cmd->add_flag("!--no-board", o->board, "Leave out the board-aware variants (M2-board, M5-board)");
   cmd->add_flag("!--no-train", o->train, "Evaluate only what is cached; fail if a model is missing");
-  cmd->add_option("--rows", o->rows, "Only these rows of Table 1 (M2 M4 M5 M6 M7 M8 M9 auto), no Table 2")
-      ->check(CLI::IsMember({"M2", "M4", "M5", "M6", "M7", "M8", "M9", "auto"}));
+  cmd->add_option("--rows", o->rows, "Only these rows: of Table 1 (M2 M4 M5 M6 M7 M8 M9 auto) and A for Table 2 (A1-A3)")
+      ->check(CLI::IsMember({"M2", "M4", "M5", "M6", "M7", "M8", "M9", "auto", "A"}));
   cmd->add_option("--epochs", o->epochs, "Smoke tests: every model trains this many epochs (not the recipe)")
       ->check(NonNegativeNumber());
   cmd->add_option("--grounding-steps", o->grounding_steps, "Smoke tests: every grounding model trains this many steps")

@@ -15,6 +15,7 @@
 
 #include "blocks/agent/evaluate.h"
 #include "blocks/agent/models.h"
+#include "blocks/agent/protocol.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
@@ -61,6 +62,7 @@ struct RowSpec {
   agent::Protocol protocol;
   bool follow;
   bool regions;  // needs the region classifiers of the seed
+  bool advisor = false;  // the seed's no-person pair (auto) self-generates the advice (M7-M9)
 };
 
 class Table {
@@ -75,16 +77,26 @@ class Table {
     test_ = learn::LoadSplit(data_dir, "test");
     TrainAll();
     const double trained = Since(t0);
-    const json t1 = Table1();
     if (!o_.rows.empty()) {
       // Some rows only: their own files, so a whole table in the same folder is not overwritten.
-      const std::string md = Markdown(t1, nullptr);
-      learn::WriteFileAtomic(o_.out / "table1_rows.json", t1.dump(2) + "\n");
+      const json t1 = Rows().empty() ? json(nullptr) : Table1();
+      const json t2 = Table2Selected() ? Table2() : json(nullptr);
+      const std::string md = Markdown(t1, t2);
+      std::string wrote;
+      if (!t1.is_null()) {
+        learn::WriteFileAtomic(o_.out / "table1_rows.json", t1.dump(2) + "\n");
+        wrote += "table1_rows.json, ";
+      }
+      if (!t2.is_null()) {
+        learn::WriteFileAtomic(o_.out / "table2_rows.json", t2.dump(2) + "\n");
+        wrote += "table2_rows.json, ";
+      }
       learn::WriteFileAtomic(o_.out / "tables_rows.md", md);
-      std::printf("\n%s\nwrote %s/table1_rows.json, tables_rows.md (%s training, %s in all)\n", md.c_str(), o_.out.c_str(),
+      std::printf("\n%s\nwrote %s/%stables_rows.md (%s training, %s in all)\n", md.c_str(), o_.out.c_str(), wrote.c_str(),
                   FormatDuration(trained).c_str(), FormatDuration(Since(t0)).c_str());
       return;
     }
+    const json t1 = Table1();
     const json t2 = Table2();
     learn::WriteFileAtomic(o_.out / "table1.json", t1.dump(2) + "\n");
     learn::WriteFileAtomic(o_.out / "table2.json", t2.dump(2) + "\n");
@@ -127,8 +139,9 @@ class Table {
   // The model families the selected rows evaluate, with what they are trained from (M6 continues M2).
   bool Needs(const std::string& family) const {
     if (o_.rows.empty()) return true;
+    if (Table2Selected() && (family == "m2" || family == "auto" || family == "regions")) return true;
     for (const RowSpec& r : Rows()) {
-      if (r.family == family || (family == "regions" && r.regions)) return true;
+      if (r.family == family || (family == "regions" && r.regions) || (family == "auto" && r.advisor)) return true;
       if (family == "m2" && std::string(r.family) == "m6") return true;
     }
     return false;
@@ -257,9 +270,7 @@ class Table {
         {"M9", "+follow", "m9", Protocol::kInputSpecific, true, false},
         {"auto", "network, no person", "auto", Protocol::kNone, false, false},
     };
-    if (!o_.board) return Selected(r);
-    // Each board-aware variant after its row's faithful ones.
-    const std::vector<RowSpec> board = {
+    if (o_.board) AddAfterRow(&r, {
         {"M2", "board-aware network", "board", Protocol::kNone, false, false},
         {"M5", "board-aware network", "m5board", Protocol::kRestrictive, false, false},
         {"M5", "board-aware +follow", "m5board", Protocol::kRestrictive, true, false},
@@ -269,15 +280,36 @@ class Table {
         {"M8", "board-aware +follow", "m5board", Protocol::kTopTwo, true, true},
         {"M9", "board-aware network", "m9board", Protocol::kInputSpecific, false, false},
         {"M9", "board-aware +follow", "m9board", Protocol::kInputSpecific, true, false},
-    };
-    for (const RowSpec& b : board) {
-      size_t at = 0;
-      for (size_t i = 0; i < r.size(); ++i)
-        if (std::string(r[i].row) == b.row) at = i + 1;
-      r.insert(r.begin() + static_cast<std::ptrdiff_t>(at), b);
+    });
+    // The self-generated protocols with the no-person model as the advisor (this project): its
+    // quadrant mass ranks the quadrants (M7, M8) and its prediction centres the square (M9).
+    std::vector<RowSpec> advised;
+    for (const char* row : {"M7", "M8", "M9"}) {
+      const Protocol p = row[1] == '7' ? Protocol::kRetry : row[1] == '8' ? Protocol::kTopTwo : Protocol::kInputSpecific;
+      const char* family = p == Protocol::kInputSpecific ? "m9" : "m5";
+      const char* board = p == Protocol::kInputSpecific ? "m9board" : "m5board";
+      advised.push_back({row, "auto-advised network", family, p, false, false, true});
+      advised.push_back({row, "auto-advised +follow", family, p, true, false, true});
+      if (!o_.board) continue;
+      advised.push_back({row, "board-aware auto-advised network", board, p, false, false, true});
+      advised.push_back({row, "board-aware auto-advised +follow", board, p, true, false, true});
     }
+    AddAfterRow(&r, advised);
     return Selected(r);
   }
+
+  // Each of `extra` after the last row of its row id.
+  static void AddAfterRow(std::vector<RowSpec>* r, const std::vector<RowSpec>& extra) {
+    for (const RowSpec& b : extra) {
+      size_t at = 0;
+      for (size_t i = 0; i < r->size(); ++i)
+        if (std::string((*r)[i].row) == b.row) at = i + 1;
+      r->insert(r->begin() + static_cast<std::ptrdiff_t>(at), b);
+    }
+  }
+
+  // Table 2 (A1-A3) is among the selected rows ("A"), or every row is.
+  bool Table2Selected() const { return o_.rows.empty() || std::find(o_.rows.begin(), o_.rows.end(), "A") != o_.rows.end(); }
 
   std::vector<RowSpec> Selected(std::vector<RowSpec> r) const {
     if (o_.rows.empty()) return r;
@@ -302,35 +334,62 @@ class Table {
             {"target", {{"median", value(p->target_median)}, {"mean", value(p->target_mean)}}}};
   }
 
+  // One row's models of one seed on test.
+  struct SeedScore {
+    double median[2] = {0, 0}, mean[2] = {0, 0};  // by learn::Quantity
+    int advised = 0, retried = 0;
+  };
+  SeedScore Score(const RowSpec& spec, int s) const {
+    agent::LoadOptions lo;
+    if (spec.regions) lo.regions_dir = Dir("regions", s).string();
+    if (spec.advisor) lo.advisor_dir = Dir("auto", s).string();
+    const agent::ModelSet models = agent::ModelSet::Load(Dir(spec.family, s), lo);
+    agent::FollowSettings follow;
+    follow.enabled = spec.follow;
+    agent::CoordinateEval ev[2];
+    SeedScore r;
+    for (const auto q : learn::kQuantities) {
+      const auto coordinate = models.Coordinate(q);
+      const auto source = agent::MakeAdviceSource(spec.protocol, agent::AdviceMode::kWhenWrong, q == Quantity::kSource ? 1 : 2, coordinate);
+      const int i = static_cast<int>(q);
+      ev[i] = agent::EvaluateCoordinate(coordinate, test_, source.get(), follow);
+      if (const auto* retry = dynamic_cast<const agent::RetrySource*>(source.get())) r.retried += retry->retries();
+      r.median[i] = ev[i].error.median;
+      r.mean[i] = ev[i].error.mean;
+    }
+    for (size_t i = 0; i < test_.examples.size(); ++i) r.advised += ev[0].plans[i].advised() || ev[1].plans[i].advised();
+    return r;
+  }
+
   json Table1() const {
     json rows = json::array();
     rows.push_back({{"row", "M1"}, {"variant", "paper"}, {"name", RowName("M1")}, {"paper", PaperJson("M1")}, {"ours", nullptr}});
-    for (const RowSpec& spec : Rows()) {
+    // Every (row, seed) is independent: evaluated on the table's threads, gathered in order.
+    const std::vector<RowSpec> specs = Rows();
+    const auto seeds = static_cast<size_t>(o_.seeds);
+    std::vector<SeedScore> scores(specs.size() * seeds);
+    std::atomic<size_t> done{0};
+    const auto t0 = std::chrono::steady_clock::now();
+    RunParallel(scores.size(), o_.threads, [&](size_t j) {
+      scores[j] = Score(specs[j / seeds], static_cast<int>(j % seeds) + 1);
+      const size_t n = ++done;
+      const double t = Since(t0);
+      std::printf("evaluated %zu/%zu (row %s %s, seed %zu)  ETA %s\n", n, scores.size(), specs[j / seeds].row,
+                  specs[j / seeds].variant, j % seeds + 1, FormatDuration(t / static_cast<double>(n) * static_cast<double>(scores.size() - n)).c_str());
+      std::fflush(stdout);
+    });
+    for (size_t r = 0; r < specs.size(); ++r) {
+      const RowSpec& spec = specs[r];
       std::map<std::string, std::vector<double>> v;  // source.median, ...
       std::vector<double> advised, retries;
-      for (int s = 1; s <= o_.seeds; ++s) {
-        agent::LoadOptions lo;
-        if (spec.regions) lo.regions_dir = Dir("regions", s).string();
-        const agent::ModelSet models = agent::ModelSet::Load(Dir(spec.family, s), lo);
-        agent::FollowSettings follow;
-        follow.enabled = spec.follow;
-        agent::CoordinateEval ev[2];
-        int retried = 0;
+      for (size_t s = 0; s < seeds; ++s) {
+        const SeedScore& sc = scores[r * seeds + s];
         for (const auto q : learn::kQuantities) {
-          const auto coordinate = models.Coordinate(q);
-          const auto source = agent::MakeAdviceSource(spec.protocol, agent::AdviceMode::kWhenWrong, q == Quantity::kSource ? 1 : 2, coordinate);
-          ev[static_cast<int>(q)] = agent::EvaluateCoordinate(coordinate, test_, source.get(), follow);
-          if (const auto* retry = dynamic_cast<const agent::RetrySource*>(source.get())) retried += retry->retries();
+          v[std::string(learn::QuantityName(q)) + ".median"].push_back(sc.median[static_cast<int>(q)]);
+          v[std::string(learn::QuantityName(q)) + ".mean"].push_back(sc.mean[static_cast<int>(q)]);
         }
-        for (const auto q : learn::kQuantities) {
-          const auto& e = ev[static_cast<int>(q)].error;
-          v[std::string(learn::QuantityName(q)) + ".median"].push_back(e.median);
-          v[std::string(learn::QuantityName(q)) + ".mean"].push_back(e.mean);
-        }
-        int any = 0;
-        for (size_t i = 0; i < test_.examples.size(); ++i) any += ev[0].plans[i].advised() || ev[1].plans[i].advised();
-        advised.push_back(any);
-        retries.push_back(retried);
+        advised.push_back(sc.advised);
+        retries.push_back(sc.retried);
       }
       json ours;
       for (const char* q : {"source", "target"}) {
@@ -342,90 +401,113 @@ class Table {
                   {"ours", ours}, {"advised", Stat(advised).mean}, {"seeds", o_.seeds}};
       if (spec.protocol == agent::Protocol::kRetry) row["retries"] = Stat(retries).mean;
       rows.push_back(row);
-      std::printf("%-4s %-22s source %.2f / %.2f  target %.2f / %.2f  advised %.0f\n", spec.row, spec.variant,
+      std::printf("%-4s %-32s source %.2f / %.2f  target %.2f / %.2f  advised %.0f\n", spec.row, spec.variant,
                   ours["source"]["median"].get<double>(), ours["source"]["mean"].get<double>(),
                   ours["target"]["median"].get<double>(), ours["target"]["mean"].get<double>(), Stat(advised).mean);
-      std::fflush(stdout);
     }
+    std::fflush(stdout);
     return {{"split", "test"}, {"n", test_.examples.size()}, {"rows", rows}};
   }
 
   json Table2() const {
     std::vector<const learn::Example*> exs;
     for (const auto& ex : test_.examples) exs.push_back(&ex);
-    std::map<std::string, std::vector<double>> acc;  // "A1.source", ...
-    for (int s = 1; s <= o_.seeds; ++s) {
+    // Two classifiers: the paper's (A1, A2), with A3 around M2's prediction; and the no-person
+    // model (auto, this project): its quadrant mass (A1, A2), A3 around its own prediction.
+    enum Variant { kPaper, kAuto };
+    // Seeds on the table's threads; each writes its own map, gathered in seed order.
+    std::vector<std::map<std::string, double>> by_seed(static_cast<size_t>(o_.seeds));  // "A1.source.0", ...
+    RunParallel(by_seed.size(), o_.threads, [&](size_t j) {
+      const int s = static_cast<int>(j) + 1;
       const agent::ModelSet m2 = agent::ModelSet::Load(Dir("m2", s));
+      const agent::ModelSet au = agent::ModelSet::Load(Dir("auto", s));
       for (const auto q : learn::kQuantities) {
         const auto classifier = learn::LoadRegionClassifier(learn::ModelDir(Dir("regions", s)).RegionClassifier(q));
-        const auto probs = learn::QuadrantProbabilities(classifier, exs);
-        const auto own = agent::PredictUnadvised(m2.Coordinate(q), exs);
-        int a1 = 0, a2 = 0, a3 = 0;
-        for (size_t i = 0; i < exs.size(); ++i) {
-          const Eigen::Vector3d& gold = learn::Gold(*exs[i], q);
-          const auto ranked = learn::RankedQuadrants(probs[i]);
-          a1 += ranked[0].first == learn::QuadrantOf(gold);
-          a2 += ranked[0].first == learn::QuadrantOf(gold) || ranked[1].first == learn::QuadrantOf(gold);
-          a3 += learn::CentredSquare::Around(own[i].prediction).region().Contains(gold);
+        for (const Variant v : {kPaper, kAuto}) {
+          const agent::QuadrantRanker ranker =
+              v == kPaper ? agent::QuadrantRanker(classifier) : agent::QuadrantRanker(au.predictor(q));
+          const auto probs = ranker.Probabilities(exs);
+          const auto own = agent::PredictUnadvised((v == kPaper ? m2 : au).Coordinate(q), exs);
+          int a1 = 0, a2 = 0, a3 = 0;
+          for (size_t i = 0; i < exs.size(); ++i) {
+            const Eigen::Vector3d& gold = learn::Gold(*exs[i], q);
+            const auto ranked = learn::RankedQuadrants(probs[i]);
+            a1 += ranked[0].first == learn::QuadrantOf(gold);
+            a2 += ranked[0].first == learn::QuadrantOf(gold) || ranked[1].first == learn::QuadrantOf(gold);
+            a3 += learn::CentredSquare::Around(own[i].prediction).region().Contains(gold);
+          }
+          const double n = static_cast<double>(exs.size());
+          const std::string key = std::string(learn::QuantityName(q)) + "." + std::to_string(v);
+          by_seed[j]["A1." + key] = a1 / n;
+          by_seed[j]["A2." + key] = a2 / n;
+          by_seed[j]["A3." + key] = a3 / n;
         }
-        const double n = static_cast<double>(exs.size());
-        const std::string side = learn::QuantityName(q);
-        acc["A1." + side].push_back(a1 / n);
-        acc["A2." + side].push_back(a2 / n);
-        acc["A3." + side].push_back(a3 / n);
       }
-    }
+    });
+    std::map<std::string, std::vector<double>> acc;
+    for (const auto& seed : by_seed)
+      for (const auto& [key, value] : seed) acc[key].push_back(value);
     struct Paper {
       const char* row;
       const char* name;
       double source, target;
+      const char* variants[2];
     };
-    const Paper paper[] = {{"A1", "4 regions, top-1", 0.47, 0.40},
-                           {"A2", "4 regions, top-2", 0.73, 0.70},
-                           {"A3", "4 regions, input-specific (a square around M2's prediction)", 0.67, 0.62}};
+    const Paper paper[] = {
+        {"A1", "4 regions, top-1", 0.47, 0.40, {"region classifier", "auto's quadrant mass"}},
+        {"A2", "4 regions, top-2", 0.73, 0.70, {"region classifier", "auto's quadrant mass"}},
+        {"A3", "4 regions, input-specific (a quadrant-sized square around the baseline's prediction)", 0.67, 0.62,
+         {"around M2's prediction", "around auto's prediction"}}};
     json rows = json::array();
-    for (const Paper& p : paper) {
-      const MeanSd s = Stat(acc[std::string(p.row) + ".source"]), t = Stat(acc[std::string(p.row) + ".target"]);
-      rows.push_back({{"row", p.row},
-                      {"name", p.name},
-                      {"paper", {{"source", p.source}, {"target", p.target}}},
-                      {"ours", {{"source", s.mean}, {"target", t.mean}, {"source_sd", s.sd}, {"target_sd", t.sd},
-                                {"per_seed", {{"source", acc[std::string(p.row) + ".source"]}, {"target", acc[std::string(p.row) + ".target"]}}}}},
-                      {"seeds", o_.seeds}});
-    }
+    for (const Variant v : {kPaper, kAuto})
+      for (const Paper& p : paper) {
+        auto of = [&](const char* side) { return acc[std::string(p.row) + "." + side + "." + std::to_string(v)]; };
+        const MeanSd s = Stat(of("source")), t = Stat(of("target"));
+        rows.push_back({{"row", p.row},
+                        {"variant", p.variants[v]},
+                        {"name", p.name},
+                        {"paper", {{"source", p.source}, {"target", p.target}}},
+                        {"ours", {{"source", s.mean}, {"target", t.mean}, {"source_sd", s.sd}, {"target_sd", t.sd},
+                                  {"per_seed", {{"source", of("source")}, {"target", of("target")}}}}},
+                        {"seeds", o_.seeds}});
+      }
     return {{"split", "test"}, {"n", test_.examples.size()}, {"rows", rows}};
   }
 
+  // Either may be null (rows of one table only).
   static std::string Markdown(const json& t1, const json& t2) {
     std::ostringstream md;
     char buf[512];
-    md << "## Table 1 (test, " << t1["n"] << " instructions; block lengths; ours: mean ± sd over seeds)\n\n"
-       << "| row | variant | source median (paper / ours) | source mean | target median | target mean | advised |\n"
-       << "| --- | --- | --- | --- | --- | --- | --- |\n";
-    for (const auto& r : t1["rows"]) {
-      std::string cells;
-      for (const char* q : {"source", "target"})
-        for (const char* k : {"median", "mean"}) {
-          char paper[32] = "—";
-          if (!r["paper"][q][k].is_null()) std::snprintf(paper, sizeof paper, "%.2f", r["paper"][q][k].get<double>());
-          if (r["ours"].is_null()) {
-            std::snprintf(buf, sizeof buf, " %s / — |", paper);
-          } else {
-            std::snprintf(buf, sizeof buf, " %s / %.2f ± %.2f |", paper, r["ours"][q][k].get<double>(),
-                          r["ours"][q][std::string(k) + "_sd"].get<double>());
+    if (!t1.is_null()) {
+      md << "## Table 1 (test, " << t1["n"] << " instructions; block lengths; ours: mean ± sd over seeds)\n\n"
+         << "| row | variant | source median (paper / ours) | source mean | target median | target mean | advised |\n"
+         << "| --- | --- | --- | --- | --- | --- | --- |\n";
+      for (const auto& r : t1["rows"]) {
+        std::string cells;
+        for (const char* q : {"source", "target"})
+          for (const char* k : {"median", "mean"}) {
+            char paper[32] = "—";
+            if (!r["paper"][q][k].is_null()) std::snprintf(paper, sizeof paper, "%.2f", r["paper"][q][k].get<double>());
+            if (r["ours"].is_null()) {
+              std::snprintf(buf, sizeof buf, " %s / — |", paper);
+            } else {
+              std::snprintf(buf, sizeof buf, " %s / %.2f ± %.2f |", paper, r["ours"][q][k].get<double>(),
+                            r["ours"][q][std::string(k) + "_sd"].get<double>());
+            }
+            cells += buf;
           }
-          cells += buf;
-        }
-      std::string advised = r.contains("advised") ? std::to_string(static_cast<int>(std::lround(r["advised"].get<double>()))) : "";
-      if (r.contains("retries")) advised += " (retries " + std::to_string(static_cast<int>(std::lround(r["retries"].get<double>()))) + ")";
-      md << "| " << r["row"].get<std::string>() << " " << r["name"].get<std::string>() << " | " << r["variant"].get<std::string>()
-         << " |" << cells << " " << advised << " |\n";
+        std::string advised = r.contains("advised") ? std::to_string(static_cast<int>(std::lround(r["advised"].get<double>()))) : "";
+        if (r.contains("retries")) advised += " (retries " + std::to_string(static_cast<int>(std::lround(r["retries"].get<double>()))) + ")";
+        md << "| " << r["row"].get<std::string>() << " " << r["name"].get<std::string>() << " | " << r["variant"].get<std::string>()
+           << " |" << cells << " " << advised << " |\n";
+      }
     }
-    if (t2.is_null()) return md.str();  // Table 1's rows only
-    md << "\n## Table 2 (test; accuracy of self-generated advice, paper / ours)\n\n| row | source | target |\n| --- | --- | --- |\n";
+    if (t2.is_null()) return md.str();
+    md << (t1.is_null() ? "" : "\n") << "## Table 2 (test; accuracy of self-generated advice, paper / ours)\n\n"
+       << "| row | variant | source | target |\n| --- | --- | --- | --- |\n";
     for (const auto& r : t2["rows"]) {
-      std::snprintf(buf, sizeof buf, "| %s %s | %.0f%% / %.1f%% ± %.1f | %.0f%% / %.1f%% ± %.1f |\n", r["row"].get<std::string>().c_str(),
-                    r["name"].get<std::string>().c_str(), 100 * r["paper"]["source"].get<double>(),
+      std::snprintf(buf, sizeof buf, "| %s %s | %s | %.0f%% / %.1f%% ± %.1f | %.0f%% / %.1f%% ± %.1f |\n", r["row"].get<std::string>().c_str(),
+                    r["name"].get<std::string>().c_str(), r["variant"].get<std::string>().c_str(), 100 * r["paper"]["source"].get<double>(),
                     100 * r["ours"]["source"].get<double>(), 100 * r["ours"]["source_sd"].get<double>(),
                     100 * r["paper"]["target"].get<double>(), 100 * r["ours"]["target"].get<double>(),
                     100 * r["ours"]["target_sd"].get<double>());

@@ -21,9 +21,9 @@ struct TableOptions {
   // this many epochs, every grounding model this many steps; 0 = the recipe.
   int epochs = 0;
   int grounding_steps = 0;
-  // Only these rows of Table 1 (e.g. {"M2", "auto"}), training only the models they need, written
-  // to DIR/table1_rows.json and DIR/tables_rows.md (a whole table's files stay); no Table 2.
-  // Empty: both tables, every row.
+  // Only these rows of Table 1 (e.g. {"M2", "auto"}) and "A" for Table 2, training only the models
+  // they need, written to DIR/table1_rows.json, DIR/table2_rows.json and DIR/tables_rows.md (a whole
+  // table's files stay). Empty: both tables, every row.
   std::vector<std::string> rows;
 };
 

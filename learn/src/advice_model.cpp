@@ -99,19 +99,20 @@ void AdviceSetup::AddCorrectiveAdvice(const std::vector<Direction>& directions, 
   AddSentences(Vocabulary(), sentences, batch);
 }
 
-std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, const BaselinePredictor::Breakdown& b) {
-  std::vector<std::pair<RegionName, double>> mass = {{RegionName::kUpperLeft, 0.0},
-                                                     {RegionName::kUpperRight, 0.0},
-                                                     {RegionName::kLowerLeft, 0.0},
-                                                     {RegionName::kLowerRight, 0.0}};
+std::array<double, kNumQuadrants> QuadrantMass(const World& world, const BaselinePredictor::Breakdown& b) {
   BLOCKS_CHECK(b.block_probs.size() >= world.num_blocks, "block probabilities shorter than the world");
+  const bool proposals = b.proposals.cols() > 0;
+  BLOCKS_CHECK(!proposals || b.proposals.cols() >= world.num_blocks, "block proposals shorter than the world");
+  std::array<double, kNumQuadrants> mass{};
   for (int k = 0; k < world.num_blocks; ++k) {
-    const RegionName q = QuadrantOf(world.xyz.col(k) + b.offset);
-    for (auto& [name, m] : mass)
-      if (name == q) m += b.block_probs(k);
+    const Eigen::Vector3d vote = proposals ? Eigen::Vector3d(b.proposals.col(k)) : Eigen::Vector3d(world.xyz.col(k) + b.offset);
+    mass[static_cast<size_t>(QuadrantIndex(QuadrantOf(vote)))] += b.block_probs(k);
   }
-  std::stable_sort(mass.begin(), mass.end(), [](const auto& a, const auto& c) { return a.second > c.second; });
   return mass;
+}
+
+std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, const BaselinePredictor::Breakdown& b) {
+  return RankedQuadrants(QuadrantMass(world, b));
 }
 
 FollowResult FollowByConditioning(const GroundedAdvice& advice, const World& world, const BaselinePredictor::Breakdown& b,

@@ -831,7 +831,7 @@ void BaselinePredictor::Run(const std::vector<const Example*>& examples, const D
 void BaselinePredictor::RunAveraged(const std::vector<const Example*>& examples, const Decorator& decorate,
                                     Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns) const {
   if (!model_.config.mirror_average) {
-    RunOnce(examples, decorate, out, breakdowns, nullptr);
+    RunOnce(examples, decorate, out, breakdowns);
     return;
   }
   BLOCKS_CHECK(!decorate, "a mirror-averaged readout takes no advice (the advice is not mirrored)");
@@ -843,10 +843,9 @@ void BaselinePredictor::RunAveraged(const std::vector<const Example*>& examples,
   const bool mixture = model_.config.objective == HeadObjective::kReferenceMixture;
   Eigen::Matrix3Xd direct, back;
   std::vector<Breakdown> direct_parts, back_parts;
-  std::vector<Eigen::Matrix3Xd> direct_proposals, back_proposals;
   const bool parts = breakdowns != nullptr;
-  RunOnce(examples, nullptr, &direct, parts ? &direct_parts : nullptr, parts && mixture ? &direct_proposals : nullptr);
-  RunOnce(mirrored_ptrs, nullptr, &back, parts ? &back_parts : nullptr, parts && mixture ? &back_proposals : nullptr);
+  RunOnce(examples, nullptr, &direct, parts ? &direct_parts : nullptr);
+  RunOnce(mirrored_ptrs, nullptr, &back, parts ? &back_parts : nullptr);
   const Eigen::Vector3d flip(-1.0, 1.0, 1.0);  // the mirror image's x axis, mapped back
   *out = 0.5 * (direct + flip.asDiagonal() * back);
   if (!parts) return;
@@ -860,15 +859,15 @@ void BaselinePredictor::RunAveraged(const std::vector<const Example*>& examples,
     if (mixture) {
       Eigen::Index k = 0;
       d.block_probs.maxCoeff(&k);
-      d.likeliest = 0.5 * (direct_proposals[i].col(k) + flip.cwiseProduct(back_proposals[i].col(k)));
+      d.proposals = 0.5 * (a.proposals + flip.asDiagonal() * m.proposals);
+      d.likeliest = d.proposals.col(k);
     }
     breakdowns->push_back(std::move(d));
   }
 }
 
 void BaselinePredictor::RunOnce(const std::vector<const Example*>& examples, const Decorator& decorate,
-                                Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns,
-                                std::vector<Eigen::Matrix3Xd>* proposals) const {
+                                Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns) const {
   out->resize(3, static_cast<Eigen::Index>(examples.size()));
   BaselineCache<float> cache;
   constexpr size_t kChunk = 64;
@@ -883,12 +882,12 @@ void BaselinePredictor::RunOnce(const std::vector<const Example*>& examples, con
     if (breakdowns != nullptr)
       for (Eigen::Index b = 0; b < static_cast<Eigen::Index>(chunk.size()); ++b) {
         Breakdown d{cache.prediction.col(b).cast<double>(), cache.block_probs.col(b).cast<double>(),
-                    BreakdownOffset(model_.config, cache, batch, static_cast<int>(b), model_.params.offsets), std::nullopt};
-        if (model_.config.objective == HeadObjective::kReferenceMixture)
+                    BreakdownOffset(model_.config, cache, batch, static_cast<int>(b), model_.params.offsets), std::nullopt, {}};
+        if (model_.config.objective == HeadObjective::kReferenceMixture) {
           d.likeliest = cache.proposals.col(b * model_.config.slots + cache.chosen[static_cast<size_t>(b)]).cast<double>();
+          d.proposals = cache.proposals.middleCols(b * model_.config.slots, model_.config.slots).cast<double>();
+        }
         breakdowns->push_back(std::move(d));
-        if (proposals != nullptr)  // (3, slots) m: every block's proposal
-          proposals->push_back(cache.proposals.middleCols(b * model_.config.slots, model_.config.slots).cast<double>());
       }
   }
 }

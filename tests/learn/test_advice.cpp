@@ -258,7 +258,7 @@ TEST(AdviceLanguage, NegationsAndTwoRegionsAreRefusedNotMisread) {
   EXPECT_EQ(hyphen.reason().find("unknown"), std::string::npos) << hyphen.reason();
 }
 
-TEST(AdviceModel, QuadrantsAreRankedByTheBlockSoftmaxMassAfterTheOffset) {
+TEST(AdviceModel, QuadrantsAreRankedByTheBlockSoftmaxMassOfEachBlocksVote) {
   World w;
   w.num_blocks = 3;
   w.xyz.leftCols(3) << -0.5, 0.5, 0.5,  //
@@ -280,6 +280,19 @@ TEST(AdviceModel, QuadrantsAreRankedByTheBlockSoftmaxMassAfterTheOffset) {
   r = RankQuadrants(w, b);
   EXPECT_EQ(r[0].first, RegionName::kUpperLeft);
   EXPECT_DOUBLE_EQ(r[0].second, 0.7);
+  EXPECT_EQ(r[1].first, RegionName::kLowerLeft);
+  // A mixture's breakdown carries each block's own proposal: those votes are counted, not
+  // block + offset (block 0's proposal is in the lower right, 1's in the lower left).
+  b.block_probs.head(3) << 0.3, 0.4, 0.3;
+  b.proposals = w.xyz.leftCols(3);
+  b.proposals.col(0) << 0.4, 0.0762, -0.3;
+  b.proposals.col(1) << -0.2, 0.0762, -0.6;
+  const auto mass = QuadrantMass(w, b);
+  EXPECT_DOUBLE_EQ(mass[static_cast<size_t>(QuadrantIndex(RegionName::kLowerRight))], 0.3 + 0.3);
+  EXPECT_DOUBLE_EQ(mass[static_cast<size_t>(QuadrantIndex(RegionName::kLowerLeft))], 0.4);
+  EXPECT_DOUBLE_EQ(mass[static_cast<size_t>(QuadrantIndex(RegionName::kUpperLeft))], 0.0);
+  r = RankQuadrants(w, b);
+  EXPECT_EQ(r[0].first, RegionName::kLowerRight);
   EXPECT_EQ(r[1].first, RegionName::kLowerLeft);
 }
 

@@ -488,6 +488,15 @@ TEST(Auto, TheMirrorAveragedReadoutIsTheMeanOfBothPassesAndCommutesWithTheMirror
     if (source) {
       EXPECT_LT((*d.likeliest - ex.world.xyz.col(best)).norm(), 1e-6) << "a source proposal is its block";
     }
+    // Every slot's proposal: one pass's mean readout is their mixture; the averaged ones are the
+    // two passes' mean, the likeliest among them.
+    const auto plain = BaselinePredictor(m).PredictBreakdown(ex.world, ex.instruction);
+    ASSERT_EQ(plain.proposals.cols(), m.config.slots);
+    EXPECT_LT((plain.proposals * plain.block_probs - direct).norm(), 1e-6) << "source " << source;
+    const auto back_parts = BaselinePredictor(m).PredictBreakdown(mirrored.world, mirrored.instruction);
+    ASSERT_EQ(d.proposals.cols(), m.config.slots);
+    EXPECT_LT((d.proposals - 0.5 * (plain.proposals + flip.asDiagonal() * back_parts.proposals)).norm(), 1e-6);
+    EXPECT_LT((d.proposals.col(best) - *d.likeliest).norm(), 1e-9);
     // The readout is recorded in the model file.
     const auto path = std::filesystem::temp_directory_path() / ("mirror_average_" + std::to_string(::getpid()) + ".blkm");
     SaveBaselineModel(path, avg);

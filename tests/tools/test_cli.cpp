@@ -12,6 +12,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <vector>
 #include <nlohmann/json.hpp>
 
 #include "../cli_run.h"
@@ -292,6 +294,70 @@ TEST(Cli, TheNoPersonModelTrainsAndRunsInEveryCommand) {
   EXPECT_EQ(Blocks("train auto --board-features 0 --epochs 1 --out " + Temp("auto_bad").string() + DataFlag()).code, 2);
   EXPECT_FALSE(fs::exists(Temp("auto_bad") / "source.blkm"));
   for (const auto& d : {models, ep, sim, images, script}) fs::remove_all(d);
+}
+
+// `blocks table` end to end on a smoke recipe (one seed, one epoch, 300 grounding steps; the numbers
+// are not the recipe's): every row and variant of both tables in the JSON shape, then the
+// same folder again, which trains nothing and writes the same tables.
+TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
+  const fs::path out = Temp("table");
+  const std::string smoke = " --seeds 1 --no-board --epochs 1 --grounding-steps 300" + DataFlag();
+  CliRun r = Blocks("table --out " + out.string() + smoke + " --threads 2");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto t1 = nlohmann::json::parse(std::ifstream(out / "table1.json"));
+  const auto t2 = nlohmann::json::parse(std::ifstream(out / "table2.json"));
+  EXPECT_EQ(t1["split"], "test");
+  EXPECT_EQ(t1["n"], 720);
+  std::vector<std::string> rows;
+  for (const auto& row : t1["rows"]) {
+    rows.push_back(row["row"].get<std::string>() + " " + row["variant"].get<std::string>());
+    if (row["row"] == "M1") continue;  // the paper's only
+    EXPECT_EQ(row["seeds"], 1);
+    for (const char* q : {"source", "target"})
+      for (const char* k : {"median", "mean", "median_sd", "mean_sd"}) {
+        ASSERT_TRUE(row["ours"][q][k].is_number()) << row.dump();
+        const double v = row["ours"][q][k].get<double>();
+        EXPECT_TRUE(std::isfinite(v) && v >= 0 && v < 20) << rows.back() << " " << q << " " << k << " " << v;
+      }
+    const double advised = row["advised"].get<double>();
+    if (row["row"] == "M7" || row["row"] == "M8" || row["row"] == "M9") {
+      EXPECT_EQ(advised, 720) << rows.back() << ": self-generated advice is always given";
+    }
+    if (row["row"] == "M7") {
+      EXPECT_GT(row["retries"].get<double>(), 0) << rows.back();
+    }
+  }
+  const std::vector<std::string> want = {
+      "M1 paper", "M2 network", "M4 network", "M5 network", "M5 +follow", "M6 network", "M6 +follow",
+      "M7 network", "M7 +follow", "M7 auto-advised network", "M7 auto-advised +follow",
+      "M8 network", "M8 +follow", "M8 auto-advised network", "M8 auto-advised +follow",
+      "M9 network", "M9 +follow", "M9 auto-advised network", "M9 auto-advised +follow", "auto network, no person"};
+  EXPECT_EQ(rows, want);
+  ASSERT_EQ(t2["rows"].size(), 6u);
+  for (const auto& row : t2["rows"])
+    for (const char* q : {"source", "target"}) {
+      const double acc = row["ours"][q].get<double>();
+      EXPECT_TRUE(acc >= 0 && acc <= 1) << row.dump();
+      EXPECT_TRUE(row["paper"][q].is_number()) << row.dump();
+    }
+  EXPECT_EQ(t2["rows"][3]["variant"], "auto's quadrant mass");
+  EXPECT_GE(t2["rows"][1]["ours"]["source"].get<double>(), t2["rows"][0]["ours"]["source"].get<double>()) << "top-2 holds top-1";
+  std::ifstream md(out / "tables.md");
+  const std::string text((std::istreambuf_iterator<char>(md)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("| M8 2-region self-generated advice | auto-advised +follow |"), std::string::npos) << text;
+  EXPECT_NE(text.find("## Table 2"), std::string::npos);
+  // Again on one thread, Table 2 only: every model is cached, and the numbers do not depend on
+  // how the evaluation was split over threads.
+  r = Blocks("table --out " + out.string() + " --rows A --no-train" + smoke + " --threads 1");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(r.output.find(": training"), std::string::npos) << r.output;
+  EXPECT_EQ(nlohmann::json::parse(std::ifstream(out / "table2_rows.json")), t2);
+  EXPECT_FALSE(fs::exists(out / "table1_rows.json")) << "no Table 1 row was asked for";
+  // And the whole table again: cached, the same Table 1.
+  r = Blocks("table --out " + out.string() + " --no-train" + smoke + " --threads 2");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(nlohmann::json::parse(std::ifstream(out / "table1.json")), t1);
+  fs::remove_all(out);
 }
 
 TEST(Cli, SimulateSurvivesCtrlCAndResumesWithoutLosingOrDuplicatingEpisodes) {

@@ -339,18 +339,18 @@ TEST(AdviceSources, RetryAndTopTwoReadTheRegionClassifier) {
   learn::RegionClassifierModel classifier;
   learn::TrainRegionClassifierInMemory(c, Quantity::kTarget, train, &classifier);
   const learn::Example& ex = train.examples[0];
-  const auto ranking = ClassifierRanking(classifier, ex);
+  const auto ranking = QuadrantRanker(classifier).Rank(ex);
   ASSERT_EQ(ranking.size(), 4u);
   CoordinatePlan p;
   p.about = Quantity::kTarget;
   p.unadvised = PredictUnadvised(TinyM5().Coordinate(Quantity::kTarget), {&ex})[0];
-  RetrySource retry(2, &classifier);
+  RetrySource retry(2, QuadrantRanker(classifier));
   const auto first = retry.Next({ex, Quantity::kTarget, p, 0});
   ASSERT_TRUE(first);
   EXPECT_TRUE(first->named_region->Contains(
       Eigen::Vector3d((learn::RegionOf(ranking[0]).x_min + learn::RegionOf(ranking[0]).x_max) / 2, 0,
                       (learn::RegionOf(ranking[0]).z_min + learn::RegionOf(ranking[0]).z_max) / 2)));
-  TopTwoSource top(classifier);
+  TopTwoSource top{QuadrantRanker(classifier)};
   const auto two = top.Next({ex, Quantity::kTarget, p, 0});
   ASSERT_TRUE(two);
   EXPECT_EQ(two->text, TopTwoSource::SentenceFor(ranking[0], ranking[1], Quantity::kTarget).text);
@@ -372,6 +372,106 @@ TEST(AdviceSources, RetryAndTopTwoReadTheRegionClassifier) {
   EXPECT_THROW(MakeAdviceSource(Protocol::kTopTwo, AdviceMode::kWhenWrong, 1, TinyM5().Coordinate(Quantity::kTarget)),
                std::invalid_argument)
       << "no classifier";
+}
+
+// A no-person pair as `blocks train auto` writes it: one epoch of the reference-mixture heads on a
+// few training moves, small layers.
+void BuildTinyAuto(const fs::path& d) {
+  fs::create_directories(d);
+  const learn::ModelDir layout(d);
+  const learn::Split train = learn::LoadSplit(testing::DataDir(), "train");
+  learn::TrainConfig c;
+  c.name = "auto";
+  c.auto_model = true;
+  c.auto_features = learn::BlockFeatureSet::kRelational;
+  c.epochs = 1;
+  c.model.embed = 16;
+  c.model.hidden = 16;
+  c.model.board_features = 8;
+  c.max_train_moves = 20;
+  for (const auto q : learn::kQuantities) {
+    learn::BaselineModel m;
+    learn::TrainBaselineInMemory(c, q, train, &m);
+    learn::SaveBaselineModel(layout.Model(q), m);
+  }
+}
+
+TEST(AdviceSources, AnAdvisorSelfGeneratesM7ToM9sAdviceFromItsQuadrantMassAndItsPrediction) {
+  static const fs::path advisor_dir = testing::CachedFixture("tiny_auto", BuildTinyAuto);
+  LoadOptions lo;
+  lo.advisor_dir = advisor_dir.string();
+  const ModelSet m = ModelSet::Load(TinyM5Dir(), lo);
+  EXPECT_NE(m.Fingerprint().find(",advisor_source="), std::string::npos) << m.Fingerprint();
+  const learn::Split test = learn::LoadSplit(testing::DataDir(), "test");
+  std::vector<const learn::Example*> exs;
+  for (size_t i = 0; i < 30; ++i) exs.push_back(&test.examples[i * 7]);
+  for (const auto q : learn::kQuantities) {
+    const CoordinateModel c = m.Coordinate(q);
+    ASSERT_NE(c.advisor, nullptr);
+    // The belief is the advisor's block mass where each block's proposal lands (one example at a
+    // time, as the sources ask: a batch's rounding could reorder near ties).
+    const QuadrantRanker ranker = QuadrantRanker::For(c, Protocol::kRetry);
+    std::vector<learn::BaselinePredictor::Breakdown> parts;
+    std::vector<std::array<double, learn::kNumQuadrants>> probs;
+    for (const learn::Example* ex : exs) {
+      parts.push_back(c.advisor->PredictBreakdowns({ex})[0]);
+      probs.push_back(ranker.Probabilities({ex})[0]);
+      std::array<double, learn::kNumQuadrants> want{};
+      for (int k = 0; k < ex->world.num_blocks; ++k)
+        want[static_cast<size_t>(learn::QuadrantIndex(learn::QuadrantOf(parts.back().proposals.col(k))))] +=
+            parts.back().block_probs(k);
+      for (int j = 0; j < learn::kNumQuadrants; ++j) EXPECT_NEAR(probs.back()[static_cast<size_t>(j)], want[static_cast<size_t>(j)], 1e-9);
+    }
+    EXPECT_EQ(ranker.Probabilities(exs).size(), exs.size());
+    // M7 and M8 through the planner: the first advice is the advisor's best quadrant, then its two best.
+    const auto retry = MakeAdviceSource(Protocol::kRetry, AdviceMode::kWhenWrong, 1, c);
+    const auto plans = PlanWithSource(c, exs, retry.get(), FollowSettings{});
+    auto top = MakeAdviceSource(Protocol::kTopTwo, AdviceMode::kWhenWrong, 1, c);
+    for (size_t i = 0; i < exs.size(); ++i) {
+      const auto ranked = learn::RankedQuadrants(probs[i]);
+      ASSERT_GE(plans[i].steps.size(), 1u);
+      // The retry replaces the first advice: the second best quadrant, only where the person said so.
+      const AdvisedStep& held = plans[i].steps[0];
+      const bool retried = held.advice.given.origin == AdviceOrigin::kRetry;
+      EXPECT_EQ(held.advice.text(), RetrySource::SentenceFor(ranked[retried ? 1 : 0].first, q, AdviceOrigin::kSelfGenerated).text) << i;
+      CoordinatePlan p;
+      p.about = q;
+      const auto two = top->Next({*exs[i], q, p, 0});
+      ASSERT_TRUE(two);
+      EXPECT_EQ(two->text, TopTwoSource::SentenceFor(ranked[0].first, ranked[1].first, q).text) << i;
+    }
+    // M9: the square is centred at the advisor's prediction, not the network's own.
+    InputSpecificSource squares(1, c.advisor);
+    InputSpecificSource own(1);
+    int differ = 0;
+    for (size_t i = 0; i < exs.size(); ++i) {
+      CoordinatePlan p;
+      p.about = q;
+      p.unadvised = PredictUnadvised(c, {exs[i]})[0];
+      const auto a = squares.Next({*exs[i], q, p, 0});
+      ASSERT_TRUE(a);
+      EXPECT_EQ(a->text, InputSpecificSource::SentenceFor(parts[i].prediction, q, 1).text) << i;
+      differ += a->text != own.Next({*exs[i], q, p, 0})->text;
+    }
+    EXPECT_GT(differ, 0) << "the advisor's squares are the network's own";
+  }
+  // An advisor speaks before any advice exists: a pair trained for advice is refused, by name, and
+  // so is a folder that is not there.
+  LoadOptions bad;
+  bad.advisor_dir = TinyM5Dir().string();
+  try {
+    ModelSet::Load(TinyM5Dir(), bad);
+    ADD_FAILURE() << "an advice-taking advisor was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("an advisor takes no advice"), std::string::npos) << e.what();
+  }
+  bad.advisor_dir = (TinyM5Dir() / "nowhere").string();
+  try {
+    ModelSet::Load(TinyM5Dir(), bad);
+    ADD_FAILURE() << "a missing advisor folder was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("nowhere: no such advisor model directory"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Session, AdviceAboutEachCoordinateHoldsUntilTheMoveIsExecuted) {

@@ -13,20 +13,17 @@ FollowSettings FollowFor(Protocol protocol, const ModelSet& models, bool no_foll
 
 std::unique_ptr<AdviceSource> MakeAdviceSource(Protocol protocol, AdviceMode mode, uint64_t seed,
                                                const CoordinateModel& model) {
-  if ((protocol == Protocol::kRetry || protocol == Protocol::kTopTwo) && model.regions == nullptr)
-    throw std::invalid_argument(std::string(ProtocolName(protocol)) + " self-generates advice with a region classifier of the " +
-                                learn::QuantityName(model.about()) + " (blocks train regions; --regions DIR)");
   switch (protocol) {
     case Protocol::kNone: return nullptr;
     case Protocol::kRestrictive: return std::make_unique<RestrictivePerson>(mode, seed);
     case Protocol::kCorrective: return std::make_unique<CorrectivePerson>(mode, seed);
-    case Protocol::kRetry: return std::make_unique<RetrySource>(2, model.regions);
-    case Protocol::kTopTwo: return std::make_unique<TopTwoSource>(*model.regions);
+    case Protocol::kRetry: return std::make_unique<RetrySource>(2, QuadrantRanker::For(model, protocol));
+    case Protocol::kTopTwo: return std::make_unique<TopTwoSource>(QuadrantRanker::For(model, protocol));
     case Protocol::kInputSpecific:
       if (model.restrictive == nullptr || !model.restrictive->config.centred_squares)
         throw std::invalid_argument("M9 advises with input-specific squares: the models' grounding model must read them "
                                     "(train grounding --centred-squares)");
-      return std::make_unique<InputSpecificSource>(model.restrictive->config.square_step_cm);
+      return std::make_unique<InputSpecificSource>(model.restrictive->config.square_step_cm, model.advisor);
   }
   return nullptr;
 }

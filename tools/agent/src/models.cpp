@@ -65,6 +65,24 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
     }
   m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.source_, options.threads);
   m.target_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.target_, options.threads, m.source_predictor_.get());
+  if (!options.advisor_dir.empty()) {
+    if (!fs::is_directory(options.advisor_dir)) throw std::runtime_error(options.advisor_dir + ": no such advisor model directory");
+    const learn::ModelDir advisor(options.advisor_dir);
+    for (const auto q : learn::kQuantities) {
+      auto a = std::make_unique<learn::BaselineModel>(learn::LoadBaselineModel(advisor.Model(q)));
+      if (a->predicts != q)
+        throw std::runtime_error(advisor.Model(q).string() + ": the advisor's model of the " + learn::QuantityName(q) +
+                                 " predicts the " + learn::QuantityName(a->predicts));
+      // An advisor speaks before any advice exists, so it must predict without any.
+      if (a->advice != learn::AdviceProtocol::kNone)
+        throw std::runtime_error(advisor.Model(q).string() + ": an advisor takes no advice, this model was trained for " +
+                                 learn::AdviceProtocolName(a->advice));
+      m.advisor_[static_cast<int>(q)] = std::move(a);
+    }
+    m.advisor_predictor_[0] = std::make_unique<learn::BaselinePredictor>(*m.advisor_[0], options.threads);
+    m.advisor_predictor_[1] =
+        std::make_unique<learn::BaselinePredictor>(*m.advisor_[1], options.threads, m.advisor_predictor_[0].get());
+  }
   return m;
 }
 
@@ -78,6 +96,9 @@ std::string ModelSet::Fingerprint() const {
       auto p = regions_[static_cast<int>(q)]->params;
       s += ",regions_" + std::string(learn::QuantityName(q)) + "=" + std::to_string(learn::TensorsFingerprint(p.List()));
     }
+  for (const auto q : learn::kQuantities)
+    if (advisor_[static_cast<int>(q)])
+      s += ",advisor_" + std::string(learn::QuantityName(q)) + "=" + std::to_string(learn::ModelFingerprint(*advisor_[static_cast<int>(q)]));
   return s;
 }
 
@@ -88,6 +109,7 @@ CoordinateModel ModelSet::Coordinate(Quantity q) const {
   c.restrictive = restrictive_.get();
   c.corrective = corrective_.get();
   c.regions = regions_[static_cast<int>(q)].get();
+  c.advisor = advisor(q);
   return c;
 }
 

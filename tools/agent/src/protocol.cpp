@@ -103,14 +103,31 @@ AdviceText RetrySource::SentenceFor(RegionName q, Quantity about, AdviceOrigin o
   return t;
 }
 
-std::vector<RegionName> ClassifierRanking(const learn::RegionClassifierModel& classifier, const learn::Example& ex) {
+QuadrantRanker QuadrantRanker::For(const CoordinateModel& model, Protocol protocol) {
+  if (model.advisor != nullptr) return QuadrantRanker(*model.advisor);
+  if (model.regions != nullptr) return QuadrantRanker(*model.regions);
+  throw std::invalid_argument(std::string(ProtocolName(protocol)) + " self-generates advice with a region classifier of the " +
+                              learn::QuantityName(model.about()) +
+                              " (blocks train regions; --regions DIR) or an advisor (a no-person pair; --advisor DIR)");
+}
+
+std::vector<std::array<double, learn::kNumQuadrants>> QuadrantRanker::Probabilities(
+    const std::vector<const learn::Example*>& examples) const {
+  if (classifier_ != nullptr) return learn::QuadrantProbabilities(*classifier_, examples);
+  const auto parts = advisor_->PredictBreakdowns(examples);
+  std::vector<std::array<double, learn::kNumQuadrants>> p;
+  for (size_t i = 0; i < examples.size(); ++i) p.push_back(learn::QuadrantMass(examples[i]->world, parts[i]));
+  return p;
+}
+
+std::vector<RegionName> QuadrantRanker::Rank(const learn::Example& ex) const {
   std::vector<RegionName> r;
-  for (const auto& [q, p] : learn::RankedQuadrants(learn::QuadrantProbabilities(classifier, {&ex})[0])) r.push_back(q);
+  for (const auto& [q, p] : learn::RankedQuadrants(Probabilities({&ex})[0])) r.push_back(q);
   return r;
 }
 
 std::vector<RegionName> RetrySource::Ranking(const AdviceQuery& q) {
-  if (classifier_ != nullptr) return ClassifierRanking(*classifier_, q.example);
+  if (ranker_) return ranker_->Rank(q.example);
   std::vector<RegionName> r;
   for (const auto& [name, mass] : learn::RankQuadrants(q.example.world, q.plan.unadvised)) r.push_back(name);
   return r;
@@ -150,7 +167,7 @@ AdviceText TopTwoSource::SentenceFor(RegionName best, RegionName second, Quantit
 
 std::optional<AdviceText> TopTwoSource::Next(const AdviceQuery& q) {
   if (q.round > 0) return std::nullopt;
-  const std::vector<RegionName> ranking = ClassifierRanking(classifier_, q.example);
+  const std::vector<RegionName> ranking = ranker_.Rank(q.example);
   AdviceText t = SentenceFor(ranking[0], ranking[1], q.about);
   diagonal_ += t.named_region->parts.size() == 2;
   return t;
@@ -168,7 +185,9 @@ AdviceText InputSpecificSource::SentenceFor(const Eigen::Vector3d& centre, Quant
 
 std::optional<AdviceText> InputSpecificSource::Next(const AdviceQuery& q) {
   if (q.round > 0) return std::nullopt;
-  return SentenceFor(q.plan.unadvised.prediction, q.about, step_cm_);
+  const Eigen::Vector3d centre =
+      advisor_ != nullptr ? Eigen::Vector3d(advisor_->Predict({&q.example}).col(0)) : q.plan.unadvised.prediction;
+  return SentenceFor(centre, q.about, step_cm_);
 }
 
 std::vector<CoordinatePlan> PlanWithSource(const CoordinateModel& model, const std::vector<const learn::Example*>& examples,

@@ -131,9 +131,10 @@ std::optional<Advice> Session::Retry() {
   const learn::World w = WorldFromState(simulator_->State());
   if (tried_.empty()) tried_.push_back(learn::QuadrantOf(plan_.target.point()));  // the person rejected it
   std::optional<learn::RegionName> next;
-  if (const learn::RegionClassifierModel* c = models_.regions(Quantity::kTarget); c != nullptr) {
-    // The paper's retry: the region classifier's next most likely quadrant.
-    for (const auto q : ClassifierRanking(*c, learn::ExampleFor(w, instruction_)))
+  const CoordinateModel target = models_.Coordinate(Quantity::kTarget);
+  if (target.advisor != nullptr || target.regions != nullptr) {
+    // The paper's retry: the region classifier's (or the advisor's) next most likely quadrant.
+    for (const auto q : QuadrantRanker::For(target, Protocol::kRetry).Rank(learn::ExampleFor(w, instruction_)))
       if (!next && std::find(tried_.begin(), tried_.end(), q) == tried_.end()) next = q;
   } else {
     next = RetrySource::NextQuadrant(w, plan_.target.unadvised, tried_);

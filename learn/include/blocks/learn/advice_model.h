@@ -14,6 +14,7 @@
 #include "blocks/learn/baseline.h"
 #include "blocks/learn/grounding.h"
 #include "blocks/learn/metric.h"
+#include "blocks/learn/region_classifier.h"
 
 namespace blocks::learn {
 
@@ -54,10 +55,13 @@ class AdviceSetup {
 // Sentences whose words M4's vocabulary must hold.
 std::vector<std::string> AdviceVocabularySentences();
 
-// Self-generated region belief for the retry protocol: the probability mass the reference-block
-// softmax puts on each quadrant once the offset is added (block k's vote lands at world_k +
-// offset). Quadrants in decreasing belief. This reads the baseline's own heads instead of the
-// paper's separately trained region classifier, so it needs no extra model.
+// A network's own region belief: the probability mass its reference-block softmax puts on each
+// quadrant (index QuadrantIndex) where block k's vote lands, its proposal (kReferenceMixture) or
+// world_k + offset (kRegression). Sums to 1 over the world's blocks. With a no-person model (auto)
+// this is the region belief M7 and M8 self-generate advice from (agent::QuadrantRanker); the
+// paper's is a separately trained region classifier.
+std::array<double, kNumQuadrants> QuadrantMass(const World& world, const BaselinePredictor::Breakdown& b);
+// The quadrants by QuadrantMass, in decreasing belief (ties: QuadrantIndex order).
 std::vector<std::pair<RegionName, double>> RankQuadrants(const World& world, const BaselinePredictor::Breakdown& b);
 
 // Following by conditioning: the network's own reference-block distribution, restricted to the

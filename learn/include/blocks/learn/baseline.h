@@ -305,6 +305,9 @@ class BaselinePredictor {
     // kReferenceMixture: the likeliest block's proposal (m), the prediction of the mode readout;
     // what a move grasps when the mean readout falls between two candidate blocks.
     std::optional<Eigen::Vector3d> likeliest;
+    // kReferenceMixture: every slot's proposal (3, slots) m, its block's position plus its offset;
+    // the mixture puts block_probs(k) on proposals.col(k). Empty for kRegression.
+    Eigen::Matrix3Xd proposals;
   };
   Breakdown PredictBreakdown(const World& world, const std::string& instruction) const;
   // Breakdowns of many examples (as Predict(examples, decorate)).
@@ -319,10 +322,9 @@ class BaselinePredictor {
   // Run after the moved block is filled in (source_feature): the mirror average, then RunOnce.
   void RunAveraged(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
                    std::vector<Breakdown>* breakdowns) const;
-  // One forward pass (Run adds the mirror image's for BaselineConfig::mirror_average); `proposals`
-  // (mixture heads) receives each example's (3, slots) block proposals, m.
+  // One forward pass (Run adds the mirror image's for BaselineConfig::mirror_average).
   void RunOnce(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
-               std::vector<Breakdown>* breakdowns, std::vector<Eigen::Matrix3Xd>* proposals) const;
+               std::vector<Breakdown>* breakdowns) const;
 
   const BaselineModel& model_;
   int threads_ = 1;

@@ -28,8 +28,9 @@ struct CoordinateEval {
 };
 
 // The source of a protocol for one coordinate (null for kNone). `seed` fixes a person's choice
-// of sentences. M7 and M8 need the coordinate's region classifier (throws std::invalid_argument
-// naming it when `model` has none).
+// of sentences. M7 and M8 need the coordinate's advisor or region classifier (QuadrantRanker::For
+// throws std::invalid_argument when `model` has neither); M9 centres on the advisor's prediction
+// when there is one.
 // How a run with `protocol` follows its advice: following needs the grounding model of the advice's
 // kind (M5 models have the restrictive one, M4 models none); `no_follow` turns it off.
 FollowSettings FollowFor(Protocol protocol, const ModelSet& models, bool no_follow);

@@ -22,6 +22,10 @@ struct CoordinateModel {
   const learn::GroundingModel* restrictive = nullptr;   // reads restrictive advice (following, placement, images)
   const learn::GroundingModel* corrective = nullptr;    // reads corrective advice ("move it down")
   const learn::RegionClassifierModel* regions = nullptr;  // self-generates restrictive advice (M7, M8)
+  // A no-person model of this coordinate (auto) that self-generates M7-M9's advice in the region
+  // classifier's place: its quadrant mass ranks the quadrants (M7, M8), its prediction centres the
+  // square (M9). Null: the paper's sources.
+  const learn::BaselinePredictor* advisor = nullptr;
   learn::Quantity about() const { return predictor->model().predicts; }
 };
 
@@ -29,14 +33,15 @@ struct LoadOptions {
   int threads = 1;              // single-instruction prediction threads (learn::LstmEngine); never changes a result
   std::string corrective_file;  // a corrective grounding model; "" = DIR/corrective.blkm when present
   std::string regions_dir;      // region classifiers (regions_*.blkm); "" = DIR's when present
+  std::string advisor_dir;      // a pair that takes no advice (auto), advising M7-M9; "" = none
 };
 
 class ModelSet {
  public:
   // Throws std::runtime_error naming the directory or file: missing files, models that predict
   // the wrong quantity, source and target trained for different advice, an M5 pair whose
-  // restrictive.blkm is not the grounding model it was trained with (fingerprint), or a
-  // corrective file of the wrong kind.
+  // restrictive.blkm is not the grounding model it was trained with (fingerprint), a
+  // corrective file of the wrong kind, or an advisor pair that takes advice.
   static ModelSet Load(const std::filesystem::path& dir, const LoadOptions& options = {});
 
   const std::filesystem::path& dir() const { return dir_; }
@@ -50,6 +55,7 @@ class ModelSet {
   const learn::GroundingModel* restrictive() const { return restrictive_.get(); }
   const learn::GroundingModel* corrective() const { return corrective_.get(); }
   const learn::RegionClassifierModel* regions(learn::Quantity q) const { return regions_[static_cast<int>(q)].get(); }
+  const learn::BaselinePredictor* advisor(learn::Quantity q) const { return advisor_predictor_[static_cast<int>(q)].get(); }
   CoordinateModel Coordinate(learn::Quantity q) const;
   // What a run's results are of: every model's fingerprint (CRC-32), as "source=...,target=...".
   std::string Fingerprint() const;
@@ -61,6 +67,8 @@ class ModelSet {
   std::unique_ptr<learn::AdviceSetup> setup_;
   std::unique_ptr<learn::RegionClassifierModel> regions_[2];
   std::unique_ptr<learn::BaselinePredictor> source_predictor_, target_predictor_;
+  std::unique_ptr<learn::BaselineModel> advisor_[2];
+  std::unique_ptr<learn::BaselinePredictor> advisor_predictor_[2];
 };
 
 }  // namespace blocks::agent

@@ -4,6 +4,7 @@
 // source gives more.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -12,6 +13,7 @@
 
 #include "blocks/agent/advice.h"
 #include "blocks/agent/plan.h"
+#include "blocks/learn/region_classifier.h"
 #include "blocks/learn/tensor.h"
 
 namespace blocks::agent {
@@ -77,17 +79,20 @@ class CorrectivePerson : public AdviceSource {
 };
 
 // M9: the agent advises itself with the quadrant-sized square around the network's own unadvised
-// prediction, kept on the board (learn::CentredSquare; "The target is in the 80 cm square around
-// x 32, z -41."). Needs a grounding model whose language has the squares.
+// prediction (or its advisor's, a no-person model's), kept on the board (learn::CentredSquare;
+// "The target is in the 80 cm square around x 32, z -41."). Needs a grounding model whose
+// language has the squares.
 class InputSpecificSource : public AdviceSource {
  public:
   // `step_cm`: the grid the grounding model's squares lie on (GroundingConfig::square_step_cm).
-  explicit InputSpecificSource(int step_cm = 1) : step_cm_(step_cm) {}
+  explicit InputSpecificSource(int step_cm = 1, const learn::BaselinePredictor* advisor = nullptr)
+      : step_cm_(step_cm), advisor_(advisor) {}
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
   static AdviceText SentenceFor(const Eigen::Vector3d& centre, learn::Quantity about, int step_cm);
 
  private:
   int step_cm_;
+  const learn::BaselinePredictor* advisor_;
 };
 
 // The protocol a model pair is evaluated with by default: its person (M4, M5: restrictive; M6:
@@ -97,15 +102,35 @@ Protocol DefaultProtocol(learn::AdviceProtocol trained_for);
 // needs M4 or M5 models, corrective advice (M6) M6 models.
 bool ProtocolFits(Protocol protocol, learn::AdviceProtocol trained_for);
 
+// Who ranks the quadrants for self-generated advice (M7, M8): the paper's region classifier, or an
+// advisor, a no-person model (auto) whose belief is its reference-block mass per quadrant
+// (learn::QuadrantMass). Non-owning; the model outlives it.
+class QuadrantRanker {
+ public:
+  explicit QuadrantRanker(const learn::RegionClassifierModel& classifier) : classifier_(&classifier) {}
+  explicit QuadrantRanker(const learn::BaselinePredictor& advisor) : advisor_(&advisor) {}
+  // The coordinate's advisor when it has one, else its region classifier. Throws
+  // std::invalid_argument naming `protocol` when it has neither.
+  static QuadrantRanker For(const CoordinateModel& model, Protocol protocol);
+  // Quadrant probabilities (index learn::QuadrantIndex) per example, batched.
+  std::vector<std::array<double, learn::kNumQuadrants>> Probabilities(const std::vector<const learn::Example*>& examples) const;
+  // The quadrants of one example, best first.
+  std::vector<learn::RegionName> Rank(const learn::Example& ex) const;
+
+ private:
+  const learn::RegionClassifierModel* classifier_ = nullptr;
+  const learn::BaselinePredictor* advisor_ = nullptr;
+};
+
 // Retry (M7): the agent advises itself with its most likely quadrant; where the person sees the
 // resulting prediction in the wrong quadrant and says "retry", the next most likely one, and so
-// on, up to `max_tries` quadrants. The ranking is the region classifier's when given (the
-// paper's), else the network's own reference-block softmax (learn::RankQuadrants of the
-// unadvised breakdown).
+// on, up to `max_tries` quadrants. The ranking is the ranker's when given (the paper's region
+// classifier, or an advisor), else the network's own reference-block softmax (learn::RankQuadrants
+// of the unadvised breakdown).
 class RetrySource : public AdviceSource {
  public:
-  explicit RetrySource(int max_tries = 2, const learn::RegionClassifierModel* classifier = nullptr)
-      : max_tries_(max_tries), classifier_(classifier) {}
+  explicit RetrySource(int max_tries = 2, std::optional<QuadrantRanker> ranker = std::nullopt)
+      : max_tries_(max_tries), ranker_(ranker) {}
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
   // The most likely quadrant not yet tried (nullopt when all are).
   static std::optional<learn::RegionName> NextQuadrant(const learn::World& world, const learn::BaselinePredictor::Breakdown& b,
@@ -117,26 +142,23 @@ class RetrySource : public AdviceSource {
  private:
   std::vector<learn::RegionName> Ranking(const AdviceQuery& q);
   int max_tries_;
-  const learn::RegionClassifierModel* classifier_;
+  std::optional<QuadrantRanker> ranker_;
   int retries_ = 0;
 };
 
-// The classifier's ranking of the quadrants for one example (best first).
-std::vector<learn::RegionName> ClassifierRanking(const learn::RegionClassifierModel& classifier, const learn::Example& ex);
-
-// M8: the classifier's two most likely quadrants as one region, said by the agent to itself.
+// M8: the ranker's two most likely quadrants as one region, said by the agent to itself.
 // Two adjacent quadrants are the half they make ("The target is in the left half."); two
 // diagonal ones are said as a choice ("The target is in the upper left or the lower right.") and
 // grounded as a disjunction (learn::GroundedAdvice: inside either clause).
 class TopTwoSource : public AdviceSource {
  public:
-  explicit TopTwoSource(const learn::RegionClassifierModel& classifier) : classifier_(classifier) {}
+  explicit TopTwoSource(QuadrantRanker ranker) : ranker_(ranker) {}
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
   static AdviceText SentenceFor(learn::RegionName best, learn::RegionName second, learn::Quantity about);
   int diagonal() const { return diagonal_; }  // how many were two diagonal quadrants
 
  private:
-  const learn::RegionClassifierModel& classifier_;
+  QuadrantRanker ranker_;
   int diagonal_ = 0;
 };
 
