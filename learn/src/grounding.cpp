@@ -650,9 +650,7 @@ uint32_t GroundingFingerprint(const GroundingModel& m) {
   const int dims[5] = {m.config.vocab, m.config.embed, m.config.hidden, m.config.fc, static_cast<int>(m.config.kind)};
   crc = crc32(crc, reinterpret_cast<const Bytef*>(dims), sizeof dims);
   auto p = m.params;
-  for (const auto& t : p.List())
-    crc = crc32(crc, reinterpret_cast<const Bytef*>(t.tensor->data()), static_cast<uInt>(t.tensor->size() * sizeof(float)));
-  return static_cast<uint32_t>(crc);
+  return TensorsFingerprint(p.List(), static_cast<uint32_t>(crc));  // skips empty tensors (none here today)
 }
 
 void SaveGroundingModel(const std::filesystem::path& path, const GroundingModel& m) {

@@ -359,8 +359,12 @@ bool ReadCheckpoint(const fs::path& path, const std::string& kind, const std::st
 
 uint32_t TensorsFingerprint(const TensorList<float>& tensors, uint32_t seed) {
   uLong crc = seed;
-  for (const auto& t : tensors)
+  for (const auto& t : tensors) {
+    // An empty tensor's data() is null, and zlib's crc32 answers a null buffer with its initial
+    // value 0, dropping everything before it.
+    if (t.tensor->size() == 0) continue;
     crc = crc32(crc, reinterpret_cast<const Bytef*>(t.tensor->data()), static_cast<uInt>(t.tensor->size() * sizeof(float)));
+  }
   return static_cast<uint32_t>(crc);
 }
 

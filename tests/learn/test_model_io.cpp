@@ -1,4 +1,5 @@
 // Model files: round trip and every kind of damage gives an error naming the file and problem.
+#include <algorithm>
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -88,6 +89,20 @@ TEST_F(ModelFile, AutoModelsRoundTripUnderTheirOwnKind) {
   EXPECT_EQ(m.params.direction_attention, a.params.direction_attention);
   EXPECT_EQ(m.params.feature.w.cols(), kRelationalFeatureDim);
   EXPECT_EQ(ModelFingerprint(m), ModelFingerprint(a));
+  // Every weight counts: one changed in the first tensor or in the last non-empty one changes the
+  // fingerprint. (An empty tensor at the end, such as aux_query without the auxiliary loss, once
+  // reset zlib's CRC to 0 for every model.)
+  EXPECT_NE(ModelFingerprint(a), 0u);
+  auto first = a.params.List().front();
+  (*first.tensor)(0) += 1.0f;
+  const uint32_t changed_first = ModelFingerprint(a);
+  EXPECT_NE(changed_first, ModelFingerprint(m));
+  auto list = a.params.List();
+  auto last = std::find_if(list.rbegin(), list.rend(), [](const auto& t) { return t.tensor->size() > 0; });
+  ASSERT_NE(last, list.rend());
+  ASSERT_EQ(list.back().tensor->size(), 0) << "the case the comment above names: an empty last tensor";
+  (*last->tensor)(last->tensor->size() - 1) += 1.0f;
+  EXPECT_NE(ModelFingerprint(a), changed_first);
   // A file whose kind disagrees with its configuration (an edited header) is refused by name.
   TensorFile f = ReadTensorFile(path);
   f.kind = kBaselineModelKind;
