@@ -455,6 +455,29 @@ TEST(AdviceSources, AnAdvisorSelfGeneratesM7ToM9sAdviceFromItsQuadrantMassAndIts
     }
     EXPECT_GT(differ, 0) << "the advisor's squares are the network's own";
   }
+  // interactive's "retry": the advisor's most likely quadrant other than the one rejected, on an
+  // example where the network's own ranking would say another.
+  const CoordinateModel target = m.Coordinate(Quantity::kTarget);
+  const learn::Example* pick = nullptr;
+  std::optional<RegionName> want;
+  for (const learn::Example* ex : exs) {
+    const auto unadvised = PredictUnadvised(target, {ex})[0];
+    const RegionName rejected = learn::QuadrantOf(unadvised.prediction);
+    std::optional<RegionName> advisor;
+    for (const RegionName q : QuadrantRanker(*target.advisor).Rank(*ex))
+      if (!advisor && q != rejected) advisor = q;
+    if (advisor != RetrySource::NextQuadrant(ex->world, unadvised, {rejected})) {
+      pick = ex;
+      want = advisor;
+      break;
+    }
+  }
+  ASSERT_NE(pick, nullptr) << "no example tells the advisor's retry from the network's own";
+  Session session(m, pick->world, FollowSettings{});
+  session.SetInstruction(pick->instruction);
+  const auto retried = session.Retry();
+  ASSERT_TRUE(retried && want);
+  EXPECT_EQ(retried->text(), RetrySource::SentenceFor(*want, Quantity::kTarget, AdviceOrigin::kRetry).text);
   // An advisor speaks before any advice exists: a pair trained for advice is refused, by name, and
   // so is a folder that is not there.
   LoadOptions bad;

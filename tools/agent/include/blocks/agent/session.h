@@ -46,7 +46,7 @@ class Session {
   // no instruction, the models cannot take it, or it is not understood.
   const Advice& Advise(const std::string& text);
   // The person says the target's region is wrong: advice for the next most likely quadrant not
-  // tried yet -- the region classifier's when the models have one, else the network's own
+  // tried yet -- the advisor's or else the region classifier's when the models have one, else the network's own
   // (RetrySource::NextQuadrant). nullopt when every quadrant was tried.
   // Throws std::invalid_argument without an instruction or for models that take no advice.
   std::optional<Advice> Retry();
