@@ -440,6 +440,26 @@ TEST(AdviceSources, AnAdvisorSelfGeneratesM7ToM9sAdviceFromItsQuadrantMassAndIts
       ASSERT_TRUE(two);
       EXPECT_EQ(two->text, TopTwoSource::SentenceFor(ranked[0].first, ranked[1].first, q).text) << i;
     }
+    // Prepared in one batched pass (as PlanWithSource does), the advice is the same; an example
+    // changed at the same address is not served what was prepared for it.
+    auto prepared = MakeAdviceSource(Protocol::kTopTwo, AdviceMode::kWhenWrong, 1, c);
+    prepared->Prepare(exs);
+    for (size_t i = 0; i < exs.size(); ++i) {
+      CoordinatePlan p;
+      p.about = q;
+      EXPECT_EQ(prepared->Next({*exs[i], q, p, 0})->text, top->Next({*exs[i], q, p, 0})->text) << i;
+    }
+    learn::Example changed = *exs[0];
+    PreparedByExample<int> memo;
+    memo.Put(changed, 7);
+    ASSERT_NE(memo.Find(changed), nullptr);
+    EXPECT_EQ(*memo.Find(changed), 7);
+    changed.instruction += " now";
+    EXPECT_EQ(memo.Find(changed), nullptr);
+    changed.instruction = exs[0]->instruction;
+    changed.world.xyz(0, 0) += 0.01;
+    EXPECT_EQ(memo.Find(changed), nullptr);
+    EXPECT_EQ(memo.Find(*exs[1]), nullptr);
     // M9: the square is centred at the advisor's prediction, not the network's own.
     InputSpecificSource squares(1, c.advisor);
     InputSpecificSource own(1);

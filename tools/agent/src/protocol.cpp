@@ -120,13 +120,31 @@ std::vector<std::array<double, learn::kNumQuadrants>> QuadrantRanker::Probabilit
   return p;
 }
 
-std::vector<RegionName> QuadrantRanker::Rank(const learn::Example& ex) const {
+namespace {
+
+std::vector<RegionName> Ranked(const std::array<double, learn::kNumQuadrants>& probs) {
   std::vector<RegionName> r;
-  for (const auto& [q, p] : learn::RankedQuadrants(Probabilities({&ex})[0])) r.push_back(q);
+  for (const auto& [q, p] : learn::RankedQuadrants(probs)) r.push_back(q);
   return r;
 }
 
+}  // namespace
+
+std::vector<RegionName> QuadrantRanker::Rank(const learn::Example& ex) const { return Ranked(Probabilities({&ex})[0]); }
+
+void QuadrantRanker::RankAll(const std::vector<const learn::Example*>& examples,
+                             PreparedByExample<std::vector<RegionName>>* out) const {
+  out->Clear();
+  const auto probs = Probabilities(examples);
+  for (size_t i = 0; i < examples.size(); ++i) out->Put(*examples[i], Ranked(probs[i]));
+}
+
+void RetrySource::Prepare(const std::vector<const learn::Example*>& examples) {
+  if (ranker_) ranker_->RankAll(examples, &rankings_);
+}
+
 std::vector<RegionName> RetrySource::Ranking(const AdviceQuery& q) {
+  if (const auto* prepared = rankings_.Find(q.example)) return *prepared;
   if (ranker_) return ranker_->Rank(q.example);
   std::vector<RegionName> r;
   for (const auto& [name, mass] : learn::RankQuadrants(q.example.world, q.plan.unadvised)) r.push_back(name);
@@ -167,7 +185,8 @@ AdviceText TopTwoSource::SentenceFor(RegionName best, RegionName second, Quantit
 
 std::optional<AdviceText> TopTwoSource::Next(const AdviceQuery& q) {
   if (q.round > 0) return std::nullopt;
-  const std::vector<RegionName> ranking = ranker_.Rank(q.example);
+  const auto* prepared = rankings_.Find(q.example);
+  const std::vector<RegionName> ranking = prepared != nullptr ? *prepared : ranker_.Rank(q.example);
   AdviceText t = SentenceFor(ranking[0], ranking[1], q.about);
   diagonal_ += t.named_region->parts.size() == 2;
   return t;
@@ -183,10 +202,20 @@ AdviceText InputSpecificSource::SentenceFor(const Eigen::Vector3d& centre, Quant
   return t;
 }
 
+void InputSpecificSource::Prepare(const std::vector<const learn::Example*>& examples) {
+  centres_.Clear();
+  if (advisor_ == nullptr) return;
+  const Eigen::Matrix3Xd p = advisor_->Predict(examples);
+  for (size_t i = 0; i < examples.size(); ++i) centres_.Put(*examples[i], p.col(static_cast<Eigen::Index>(i)));
+}
+
 std::optional<AdviceText> InputSpecificSource::Next(const AdviceQuery& q) {
   if (q.round > 0) return std::nullopt;
-  const Eigen::Vector3d centre =
-      advisor_ != nullptr ? Eigen::Vector3d(advisor_->Predict({&q.example}).col(0)) : q.plan.unadvised.prediction;
+  Eigen::Vector3d centre = q.plan.unadvised.prediction;
+  if (advisor_ != nullptr) {
+    const Eigen::Vector3d* prepared = centres_.Find(q.example);
+    centre = prepared != nullptr ? *prepared : Eigen::Vector3d(advisor_->Predict({&q.example}).col(0));
+  }
   return SentenceFor(centre, q.about, step_cm_);
 }
 
@@ -196,6 +225,7 @@ std::vector<CoordinatePlan> PlanWithSource(const CoordinateModel& model, const s
   std::vector<CoordinateAdvice> advice(examples.size());
   std::vector<CoordinatePlan> plans = Replan(model, examples, advice, unadvised, follow);
   if (source == nullptr) return plans;
+  source->Prepare(examples);
   for (int round = 0; round < max_rounds; ++round) {
     bool any = false;
     for (size_t i = 0; i < examples.size(); ++i) {

@@ -9,6 +9,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "blocks/agent/advice.h"
@@ -48,8 +49,36 @@ struct AdviceQuery {
 class AdviceSource {
  public:
   virtual ~AdviceSource() = default;
+  // Called by PlanWithSource with every example it will ask about, before the first round: a
+  // self-generating source works out its belief for all of them in one batched pass instead of
+  // one pass per query. Optional; Next gives the same advice without it.
+  virtual void Prepare(const std::vector<const learn::Example*>& examples) { (void)examples; }
   // The next advice about query.about, or nothing (none needed, or no more).
   virtual std::optional<AdviceText> Next(const AdviceQuery& query) = 0;
+};
+
+// What a source prepared for each example, found again by the example: a query about another
+// example, or about one whose board or instruction changed at the same address, finds nothing.
+template <typename T>
+class PreparedByExample {
+ public:
+  void Clear() { entries_.clear(); }
+  void Put(const learn::Example& ex, T value) { entries_[&ex] = Entry{ex.instruction, ex.world, std::move(value)}; }
+  const T* Find(const learn::Example& ex) const {
+    const auto it = entries_.find(&ex);
+    if (it == entries_.end() || it->second.instruction != ex.instruction || it->second.world.num_blocks != ex.world.num_blocks ||
+        it->second.world.xyz != ex.world.xyz)
+      return nullptr;
+    return &it->second.value;
+  }
+
+ private:
+  struct Entry {
+    std::string instruction;
+    learn::World world;
+    T value;
+  };
+  std::unordered_map<const learn::Example*, Entry> entries_;
 };
 
 // A person who knows the gold move and names its quadrant in a held-out paraphrase
@@ -87,12 +116,14 @@ class InputSpecificSource : public AdviceSource {
   // `step_cm`: the grid the grounding model's squares lie on (GroundingConfig::square_step_cm).
   explicit InputSpecificSource(int step_cm = 1, const learn::BaselinePredictor* advisor = nullptr)
       : step_cm_(step_cm), advisor_(advisor) {}
+  void Prepare(const std::vector<const learn::Example*>& examples) override;
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
   static AdviceText SentenceFor(const Eigen::Vector3d& centre, learn::Quantity about, int step_cm);
 
  private:
   int step_cm_;
   const learn::BaselinePredictor* advisor_;
+  PreparedByExample<Eigen::Vector3d> centres_;  // the advisor's predictions
 };
 
 // The protocol a model pair is evaluated with by default: its person (M4, M5: restrictive; M6:
@@ -116,6 +147,8 @@ class QuadrantRanker {
   std::vector<std::array<double, learn::kNumQuadrants>> Probabilities(const std::vector<const learn::Example*>& examples) const;
   // The quadrants of one example, best first.
   std::vector<learn::RegionName> Rank(const learn::Example& ex) const;
+  // Rank of each example, in one batched pass, into `out` (cleared first).
+  void RankAll(const std::vector<const learn::Example*>& examples, PreparedByExample<std::vector<learn::RegionName>>* out) const;
 
  private:
   const learn::RegionClassifierModel* classifier_ = nullptr;
@@ -131,6 +164,7 @@ class RetrySource : public AdviceSource {
  public:
   explicit RetrySource(int max_tries = 2, std::optional<QuadrantRanker> ranker = std::nullopt)
       : max_tries_(max_tries), ranker_(ranker) {}
+  void Prepare(const std::vector<const learn::Example*>& examples) override;
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
   // The most likely quadrant not yet tried (nullopt when all are).
   static std::optional<learn::RegionName> NextQuadrant(const learn::World& world, const learn::BaselinePredictor::Breakdown& b,
@@ -143,6 +177,7 @@ class RetrySource : public AdviceSource {
   std::vector<learn::RegionName> Ranking(const AdviceQuery& q);
   int max_tries_;
   std::optional<QuadrantRanker> ranker_;
+  PreparedByExample<std::vector<learn::RegionName>> rankings_;
   int retries_ = 0;
 };
 
@@ -153,12 +188,14 @@ class RetrySource : public AdviceSource {
 class TopTwoSource : public AdviceSource {
  public:
   explicit TopTwoSource(QuadrantRanker ranker) : ranker_(ranker) {}
+  void Prepare(const std::vector<const learn::Example*>& examples) override { ranker_.RankAll(examples, &rankings_); }
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
   static AdviceText SentenceFor(learn::RegionName best, learn::RegionName second, learn::Quantity about);
   int diagonal() const { return diagonal_; }  // how many were two diagonal quadrants
 
  private:
   QuadrantRanker ranker_;
+  PreparedByExample<std::vector<learn::RegionName>> rankings_;
   int diagonal_ = 0;
 };
 
