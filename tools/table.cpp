@@ -283,16 +283,22 @@ class Table {
     });
     // The self-generated protocols with the no-person model as the advisor (this project): its
     // quadrant mass ranks the quadrants (M7, M8) and its prediction centres the square (M9).
+    struct SelfGenerated {
+      const char* row;
+      Protocol protocol;
+      const char* family;  // the advised network's, faithful and board-aware
+      const char* board;
+    };
+    const SelfGenerated self_generated[] = {{"M7", Protocol::kRetry, "m5", "m5board"},
+                                            {"M8", Protocol::kTopTwo, "m5", "m5board"},
+                                            {"M9", Protocol::kInputSpecific, "m9", "m9board"}};
     std::vector<RowSpec> advised;
-    for (const char* row : {"M7", "M8", "M9"}) {
-      const Protocol p = row[1] == '7' ? Protocol::kRetry : row[1] == '8' ? Protocol::kTopTwo : Protocol::kInputSpecific;
-      const char* family = p == Protocol::kInputSpecific ? "m9" : "m5";
-      const char* board = p == Protocol::kInputSpecific ? "m9board" : "m5board";
-      advised.push_back({row, "auto-advised network", family, p, false, false, true});
-      advised.push_back({row, "auto-advised +follow", family, p, true, false, true});
+    for (const SelfGenerated& g : self_generated) {
+      advised.push_back({g.row, "auto-advised network", g.family, g.protocol, false, false, true});
+      advised.push_back({g.row, "auto-advised +follow", g.family, g.protocol, true, false, true});
       if (!o_.board) continue;
-      advised.push_back({row, "board-aware auto-advised network", board, p, false, false, true});
-      advised.push_back({row, "board-aware auto-advised +follow", board, p, true, false, true});
+      advised.push_back({g.row, "board-aware auto-advised network", g.board, g.protocol, false, false, true});
+      advised.push_back({g.row, "board-aware auto-advised +follow", g.board, g.protocol, true, false, true});
     }
     AddAfterRow(&r, advised);
     return Selected(r);

@@ -875,6 +875,7 @@ void BaselinePredictor::RunOnce(const std::vector<const Example*>& examples, con
     const auto first = examples.begin() + static_cast<std::ptrdiff_t>(i);
     const std::vector<const Example*> chunk(first, first + static_cast<std::ptrdiff_t>(std::min(kChunk, examples.size() - i)));
     auto batch = MakeBatch(model_.vocabulary, chunk, model_.predicts, model_.config);
+    batch.source_slot.clear();  // the auxiliary loss is training's; a prediction never reads it
     if (decorate) decorate(&batch, i);
     BaselineForwardTabulated(model_.config, model_.params, word_gates_, batch, &cache,
                              chunk.size() == 1 ? Engine() : nullptr);
@@ -884,8 +885,8 @@ void BaselinePredictor::RunOnce(const std::vector<const Example*>& examples, con
         Breakdown d{cache.prediction.col(b).cast<double>(), cache.block_probs.col(b).cast<double>(),
                     BreakdownOffset(model_.config, cache, batch, static_cast<int>(b), model_.params.offsets), std::nullopt, {}};
         if (model_.config.objective == HeadObjective::kReferenceMixture) {
-          d.likeliest = cache.proposals.col(b * model_.config.slots + cache.chosen[static_cast<size_t>(b)]).cast<double>();
           d.proposals = cache.proposals.middleCols(b * model_.config.slots, model_.config.slots).cast<double>();
+          d.likeliest = d.proposals.col(cache.chosen[static_cast<size_t>(b)]);
         }
         breakdowns->push_back(std::move(d));
       }
