@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <map>
 #include <sstream>
 
 #include "blocks/learn/grounding.h"
@@ -120,6 +121,15 @@ void RegisterAdvice(CLI::App* app) {
                "Restrictive: the language also names input-specific squares by their centre (M9)");
   tg->add_option("--square-step", o->config.square_step_cm, "With --centred-squares: the centres' grid (cm, a divisor of 40)")
       ->check(CLI::IsMember({1, 2, 4, 5, 8, 10, 20, 40}));
+  tg->add_flag("--number-values", o->config.number_values,
+               "With --centred-squares: number words also enter as their value (one learned direction for all numbers)");
+  tg->add_option("--square-sampling", o->config.square_sampling,
+                 "With --centred-squares: how the squares' examples are drawn (balanced, or symmetric about their borders)")
+      ->transform(CLI::CheckedTransformer(std::map<std::string, learn::SquareSampling>{
+          {"balanced", learn::SquareSampling::kBalanced}, {"symmetric", learn::SquareSampling::kSymmetric}}));
+  tg->add_option("--square-word-dropout", o->config.square_word_dropout,
+                 "With --square-sampling symmetric: a square sentence's filler words become <unk> with this probability")
+      ->check(CLI::Range(0.0, 0.99));
   tg->callback([o] { RunTrainGrounding(*o); });
 
   auto* g = app->add_subcommand("ground", "Ground one advice sentence at one point");

@@ -34,6 +34,11 @@ constexpr int kRestrictiveGroundingSteps = 100000;
 constexpr int kCorrectiveGroundingSteps = 5000;
 constexpr int kSquaresGroundingSteps = 150000;
 constexpr int kSquaresPointsPerSentence = 32;
+// The squares' examples symmetric about their borders, their filler words dropped (RESULTS,
+// "Input-specific squares, second recipe").
+constexpr learn::SquareSampling kSquaresSampling = learn::SquareSampling::kSymmetric;
+constexpr double kSquaresWordDropout = 0.2;
+constexpr bool kSquaresNumberValues = true;  // a centre's numbers enter as their values
 constexpr int kM6Epochs = 30;       // the second iteration
 constexpr double kM9Jitter = 0.4;   // m; chosen on dev (seed 1, mean of the four +follow numbers: 3.55 vs 3.60 at 0, board-aware 2.96 vs 3.08); RESULTS
 constexpr int kBoardFeatures = 32;
@@ -147,10 +152,39 @@ class Table {
     return false;
   }
 
+  // A cached grounding model must be this recipe's: a model of an earlier recipe (the squares'
+  // balanced drawing) is not silently reused, nor are the pairs trained on it (Pair).
+  static void CheckGroundingRecipe(const fs::path& file, learn::GroundingKind kind, const learn::GroundingTrainConfig& c) {
+    const learn::GroundingModel m = learn::LoadGroundingModel(file);
+    std::ostringstream have, want;
+    have << learn::GroundingKindName(m.config.kind) << ", " << m.steps << " steps, coordinate scale " << m.config.coordinate_scale
+         << ", squares " << m.config.centred_squares << " (" << learn::SquareSamplingName(m.square_sampling) << ", word dropout "
+         << m.square_word_dropout << ", number values " << m.config.number_values << ")";
+    want << learn::GroundingKindName(kind) << ", " << c.steps << " steps, coordinate scale " << c.coordinate_scale << ", squares "
+         << c.centred_squares << " (" << learn::SquareSamplingName(c.square_sampling) << ", word dropout " << c.square_word_dropout
+         << ", number values " << c.number_values << ")";
+    if (have.str() != want.str())
+      throw std::runtime_error(file.string() + ": trained by another recipe (" + have.str() + "; this table's: " + want.str() +
+                               "); move it away, with the folders of the models that read it, to retrain them");
+  }
+
   void Pair(const std::string& family, int seed, PairRecipe r) {
     if (!Needs(family)) return;
     const fs::path dir = Dir(family, seed);
     bool trained = learn::ModelDir(dir).Trained();
+    if (trained && !r.grounding.empty()) {
+      // An advice pair reads a frozen grounding model: it must be the table's current one.
+      auto [at, fresh] = grounding_fingerprints_.try_emplace(r.grounding, 0u);
+      if (fresh) at->second = learn::GroundingFingerprint(learn::LoadGroundingModel(r.grounding));
+      const uint32_t want = at->second;
+      for (const auto q : learn::kQuantities) {
+        const uint32_t have = learn::LoadBaselineModel(learn::ModelDir(dir).Model(q)).grounding_fingerprint;
+        if (have != want)
+          throw std::runtime_error(dir.string() + ": trained with another grounding model than " + r.grounding.string() +
+                                   " (fingerprint " + std::to_string(have) + ", the file's " + std::to_string(want) +
+                                   "); move it away to retrain it");
+      }
+    }
     if (trained && r.protocol == learn::AdviceProtocol::kNone) {
       // With its checkpoints there, a cached pair must be a finished run of this very recipe (every
       // option and the seed, as the trainer's identity has them, and every epoch done); without
@@ -193,6 +227,9 @@ class Table {
     sg.steps = Steps(kSquaresGroundingSteps);
     sg.centred_squares = true;
     sg.points_per_sentence = kSquaresPointsPerSentence;
+    sg.square_sampling = kSquaresSampling;
+    sg.square_word_dropout = kSquaresWordDropout;
+    sg.number_values = kSquaresNumberValues;
     const std::vector<std::tuple<std::string, learn::GroundingKind, learn::GroundingTrainConfig, fs::path>> groundings = {
         {"restrictive grounding", learn::GroundingKind::kRestrictive, rg, GroundingFile(learn::GroundingKind::kRestrictive)},
         {"input-specific-square grounding", learn::GroundingKind::kRestrictive, sg, SquaresFile()},
@@ -203,7 +240,9 @@ class Table {
     for (size_t g = 0; g < groundings.size(); ++g) {
       const auto& [what, kind, config, file] = groundings[g];
       if (std::none_of(readers[g].begin(), readers[g].end(), [&](const std::string& f) { return Needs(f); })) continue;
-      Step(what, fs::exists(file), [&, kind = kind, config = config, file = file] {
+      const bool cached = fs::exists(file);
+      if (cached) CheckGroundingRecipe(file, kind, config);
+      Step(what, cached, [&, kind = kind, config = config, file = file] {
         jobs.push_back([kind, config, file] { TrainGroundingFile(kind, config, file); });
       });
     }
@@ -524,6 +563,7 @@ class Table {
 
   TableOptions o_;
   fs::path models_;
+  std::map<fs::path, uint32_t> grounding_fingerprints_;  // of the grounding files the pairs read
   Splits data_;
   learn::Split test_;
   int step_ = 0;

@@ -3,6 +3,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <limits>
 #include <nlohmann/json.hpp>
@@ -17,10 +18,12 @@ namespace blocks::learn {
 using nlohmann::json;
 
 const char* GroundingKindName(GroundingKind k) { return k == GroundingKind::kRestrictive ? "restrictive" : "corrective"; }
+const char* SquareSamplingName(SquareSampling s) { return s == SquareSampling::kBalanced ? "balanced" : "symmetric"; }
 
 template <typename T>
 void GroundingParams<T>::Resize(const GroundingConfig& c) {
   embedding.Resize(c.vocab, c.embed);
+  number.setZero(c.number_values ? c.embed : 0, c.number_values ? 1 : 0);
   lstm.Resize(c.embed, c.hidden);
   sentence.Resize(c.hidden, c.fc);
   axis_x.Resize(1, c.fc);
@@ -33,6 +36,7 @@ template <typename T>
 void GroundingParams<T>::Init(const GroundingConfig& c, Rng* rng) {
   Resize(c);
   FillUniform(&embedding.table, -1.0, 1.0, rng);
+  if (c.number_values) FillUniform(&number, -1.0, 1.0, rng);  // (drawn after the table: models without it init as before)
   lstm.InitUniform(rng);
   sentence.InitUniform(rng);
   axis_x.InitUniform(rng);
@@ -45,6 +49,7 @@ template <typename T>
 TensorList<T> GroundingParams<T>::List() {
   TensorList<T> l;
   embedding.Append("embedding", &l);
+  l.push_back({"embedding.number", &number});  // empty (and absent from files) without number values
   lstm.Append("lstm", &l);
   sentence.Append("sentence", &l);
   axis_x.Append("axis_x", &l);
@@ -62,9 +67,16 @@ TensorList<T> GroundingParams<T>::LstmList() {
 }
 
 template <typename T>
-void GroundingFeatures(const GroundingParams<T>& p, const std::vector<std::vector<int>>& tokens, GroundingCache<T>* c) {
+void GroundingFeatures(const GroundingConfig& cfg, const GroundingParams<T>& p, const std::vector<std::vector<int>>& tokens,
+                       GroundingCache<T>* c) {
   c->lstm.layout = PackSequences(tokens, &c->order, &c->ids);
   EmbeddingForward(p.embedding, c->ids, &c->x);
+  if (cfg.number_values) {
+    BLOCKS_CHECK(static_cast<int>(cfg.word_value.size()) == cfg.vocab && p.number.rows() == cfg.embed, "number values");
+    for (size_t i = 0; i < c->ids.size(); ++i)
+      if (const double v = cfg.word_value[static_cast<size_t>(c->ids[i])]; v != 0)
+        c->x.col(static_cast<Eigen::Index>(i)) += p.number * static_cast<T>(v);
+  }
   const PackedLayout layout = c->lstm.layout;
   LstmForward(p.lstm, c->x, layout, &c->lstm);
   GatherLastHidden(c->lstm, c->order, tokens, &c->last);
@@ -76,7 +88,7 @@ template <typename T>
 T GroundingForward(const GroundingConfig& cfg, const GroundingParams<T>& p, const GroundingBatch<T>& b,
                    GroundingCache<T>* cache) {
   GroundingCache<T>& c = *cache;
-  GroundingFeatures(p, b.tokens, &c);
+  GroundingFeatures(cfg, p, b.tokens, &c);
   const Eigen::Index n = b.points.cols();
   BLOCKS_CHECK(static_cast<Eigen::Index>(b.owner.size()) == n, "grounding batch owner size");
   c.scaled = b.points * static_cast<T>(cfg.coordinate_scale);
@@ -144,11 +156,15 @@ void GroundingBackward(const GroundingConfig& cfg, const GroundingParams<T>& p, 
   Mat<T> dx = Mat<T>::Zero(cfg.embed, c.lstm.layout.total);
   LstmBackward(p.lstm, c.x, c.lstm, dh, &g->lstm, &dx);
   EmbeddingBackward(c.ids, dx, &g->embedding);
+  if (cfg.number_values)
+    for (size_t i = 0; i < c.ids.size(); ++i)
+      if (const double v = cfg.word_value[static_cast<size_t>(c.ids[i])]; v != 0)
+        g->number += dx.col(static_cast<Eigen::Index>(i)) * static_cast<T>(v);
 }
 
 #define BLOCKS_GROUNDING_INSTANTIATE(T)                                                                        \
   template struct GroundingParams<T>;                                                                          \
-  template void GroundingFeatures(const GroundingParams<T>&, const std::vector<std::vector<int>>&,             \
+  template void GroundingFeatures(const GroundingConfig&, const GroundingParams<T>&, const std::vector<std::vector<int>>&, \
                                   GroundingCache<T>*);                                                         \
   template T GroundingForward(const GroundingConfig&, const GroundingParams<T>&, const GroundingBatch<T>&,     \
                               GroundingCache<T>*);                                                             \
@@ -186,12 +202,55 @@ Eigen::Vector3d TrainingPoint(const Region& r, bool inside, Rng* rng) {
   return RandomPoint(rng);
 }
 
-struct Sampled {
-  GroundingBatch<float> batch;
-};
+// A square's training point drawn as SquareSampling::kSymmetric says: half uniform on the board
+// (inside at the evaluation's prior), half within a band of one of its borders inside the board,
+// uniform along that border and equally likely on either side. Balanced drawing puts more inside
+// than outside points next to a border, which moves a soft boundary outwards by millimetres.
+Eigen::Vector3d SymmetricSquarePoint(const Region& r, Rng* rng) {
+  Eigen::Vector3d p = RandomPoint(rng);
+  if (rng->Uniform() < 0.5) return p;
+  std::vector<int> borders;  // 0 x_min, 1 x_max, 2 z_min, 3 z_max
+  const double edges[4] = {r.x_min, r.x_max, r.z_min, r.z_max};
+  for (int e = 0; e < 4; ++e)
+    if (std::abs(edges[e]) < kBoardHalf - 1e-9) borders.push_back(e);
+  if (borders.empty()) return p;
+  const int e = borders[static_cast<size_t>(rng->Below(static_cast<int>(borders.size())))];
+  const double u = rng->Uniform();
+  const double band = u < 0.5 ? 0.05 : u < 0.75 ? 0.005 : 0.001;  // m
+  const double across = std::clamp(edges[e] + rng->Uniform(-band, band), -kBoardHalf, kBoardHalf);
+  if (e < 2) {
+    p.x() = across;
+    p.z() = rng->Uniform(r.z_min, r.z_max);
+  } else {
+    p.z() = across;
+    p.x() = rng->Uniform(r.x_min, r.x_max);
+  }
+  return p;
+}
 
+// Word dropout on a square's sentence: filler words (all but the numbers, the minus sign, "x"
+// and "z", which carry the centre) become <unk>, and one <unk> may be inserted among them, so that
+// a phrasing with words the model never saw reads like one it was trained on.
+void DropSquareFiller(const std::vector<std::string>& words, double rate, Rng* rng, std::vector<int>* ids) {
+  std::vector<size_t> filler;
+  for (size_t i = 0; i < words.size(); ++i) {
+    const std::string& w = words[i];
+    const bool content = w == "x" || w == "z" || w == "-" || IsNumberWord(w);
+    if (content) continue;
+    filler.push_back(i);
+    if (rng->Uniform() < rate) (*ids)[i] = Vocabulary::kUnknown;
+  }
+  if (!filler.empty() && rng->Uniform() < rate) {
+    const size_t at = filler[static_cast<size_t>(rng->Below(static_cast<int>(filler.size())))];
+    ids->insert(ids->begin() + static_cast<std::ptrdiff_t>(at), Vocabulary::kUnknown);
+  }
+}
+
+// `training` null: an evaluation draw (uniform points); otherwise a training draw by its recipe.
 GroundingBatch<float> SampleBatch(const GroundingModel& m, int sentences, int points, SentenceSet set, Rng* rng,
-                                  bool balanced, bool centred_only = false) {
+                                  const GroundingTrainConfig* training, bool centred_only = false) {
+  const bool balanced = training != nullptr;
+  const bool symmetric = training != nullptr && training->square_sampling == SquareSampling::kSymmetric;
   GroundingBatch<float> b;
   b.points.resize(3, sentences * points);
   b.corrective_goal.resize(3, sentences * points);
@@ -217,12 +276,17 @@ GroundingBatch<float> SampleBatch(const GroundingModel& m, int sentences, int po
       label_base = rng->Below(kNumDirections);
       text = CorrectiveSentence(static_cast<Direction>(label_base), set, rng);
     }
-    b.tokens.push_back(m.vocabulary.Encode(TokenizeAdvice(text)));
+    const auto words = GroundingTokens(m.config, text);
+    b.tokens.push_back(m.vocabulary.Encode(words));
+    if (square && symmetric && training->square_word_dropout > 0)
+      DropSquareFiller(words, training->square_word_dropout, rng, &b.tokens.back());
     for (int k = 0; k < points; ++k) {
       const int i = s * points + k;
       Eigen::Vector3d p;
       if (m.config.kind == GroundingKind::kRestrictive) {
-        p = balanced ? TrainingPoint(region, k % 2 == 0, rng) : RandomPoint(rng);
+        p = square && symmetric ? SymmetricSquarePoint(region, rng)
+            : balanced          ? TrainingPoint(region, k % 2 == 0, rng)
+                                : RandomPoint(rng);
         b.label.push_back(region.Contains(p) ? 1 : 0);
       } else {
         p = RandomPoint(rng);
@@ -259,13 +323,50 @@ double BatchAccuracy(const GroundingModel& m, const GroundingBatch<float>& b, co
 
 }  // namespace
 
-Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares, int square_step_cm) {
+bool IsNumberWord(const std::string& w) {
+  const size_t first = !w.empty() && w[0] == '-' ? 1 : 0;
+  if (first >= w.size()) return false;
+  return std::all_of(w.begin() + static_cast<std::ptrdiff_t>(first), w.end(),
+                     [](char c) { return std::isdigit(static_cast<unsigned char>(c)) != 0; });
+}
+
+std::vector<std::string> GroundingTokens(const GroundingConfig& c, const std::string& text) {
+  std::vector<std::string> t = TokenizeAdvice(text);
+  if (!c.number_values) return t;
+  std::vector<std::string> out;
+  for (size_t i = 0; i < t.size(); ++i) {
+    if (t[i] == "-" && i + 1 < t.size() && IsNumberWord(t[i + 1]) && t[i + 1][0] != '-') {
+      out.push_back("-" + t[i + 1]);
+      ++i;
+    } else {
+      out.push_back(t[i]);
+    }
+  }
+  return out;
+}
+
+std::vector<double> NumberWordValues(const Vocabulary& v) {
+  std::vector<double> values(static_cast<size_t>(v.size()), 0.0);
+  for (int id = 0; id < v.size(); ++id) {
+    const std::string& w = v.words()[static_cast<size_t>(id)];
+    // Longer digit strings than a centre's are words like any other (no overflow, no huge input).
+    if (IsNumberWord(w) && w.size() <= 4) values[static_cast<size_t>(id)] = std::stoi(w) / 40.0;
+  }
+  return values;
+}
+
+Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares, int square_step_cm, bool number_values) {
   std::vector<std::vector<std::string>> sentences;
   for (const auto& s : kind == GroundingKind::kRestrictive ? AllRestrictiveSentences(SentenceSet::kTrain)
                                                            : AllCorrectiveSentences(SentenceSet::kTrain))
     sentences.push_back(Tokenize(s));
   if (centred_squares)
     for (const auto& s : CentredVocabularySentences(SentenceSet::kTrain, square_step_cm)) sentences.push_back(Tokenize(s));
+  if (centred_squares && number_values) {  // the negative centres as one word each
+    std::vector<std::string> negative;
+    for (int v = square_step_cm; v <= 40; v += square_step_cm) negative.push_back("-" + std::to_string(v));
+    sentences.push_back(negative);
+  }
   return Vocabulary::Build(sentences, 1);
 }
 
@@ -278,10 +379,21 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
     throw std::invalid_argument("input-specific squares are restrictive advice");
   if (tc.square_step_cm < 1 || 40 % tc.square_step_cm != 0)
     throw std::invalid_argument("square grid step " + std::to_string(tc.square_step_cm) + " cm (a divisor of 40)");
+  if (!(tc.square_word_dropout >= 0 && tc.square_word_dropout < 1))
+    throw std::invalid_argument("square word dropout " + std::to_string(tc.square_word_dropout) + " (in [0, 1))");
+  if (!tc.centred_squares && (tc.square_sampling != SquareSampling::kBalanced || tc.square_word_dropout > 0))
+    throw std::invalid_argument("square sampling and word dropout need a language with input-specific squares");
+  if (tc.square_sampling == SquareSampling::kBalanced && tc.square_word_dropout > 0)
+    throw std::invalid_argument("square word dropout goes with symmetric square sampling");
+  if (tc.number_values && !tc.centred_squares) throw std::invalid_argument("number values need a language with input-specific squares");
   m.config.centred_squares = tc.centred_squares;
   m.config.square_step_cm = tc.square_step_cm;
-  m.vocabulary = GroundingVocabulary(kind, tc.centred_squares, tc.square_step_cm);
+  m.config.number_values = tc.number_values;
+  m.square_sampling = tc.square_sampling;
+  m.square_word_dropout = tc.square_word_dropout;
+  m.vocabulary = GroundingVocabulary(kind, tc.centred_squares, tc.square_step_cm, tc.number_values);
   m.config.vocab = m.vocabulary.size();
+  if (m.config.number_values) m.config.word_value = NumberWordValues(m.vocabulary);
   Rng init(MixSeed({tc.seed, 0x6A0u, static_cast<uint64_t>(kind)}));
   m.params.Init(m.config, &init);
   GroundingParams<float> grads;
@@ -298,7 +410,7 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   double loss_sum = 0, acc_sum = 0;
   int window = 0;
   for (int step = 1; step <= tc.steps; ++step) {
-    const auto batch = SampleBatch(m, tc.sentences_per_batch, tc.points_per_sentence, SentenceSet::kTrain, &rng, true);
+    const auto batch = SampleBatch(m, tc.sentences_per_batch, tc.points_per_sentence, SentenceSet::kTrain, &rng, &tc);
     ZeroAll(glist);
     loss_sum += GroundingForward(m.config, m.params, batch, &cache);
     acc_sum += BatchAccuracy(m, batch, cache);
@@ -325,7 +437,7 @@ GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n,
   double ok = 0;
   const int per = 10;
   for (int done = 0; done < n; done += 32 * per) {
-    const auto b = SampleBatch(m, 32, per, set, &rng, false, centred_only);
+    const auto b = SampleBatch(m, 32, per, set, &rng, nullptr, centred_only);
     GroundingForward(m.config, m.params, b, &cache);
     ok += BatchAccuracy(m, b, cache) * static_cast<double>(b.points.cols());
     e.n += static_cast<int>(b.points.cols());
@@ -337,7 +449,7 @@ GroundingEval EvaluateGrounding(const GroundingModel& m, SentenceSet set, int n,
 namespace {
 
 std::vector<int> EncodeAdvice(const GroundingModel& m, const std::string& advice, std::string* unknown) {
-  const auto tokens = TokenizeAdvice(advice);
+  const auto tokens = GroundingTokens(m.config, advice);
   if (unknown != nullptr) {
     for (const auto& t : tokens)
       if (m.vocabulary.Id(t) == Vocabulary::kUnknown) *unknown += (unknown->empty() ? "" : ", ") + t;
@@ -351,7 +463,7 @@ Eigen::VectorXf AdviceFeatures(const GroundingModel& m, const std::string& advic
   const auto ids = EncodeAdvice(m, advice, nullptr);
   if (ids.empty()) throw std::invalid_argument("empty advice");
   GroundingCache<float> c;
-  GroundingFeatures(m.params, {ids}, &c);
+  GroundingFeatures(m.config, m.params, {ids}, &c);
   return c.feat.col(0);
 }
 
@@ -490,6 +602,18 @@ std::vector<Eigen::Vector3d> GroundedAdvice::Corrected(const std::vector<Eigen::
   return r;
 }
 
+std::shared_ptr<const GroundedAdvice> GroundedAdviceCache::Read(const std::string& text) const {
+  {
+    const std::lock_guard<std::mutex> lock(mu_);
+    if (const auto it = readings_.find(text); it != readings_.end()) return it->second;
+  }
+  // Read outside the lock: two threads may read one sentence at once, to the same result.
+  auto g = std::make_shared<const GroundedAdvice>(*model_, text);
+  const std::lock_guard<std::mutex> lock(mu_);
+  if (readings_.size() >= kMaxReadings) readings_.clear();
+  return readings_.emplace(text, std::move(g)).first->second;
+}
+
 GroundResult Ground(const GroundingModel& m, const std::string& advice, const Eigen::Vector3d& point) {
   if (!point.allFinite()) throw std::invalid_argument("point is not finite");
   const GroundedAdvice g(m, advice);
@@ -580,22 +704,27 @@ FollowResult FollowRestrictiveAdvice(const GroundedAdvice& advice, const Eigen::
   // Every region of the advice language lies on the board, so first onto the board.
   const Eigen::Vector3d on_board(std::clamp(point.x(), -kBoardHalf, kBoardHalf), point.y(),
                                  std::clamp(point.z(), -kBoardHalf, kBoardHalf));
-  std::vector<Eigen::Vector3d> pts;
-  pts.reserve(static_cast<size_t>(n * n) + kMarginProbes);
-  for (int i = 0; i < n; ++i)
-    for (int j = 0; j < n; ++j) pts.emplace_back(coord(i), point.y(), coord(j));  // (x_i, z_j)
-  AppendMarginProbes(on_board, margin, &pts);
   FollowResult r;
   r.understood = advice.understood();
   r.reason = advice.reason();
   r.point = point;
   if (!r.understood) return r;
-  const std::vector<double> p = advice.InsideProbability(pts);
-  if (AcceptedProbes(p, pts.size() - kMarginProbes)) {
-    r.moved = on_board != point;
-    r.point = on_board;
-    return r;
+  {
+    // The point itself first: accepted, it needs no grid (a point's value does not depend on the
+    // others asked with it).
+    std::vector<Eigen::Vector3d> probes;
+    AppendMarginProbes(on_board, margin, &probes);
+    if (AcceptedProbes(advice.InsideProbability(probes), 0)) {
+      r.moved = on_board != point;
+      r.point = on_board;
+      return r;
+    }
   }
+  std::vector<Eigen::Vector3d> pts;
+  pts.reserve(static_cast<size_t>(n * n));
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) pts.emplace_back(coord(i), point.y(), coord(j));  // (x_i, z_j)
+  const std::vector<double> p = advice.InsideProbability(pts);
   // Erode the accepted grid by the margin (square neighbourhood; cells off the board do not
   // reject, so the board's edge is no boundary of the region), then take the nearest cell. The
   // square erosion is separable: along z within each row, then along x.
@@ -656,15 +785,21 @@ uint32_t GroundingFingerprint(const GroundingModel& m) {
 void SaveGroundingModel(const std::filesystem::path& path, const GroundingModel& m) {
   TensorFile f;
   f.kind = "grounding-model";
-  f.metadata = json{{"kind", GroundingKindName(m.config.kind)}, {"vocab", m.config.vocab}, {"embed", m.config.embed},
+  json meta{{"kind", GroundingKindName(m.config.kind)}, {"vocab", m.config.vocab}, {"embed", m.config.embed},
                     {"hidden", m.config.hidden}, {"fc", m.config.fc}, {"coordinate_scale", m.config.coordinate_scale},
                     {"centred_squares", m.config.centred_squares},
                     {"square_step_cm", m.config.square_step_cm},
-                    {"steps", m.steps}}
-                   .dump();
+                    {"steps", m.steps}};
+  if (m.config.number_values) meta["number_values"] = true;  // (absent: files of the first recipe stay byte-identical)
+  if (m.square_sampling != SquareSampling::kBalanced) {
+    meta["square_sampling"] = SquareSamplingName(m.square_sampling);
+    meta["square_word_dropout"] = m.square_word_dropout;
+  }
+  f.metadata = meta.dump();
   f.words = m.vocabulary.words();
   auto p = m.params;
-  for (const auto& t : p.List()) f.tensors.push_back({t.name, *t.tensor});
+  for (const auto& t : p.List())
+    if (t.tensor->size() > 0) f.tensors.push_back({t.name, *t.tensor});  // (a model without number values has none)
   WriteTensorFile(path, f);
 }
 
@@ -688,7 +823,16 @@ GroundingModel GroundingModelFromFile(const TensorFile& f, const std::filesystem
     m.config.square_step_cm = meta.value("square_step_cm", 1);
     if (m.config.square_step_cm < 1 || 40 % m.config.square_step_cm != 0) throw std::runtime_error("square_step_cm");
     m.steps = meta.at("steps").get<int64_t>();
+    const std::string sampling = meta.value("square_sampling", std::string("balanced"));
+    if (sampling != "balanced" && sampling != "symmetric") throw std::runtime_error("square_sampling '" + sampling + "'");
+    m.square_sampling = sampling == "balanced" ? SquareSampling::kBalanced : SquareSampling::kSymmetric;
+    m.square_word_dropout = meta.value("square_word_dropout", 0.0);
+    if (!(m.square_word_dropout >= 0 && m.square_word_dropout < 1)) throw std::runtime_error("square_word_dropout out of range");
     m.vocabulary = Vocabulary::FromWords(f.words);
+    m.config.number_values = meta.value("number_values", false);
+    if (m.config.number_values && !m.config.centred_squares) throw std::runtime_error("number_values without squares");
+    if (static_cast<int>(f.words.size()) != m.config.vocab) throw std::runtime_error("vocab != the words listed");
+    if (m.config.number_values) m.config.word_value = NumberWordValues(m.vocabulary);
   } catch (const std::exception& e) {
     throw std::runtime_error(path.string() + ": bad metadata: " + e.what());
   }

@@ -4,12 +4,15 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <filesystem>
+#include <unistd.h>
 
 #include <set>
 
 #include "../data_dir.h"
 #include "blocks/learn/advice_model.h"
 #include "blocks/learn/grounding.h"
+#include "blocks/learn/model_io.h"
 #include "blocks/learn/train.h"
 #include "gradcheck.h"
 
@@ -70,12 +73,20 @@ GroundingBatch<double> TinyGroundingBatch(Rng* rng) {
   return b;
 }
 
-class GroundingGrad : public ::testing::TestWithParam<std::tuple<GroundingKind, bool>> {};
+// (kind, random upstream gradient, number values)
+class GroundingGrad : public ::testing::TestWithParam<std::tuple<GroundingKind, bool, bool>> {};
 
 TEST_P(GroundingGrad, MatchesFiniteDifferences) {
-  const GroundingConfig c = TinyGrounding(std::get<0>(GetParam()));
+  GroundingConfig c = TinyGrounding(std::get<0>(GetParam()));
   const bool random_upstream = std::get<1>(GetParam());
-  Rng rng(3);
+  if (std::get<2>(GetParam())) {
+    c.centred_squares = c.number_values = true;
+    c.word_value.assign(static_cast<size_t>(c.vocab), 0.0);
+    c.word_value[2] = 0.575;  // "23"
+    c.word_value[4] = -1.0;   // "-40"
+    c.word_value[5] = 0.025;  // "1"
+  }
+  Rng rng(c.number_values ? 4 : c.kind == GroundingKind::kCorrective ? 5 : 3);  // (a draw whose sentence features are not all rectified away)
   GroundingParams<double> p, g;
   p.Init(c, &rng);
   g.Resize(c);
@@ -84,6 +95,11 @@ TEST_P(GroundingGrad, MatchesFiniteDifferences) {
   GroundingForward(c, p, b, &cache);
   const MatD up = RandomMat(c.outputs(), 5, &rng);
   GroundingBackward(c, p, b, cache, &g, random_upstream ? &up : nullptr);
+  // The sentence path is checked only where gradient reaches it.
+  ASSERT_GT(g.embedding.table.norm(), 1e-4);
+  if (c.number_values) {
+    ASSERT_GT(g.number.norm(), 1e-4);
+  }
   ExpectGradientsMatch(p.List(), g.List(), [&] {
     GroundingCache<double> cc;
     const double loss = GroundingForward(c, p, b, &cc);
@@ -91,8 +107,12 @@ TEST_P(GroundingGrad, MatchesFiniteDifferences) {
   });
 }
 INSTANTIATE_TEST_SUITE_P(BothKinds, GroundingGrad,
-                         ::testing::Combine(::testing::Values(GroundingKind::kRestrictive, GroundingKind::kCorrective),
-                                            ::testing::Bool()));
+                         ::testing::Values(std::make_tuple(GroundingKind::kRestrictive, false, false),
+                                           std::make_tuple(GroundingKind::kRestrictive, true, false),
+                                           std::make_tuple(GroundingKind::kCorrective, false, false),
+                                           std::make_tuple(GroundingKind::kCorrective, true, false),
+                                           std::make_tuple(GroundingKind::kRestrictive, false, true),  // numbers are a square's
+                                           std::make_tuple(GroundingKind::kRestrictive, true, true)));
 
 // A briefly trained restrictive model, shared by the tests below (a few seconds).
 const GroundingModel& SmallGrounding() {
@@ -125,6 +145,67 @@ TEST(Grounding, ASentenceIsReadOnceAndAPointsValueDoesNotDependOnTheOthers) {
   const auto cells = RegionCells(a, 16);
   EXPECT_GT(cells.size(), 40u);
   for (const auto& c : cells) EXPECT_GT(c.x_max + c.z_max, 0.0);
+}
+
+TEST(Grounding, AKeptReadingIsTheFreshReadingAndTheCacheIsBounded) {
+  const auto& m = SmallGrounding();
+  const GroundedAdviceCache kept(m);
+  const std::string text = "The target is in the upper right.";
+  const auto a = kept.Read(text);
+  EXPECT_EQ(kept.Read(text).get(), a.get()) << "read once";
+  const GroundedAdvice fresh(m, text);
+  EXPECT_EQ(a->features(), fresh.features());
+  const std::vector<Eigen::Vector3d> pts = {{0.31, 0.0762, 0.42}, {-0.5, 0.2286, 0.1}};
+  EXPECT_EQ(a->InsideProbability(pts), fresh.InsideProbability(pts));
+  EXPECT_NE(kept.Read("In the lower left.")->InsideProbability(pts), a->InsideProbability(pts)) << "keyed by text";
+  EXPECT_FALSE(kept.Read("florp")->understood()) << "what is not understood is kept as it is read";
+  for (size_t i = 0; i < GroundedAdviceCache::kMaxReadings + 10; ++i) kept.Read("Left " + std::to_string(i) + ".");
+  EXPECT_LE(kept.size(), GroundedAdviceCache::kMaxReadings);
+  EXPECT_NE(kept.Read(text).get(), a.get()) << "emptied once full, then read again";
+  EXPECT_EQ(kept.Read(text)->InsideProbability(pts), fresh.InsideProbability(pts));
+}
+
+// The squares' second recipe (symmetric drawing, word dropout) is recorded in the file; a file of
+// the first recipe has no such entry, and nonsense is refused by name.
+TEST(Grounding, HowTheSquaresWereDrawnIsRecordedAndChecked) {
+  GroundingTrainConfig tc;
+  tc.steps = 20;
+  tc.square_sampling = SquareSampling::kSymmetric;
+  EXPECT_THROW(TrainGrounding(GroundingKind::kRestrictive, tc, nullptr), std::invalid_argument) << "no squares in the language";
+  tc.centred_squares = true;
+  tc.square_word_dropout = 1.0;
+  EXPECT_THROW(TrainGrounding(GroundingKind::kRestrictive, tc, nullptr), std::invalid_argument);
+  tc.square_word_dropout = 0.2;
+  tc.square_sampling = SquareSampling::kBalanced;
+  EXPECT_THROW(TrainGrounding(GroundingKind::kRestrictive, tc, nullptr), std::invalid_argument) << "dropout is the second recipe's";
+  tc.square_sampling = SquareSampling::kSymmetric;
+  const GroundingModel m = TrainGrounding(GroundingKind::kRestrictive, tc, nullptr);
+  const auto dir = std::filesystem::temp_directory_path() / ("blocks_squares_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  SaveGroundingModel(dir / "a.blkm", m);
+  const GroundingModel back = LoadGroundingModel(dir / "a.blkm");
+  EXPECT_EQ(back.square_sampling, SquareSampling::kSymmetric);
+  EXPECT_EQ(back.square_word_dropout, 0.2);
+  EXPECT_EQ(GroundingFingerprint(back), GroundingFingerprint(m));
+  SaveGroundingModel(dir / "b.blkm", SmallGrounding());
+  EXPECT_EQ(ReadTensorFile(dir / "b.blkm").metadata.find("square_sampling"), std::string::npos);
+  EXPECT_EQ(LoadGroundingModel(dir / "b.blkm").square_sampling, SquareSampling::kBalanced);
+  for (const std::string& bad : {std::string("\"square_sampling\":\"sideways\""), std::string("\"square_word_dropout\":7")}) {
+    TensorFile f = ReadTensorFile(dir / "a.blkm");
+    const std::string key = bad.substr(0, bad.find(':'));
+    const auto at = f.metadata.find(key);
+    ASSERT_NE(at, std::string::npos) << f.metadata;
+    f.metadata.replace(at, f.metadata.find_first_of(",}", at) - at, bad);
+    WriteTensorFile(dir / "c.blkm", f);
+    try {
+      LoadGroundingModel(dir / "c.blkm");
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("c.blkm"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(key.substr(1, key.size() - 2)), std::string::npos) << e.what();
+    }
+  }
+  std::filesystem::remove_all(dir);
 }
 
 TEST(Grounding, UngroundableAdviceIsReportedNotUsed) {

@@ -357,6 +357,27 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   r = Blocks("table --out " + out.string() + " --no-train" + smoke + " --threads 2");
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_EQ(nlohmann::json::parse(std::ifstream(out / "table1.json")), t1);
+  // A grounding model of another recipe is not reused, nor a pair trained on another grounding
+  // model: each is refused by name, and nothing is written.
+  const fs::path squares = out / "models" / "squares" / "restrictive.blkm";
+  const blocks::learn::TensorFile kept = blocks::learn::ReadTensorFile(squares);
+  blocks::learn::TensorFile other = kept;
+  const auto at = other.metadata.find("\"square_word_dropout\":");
+  ASSERT_NE(at, std::string::npos) << other.metadata;
+  other.metadata.replace(at, other.metadata.find_first_of(",}", at) - at, "\"square_word_dropout\":0.1");
+  blocks::learn::WriteTensorFile(squares, other);
+  fs::remove(out / "tables_rows.md");
+  r = Blocks("table --out " + out.string() + " --rows M9 --no-train" + smoke);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("squares/restrictive.blkm: trained by another recipe"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("word dropout 0.1"), std::string::npos) << r.output;
+  other = kept;
+  other.tensors.back().value(0, 0) += 0.5f;  // the same recipe, other weights
+  blocks::learn::WriteTensorFile(squares, other);
+  r = Blocks("table --out " + out.string() + " --rows M9 --no-train" + smoke);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("m9-seed1: trained with another grounding model"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out / "tables_rows.md"));
   fs::remove_all(out);
 }
 

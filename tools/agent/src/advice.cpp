@@ -32,6 +32,17 @@ AdviceKind KindOfText(const std::string& text) {
   return learn::IsCorrectiveAdvice(text) ? AdviceKind::kCorrective : AdviceKind::kRestrictive;
 }
 
+namespace {
+std::shared_ptr<const learn::GroundedAdvice> Read(const learn::GroundingModel& model, const learn::GroundedAdviceCache* kept,
+                                                  const std::string& text) {
+  if (kept != nullptr) {
+    BLOCKS_CHECK(&kept->model() == &model, "a reading cache of another grounding model");
+    return kept->Read(text);
+  }
+  return std::make_shared<const learn::GroundedAdvice>(model, text);
+}
+}  // namespace
+
 Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity about) {
   Advice a;
   a.about = about;
@@ -40,7 +51,7 @@ Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity
     if (model.setup == nullptr || model.setup->protocol() == learn::AdviceProtocol::kM6)
       throw std::invalid_argument(quoted + ": these models take no advice (train advice --protocol M5)");
     if (model.restrictive != nullptr) {
-      auto g = std::make_shared<learn::GroundedAdvice>(*model.restrictive, text.text);
+      auto g = Read(*model.restrictive, model.restrictive_readings, text.text);
       // Typed advice the model does not understand is refused; a generated sentence is what it
       // is (the network reads it all the same; a weak grounding model then cannot follow it).
       if (!g->understood() && text.origin == AdviceOrigin::kTyped)
@@ -53,7 +64,7 @@ Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity
     if (model.corrective == nullptr)
       throw std::invalid_argument(quoted + ": corrective advice needs a corrective grounding model (blocks train "
                                   "grounding --kind corrective, then --corrective FILE or DIR/corrective.blkm)");
-    auto g = std::make_shared<learn::GroundedAdvice>(*model.corrective, text.text);
+    auto g = Read(*model.corrective, model.corrective_readings, text.text);
     if (!g->understood() && text.origin == AdviceOrigin::kTyped)
       throw std::invalid_argument(quoted + " not understood: " + g->reason());
     a.grounded = std::move(g);

@@ -63,6 +63,8 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
         throw std::runtime_error(regions.RegionClassifier(q).string() + ": a classifier of the " + learn::QuantityName(r->predicts));
       m.regions_[static_cast<int>(q)] = std::move(r);
     }
+  if (m.restrictive_) m.restrictive_readings_ = std::make_unique<learn::GroundedAdviceCache>(*m.restrictive_);
+  if (m.corrective_) m.corrective_readings_ = std::make_unique<learn::GroundedAdviceCache>(*m.corrective_);
   m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.source_, options.threads);
   m.target_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.target_, options.threads, m.source_predictor_.get());
   if (!options.advisor_dir.empty()) {
@@ -108,6 +110,8 @@ CoordinateModel ModelSet::Coordinate(Quantity q) const {
   c.setup = setup_.get();
   c.restrictive = restrictive_.get();
   c.corrective = corrective_.get();
+  c.restrictive_readings = restrictive_readings_.get();
+  c.corrective_readings = corrective_readings_.get();
   c.regions = regions_[static_cast<int>(q)].get();
   c.advisor = advisor(q);
   return c;

@@ -9,7 +9,10 @@
 
 #include <filesystem>
 #include <functional>
+#include <memory>
+#include <mutex>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "blocks/learn/advice.h"
@@ -19,6 +22,8 @@
 namespace blocks::learn {
 
 enum class GroundingKind { kRestrictive, kCorrective };
+enum class SquareSampling { kBalanced, kSymmetric };
+const char* SquareSamplingName(SquareSampling s);
 const char* GroundingKindName(GroundingKind k);
 
 struct GroundingConfig {
@@ -32,12 +37,19 @@ struct GroundingConfig {
   // (CentredSentence, M9), half of the training sentences.
   bool centred_squares = false;
   int square_step_cm = 1;  // the squares' centres lie on this grid (cm)
+  // Number words (a square's centre, "-23" one word) also enter as their value: the LSTM reads
+  // embedding(word) + word_value(word) * number, so every number shares one learned direction
+  // and a centre is a quantity, not 81 unrelated words. word_value (V): the number / 40, 0 for
+  // other words; derived from the vocabulary (NumberWordValues), not stored.
+  bool number_values = false;
+  std::vector<double> word_value;
   int outputs() const { return kind == GroundingKind::kRestrictive ? 2 : 3; }
 };
 
 template <typename T>
 struct GroundingParams {
   EmbeddingParams<T> embedding;  // (E, V)
+  Mat<T> number;                 // (E, 1) with number_values, else empty
   LstmParams<T> lstm;            // (4H, E), (4H, H), (4H, 1)
   LinearParams<T> sentence;      // (F, H)
   LinearParams<T> axis_x;        // (F, 1)
@@ -86,14 +98,25 @@ void GroundingBackward(const GroundingConfig& c, const GroundingParams<T>& p, co
 
 // The frozen part used by the end-to-end advice model: (F, S) advice features of sentences.
 template <typename T>
-void GroundingFeatures(const GroundingParams<T>& p, const std::vector<std::vector<int>>& tokens,
+void GroundingFeatures(const GroundingConfig& c, const GroundingParams<T>& p, const std::vector<std::vector<int>>& tokens,
                        GroundingCache<T>* cache);
+
+// A grounding model's words of an advice text: TokenizeAdvice's, and with number_values a minus
+// sign joined to the number after it ("-", "23" -> "-23").
+std::vector<std::string> GroundingTokens(const GroundingConfig& c, const std::string& text);
+// Whether a word is a number ("23", "-23").
+bool IsNumberWord(const std::string& w);
+// word_value of a vocabulary (see GroundingConfig::number_values).
+std::vector<double> NumberWordValues(const Vocabulary& v);
 
 struct GroundingModel {
   GroundingConfig config;
   Vocabulary vocabulary;
   GroundingParams<float> params;
   int64_t steps = 0;
+  // How its squares were trained (recorded in the file: a recipe can tell its own model).
+  SquareSampling square_sampling = SquareSampling::kBalanced;
+  double square_word_dropout = 0;
 };
 
 struct GroundingTrainConfig {
@@ -107,6 +130,14 @@ struct GroundingTrainConfig {
   double final_lr_fraction = 1.0;  // learning rate decays linearly to this fraction of the start
   bool centred_squares = false;    // see GroundingConfig
   int square_step_cm = 1;
+  bool number_values = false;      // see GroundingConfig (with centred_squares)
+  // How the squares' training examples are drawn (kBalanced: as the named regions', the first
+  // recipe). kSymmetric: uniform points at the evaluation's prior plus points within a band of a
+  // border drawn equally on both sides of it, and the filler words of a square's sentence (all but
+  // the numbers, the minus sign, "x" and "z") replaced by <unk> with probability
+  // `square_word_dropout`, one more <unk> inserted with that probability.
+  SquareSampling square_sampling = SquareSampling::kBalanced;
+  double square_word_dropout = 0;
 };
 
 struct GroundingEval {
@@ -115,7 +146,8 @@ struct GroundingEval {
 };
 
 // Vocabulary of the training templates (test paraphrases may hold words outside it: <unk>).
-Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares = false, int square_step_cm = 1);
+Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares = false, int square_step_cm = 1,
+                               bool number_values = false);
 
 // progress(step, loss, accuracy on fresh train-template examples) every `report_every` steps.
 GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc,
@@ -166,6 +198,27 @@ class GroundedAdvice {
   Eigen::VectorXf features_;
   bool disjunction_ = false;
   std::vector<GroundedAdvice> parts_;  // the clauses of a disjunction (empty when not understood)
+};
+
+// The readings of one grounding model's sentences, kept: a sentence read again (the same
+// generated advice for many moves, a table's rows) shares its first reading, which is what a
+// fresh reading would be. Thread-safe. At most kMaxReadings are kept; past that the cache is
+// emptied and refills (an interactive session cannot grow it without bound).
+class GroundedAdviceCache {
+ public:
+  static constexpr size_t kMaxReadings = 4096;
+  explicit GroundedAdviceCache(const GroundingModel& model) : model_(&model) {}
+  const GroundingModel& model() const { return *model_; }
+  std::shared_ptr<const GroundedAdvice> Read(const std::string& text) const;
+  size_t size() const {
+    const std::lock_guard<std::mutex> lock(mu_);
+    return readings_.size();
+  }
+
+ private:
+  const GroundingModel* model_;
+  mutable std::mutex mu_;
+  mutable std::unordered_map<std::string, std::shared_ptr<const GroundedAdvice>> readings_;
 };
 
 // Grounding of one free-text advice for one point (GroundedAdvice, for `blocks ground` and tests).

@@ -21,6 +21,9 @@ struct CoordinateModel {
   const learn::AdviceSetup* setup = nullptr;            // how the network takes advice; null: it takes none
   const learn::GroundingModel* restrictive = nullptr;   // reads restrictive advice (following, placement, images)
   const learn::GroundingModel* corrective = nullptr;    // reads corrective advice ("move it down")
+  // The two grounding models' kept readings (null: every sentence is read afresh).
+  const learn::GroundedAdviceCache* restrictive_readings = nullptr;
+  const learn::GroundedAdviceCache* corrective_readings = nullptr;
   const learn::RegionClassifierModel* regions = nullptr;  // self-generates restrictive advice (M7, M8)
   // A no-person model of this coordinate (auto) that self-generates M7-M9's advice in the region
   // classifier's place: its quadrant mass ranks the quadrants (M7, M8), its prediction centres the
@@ -64,6 +67,7 @@ class ModelSet {
   std::filesystem::path dir_;
   std::unique_ptr<learn::BaselineModel> source_, target_;
   std::unique_ptr<learn::GroundingModel> restrictive_, corrective_;
+  std::unique_ptr<learn::GroundedAdviceCache> restrictive_readings_, corrective_readings_;
   std::unique_ptr<learn::AdviceSetup> setup_;
   std::unique_ptr<learn::RegionClassifierModel> regions_[2];
   std::unique_ptr<learn::BaselinePredictor> source_predictor_, target_predictor_;
