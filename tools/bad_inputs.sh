@@ -102,3 +102,5 @@ row "train auto, a number for a true-or-false option" "$B" train auto --flip 2 -
 row "train baseline --epochs 0" "$B" train baseline --epochs 0 --out "$W/x" --data "$D"
 row "an advisor that takes advice (an M5 pair)" "$B" eval --models "$W/m5" --protocol M7 --advisor "$W/m5" --split dev --data "$D"
 row "an advisor folder that does not exist" "$B" simulate --models "$W/m5" --protocol M8 --advisor "$W/nowhere" --split dev --out "$W/s6" --data "$D"
+row "train grounding, square sampling without squares" "$B" train grounding --kind restrictive --square-sampling symmetric --steps 10 --out "$W/x"
+row "train grounding, square word dropout out of range" "$B" train grounding --kind restrictive --centred-squares --square-sampling symmetric --square-word-dropout 1.5 --steps 10 --out "$W/x"

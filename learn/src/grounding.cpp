@@ -382,10 +382,11 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   if (!(tc.square_word_dropout >= 0 && tc.square_word_dropout < 1))
     throw std::invalid_argument("square word dropout " + std::to_string(tc.square_word_dropout) + " (in [0, 1))");
   if (!tc.centred_squares && (tc.square_sampling != SquareSampling::kBalanced || tc.square_word_dropout > 0))
-    throw std::invalid_argument("square sampling and word dropout need a language with input-specific squares");
+    throw std::invalid_argument(std::string("square sampling ") + SquareSamplingName(tc.square_sampling) + " and word dropout " +
+                                std::to_string(tc.square_word_dropout) + " need a language with input-specific squares (centred squares)");
   if (tc.square_sampling == SquareSampling::kBalanced && tc.square_word_dropout > 0)
-    throw std::invalid_argument("square word dropout goes with symmetric square sampling");
-  if (tc.number_values && !tc.centred_squares) throw std::invalid_argument("number values need a language with input-specific squares");
+    throw std::invalid_argument("square word dropout " + std::to_string(tc.square_word_dropout) + " goes with symmetric square sampling");
+  if (tc.number_values && !tc.centred_squares) throw std::invalid_argument("number values need a language with input-specific squares (centred squares)");
   m.config.centred_squares = tc.centred_squares;
   m.config.square_step_cm = tc.square_step_cm;
   m.config.number_values = tc.number_values;
