@@ -153,19 +153,25 @@ class Table {
   }
 
   // A cached grounding model must be this recipe's: a model of an earlier recipe (the squares'
-  // balanced drawing) is not silently reused, nor are the pairs trained on it (Pair).
-  static void CheckGroundingRecipe(const fs::path& file, learn::GroundingKind kind, const learn::GroundingTrainConfig& c) {
+  // balanced drawing) is not silently reused, nor are the pairs trained on it (Pair, which reads
+  // the fingerprint recorded here).
+  void CheckGroundingRecipe(const fs::path& file, learn::GroundingKind kind, const learn::GroundingTrainConfig& c) {
     const learn::GroundingModel m = learn::LoadGroundingModel(file);
-    std::ostringstream have, want;
-    have << learn::GroundingKindName(m.config.kind) << ", " << m.steps << " steps, coordinate scale " << m.config.coordinate_scale
-         << ", squares " << m.config.centred_squares << " (" << learn::SquareSamplingName(m.square_sampling) << ", word dropout "
-         << m.square_word_dropout << ", number values " << m.config.number_values << ")";
-    want << learn::GroundingKindName(kind) << ", " << c.steps << " steps, coordinate scale " << c.coordinate_scale << ", squares "
-         << c.centred_squares << " (" << learn::SquareSamplingName(c.square_sampling) << ", word dropout " << c.square_word_dropout
-         << ", number values " << c.number_values << ")";
-    if (have.str() != want.str())
-      throw std::runtime_error(file.string() + ": trained by another recipe (" + have.str() + "; this table's: " + want.str() +
+    auto describe = [](learn::GroundingKind k, int64_t steps, double scale, bool squares, learn::SquareSampling sampling,
+                       double dropout, bool numbers) {
+      std::ostringstream os;
+      os << learn::GroundingKindName(k) << ", " << steps << " steps, coordinate scale " << scale << ", squares " << squares << " ("
+         << learn::SquareSamplingName(sampling) << ", word dropout " << dropout << ", number values " << numbers << ")";
+      return os.str();
+    };
+    const std::string have = describe(m.config.kind, m.steps, m.config.coordinate_scale, m.config.centred_squares,
+                                      m.square_sampling, m.square_word_dropout, m.config.number_values);
+    const std::string want = describe(kind, c.steps, c.coordinate_scale, c.centred_squares, c.square_sampling,
+                                      c.square_word_dropout, c.number_values);
+    if (have != want)
+      throw std::runtime_error(file.string() + ": trained by another recipe (" + have + "; this table's: " + want +
                                "); move it away, with the folders of the models that read it, to retrain them");
+    grounding_fingerprints_[file] = learn::GroundingFingerprint(m);
   }
 
   void Pair(const std::string& family, int seed, PairRecipe r) {

@@ -335,7 +335,7 @@ std::vector<std::string> GroundingTokens(const GroundingConfig& c, const std::st
   if (!c.number_values) return t;
   std::vector<std::string> out;
   for (size_t i = 0; i < t.size(); ++i) {
-    if (t[i] == "-" && i + 1 < t.size() && IsNumberWord(t[i + 1]) && t[i + 1][0] != '-') {
+    if (t[i] == "-" && i + 1 < t.size() && IsNumberWord(t[i + 1])) {  // (a token never starts with '-')
       out.push_back("-" + t[i + 1]);
       ++i;
     } else {
@@ -710,16 +710,12 @@ FollowResult FollowRestrictiveAdvice(const GroundedAdvice& advice, const Eigen::
   r.reason = advice.reason();
   r.point = point;
   if (!r.understood) return r;
-  {
-    // The point itself first: accepted, it needs no grid (a point's value does not depend on the
-    // others asked with it).
-    std::vector<Eigen::Vector3d> probes;
-    AppendMarginProbes(on_board, margin, &probes);
-    if (AcceptedProbes(advice.InsideProbability(probes), 0)) {
-      r.moved = on_board != point;
-      r.point = on_board;
-      return r;
-    }
+  // The point itself first: accepted, it needs no grid (a point's value does not depend on the
+  // others asked with it).
+  if (CheckInsideWithMargin(advice, {on_board}, margin).accepted[0]) {
+    r.moved = on_board != point;
+    r.point = on_board;
+    return r;
   }
   std::vector<Eigen::Vector3d> pts;
   pts.reserve(static_cast<size_t>(n * n));
