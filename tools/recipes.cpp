@@ -39,48 +39,53 @@ void ApplyAutoRecipe(learn::TrainConfig* c) {
   c->flip = true;
 }
 
-learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
-  learn::TrainConfig config = r.config;
-  std::unique_ptr<learn::GroundingModel> grounding;
-  std::unique_ptr<learn::AdviceSetup> advice;
-  learn::BaselineModel init[2];
-  const learn::ModelDir layout(out);
+std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& r) {
+  auto p = std::make_unique<PreparedPair>();
+  learn::TrainConfig& config = p->config;
+  config = r.config;
   if (r.protocol != learn::AdviceProtocol::kNone) {
-    MakeOutputDirectory(out);
     if (r.protocol == learn::AdviceProtocol::kM5 || r.protocol == learn::AdviceProtocol::kM6) {
       const auto kind = r.protocol == learn::AdviceProtocol::kM5 ? learn::GroundingKind::kRestrictive : learn::GroundingKind::kCorrective;
       const char* name = learn::AdviceProtocolName(r.protocol);
       if (r.grounding.empty())
         throw std::invalid_argument(std::string(name) + " needs --grounding FILE (a " + learn::GroundingKindName(kind) + " grounding model)");
-      grounding = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(r.grounding));
-      if (grounding->config.kind != kind)
-        throw std::invalid_argument(r.grounding.string() + ": a " + learn::GroundingKindName(grounding->config.kind) +
+      p->grounding = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(r.grounding));
+      if (p->grounding->config.kind != kind)
+        throw std::invalid_argument(r.grounding.string() + ": a " + learn::GroundingKindName(p->grounding->config.kind) +
                                     " grounding model; " + name + " needs a " + learn::GroundingKindName(kind) + " one");
-      // The frozen grounding model travels with the end-to-end model.
-      learn::SaveGroundingModel(layout.Grounding(kind), *grounding);
     }
     if (r.protocol == learn::AdviceProtocol::kM6) {
       // The paper's first iteration is a trained M2 pair; the second continues it with advice.
       if (r.init_dir.empty()) throw std::invalid_argument("M6 needs --init DIR (a trained M2 pair to continue)");
       for (const auto q : learn::kQuantities) {
-        init[static_cast<int>(q)] = learn::LoadBaselineModel(learn::ModelDir(r.init_dir).Model(q));
-        if (init[static_cast<int>(q)].advice != learn::AdviceProtocol::kNone)
+        learn::BaselineModel& init = p->init[static_cast<int>(q)];
+        init = learn::LoadBaselineModel(learn::ModelDir(r.init_dir).Model(q));
+        if (init.advice != learn::AdviceProtocol::kNone)
           throw std::invalid_argument(r.init_dir.string() + ": --init takes a model pair trained without advice (M2)");
-        config.init[static_cast<int>(q)] = &init[static_cast<int>(q)];
+        config.init[static_cast<int>(q)] = &init;
       }
-      config.model = init[0].config;
+      config.model = p->init[0].config;
     } else if (!r.init_dir.empty()) {
       throw std::invalid_argument("--init continues a trained pair with corrective advice (--protocol M6)");
     }
-    if (config.centred_squares && (r.protocol != learn::AdviceProtocol::kM5 || !grounding->config.centred_squares))
+    if (config.centred_squares && (r.protocol != learn::AdviceProtocol::kM5 || !p->grounding->config.centred_squares))
       throw std::invalid_argument("--centred-squares trains an M5 model with a grounding model whose language has the "
                                   "squares (train grounding --centred-squares)");
-    advice = std::make_unique<learn::AdviceSetup>(r.protocol, grounding.get());
-    config.advice = advice.get();
+    p->advice = std::make_unique<learn::AdviceSetup>(r.protocol, p->grounding.get());
+    config.advice = p->advice.get();
     config.dev_error = agent::DevSelection(
-        *advice, config.centred_squares ? agent::Protocol::kInputSpecific : agent::DefaultProtocol(r.protocol), config.seed,
+        *p->advice, config.centred_squares ? agent::Protocol::kInputSpecific : agent::DefaultProtocol(r.protocol), config.seed,
         config.select_with_follow, config.follow_margin);
   }
+  return p;
+}
+
+learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
+  const std::unique_ptr<PreparedPair> p = PreparePair(r);
+  const learn::TrainConfig& config = p->config;
+  if (r.protocol != learn::AdviceProtocol::kNone) MakeOutputDirectory(out);
+  // The frozen grounding model travels with the end-to-end model.
+  if (p->grounding) learn::SaveGroundingModel(learn::ModelDir(out).Grounding(p->grounding->config.kind), *p->grounding);
   std::printf("training %s (source and target models): %zu train / %zu dev instructions, %d epochs, seed %llu, "
               "%d thread(s) -> %s\n",
               config.name.c_str(), data.train.examples.size(), data.dev.examples.size(), config.epochs,
@@ -89,11 +94,16 @@ learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::
   return learn::TrainBaseline(config, data.train, data.dev, out, PrintEpoch);
 }
 
+bool FinishedPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
+  return learn::FinishedRun(PreparePair(r)->config, data.train, out);
+}
+
 learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
-                                         const fs::path& file) {
+                                         const fs::path& file, const std::atomic<bool>* cancel) {
   if (file.has_parent_path()) MakeOutputDirectory(file.parent_path());
   const auto t0 = std::chrono::steady_clock::now();
   const learn::GroundingModel m = learn::TrainGrounding(kind, config, [&](int64_t step, double loss, double acc) {
+    if (cancel != nullptr && cancel->load()) throw std::runtime_error(file.string() + ": training cancelled (nothing written)");
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("[%s] step %6lld/%d  loss %.5f  train-batch accuracy %.4f  ETA %s\n", learn::GroundingKindName(kind),
                 static_cast<long long>(step), config.steps, loss, acc,

@@ -3,9 +3,12 @@
 // its checkpoints.
 #pragma once
 
+#include <atomic>
 #include <filesystem>
+#include <memory>
 #include <string>
 
+#include "blocks/learn/advice_model.h"
 #include "blocks/learn/data.h"
 #include "blocks/learn/grounding.h"
 #include "blocks/learn/region_classifier.h"
@@ -37,9 +40,24 @@ struct PairRecipe {
 };
 learn::TrainResult TrainPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out);
 
+// What a pair trains from: the recipe's configuration with its frozen grounding model, advice
+// setup and M6's first iteration loaded (owned here; `config` points into it, so it does not move).
+struct PreparedPair {
+  learn::TrainConfig config;
+  std::unique_ptr<learn::GroundingModel> grounding;
+  std::unique_ptr<learn::AdviceSetup> advice;
+  learn::BaselineModel init[2];  // by learn::Quantity (M6)
+};
+std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& recipe);
+
+// Whether `out` holds a finished run of this very recipe (its checkpoints' identity: every option,
+// the seed, the grounding model's and M6's first iteration's fingerprints, every epoch done).
+bool FinishedPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out);
+
 // A grounding model written to `file` (atomically; grounding training has no checkpoints, an
-// interrupted run starts again). Prints progress every 500 steps.
+// interrupted run starts again). Prints progress every 500 steps, where a raised `cancel` stops
+// it with an exception.
 learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
-                                         const std::filesystem::path& file);
+                                         const std::filesystem::path& file, const std::atomic<bool>* cancel = nullptr);
 
 }  // namespace blocks::tools

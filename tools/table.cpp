@@ -8,6 +8,8 @@
 #include <tuple>
 #include <cmath>
 #include <cstdio>
+#include <exception>
+#include <utility>
 #include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -57,6 +59,38 @@ MeanSd Stat(const std::vector<double>& v) {
   }
   return s;
 }
+
+// A job on its own thread. Join waits and rethrows its exception; an owner that unwinds first
+// raises `cancel` (the job stops at its next progress report) and waits, so no thread outlives it.
+class BackgroundJob {
+ public:
+  BackgroundJob(std::function<void()> job, std::atomic<bool>* cancel) : cancel_(cancel) {
+    if (!job) return;
+    thread_ = std::thread([this, job = std::move(job)] {
+      try {
+        job();
+      } catch (...) {
+        error_ = std::current_exception();
+      }
+    });
+  }
+  BackgroundJob(const BackgroundJob&) = delete;
+  BackgroundJob& operator=(const BackgroundJob&) = delete;
+  ~BackgroundJob() {
+    if (!thread_.joinable()) return;
+    cancel_->store(true);
+    thread_.join();
+  }
+  void Join() {
+    if (thread_.joinable()) thread_.join();
+    if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
+  }
+
+ private:
+  std::atomic<bool>* cancel_;
+  std::exception_ptr error_;
+  std::thread thread_;
+};
 
 // One row of Table 1: a model family, the protocol it is evaluated with, and whether the agent
 // follows its advice.
@@ -191,18 +225,19 @@ class Table {
                                    "); move it away to retrain it");
       }
     }
-    if (trained && r.protocol == learn::AdviceProtocol::kNone) {
-      // With its checkpoints there, a cached pair must be a finished run of this very recipe (every
-      // option and the seed, as the trainer's identity has them, and every epoch done); without
-      // them (models copied in), the configuration check below is what there is.
-      const learn::ModelDir layout(dir);
-      if (fs::exists(layout.Checkpoint(learn::Quantity::kSource)) || fs::exists(layout.Checkpoint(learn::Quantity::kTarget))) {
-        try {
-          trained = learn::FinishedRun(r.config, data_.train, dir);  // false: epochs remain, resumed below
-        } catch (const std::runtime_error& e) {
-          throw std::runtime_error(dir.string() + ": trained with another recipe; move it away to retrain it. " + e.what());
-        }
+    // With its checkpoints there, a cached pair must be a finished run of this very recipe (every
+    // option and the seed, as the trainer's identity has them, M6's first iteration the M2 pair
+    // there now, and every epoch done); without them (models copied in), the checks around are
+    // what there is.
+    const learn::ModelDir layout(dir);
+    if (trained && (fs::exists(layout.Checkpoint(learn::Quantity::kSource)) || fs::exists(layout.Checkpoint(learn::Quantity::kTarget)))) {
+      try {
+        trained = FinishedPair(r, data_, dir);  // false: epochs remain, resumed below
+      } catch (const std::runtime_error& e) {
+        throw std::runtime_error(dir.string() + ": trained with another recipe; move it away to retrain it. " + e.what());
       }
+    }
+    if (trained && r.protocol == learn::AdviceProtocol::kNone) {
       // A pair trained by another recipe (an earlier version's masked M2) is not silently reused.
       for (const auto q : learn::kQuantities) {
         const learn::BaselineConfig have = learn::LoadBaselineModel(learn::ModelDir(dir).Model(q)).config;
@@ -242,17 +277,22 @@ class Table {
         {"corrective grounding", learn::GroundingKind::kCorrective, cg, GroundingFile(learn::GroundingKind::kCorrective)}};
     // Which families read each grounding model (through their recipe's file).
     const std::vector<std::vector<std::string>> readers = {{"m5", "m5board"}, {"m9", "m9board"}, {"m6"}};
+    // The squares' model is the longest single job and only M9 reads it: with two threads or more it
+    // trains beside the other pairs (the cores stay busy either way; results do not depend on it).
     std::vector<std::function<void()>> jobs;
+    std::function<void()> squares_job;
     for (size_t g = 0; g < groundings.size(); ++g) {
       const auto& [what, kind, config, file] = groundings[g];
       if (std::none_of(readers[g].begin(), readers[g].end(), [&](const std::string& f) { return Needs(f); })) continue;
       const bool cached = fs::exists(file);
       if (cached) CheckGroundingRecipe(file, kind, config);
       Step(what, cached, [&, kind = kind, config = config, file = file] {
-        jobs.push_back([kind, config, file] { TrainGroundingFile(kind, config, file); });
+        std::function<void()> job = [this, kind, config, file] { TrainGroundingFile(kind, config, file, &cancel_); };
+        (file == SquaresFile() && o_.threads >= 2 ? squares_job : jobs.emplace_back()) = std::move(job);
       });
     }
-    RunParallel(jobs.size(), o_.threads, [&](size_t i) { jobs[i](); });
+    BackgroundJob squares(squares_job, &cancel_);
+    RunParallel(jobs.size(), squares_job ? o_.threads - 1 : o_.threads, [&](size_t i) { jobs[i](); });
     for (int s = 1; s <= o_.seeds; ++s) {
       PairRecipe m2{Base(s, "M2"), learn::AdviceProtocol::kNone, {}, {}};
       learn::MakeBiskFaithful(&m2.config.model);
@@ -273,16 +313,6 @@ class Table {
       m6.config.epochs = o_.epochs > 0 ? o_.epochs : kM6Epochs;
       m6.config.advise_when_wrong = true;
       Pair("m6", s, m6);
-      PairRecipe m9{Base(s, "M9"), learn::AdviceProtocol::kM5, SquaresFile(), {}};
-      m9.config.centred_squares = true;
-      m9.config.square_jitter = kM9Jitter;
-      Pair("m9", s, m9);
-      if (o_.board) {
-        PairRecipe b = m9;
-        b.config.name = "M9-board";
-        b.config.model.board_features = kBoardFeatures;
-        Pair("m9board", s, b);
-      }
       PairRecipe au{Base(s, "auto"), learn::AdviceProtocol::kNone, {}, {}};
       ApplyAutoRecipe(&au.config);
       if (o_.epochs > 0) au.config.epochs = o_.epochs;
@@ -295,6 +325,19 @@ class Table {
         if (o_.epochs > 0) rc.epochs = o_.epochs;
         learn::TrainRegionClassifiers(rc, data_.train, data_.dev, rd, PrintRegionEpoch);
       });
+    }
+    squares.Join();  // the M9 pairs read the squares' model
+    for (int s = 1; s <= o_.seeds; ++s) {
+      PairRecipe m9{Base(s, "M9"), learn::AdviceProtocol::kM5, SquaresFile(), {}};
+      m9.config.centred_squares = true;
+      m9.config.square_jitter = kM9Jitter;
+      Pair("m9", s, m9);
+      if (o_.board) {
+        PairRecipe b = m9;
+        b.config.name = "M9-board";
+        b.config.model.board_features = kBoardFeatures;
+        Pair("m9board", s, b);
+      }
     }
   }
 
@@ -569,7 +612,8 @@ class Table {
 
   TableOptions o_;
   fs::path models_;
-  std::map<fs::path, uint32_t> grounding_fingerprints_;  // of the grounding files the pairs read
+  std::map<fs::path, uint32_t> grounding_fingerprints_;
+  std::atomic<bool> cancel_{false};  // the background grounding job stops (TrainAll unwinding)  // of the grounding files the pairs read
   Splits data_;
   learn::Split test_;
   int step_ = 0;

@@ -269,6 +269,11 @@ struct Trainer {
             {"advice", AdviceProtocolName(model.advice)}, {"grounding_fingerprint", model.grounding_fingerprint},
             {"max_train_moves", config.max_train_moves}};
     if (init_fingerprint != 0) id["init_fingerprint"] = init_fingerprint;  // M6: the first iteration's model
+    if (model.config.source_feature) {
+      // Dev selects the target reading this source model's prediction: a resumed run must read the same.
+      BLOCKS_CHECK(source_model != nullptr, "a target model reading the moved block needs the source model");
+      id["source_fingerprint"] = ModelFingerprint(*source_model);
+    }
     // Only when not the defaults: checkpoints written before these options stay resumable.
     if (model.config.absent_slots != AbsentSlots::kMasked) id["absent_slots"] = AbsentSlotsName(model.config.absent_slots);
     if (model.config.loss_scale != 1.0) id["loss_scale"] = model.config.loss_scale;
@@ -424,8 +429,11 @@ bool FinishedRun(const TrainConfig& config, const Split& train, const fs::path& 
   const ModelDir layout(out_dir);
   if (!layout.Trained()) return false;
   const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
+  std::optional<BaselineModel> source;  // a target reading the moved block was selected with it
+  if (config.auto_model && config.target_source_feature) source = LoadBaselineModel(layout.Model(Quantity::kSource));
   for (const auto q : kQuantities) {
     Trainer tr(config, q, vocab);
+    if (q == Quantity::kTarget && source) tr.source_model = &*source;
     if (!tr.LoadCheckpoint(layout.Checkpoint(q))) return false;
     if (static_cast<int>(tr.history.size()) < config.epochs) return false;
   }

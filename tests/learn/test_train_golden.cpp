@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "../data_dir.h"
+#include "blocks/learn/model_io.h"
 #include "blocks/learn/train.h"
 
 namespace blocks::learn {
@@ -143,6 +144,34 @@ TEST(TrainGolden, AFinishedRunIsRecognisedOnlyForItsOwnConfiguration) {
   EXPECT_THROW(FinishedRun(other, train, dir), std::runtime_error);
   fs::remove(dir / "target.ckpt");
   EXPECT_FALSE(FinishedRun(c, train, dir)) << "a checkpoint is missing";
+  fs::remove_all(dir);
+}
+
+TEST(TrainGolden, ATargetReadingTheMovedBlockIsTiedToItsSourceModel) {
+  const Split train = LoadSplit(DataDir(), "train");
+  const Split dev = TinyDev();
+  const fs::path dir = fs::temp_directory_path() / ("blocks_source_feature_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  TrainConfig c = TinyConfig();
+  c.epochs = 1;
+  c.auto_model = true;
+  c.auto_features = BlockFeatureSet::kRelational;
+  c.model.board_features = 8;
+  c.target_source_feature = true;
+  TrainBaseline(c, train, dev, dir, nullptr);
+  EXPECT_TRUE(FinishedRun(c, train, dir));
+  // Another source model in the folder (retrained, copied in): the target, selected on dev with
+  // the first one's predictions, is not reused or resumed.
+  TensorFile source = ReadTensorFile(dir / "source.blkm");
+  source.tensors.front().value(0, 0) += 0.5f;
+  WriteTensorFile(dir / "source.blkm", source);
+  try {
+    FinishedRun(c, train, dir);
+    ADD_FAILURE() << "a target tied to another source model was taken as finished";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("source_fingerprint"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(TrainBaseline(c, train, dev, dir, nullptr), std::runtime_error);
   fs::remove_all(dir);
 }
 

@@ -378,6 +378,33 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("m9-seed1: trained with another grounding model"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(out / "tables_rows.md"));
+  // M6 continues M2: an M6 pair is not reused over another M2 pair (retrained, or copied in).
+  blocks::learn::WriteTensorFile(squares, kept);
+  const fs::path m2 = out / "models" / "m2-seed1" / "source.blkm";
+  blocks::learn::TensorFile m2_other = blocks::learn::ReadTensorFile(m2);
+  m2_other.tensors.front().value(0, 0) += 0.5f;  // (the last may be empty)
+  blocks::learn::WriteTensorFile(m2, m2_other);
+  r = Blocks("table --out " + out.string() + " --rows M6 --no-train" + smoke);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("m6-seed1: trained with another recipe"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("init_fingerprint"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out / "tables_rows.md"));
+  // The squares' model trains beside the pairs: when a pair fails, the table stops it and writes
+  // none (uncancelled, its 20,000 steps would finish and write the file before the table ends).
+  fs::remove(squares);
+  const fs::path ckpt = out / "models" / "m2-seed1" / "source.ckpt";
+  blocks::learn::TensorFile c = blocks::learn::ReadTensorFile(ckpt);
+  const auto seed_at = c.metadata.find("\"seed\":1");
+  ASSERT_NE(seed_at, std::string::npos) << c.metadata;
+  c.metadata.replace(seed_at, 8, "\"seed\":7");
+  blocks::learn::WriteTensorFile(ckpt, c);
+  r = Blocks("table --out " + out.string() + " --rows M2 M9 --seeds 1 --no-board --epochs 1 --grounding-steps 20000 --threads 2" +
+             DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("m2-seed1: trained with another recipe"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("input-specific-square grounding: training"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(squares)) << "the cancelled squares' model was written";
+  EXPECT_EQ(r.output.find("step  20000/20000"), std::string::npos) << r.output;
   fs::remove_all(out);
 }
 
