@@ -54,9 +54,9 @@ std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& recipe);
 // the seed, the grounding model's and M6's first iteration's fingerprints, every epoch done).
 bool FinishedPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out);
 
-// A grounding model written to `file` (atomically; grounding training has no checkpoints, an
-// interrupted run starts again). Prints progress every 500 steps, where a raised `cancel` stops
-// it with an exception.
+// A grounding model written to `file` (atomically). An interrupted run resumes from `file` with
+// the extension .ckpt (written every 10,000 steps, removed once the model is written). Prints
+// progress every 500 steps, where a raised `cancel` stops it with an exception.
 learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
                                          const std::filesystem::path& file, const std::atomic<bool>* cancel = nullptr);
 

@@ -3,6 +3,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <array>
 #include <cctype>
 #include <cmath>
 #include <limits>
@@ -370,8 +371,38 @@ Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares, int squ
   return Vocabulary::Build(sentences, 1);
 }
 
+namespace {
+
+// What a grounding run's checkpoint must match to be resumed: every option of the run.
+json GroundingRunIdentity(GroundingKind kind, const GroundingTrainConfig& tc, const GroundingConfig& c) {
+  return {{"kind", GroundingKindName(kind)},
+          {"steps", tc.steps},
+          {"sentences_per_batch", tc.sentences_per_batch},
+          {"points_per_sentence", tc.points_per_sentence},
+          {"learning_rate", tc.learning_rate},
+          {"lstm_clip", tc.lstm_clip},
+          {"seed", tc.seed},
+          {"coordinate_scale", tc.coordinate_scale},
+          {"final_lr_fraction", tc.final_lr_fraction},
+          {"centred_squares", tc.centred_squares},
+          {"square_step_cm", tc.square_step_cm},
+          {"number_values", tc.number_values},
+          {"square_sampling", SquareSamplingName(tc.square_sampling)},
+          {"square_word_dropout", tc.square_word_dropout},
+          {"vocab", c.vocab},
+          {"embed", c.embed},
+          {"hidden", c.hidden},
+          {"fc", c.fc}};
+}
+
+}  // namespace
+
 GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc,
-                              const std::function<void(int64_t, double, double)>& progress, int report_every) {
+                              const std::function<void(int64_t, double, double)>& progress, int report_every,
+                              const std::filesystem::path& checkpoint, int checkpoint_every) {
+  if (report_every < 1 || checkpoint_every < 1 || checkpoint_every % report_every != 0)
+    throw std::invalid_argument("grounding checkpoints every " + std::to_string(checkpoint_every) +
+                                " steps: a positive multiple of the report interval " + std::to_string(report_every));
   GroundingModel m;
   m.config.kind = kind;
   m.config.coordinate_scale = tc.coordinate_scale;
@@ -410,7 +441,27 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   GroundingCache<float> cache;
   double loss_sum = 0, acc_sum = 0;
   int window = 0;
-  for (int step = 1; step <= tc.steps; ++step) {
+  int first = 1;
+  const std::string identity = GroundingRunIdentity(kind, tc, m.config).dump();
+  if (!checkpoint.empty()) {
+    CheckpointProgress at;
+    if (ReadCheckpoint(checkpoint, "grounding-checkpoint", identity, m.vocabulary.words(), params, &adam, &at)) {
+      try {
+        const json h = json::parse(at.history);
+        first = h.at("step").get<int>() + 1;
+        std::array<uint64_t, 4> state{};
+        for (size_t i = 0; i < state.size(); ++i) state[i] = std::stoull(h.at("rng").at(i).get<std::string>());
+        rng.Restore(state);
+      } catch (const std::exception& e) {
+        throw std::runtime_error(checkpoint.string() + ": malformed grounding checkpoint progress: " + e.what());
+      }
+      if (first < 2 || first > tc.steps + 1)
+        throw std::runtime_error(checkpoint.string() + ": checkpoint at step " + std::to_string(first - 1) + " of " +
+                                 std::to_string(tc.steps));
+      m.steps = first - 1;
+    }
+  }
+  for (int step = first; step <= tc.steps; ++step) {
     const auto batch = SampleBatch(m, tc.sentences_per_batch, tc.points_per_sentence, SentenceSet::kTrain, &rng, &tc);
     ZeroAll(glist);
     loss_sum += GroundingForward(m.config, m.params, batch, &cache);
@@ -425,6 +476,13 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
       progress(step, loss_sum / window, acc_sum / window);
       loss_sum = acc_sum = 0;
       window = 0;
+    }
+    if (!checkpoint.empty() && step % checkpoint_every == 0 && step < tc.steps) {
+      json h = {{"step", step}, {"rng", json::array()}};
+      for (const uint64_t v : rng.State()) h["rng"].push_back(std::to_string(v));  // (JSON numbers are doubles)
+      CheckpointProgress at;
+      at.history = h.dump();
+      WriteCheckpoint(checkpoint, "grounding-checkpoint", identity, at, m.vocabulary.words(), params, adam);
     }
   }
   return m;

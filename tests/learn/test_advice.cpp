@@ -165,6 +165,52 @@ TEST(Grounding, AKeptReadingIsTheFreshReadingAndTheCacheIsBounded) {
   EXPECT_EQ(kept.Read(text)->InsideProbability(pts), fresh.InsideProbability(pts));
 }
 
+// A grounding run interrupted after a checkpoint and resumed ends with the very parameters of an
+// uninterrupted one; a checkpoint of another configuration is refused by name.
+TEST(Grounding, AnInterruptedRunResumesFromItsCheckpointExactly) {
+  GroundingTrainConfig tc;
+  tc.steps = 60;
+  tc.centred_squares = true;
+  tc.number_values = true;
+  tc.square_sampling = SquareSampling::kSymmetric;
+  tc.square_word_dropout = 0.2;
+  tc.final_lr_fraction = 0.1;  // the schedule depends on the step
+  const auto dir = std::filesystem::temp_directory_path() / ("blocks_grounding_ckpt_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const auto ckpt = dir / "run.ckpt";
+  std::vector<double> full_losses, resumed_losses;
+  const GroundingModel full = TrainGrounding(GroundingKind::kRestrictive, tc,
+                                             [&](int64_t, double loss, double) { full_losses.push_back(loss); }, 10);
+  struct Stop {};
+  try {
+    TrainGrounding(GroundingKind::kRestrictive, tc, [&](int64_t step, double loss, double) {
+      if (step == 50) throw Stop{};  // killed after the checkpoint of step 40
+      resumed_losses.push_back(loss);
+    }, 10, ckpt, 20);
+    FAIL() << "not interrupted";
+  } catch (const Stop&) {
+  }
+  ASSERT_TRUE(std::filesystem::exists(ckpt));
+  resumed_losses.resize(4);  // steps 10-40; 50 is trained again
+  const GroundingModel resumed = TrainGrounding(GroundingKind::kRestrictive, tc,
+                                                [&](int64_t, double loss, double) { resumed_losses.push_back(loss); }, 10, ckpt, 20);
+  EXPECT_EQ(resumed.steps, 60);
+  EXPECT_EQ(resumed_losses, full_losses);
+  EXPECT_EQ(GroundingFingerprint(resumed), GroundingFingerprint(full));
+  GroundingTrainConfig other = tc;
+  other.steps = 80;  // another schedule
+  try {
+    TrainGrounding(GroundingKind::kRestrictive, other, nullptr, 10, ckpt, 20);
+    ADD_FAILURE() << "a checkpoint of another configuration was resumed";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("run.ckpt"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(TrainGrounding(GroundingKind::kRestrictive, tc, nullptr, 10, ckpt, 15), std::invalid_argument)
+      << "checkpoints between reports";
+  std::filesystem::remove_all(dir);
+}
+
 // The squares' second recipe (symmetric drawing, word dropout) is recorded in the file; a file of
 // the first recipe has no such entry, and nonsense is refused by name.
 TEST(Grounding, HowTheSquaresWereDrawnIsRecordedAndChecked) {

@@ -2,6 +2,9 @@
 // optimisers, gradient checks and model files.
 #pragma once
 
+#include <algorithm>
+#include <array>
+
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -36,6 +39,9 @@ class Rng {
   double Uniform(double lo, double hi);  // [lo, hi)
   double Normal();                       // standard normal (Box-Muller)
   int Below(int n);                      // [0, n)
+  // The generator's whole state (a checkpoint resumes the very stream).
+  std::array<uint64_t, 4> State() const { return {s_[0], s_[1], s_[2], s_[3]}; }
+  void Restore(const std::array<uint64_t, 4>& s) { std::copy(s.begin(), s.end(), s_); }
 
  private:
   uint64_t s_[4];
