@@ -34,7 +34,7 @@ namespace {
 // The recipes (docs/RESULTS.md has the choices behind each number).
 constexpr int kRestrictiveGroundingSteps = 100000;
 constexpr int kCorrectiveGroundingSteps = 5000;
-constexpr int kSquaresGroundingSteps = 300000;  // 150k: 99.69% held-out; RESULTS
+constexpr int kSquaresGroundingSteps = 600000;  // held-out 99.69% at 150k, 99.87% at 300k; RESULTS
 constexpr int kSquaresPointsPerSentence = 32;
 // The squares' examples symmetric about their borders, their filler words dropped (RESULTS,
 // "Input-specific squares, second recipe").
