@@ -106,16 +106,17 @@ learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn:
   fs::path checkpoint = file;
   checkpoint.replace_extension(".ckpt");
   if (fs::exists(checkpoint)) std::printf("resuming from %s\n", checkpoint.c_str());
+  constexpr int kReportEvery = 500;  // steps
   int64_t start = -1;  // the step this process started after (a resumed run's checkpoint)
   const learn::GroundingModel m = learn::TrainGrounding(kind, config, [&](int64_t step, double loss, double acc) {
     if (cancel != nullptr && cancel->load()) throw std::runtime_error(file.string() + ": training cancelled (its checkpoint resumes it)");
-    if (start < 0) start = std::max<int64_t>(0, step - 500);
+    if (start < 0) start = std::max<int64_t>(0, step - kReportEvery);
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("[%s] step %6lld/%d  loss %.5f  train-batch accuracy %.4f  ETA %s\n", learn::GroundingKindName(kind),
                 static_cast<long long>(step), config.steps, loss, acc,
                 FormatDuration(s / static_cast<double>(step - start) * static_cast<double>(config.steps - step)).c_str());
     std::fflush(stdout);
-  }, 500, checkpoint);
+  }, kReportEvery, checkpoint);
   learn::SaveGroundingModel(file, m);
   fs::remove(checkpoint);  // the model is there: nothing to resume
   std::printf("wrote %s\n", file.c_str());

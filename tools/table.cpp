@@ -288,7 +288,10 @@ class Table {
       if (cached) CheckGroundingRecipe(file, kind, config);
       Step(what, cached, [&, kind = kind, config = config, file = file] {
         std::function<void()> job = [this, kind, config, file] { TrainGroundingFile(kind, config, file, &cancel_); };
-        (file == SquaresFile() && o_.threads >= 2 ? squares_job : jobs.emplace_back()) = std::move(job);
+        if (file == SquaresFile() && o_.threads >= 2)
+          squares_job = std::move(job);
+        else
+          jobs.push_back(std::move(job));
       });
     }
     BackgroundJob squares(squares_job, &cancel_);
@@ -612,8 +615,8 @@ class Table {
 
   TableOptions o_;
   fs::path models_;
-  std::map<fs::path, uint32_t> grounding_fingerprints_;
-  std::atomic<bool> cancel_{false};  // the background grounding job stops (TrainAll unwinding)  // of the grounding files the pairs read
+  std::map<fs::path, uint32_t> grounding_fingerprints_;  // of the grounding files the pairs read
+  std::atomic<bool> cancel_{false};  // the background grounding job stops (TrainAll unwinding)
   Splits data_;
   learn::Split test_;
   int step_ = 0;
