@@ -107,12 +107,15 @@ learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn:
   checkpoint.replace_extension(".ckpt");
   if (fs::exists(checkpoint)) std::printf("resuming from %s\n", checkpoint.c_str());
   constexpr int kReportEvery = 500;  // steps
+  // Progress names the file: two models of one kind (the table's quadrant and squares models) may
+  // train side by side.
+  const std::string label = (file.parent_path().filename() / file.stem()).string();
   int64_t start = -1;  // the step this process started after (a resumed run's checkpoint)
   const learn::GroundingModel m = learn::TrainGrounding(kind, config, [&](int64_t step, double loss, double acc) {
     if (cancel != nullptr && cancel->load()) throw std::runtime_error(file.string() + ": training cancelled (its checkpoint resumes it)");
     if (start < 0) start = std::max<int64_t>(0, step - kReportEvery);
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::printf("[%s] step %6lld/%d  loss %.5f  train-batch accuracy %.4f  ETA %s\n", learn::GroundingKindName(kind),
+    std::printf("[%s] step %6lld/%d  loss %.5f  train-batch accuracy %.4f  ETA %s\n", label.c_str(),
                 static_cast<long long>(step), config.steps, loss, acc,
                 FormatDuration(s / static_cast<double>(step - start) * static_cast<double>(config.steps - step)).c_str());
     std::fflush(stdout);

@@ -356,6 +356,12 @@ std::vector<double> NumberWordValues(const Vocabulary& v) {
   return values;
 }
 
+void GroundingModel::SetVocabulary(Vocabulary v) {
+  vocabulary = std::move(v);
+  config.vocab = vocabulary.size();
+  config.word_value = config.number_values ? NumberWordValues(vocabulary) : std::vector<double>{};
+}
+
 Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares, int square_step_cm, bool number_values) {
   std::vector<std::vector<std::string>> sentences;
   for (const auto& s : kind == GroundingKind::kRestrictive ? AllRestrictiveSentences(SentenceSet::kTrain)
@@ -423,9 +429,7 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   m.config.number_values = tc.number_values;
   m.square_sampling = tc.square_sampling;
   m.square_word_dropout = tc.square_word_dropout;
-  m.vocabulary = GroundingVocabulary(kind, tc.centred_squares, tc.square_step_cm, tc.number_values);
-  m.config.vocab = m.vocabulary.size();
-  if (m.config.number_values) m.config.word_value = NumberWordValues(m.vocabulary);
+  m.SetVocabulary(GroundingVocabulary(kind, tc.centred_squares, tc.square_step_cm, tc.number_values));
   Rng init(MixSeed({tc.seed, 0x6A0u, static_cast<uint64_t>(kind)}));
   m.params.Init(m.config, &init);
   GroundingParams<float> grads;
@@ -883,11 +887,10 @@ GroundingModel GroundingModelFromFile(const TensorFile& f, const std::filesystem
     m.square_sampling = sampling == "balanced" ? SquareSampling::kBalanced : SquareSampling::kSymmetric;
     m.square_word_dropout = meta.value("square_word_dropout", 0.0);
     if (!(m.square_word_dropout >= 0 && m.square_word_dropout < 1)) throw std::runtime_error("square_word_dropout out of range");
-    m.vocabulary = Vocabulary::FromWords(f.words);
     m.config.number_values = meta.value("number_values", false);
     if (m.config.number_values && !m.config.centred_squares) throw std::runtime_error("number_values without squares");
     if (static_cast<int>(f.words.size()) != m.config.vocab) throw std::runtime_error("vocab != the words listed");
-    if (m.config.number_values) m.config.word_value = NumberWordValues(m.vocabulary);
+    m.SetVocabulary(Vocabulary::FromWords(f.words));
   } catch (const std::exception& e) {
     throw std::runtime_error(path.string() + ": bad metadata: " + e.what());
   }

@@ -20,9 +20,7 @@ const blocks::learn::GroundingModel& Model(blocks::learn::GroundingKind kind) {
     m.config.fc = 8;
     m.config.centred_squares = k == blocks::learn::GroundingKind::kRestrictive;
     m.config.number_values = m.config.centred_squares;  // numbers as values, as the table's squares model has them
-    m.vocabulary = blocks::learn::GroundingVocabulary(k, m.config.centred_squares, 1, m.config.number_values);
-    m.config.vocab = m.vocabulary.size();
-    if (m.config.number_values) m.config.word_value = blocks::learn::NumberWordValues(m.vocabulary);
+    m.SetVocabulary(blocks::learn::GroundingVocabulary(k, m.config.centred_squares, 1, m.config.number_values));
     blocks::learn::Rng rng(1);
     m.params.Init(m.config, &rng);
     return m;

@@ -51,8 +51,7 @@ int main(int argc, char** argv) {
   g.config.embed = 2;
   g.config.hidden = 2;
   g.config.fc = 2;
-  g.vocabulary = learn::Vocabulary::FromWords({"<unk>", "upper", "left"});
-  g.config.vocab = g.vocabulary.size();
+  g.SetVocabulary(learn::Vocabulary::FromWords({"<unk>", "upper", "left"}));
   g.params.Init(g.config, &rng);
   learn::SaveGroundingModel(out / "g.blkm", g);
   WriteBody(out / "g.blkm", out / "model_file" / "grounding");

@@ -130,21 +130,22 @@ std::vector<RegionName> Ranked(const std::array<double, learn::kNumQuadrants>& p
 
 }  // namespace
 
-std::vector<RegionName> QuadrantRanker::Rank(const learn::Example& ex) const { return Ranked(Probabilities({&ex})[0]); }
-
-void QuadrantRanker::RankAll(const std::vector<const learn::Example*>& examples,
-                             PreparedByExample<std::vector<RegionName>>* out) const {
-  out->Clear();
+void QuadrantRanker::Prepare(const std::vector<const learn::Example*>& examples) {
+  prepared_.Clear();
   const auto probs = Probabilities(examples);
-  for (size_t i = 0; i < examples.size(); ++i) out->Put(*examples[i], Ranked(probs[i]));
+  for (size_t i = 0; i < examples.size(); ++i) prepared_.Put(*examples[i], Ranked(probs[i]));
+}
+
+std::vector<RegionName> QuadrantRanker::Rank(const learn::Example& ex) const {
+  if (const auto* prepared = prepared_.Find(ex)) return *prepared;
+  return Ranked(Probabilities({&ex})[0]);
 }
 
 void RetrySource::Prepare(const std::vector<const learn::Example*>& examples) {
-  if (ranker_) ranker_->RankAll(examples, &rankings_);
+  if (ranker_) ranker_->Prepare(examples);
 }
 
-std::vector<RegionName> RetrySource::Ranking(const AdviceQuery& q) {
-  if (const auto* prepared = rankings_.Find(q.example)) return *prepared;
+std::vector<RegionName> RetrySource::Ranking(const AdviceQuery& q) const {
   if (ranker_) return ranker_->Rank(q.example);
   std::vector<RegionName> r;
   for (const auto& [name, mass] : learn::RankQuadrants(q.example.world, q.plan.unadvised)) r.push_back(name);
@@ -185,8 +186,7 @@ AdviceText TopTwoSource::SentenceFor(RegionName best, RegionName second, Quantit
 
 std::optional<AdviceText> TopTwoSource::Next(const AdviceQuery& q) {
   if (q.round > 0) return std::nullopt;
-  const auto* prepared = rankings_.Find(q.example);
-  const std::vector<RegionName> ranking = prepared != nullptr ? *prepared : ranker_.Rank(q.example);
+  const std::vector<RegionName> ranking = ranker_.Rank(q.example);
   AdviceText t = SentenceFor(ranking[0], ranking[1], q.about);
   diagonal_ += t.named_region->parts.size() == 2;
   return t;

@@ -117,6 +117,9 @@ struct GroundingModel {
   // How its squares were trained (recorded in the file: a recipe can tell its own model).
   SquareSampling square_sampling = SquareSampling::kBalanced;
   double square_word_dropout = 0;
+  // The one place vocabulary, config.vocab and config.word_value are set together (the last
+  // derived from the vocabulary when config.number_values is set, so set that first).
+  void SetVocabulary(Vocabulary v);
 };
 
 struct GroundingTrainConfig {

@@ -145,14 +145,15 @@ class QuadrantRanker {
   static QuadrantRanker For(const CoordinateModel& model, Protocol protocol);
   // Quadrant probabilities (index learn::QuadrantIndex) per example, batched.
   std::vector<std::array<double, learn::kNumQuadrants>> Probabilities(const std::vector<const learn::Example*>& examples) const;
-  // The quadrants of one example, best first.
+  // Ranks `examples` in one batched pass and keeps the rankings for Rank (the earlier ones dropped).
+  void Prepare(const std::vector<const learn::Example*>& examples);
+  // The quadrants of one example, best first: its prepared ranking, else ranked now.
   std::vector<learn::RegionName> Rank(const learn::Example& ex) const;
-  // Rank of each example, in one batched pass, into `out` (cleared first).
-  void RankAll(const std::vector<const learn::Example*>& examples, PreparedByExample<std::vector<learn::RegionName>>* out) const;
 
  private:
   const learn::RegionClassifierModel* classifier_ = nullptr;
   const learn::BaselinePredictor* advisor_ = nullptr;
+  PreparedByExample<std::vector<learn::RegionName>> prepared_;
 };
 
 // Retry (M7): the agent advises itself with its most likely quadrant; where the person sees the
@@ -174,10 +175,9 @@ class RetrySource : public AdviceSource {
   int retries() const { return retries_; }  // how often the person said "retry"
 
  private:
-  std::vector<learn::RegionName> Ranking(const AdviceQuery& q);
+  std::vector<learn::RegionName> Ranking(const AdviceQuery& q) const;
   int max_tries_;
   std::optional<QuadrantRanker> ranker_;
-  PreparedByExample<std::vector<learn::RegionName>> rankings_;
   int retries_ = 0;
 };
 
@@ -188,14 +188,13 @@ class RetrySource : public AdviceSource {
 class TopTwoSource : public AdviceSource {
  public:
   explicit TopTwoSource(QuadrantRanker ranker) : ranker_(ranker) {}
-  void Prepare(const std::vector<const learn::Example*>& examples) override { ranker_.RankAll(examples, &rankings_); }
+  void Prepare(const std::vector<const learn::Example*>& examples) override { ranker_.Prepare(examples); }
   std::optional<AdviceText> Next(const AdviceQuery& query) override;
   static AdviceText SentenceFor(learn::RegionName best, learn::RegionName second, learn::Quantity about);
   int diagonal() const { return diagonal_; }  // how many were two diagonal quadrants
 
  private:
   QuadrantRanker ranker_;
-  PreparedByExample<std::vector<learn::RegionName>> rankings_;
   int diagonal_ = 0;
 };
 
