@@ -42,6 +42,16 @@ constexpr learn::SquareSampling kSquaresSampling = learn::SquareSampling::kSymme
 constexpr double kSquaresWordDropout = 0.2;
 constexpr bool kSquaresNumberValues = true;  // a centre's numbers enter as their values
 constexpr int kM6Epochs = 30;       // the second iteration
+// Families whose dev error bottoms out early train fewer than the default 60 epochs. In the 60-epoch
+// table of 2026-12-16 (3 seeds) their dev-best epochs were at most: M4 9, M5 7, M5-board 17, auto 20,
+// with dev error rising after (M5 dev mean 2.73-2.79 at its best, 3.29-3.49 at epoch 20). Past the
+// best epoch an epoch changes nothing the table keeps, so within these caps the models are
+// bit-identical to the 60-epoch ones; a cached run trained longer is accepted only if its best
+// epoch is within the cap (FinishedRun).
+constexpr int kM4Epochs = 20;
+constexpr int kM5Epochs = 20;
+constexpr int kM5BoardEpochs = 30;
+constexpr int kAutoEpochs = 30;
 constexpr double kM9Jitter = 0.4;   // m; chosen on dev (seed 1, mean of the four +follow numbers: 3.55 vs 3.60 at 0, board-aware 2.96 vs 3.08); RESULTS
 constexpr int kBoardFeatures = 32;
 
@@ -166,11 +176,13 @@ class Table {
     train();
   }
 
-  learn::TrainConfig Base(int seed, const char* name) const {
+  // `epochs`: the family's own (0: the trainer's default); --epochs overrides every family's.
+  learn::TrainConfig Base(int seed, const char* name, int epochs = 0) const {
     learn::TrainConfig c;
     c.name = name;
     c.seed = static_cast<uint64_t>(seed);
     c.threads = o_.threads;
+    if (epochs > 0) c.epochs = epochs;
     if (o_.epochs > 0) c.epochs = o_.epochs;
     return c;
   }
@@ -305,10 +317,11 @@ class Table {
         b.config.model.board_features = kBoardFeatures;
         Pair("board", s, b);
       }
-      Pair("m4", s, {Base(s, "M4"), learn::AdviceProtocol::kM4, {}, {}});
-      Pair("m5", s, {Base(s, "M5"), learn::AdviceProtocol::kM5, GroundingFile(learn::GroundingKind::kRestrictive), {}});
+      Pair("m4", s, {Base(s, "M4", kM4Epochs), learn::AdviceProtocol::kM4, {}, {}});
+      Pair("m5", s, {Base(s, "M5", kM5Epochs), learn::AdviceProtocol::kM5, GroundingFile(learn::GroundingKind::kRestrictive), {}});
       if (o_.board) {
-        PairRecipe b{Base(s, "M5-board"), learn::AdviceProtocol::kM5, GroundingFile(learn::GroundingKind::kRestrictive), {}};
+        PairRecipe b{Base(s, "M5-board", kM5BoardEpochs), learn::AdviceProtocol::kM5,
+                     GroundingFile(learn::GroundingKind::kRestrictive), {}};
         b.config.model.board_features = kBoardFeatures;
         Pair("m5board", s, b);
       }
@@ -318,7 +331,7 @@ class Table {
       Pair("m6", s, m6);
       PairRecipe au{Base(s, "auto"), learn::AdviceProtocol::kNone, {}, {}};
       ApplyAutoRecipe(&au.config);
-      if (o_.epochs > 0) au.config.epochs = o_.epochs;
+      au.config.epochs = o_.epochs > 0 ? o_.epochs : kAutoEpochs;
       Pair("auto", s, au);
       const fs::path rd = Dir("regions", s);
       if (Needs("regions")) Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), [&] {

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "activations.h"
+#include "packed_gemm.h"
 
 namespace blocks::learn {
 
@@ -153,6 +154,7 @@ void LstmForwardProjected(const LstmParams<T>& p, Mat<T>&& input_gates, const Pa
   c.h.resize(hs, layout.total);
   c.h_prev.resize(hs, layout.total);
   c.tanh_c.resize(hs, layout.total);
+  PackedLhs<T> wh(p.wh);  // (4H, H), packed once for every step
   for (int t = 0; t < layout.steps(); ++t) {
     const int off = layout.offsets[t];
     const int n = layout.batch_sizes[t];
@@ -162,7 +164,7 @@ void LstmForwardProjected(const LstmParams<T>& p, Mat<T>&& input_gates, const Pa
       hp.setZero();
     } else {
       hp = c.h.middleCols(layout.offsets[t - 1], n);
-      g.noalias() += p.wh * hp;
+      wh.AddProduct(hp, g);
     }
     SigmoidInPlace(g.topRows(2 * hs));  // i, f
     g.middleRows(2 * hs, hs) = g.middleRows(2 * hs, hs).array().tanh().matrix();
@@ -204,6 +206,11 @@ void LstmBackward(const LstmParams<T>& p, const Mat<T>& x, const LstmCache<T>& c
   Mat<T> dh_next = Mat<T>::Zero(hs, nmax);
   Mat<T> dc_next = Mat<T>::Zero(hs, nmax);
   Mat<T> dhv(hs, nmax), dcv(hs, nmax);
+  // W_h^T stored and packed once (PackedLhs). A one-column step is a GEMV, which packs nothing and
+  // whose kernel for the transposed view sums in another order than for the stored transpose: it
+  // keeps the view, as Eigen's product of the view did for every step before.
+  const Mat<T> wh_t = p.wh.transpose();  // (H, 4H)
+  PackedLhs<T> packed_wh_t(wh_t);
   for (int t = l.steps() - 1; t >= 0; --t) {
     const int off = l.offsets[t];
     const int n = l.batch_sizes[t];
@@ -225,7 +232,12 @@ void LstmBackward(const LstmParams<T>& p, const Mat<T>& x, const LstmCache<T>& c
     dg.middleRows(2 * hs, hs).array() = dc_t * ig * (T(1) - gg * gg);
     dg.bottomRows(hs).array() = dh_t * tc * og * (T(1) - og);
     dc_next.leftCols(n).array() = dc_t * fg;
-    if (t > 0) dh_next.leftCols(n).noalias() = p.wh.transpose() * dg;
+    if (t > 0 && n > 1) {
+      dh_next.leftCols(n).setZero();
+      packed_wh_t.AddProduct(dg, dh_next.leftCols(n));
+    } else if (t > 0) {
+      dh_next.col(0).noalias() = p.wh.transpose() * dg.col(0);
+    }
   }
   // Weight gradients of all steps in one GEMM each (h_prev is 0 at step 0).
   grads->wh.noalias() += dgates * c.h_prev.transpose();

@@ -436,6 +436,12 @@ bool FinishedRun(const TrainConfig& config, const Split& train, const fs::path& 
     if (q == Quantity::kTarget && source) tr.source_model = &*source;
     if (!tr.LoadCheckpoint(layout.Checkpoint(q))) return false;
     if (static_cast<int>(tr.history.size()) < config.epochs) return false;
+    // A run trained longer holds this recipe's model only if its dev-best epoch is within the
+    // recipe's epochs (then it is the best of those too).
+    if (tr.best_epoch > config.epochs)
+      throw std::runtime_error(layout.Checkpoint(q).string() + ": trained " + std::to_string(tr.history.size()) +
+                               " epochs with its dev-best epoch " + std::to_string(tr.best_epoch) + ", past this recipe's " +
+                               std::to_string(config.epochs) + " epochs");
   }
   return true;
 }
