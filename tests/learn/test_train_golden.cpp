@@ -4,6 +4,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -136,6 +137,21 @@ TEST(TrainGolden, AFinishedRunIsRecognisedOnlyForItsOwnConfiguration) {
   TrainConfig more = c;
   more.epochs = 3;
   EXPECT_FALSE(FinishedRun(more, train, dir)) << "an epoch remains: resume, do not reuse";
+  {
+    // A recipe of fewer epochs may reuse the run only if both dev-best epochs are within them.
+    std::ifstream in(dir / "train_log.json");
+    const nlohmann::json log = nlohmann::json::parse(in);
+    const int best = std::max(log.at("source").at("best_epoch").get<int>(), log.at("target").at("best_epoch").get<int>());
+    ASSERT_EQ(best, 2) << "the tiny run's dev-best epoch moved; this check needs one past epoch 1";
+    TrainConfig fewer = c;
+    fewer.epochs = 1;
+    try {
+      FinishedRun(fewer, train, dir);
+      ADD_FAILURE() << "a run whose dev-best epoch 2 is past the recipe's 1 epoch was taken as finished";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("dev-best epoch 2, past this recipe's 1 epochs"), std::string::npos) << e.what();
+    }
+  }
   TrainConfig other = c;
   other.model.dropout = 0.3;  // the same files, another recipe
   EXPECT_THROW(FinishedRun(other, train, dir), std::runtime_error);
