@@ -325,13 +325,12 @@ class Table {
         b.config.model.board_features = kBoardFeatures;
         Pair("m5board", s, b);
       }
-      PairRecipe m6{Base(s, "M6"), learn::AdviceProtocol::kM6, GroundingFile(learn::GroundingKind::kCorrective), Dir("m2", s)};
-      m6.config.epochs = o_.epochs > 0 ? o_.epochs : kM6Epochs;
+      PairRecipe m6{Base(s, "M6", kM6Epochs), learn::AdviceProtocol::kM6, GroundingFile(learn::GroundingKind::kCorrective),
+                    Dir("m2", s)};
       m6.config.advise_when_wrong = true;
       Pair("m6", s, m6);
-      PairRecipe au{Base(s, "auto"), learn::AdviceProtocol::kNone, {}, {}};
-      ApplyAutoRecipe(&au.config);
-      au.config.epochs = o_.epochs > 0 ? o_.epochs : kAutoEpochs;
+      PairRecipe au{Base(s, "auto", kAutoEpochs), learn::AdviceProtocol::kNone, {}, {}};
+      ApplyAutoRecipe(&au.config);  // (sets no epochs)
       Pair("auto", s, au);
       const fs::path rd = Dir("regions", s);
       if (Needs("regions")) Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), [&] {

@@ -206,11 +206,7 @@ void LstmBackward(const LstmParams<T>& p, const Mat<T>& x, const LstmCache<T>& c
   Mat<T> dh_next = Mat<T>::Zero(hs, nmax);
   Mat<T> dc_next = Mat<T>::Zero(hs, nmax);
   Mat<T> dhv(hs, nmax), dcv(hs, nmax);
-  // W_h^T stored and packed once (PackedLhs). A one-column step is a GEMV, which packs nothing and
-  // whose kernel for the transposed view sums in another order than for the stored transpose: it
-  // keeps the view, as Eigen's product of the view did for every step before.
-  const Mat<T> wh_t = p.wh.transpose();  // (H, 4H)
-  PackedLhs<T> packed_wh_t(wh_t);
+  PackedLhs<T> wh_t(p.wh, /*transposed=*/true);  // (H, 4H), packed once for every step
   for (int t = l.steps() - 1; t >= 0; --t) {
     const int off = l.offsets[t];
     const int n = l.batch_sizes[t];
@@ -232,11 +228,9 @@ void LstmBackward(const LstmParams<T>& p, const Mat<T>& x, const LstmCache<T>& c
     dg.middleRows(2 * hs, hs).array() = dc_t * ig * (T(1) - gg * gg);
     dg.bottomRows(hs).array() = dh_t * tc * og * (T(1) - og);
     dc_next.leftCols(n).array() = dc_t * fg;
-    if (t > 0 && n > 1) {
+    if (t > 0) {
       dh_next.leftCols(n).setZero();
-      packed_wh_t.AddProduct(dg, dh_next.leftCols(n));
-    } else if (t > 0) {
-      dh_next.col(0).noalias() = p.wh.transpose() * dg.col(0);
+      wh_t.AddProduct(dg, dh_next.leftCols(n));
     }
   }
   // Weight gradients of all steps in one GEMM each (h_prev is 0 at step 0).

@@ -3,7 +3,8 @@
 // once. Eigen's GEMM re-packs A on every call, which for an (4H, H) matrix times the few columns
 // of one step costs about as much as the arithmetic. This class runs Eigen's own sequential GEMM
 // loop (GeneralMatrixMatrix.h, Eigen 3.4) with the same blocking, packing routines and kernel, so
-// every result bit equals `y.noalias() += a * x`; tests/learn/packed_gemm_test.cpp holds it to that.
+// every result bit equals `y.noalias() += a * x` (or `a.transpose() * x`);
+// tests/learn/test_packed_gemm.cpp holds it to that.
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -16,19 +17,27 @@ namespace blocks::learn {
 template <typename T>
 class PackedLhs {
  public:
-  // `a` (M, K) must outlive the object and stay unchanged.
-  explicit PackedLhs(const Mat<T>& a) : a_(a) {}
+  // The left operand is `a` (M, K), or with `transposed` its transpose (K, M), read in place as
+  // Eigen reads a transposed view. `a` must outlive the object and stay unchanged.
+  explicit PackedLhs(const Mat<T>& a, bool transposed = false) : a_(a), transposed_(transposed) {}
 
-  // y (M, N) += a (M, K) * x (K, N); x and y column-major blocks with unit inner stride.
+  Eigen::Index rows() const { return transposed_ ? a_.cols() : a_.rows(); }
+  Eigen::Index cols() const { return transposed_ ? a_.rows() : a_.cols(); }
+
+  // y (M, N) += lhs (M, K) * x (K, N); x and y column-major blocks with unit inner stride.
   template <typename Rhs, typename Dst>
   void AddProduct(const Rhs& x, Dst&& y) {
-    const Eigen::Index m = a_.rows(), k = a_.cols(), n = x.cols();
+    const Eigen::Index m = rows(), k = cols(), n = x.cols();
     BLOCKS_CHECK(x.rows() == k && y.rows() == m && y.cols() == n, "packed product shapes");
     if (m == 0 || k == 0 || n == 0) return;
     // Where Eigen would not run its GEMM (a GEMV for one column, a coefficient loop for tiny
-    // sizes), let it do what it does.
+    // sizes), let it do what it does; its GEMV kernel for a transposed view is its own.
     if (n == 1 || m == 1 || k + m + n < EIGEN_GEMM_TO_COEFFBASED_THRESHOLD) {
-      y.noalias() += a_ * x;
+      if (transposed_) {
+        y.noalias() += a_.transpose() * x;
+      } else {
+        y.noalias() += a_ * x;
+      }
       return;
     }
     using namespace Eigen::internal;
@@ -74,16 +83,25 @@ class PackedLhs {
     std::vector<size_t> offsets;  // where each panel starts in `data`
   };
 
-  // a packed for blocking (kc, mc), packed the first time that blocking is asked for.
+  // The left operand packed for blocking (kc, mc), the first time that blocking is asked for.
   const Packing& PackingFor(Eigen::Index kc, Eigen::Index mc) {
     for (const Packing& p : packings_)
       if (p.kc == kc && p.mc == mc) return p;
+    Packing p = transposed_ ? Pack<Eigen::RowMajor>(kc, mc) : Pack<Eigen::ColMajor>(kc, mc);
+    packings_.push_back(std::move(p));
+    return packings_.back();
+  }
+
+  // Packs the left operand as Eigen's GEMM does for one stored in `Order` (a transposed view of a
+  // column-major matrix is a row-major one over the same memory).
+  template <int Order>
+  Packing Pack(Eigen::Index kc, Eigen::Index mc) const {
     using namespace Eigen::internal;
     using Index = Eigen::Index;
     using Traits = gebp_traits<T, T>;
-    using LhsMapper = const_blas_data_mapper<T, Index, Eigen::ColMajor>;
-    gemm_pack_lhs<T, Index, LhsMapper, Traits::mr, Traits::LhsProgress, typename Traits::LhsPacket4Packing, Eigen::ColMajor> pack_lhs;
-    const Index m = a_.rows(), k = a_.cols();
+    using LhsMapper = const_blas_data_mapper<T, Index, Order>;
+    gemm_pack_lhs<T, Index, LhsMapper, Traits::mr, Traits::LhsProgress, typename Traits::LhsPacket4Packing, Order> pack_lhs;
+    const Index m = rows(), k = cols();
     const LhsMapper lhs(a_.data(), a_.outerStride());
     Packing p;
     p.kc = kc;
@@ -101,11 +119,11 @@ class PackedLhs {
         at += (static_cast<size_t>(actual_mc * actual_kc) + kAlign - 1) / kAlign * kAlign;
       }
     }
-    packings_.push_back(std::move(p));
-    return packings_.back();
+    return p;
   }
 
   const Mat<T>& a_;
+  bool transposed_;
   std::vector<Packing> packings_;
   Buffer block_b_;
 };

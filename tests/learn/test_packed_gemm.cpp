@@ -33,15 +33,28 @@ void CheckShapes() {
   for (const auto& [m, k] : shapes) {
     const Mat<T> a = RandomMat<T>(m, k, &rng);
     const Mat<T> x_all = RandomMat<T>(k, 40, &rng);  // the columns of all steps, as the LSTM keeps them
-    PackedLhs<T> packed(a);
+    const Mat<T> x_all_t = RandomMat<T>(m, 40, &rng);  // columns for A^T
+    PackedLhs<T> packed(a), packed_t(a, /*transposed=*/true);
     for (Eigen::Index n = 1; n <= 17; ++n) {
-      const Mat<T> y0 = RandomMat<T>(m, n, &rng);
-      Mat<T> want = y0, got = y0;
-      want.noalias() += a * x_all.middleCols(3, n);
-      packed.AddProduct(x_all.middleCols(3, n), got);
-      const Eigen::Index at = FirstDifference(want, got);
-      EXPECT_EQ(at, -1) << "A (" << m << ", " << k << ") times " << n << " columns: element " << at << " is "
-                        << (at >= 0 ? got.data()[at] : T(0)) << ", Eigen's " << (at >= 0 ? want.data()[at] : T(0));
+      {
+        const Mat<T> y0 = RandomMat<T>(m, n, &rng);
+        Mat<T> want = y0, got = y0;
+        want.noalias() += a * x_all.middleCols(3, n);
+        packed.AddProduct(x_all.middleCols(3, n), got);
+        const Eigen::Index at = FirstDifference(want, got);
+        EXPECT_EQ(at, -1) << "A (" << m << ", " << k << ") times " << n << " columns: element " << at << " is "
+                          << (at >= 0 ? got.data()[at] : T(0)) << ", Eigen's " << (at >= 0 ? want.data()[at] : T(0));
+      }
+      {
+        // The transposed view, as the LSTM's backward pass multiplies by W_h^T.
+        const Mat<T> y0 = RandomMat<T>(k, n, &rng);
+        Mat<T> want = y0, got = y0;
+        want.noalias() += a.transpose() * x_all_t.middleCols(3, n);
+        packed_t.AddProduct(x_all_t.middleCols(3, n), got);
+        const Eigen::Index at = FirstDifference(want, got);
+        EXPECT_EQ(at, -1) << "A^T (" << k << ", " << m << ") times " << n << " columns: element " << at << " is "
+                          << (at >= 0 ? got.data()[at] : T(0)) << ", Eigen's " << (at >= 0 ? want.data()[at] : T(0));
+      }
     }
   }
 }
@@ -54,6 +67,9 @@ TEST(PackedGemm, WrongShapesAreRefused) {
   PackedLhs<float> packed(a);
   MatF x = MatF::Ones(5, 3), y = MatF::Zero(8, 3);
   EXPECT_THROW(packed.AddProduct(x, y), std::exception);
+  PackedLhs<float> packed_t(a, /*transposed=*/true);  // (4, 8): an (8, 3) right operand fits the untransposed one only
+  MatF x_t = MatF::Ones(4, 3), y_t = MatF::Zero(4, 3);
+  EXPECT_THROW(packed_t.AddProduct(x_t, y_t), std::exception);
 }
 
 }  // namespace
