@@ -39,6 +39,10 @@ target_compile_definitions(test_cli PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>
 set(BLOCKS_TEST_LIBS blocks_agent nlohmann_json::nlohmann_json)
 blocks_test(test_scenes tools/test_scenes.cpp ${PROJECT_SOURCE_DIR}/tools/scene_file.cpp)
 
+set(BLOCKS_TEST_LIBS Threads::Threads)
+blocks_test(test_run_progress tools/test_run_progress.cpp ${PROJECT_SOURCE_DIR}/tools/run_progress.cpp)
+target_include_directories(test_run_progress PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+
 set(BLOCKS_TEST_LIBS blocks_agent)
 blocks_test(test_agent tools/agent/test_agent.cpp)
 

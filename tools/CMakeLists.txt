@@ -16,6 +16,7 @@ add_executable(blocks
   episode_images.cpp
   recipes.cpp
   table.cpp
+  run_progress.cpp
   cmd_table.cpp
   cmd_task.cpp
   cmd_view.cpp

@@ -81,7 +81,7 @@ std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& r) {
   return p;
 }
 
-learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
+learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out, const learn::ProgressFn& on_epoch) {
   const std::unique_ptr<PreparedPair> p = PreparePair(r);
   const learn::TrainConfig& config = p->config;
   if (r.protocol != learn::AdviceProtocol::kNone) MakeOutputDirectory(out);
@@ -92,7 +92,10 @@ learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::
               config.name.c_str(), data.train.examples.size(), data.dev.examples.size(), config.epochs,
               static_cast<unsigned long long>(config.seed), config.threads, out.c_str());
   std::fflush(stdout);
-  return learn::TrainBaseline(config, data.train, data.dev, out, PrintEpoch);
+  return learn::TrainBaseline(config, data.train, data.dev, out, [&](const learn::ProgressEvent& ev) {
+    PrintEpoch(ev);
+    if (on_epoch) on_epoch(ev);
+  });
 }
 
 bool FinishedPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
@@ -100,7 +103,8 @@ bool FinishedPair(const PairRecipe& r, const Splits& data, const fs::path& out) 
 }
 
 learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
-                                         const fs::path& file, const std::atomic<bool>* cancel) {
+                                         const fs::path& file, const std::atomic<bool>* cancel,
+                                         const std::function<void(double, double)>& progress) {
   if (file.has_parent_path()) MakeOutputDirectory(file.parent_path());
   const auto t0 = std::chrono::steady_clock::now();
   fs::path checkpoint = file;
@@ -119,6 +123,8 @@ learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn:
                 static_cast<long long>(step), config.steps, loss, acc,
                 FormatDuration(s / static_cast<double>(step - start) * static_cast<double>(config.steps - step)).c_str());
     std::fflush(stdout);
+    if (progress)
+      progress(static_cast<double>(step) / static_cast<double>(config.steps), static_cast<double>(start) / static_cast<double>(config.steps));
   }, kReportEvery, checkpoint);
   learn::SaveGroundingModel(file, m);
   fs::remove(checkpoint);  // the model is there: nothing to resume

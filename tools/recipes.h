@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 
@@ -38,7 +39,9 @@ struct PairRecipe {
   std::filesystem::path grounding;  // M5, M6
   std::filesystem::path init_dir;   // M6
 };
-learn::TrainResult TrainPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out);
+// Prints each epoch (PrintEpoch), then tells `on_epoch` (when set; from the side's thread).
+learn::TrainResult TrainPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out,
+                             const learn::ProgressFn& on_epoch = {});
 
 // What a pair trains from: the recipe's configuration with its frozen grounding model, advice
 // setup and M6's first iteration loaded (owned here; `config` points into it, so it does not move).
@@ -56,8 +59,10 @@ bool FinishedPair(const PairRecipe& recipe, const Splits& data, const std::files
 
 // A grounding model written to `file` (atomically). An interrupted run resumes from `file` with
 // the extension .ckpt (written every 10,000 steps, removed once the model is written). Prints
-// progress every 500 steps, where a raised `cancel` stops it with an exception.
+// progress every 500 steps, where a raised `cancel` stops it with an exception and `progress`
+// (when set) is told the share of the steps done, and the share done before this run (resumed).
 learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
-                                         const std::filesystem::path& file, const std::atomic<bool>* cancel = nullptr);
+                                         const std::filesystem::path& file, const std::atomic<bool>* cancel = nullptr,
+                                         const std::function<void(double done, double before_run)>& progress = {});
 
 }  // namespace blocks::tools

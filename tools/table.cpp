@@ -22,6 +22,7 @@
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
 #include "recipes.h"
+#include "run_progress.h"
 
 namespace blocks::tools {
 
@@ -54,6 +55,25 @@ constexpr int kM5BoardEpochs = 30;
 constexpr int kAutoEpochs = 30;
 constexpr double kM9Jitter = 0.4;   // m; chosen on dev (seed 1, mean of the four +follow numbers: 3.55 vs 3.60 at 0, board-aware 2.96 vs 3.08); RESULTS
 constexpr int kBoardFeatures = 32;
+
+// What each step costs, for the whole run's ETA (RunProgress): core-seconds on the reference
+// machine (2-core AMD EPYC, Release; RESULTS, "The whole table's ETA"), per epoch of a pair's two
+// models and per grounding step. Only their ratios matter: the ETA scales them by this run's rate.
+struct FamilyCost {
+  const char* family;
+  double epoch_core_seconds;
+};
+constexpr FamilyCost kPairEpochCost[] = {{"m2", 4.7},      {"board", 4.7}, {"m4", 5.5},   {"m5", 5.1},     {"m5board", 5.2},
+                                         {"m6", 5.5},      {"auto", 6.0},  {"m9", 5.4},   {"m9board", 5.5}, {"regions", 4.4}};
+constexpr double kRestrictiveStepCoreSeconds = 0.0027;
+constexpr double kCorrectiveStepCoreSeconds = 0.0016;
+constexpr double kSquaresStepCoreSeconds = 0.0039;
+double EpochCost(const std::string& family) {
+  for (const FamilyCost& c : kPairEpochCost)
+    if (family == c.family) return c.epoch_core_seconds;
+  BLOCKS_CHECK(false, "no cost for the model family " + family);
+  return 0;
+}
 
 struct MeanSd {
   double mean = 0, sd = 0;
@@ -124,7 +144,13 @@ class Table {
     data_.train = learn::LoadSplit(data_dir, "train");
     data_.dev = learn::LoadSplit(data_dir, "dev");
     test_ = learn::LoadSplit(data_dir, "test");
+    // The steps are counted first (with their costs, for the whole run's ETA), then run.
+    planning_ = true;
     TrainAll();
+    planning_ = false;
+    run_start_ = std::chrono::steady_clock::now();
+    TrainAll();
+    BLOCKS_CHECK(step_ == static_cast<int>(progress_.steps()), "table: planned and run steps differ");
     const double trained = Since(t0);
     if (!o_.rows.empty()) {
       // Some rows only: their own files, so a whole table in the same folder is not overwritten.
@@ -163,18 +189,45 @@ class Table {
   fs::path GroundingFile(learn::GroundingKind k) const { return models_ / "grounding" / (std::string(learn::GroundingKindName(k)) + ".blkm"); }
   fs::path SquaresFile() const { return models_ / "squares" / "restrictive.blkm"; }
 
-  // A step of the recipe: skipped when its output is there.
-  void Step(const std::string& what, bool done, const std::function<void()>& train) {
-    ++step_;
+  // A step of the recipe: skipped when its output is there. While planning, only counted (with
+  // its cost, core-seconds); then run, with the whole run's progress. `train` gets the step's
+  // index in `progress_` to report its share done (its end is recorded here).
+  void Step(const std::string& what, bool done, double cost, const std::function<void(size_t)>& train) {
+    if (planning_) {
+      progress_.Plan(what, cost, done);
+      return;
+    }
+    const size_t index = static_cast<size_t>(step_++);
+    BLOCKS_CHECK(index < progress_.steps(), "table step " + what + " was not planned");
+    const std::string counter = "[" + std::to_string(step_) + "/" + std::to_string(progress_.steps()) + "] ";
     if (done) {
-      std::printf("[%d] %s: cached\n", step_, what.c_str());
+      std::printf("%s%s: cached\n", counter.c_str(), what.c_str());
+      progress_.Finish(index);
       return;
     }
     if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
-    std::printf("[%d] %s: training\n", step_, what.c_str());
+    std::printf("%s%s: training (%zu/%zu steps done, training ETA %s)\n", counter.c_str(), what.c_str(), progress_.finished_steps(),
+                progress_.steps(), FormatDuration(progress_.EtaSeconds(Since(run_start_))).c_str());
     std::fflush(stdout);
-    train();
+    train(index);
   }
+
+  // The share of a pair's (or classifier pair's) epochs done, from its per-epoch reports: each
+  // side's last epoch, and the epochs a resumed side had done before this run.
+  struct PairShare {
+    std::mutex mu;
+    int epoch[2] = {0, 0};
+    int before[2] = {-1, -1};
+    void Report(RunProgress* progress, size_t index, learn::Quantity q, int epoch_done, int epochs) {
+      std::lock_guard<std::mutex> lock(mu);
+      const int k = static_cast<int>(q);
+      if (before[k] < 0) before[k] = epoch_done - 1;
+      epoch[k] = epoch_done;
+      const double all = 2.0 * epochs;
+      const int was = std::max(before[0], 0) + std::max(before[1], 0);
+      progress->Report(index, std::min(1.0, (epoch[0] + epoch[1]) / all), std::min(1.0, was / all));
+    }
+  };
 
   // `epochs`: the family's own (0: the trainer's default); --epochs overrides every family's.
   learn::TrainConfig Base(int seed, const char* name, int epochs = 0) const {
@@ -224,6 +277,11 @@ class Table {
     if (!Needs(family)) return;
     const fs::path dir = Dir(family, seed);
     bool trained = learn::ModelDir(dir).Trained();
+    const double cost = r.config.epochs * EpochCost(family);
+    if (planning_) {  // (the checks below run when the step does: a grounding model may not exist yet)
+      Step(dir.filename().string(), trained, cost, {});
+      return;
+    }
     if (trained && !r.grounding.empty()) {
       // An advice pair reads a frozen grounding model: it must be the table's current one.
       auto [at, fresh] = grounding_fingerprints_.try_emplace(r.grounding, 0u);
@@ -263,7 +321,12 @@ class Table {
                                    std::to_string(want.loss_scale) + "); move it away to retrain it");
       }
     }
-    Step(dir.filename().string(), trained, [&] { TrainPair(r, data_, dir); });
+    Step(dir.filename().string(), trained, cost, [&](size_t index) {
+      PairShare share;
+      TrainPair(r, data_, dir, [&](const learn::ProgressEvent& ev) {
+        share.Report(&progress_, index, ev.predicts, ev.record.epoch, ev.epochs);
+      });
+    });
   }
 
   int Steps(int recipe) const { return o_.grounding_steps > 0 ? o_.grounding_steps : recipe; }
@@ -297,9 +360,16 @@ class Table {
       const auto& [what, kind, config, file] = groundings[g];
       if (std::none_of(readers[g].begin(), readers[g].end(), [&](const std::string& f) { return Needs(f); })) continue;
       const bool cached = fs::exists(file);
-      if (cached) CheckGroundingRecipe(file, kind, config);
-      Step(what, cached, [&, kind = kind, config = config, file = file] {
-        std::function<void()> job = [this, kind, config, file] { TrainGroundingFile(kind, config, file, &cancel_); };
+      if (cached && !planning_) CheckGroundingRecipe(file, kind, config);
+      const double per_step = file == SquaresFile()                      ? kSquaresStepCoreSeconds
+                              : kind == learn::GroundingKind::kCorrective ? kCorrectiveStepCoreSeconds
+                                                                          : kRestrictiveStepCoreSeconds;
+      Step(what, cached, config.steps * per_step, [&, kind = kind, config = config, file = file](size_t index) {
+        std::function<void()> job = [this, kind, config, file, index] {
+          TrainGroundingFile(kind, config, file, &cancel_,
+                             [this, index](double done, double before) { progress_.Report(index, done, before); });
+          progress_.Finish(index);
+        };
         if (file == SquaresFile() && o_.threads >= 2)
           squares_job = std::move(job);
         else
@@ -333,13 +403,19 @@ class Table {
       ApplyAutoRecipe(&au.config);  // (sets no epochs)
       Pair("auto", s, au);
       const fs::path rd = Dir("regions", s);
-      if (Needs("regions")) Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), [&] {
-        learn::RegionTrainConfig rc;
-        rc.seed = static_cast<uint64_t>(s);
-        rc.threads = o_.threads;
-        if (o_.epochs > 0) rc.epochs = o_.epochs;
-        learn::TrainRegionClassifiers(rc, data_.train, data_.dev, rd, PrintRegionEpoch);
-      });
+      learn::RegionTrainConfig rc;
+      rc.seed = static_cast<uint64_t>(s);
+      rc.threads = o_.threads;
+      if (o_.epochs > 0) rc.epochs = o_.epochs;
+      if (Needs("regions"))
+        Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), rc.epochs * EpochCost("regions"), [&](size_t index) {
+          PairShare share;
+          learn::TrainRegionClassifiers(rc, data_.train, data_.dev, rd,
+                                        [&](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta) {
+                                          PrintRegionEpoch(q, e, epochs, eta);
+                                          share.Report(&progress_, index, q, e.epoch, epochs);
+                                        });
+        });
     }
     squares.Join();  // the M9 pairs read the squares' model
     for (int s = 1; s <= o_.seeds; ++s) {
@@ -631,7 +707,10 @@ class Table {
   std::atomic<bool> cancel_{false};  // the background grounding job stops (TrainAll unwinding)
   Splits data_;
   learn::Split test_;
-  int step_ = 0;
+  int step_ = 0;  // steps run so far
+  bool planning_ = false;  // TrainAll only counts the steps
+  RunProgress progress_;
+  std::chrono::steady_clock::time_point run_start_;
 };
 
 }  // namespace

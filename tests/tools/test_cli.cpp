@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <regex>
 #include <vector>
 #include <nlohmann/json.hpp>
 
@@ -304,6 +305,13 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   const std::string smoke = " --seeds 1 --no-board --epochs 1 --grounding-steps 300" + DataFlag();
   CliRun r = Blocks("table --out " + out.string() + smoke + " --threads 2");
   ASSERT_EQ(r.code, 0) << r.output;
+  // The whole run's progress: every step counted up front (3 grounding models, then M2, M4, M5,
+  // M6, auto, the region classifiers and M9), with an ETA once some work is done (the squares'
+  // model, beside the pairs, may not be).
+  EXPECT_NE(r.output.find("[1/10] restrictive grounding: training (0/10 steps done, training ETA ?)"), std::string::npos) << r.output;
+  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(\[4/10\] m2-seed1: training \([23]/10 steps done, training ETA [0-9][0-9hms]*\))")))
+      << r.output;
+  EXPECT_NE(r.output.find("[10/10] m9-seed1: training (9/10 steps done"), std::string::npos) << r.output;
   const auto t1 = nlohmann::json::parse(std::ifstream(out / "table1.json"));
   const auto t2 = nlohmann::json::parse(std::ifstream(out / "table2.json"));
   EXPECT_EQ(t1["split"], "test");
@@ -356,6 +364,7 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   // And the whole table again: cached, the same Table 1.
   r = Blocks("table --out " + out.string() + " --no-train" + smoke + " --threads 2");
   ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("[10/10] m9-seed1: cached"), std::string::npos) << r.output;
   EXPECT_EQ(nlohmann::json::parse(std::ifstream(out / "table1.json")), t1);
   // A grounding model of another recipe is not reused, nor a pair trained on another grounding
   // model: each is refused by name, and nothing is written.
