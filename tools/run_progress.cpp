@@ -4,7 +4,6 @@
 #include <cmath>
 #include <stdexcept>
 
-
 namespace blocks::tools {
 
 size_t RunProgress::Plan(std::string name, double cost_core_seconds, bool cached) {

@@ -57,7 +57,7 @@ constexpr double kM9Jitter = 0.4;   // m; chosen on dev (seed 1, mean of the fou
 constexpr int kBoardFeatures = 32;
 
 // What each step costs, for the whole run's ETA (RunProgress): core-seconds on the reference
-// machine (2-core AMD EPYC, Release; RESULTS, "The whole table's ETA"), per epoch of a pair's two
+// machine (2-core AMD EPYC, Release; RESULTS, "The whole table's progress and ETA"), per epoch of a pair's two
 // models and per grounding step. Only their ratios matter: the ETA scales them by this run's rate.
 struct FamilyCost {
   const char* family;
