@@ -27,6 +27,25 @@ void RunProgress::Report(size_t i, double fraction, double before_run) {
   s.done = std::max(s.done, fraction);
 }
 
+void RunProgress::Finish(size_t i, double before_run) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (i >= steps_.size())
+    throw std::invalid_argument("progress: step " + std::to_string(i) + " of " + std::to_string(steps_.size()));
+  Step& s = steps_[i];
+  if (!(before_run >= 0 && before_run <= 1))
+    throw std::invalid_argument("progress: step " + s.name + " finished with " + std::to_string(before_run) +
+                                " of it done before this run");
+  s.before = std::max(s.before, before_run);
+  s.done = 1.0;
+}
+
+std::string RunProgress::name(size_t i) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (i >= steps_.size())
+    throw std::invalid_argument("progress: step " + std::to_string(i) + " of " + std::to_string(steps_.size()));
+  return steps_[i].name;
+}
+
 size_t RunProgress::steps() const {
   std::lock_guard<std::mutex> lock(mu_);
   return steps_.size();
@@ -50,6 +69,31 @@ double RunProgress::EtaSeconds(double elapsed_seconds) const {
   if (left <= 0) return 0;
   if (!(elapsed_seconds > 0) || done <= 0) return -1;
   return left * elapsed_seconds / done;
+}
+
+void PairProgress::Report(int side, int epoch_done, int epochs) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (side < 0 || side > 1 || epochs < 1 || epoch_done < 1 || epoch_done > epochs || (epochs_ != 0 && epochs != epochs_))
+    throw std::invalid_argument("progress: pair step " + std::to_string(index_) + " reported side " + std::to_string(side) +
+                                " at epoch " + std::to_string(epoch_done) + " of " + std::to_string(epochs) +
+                                (epochs_ != 0 ? " (earlier of " + std::to_string(epochs_) + ")" : ""));
+  epochs_ = epochs;
+  if (before_[side] < 0) before_[side] = epoch_done - 1;
+  epoch_[side] = std::max(epoch_[side], epoch_done);
+  const double all = 2.0 * epochs_;
+  progress_->Report(index_, (epoch_[0] + epoch_[1]) / all, (std::max(before_[0], 0) + std::max(before_[1], 0)) / all);
+}
+
+double PairProgress::BeforeShare() const {
+  if (epochs_ == 0) return 1.0;  // no side trained in this run
+  double before = 0;
+  for (int k = 0; k < 2; ++k) before += before_[k] < 0 ? epochs_ : before_[k];
+  return before / (2.0 * epochs_);
+}
+
+void PairProgress::Finish() {
+  std::lock_guard<std::mutex> lock(mu_);
+  progress_->Finish(index_, BeforeShare());
 }
 
 }  // namespace blocks::tools

@@ -24,8 +24,12 @@ class RunProgress {
   // outside [0, 1], or an index not planned, throws std::invalid_argument naming the step or
   // index. Thread-safe; a share never goes back.
   void Report(size_t i, double fraction, double before_run = 0);
-  void Finish(size_t i) { Report(i, 1.0); }
+  // Step `i` is done, of which `before_run` before this run. Unlike a report, this may raise the
+  // earlier share after this run's work is recorded: a step whose parts report only the work they
+  // do (a pair's side finished before a resume reports nothing) knows it only at its end.
+  void Finish(size_t i, double before_run = 0);
 
+  std::string name(size_t i) const;  // step `i`'s (throws std::invalid_argument if not planned)
   size_t steps() const;           // planned, cached ones included
   size_t finished_steps() const;  // done, cached ones included
   // Seconds left at this run's rate: cost left / (cost done since the start / elapsed). Negative
@@ -42,6 +46,29 @@ class RunProgress {
   };
   mutable std::mutex mu_;
   std::vector<Step> steps_;
+};
+
+// The share done of a step made of two sides (a model pair, a region-classifier pair) that train
+// `epochs` epochs each and report each epoch they run: side k's report of epoch e tells that e of
+// its epochs are done and, at its first report in this run, that e - 1 were done before it.
+class PairProgress {
+ public:
+  PairProgress(RunProgress* progress, size_t index) : progress_(progress), index_(index) {}
+  // Thread-safe (the sides may train at once). `side` is 0 or 1; throws std::invalid_argument on
+  // another side, an epoch outside [1, epochs] or epochs that change.
+  void Report(int side, int epoch_done, int epochs);
+  // The pair's training returned: a side that reported nothing had all its epochs done before
+  // this run.
+  void Finish();
+
+ private:
+  double BeforeShare() const;  // (mu_ held)
+  RunProgress* progress_;
+  size_t index_;
+  std::mutex mu_;
+  int epochs_ = 0;
+  int epoch_[2] = {0, 0};
+  int before_[2] = {-1, -1};  // -1: no report from the side yet
 };
 
 }  // namespace blocks::tools

@@ -191,14 +191,15 @@ class Table {
 
   // A step of the recipe: skipped when its output is there. While planning, only counted (with
   // its cost, core-seconds); then run, with the whole run's progress. `train` gets the step's
-  // index in `progress_` to report its share done (its end is recorded here).
+  // index in `progress_` to report its share done and its end (a grounding model's job may end on
+  // another thread after `train` returns).
   void Step(const std::string& what, bool done, double cost, const std::function<void(size_t)>& train) {
     if (planning_) {
       progress_.Plan(what, cost, done);
       return;
     }
     const size_t index = static_cast<size_t>(step_++);
-    BLOCKS_CHECK(index < progress_.steps(), "table step " + what + " was not planned");
+    BLOCKS_CHECK(index < progress_.steps() && progress_.name(index) == what, "table step " + what + " was not planned there");
     const std::string counter = "[" + std::to_string(step_) + "/" + std::to_string(progress_.steps()) + "] ";
     if (done) {
       std::printf("%s%s: cached\n", counter.c_str(), what.c_str());
@@ -211,23 +212,6 @@ class Table {
     std::fflush(stdout);
     train(index);
   }
-
-  // The share of a pair's (or classifier pair's) epochs done, from its per-epoch reports: each
-  // side's last epoch, and the epochs a resumed side had done before this run.
-  struct PairShare {
-    std::mutex mu;
-    int epoch[2] = {0, 0};
-    int before[2] = {-1, -1};
-    void Report(RunProgress* progress, size_t index, learn::Quantity q, int epoch_done, int epochs) {
-      std::lock_guard<std::mutex> lock(mu);
-      const int k = static_cast<int>(q);
-      if (before[k] < 0) before[k] = epoch_done - 1;
-      epoch[k] = epoch_done;
-      const double all = 2.0 * epochs;
-      const int was = std::max(before[0], 0) + std::max(before[1], 0);
-      progress->Report(index, std::min(1.0, (epoch[0] + epoch[1]) / all), std::min(1.0, was / all));
-    }
-  };
 
   // `epochs`: the family's own (0: the trainer's default); --epochs overrides every family's.
   learn::TrainConfig Base(int seed, const char* name, int epochs = 0) const {
@@ -322,10 +306,11 @@ class Table {
       }
     }
     Step(dir.filename().string(), trained, cost, [&](size_t index) {
-      PairShare share;
+      PairProgress share(&progress_, index);
       TrainPair(r, data_, dir, [&](const learn::ProgressEvent& ev) {
-        share.Report(&progress_, index, ev.predicts, ev.record.epoch, ev.epochs);
+        share.Report(static_cast<int>(ev.predicts), ev.record.epoch, ev.epochs);
       });
+      share.Finish();
     });
   }
 
@@ -409,12 +394,13 @@ class Table {
       if (o_.epochs > 0) rc.epochs = o_.epochs;
       if (Needs("regions"))
         Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), rc.epochs * EpochCost("regions"), [&](size_t index) {
-          PairShare share;
+          PairProgress share(&progress_, index);
           learn::TrainRegionClassifiers(rc, data_.train, data_.dev, rd,
                                         [&](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta) {
                                           PrintRegionEpoch(q, e, epochs, eta);
-                                          share.Report(&progress_, index, q, e.epoch, epochs);
+                                          share.Report(static_cast<int>(q), e.epoch, epochs);
                                         });
+          share.Finish();
         });
     }
     squares.Join();  // the M9 pairs read the squares' model

@@ -10,6 +10,7 @@
 #include <thread>
 #include <vector>
 
+using blocks::tools::PairProgress;
 using blocks::tools::RunProgress;
 
 TEST(RunProgress, TheEtaIsTheCostLeftAtTheRateSoFar) {
@@ -73,4 +74,43 @@ TEST(RunProgress, ReportsFromManyThreadsAreAllKept) {
     });
   for (auto& t : threads) t.join();
   EXPECT_EQ(p.finished_steps(), 8u);
+}
+
+TEST(RunProgress, AStepFinishedWithAnEarlierShareKeepsItOutOfTheRate) {
+  RunProgress p;
+  const size_t a = p.Plan("a", 100, false);
+  p.Plan("b", 100, false);
+  p.Report(a, 0.5);  // this run's, as far as a report can tell
+  p.Finish(a, 0.5);  // at its end: the first half was done before this run
+  EXPECT_EQ(p.finished_steps(), 1u);
+  EXPECT_DOUBLE_EQ(p.EtaSeconds(10), 20) << "50 core-seconds in 10 s, 100 left";
+  EXPECT_THROW(p.Finish(a, 1.5), std::invalid_argument);
+  EXPECT_THROW(p.Finish(5), std::invalid_argument);
+  EXPECT_EQ(p.name(a), "a");
+  EXPECT_THROW(p.name(2), std::invalid_argument);
+}
+
+TEST(PairProgress, ASideFinishedBeforeAResumeCountsAsEarlierWork) {
+  RunProgress p;
+  const size_t pair = p.Plan("m2-seed1", 200, false);
+  const size_t next = p.Plan("m4-seed1", 200, false);
+  PairProgress share(&p, pair);
+  // Resumed: the source side had all 10 epochs, the target 4; this run trains the target's 6.
+  for (int e = 5; e <= 10; ++e) share.Report(1, e, 10);
+  EXPECT_EQ(p.finished_steps(), 0u) << "the source side's reports never came";
+  share.Finish();
+  EXPECT_EQ(p.finished_steps(), 1u);
+  // This run did 6 of the 20 epochs, 60 core-seconds, in 30 s: the next 200 take 100 s.
+  EXPECT_DOUBLE_EQ(p.EtaSeconds(30), 100);
+  PairProgress fresh(&p, next);
+  fresh.Report(0, 1, 2);
+  fresh.Report(1, 1, 2);
+  EXPECT_THROW(fresh.Report(2, 1, 2), std::invalid_argument) << "a third side";
+  EXPECT_THROW(fresh.Report(0, 3, 2), std::invalid_argument) << "past the epochs";
+  EXPECT_THROW(fresh.Report(0, 2, 4), std::invalid_argument) << "the epochs changed";
+  fresh.Report(0, 2, 2);
+  fresh.Report(1, 2, 2);
+  fresh.Finish();
+  EXPECT_EQ(p.finished_steps(), 2u);
+  EXPECT_EQ(p.EtaSeconds(60), 0);
 }
