@@ -43,9 +43,10 @@ std::string FormatDuration(double seconds) {
   return buf;
 }
 
-DirectoryLock::DirectoryLock(const fs::path& dir) {
+DirectoryLock::DirectoryLock(const fs::path& dir, const std::string& output) {
   MakeOutputDirectory(dir);
-  const fs::path file = dir / ".lock";
+  const fs::path file = dir / (output + ".lock");
+  const fs::path what = output.empty() ? dir : dir / output;
   fd_ = ::open(file.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd_ < 0) throw std::runtime_error(file.string() + ": cannot open the lock file");
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
@@ -54,7 +55,7 @@ DirectoryLock::DirectoryLock(const fs::path& dir) {
     ::close(fd_);
     fd_ = -1;
     const std::string holder = n > 0 ? std::string(buf, static_cast<size_t>(n)) : std::string("?");
-    throw std::runtime_error(dir.string() + " is in use by another run (pid " + holder.substr(0, holder.find('\n')) +
+    throw std::runtime_error(what.string() + " is in use by another run (pid " + holder.substr(0, holder.find('\n')) +
                              "); wait for it or use another directory");
   }
   const std::string pid = std::to_string(::getpid()) + "\n";

@@ -31,9 +31,11 @@ nlohmann::json ReadJsonFile(const std::filesystem::path& file, const std::string
 // An exclusive lock on a directory for the object's lifetime: flock() on DIR/.lock, which holds
 // the holder's pid. Throws std::runtime_error naming the directory and the holder's pid when
 // another process has it. The kernel drops the lock when the process ends, even by SIGKILL.
+// With `file` (a name in DIR), the lock is on that one output (DIR/FILE.lock), so two runs may
+// write different files of one folder.
 class DirectoryLock {
  public:
-  explicit DirectoryLock(const std::filesystem::path& dir);
+  explicit DirectoryLock(const std::filesystem::path& dir, const std::string& file = {});
   ~DirectoryLock();
   DirectoryLock(const DirectoryLock&) = delete;
   DirectoryLock& operator=(const DirectoryLock&) = delete;

@@ -96,6 +96,7 @@ void RunTrainRegions(const RegionOptions& o) {
               train.examples.size(), dev.examples.size(), o.config.epochs, o.config.adam.learning_rate,
               static_cast<unsigned long long>(o.config.seed), o.out.c_str());
   std::fflush(stdout);
+  const DirectoryLock lock(o.out);  // two runs on one folder would race on its checkpoints
   const auto r = learn::TrainRegionClassifiers(o.config, train, dev, o.out, PrintRegionEpoch);
   const learn::ModelDir layout(o.out);
   std::printf("selected on dev: source epoch %d, target epoch %d; wrote %s, %s, %s\n", r.best_epoch[0], r.best_epoch[1],

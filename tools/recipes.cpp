@@ -84,7 +84,8 @@ std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& r) {
 learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out, const learn::ProgressFn& on_epoch) {
   const std::unique_ptr<PreparedPair> p = PreparePair(r);
   const learn::TrainConfig& config = p->config;
-  if (r.protocol != learn::AdviceProtocol::kNone) MakeOutputDirectory(out);
+  // Two runs on one folder would race on its checkpoints and best models.
+  const DirectoryLock lock(out);
   // The frozen grounding model travels with the end-to-end model.
   if (p->grounding) learn::SaveGroundingModel(learn::ModelDir(out).Grounding(p->grounding->config.kind), *p->grounding);
   std::printf("training %s (source and target models): %zu train / %zu dev instructions, %d epochs, seed %llu, "
@@ -105,7 +106,7 @@ bool FinishedPair(const PairRecipe& r, const Splits& data, const fs::path& out) 
 learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
                                          const fs::path& file, const std::atomic<bool>* cancel,
                                          const std::function<void(double, double)>& progress) {
-  if (file.has_parent_path()) MakeOutputDirectory(file.parent_path());
+  const DirectoryLock lock(file.has_parent_path() ? file.parent_path() : fs::path("."), file.filename().string());
   const auto t0 = std::chrono::steady_clock::now();
   fs::path checkpoint = file;
   checkpoint.replace_extension(".ckpt");

@@ -12,7 +12,9 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "../cli_run.h"
 #include "../data_dir.h"
@@ -70,6 +72,42 @@ TEST(Reliability, TwoSimulateRunsOnOneFolderTheSecondIsRefusedNamingTheFirst) {
   }
   EXPECT_EQ(lines, 360u);
   EXPECT_EQ(seen.size(), 360u);
+  fs::remove_all(out);
+}
+
+TEST(Reliability, TwoTrainingRunsOnOneOutputTheSecondIsRefusedNamingTheFirst) {
+  const fs::path out = Temp("train_twice");
+  struct Case {
+    std::string args;
+    fs::path lock;     // holds the first run's pid once it has the output
+    std::string what;  // the output the refusal names
+  };
+  const std::vector<Case> cases = {
+      {"train baseline --epochs 30 --out " + (out / "m2").string() + DataFlag(), out / "m2" / ".lock", (out / "m2").string()},
+      {"train regions --epochs 30 --out " + (out / "regions").string() + DataFlag(), out / "regions" / ".lock",
+       (out / "regions").string()},
+      {"train grounding --kind restrictive --steps 200000 --out " + (out / "g").string(), out / "g" / "restrictive.blkm.lock",
+       (out / "g" / "restrictive.blkm").string()}};
+  for (const Case& c : cases) {
+    const int first = Spawn(c.args);
+    ASSERT_GT(first, 0);
+    blocks::testing::WaitForLines(c.lock, 1, first);
+    ASSERT_EQ(kill(first, 0), 0) << "the first run ended early: " << c.args;
+    const CliRun second = Blocks(c.args);
+    EXPECT_EQ(second.code, 2) << second.output;
+    EXPECT_NE(second.output.find(c.what + " is in use by another run (pid " + std::to_string(first) + ")"), std::string::npos)
+        << second.output;
+    kill(first, SIGKILL);
+    WaitGone(first);
+  }
+  // Another output file of the same folder is not locked out: the corrective model trains beside.
+  const int first = Spawn(cases[2].args);
+  ASSERT_GT(first, 0);
+  blocks::testing::WaitForLines(cases[2].lock, 1, first);
+  const CliRun other = Blocks("train grounding --kind corrective --steps 500 --out " + (out / "g").string());
+  EXPECT_EQ(other.code, 0) << other.output;
+  kill(first, SIGKILL);
+  WaitGone(first);
   fs::remove_all(out);
 }
 
