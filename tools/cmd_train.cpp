@@ -89,15 +89,13 @@ struct RegionOptions {
 
 void RunTrainRegions(const RegionOptions& o) {
   const auto dir = ResolveData(o.data);
-  const learn::Split train = learn::LoadSplit(dir, "train");
-  const learn::Split dev = learn::LoadSplit(dir, "dev");
+  const Splits data{learn::LoadSplit(dir, "train"), learn::LoadSplit(dir, "dev")};
   std::printf("training the region classifiers (source and target): %zu train / %zu dev instructions, %d epochs, "
               "lr %g, seed %llu -> %s\n",
-              train.examples.size(), dev.examples.size(), o.config.epochs, o.config.adam.learning_rate,
+              data.train.examples.size(), data.dev.examples.size(), o.config.epochs, o.config.adam.learning_rate,
               static_cast<unsigned long long>(o.config.seed), o.out.c_str());
   std::fflush(stdout);
-  const DirectoryLock lock(o.out);  // two runs on one folder would race on its checkpoints
-  const auto r = learn::TrainRegionClassifiers(o.config, train, dev, o.out, PrintRegionEpoch);
+  const auto r = TrainRegions(o.config, data, o.out);
   const learn::ModelDir layout(o.out);
   std::printf("selected on dev: source epoch %d, target epoch %d; wrote %s, %s, %s\n", r.best_epoch[0], r.best_epoch[1],
               layout.RegionClassifier(learn::Quantity::kSource).c_str(), layout.RegionClassifier(learn::Quantity::kTarget).c_str(),

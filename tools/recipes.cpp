@@ -99,6 +99,16 @@ learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::
   });
 }
 
+learn::RegionTrainResult TrainRegions(const learn::RegionTrainConfig& config, const Splits& data, const fs::path& out,
+                                      const learn::RegionProgressFn& on_epoch) {
+  const DirectoryLock lock(out);  // two runs on one folder would race on its checkpoints
+  return learn::TrainRegionClassifiers(config, data.train, data.dev, out,
+                                       [&](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta) {
+                                         PrintRegionEpoch(q, e, epochs, eta);
+                                         if (on_epoch) on_epoch(q, e, epochs, eta);
+                                       });
+}
+
 bool FinishedPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
   return learn::FinishedRun(PreparePair(r)->config, data.train, out);
 }

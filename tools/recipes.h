@@ -43,6 +43,11 @@ struct PairRecipe {
 learn::TrainResult TrainPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out,
                              const learn::ProgressFn& on_epoch = {});
 
+// The region classifiers (source and target) into `out`, locked against a second run on it.
+// Prints each epoch (PrintRegionEpoch), then tells `on_epoch` (when set).
+learn::RegionTrainResult TrainRegions(const learn::RegionTrainConfig& config, const Splits& data, const std::filesystem::path& out,
+                                      const learn::RegionProgressFn& on_epoch = {});
+
 // What a pair trains from: the recipe's configuration with its frozen grounding model, advice
 // setup and M6's first iteration loaded (owned here; `config` points into it, so it does not move).
 struct PreparedPair {

@@ -6,6 +6,11 @@
 
 namespace blocks::tools {
 
+void RunProgress::CheckPlanned(size_t i) const {
+  if (i >= steps_.size())
+    throw std::invalid_argument("progress: step " + std::to_string(i) + " of " + std::to_string(steps_.size()));
+}
+
 size_t RunProgress::Plan(std::string name, double cost_core_seconds, bool cached) {
   if (!std::isfinite(cost_core_seconds) || cost_core_seconds < 0)
     throw std::invalid_argument("progress: step " + name + " has cost " + std::to_string(cost_core_seconds));
@@ -16,8 +21,7 @@ size_t RunProgress::Plan(std::string name, double cost_core_seconds, bool cached
 
 void RunProgress::Report(size_t i, double fraction, double before_run) {
   std::lock_guard<std::mutex> lock(mu_);
-  if (i >= steps_.size())
-    throw std::invalid_argument("progress: step " + std::to_string(i) + " of " + std::to_string(steps_.size()));
+  CheckPlanned(i);
   Step& s = steps_[i];
   if (!(fraction >= 0 && fraction <= 1) || !(before_run >= 0 && before_run <= fraction))
     throw std::invalid_argument("progress: step " + s.name + " reported " + std::to_string(fraction) + " done, " +
@@ -29,8 +33,7 @@ void RunProgress::Report(size_t i, double fraction, double before_run) {
 
 void RunProgress::Finish(size_t i, double before_run) {
   std::lock_guard<std::mutex> lock(mu_);
-  if (i >= steps_.size())
-    throw std::invalid_argument("progress: step " + std::to_string(i) + " of " + std::to_string(steps_.size()));
+  CheckPlanned(i);
   Step& s = steps_[i];
   if (!(before_run >= 0 && before_run <= 1))
     throw std::invalid_argument("progress: step " + s.name + " finished with " + std::to_string(before_run) +
@@ -41,8 +44,7 @@ void RunProgress::Finish(size_t i, double before_run) {
 
 std::string RunProgress::name(size_t i) const {
   std::lock_guard<std::mutex> lock(mu_);
-  if (i >= steps_.size())
-    throw std::invalid_argument("progress: step " + std::to_string(i) + " of " + std::to_string(steps_.size()));
+  CheckPlanned(i);
   return steps_[i].name;
 }
 

@@ -44,6 +44,7 @@ class RunProgress {
     double done = 0;      // share done
     double before = 0;    // share done before this run (resumed)
   };
+  void CheckPlanned(size_t i) const;  // (mu_ held) throws std::invalid_argument naming the index
   mutable std::mutex mu_;
   std::vector<Step> steps_;
 };

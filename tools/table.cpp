@@ -394,13 +394,10 @@ class Table {
       if (o_.epochs > 0) rc.epochs = o_.epochs;
       if (Needs("regions"))
         Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), rc.epochs * EpochCost("regions"), [&](size_t index) {
-          const DirectoryLock lock(rd);
           PairProgress share(&progress_, index);
-          learn::TrainRegionClassifiers(rc, data_.train, data_.dev, rd,
-                                        [&](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta) {
-                                          PrintRegionEpoch(q, e, epochs, eta);
-                                          share.Report(static_cast<int>(q), e.epoch, epochs);
-                                        });
+          TrainRegions(rc, data_, rd, [&](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double) {
+            share.Report(static_cast<int>(q), e.epoch, epochs);
+          });
           share.Finish();
         });
     }
