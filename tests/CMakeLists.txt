@@ -45,15 +45,30 @@ target_include_directories(test_run_progress PRIVATE ${PROJECT_SOURCE_DIR}/tools
 
 set(BLOCKS_TEST_LIBS blocks_agent)
 blocks_test(test_agent tools/agent/test_agent.cpp)
+blocks_test(test_predictions tools/agent/test_predictions.cpp)
 
 set(BLOCKS_TEST_LIBS "")
 blocks_test(test_fetch_data tools/test_fetch_data.cpp)
 blocks_test(test_view tools/test_view.cpp)
 add_dependencies(test_view blocks)
 target_compile_definitions(test_view PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
+blocks_test(test_score tools/test_score.cpp)
+add_dependencies(test_score blocks)
+target_link_libraries(test_score PRIVATE nlohmann_json::nlohmann_json)
+target_compile_definitions(test_score PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 blocks_test(test_reliability tools/test_reliability.cpp)
 add_dependencies(test_reliability blocks)
 target_link_libraries(test_reliability PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_reliability PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
+
+# The Python package through pytest (Debian's python3-pytest), when it is built.
+get_property(blocks_python GLOBAL PROPERTY BLOCKS_PYTHON_EXECUTABLE)
+if(TARGET advice_blocks_core AND blocks_python)
+  add_test(NAME Python.Pytest
+           COMMAND ${blocks_python} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tools/python)
+  set_tests_properties(Python.Pytest PROPERTIES
+    ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;BLOCKS_BINARY=$<TARGET_FILE:blocks>;BLOCKS_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+    TIMEOUT 900)
+endif()
 
 add_subdirectory(fuzz)

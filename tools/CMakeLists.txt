@@ -1,5 +1,11 @@
 add_subdirectory(agent)
 
+# What the program and the Python module share: drawing an episode's scene (the agent layer fills
+# it, the renderer draws it), output folders written whole, locks.
+add_library(blocks_tool_support episode_images.cpp cli_util.cpp)
+target_include_directories(blocks_tool_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(blocks_tool_support PUBLIC blocks_agent blocks_render PRIVATE blocks_warnings)
+
 add_executable(blocks
   blocks_main.cpp
   cmd_data.cpp
@@ -13,15 +19,17 @@ add_executable(blocks
   cmd_episode.cpp
   cmd_interactive.cpp
   cmd_simulate.cpp
-  episode_images.cpp
   recipes.cpp
   table.cpp
   run_progress.cpp
   cmd_table.cpp
   cmd_task.cpp
   cmd_view.cpp
+  cmd_score.cpp
+  episode_batch.cpp
   episode_log.cpp
   scene_file.cpp
-  cli_util.cpp
 )
-target_link_libraries(blocks PRIVATE blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
+target_link_libraries(blocks PRIVATE blocks_tool_support blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
+
+add_subdirectory(python)

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterTable(&app);
   blocks::tools::RegisterTask(&app);
   blocks::tools::RegisterView(&app);
+  blocks::tools::RegisterScore(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

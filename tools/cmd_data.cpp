@@ -3,6 +3,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "blocks/agent/corpus_stats.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/train.h"
 #include "cli_util.h"
@@ -19,54 +20,14 @@ struct StatsOptions {
   int min_count = 2;
 };
 
-learn::ErrorSummary ConstantError(const learn::Split& split, const Eigen::Vector3d& point, bool source) {
-  std::vector<double> e;
-  for (const auto& ex : split.examples) e.push_back(learn::BlockDistance(point, source ? ex.source : ex.target));
-  return learn::Summarize(e);
-}
-
 void RunStats(const StatsOptions& o) {
   const auto dir = ResolveData(o.data);
   const learn::Split train = learn::LoadSplit(dir, "train");
   const learn::Split dev = learn::LoadSplit(dir, "dev");
   const learn::Split test = learn::LoadSplit(dir, "test");
-  const learn::Vocabulary vocab = learn::BuildVocabulary(train, o.min_count);
-  const learn::Vocabulary full = learn::BuildVocabulary(train, 1);
-  nlohmann::json j;
+  nlohmann::json j = agent::CorpusStats(train, dev, test, o.min_count);
   j["data"] = dir.string();
-  j["min_word_count"] = o.min_count;
-  j["vocabulary"] = vocab.size();
-  j["vocabulary_all_train_words"] = full.size();
-  Eigen::Vector3d train_source = Eigen::Vector3d::Zero(), train_target = Eigen::Vector3d::Zero();
-  for (const auto& ex : train.examples) {
-    train_source += ex.source;
-    train_target += ex.target;
-  }
-  train_source /= static_cast<double>(train.examples.size());
-  train_target /= static_cast<double>(train.examples.size());
-  const Eigen::Vector3d centre(0.0, learn::kBlockSide / 2, 0.0);  // a block resting at the table centre
-  for (const learn::Split* s : {&train, &dev, &test}) {
-    long tokens = 0, unknown = 0, unknown_full = 0;
-    for (const auto& ex : s->examples) {
-      for (const auto& w : learn::Tokenize(ex.instruction)) {
-        ++tokens;
-        unknown += vocab.Id(w) == learn::Vocabulary::kUnknown;
-        unknown_full += full.Id(w) == learn::Vocabulary::kUnknown;
-      }
-    }
-    nlohmann::json sj;
-    sj["instructions"] = s->examples.size();
-    sj["moves"] = s->moves.size();
-    sj["tokens"] = tokens;
-    sj["unknown_rate"] = static_cast<double>(unknown) / static_cast<double>(tokens);
-    sj["unseen_word_rate"] = static_cast<double>(unknown_full) / static_cast<double>(tokens);
-    auto summ = [](const learn::ErrorSummary& e) { return nlohmann::json{{"mean", e.mean}, {"median", e.median}}; };
-    sj["board_centre"] = {{"source", summ(ConstantError(*s, centre, true))},
-                          {"target", summ(ConstantError(*s, centre, false))}};
-    sj["train_mean"] = {{"source", summ(ConstantError(*s, train_source, true))},
-                        {"target", summ(ConstantError(*s, train_target, false))}};
-    j["splits"][s->name] = sj;
-  }
+  const int vocab = j["vocabulary"].get<int>(), full = j["vocabulary_all_train_words"].get<int>();
   const std::string text = j.dump(2) + "\n";
   if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, text);
   if (o.json_stdout) {
@@ -74,8 +35,8 @@ void RunStats(const StatsOptions& o) {
     return;
   }
   std::printf("data: %s\n", dir.c_str());
-  std::printf("vocabulary: %d words (train words seen >= %d times; %d with every train word)\n", vocab.size(),
-              o.min_count, full.size());
+  std::printf("vocabulary: %d words (train words seen >= %d times; %d with every train word)\n", vocab,
+              o.min_count, full);
   std::printf("%-6s %7s %6s %7s %9s %9s  %-23s %-23s\n", "split", "instr", "moves", "tokens", "unk-rate",
               "unseen", "centre src med/mean", "centre tgt med/mean");
   for (const char* name : {"train", "dev", "test"}) {

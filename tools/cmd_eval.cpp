@@ -1,11 +1,13 @@
 // `blocks eval`: the paper-shaped table of source/target median and mean errors.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <map>
 #include <nlohmann/json.hpp>
 
 #include "blocks/agent/evaluate.h"
+#include "blocks/agent/predictions.h"
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
 #include "commands.h"
@@ -31,7 +33,22 @@ struct EvalOptions {
   std::string protocol;  // "" = the models' own person (DefaultProtocol)
   std::string regions;   // region classifiers for M7, M8
   std::string advisor;   // a no-person pair advising M7-M9
+  std::string predictions_out;  // the pair's predictions as a `blocks score` file
 };
+
+// The points a pair's plans give, as `blocks score` reads them: the final point of each coordinate,
+// and where the move grasps when that is not the source point.
+void WritePredictions(const std::string& file, const std::string& split, const std::vector<agent::CoordinatePlan>& source,
+                      const std::vector<agent::CoordinatePlan>& target) {
+  std::string all;
+  for (size_t i = 0; i < source.size(); ++i) {
+    const Eigen::Vector3d& grasp = source[i].GraspPoint();
+    all += agent::PredictionLine(split, static_cast<int>(i), source[i].point(), target[i].point(),
+                                 grasp == source[i].point() ? std::nullopt : std::optional<Eigen::Vector3d>(grasp));
+  }
+  learn::WriteFileAtomic(file, all);
+  std::printf("wrote %zu predictions to %s\n", source.size(), file.c_str());
+}
 
 void RunEval(const EvalOptions& o) {
   const auto dir = ResolveData(o.data);
@@ -72,6 +89,10 @@ void RunEval(const EvalOptions& o) {
         const auto target_person = agent::MakeAdviceSource(protocol, mode, o.seed + 1, pair.Coordinate(learn::Quantity::kTarget));
         by_mode.emplace_back(mode, SourceTarget{agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, source_person.get(), follow),
                                                 agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, target_person.get(), follow)});
+      }
+      if (!o.predictions_out.empty()) {
+        const auto& [rs, rt] = by_mode.front().second;  // advice when wrong, followed where the protocol follows
+        WritePredictions(o.predictions_out, o.split, rs.plans, rt.plans);
       }
       for (const bool with_follow : {false, true}) {
         if (with_follow && !can_follow) continue;
@@ -122,8 +143,13 @@ void RunEval(const EvalOptions& o) {
       }
       continue;
     }
-    const PairScore s{agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, nullptr, follow).error,
-                      agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, nullptr, follow).error};
+    const auto t0 = std::chrono::steady_clock::now();
+    const agent::CoordinateEval source = agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, nullptr, follow);
+    const agent::CoordinateEval target = agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, nullptr, follow);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("(%s: %zu instructions predicted, source and target, in %.3f s)\n", m.c_str(), split.examples.size(), seconds);
+    if (!o.predictions_out.empty()) WritePredictions(o.predictions_out, o.split, source.plans, target.plans);
+    const PairScore s{source.error, target.error};
     if (by_name[model_name].empty()) names.push_back(model_name);
     by_name[model_name].push_back(s);
     const std::string label = model_name + " (" + std::filesystem::path(m).filename().string() + ")";
@@ -184,11 +210,17 @@ void RegisterEval(CLI::App* app) {
       ->check(CLI::IsMember(std::vector<std::string>(agent::ProtocolNames().begin() + 1, agent::ProtocolNames().end())));
   eval->add_option("--regions", o->regions, "M7, M8: directory of the region classifiers");
   eval->add_option("--advisor", o->advisor, "M7-M9: a pair that takes no advice (e.g. `train auto`) self-generates the advice: its quadrant mass ranks the quadrants (M7, M8) and its prediction centres the square (M9), in place of the region classifiers and the network's own prediction");
+  eval->add_option("--predictions-out", o->predictions_out,
+                   "Write the pair's predictions (advice models: advice when wrong, followed where the protocol follows) "
+                   "as a `blocks score` file (JSON Lines); one --models directory");
   eval->add_flag("--follow-from-centre", o->follow_from_centre,
                  "Ablation: +follow rows follow from the board centre instead of the network's advised point");
   eval->callback([o] {
     if (o->follow_from_centre && o->follow_style == "condition")
       throw std::invalid_argument("--follow-from-centre ablates --follow-style project (conditioning reads no advised point)");
+    if (!o->predictions_out.empty() && o->models.size() != 1)
+      throw std::invalid_argument("--predictions-out writes one pair's predictions: give one --models directory (" +
+                                  std::to_string(o->models.size()) + " given)");
     RunEval(*o);
   });
 }

@@ -30,6 +30,13 @@ render::Image RenderState(render::Renderer& renderer, const sim::WorldModel& wor
   return renderer.Render(agent::EpisodeScene(world_model, state, marks, plan, caption), options);
 }
 
+render::Image RenderBoard(render::Renderer& renderer, const sim::WorldModel& world_model, const sim::WorldState& state,
+                          const render::RenderOptions& options) {
+  render::Scene scene;
+  sim::FillRenderScene(world_model, state, -1, &scene);
+  return renderer.Render(scene, options);
+}
+
 EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResult& e, const render::RenderOptions& options) {
   const agent::SceneMarks marks = agent::MarksOf(e.record);
   // One scene for the four images: its marks and advice regions (the grounding model evaluated

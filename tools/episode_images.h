@@ -48,4 +48,8 @@ render::Image RenderState(render::Renderer& renderer, const sim::WorldModel& wor
                           const agent::SceneMarks& marks, const agent::MovePlan* plan,
                           const std::vector<std::string>& caption, const render::RenderOptions& options);
 
+// A board as it stands, nothing marked (the Python environment's observation image).
+render::Image RenderBoard(render::Renderer& renderer, const sim::WorldModel& world_model, const sim::WorldState& state,
+                          const render::RenderOptions& options);
+
 }  // namespace blocks::tools

@@ -12,8 +12,13 @@ add_library(blocks_agent
   src/session.cpp
   src/scene.cpp
   src/task.cpp
+  src/predictions.cpp
+  src/json_strict.cpp
+  src/environment.cpp
+  src/corpus_stats.cpp
 )
 target_include_directories(blocks_agent PUBLIC include PRIVATE src)
 target_link_libraries(blocks_agent
   PUBLIC blocks_learn blocks_sim nlohmann_json::nlohmann_json
+  PRIVATE ZLIB::ZLIB
   PRIVATE blocks_warnings)

@@ -32,6 +32,31 @@ AdviceKind KindOfText(const std::string& text) {
   return learn::IsCorrectiveAdvice(text) ? AdviceKind::kCorrective : AdviceKind::kRestrictive;
 }
 
+GroundedPoints GroundAt(const ModelSet& models, const std::string& text, const std::vector<Eigen::Vector3d>& points) {
+  GroundedPoints out;
+  out.kind = KindOfText(text);
+  const bool restrictive = out.kind == AdviceKind::kRestrictive;
+  const learn::GroundingModel* m = restrictive ? models.restrictive() : models.corrective();
+  if (m == nullptr)
+    throw std::invalid_argument(models.dir().string() + ": \"" + text + "\" is " + AdviceKindName(out.kind) +
+                                " advice and these models have no " + AdviceKindName(out.kind) + " grounding model");
+  for (const Eigen::Vector3d& p : points)
+    if (!p.allFinite() || p.cwiseAbs().maxCoeff() > 100.0)
+      throw std::invalid_argument("point (" + std::to_string(p.x()) + ", " + std::to_string(p.y()) + ", " +
+                                  std::to_string(p.z()) + ") is not on the table (finite, within 100 m)");
+  for (const Eigen::Vector3d& p : points) {
+    const learn::GroundResult r = learn::Ground(*m, text, p);
+    if (!r.understood)
+      throw std::invalid_argument(std::string(AdviceKindName(out.kind)) + " advice \"" + text + "\" not understood: " + r.reason);
+    out.note = r.reason;
+    if (restrictive)
+      out.inside.push_back(r.inside_probability);
+    else
+      out.corrected.push_back(r.corrected);
+  }
+  return out;
+}
+
 namespace {
 std::shared_ptr<const learn::GroundedAdvice> Read(const learn::GroundingModel& model, const learn::GroundedAdviceCache* kept,
                                                   const std::string& text) {

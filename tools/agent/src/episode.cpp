@@ -1,4 +1,5 @@
 #include "blocks/agent/episode.h"
+#include "blocks/agent/predictions.h"
 
 #include <algorithm>
 
@@ -94,29 +95,28 @@ EpisodeResult RunEpisode(const learn::World& world, const MovePlan& plan, const 
   return e;
 }
 
-EpisodeResult RunEpisode(const ModelSet& models, const EpisodeRequest& request, const FollowSettings& follow,
-                         Frames frames) {
+MovePlan PlanGiven(const ModelSet& models, const learn::World& world, const std::string& instruction,
+                   const std::vector<GivenAdvice>& given, const FollowSettings& follow) {
   CoordinateAdvice advice[2];
-  for (const GivenAdvice& g : request.advice) {
+  for (const GivenAdvice& g : given) {
     const learn::Quantity about = g.about ? *g.about : learn::ReadAdviceSubject(g.text.text).about;
     advice[static_cast<int>(about)].Add(ReadAdvice(models.Coordinate(about), g.text, about));
   }
   MovePlan plan;
   for (const auto q : learn::kQuantities)
-    plan.of(q) = PlanOne(models.Coordinate(q), request.world, request.context.instruction, advice[static_cast<int>(q)], follow);
+    plan.of(q) = PlanOne(models.Coordinate(q), world, instruction, advice[static_cast<int>(q)], follow);
+  return plan;
+}
+
+EpisodeResult RunEpisode(const ModelSet& models, const EpisodeRequest& request, const FollowSettings& follow,
+                         Frames frames) {
+  const MovePlan plan = PlanGiven(models, request.world, request.context.instruction, request.advice, follow);
   MoveContext c = request.context;
   c.models = models.dir().string();
   return RunEpisode(request.world, plan, c, frames);
 }
 
-MovePlan GoldPlan(const learn::Example& ex) {
-  MovePlan p;
-  p.source.about = learn::Quantity::kSource;
-  p.source.unadvised.prediction = ex.source;
-  p.target.about = learn::Quantity::kTarget;
-  p.target.unadvised.prediction = ex.target;
-  return p;
-}
+MovePlan GoldPlan(const learn::Example& ex) { return PointPlan(ex.source, ex.target); }
 
 MoveContext ContextOf(const learn::Example& ex, const std::string& split, int index) {
   MoveContext c;

@@ -17,11 +17,70 @@ int TaskRun::Fallen() const {
   return n;
 }
 
-TaskRun RunTask(const learn::Split& split, int task_index, const TaskMover& mover) {
+TaskStepper::TaskStepper(const learn::Split& split, int task_index) : split_(&split) {
   if (task_index < 0 || task_index >= static_cast<int>(split.tasks.size()))
     throw std::invalid_argument("task " + std::to_string(task_index) + " outside the " + split.name + " split (0.." +
                                 std::to_string(static_cast<int>(split.tasks.size()) - 1) + ")");
-  const learn::Task& task = split.tasks[static_cast<size_t>(task_index)];
+  task_ = &split.tasks[static_cast<size_t>(task_index)];
+  const std::vector<sim::Vec3> first = ToSimPositions(task_->states.front());
+  simulator_ = std::make_unique<sim::Simulator>(sim::WorldModel{}, first);
+  simulator_->Settle();
+  const sim::WorldState settled = simulator_->State();
+  for (size_t i = 0; i < first.size(); ++i)
+    initial_settle_ = std::max(initial_settle_, sim::Distance(first[i], settled.blocks[i].position) / learn::kBlockSide);
+}
+
+TaskStepper::~TaskStepper() = default;
+
+const sim::WorldModel& TaskStepper::world_model() const { return simulator_->model(); }
+sim::WorldState TaskStepper::State() const { return simulator_->State(); }
+
+learn::Example TaskStepper::Next(int instruction_set, int* index) const {
+  if (Done()) throw std::invalid_argument("task " + task_->name + " has no move left (all " + std::to_string(task_->moves.size()) + " done)");
+  const learn::Task::Move& tm = task_->moves[next_];
+  if (instruction_set < -1 || instruction_set >= tm.end - tm.begin)
+    throw std::invalid_argument("instruction set " + std::to_string(instruction_set) + " outside 0.." +
+                                std::to_string(tm.end - tm.begin - 1) + " (task " + task_->name + ")");
+  const int b = tm.moved_block;
+  const learn::World& after = task_->states[static_cast<size_t>(tm.finish)];
+  // The move on the board as it is now: the recorded block where it lies, its recorded target.
+  learn::Example ex;
+  ex.world = WorldFromState(simulator_->State());
+  ex.source = ex.world.xyz.col(b);
+  ex.target = after.xyz.col(b);
+  ex.moved_block = b;
+  ex.task = task_->name;
+  ex.move = static_cast<int>(next_);
+  ex.line = task_->line;
+  const int i = instruction_set < 0 ? -1 : tm.begin + instruction_set;
+  if (i >= 0 || tm.end > tm.begin) ex.instruction = split_->examples[static_cast<size_t>(i >= 0 ? i : tm.begin)].instruction;
+  if (index != nullptr) *index = i;
+  return ex;
+}
+
+TaskMoveRecord TaskStepper::Step(const MovePlan& plan, MoveContext context, Frames frames) {
+  const learn::Example ex = Next(-1);
+  const learn::World& after = task_->states[static_cast<size_t>(task_->moves[next_].finish)];
+  context.gold = GoldMove{ex.source, ex.target, ex.moved_block};
+  TaskMoveRecord r;
+  sim::MoveRecording recording;
+  r.record = RunMove(*simulator_, plan, context, frames == Frames::kAnimate ? &recording : nullptr);
+  r.frames = std::move(recording.frames);
+  r.plan = plan;
+  const sim::WorldState now = simulator_->State();
+  for (int k = 0; k < after.num_blocks; ++k) {
+    const double d = learn::BlockDistance(FromSim(now.blocks[static_cast<size_t>(k)].position), after.xyz.col(k));
+    r.drift.push_back(d);
+    r.drift_mean += d / after.num_blocks;
+    r.drift_max = std::max(r.drift_max, d);
+  }
+  ++next_;
+  return r;
+}
+
+TaskRun RunTask(const learn::Split& split, int task_index, const TaskMover& mover) {
+  TaskStepper stepper(split, task_index);
+  const learn::Task& task = stepper.task();
   const bool gold = mover.models == nullptr;
   if (!gold && !ProtocolFits(mover.protocol, mover.models->advice()))
     throw std::invalid_argument(mover.models->dir().string() + ": protocol " + ProtocolName(mover.protocol) +
@@ -37,34 +96,17 @@ TaskRun RunTask(const learn::Split& split, int task_index, const TaskMover& move
       if (mover.instruction_set < 0 || mover.instruction_set >= m.end - m.begin)
         throw std::invalid_argument("instruction set " + std::to_string(mover.instruction_set) + " outside 0.." +
                                     std::to_string(m.end - m.begin - 1) + " (task " + task.name + ")");
-  const std::vector<sim::Vec3> first = ToSimPositions(task.states.front());
-  sim::Simulator s(run.world_model, first);
-  s.Settle();
-  run.states.push_back(s.State());
-  for (size_t i = 0; i < first.size(); ++i)
-    run.initial_settle =
-        std::max(run.initial_settle, sim::Distance(first[i], run.states.back().blocks[i].position) / learn::kBlockSide);
-  for (size_t m = 0; m < task.moves.size(); ++m) {
-    const learn::Task::Move& tm = task.moves[m];
-    const int b = tm.moved_block;
-    const learn::World& next = task.states[static_cast<size_t>(tm.finish)];
-    // The move on the board as it is now: the recorded block where it lies, its recorded target.
-    learn::Example ex;
-    ex.world = WorldFromState(s.State());
-    ex.source = ex.world.xyz.col(b);
-    ex.target = next.xyz.col(b);
-    ex.moved_block = b;
-    ex.task = task.name;
-    ex.move = static_cast<int>(m);
-    ex.line = task.line;
+  run.world_model = stepper.world_model();
+  run.states.push_back(stepper.State());
+  run.initial_settle = stepper.initial_settle();
+  while (!stepper.Done()) {
+    const size_t m = stepper.NextMove();
     int index = -1;
+    const learn::Example ex = stepper.Next(gold ? -1 : mover.instruction_set, &index);
     MovePlan plan;
-    if (tm.end > tm.begin) ex.instruction = split.examples[static_cast<size_t>(tm.begin)].instruction;  // for captions
     if (gold) {
       plan = GoldPlan(ex);
     } else {
-      index = tm.begin + mover.instruction_set;
-      ex.instruction = split.examples[static_cast<size_t>(index)].instruction;
       for (const auto q : learn::kQuantities) {
         // The person's sentences: a seed per coordinate, move and instruction set.
         const uint64_t seed = (q == Quantity::kSource ? 1u : 2u) + 2u * (static_cast<uint64_t>(m) * 16u + static_cast<uint64_t>(mover.instruction_set));
@@ -77,20 +119,8 @@ TaskRun RunTask(const learn::Split& split, int task_index, const TaskMover& move
              (gold ? std::string(" (gold)") : " instruction " + std::to_string(mover.instruction_set));
     c.models = run.models;
     c.protocol = run.protocol;
-    TaskMoveRecord r;
-    sim::MoveRecording recording;
-    r.record = RunMove(s, plan, c, mover.frames == Frames::kAnimate ? &recording : nullptr);
-    r.frames = std::move(recording.frames);
-    r.plan = std::move(plan);
-    run.states.push_back(s.State());
-    const sim::WorldState& now = run.states.back();
-    for (int k = 0; k < next.num_blocks; ++k) {
-      const double d = learn::BlockDistance(FromSim(now.blocks[static_cast<size_t>(k)].position), next.xyz.col(k));
-      r.drift.push_back(d);
-      r.drift_mean += d / next.num_blocks;
-      r.drift_max = std::max(r.drift_max, d);
-    }
-    run.moves.push_back(std::move(r));
+    run.moves.push_back(stepper.Step(plan, c, mover.frames));
+    run.states.push_back(stepper.State());
   }
   return run;
 }

@@ -56,6 +56,18 @@ Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity
 // Typed text's kind: corrective when learn::IsCorrectiveAdvice, else restrictive.
 AdviceKind KindOfText(const std::string& text);
 
+// A sentence read by the models' grounding model of its kind (KindOfText) at each of `points`:
+// restrictive advice gives the probability that each point lies inside the region it names,
+// corrective advice each point moved as it says. Throws std::invalid_argument naming the text
+// when the models have no grounding model of that kind or it does not understand the sentence.
+struct GroundedPoints {
+  AdviceKind kind = AdviceKind::kRestrictive;
+  std::vector<double> inside;             // restrictive: one probability per point
+  std::vector<Eigen::Vector3d> corrected; // corrective: m, one per point
+  std::string note;                       // the grounding model's notes (ignored unknown words)
+};
+GroundedPoints GroundAt(const ModelSet& models, const std::string& text, const std::vector<Eigen::Vector3d>& points);
+
 // The advice about one coordinate that holds until the move is executed: the latest restrictive
 // advice (a new one replaces it) and the corrective advice given since, applied in order.
 struct CoordinateAdvice {

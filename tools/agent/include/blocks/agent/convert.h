@@ -29,4 +29,10 @@ inline std::vector<sim::Vec3> ToSimPositions(const learn::World& w) {
   return out;
 }
 
+// A board given by its block centres (m), as a caller outside the corpus gives one. Throws
+// std::invalid_argument naming the block and value for no blocks or more than learn::kMaxBlocks,
+// a non-finite coordinate, or one outside the box the corpus's boards lie in (learn::kMaxAbsXZ,
+// learn::kMinHeight..kMaxHeight).
+learn::World WorldFromPoints(const std::vector<Eigen::Vector3d>& points);
+
 }  // namespace blocks::agent

@@ -135,6 +135,11 @@ struct EpisodeRequest {
   MoveContext context;  // instruction, name, gold (optional)
   std::vector<GivenAdvice> advice;
 };
+// The models' plan for one instruction with the advice given (read, then PlanOne per coordinate).
+// Throws std::invalid_argument for an empty instruction or advice the models cannot take or do not
+// understand (naming it).
+MovePlan PlanGiven(const ModelSet& models, const learn::World& world, const std::string& instruction,
+                   const std::vector<GivenAdvice>& advice, const FollowSettings& follow);
 // Throws std::invalid_argument for an empty instruction, advice the models cannot take or do not
 // understand (naming it), or a board the simulator refuses (naming the block).
 EpisodeResult RunEpisode(const ModelSet& models, const EpisodeRequest& request, const FollowSettings& follow,

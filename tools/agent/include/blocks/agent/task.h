@@ -9,6 +9,7 @@
 // next state. The instruction is the recorded one.
 #pragma once
 
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -21,6 +22,7 @@
 #include "blocks/agent/protocol.h"
 #include "blocks/learn/data.h"
 #include "blocks/learn/metric.h"
+#include "blocks/sim/simulator.h"
 #include "blocks/sim/types.h"
 
 namespace blocks::agent {
@@ -56,6 +58,37 @@ struct TaskRun {
   std::vector<sim::WorldState> states;
   int Fallen() const;
   double FinalDriftMax() const { return moves.empty() ? 0.0 : moves.back().drift_max; }
+};
+
+// A corpus task stepped move by move on one simulated board: RunTask's loop, and the Python
+// environment's whole-task mode, where the moves come from outside.
+class TaskStepper {
+ public:
+  // Settles the task's first recorded board. Throws std::invalid_argument for an index outside the split.
+  TaskStepper(const learn::Split& split, int task_index);
+  ~TaskStepper();
+  TaskStepper(const TaskStepper&) = delete;
+  TaskStepper& operator=(const TaskStepper&) = delete;
+
+  bool Done() const { return next_ >= task_->moves.size(); }
+  size_t NextMove() const { return next_; }
+  const learn::Task& task() const { return *task_; }
+  // The next move as the board is now (see above): the recorded instruction of `instruction_set`
+  // (0..8; -1: the move's first, for captions of gold moves), its index in the split (-1 for -1).
+  // Throws std::invalid_argument for an instruction set the move does not have.
+  learn::Example Next(int instruction_set, int* index = nullptr) const;
+  // Executes `plan` as the next move; the record carries `context` with the move's gold.
+  TaskMoveRecord Step(const MovePlan& plan, MoveContext context, Frames frames = Frames::kNone);
+  const sim::WorldModel& world_model() const;
+  sim::WorldState State() const;
+  double initial_settle() const { return initial_settle_; }
+
+ private:
+  const learn::Split* split_;
+  const learn::Task* task_;
+  size_t next_ = 0;
+  double initial_settle_ = 0;
+  std::unique_ptr<sim::Simulator> simulator_;
 };
 
 // Executes task `task_index` of `split`. Throws std::invalid_argument for an index outside the

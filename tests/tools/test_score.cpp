@@ -1,0 +1,173 @@
+// `blocks score` end to end: our own exported predictions reproduce `eval`'s figures exactly and,
+// in physics, `simulate`'s; bad files are refused naming file:line with nothing written.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "../cli_run.h"
+#include "../data_dir.h"
+#include "../fixture_dir.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using blocks::testing::Blocks;
+using blocks::testing::CliRun;
+using nlohmann::json;
+
+std::string DataFlag() { return " --data " + blocks::testing::DataDir().string(); }
+fs::path Temp(const std::string& name) { return blocks::testing::FreshTemp("blocks_score_", name); }
+
+json ReadJson(const fs::path& p) {
+  std::ifstream in(p);
+  return json::parse(in);
+}
+
+// A one-epoch baseline pair and a one-epoch no-person pair (its source grasps the likeliest block,
+// which the predictions file carries as "grasp"), trained once per test binary.
+fs::path Models(const std::string& kind) {
+  return blocks::testing::CachedFixture("score_" + kind, [&](const fs::path& d) {
+    const CliRun r = Blocks("train " + kind + " --epochs 1 --out " + (d / "m").string() + DataFlag());
+    ASSERT_EQ(r.code, 0) << r.output;
+  }) / "m";
+}
+
+TEST(Score, OurOwnPredictionsReproduceEvalExactlyAndSimulateInPhysics) {
+  for (const std::string kind : {"baseline", "auto"}) {
+    const fs::path models = Models(kind), preds = Temp(kind + ".jsonl"), eval_json = Temp(kind + "_eval.json"),
+                   out = Temp(kind + "_out"), sim = Temp(kind + "_sim");
+    CliRun r = Blocks("eval --split dev --models " + models.string() + " --json " + eval_json.string() + " --predictions-out " +
+                      preds.string() + DataFlag());
+    ASSERT_EQ(r.code, 0) << r.output;
+    r = Blocks("score --split dev --physics --jobs 2 --predictions " + preds.string() + " --out " + out.string() + DataFlag());
+    ASSERT_EQ(r.code, 0) << r.output;
+    const json e = ReadJson(eval_json)["rows"][0], s = ReadJson(out / "score.json");
+    ASSERT_EQ(s["n"], 360);
+    for (const char* q : {"source", "target"})
+      for (const char* stat : {"median", "mean"})
+        EXPECT_EQ(s["rows"][0][q][stat].get<double>(), e[q][stat].get<double>()) << kind << " " << q << " " << stat;
+    // The same moves through simulate: every physical figure the same.
+    r = Blocks("simulate --split dev --jobs 2 --models " + models.string() + " --out " + sim.string() + DataFlag());
+    ASSERT_EQ(r.code, 0) << r.output;
+    json a = ReadJson(sim / "summary.json"), b = s["physics"];
+    for (const char* key : {"placement_error_vs_gold", "placement_error_vs_prediction", "model_error",
+                            "max_other_displacement", "blocks_fallen", "grasped_gold_block", "targets_clamped", "episodes"}) {
+      ASSERT_TRUE(a.contains(key) && b.contains(key)) << key;
+      EXPECT_EQ(a[key], b[key]) << kind << " " << key;
+    }
+    EXPECT_GT(b["grasped_gold_block"].get<int>(), 0);
+    for (const auto& d : {preds, eval_json, out, sim}) fs::remove_all(d);
+  }
+}
+
+TEST(Score, BadFilesAreRefusedNamingTheLineAndWriteNothing) {
+  const fs::path models = Models("baseline"), preds = Temp("p.jsonl"), out = Temp("bad_out");
+  ASSERT_EQ(Blocks("eval --split dev --models " + models.string() + " --predictions-out " + preds.string() + DataFlag()).code, 0);
+  std::vector<std::string> lines;
+  {
+    std::ifstream in(preds);
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+  }
+  ASSERT_EQ(lines.size(), 360u);
+  int files = 0;
+  auto with = [&](size_t at, const std::string& line) {
+    const fs::path f = Temp("case" + std::to_string(++files) + ".jsonl");
+    std::ofstream o(f);
+    for (size_t i = 0; i < lines.size(); ++i) o << (i == at ? line : lines[i]) << (i == at && line.empty() ? "" : "\n");
+    return f;
+  };
+  const struct {
+    fs::path file;
+    std::string args, expected;
+  } cases[] = {
+      {with(7, "{\"split\": \"dev\", \"index\": 7, \"source\": [0, 0.07, 0], \"target\": [0.1, 0.07, null]}"),
+       " --out " + out.string(), "case1.jsonl:8: \"target\"[2] is null"},
+      {with(7, ""), " --physics --out " + out.string(), "1 of 360 dev instructions have no prediction (first: 7)"},
+      {with(7, lines[8]), " --out " + out.string(), "case3.jsonl:9: index 8 is predicted twice (first on line 8)"},
+      {preds, " --physics", "--physics needs --out DIR"},
+      {Temp("missing.jsonl"), " --out " + out.string(), "cannot read the predictions file"},
+      {preds, " --out /proc/nowhere", "/proc/nowhere: cannot create output directory"},
+  };
+  for (const auto& c : cases) {
+    const CliRun r = Blocks("score --split dev --predictions " + c.file.string() + c.args + DataFlag());
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find(c.expected), std::string::npos) << "expected \"" << c.expected << "\":\n" << r.output;
+    EXPECT_FALSE(fs::exists(out)) << "written despite the error: " << c.expected;
+  }
+  // Predictions of dev are not scored as test.
+  CliRun r = Blocks("score --split test --predictions " + preds.string() + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("a prediction for split \"dev\", not for test"), std::string::npos) << r.output;
+  // A partial file when allowed: scored, with the missing ones said.
+  r = Blocks("score --split dev --allow-partial --predictions " + with(7, "").string() + " --out " + out.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("1 instructions have no prediction (first: 7)"), std::string::npos) << r.output;
+  EXPECT_EQ(ReadJson(out / "score.json")["n"], 359);
+  EXPECT_EQ(ReadJson(out / "score.json")["partial"], true);
+  // Points off the board are scored and named.
+  r = Blocks("score --split dev --predictions " +
+             with(5, "{\"split\": \"dev\", \"index\": 5, \"source\": [3.5, 0.07, 0], \"target\": [0, 0.07, 0]}").string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("1 predicted source point(s) lie off the board"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("instructions 5\n"), std::string::npos) << r.output;
+  // eval writes one pair's predictions.
+  r = Blocks("eval --split dev --models " + models.string() + " " + models.string() + " --predictions-out " +
+             Temp("two.jsonl").string() + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("give one --models directory (2 given)"), std::string::npos) << r.output;
+  for (const auto& d : {preds, out}) fs::remove_all(d);
+}
+
+TEST(Score, APhysicsRunResumesAfterItsLogIsCutAndRefusesAnotherRunsFolder) {
+  const fs::path models = Models("baseline"), preds = Temp("r.jsonl"), out = Temp("resume_out");
+  ASSERT_EQ(Blocks("eval --split dev --models " + models.string() + " --predictions-out " + preds.string() + DataFlag()).code, 0);
+  const std::string score = "score --split dev --physics --jobs 2 --predictions " + preds.string() + " --out " + out.string() + DataFlag();
+  ASSERT_EQ(Blocks(score).code, 0);
+  const json whole = ReadJson(out / "score.json")["physics"];
+  // Keep 100 whole lines and half of the next (a run killed mid-write), then resume.
+  std::string text;
+  {
+    std::ifstream in(out / "episodes.jsonl");
+    std::string l;
+    for (int i = 0; i < 100 && std::getline(in, l); ++i) text += l + "\n";
+    std::getline(in, l);
+    text += l.substr(0, l.size() / 2);
+  }
+  std::ofstream(out / "episodes.jsonl", std::ios::trunc) << text;
+  const CliRun r = Blocks(score);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("100 already done"), std::string::npos) << r.output;
+  const json resumed = ReadJson(out / "score.json")["physics"];
+  ASSERT_TRUE(whole.contains("placement_error_vs_gold"));
+  EXPECT_EQ(resumed["placement_error_vs_gold"], whole["placement_error_vs_gold"]);
+  EXPECT_EQ(resumed["episodes"], 360);
+  // A duplicated line is not counted twice: the resume stops, naming it.
+  {
+    std::ifstream in(out / "episodes.jsonl");
+    std::string first;
+    std::getline(in, first);
+    std::ofstream(out / "episodes.jsonl", std::ios::app) << first << "\n";
+  }
+  CliRun dup = Blocks(score);
+  EXPECT_EQ(dup.code, 2);
+  EXPECT_NE(dup.output.find("episodes.jsonl:361: episode"), std::string::npos) << dup.output;
+  EXPECT_NE(dup.output.find("is in the log twice"), std::string::npos) << dup.output;
+  // Another predictions file into the same folder is refused.
+  const fs::path other = Temp("other.jsonl");
+  {
+    std::ifstream in(preds);
+    std::ofstream o(other);
+    std::string l;
+    std::getline(in, l);
+    o << l.substr(0, l.find("\"source\": [") + 11) << "0.5" << l.substr(l.find(',', l.find("\"source\": [")));
+    o << "\n" << in.rdbuf();
+  }
+  dup = Blocks("score --split dev --physics --predictions " + other.string() + " --out " + out.string() + DataFlag());
+  EXPECT_EQ(dup.code, 2);
+  EXPECT_NE(dup.output.find("holds another run"), std::string::npos) << dup.output;
+  for (const auto& d : {preds, out, other}) fs::remove_all(d);
+}
+
+}  // namespace

@@ -1,0 +1,114 @@
+// `blocks score`: any model's predictions (a JSON Lines file, agent/predictions.h) scored with the
+// literature's metric, optionally executed in physics (the same episode batch as `simulate`) with
+// the usual images, so that `blocks view` browses the result.
+#include <cstdio>
+
+#include "blocks/agent/predictions.h"
+#include "blocks/learn/model_io.h"
+#include "cli_util.h"
+#include "commands.h"
+#include "episode_batch.h"
+
+namespace blocks::tools {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+struct ScoreOpts {
+  std::string predictions, split = "test", out, data;
+  bool physics = false, images = false, animate = false, allow_partial = false;
+  int jobs = 1;
+};
+
+// "17 (test 17), 402, ..." : the first few of a list of indices.
+std::string FirstFew(const std::vector<int>& v) {
+  std::string s;
+  for (size_t k = 0; k < v.size() && k < 5; ++k) s += (k ? ", " : "") + std::to_string(v[k]);
+  return s + (v.size() > 5 ? ", ..." : "");
+}
+
+void RunScore(const ScoreOpts& o) {
+  if (o.physics && o.out.empty()) throw std::invalid_argument("--physics needs --out DIR (the episodes' folder)");
+  const learn::Split split = learn::LoadSplit(ResolveData(o.data), o.split);
+  // Everything is checked before anything is written.
+  const agent::PredictionSet set = agent::ReadPredictions(o.predictions, split, o.allow_partial);
+  const agent::PredictionScore score = agent::ScorePredictions(set, split);
+  const int n = static_cast<int>(score.indices.size());
+  std::printf("%s split: %d of %zu instructions scored from %s; error in block lengths (0.1524 m)\n", o.split.c_str(), n,
+              split.examples.size(), o.predictions.c_str());
+  if (n < static_cast<int>(split.examples.size()))
+    std::fprintf(stderr, "blocks: warning: %zu instructions have no prediction (first: %s); the figures are of the %d given "
+                 "(--allow-partial)\n", split.examples.size() - static_cast<size_t>(n), FirstFew(set.Missing()).c_str(), n);
+  std::printf("%-34s %8s %8s   %8s %8s\n", "", "Source", "", "Target", "");
+  std::printf("%-34s %8s %8s   %8s %8s\n", "Model", "Median", "Mean", "Median", "Mean");
+  for (const char* id : {"M1", "M2", "auto"}) std::printf("%s\n", FormatPaperRow(*FindPaperRow(id), 33).c_str());
+  const std::string label = fs::path(o.predictions).filename().string();
+  std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", label.c_str(), score.source.median, score.source.mean,
+              score.target.median, score.target.mean);
+  for (const auto& [what, off] : {std::pair<const char*, const std::vector<int>*>{"source", &score.source_off_board},
+                                  {"target", &score.target_off_board}})
+    if (!off->empty())
+      std::printf("%zu predicted %s point(s) lie off the board (|x| or |z| > %.1f m, or y outside 0..%.1f m), scored as given: "
+                  "instructions %s\n", off->size(), what, learn::kMaxAbsXZ, learn::kMaxHeight, FirstFew(*off).c_str());
+  json report = {{"split", o.split},
+                 {"n", n},
+                 {"split_size", split.examples.size()},
+                 {"partial", n < static_cast<int>(split.examples.size())},
+                 {"predictions", fs::absolute(o.predictions).lexically_normal().string()},
+                 {"predictions_crc32", set.checksum},
+                 {"data_crc32", split.checksum},
+                 {"rows", json::array({{{"model", label},
+                                        {"source", {{"median", score.source.median}, {"mean", score.source.mean}}},
+                                        {"target", {{"median", score.target.median}, {"mean", score.target.mean}}}}})},
+                 {"off_board", {{"source", score.source_off_board}, {"target", score.target_off_board}}}};
+  if (o.out.empty()) return;
+  MakeOutputDirectory(o.out);
+  if (o.physics) {
+    EpisodeBatch batch;
+    batch.out = o.out;
+    batch.identity = {{"predictions", report["predictions"]}, {"predictions_crc32", set.checksum}, {"split", o.split},
+                      {"images", o.images}, {"data_crc32", split.checksum}, {"split_size", split.examples.size()}};
+    if (o.animate) batch.identity["animate"] = true;
+    batch.split = &split;
+    batch.indices = score.indices;
+    batch.plans.resize(split.examples.size());
+    for (const int i : score.indices) {
+      const agent::Prediction& p = *set.by_index[static_cast<size_t>(i)];
+      batch.plans[static_cast<size_t>(i)] = agent::PointPlan(p.source, p.target, p.grasp);
+    }
+    batch.images = o.images;
+    batch.animate = o.animate;
+    batch.jobs = o.jobs;
+    report["physics"] = agent::ToJson(RunEpisodeBatch(batch));
+  }
+  // Two scorings into one folder would race on score.json (a physics run also holds the folder's lock).
+  const DirectoryLock lock(o.out, "score.json");
+  learn::WriteFileAtomic(fs::path(o.out) / "score.json", report.dump(2) + "\n");
+  std::printf("wrote %s/score.json\n", o.out.c_str());
+}
+
+}  // namespace
+
+void RegisterScore(CLI::App* app) {
+  auto* cmd = app->add_subcommand("score", "Score any model's predictions (JSON Lines) on a split, optionally in physics");
+  auto o = std::make_shared<ScoreOpts>();
+  cmd->add_option("--predictions", o->predictions,
+                  "JSON Lines, one line per instruction: {\"split\": \"test\", \"index\": i, \"source\": [x, y, z], "
+                  "\"target\": [x, y, z]} (metres; optional \"grasp\": [x, y, z], where the move grasps)")
+      ->required();
+  cmd->add_option("--split", o->split, "dev or test")->check(CLI::IsMember({"dev", "test"}))->required();
+  cmd->add_option("--out", o->out, "Write DIR/score.json (with --physics also the episodes, as simulate writes them)");
+  cmd->add_option("--data", o->data, "Data directory");
+  auto* physics = cmd->add_flag("--physics", o->physics,
+                                "Execute every predicted move in physics: placement error, grasped block, fallen blocks "
+                                "(DIR/episodes.jsonl, summary.json; resumable)");
+  auto* images = cmd->add_flag("--images", o->images, "With --physics: also DIR/images/episode_N.png")->needs(physics);
+  cmd->add_flag("--animate", o->animate, "With --images: also DIR/images/episode_N.gif")->needs(images);
+  cmd->add_option("--jobs", o->jobs, "Parallel episodes (--physics)")->check(CLI::Range(1, 64));
+  cmd->add_flag("--allow-partial", o->allow_partial, "Score the instructions given when some have no prediction (with a warning)");
+  cmd->callback([o] { RunScore(*o); });
+}
+
+}  // namespace blocks::tools

@@ -1,0 +1,178 @@
+#include "episode_batch.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "blocks/learn/model_io.h"
+#include "blocks/render/plot.h"
+#include "cli_util.h"
+#include "episode_images.h"
+#include "episode_log.h"
+
+namespace blocks::tools {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+std::atomic<bool> g_interrupted{false};
+extern "C" void OnSigint(int) { g_interrupted = true; }
+
+}  // namespace
+
+agent::RunSummary WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const json& meta) {
+  std::sort(eps.begin(), eps.end(), [](const auto& a, const auto& b) { return a.index < b.index; });
+  const agent::RunSummary sum = agent::Summarize(eps);
+  json s = meta;
+  s.update(agent::ToJson(sum));
+  learn::WriteFileAtomic(dir / "summary.json", s.dump(2) + "\n");
+  std::vector<double> ms, mt, pg;
+  for (const auto& e : eps) {
+    ms.push_back(e.ModelError(learn::Quantity::kSource));
+    mt.push_back(e.ModelError(learn::Quantity::kTarget));
+    pg.push_back(e.PlacementErrorVsGold());
+  }
+  const render::Image plot = render::PlotCdf({{"model target error", mt, {0.12f, 0.47f, 0.71f}},
+                                              {"model source error", ms, {1.0f, 0.5f, 0.05f}},
+                                              {"physical placement vs gold", pg, {0.84f, 0.15f, 0.16f}}},
+                                             "error (block lengths)", 10.0);
+  render::WritePng(dir / "error_cdf.png", plot, {{"Title", "error CDF"}});
+  std::printf("%d episodes: model error source %.2f / %.2f, target %.2f / %.2f (median / mean); physical placement vs "
+              "gold %.2f / %.2f, vs prediction %.2f / %.2f; gold block grasped %d; %d block(s) fell\n",
+              sum.episodes, sum.model_source.median, sum.model_source.mean, sum.model_target.median, sum.model_target.mean,
+              sum.placement_vs_gold.median, sum.placement_vs_gold.mean, sum.placement_vs_prediction.median,
+              sum.placement_vs_prediction.mean, sum.grasped_gold_block, sum.blocks_fallen);
+  if (sum.target_advice_given > 0)
+    std::printf("target advice given in %d episodes (%s): the block came to rest inside the advised region in %d\n",
+                sum.target_advice_given, meta.value("follow", false) ? "followed" : "not followed", sum.rest_in_advised_region);
+  std::printf("wrote %s/summary.json and %s/error_cdf.png\n", dir.c_str(), dir.c_str());
+  return sum;
+}
+
+agent::RunSummary RunEpisodeBatch(const EpisodeBatch& b) {
+  const learn::Split& split = *b.split;
+  // One run per folder: a second one would write every episode again.
+  const DirectoryLock folder_lock(b.out);
+  const fs::path meta_file = b.out / "run.json";
+  const fs::path lines = b.out / "episodes.jsonl";
+  if (fs::exists(meta_file)) {
+    const json old = ReadJsonFile(meta_file, "a run description");
+    if (old != b.identity)
+      throw std::runtime_error(b.out.string() + " holds another run (" + old.dump() + ", this one is " + b.identity.dump() +
+                               "); use a fresh --out directory");
+  } else {
+    if (fs::exists(lines))
+      throw std::runtime_error(lines.string() + " was not written by this kind of run (no run.json beside it); use a fresh --out directory");
+    learn::WriteFileAtomic(meta_file, b.identity.dump(2) + "\n");
+  }
+  std::vector<agent::MoveRecord> done = ReadEpisodeLog(lines, true);
+  // The summary is computed from these lines: each must be one of this run's episodes, once.
+  const std::set<int> wanted(b.indices.begin(), b.indices.end());
+  std::set<int> have;
+  for (size_t k = 0; k < done.size(); ++k) {
+    const int i = done[k].index;
+    const std::string where = lines.string() + ":" + std::to_string(k + 1);
+    if (!wanted.count(i))
+      throw std::runtime_error(where + ": episode " + std::to_string(i) + " is not one of this run's " +
+                               std::to_string(wanted.size()) + " episodes; the log was changed by hand or by another program");
+    if (!have.insert(i).second)
+      throw std::runtime_error(where + ": episode " + std::to_string(i) + " is in the log twice; the log was changed by hand "
+                               "or by another program");
+  }
+  std::vector<int> todo;
+  for (const int i : b.indices)
+    if (!have.count(i)) todo.push_back(i);
+  const int total = static_cast<int>(b.indices.size());
+  std::printf("%d episodes, %zu already done, %zu to run with %d job(s)\n", total, have.size(), todo.size(), b.jobs);
+  const int fd = ::open(lines.c_str(), O_WRONLY | O_APPEND | O_CREAT, 0644);
+  if (fd < 0) throw std::runtime_error(lines.string() + ": cannot open for writing");
+  g_interrupted = false;
+  auto old_handler = std::signal(SIGINT, OnSigint);
+  std::mutex mu;
+  std::atomic<size_t> next{0};
+  int finished = 0;
+  std::string error;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto worker = [&] {
+    std::unique_ptr<render::Renderer> renderer;
+    if (b.images) renderer = std::make_unique<render::Renderer>();
+    for (size_t k = next++; k < todo.size() && !g_interrupted; k = next++) {
+      const int i = todo[k];
+      const learn::Example& ex = split.examples[static_cast<size_t>(i)];
+      agent::MoveRecord rec;
+      try {
+        agent::MoveContext c = agent::ContextOf(ex, split.name, i);
+        c.models = b.models;
+        c.protocol = b.protocol;
+        agent::EpisodeResult e = agent::RunEpisode(ex.world, b.plans[static_cast<size_t>(i)], c,
+                                                   b.animate ? agent::Frames::kAnimate : agent::Frames::kNone);
+        if (renderer) {
+          const fs::path d = b.out / "images";
+          fs::create_directories(d);
+          const EpisodeImages im = RenderEpisode(*renderer, e, render::RenderOptions{});
+          const fs::path img = d / ("episode_" + std::to_string(i) + ".png");
+          render::WritePng(img, im.Sheet(), im.text);
+          e.record.images = {img.string()};
+          if (b.animate) {
+            const fs::path gif = d / ("episode_" + std::to_string(i) + ".gif");
+            render::WriteGif(gif, AnimateMove(*renderer, e.world_model, e.frames, e.record, &e.plan, "episode " + std::to_string(i), 512));
+            e.record.images.push_back(gif.string());
+          }
+        }
+        rec = std::move(e.record);
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(mu);
+        error = "episode " + std::to_string(i) + ": " + e.what();
+        g_interrupted = true;
+        break;
+      }
+      const std::string line = agent::ToJson(rec).dump() + "\n";
+      std::lock_guard<std::mutex> lock(mu);
+      // One write() per line: a crash leaves at most one torn line, which resume cuts off.
+      if (::write(fd, line.data(), line.size()) != static_cast<ssize_t>(line.size())) {
+        error = lines.string() + ": write failed";
+        g_interrupted = true;
+        break;
+      }
+      done.push_back(std::move(rec));
+      ++finished;
+      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const int n = static_cast<int>(todo.size());
+      const int width = 30, filled = n > 0 ? width * finished / n : width;
+      std::fprintf(stderr, "\r[%s%s] %d/%d  %.1f episodes/s  ETA %s   ", std::string(static_cast<size_t>(filled), '#').c_str(),
+                   std::string(static_cast<size_t>(width - filled), '.').c_str(), finished, n, finished / el,
+                   FormatDuration(el / finished * (n - finished)).c_str());
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int j = 1; j < b.jobs; ++j) threads.emplace_back(worker);
+  worker();
+  for (auto& t : threads) t.join();
+  ::fsync(fd);
+  ::close(fd);
+  std::signal(SIGINT, old_handler);
+  const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::fprintf(stderr, "\n");
+  if (!error.empty()) throw std::runtime_error(error + " (completed episodes are kept; re-run to resume)");
+  if (g_interrupted) {
+    std::printf("interrupted: %zu of %d episodes are in %s; run the same command to resume\n", done.size(), total,
+                lines.c_str());
+    throw std::runtime_error("interrupted");
+  }
+  std::printf("ran %d episodes in %.2f s (%.1f episodes/s)\n", finished, el, finished / std::max(el, 1e-9));
+  json m = b.identity;
+  m["episodes_per_s_last_run"] = finished / std::max(el, 1e-9);
+  return WriteSummary(b.out, done, m);
+}
+
+}  // namespace blocks::tools

@@ -1,0 +1,137 @@
+"""advice-blocks from Python: the blocks-world corpus, trained models, the episode environment and
+the renderer.
+
+A thin layer over the C++ libraries (advice_blocks._core): it converts arguments and results and
+calls; every figure comes from the same code as the `blocks` program, and errors carry the same
+messages (ValueError for bad values, RuntimeError for files that cannot be used).
+
+Thread safety: each Corpus, Models and Env object is used by one thread at a time; different
+objects may be used from different threads at once (the GIL is released during loading,
+prediction, physics and rendering, so such threads run in parallel). `render` is safe from any
+thread.
+"""
+
+import json as _json
+
+import numpy as _np
+
+from . import _core
+from ._core import Plan
+from .env import Env
+
+__all__ = ["Corpus", "Models", "Env", "Plan", "render", "write_png", "read_png", "BLOCK_SIDE"]
+
+BLOCK_SIDE = 0.1524  # m: errors are distances divided by this
+SPLITS = ("train", "dev", "test")
+
+
+class Corpus:
+    """The Bisk et al. (2016) blank-blocks corpus.
+
+    data_dir: the folder with trainset_blank.json.gz and its siblings; None searches as the
+    program does ($BLOCKS_DATA, ./data/, ../shared/data/bisk2016/).
+    """
+
+    def __init__(self, data_dir=None):
+        self.data_dir = _core.find_data_dir(None if data_dir is None else str(data_dir))
+        self._splits = {}
+
+    def split(self, name):
+        """The split `name` (train, dev or test), loaded once: len(), example(i), gold(), moves."""
+        if name not in SPLITS:
+            raise ValueError(f"split {name!r}: one of train, dev, test")
+        if name not in self._splits:
+            self._splits[name] = _core.load_split(self.data_dir, name)
+        return self._splits[name]
+
+    @property
+    def splits(self):
+        return {name: self.split(name) for name in SPLITS}
+
+    def example(self, split, index):
+        """One instruction: board (n, 3) in metres, instruction, gold source and target, task and move."""
+        return self.split(split).example(index)
+
+    def examples(self, split):
+        s = self.split(split)
+        return (s.example(i) for i in range(len(s)))
+
+    def stats(self, min_count=2):
+        """What `blocks data stats --json` prints: sizes, vocabulary, unknown-word rates, trivial baselines."""
+        j = _json.loads(_core.corpus_stats(self.split("train"), self.split("dev"), self.split("test"), int(min_count)))
+        j["data"] = self.data_dir
+        return j
+
+
+def _split_of(split, corpus):
+    if isinstance(split, str):
+        return (corpus or Corpus()).split(split)
+    return split
+
+
+class Models:
+    """A trained model pair (a folder written by `blocks train`, `table` or `demo`)."""
+
+    def __init__(self, core):
+        self._core = core
+
+    @classmethod
+    def load(cls, dir, regions=None, advisor=None, corrective=None, threads=1):
+        """Loads DIR's source and target models (and their grounding models). regions: region
+        classifiers for M7/M8; advisor: a no-person pair that self-generates advice; threads:
+        single-instruction prediction threads (never changes a result)."""
+        return cls(_core.ModelSet.load(str(dir), str(regions or ""), str(advisor or ""), str(corrective or ""), int(threads)))
+
+    name = property(lambda self: self._core.name)
+    dir = property(lambda self: self._core.dir)
+    advice = property(lambda self: self._core.advice)
+    takes_advice = property(lambda self: self._core.takes_advice)
+    fingerprint = property(lambda self: self._core.fingerprint)
+
+    def predict(self, board, instruction):
+        """The plan for one instruction on a board ((n, 3) metres): .source, .target, .grasp."""
+        return self._core.plan(_np.asarray(board, dtype=float), str(instruction), [], True)
+
+    def advise(self, board, instruction, advice, about=None, follow=True):
+        """The plan with advice: a sentence or a list of sentences ("the target is in the lower
+        left", "move it down a bit"), each about the coordinate its words name (or `about`:
+        "source"/"target"); follow=False keeps the network's advised point as it is."""
+        if isinstance(advice, str):
+            advice = [advice]
+        given = [(str(a), str(about or "auto")) for a in advice]
+        return self._core.plan(_np.asarray(board, dtype=float), str(instruction), given, bool(follow))
+
+    def predict_split(self, split="test", corpus=None):
+        """Every instruction of a split through the networks alone (batched): (source, target), each (N, 3)."""
+        return self._core.predict_split(_split_of(split, corpus))
+
+    def ground(self, advice, points):
+        """A sentence read at points ((n, 3) metres): restrictive advice gives {"inside": (n,)
+        probabilities}, corrective advice {"corrected": (n, 3)}."""
+        return self._core.ground(str(advice), _np.atleast_2d(_np.asarray(points, dtype=float)))
+
+
+def render(board, view="top", size=512):
+    """A board ((n, 3) metres) drawn offscreen: an (size, size, 3) uint8 array."""
+    return _core.render_board(_np.asarray(board, dtype=float), str(view), int(size))
+
+
+def write_png(image, path):
+    """Writes an (H, W, 3) uint8 image as PNG (whole, through a temporary file)."""
+    _core.write_png(_np.asarray(image, dtype=_np.uint8), str(path))
+
+
+def read_png(path):
+    return _core.read_png(str(path))
+
+
+def _register_with_gymnasium():
+    try:
+        import gymnasium
+    except ImportError:
+        return
+    if "AdviceBlocks-v0" not in gymnasium.registry:
+        gymnasium.register(id="AdviceBlocks-v0", entry_point="advice_blocks.env:Env")
+
+
+_register_with_gymnasium()
