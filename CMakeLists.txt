@@ -11,6 +11,7 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   add_compile_options(-fno-semantic-interposition)
 endif()
+include(GNUInstallDirs)
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
@@ -67,6 +68,26 @@ add_subdirectory(render)
 add_subdirectory(sim)
 add_subdirectory(tools)
 add_subdirectory(bench)
+
+# The installable package: `cmake --install build --prefix P`, then find_package(AdviceBlocks) gives
+# AdviceBlocks::learn, ::sim, ::render, ::render_scene, ::agent (tests/package/ checks it).
+foreach(lib learn sim render render_scene agent)
+  set_target_properties(blocks_${lib} PROPERTIES EXPORT_NAME ${lib})
+endforeach()
+install(TARGETS blocks_learn blocks_sim blocks_render blocks_render_scene blocks_agent
+  EXPORT AdviceBlocksTargets INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY learn/include/ sim/include/ render/include/ tools/agent/include/ TYPE INCLUDE)
+install(TARGETS blocks)
+set(BLOCKS_PACKAGE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/AdviceBlocks)
+install(EXPORT AdviceBlocksTargets NAMESPACE AdviceBlocks:: DESTINATION ${BLOCKS_PACKAGE_DIR})
+include(CMakePackageConfigHelpers)
+configure_package_config_file(cmake/AdviceBlocksConfig.cmake.in ${PROJECT_BINARY_DIR}/AdviceBlocksConfig.cmake
+  INSTALL_DESTINATION ${BLOCKS_PACKAGE_DIR})
+# Before 1.0 a minor version may change the API.
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/AdviceBlocksConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/AdviceBlocksConfig.cmake ${PROJECT_BINARY_DIR}/AdviceBlocksConfigVersion.cmake
+  DESTINATION ${BLOCKS_PACKAGE_DIR})
 
 if(BLOCKS_BUILD_TESTS)
   enable_testing()

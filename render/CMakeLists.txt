@@ -1,7 +1,7 @@
 # The plain scene description: data only, no GL. sim/ links it to fill scenes (MuJoCo's
 # mjv_updateScene); the renderer draws them (mjr_render).
 add_library(blocks_render_scene INTERFACE)
-target_include_directories(blocks_render_scene INTERFACE include)
+target_include_directories(blocks_render_scene INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 find_package(PNG REQUIRED)
@@ -16,9 +16,9 @@ add_library(blocks_render
   src/text.cpp
   src/plot.cpp
 )
-target_include_directories(blocks_render PUBLIC include PRIVATE src)
+target_include_directories(blocks_render PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> PRIVATE src)
 target_link_libraries(blocks_render
   PUBLIC blocks_render_scene
-  PRIVATE PkgConfig::OSMESA PNG::PNG GIF::GIF Freetype::Freetype blocks_warnings)
+  PRIVATE PkgConfig::OSMESA PNG::PNG GIF::GIF Freetype::Freetype $<BUILD_INTERFACE:blocks_warnings>)
 target_compile_definitions(blocks_render PRIVATE
   BLOCKS_DEFAULT_FONT="/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf")

@@ -3,6 +3,6 @@ add_library(blocks_sim
   src/render_scene.cpp
   src/placement.cpp
 )
-target_include_directories(blocks_sim PUBLIC include PRIVATE src)
+target_include_directories(blocks_sim PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> PRIVATE src)
 # Bullet stays private: no Bullet type appears in sim's public headers.
-target_link_libraries(blocks_sim PUBLIC blocks_render_scene PRIVATE PkgConfig::BULLET blocks_warnings)
+target_link_libraries(blocks_sim PUBLIC blocks_render_scene PRIVATE PkgConfig::BULLET $<BUILD_INTERFACE:blocks_warnings>)

@@ -13,7 +13,7 @@ add_library(blocks_agent
   src/scene.cpp
   src/task.cpp
 )
-target_include_directories(blocks_agent PUBLIC include PRIVATE src)
+target_include_directories(blocks_agent PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> PRIVATE src)
 target_link_libraries(blocks_agent
   PUBLIC blocks_learn blocks_sim nlohmann_json::nlohmann_json
-  PRIVATE blocks_warnings)
+  PRIVATE $<BUILD_INTERFACE:blocks_warnings>)
