@@ -56,4 +56,19 @@ add_dependencies(test_reliability blocks)
 target_link_libraries(test_reliability PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_reliability PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
+# The installed package used by a project outside this one (tests/package/). The outside build gets
+# the global compile and link options too: -march=native and the sanitizers change the ABI and the
+# runtime the static libraries need.
+get_directory_property(global_compile_options DIRECTORY ${PROJECT_SOURCE_DIR} COMPILE_OPTIONS)
+get_directory_property(global_link_options DIRECTORY ${PROJECT_SOURCE_DIR} LINK_OPTIONS)
+list(JOIN global_compile_options " " global_compile_options)
+list(JOIN global_link_options " " global_link_options)
+add_test(NAME Package.OutsideProjectBuildsAgainstTheInstalledPackage
+  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/package
+    -DOUTSIDE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/package/outside -DBUILD_TYPE=$<CONFIG> -DGENERATOR=${CMAKE_GENERATOR}
+    -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -DCXX_COMPILER_LAUNCHER=${CMAKE_CXX_COMPILER_LAUNCHER}
+    "-DCXX_FLAGS=${CMAKE_CXX_FLAGS} ${global_compile_options}"
+    "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS} ${global_link_options}"
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run_outside.cmake)
+
 add_subdirectory(fuzz)
