@@ -17,8 +17,7 @@ add_library(blocks_agent
   src/environment.cpp
   src/corpus_stats.cpp
 )
-target_include_directories(blocks_agent PUBLIC include PRIVATE src)
+target_include_directories(blocks_agent PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> PRIVATE src)
 target_link_libraries(blocks_agent
   PUBLIC blocks_learn blocks_sim nlohmann_json::nlohmann_json
-  PRIVATE ZLIB::ZLIB
-  PRIVATE blocks_warnings)
+  PRIVATE ZLIB::ZLIB $<BUILD_INTERFACE:blocks_warnings>)
