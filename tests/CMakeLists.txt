@@ -84,6 +84,7 @@ add_test(NAME Package.OutsideProjectBuildsAgainstTheInstalledPackage
     -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -DCXX_COMPILER_LAUNCHER=${CMAKE_CXX_COMPILER_LAUNCHER}
     "-DCXX_FLAGS=${CMAKE_CXX_FLAGS} ${global_compile_options}"
     "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS} ${global_link_options}"
+    "-DPYTHON=${blocks_python}" "-DPYTHON_DIR=${BLOCKS_PYTHON_INSTALL_DIR}"
     -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run_outside.cmake)
 
 add_subdirectory(fuzz)

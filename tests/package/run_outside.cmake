@@ -30,3 +30,11 @@ endif()
 
 execute_process(COMMAND ${CMAKE_COMMAND} --build ${outside_build} COMMAND_ERROR_IS_FATAL ANY)
 execute_process(COMMAND ${outside_build}/outside WORKING_DIRECTORY ${outside_build} COMMAND_ERROR_IS_FATAL ANY)
+
+# The Python package, where it was built, imports from the prefix alone and works there.
+if(PYTHON)
+  execute_process(COMMAND ${CMAKE_COMMAND} -E env --unset=PYTHONPATH "PYTHONPATH=${prefix}/${PYTHON_DIR}"
+                          ${PYTHON} -c "import advice_blocks as ab, numpy as np; assert ab.__file__.startswith('${prefix}/'), ab.__file__; \
+img = ab.render(np.array([[0.0, 0.0762, 0.0], [0.3, 0.0762, 0.3]]), size=64); assert img.shape == (64, 64, 3); print('installed advice_blocks: ok')"
+                  WORKING_DIRECTORY ${WORK_DIR} COMMAND_ERROR_IS_FATAL ANY)
+endif()
