@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 
 #include "../cli_run.h"
@@ -118,6 +119,29 @@ TEST(Score, BadFilesAreRefusedNamingTheLineAndWriteNothing) {
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("give one --models directory (2 given)"), std::string::npos) << r.output;
   for (const auto& d : {preds, out}) fs::remove_all(d);
+}
+
+TEST(Score, ImagesOfAPartialPhysicsRunAreBrowsableWithView) {
+  const fs::path models = Models("baseline"), preds = Temp("v.jsonl"), part = Temp("v_part.jsonl"), out = Temp("view_out");
+  ASSERT_EQ(Blocks("eval --split dev --models " + models.string() + " --predictions-out " + preds.string() + DataFlag()).code, 0);
+  {
+    std::ifstream in(preds);
+    std::ofstream o(part);
+    std::string l;
+    for (int i = 0; std::getline(in, l); ++i)
+      if (i % 60 == 0) o << l << "\n";
+  }
+  CliRun r = Blocks("score --split dev --allow-partial --physics --images --predictions " + part.string() + " --out " + out.string() +
+                    DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(ReadJson(out / "score.json")["physics"]["episodes"], 6);
+  for (const int i : {0, 60, 300}) EXPECT_TRUE(fs::exists(out / "images" / ("episode_" + std::to_string(i) + ".png"))) << i;
+  r = Blocks("view " + out.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::ifstream page(out / "index.html");
+  const std::string html((std::istreambuf_iterator<char>(page)), std::istreambuf_iterator<char>());
+  EXPECT_NE(html.find("images/episode_300.png"), std::string::npos);
+  for (const auto& d : {preds, part, out}) fs::remove_all(d);
 }
 
 TEST(Score, APhysicsRunResumesAfterItsLogIsCutAndRefusesAnotherRunsFolder) {
