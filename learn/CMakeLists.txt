@@ -13,6 +13,7 @@ add_library(blocks_learn
   src/advice_model.cpp
   src/rng.cpp
   src/region_classifier.cpp
+  src/bootstrap.cpp
 )
 target_include_directories(blocks_learn PUBLIC include PRIVATE src)
 target_link_libraries(blocks_learn

@@ -16,6 +16,7 @@ blocks_test(test_advice learn/test_advice.cpp)
 blocks_test(test_lstm_engine learn/test_lstm_engine.cpp)
 blocks_test(test_regions learn/test_regions.cpp)
 blocks_test(test_packed_gemm learn/test_packed_gemm.cpp)
+blocks_test(test_bootstrap learn/test_bootstrap.cpp)
 target_include_directories(test_packed_gemm PRIVATE ${PROJECT_SOURCE_DIR}/learn/src)  # a private header's own test
 target_link_libraries(test_train_golden PRIVATE nlohmann_json::nlohmann_json)
 
