@@ -5,6 +5,9 @@ add_executable(blocks
   cmd_data.cpp
   cmd_train.cpp
   cmd_eval.cpp
+  cmd_compare.cpp
+  error_rows.cpp
+  test_ledger.cpp
   cmd_bench.cpp
   cmd_demo.cpp
   cmd_replay.cpp

@@ -5,17 +5,20 @@
 #include <exception>
 
 #include "commands.h"
+#include "test_ledger.h"
 
 int main(int argc, char** argv) {
   // Keep large Eigen buffers in the heap instead of fresh mmap()s: every forward pass allocates
   // activation matrices, and page-faulting them in cost ~20% of prediction time.
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
   mallopt(M_TRIM_THRESHOLD, 512 << 20);
+  blocks::tools::SetCommandLine(argc, argv);  // for the test ledger
   CLI::App app{"advice-blocks: blocks-world instructions, advice, physics and rendering"};
   app.require_subcommand(1);
   blocks::tools::RegisterData(&app);
   blocks::tools::RegisterTrain(&app);
   blocks::tools::RegisterEval(&app);
+  blocks::tools::RegisterCompare(&app);
   blocks::tools::RegisterBench(&app);
   blocks::tools::RegisterDemo(&app);
   blocks::tools::RegisterReplay(&app);

@@ -9,6 +9,8 @@
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
 #include "commands.h"
+#include "error_rows.h"
+#include "test_ledger.h"
 
 namespace blocks::tools {
 
@@ -17,6 +19,7 @@ namespace {
 struct PairScore {
   learn::ErrorSummary source;
   learn::ErrorSummary target;
+  std::vector<double> source_errors, target_errors;  // per instruction (the seeds' interval)
 };
 
 struct EvalOptions {
@@ -36,11 +39,14 @@ struct EvalOptions {
 void RunEval(const EvalOptions& o) {
   const auto dir = ResolveData(o.data);
   const learn::Split split = learn::LoadSplit(dir, o.split);
+  const learn::Clusters clusters = learn::MoveClusters(split);
   nlohmann::json rows = nlohmann::json::array();
-  std::printf("%s split, %zu instructions; error in block lengths (0.1524 m)\n", o.split.c_str(), split.examples.size());
-  std::printf("%-34s %8s %8s   %8s %8s\n", "", "Source", "", "Target", "");
-  std::printf("%-34s %8s %8s   %8s %8s\n", "Model", "Median", "Mean", "Median", "Mean");
-  for (const char* id : {"M1", "M2", "M4", "M5", "auto"}) std::printf("%s\n", FormatPaperRow(*FindPaperRow(id), 33).c_str());
+  nlohmann::json ledger_rows = nlohmann::json::array();
+  std::vector<LedgerModel> ledger_models;
+  std::printf("%s split, %zu instructions in %zu moves; error in block lengths (0.1524 m); [95%% interval, resampling moves]\n",
+              o.split.c_str(), split.examples.size(), clusters.size());
+  std::printf("%s", ErrorTableHeader().c_str());
+  for (const char* id : {"M1", "M2", "M4", "M5", "auto"}) std::printf("%s\n", FormatPaperErrorRow(*FindPaperRow(id)).c_str());
   std::map<std::string, std::vector<PairScore>> by_name;  // seeds of one model, for mean +- sd
   std::vector<std::string> names;
   agent::FollowSettings follow;
@@ -52,6 +58,7 @@ void RunEval(const EvalOptions& o) {
     lo.regions_dir = o.regions;
     lo.advisor_dir = o.advisor;
     const agent::ModelSet pair = agent::ModelSet::Load(m, lo);
+    ledger_models.push_back({m, pair.Fingerprint()});
     const std::string& model_name = pair.name();
     if (pair.TakesAdvice()) {
       // Advice models: the protocol a person follows (advice only where the unadvised prediction is
@@ -80,6 +87,8 @@ void RunEval(const EvalOptions& o) {
           // The row's view of one evaluation: with or without following.
           const learn::ErrorSummary& es = with_follow ? rs.error : rs.network;
           const learn::ErrorSummary& et = with_follow ? rt.error : rt.network;
+          const std::vector<double>& errors_s = with_follow ? rs.errors : rs.network_errors;
+          const std::vector<double>& errors_t = with_follow ? rt.errors : rt.network_errors;
           auto inside = [&](const agent::CoordinateEval& r) { return with_follow ? r.inside_rate() : r.inside_network_rate(); };
           int any = 0;
           for (size_t i = 0; i < rs.plans.size(); ++i) any += rs.plans[i].advised() || rt.plans[i].advised();
@@ -90,49 +99,57 @@ void RunEval(const EvalOptions& o) {
                                         : "");
           const std::string label = name + (always ? " always" : "") + " (" +
                                     std::filesystem::path(m).filename().string() + ")";
-          std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n",
-                      label.c_str(), es.median, es.mean, et.median, et.mean, rs.advised, rt.advised, any,
-                      100 * inside(rs), 100 * inside(rt));
+          const ErrorRow row = MakeErrorRow(label, {errors_s}, {errors_t}, clusters);
+          std::printf("%s   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n", FormatErrorRow(row).c_str(),
+                      rs.advised, rt.advised, any, 100 * inside(rs), 100 * inside(rt));
+          ledger_rows.push_back(LedgerRow(label, es, et));
+          const ErrorRow before = MakeErrorRow("  (" + model_name + " before advice)", {rs.without_errors}, {rt.without_errors}, clusters);
           if (!always) {
-            if (!with_follow)
-              std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", ("  (" + model_name + " before advice)").c_str(),
-                          rs.without.median, rs.without.mean, rt.without.median, rt.without.mean);
-            PairScore sc{es, et};
+            if (!with_follow) {
+              std::printf("%s\n", FormatErrorRow(before).c_str());
+              ledger_rows.push_back(LedgerRow(before.label, rs.without, rt.without));
+            }
+            PairScore sc{es, et, errors_s, errors_t};
             if (by_name[name].empty()) names.push_back(name);
             by_name[name].push_back(sc);
           }
-          auto side = [&](const agent::CoordinateEval& r, const learn::ErrorSummary& e, int epoch) {
-            return nlohmann::json{{"median", e.median},
-                                  {"mean", e.mean},
-                                  {"advised", r.advised},
-                                  {"inside_advised_quadrant", inside(r)},
-                                  {"inside_advised_quadrant_network", r.inside_network_rate()},
-                                  {"moved_by_following", with_follow ? r.followed_moved : 0},
-                                  {"epoch", epoch},
-                                  {"before_advice", {{"median", r.without.median}, {"mean", r.without.mean}}}};
+          auto side = [&](const agent::CoordinateEval& r, const ErrorSide& e, const ErrorSide& b, int epoch) {
+            nlohmann::json j = ErrorSideJson(e);
+            j.update({{"advised", r.advised},
+                      {"inside_advised_quadrant", inside(r)},
+                      {"inside_advised_quadrant_network", r.inside_network_rate()},
+                      {"moved_by_following", with_follow ? r.followed_moved : 0},
+                      {"epoch", epoch},
+                      {"before_advice", {{"median", r.without.median},
+                                         {"mean", r.without.mean},
+                                         {"median_ci95", IntervalJson(b.estimate.median_ci)},
+                                         {"mean_ci95", IntervalJson(b.estimate.mean_ci)}}}});
+            return j;
           };
           rows.push_back({{"model", name + (always ? "-always" : "")},
                           {"dir", m},
                           {"mode", always ? "always" : "when-wrong"},
                           {"follow", with_follow},
                           {"advised", any},
-                          {"source", side(rs, es, pair.model(learn::Quantity::kSource).epoch)},
-                          {"target", side(rt, et, pair.model(learn::Quantity::kTarget).epoch)}});
+                          {"source", side(rs, row.source, before.source, pair.model(learn::Quantity::kSource).epoch)},
+                          {"target", side(rt, row.target, before.target, pair.model(learn::Quantity::kTarget).epoch)}});
         }
       }
       continue;
     }
-    const PairScore s{agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, nullptr, follow).error,
-                      agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, nullptr, follow).error};
+    const agent::CoordinateEval source = agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, nullptr, follow);
+    const agent::CoordinateEval target = agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, nullptr, follow);
+    const PairScore s{source.error, target.error, source.errors, target.errors};
     if (by_name[model_name].empty()) names.push_back(model_name);
     by_name[model_name].push_back(s);
     const std::string label = model_name + " (" + std::filesystem::path(m).filename().string() + ")";
-    std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", label.c_str(), s.source.median, s.source.mean, s.target.median,
-                s.target.mean);
-    rows.push_back({{"model", model_name},
-                    {"dir", m},
-                    {"source", {{"median", s.source.median}, {"mean", s.source.mean}, {"epoch", pair.model(learn::Quantity::kSource).epoch}}},
-                    {"target", {{"median", s.target.median}, {"mean", s.target.mean}, {"epoch", pair.model(learn::Quantity::kTarget).epoch}}}});
+    const ErrorRow row = MakeErrorRow(label, {s.source_errors}, {s.target_errors}, clusters);
+    std::printf("%s\n", FormatErrorRow(row).c_str());
+    ledger_rows.push_back(LedgerRow(label, s.source, s.target));
+    nlohmann::json side_s = ErrorSideJson(row.source), side_t = ErrorSideJson(row.target);
+    side_s["epoch"] = pair.model(learn::Quantity::kSource).epoch;
+    side_t["epoch"] = pair.model(learn::Quantity::kTarget).epoch;
+    rows.push_back({{"model", model_name}, {"dir", m}, {"source", side_s}, {"target", side_t}});
   }
   nlohmann::json aggregates = nlohmann::json::array();
   for (const auto& name : names) {
@@ -149,15 +166,29 @@ void RunEval(const EvalOptions& o) {
     const auto sa = stat([](const PairScore& s) { return s.source.mean; });
     const auto tm = stat([](const PairScore& s) { return s.target.median; });
     const auto ta = stat([](const PairScore& s) { return s.target.mean; });
+    // The seeds' interval: each draw resamples moves once and averages the statistic over the seeds.
+    std::vector<std::vector<double>> source_by_seed, target_by_seed;
+    for (const auto& s : v) {
+      source_by_seed.push_back(s.source_errors);
+      target_by_seed.push_back(s.target_errors);
+    }
     const std::string label = name + " (" + std::to_string(v.size()) + " seeds, mean+-sd)";
-    std::printf("%-34s %4.2f+-%.2f %4.2f+-%.2f   %4.2f+-%.2f %4.2f+-%.2f\n", label.c_str(), sm.first, sm.second, sa.first,
-                sa.second, tm.first, tm.second, ta.first, ta.second);
+    const ErrorRow row = MakeErrorRow(label, source_by_seed, target_by_seed, clusters);
+    const double sd[4] = {sm.second, sa.second, tm.second, ta.second};
+    std::printf("%s\n", FormatErrorRow(row, sd).c_str());
+    const ErrorRow& r = row;
+    auto figure = [](const std::pair<double, double>& ms, const learn::Interval& ci) {
+      return nlohmann::json{{"mean", ms.first}, {"sd", ms.second}, {"ci95", IntervalJson(ci)}};
+    };
     aggregates.push_back({{"model", name}, {"seeds", v.size()},
-                          {"source", {{"median", {{"mean", sm.first}, {"sd", sm.second}}}, {"mean", {{"mean", sa.first}, {"sd", sa.second}}}}},
-                          {"target", {{"median", {{"mean", tm.first}, {"sd", tm.second}}}, {"mean", {{"mean", ta.first}, {"sd", ta.second}}}}}});
+                          {"source", {{"median", figure(sm, r.source.estimate.median_ci)}, {"mean", figure(sa, r.source.estimate.mean_ci)}}},
+                          {"target", {{"median", figure(tm, r.target.estimate.median_ci)}, {"mean", figure(ta, r.target.estimate.mean_ci)}}}});
   }
+  // The figures are out: a test read goes on the ledger before anything else can fail.
+  if (o.split == "test") AppendTestLedger(ledger_models, ledger_rows);
   if (!o.json_file.empty()) {
-    const nlohmann::json j = {{"split", o.split}, {"n", split.examples.size()}, {"rows", rows}, {"aggregates", aggregates}};
+    nlohmann::json j = ErrorFileJson(split);
+    j.update({{"split", o.split}, {"n", split.examples.size()}, {"rows", rows}, {"aggregates", aggregates}});
     learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
   }
 }

@@ -18,6 +18,7 @@
 #include "blocks/learn/model_io.h"
 #include "blocks/render/plot.h"
 #include "cli_util.h"
+#include "test_ledger.h"
 #include "episode_log.h"
 #include "task_batch.h"
 #include "commands.h"
@@ -43,7 +44,7 @@ struct SimulateOpts {
 };
 
 
-void WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const json& meta) {
+agent::RunSummary WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const json& meta) {
   std::sort(eps.begin(), eps.end(), [](const auto& a, const auto& b) { return a.index < b.index; });
   const agent::RunSummary sum = agent::Summarize(eps);
   json s = meta;
@@ -69,6 +70,7 @@ void WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const
     std::printf("target advice given in %d episodes (%s): the block came to rest inside the advised region in %d\n",
                 sum.target_advice_given, meta.value("follow", false) ? "followed" : "not followed", sum.rest_in_advised_region);
   std::printf("wrote %s/summary.json and %s/error_cdf.png\n", dir.c_str(), dir.c_str());
+  return sum;
 }
 
 
@@ -219,7 +221,11 @@ void RunSimulate(const SimulateOpts& o) {
   std::printf("ran %d episodes in %.2f s (%.1f episodes/s)\n", finished, el, finished / std::max(el, 1e-9));
   json m = meta;
   m["episodes_per_s_last_run"] = finished / std::max(el, 1e-9);
-  WriteSummary(o.out, done, m);
+  const agent::RunSummary sum = WriteSummary(o.out, done, m);
+  if (o.split == "test")
+    AppendTestLedger({{o.models, models.Fingerprint()}},
+                     json::array({LedgerRow(models.name() + " simulate --protocol " + o.protocol + " --shard " + o.shard,
+                                            sum.model_source, sum.model_target)}));
 }
 
 struct MergeOpts {

@@ -8,6 +8,7 @@
 #include "blocks/agent/task.h"
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
+#include "test_ledger.h"
 #include "commands.h"
 #include "episode_images.h"
 #include "task_batch.h"
@@ -169,6 +170,12 @@ void SimulateWholeTasks(const WholeTaskOptions& o) {
   std::printf("%d runs: every block within 0.25 block lengths of the recorded final state in %d; %d block(s) fell\n", s.runs,
               s.runs_within_0_25, summary["blocks_fallen"].get<int>());
   PrintPerMove(s, false);
+  if (o.split == "test")
+    AppendTestLedger({{o.models, models.Fingerprint()}},
+                     json::array({{{"name", models.name() + " simulate --whole-tasks --protocol " + o.protocol},
+                                   {"runs", s.runs},
+                                   {"runs_within_0_25", s.runs_within_0_25},
+                                   {"blocks_fallen", summary["blocks_fallen"]}}}));
   std::printf("wrote %s/summary.json and tasks.json\n", o.out.c_str());
 }
 

@@ -39,6 +39,7 @@ inline CLI::Option* AddTrueOrFalse(CLI::App* app, const std::string& name, bool*
 void RegisterData(CLI::App* app);
 void RegisterTrain(CLI::App* app);
 void RegisterEval(CLI::App* app);
+void RegisterCompare(CLI::App* app);
 void RegisterBench(CLI::App* app);
 void RegisterDemo(CLI::App* app);
 void RegisterReplay(CLI::App* app);

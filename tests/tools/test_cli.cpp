@@ -297,6 +297,103 @@ TEST(Cli, TheNoPersonModelTrainsAndRunsInEveryCommand) {
   for (const auto& d : {models, ep, sim, images, script}) fs::remove_all(d);
 }
 
+// `eval` prints and writes each figure with its 95% interval over moves and the per-instruction
+// errors `compare` pairs; `compare` finds nothing between a model and itself, refuses files of
+// other instructions or edited figures; every test read goes on the ledger beside the models.
+TEST(Cli, EvalIntervalsCompareAndTheTestLedger) {
+  const fs::path dir = Temp("compare");
+  fs::create_directories(dir);
+  const fs::path s1 = dir / "s1", s2 = dir / "s2", a = dir / "a.json", b = dir / "b.json", both = dir / "both.json";
+  for (const auto& [out, seed] : {std::pair{s1, "1"}, std::pair{s2, "2"}})
+    ASSERT_EQ(Blocks("train baseline --epochs 1 --seed " + std::string(seed) + " --out " + out.string() + DataFlag()).code, 0);
+  CliRun r = Blocks("eval --split dev --models " + s1.string() + " " + s2.string() + " --json " + both.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(M2 \(s1\) +[0-9.]+ \[[0-9.]+, [0-9.]+\] +[0-9.]+ \[)"))) << r.output;
+  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(M2 \(2 seeds, mean\+-sd\) +[0-9.]+\+-[0-9.]+ \[[0-9.]+, [0-9.]+\])"))) << r.output;
+  const auto j = nlohmann::json::parse(std::ifstream(both));
+  EXPECT_EQ(j["split"], "dev");
+  ASSERT_EQ(j["clusters"].size(), 40u);
+  EXPECT_EQ(j["clusters"][0], nlohmann::json::array({0, 9}));
+  EXPECT_EQ(j["clusters"][39], nlohmann::json::array({351, 360}));
+  ASSERT_EQ(j["rows"].size(), 2u);
+  for (const auto& row : j["rows"])
+    for (const char* q : {"source", "target"}) {
+      const auto& side = row[q];
+      ASSERT_EQ(side["errors"].size(), 360u) << row.dump();
+      std::vector<double> e = side["errors"].get<std::vector<double>>();
+      std::sort(e.begin(), e.end());
+      EXPECT_DOUBLE_EQ(side["median"].get<double>(), 0.5 * (e[179] + e[180]));
+      for (const char* k : {"median", "mean"}) {
+        const auto& ci = side[std::string(k) + "_ci95"];
+        EXPECT_LE(ci[0].get<double>(), side[k].get<double>()) << q << " " << k;
+        EXPECT_LE(side[k].get<double>(), ci[1].get<double>()) << q << " " << k;
+      }
+    }
+  ASSERT_EQ(j["aggregates"].size(), 1u);
+  const auto& agg = j["aggregates"][0]["target"]["mean"];
+  EXPECT_LE(agg["ci95"][0].get<double>(), agg["mean"].get<double>());
+  EXPECT_LE(agg["mean"].get<double>(), agg["ci95"][1].get<double>());
+  // A model against itself: no difference; the two seeds' rows of one file against one of them.
+  ASSERT_EQ(Blocks("eval --split dev --models " + s1.string() + " --json " + a.string() + DataFlag()).code, 0);
+  ASSERT_EQ(Blocks("eval --split dev --models " + s2.string() + " --json " + b.string() + DataFlag()).code, 0);
+  const fs::path diff = dir / "diff.json";
+  r = Blocks("compare " + a.string() + " " + a.string() + " --json " + diff.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("excludes 0 (0 of 4)"), std::string::npos) << r.output;
+  const auto d = nlohmann::json::parse(std::ifstream(diff));
+  for (const char* q : {"source", "target"})
+    for (const char* k : {"median", "mean"}) {
+      EXPECT_EQ(d[q][k]["difference"], 0.0);
+      EXPECT_EQ(d[q][k]["p"], 1.0);
+      EXPECT_FALSE(d[q][k]["excludes_zero"].get<bool>());
+    }
+  r = Blocks("compare " + both.string() + " " + b.string() + " --model-a M2 --json " + diff.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("2 rows, seeds averaged"), std::string::npos) << r.output;
+  const auto d2 = nlohmann::json::parse(std::ifstream(diff));
+  EXPECT_NEAR(d2["target"]["mean"]["a"].get<double>(), j["aggregates"][0]["target"]["mean"]["mean"].get<double>(), 1e-12);
+  EXPECT_EQ(Blocks("compare " + a.string() + " " + b.string() + " --model-b M5").code, 2);
+  // Refused: another split (both files named), an edited error, a file without clusters.
+  const fs::path t = dir / "t.json", edited = dir / "edited.json";
+  ASSERT_EQ(Blocks("eval --split test --models " + s1.string() + " --json " + t.string() + DataFlag()).code, 0);
+  r = Blocks("compare " + a.string() + " " + t.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find(a.string() + " and " + t.string() + " are of different splits (dev, test)"), std::string::npos) << r.output;
+  auto e = nlohmann::json::parse(std::ifstream(a));
+  e["rows"][0]["target"]["errors"][5] = e["rows"][0]["target"]["errors"][5].get<double>() + 30;
+  std::ofstream(edited) << e.dump();
+  r = Blocks("compare " + a.string() + " " + edited.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find(edited.string() + ": rows[0].target.m"), std::string::npos) << r.output;  // (median or mean)
+  EXPECT_NE(r.output.find("of its errors"), std::string::npos) << r.output;
+  e["rows"][0]["target"]["errors"][5] = nullptr;
+  std::ofstream(edited) << e.dump();
+  r = Blocks("compare " + a.string() + " " + edited.string());
+  EXPECT_NE(r.output.find("rows[0].target.errors[5] is not a finite number: null"), std::string::npos) << r.output;
+  e.erase("clusters");
+  std::ofstream(edited) << e.dump();
+  r = Blocks("compare " + edited.string() + " " + a.string());
+  EXPECT_NE(r.output.find(edited.string() + ": clusters is missing"), std::string::npos) << r.output;
+  // The ledger: test reads only (eval, simulate), one line each, in the models' parent folder.
+  const fs::path ledger = dir / "test_ledger.jsonl";
+  ASSERT_EQ(CountLines(ledger), 1u) << "dev evaluations are not test reads";
+  ASSERT_EQ(Blocks("simulate --split test --shard 0/80 --models " + s2.string() + " --out " + (dir / "sim").string() + DataFlag()).code, 0);
+  ASSERT_EQ(CountLines(ledger), 2u);
+  std::ifstream in(ledger);
+  std::string line;
+  std::getline(in, line);
+  const auto first = nlohmann::json::parse(line);
+  EXPECT_TRUE(std::regex_match(first["time"].get<std::string>(), std::regex(R"(20[0-9]{2}-[01][0-9]-[0-3][0-9]T[0-9:]{8}Z)"))) << line;
+  EXPECT_NE(first["command"].get<std::string>().find("eval --split test --models " + s1.string()), std::string::npos) << line;
+  EXPECT_EQ(first["models"][0]["dir"], s1.string());
+  EXPECT_EQ(first["models"][0]["fingerprint"].get<std::string>().rfind("source=", 0), 0u) << line;
+  EXPECT_EQ(first["rows"][0]["name"], "M2 (s1)");
+  EXPECT_EQ(first["rows"][0]["target"]["mean"], nlohmann::json::parse(std::ifstream(t))["rows"][0]["target"]["mean"]);
+  std::getline(in, line);
+  EXPECT_EQ(nlohmann::json::parse(line)["models"][0]["dir"], s2.string());
+  fs::remove_all(dir);
+}
+
 // `blocks table` end to end on a smoke recipe (one seed, one epoch, 300 grounding steps; the numbers
 // are not the recipe's): every row and variant of both tables in the issue's JSON shape, then the
 // same folder again, which trains nothing and writes the same tables.

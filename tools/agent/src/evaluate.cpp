@@ -35,7 +35,9 @@ CoordinateEval EvaluateCoordinate(const CoordinateModel& model, const learn::Spl
   CoordinateEval r;
   r.plans = PlanWithSource(model, exs, source, follow);
   const learn::Quantity q = model.about();
-  std::vector<double> final_e, network_e, without_e;
+  std::vector<double>& final_e = r.errors;
+  std::vector<double>& network_e = r.network_errors;
+  std::vector<double>& without_e = r.without_errors;
   for (size_t i = 0; i < exs.size(); ++i) {
     const CoordinatePlan& p = r.plans[i];
     const Eigen::Vector3d& gold = learn::Gold(*exs[i], q);

@@ -23,6 +23,9 @@ struct CoordinateEval {
   int inside_network = 0;       // the same for the network's predictions
   int followed_moved = 0;       // advised predictions that following moved
   std::vector<CoordinatePlan> plans;  // per example
+  // Per example, in block lengths (what `error`, `network` and `without` summarise; the intervals'
+  // and paired comparisons' input).
+  std::vector<double> errors, network_errors, without_errors;
   double inside_rate() const { return advised > 0 ? static_cast<double>(inside) / advised : 0.0; }
   double inside_network_rate() const { return advised > 0 ? static_cast<double>(inside_network) / advised : 0.0; }
 };
