@@ -1,6 +1,8 @@
 #include "table.h"
 
 #include <algorithm>
+#include <array>
+#include <optional>
 #include <atomic>
 #include <chrono>
 #include <mutex>
@@ -20,9 +22,12 @@
 #include "blocks/agent/protocol.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
+#include "blocks/learn/bootstrap.h"
 #include "cli_util.h"
+#include "error_rows.h"
 #include "recipes.h"
 #include "run_progress.h"
+#include "test_ledger.h"
 
 namespace blocks::tools {
 
@@ -156,6 +161,7 @@ class Table {
       // Some rows only: their own files, so a whole table in the same folder is not overwritten.
       const json t1 = Rows().empty() ? json(nullptr) : Table1();
       const json t2 = Table2Selected() ? Table2() : json(nullptr);
+      AppendTestLedger(ledger_models_, ledger_rows_);
       const std::string md = Markdown(t1, t2);
       std::string wrote;
       if (!t1.is_null()) {
@@ -173,6 +179,7 @@ class Table {
     }
     const json t1 = Table1();
     const json t2 = Table2();
+    AppendTestLedger(ledger_models_, ledger_rows_);
     learn::WriteFileAtomic(o_.out / "table1.json", t1.dump(2) + "\n");
     learn::WriteFileAtomic(o_.out / "table2.json", t2.dump(2) + "\n");
     const std::string md = Markdown(t1, t2);
@@ -506,7 +513,9 @@ class Table {
   // One row's models of one seed on test.
   struct SeedScore {
     double median[2] = {0, 0}, mean[2] = {0, 0};  // by learn::Quantity
+    std::vector<double> errors[2];                // per test instruction (the intervals)
     int advised = 0, retried = 0;
+    LedgerModel models;  // what was read (the test ledger)
   };
   SeedScore Score(const RowSpec& spec, int s) const {
     agent::LoadOptions lo;
@@ -517,6 +526,7 @@ class Table {
     follow.enabled = spec.follow;
     agent::CoordinateEval ev[2];
     SeedScore r;
+    r.models = {Dir(spec.family, s), models.Fingerprint()};
     for (const auto q : learn::kQuantities) {
       const auto coordinate = models.Coordinate(q);
       const auto source = agent::MakeAdviceSource(spec.protocol, agent::AdviceMode::kWhenWrong, q == Quantity::kSource ? 1 : 2, coordinate);
@@ -525,12 +535,13 @@ class Table {
       if (const auto* retry = dynamic_cast<const agent::RetrySource*>(source.get())) r.retried += retry->retries();
       r.median[i] = ev[i].error.median;
       r.mean[i] = ev[i].error.mean;
+      r.errors[i] = std::move(ev[i].errors);
     }
     for (size_t i = 0; i < test_.examples.size(); ++i) r.advised += ev[0].plans[i].advised() || ev[1].plans[i].advised();
     return r;
   }
 
-  json Table1() const {
+  json Table1() {
     json rows = json::array();
     rows.push_back({{"row", "M1"}, {"variant", "paper"}, {"name", RowName("M1")}, {"paper", PaperJson("M1")}, {"ours", nullptr}});
     // Every (row, seed) is independent: evaluated on the table's threads, gathered in order.
@@ -547,10 +558,35 @@ class Table {
                   specs[j / seeds].variant, j % seeds + 1, FormatDuration(t / static_cast<double>(n) * static_cast<double>(scores.size() - n)).c_str());
       std::fflush(stdout);
     });
+    // The intervals (seeds averaged within each draw of moves) and each row's paired difference
+    // against its reference row, on the table's threads.
+    const auto t_intervals = std::chrono::steady_clock::now();
+    const learn::Clusters clusters = learn::MoveClusters(test_);
+    auto errors_of = [&](size_t r, int q) {
+      std::vector<std::vector<double>> by_seed;
+      for (size_t s = 0; s < seeds; ++s) by_seed.push_back(scores[r * seeds + s].errors[q]);
+      return by_seed;
+    };
+    std::vector<int> reference(specs.size(), -1);
+    for (size_t r = 0; r < specs.size(); ++r)
+      if (const auto ref = Reference(specs[r]))
+        for (size_t k = 0; k < specs.size(); ++k)
+          if (specs[k].row == ref->first && specs[k].variant == ref->second) reference[r] = static_cast<int>(k);
+    std::vector<learn::ErrorEstimate> estimates(specs.size() * 2);
+    std::vector<learn::Difference> differences(specs.size() * 2);
+    RunParallel(specs.size() * 2, o_.threads, [&](size_t j) {
+      const size_t r = j / 2;
+      const int q = static_cast<int>(j % 2);
+      estimates[j] = learn::BootstrapErrors(errors_of(r, q), clusters);
+      if (reference[r] >= 0) differences[j] = learn::BootstrapDifference(errors_of(r, q), errors_of(static_cast<size_t>(reference[r]), q), clusters);
+    });
+    const double interval_seconds = Since(t_intervals);
+    const fs::path ledger = TestLedgerFile(Dir("m2", 1));
     for (size_t r = 0; r < specs.size(); ++r) {
       const RowSpec& spec = specs[r];
       std::map<std::string, std::vector<double>> v;  // source.median, ...
       std::vector<double> advised, retries;
+      std::vector<std::string> fingerprints;
       for (size_t s = 0; s < seeds; ++s) {
         const SeedScore& sc = scores[r * seeds + s];
         for (const auto q : learn::kQuantities) {
@@ -559,26 +595,62 @@ class Table {
         }
         advised.push_back(sc.advised);
         retries.push_back(sc.retried);
+        fingerprints.push_back(sc.models.fingerprint);
+        ledger_models_.push_back(sc.models);
       }
       json ours;
       for (const char* q : {"source", "target"}) {
         const MeanSd med = Stat(v[std::string(q) + ".median"]), mean = Stat(v[std::string(q) + ".mean"]);
+        const learn::ErrorEstimate& e = estimates[r * 2 + (std::string(q) == "source" ? 0 : 1)];
         ours[q] = {{"median", med.mean}, {"mean", mean.mean}, {"median_sd", med.sd}, {"mean_sd", mean.sd},
+                   {"median_ci95", IntervalJson(e.median_ci)}, {"mean_ci95", IntervalJson(e.mean_ci)},
                    {"per_seed", {{"median", v[std::string(q) + ".median"]}, {"mean", v[std::string(q) + ".mean"]}}}};
       }
       json row = {{"row", spec.row}, {"variant", spec.variant}, {"name", RowName(spec.row)}, {"paper", PaperJson(spec.row)},
                   {"ours", ours}, {"advised", Stat(advised).mean}, {"seeds", o_.seeds}};
       if (spec.protocol == agent::Protocol::kRetry) row["retries"] = Stat(retries).mean;
+      if (reference[r] >= 0) {
+        const RowSpec& ref = specs[static_cast<size_t>(reference[r])];
+        json d = {{"against", std::string(ref.row) + " " + ref.variant}};
+        for (const char* q : {"source", "target"}) {
+          const learn::Difference& x = differences[r * 2 + (std::string(q) == "source" ? 0 : 1)];
+          auto figure = [](double diff, const learn::Interval& ci, double p) {
+            return json{{"difference", diff}, {"ci95", IntervalJson(ci)}, {"p", p}, {"excludes_zero", learn::ExcludesZero(ci)}};
+          };
+          d[q] = {{"median", figure(x.median, x.median_ci, x.median_p)}, {"mean", figure(x.mean, x.mean_ci, x.mean_p)}};
+        }
+        row["difference"] = d;
+      }
       rows.push_back(row);
-      std::printf("%-4s %-32s source %.2f / %.2f  target %.2f / %.2f  advised %.0f\n", spec.row, spec.variant,
+      const int reads = CountTestReads(ledger, fingerprints);
+      std::printf("%-4s %-32s source %.2f / %.2f  target %.2f / %.2f  advised %.0f; test read %d time%s before\n", spec.row, spec.variant,
                   ours["source"]["median"].get<double>(), ours["source"]["mean"].get<double>(),
-                  ours["target"]["median"].get<double>(), ours["target"]["mean"].get<double>(), Stat(advised).mean);
+                  ours["target"]["median"].get<double>(), ours["target"]["mean"].get<double>(), Stat(advised).mean, reads,
+                  reads == 1 ? "" : "s");
+      ledger_rows_.push_back(LedgerRow(std::string(spec.row) + " " + spec.variant,
+                                       {.mean = Stat(v["source.mean"]).mean, .median = Stat(v["source.median"]).mean},
+                                       {.mean = Stat(v["target.mean"]).mean, .median = Stat(v["target.median"]).mean}));
     }
+    std::printf("intervals and paired differences (%d draws over %zu moves): %.2f s\n", learn::BootstrapOptions{}.draws,
+                clusters.size(), interval_seconds);
     std::fflush(stdout);
-    return {{"split", "test"}, {"n", test_.examples.size()}, {"rows", rows}};
+    return {{"split", "test"}, {"n", test_.examples.size()}, {"moves", clusters.size()}, {"rows", rows}};
   }
 
-  json Table2() const {
+  // The row a row's paired difference is taken against: board-aware against faithful, auto-advised
+  // against the paper's advisor, +follow against the network alone, auto against the board-aware
+  // M2 (the faithful one without board rows), every other network against M2. None for M2.
+  std::optional<std::pair<std::string, std::string>> Reference(const RowSpec& spec) const {
+    std::string v = spec.variant;
+    for (const std::string prefix : {"board-aware ", "auto-advised "})
+      if (v.rfind(prefix, 0) == 0) return std::pair{std::string(spec.row), v.substr(prefix.size())};
+    if (v == "+follow") return std::pair{std::string(spec.row), std::string("network")};
+    if (std::string(spec.row) == "auto") return std::pair{std::string("M2"), std::string(o_.board ? "board-aware network" : "network")};
+    if (std::string(spec.row) == "M2") return std::nullopt;
+    return std::pair{std::string("M2"), std::string("network")};
+  }
+
+  json Table2() {
     std::vector<const learn::Example*> exs;
     for (const auto& ex : test_.examples) exs.push_back(&ex);
     // Two classifiers: the paper's (A1, A2), with A3 around M2's prediction; and the no-person
@@ -586,10 +658,16 @@ class Table {
     enum Variant { kPaper, kAuto };
     // Seeds on the table's threads; each writes its own map, gathered in seed order.
     std::vector<std::map<std::string, double>> by_seed(static_cast<size_t>(o_.seeds));  // "A1.source.0", ...
+    // Per instruction, 1 where the advice holds the gold coordinate (the accuracies' intervals).
+    std::vector<std::map<std::string, std::vector<double>>> hits(by_seed.size());
+    std::vector<std::array<LedgerModel, 2>> read(by_seed.size());  // by Variant
     RunParallel(by_seed.size(), o_.threads, [&](size_t j) {
       const int s = static_cast<int>(j) + 1;
-      const agent::ModelSet m2 = agent::ModelSet::Load(Dir("m2", s));
+      agent::LoadOptions with_regions;  // (for the ledger's fingerprint: the classifiers are read below)
+      with_regions.regions_dir = Dir("regions", s).string();
+      const agent::ModelSet m2 = agent::ModelSet::Load(Dir("m2", s), with_regions);
       const agent::ModelSet au = agent::ModelSet::Load(Dir("auto", s));
+      read[j] = {LedgerModel{Dir("m2", s), m2.Fingerprint()}, LedgerModel{Dir("auto", s), au.Fingerprint()}};
       for (const auto q : learn::kQuantities) {
         const auto classifier = learn::LoadRegionClassifier(learn::ModelDir(Dir("regions", s)).RegionClassifier(q));
         for (const Variant v : {kPaper, kAuto}) {
@@ -598,15 +676,22 @@ class Table {
           const auto probs = ranker.Probabilities(exs);
           const auto own = agent::PredictUnadvised((v == kPaper ? m2 : au).Coordinate(q), exs);
           int a1 = 0, a2 = 0, a3 = 0;
+          const std::string key = std::string(learn::QuantityName(q)) + "." + std::to_string(v);
+          std::vector<double>&h1 = hits[j]["A1." + key], &h2 = hits[j]["A2." + key], &h3 = hits[j]["A3." + key];
           for (size_t i = 0; i < exs.size(); ++i) {
             const Eigen::Vector3d& gold = learn::Gold(*exs[i], q);
             const auto ranked = learn::RankedQuadrants(probs[i]);
-            a1 += ranked[0].first == learn::QuadrantOf(gold);
-            a2 += ranked[0].first == learn::QuadrantOf(gold) || ranked[1].first == learn::QuadrantOf(gold);
-            a3 += learn::CentredSquare::Around(own[i].prediction).region().Contains(gold);
+            const bool top1 = ranked[0].first == learn::QuadrantOf(gold);
+            const bool top2 = top1 || ranked[1].first == learn::QuadrantOf(gold);
+            const bool square = learn::CentredSquare::Around(own[i].prediction).region().Contains(gold);
+            a1 += top1;
+            a2 += top2;
+            a3 += square;
+            h1.push_back(top1);
+            h2.push_back(top2);
+            h3.push_back(square);
           }
           const double n = static_cast<double>(exs.size());
-          const std::string key = std::string(learn::QuantityName(q)) + "." + std::to_string(v);
           by_seed[j]["A1." + key] = a1 / n;
           by_seed[j]["A2." + key] = a2 / n;
           by_seed[j]["A3." + key] = a3 / n;
@@ -627,28 +712,61 @@ class Table {
         {"A2", "4 regions, top-2", 0.73, 0.70, {"region classifier", "auto's quadrant mass"}},
         {"A3", "4 regions, input-specific (a quadrant-sized square around the baseline's prediction)", 0.67, 0.62,
          {"around M2's prediction", "around auto's prediction"}}};
+    const learn::Clusters clusters = learn::MoveClusters(test_);
+    const fs::path ledger = TestLedgerFile(Dir("m2", 1));
+    for (const Variant v : {kPaper, kAuto}) {
+      std::vector<std::string> fingerprints;
+      for (const auto& r : read) {
+        fingerprints.push_back(r[v].fingerprint);
+        ledger_models_.push_back(r[v]);
+      }
+      const int reads = CountTestReads(ledger, fingerprints);
+      std::printf("Table 2, %s: test read %d time%s before\n", v == kPaper ? "region classifier" : "auto's quadrant mass", reads,
+                  reads == 1 ? "" : "s");
+    }
     json rows = json::array();
     for (const Variant v : {kPaper, kAuto})
       for (const Paper& p : paper) {
         auto of = [&](const char* side) { return acc[std::string(p.row) + "." + side + "." + std::to_string(v)]; };
+        // An accuracy is the mean of 0/1 hits: its interval is the mean's, seeds averaged per draw.
+        auto ci = [&](const char* side) {
+          std::vector<std::vector<double>> by;
+          for (const auto& h : hits) by.push_back(h.at(std::string(p.row) + "." + side + "." + std::to_string(v)));
+          return IntervalJson(learn::BootstrapErrors(by, clusters).mean_ci);
+        };
         const MeanSd s = Stat(of("source")), t = Stat(of("target"));
         rows.push_back({{"row", p.row},
                         {"variant", p.variants[v]},
                         {"name", p.name},
                         {"paper", {{"source", p.source}, {"target", p.target}}},
                         {"ours", {{"source", s.mean}, {"target", t.mean}, {"source_sd", s.sd}, {"target_sd", t.sd},
+                                  {"source_ci95", ci("source")}, {"target_ci95", ci("target")},
                                   {"per_seed", {{"source", of("source")}, {"target", of("target")}}}}},
                         {"seeds", o_.seeds}});
+        ledger_rows_.push_back({{"name", std::string(p.row) + " " + p.variants[v]}, {"source", {{"accuracy", s.mean}}},
+                                {"target", {{"accuracy", t.mean}}}});
       }
-    return {{"split", "test"}, {"n", test_.examples.size()}, {"rows", rows}};
+    return {{"split", "test"}, {"n", test_.examples.size()}, {"moves", clusters.size()}, {"rows", rows}};
   }
 
   // Either may be null (rows of one table only).
   static std::string Markdown(const json& t1, const json& t2) {
     std::ostringstream md;
     char buf[512];
+    // A published figure outside our interval is marked: the paper gives no per-instruction errors,
+    // so that is all the comparison there can be.
+    auto outside = [](double paper, const json& ci) { return paper < ci[0].get<double>() || paper > ci[1].get<double>(); };
+    const json& any = t1.is_null() ? t2 : t1;
+    const std::string moves = any.contains("moves") ? any["moves"].dump() : "its";
+    md << "Intervals: [95% percentile bootstrap over the test split's " << moves << " moves, "
+       << learn::BootstrapOptions{}.draws << " draws]: a move's 9 instructions are resampled together (they share a board and a gold answer); "
+          "with several seeds each draw resamples the moves once and averages the statistic over the seeds. An interval "
+          "is of these models on a population of moves like these, not of retraining (the ± sd is that). The paper's "
+          "figures come without per-instruction errors, so they can only be set beside ours: † marks a published figure "
+          "outside our 95% interval (a descriptive comparison: the interval does not hold the published figure's own "
+          "sampling or training noise); unmarked, it lies inside.\n\n";
     if (!t1.is_null()) {
-      md << "## Table 1 (test, " << t1["n"] << " instructions; block lengths; ours: mean ± sd over seeds)\n\n"
+      md << "## Table 1 (test, " << t1["n"] << " instructions; block lengths; ours: mean ± sd over seeds [95% interval])\n\n"
          << "| row | variant | source median (paper / ours) | source mean | target median | target mean | advised |\n"
          << "| --- | --- | --- | --- | --- | --- | --- |\n";
       for (const auto& r : t1["rows"]) {
@@ -656,12 +774,16 @@ class Table {
         for (const char* q : {"source", "target"})
           for (const char* k : {"median", "mean"}) {
             char paper[32] = "—";
-            if (!r["paper"][q][k].is_null()) std::snprintf(paper, sizeof paper, "%.2f", r["paper"][q][k].get<double>());
-            if (r["ours"].is_null()) {
+            const bool ours = !r["ours"].is_null();
+            const json& ci = ours ? r["ours"][q][std::string(k) + "_ci95"] : json();
+            if (!r["paper"][q][k].is_null())
+              std::snprintf(paper, sizeof paper, "%.2f%s", r["paper"][q][k].get<double>(),
+                            ours && outside(r["paper"][q][k].get<double>(), ci) ? "†" : "");
+            if (!ours) {
               std::snprintf(buf, sizeof buf, " %s / — |", paper);
             } else {
-              std::snprintf(buf, sizeof buf, " %s / %.2f ± %.2f |", paper, r["ours"][q][k].get<double>(),
-                            r["ours"][q][std::string(k) + "_sd"].get<double>());
+              std::snprintf(buf, sizeof buf, " %s / %.2f ± %.2f [%.2f, %.2f] |", paper, r["ours"][q][k].get<double>(),
+                            r["ours"][q][std::string(k) + "_sd"].get<double>(), ci[0].get<double>(), ci[1].get<double>());
             }
             cells += buf;
           }
@@ -670,23 +792,52 @@ class Table {
         md << "| " << r["row"].get<std::string>() << " " << r["name"].get<std::string>() << " | " << r["variant"].get<std::string>()
            << " |" << cells << " " << advised << " |\n";
       }
+      md << "\n## Paired differences (Table 1's rows minus their reference rows, on the same " << t1["n"] << " instructions)\n\n"
+         << "A − B with its 95% interval (the same draws of moves for both rows, seeds averaged within each draw); "
+            "* the interval excludes 0 (two-sided p < 0.05 from the draws: 2 min(P(d ≤ 0), P(d ≥ 0))). References: "
+            "board-aware against faithful, auto-advised against the paper's advisor, +follow against the network alone, "
+            "auto against M2-board (M2 without board rows), the other networks against M2.\n\n"
+         << "| row | variant | against | source median | source mean | target median | target mean |\n"
+         << "| --- | --- | --- | --- | --- | --- | --- |\n";
+      for (const auto& r : t1["rows"]) {
+        if (!r.contains("difference")) continue;
+        const json& d = r["difference"];
+        md << "| " << r["row"].get<std::string>() << " | " << r["variant"].get<std::string>() << " | "
+           << d["against"].get<std::string>() << " |";
+        for (const char* q : {"source", "target"})
+          for (const char* k : {"median", "mean"}) {
+            const json& f = d[q][k];
+            std::snprintf(buf, sizeof buf, " %+.2f [%+.2f, %+.2f]%s |", f["difference"].get<double>(), f["ci95"][0].get<double>(),
+                          f["ci95"][1].get<double>(), f["excludes_zero"].get<bool>() ? " *" : "");
+            md << buf;
+          }
+        md << "\n";
+      }
     }
     if (t2.is_null()) return md.str();
-    md << (t1.is_null() ? "" : "\n") << "## Table 2 (test; accuracy of self-generated advice, paper / ours)\n\n"
+    md << (t1.is_null() ? "" : "\n")
+       << "## Table 2 (test; accuracy of self-generated advice, paper / ours: mean ± sd over seeds [95% interval])\n\n"
        << "| row | variant | source | target |\n| --- | --- | --- | --- |\n";
     for (const auto& r : t2["rows"]) {
-      std::snprintf(buf, sizeof buf, "| %s %s | %s | %.0f%% / %.1f%% ± %.1f | %.0f%% / %.1f%% ± %.1f |\n", r["row"].get<std::string>().c_str(),
-                    r["name"].get<std::string>().c_str(), r["variant"].get<std::string>().c_str(), 100 * r["paper"]["source"].get<double>(),
-                    100 * r["ours"]["source"].get<double>(), 100 * r["ours"]["source_sd"].get<double>(),
-                    100 * r["paper"]["target"].get<double>(), 100 * r["ours"]["target"].get<double>(),
-                    100 * r["ours"]["target_sd"].get<double>());
-      md << buf;
+      md << "| " << r["row"].get<std::string>() << " " << r["name"].get<std::string>() << " | " << r["variant"].get<std::string>() << " |";
+      for (const char* q : {"source", "target"}) {
+        const json& ci = r["ours"][std::string(q) + "_ci95"];
+        const double paper = r["paper"][q].get<double>();
+        std::snprintf(buf, sizeof buf, " %.0f%%%s / %.1f%% ± %.1f [%.1f, %.1f] |", 100 * paper, outside(paper, ci) ? "†" : "",
+                      100 * r["ours"][q].get<double>(), 100 * r["ours"][std::string(q) + "_sd"].get<double>(),
+                      100 * ci[0].get<double>(), 100 * ci[1].get<double>());
+        md << buf;
+      }
+      md << "\n";
     }
     return md.str();
   }
 
   TableOptions o_;
   fs::path models_;
+  // What this run read of the test split and showed, for its line in the test ledger.
+  std::vector<LedgerModel> ledger_models_;
+  json ledger_rows_ = json::array();
   std::map<fs::path, uint32_t> grounding_fingerprints_;  // of the grounding files the pairs read
   std::atomic<bool> cancel_{false};  // the background grounding job stops (TrainAll unwinding)
   Splits data_;

@@ -424,6 +424,31 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
         const double v = row["ours"][q][k].get<double>();
         EXPECT_TRUE(std::isfinite(v) && v >= 0 && v < 20) << rows.back() << " " << q << " " << k << " " << v;
       }
+    // Each median and mean with its 95% interval over moves, around it.
+    for (const char* q : {"source", "target"})
+      for (const char* k : {"median", "mean"}) {
+        const auto& ci = row["ours"][q][std::string(k) + "_ci95"];
+        ASSERT_TRUE(ci.is_array() && ci.size() == 2) << rows.back() << " " << q << " " << k << ": " << row.dump();
+        const double point = row["ours"][q][k].get<double>();
+        EXPECT_LE(ci[0].get<double>(), point) << rows.back() << " " << q << " " << k;
+        EXPECT_LE(point, ci[1].get<double>()) << rows.back() << " " << q << " " << k;
+        EXPECT_LT(ci[0].get<double>(), ci[1].get<double>()) << rows.back() << " " << q << " " << k;
+      }
+    // The paired difference against the reference row (every row but M2's).
+    if (row["row"] == "M2") {
+      EXPECT_FALSE(row.contains("difference")) << row.dump();
+    } else {
+      ASSERT_TRUE(row.contains("difference")) << rows.back();
+      const auto& d = row["difference"];
+      for (const char* q : {"source", "target"})
+        for (const char* k : {"median", "mean"}) {
+          const auto& f = d[q][k];
+          EXPECT_LE(f["ci95"][0].get<double>(), f["ci95"][1].get<double>()) << rows.back();
+          const double p = f["p"].get<double>();
+          EXPECT_TRUE(p > 0 && p <= 1) << rows.back() << " p " << p;
+          EXPECT_EQ(f["excludes_zero"].get<bool>(), f["ci95"][0].get<double>() > 0 || f["ci95"][1].get<double>() < 0) << rows.back();
+        }
+    }
     const double advised = row["advised"].get<double>();
     if (row["row"] == "M7" || row["row"] == "M8" || row["row"] == "M9") {
       EXPECT_EQ(advised, 720) << rows.back() << ": self-generated advice is always given";
@@ -438,19 +463,39 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
       "M8 network", "M8 +follow", "M8 auto-advised network", "M8 auto-advised +follow",
       "M9 network", "M9 +follow", "M9 auto-advised network", "M9 auto-advised +follow", "auto network, no person"};
   EXPECT_EQ(rows, want);
+  // References: +follow against the network, auto-advised against the paper's advisor, the others against M2.
+  auto against = [&](size_t i) { return t1["rows"][i]["difference"]["against"].get<std::string>(); };
+  EXPECT_EQ(against(3), "M2 network") << "M5 network";
+  EXPECT_EQ(against(4), "M5 network") << "M5 +follow";
+  EXPECT_EQ(against(10), "M7 +follow") << "M7 auto-advised +follow";
+  EXPECT_EQ(against(19), "M2 network") << "auto, without board rows";
   ASSERT_EQ(t2["rows"].size(), 6u);
   for (const auto& row : t2["rows"])
     for (const char* q : {"source", "target"}) {
       const double acc = row["ours"][q].get<double>();
       EXPECT_TRUE(acc >= 0 && acc <= 1) << row.dump();
       EXPECT_TRUE(row["paper"][q].is_number()) << row.dump();
+      const auto& ci = row["ours"][std::string(q) + "_ci95"];
+      ASSERT_TRUE(ci.is_array()) << row.dump();
+      EXPECT_LE(ci[0].get<double>(), acc) << row.dump();
+      EXPECT_LE(acc, ci[1].get<double>()) << row.dump();
     }
+  // Every test read is on the models' ledger, and the table counts a recipe's earlier reads.
+  const fs::path ledger = out / "models" / "test_ledger.jsonl";
+  EXPECT_EQ(CountLines(ledger), 1u);
+  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(M2   network .* test read 0 times before)"))) << r.output;
   EXPECT_EQ(t2["rows"][3]["variant"], "auto's quadrant mass");
   EXPECT_GE(t2["rows"][1]["ours"]["source"].get<double>(), t2["rows"][0]["ours"]["source"].get<double>()) << "top-2 holds top-1";
   std::ifstream md(out / "tables.md");
   const std::string text((std::istreambuf_iterator<char>(md)), std::istreambuf_iterator<char>());
   EXPECT_NE(text.find("| M8 2-region self-generated advice | auto-advised +follow |"), std::string::npos) << text;
   EXPECT_NE(text.find("## Table 2"), std::string::npos);
+  EXPECT_NE(text.find("## Paired differences"), std::string::npos) << text;
+  EXPECT_NE(text.find("| M5 | +follow | M5 network |"), std::string::npos) << text;
+  EXPECT_NE(text.find("† marks a published figure"), std::string::npos) << text;
+  // A cell: paper / ours ± sd [lo, hi].
+  EXPECT_TRUE(std::regex_search(text, std::regex(R"(\| M2 baseline \(Bisk et al\. 2016\) \| network \| 3\.13†? / [0-9.]+ ± 0\.00 \[[0-9.]+, [0-9.]+\] \|)")))
+      << text;
   // Again on one thread, Table 2 only: every model is cached, and the numbers do not depend on
   // how the evaluation was split over threads.
   r = Blocks("table --out " + out.string() + " --rows A --no-train" + smoke + " --threads 1");
@@ -463,6 +508,9 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("[10/10] m9-seed1: cached"), std::string::npos) << r.output;
   EXPECT_EQ(nlohmann::json::parse(std::ifstream(out / "table1.json")), t1);
+  EXPECT_EQ(CountLines(ledger), 3u) << "the first run, Table 2 alone, this one";
+  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(M2   network .* test read 1 time before)"))) << r.output;
+  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(Table 2, region classifier: test read 2 times before)"))) << r.output;
   // A grounding model of another recipe is not reused, nor a pair trained on another grounding
   // model: each is refused by name, and nothing is written.
   const fs::path squares = out / "models" / "squares" / "restrictive.blkm";
