@@ -47,6 +47,11 @@ target_include_directories(test_run_progress PRIVATE ${PROJECT_SOURCE_DIR}/tools
 set(BLOCKS_TEST_LIBS blocks_agent)
 blocks_test(test_agent tools/agent/test_agent.cpp)
 
+set(BLOCKS_TEST_LIBS nlohmann_json::nlohmann_json)
+blocks_test(test_ledger tools/test_ledger.cpp ${PROJECT_SOURCE_DIR}/tools/test_ledger.cpp)
+target_include_directories(test_ledger PRIVATE ${PROJECT_SOURCE_DIR}/tools ${PROJECT_SOURCE_DIR}/learn/include)
+target_link_libraries(test_ledger PRIVATE Eigen3::Eigen)
+
 set(BLOCKS_TEST_LIBS "")
 blocks_test(test_fetch_data tools/test_fetch_data.cpp)
 blocks_test(test_view tools/test_view.cpp)
