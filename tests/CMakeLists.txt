@@ -16,6 +16,7 @@ blocks_test(test_advice learn/test_advice.cpp)
 blocks_test(test_lstm_engine learn/test_lstm_engine.cpp)
 blocks_test(test_regions learn/test_regions.cpp)
 blocks_test(test_packed_gemm learn/test_packed_gemm.cpp)
+blocks_test(test_bootstrap learn/test_bootstrap.cpp)
 target_include_directories(test_packed_gemm PRIVATE ${PROJECT_SOURCE_DIR}/learn/src)  # a private header's own test
 target_link_libraries(test_train_golden PRIVATE nlohmann_json::nlohmann_json)
 
@@ -46,6 +47,11 @@ target_include_directories(test_run_progress PRIVATE ${PROJECT_SOURCE_DIR}/tools
 set(BLOCKS_TEST_LIBS blocks_agent)
 blocks_test(test_agent tools/agent/test_agent.cpp)
 blocks_test(test_predictions tools/agent/test_predictions.cpp)
+
+set(BLOCKS_TEST_LIBS nlohmann_json::nlohmann_json)
+blocks_test(test_ledger tools/test_ledger.cpp ${PROJECT_SOURCE_DIR}/tools/test_ledger.cpp)
+target_include_directories(test_ledger PRIVATE ${PROJECT_SOURCE_DIR}/tools ${PROJECT_SOURCE_DIR}/learn/include)
+target_link_libraries(test_ledger PRIVATE Eigen3::Eigen)
 
 set(BLOCKS_TEST_LIBS "")
 blocks_test(test_fetch_data tools/test_fetch_data.cpp)

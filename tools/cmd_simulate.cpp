@@ -18,6 +18,7 @@
 #include "blocks/learn/model_io.h"
 #include "blocks/render/plot.h"
 #include "cli_util.h"
+#include "test_ledger.h"
 #include "episode_log.h"
 #include "task_batch.h"
 #include "commands.h"
@@ -98,7 +99,11 @@ void RunSimulate(const SimulateOpts& o) {
   batch.animate = o.animate;
   batch.jobs = o.jobs;
   std::printf("simulate %s, %s, protocol %s, shard %s\n", o.models.c_str(), o.split.c_str(), o.protocol.c_str(), o.shard.c_str());
-  RunEpisodeBatch(batch);
+  const agent::RunSummary sum = RunEpisodeBatch(batch);
+  if (o.split == "test")
+    AppendTestLedger({{o.models, models.Fingerprint()}},
+                     json::array({LedgerRow(models.name() + " simulate --protocol " + o.protocol + " --shard " + o.shard,
+                                            sum.model_source, sum.model_target)}));
 }
 
 struct MergeOpts {
