@@ -1,6 +1,7 @@
 // `blocks score`: any model's predictions (a JSON Lines file, agent/predictions.h) scored with the
 // literature's metric, optionally executed in physics (the same episode batch as `simulate`) with
 // the usual images, so that `blocks view` browses the result.
+#include <algorithm>
 #include <cstdio>
 
 #include "blocks/agent/predictions.h"
@@ -8,6 +9,8 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "episode_batch.h"
+#include "error_rows.h"
+#include "test_ledger.h"
 
 namespace blocks::tools {
 
@@ -41,28 +44,43 @@ void RunScore(const ScoreOpts& o) {
   if (n < static_cast<int>(split.examples.size()))
     std::fprintf(stderr, "blocks: warning: %zu instructions have no prediction (first: %s); the figures are of the %d given "
                  "(--allow-partial)\n", split.examples.size() - static_cast<size_t>(n), FirstFew(set.Missing()).c_str(), n);
-  std::printf("%-34s %8s %8s   %8s %8s\n", "", "Source", "", "Target", "");
-  std::printf("%-34s %8s %8s   %8s %8s\n", "Model", "Median", "Mean", "Median", "Mean");
-  for (const char* id : {"M1", "M2", "auto"}) std::printf("%s\n", FormatPaperRow(*FindPaperRow(id), 33).c_str());
+  // The intervals resample the moves of the instructions scored (a partial file: the moves it has).
+  learn::Clusters clusters;
+  for (const auto& [begin, end] : split.moves) {
+    const auto first = std::lower_bound(score.indices.begin(), score.indices.end(), begin);
+    const auto last = std::lower_bound(score.indices.begin(), score.indices.end(), end);
+    if (first != last)
+      clusters.emplace_back(static_cast<int>(first - score.indices.begin()), static_cast<int>(last - score.indices.begin()));
+  }
   const std::string label = fs::path(o.predictions).filename().string();
-  std::printf("%-34s %8.2f %8.2f   %8.2f %8.2f\n", label.c_str(), score.source.median, score.source.mean,
-              score.target.median, score.target.mean);
+  const ErrorRow row = MakeErrorRow(label, {score.source_errors}, {score.target_errors}, clusters);
+  std::printf("%s", ErrorTableHeader().c_str());
+  for (const char* id : {"M1", "M2", "auto"}) std::printf("%s\n", FormatPaperErrorRow(*FindPaperRow(id)).c_str());
+  std::printf("%s\n", FormatErrorRow(row).c_str());
   for (const auto& [what, off] : {std::pair<const char*, const std::vector<int>*>{"source", &score.source_off_board},
                                   {"target", &score.target_off_board}})
     if (!off->empty())
       std::printf("%zu predicted %s point(s) lie off the board (|x| or |z| > %.1f m, or y outside 0..%.1f m), scored as given: "
                   "instructions %s\n", off->size(), what, learn::kMaxAbsXZ, learn::kMaxHeight, FirstFew(*off).c_str());
-  json report = {{"split", o.split},
-                 {"n", n},
+  // As `eval --json` writes its files, so that `compare` pairs a score with an eval or another score.
+  json report = ErrorFileJson(split);
+  json row_json = ErrorRowJson(row);
+  row_json["model"] = label;
+  report.update({{"n", n},
+                 {"clusters", clusters},
+                 {"indices", score.indices},
                  {"split_size", split.examples.size()},
                  {"partial", n < static_cast<int>(split.examples.size())},
                  {"predictions", fs::absolute(o.predictions).lexically_normal().string()},
                  {"predictions_crc32", set.checksum},
-                 {"data_crc32", split.checksum},
-                 {"rows", json::array({{{"model", label},
-                                        {"source", {{"median", score.source.median}, {"mean", score.source.mean}}},
-                                        {"target", {{"median", score.target.median}, {"mean", score.target.mean}}}}})},
-                 {"off_board", {{"source", score.source_off_board}, {"target", score.target_off_board}}}};
+                 {"rows", json::array({row_json})},
+                 {"off_board", {{"source", score.source_off_board}, {"target", score.target_off_board}}}});
+  if (o.split == "test") {
+    char crc[16];
+    std::snprintf(crc, sizeof crc, "%08x", set.checksum);
+    AppendTestLedger({{fs::absolute(o.predictions), std::string("predictions_crc32=") + crc}},
+                     json::array({LedgerRow(label + " score", score.source, score.target)}));
+  }
   if (o.out.empty()) return;
   MakeOutputDirectory(o.out);
   if (o.physics) {

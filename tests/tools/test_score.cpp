@@ -47,8 +47,15 @@ TEST(Score, OurOwnPredictionsReproduceEvalExactlyAndSimulateInPhysics) {
     const json e = ReadJson(eval_json)["rows"][0], s = ReadJson(out / "score.json");
     ASSERT_EQ(s["n"], 360);
     for (const char* q : {"source", "target"})
-      for (const char* stat : {"median", "mean"})
-        EXPECT_EQ(s["rows"][0][q][stat].get<double>(), e[q][stat].get<double>()) << kind << " " << q << " " << stat;
+      for (const char* stat : {"median", "mean", "median_ci95", "mean_ci95", "errors"}) {
+        ASSERT_TRUE(s["rows"][0][q].contains(stat)) << stat;
+        EXPECT_EQ(s["rows"][0][q][stat], e[q][stat]) << kind << " " << q << " " << stat;
+      }
+    // compare pairs a score with the eval it came from: no difference at all.
+    r = Blocks("compare " + eval_json.string() + " " + (out / "score.json").string());
+    ASSERT_EQ(r.code, 0) << r.output;
+    EXPECT_NE(r.output.find("excludes 0 (0 of 4)"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("source mean"), std::string::npos) << r.output;
     // The same moves through simulate: every physical figure the same.
     r = Blocks("simulate --split dev --jobs 2 --models " + models.string() + " --out " + sim.string() + DataFlag());
     ASSERT_EQ(r.code, 0) << r.output;
@@ -119,6 +126,25 @@ TEST(Score, BadFilesAreRefusedNamingTheLineAndWriteNothing) {
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("give one --models directory (2 given)"), std::string::npos) << r.output;
   for (const auto& d : {preds, out}) fs::remove_all(d);
+}
+
+TEST(Score, ATestScoreIsRecordedInTheLedgerBesideThePredictions) {
+  const fs::path models = Models("baseline"), dir = Temp("ledger_dir");
+  fs::create_directories(dir);
+  const fs::path preds = dir / "p.jsonl";
+  ASSERT_EQ(Blocks("eval --split test --models " + models.string() + " --predictions-out " + preds.string() + DataFlag()).code, 0);
+  ASSERT_EQ(Blocks("score --split test --predictions " + preds.string() + DataFlag()).code, 0);
+  ASSERT_EQ(Blocks("score --split test --predictions " + preds.string() + DataFlag()).code, 0);
+  EXPECT_EQ(blocks::testing::CountLines(dir / "test_ledger.jsonl"), 2u);
+  std::ifstream in(dir / "test_ledger.jsonl");
+  std::string line;
+  std::getline(in, line);
+  const json j = json::parse(line);
+  EXPECT_EQ(j["models"][0]["dir"], fs::absolute(preds).string());
+  EXPECT_EQ(j["models"][0]["fingerprint"].get<std::string>().rfind("predictions_crc32=", 0), 0u) << line;
+  ASSERT_EQ(Blocks("score --split dev --predictions " + preds.string() + " --allow-partial" + DataFlag()).code, 2);
+  EXPECT_EQ(blocks::testing::CountLines(dir / "test_ledger.jsonl"), 2u) << "a refused run reads nothing";
+  fs::remove_all(dir);
 }
 
 TEST(Score, ImagesOfAPartialPhysicsRunAreBrowsableWithView) {
