@@ -1,7 +1,8 @@
 """Benchmarks of the Python package, side by side in one run (figures in docs/RESULTS.md):
   1. Env.step without images, steps per second, on one core;
   2. Models.predict_split("test") from Python against `blocks eval`'s own prediction time (same models, same run);
-  3. image hand-over as an array against writing and reading a PNG of the same image.
+  3. image hand-over as an array (render included) against writing and reading a PNG of the same image;
+     `blocks bench render` times the hand-over copy alone against the PNG round trip.
 
     PYTHONPATH=build/python /usr/bin/python3 bench/python_bench.py MODELS_DIR build/tools/blocks [--json FILE]
 """
@@ -10,6 +11,7 @@ import json
 import os
 import re
 import statistics
+import sys
 import subprocess
 import tempfile
 import time
@@ -44,17 +46,23 @@ for _ in range(args.repeats):
     rates.append(len(plans) / t)
 results["env_step_per_s"] = {"median": statistics.median(rates), "min": min(rates), "max": max(rates), "steps": len(plans)}
 
-# 2. predict_split against eval's own figure (eval prints its prediction time; taskset: one core too).
-py, ev = [], []
+# 2. predict_split against eval's own figure, each the first prediction of a fresh process on core 0
+# (eval predicts once per run, so its figure is a cold one), and Python's warm calls beside them.
+COLD = ("import sys, time, advice_blocks as ab; m = ab.Models.load(sys.argv[1]); s = ab.Corpus().split('test'); "
+        "t = time.perf_counter(); m.predict_split(s); print(time.perf_counter() - t)")
+py, ev, warm = [], [], []
 for _ in range(args.repeats):
-    t0 = time.perf_counter()
-    models.predict_split(test)
-    py.append(time.perf_counter() - t0)
+    py.append(float(subprocess.run(["taskset", "-c", "0", sys.executable, "-c", COLD, args.models], stdout=subprocess.PIPE,
+                                   text=True, check=True).stdout))
     out = subprocess.run(["taskset", "-c", "0", args.blocks, "eval", "--split", "test", "--models", args.models],
                          stdout=subprocess.PIPE, text=True, check=True).stdout
     ev.append(float(re.search(r"instructions predicted, source and target, in ([0-9.]+) s", out).group(1)))
-results["predict_split_s"] = {"python_median": statistics.median(py), "eval_median": statistics.median(ev),
-                              "ratio": statistics.median(py) / statistics.median(ev)}
+    t0 = time.perf_counter()
+    models.predict_split(test)
+    warm.append(time.perf_counter() - t0)
+results["predict_split_s"] = {"python_cold_median": statistics.median(py), "eval_median": statistics.median(ev),
+                              "ratio_cold": statistics.median(py) / statistics.median(ev),
+                              "python_warm_median": statistics.median(warm)}
 
 # 3. Image hand-over: the array itself against a PNG written and read back.
 board = test.example(0)["board"]
@@ -73,7 +81,7 @@ with tempfile.TemporaryDirectory() as d:
         png.append(t2 - t1)
 results["image_512"] = {"render_and_handover_ms": 1e3 * statistics.median(handover),
                         "png_write_and_read_ms": 1e3 * statistics.median(png),
-                        "with_png_over_without": (statistics.median(handover) + statistics.median(png)) / statistics.median(handover)}
+                        "png_round_trip_over_handover_with_render": statistics.median(png) / statistics.median(handover)}
 print(json.dumps(results, indent=2))
 if args.json:
     with open(args.json, "w") as f:

@@ -2,6 +2,7 @@
 // file; `blocks bench render`: milliseconds per image.
 #include <chrono>
 #include <cstdio>
+#include <vector>
 
 #include "blocks/render/renderer.h"
 #include "blocks/sim/render_scene.h"
@@ -112,7 +113,8 @@ void RunBenchRender(const BenchOpts& o) {
   for (const auto view : {render::View::kTop, render::View::kPerspective}) {
     ro.view = view;
     renderer.Render(MakeScene(SceneFromExample(dev.examples[0])), ro);  // warm-up (llvmpipe compiles shaders)
-    double render_s = 0, png_s = 0;
+    double render_s = 0, png_s = 0, handover_s = 0, round_trip_s = 0;
+    std::vector<uint8_t> rgb;
     for (int i = 0; i < o.images; ++i) {
       const render::Scene scene = MakeScene(SceneFromExample(dev.examples[static_cast<size_t>(i) % dev.examples.size()]));
       const auto t0 = std::chrono::steady_clock::now();
@@ -120,12 +122,24 @@ void RunBenchRender(const BenchOpts& o) {
       const auto t1 = std::chrono::steady_clock::now();
       render::WritePng("/tmp/blocks_bench_render.png", img, {{"Instruction", scene.caption.empty() ? "" : scene.caption[0]}});
       const auto t2 = std::chrono::steady_clock::now();
+      // Handing the image over: its RGB bytes as the Python package copies them, against the
+      // PNG round trip a caller would otherwise make (write, then read back).
+      rgb.resize(static_cast<size_t>(img.width) * static_cast<size_t>(img.height) * 3);  // the caption strip adds rows
+      render::ToRgb(img, rgb.data());
+      const auto t3 = std::chrono::steady_clock::now();
+      const render::Image back = render::ReadPng("/tmp/blocks_bench_render.png");
+      const auto t4 = std::chrono::steady_clock::now();
       render_s += std::chrono::duration<double>(t1 - t0).count();
       png_s += std::chrono::duration<double>(t2 - t1).count();
+      handover_s += std::chrono::duration<double>(t3 - t2).count();
+      round_trip_s += std::chrono::duration<double>(t4 - t3).count() + std::chrono::duration<double>(t2 - t1).count();
+      if (back.rgba != img.rgba) throw std::runtime_error("bench render: the PNG did not read back to the image");
     }
-    std::printf("%s view %dx%d, context reused, %d images: %.2f ms render + %.2f ms PNG = %.2f ms per image\n",
+    std::printf("%s view %dx%d, context reused, %d images: %.2f ms render + %.2f ms PNG = %.2f ms per image; hand-over as RGB "
+                "%.3f ms vs PNG write + read %.2f ms (%.0fx)\n",
                 view == render::View::kTop ? "top" : "perspective", o.width, o.height, o.images, 1e3 * render_s / o.images,
-                1e3 * png_s / o.images, 1e3 * (render_s + png_s) / o.images);
+                1e3 * png_s / o.images, 1e3 * (render_s + png_s) / o.images, 1e3 * handover_s / o.images,
+                1e3 * round_trip_s / o.images, round_trip_s / handover_s);
   }
   fs::remove("/tmp/blocks_bench_render.png");
 }

@@ -107,4 +107,14 @@ Image ReadPng(const fs::path& path, std::map<std::string, std::string>* text) {
   return img;
 }
 
+void ToRgb(const Image& image, uint8_t* rgb) {
+  const size_t n = static_cast<size_t>(image.width) * static_cast<size_t>(image.height);
+  const uint8_t* in = image.rgba.data();
+  for (size_t i = 0; i < n; ++i) {
+    rgb[3 * i] = in[4 * i];
+    rgb[3 * i + 1] = in[4 * i + 1];
+    rgb[3 * i + 2] = in[4 * i + 2];
+  }
+}
+
 }  // namespace blocks::render

@@ -102,7 +102,13 @@ struct Simulator::Bullet {
 Simulator::Simulator(const WorldModel& model, const std::vector<Vec3>& positions) : model_(model) {
   ValidateBlocks(model, positions);
   auto b = std::make_unique<Bullet>();
-  b->config = std::make_unique<btDefaultCollisionConfiguration>();
+  // Bullet's default pools hold 4,096 manifolds and 4,096 collision algorithms, cleared at every
+  // construction (about a tenth of an episode's time); a table with 20 blocks needs a few dozen.
+  // A full pool falls back to the heap, so the size changes only where objects live, not a result.
+  btDefaultCollisionConstructionInfo pools;
+  pools.m_defaultMaxPersistentManifoldPoolSize = 256;
+  pools.m_defaultMaxCollisionAlgorithmPoolSize = 256;
+  b->config = std::make_unique<btDefaultCollisionConfiguration>(pools);
   b->dispatcher = std::make_unique<btCollisionDispatcher>(b->config.get());
   b->broadphase = std::make_unique<btDbvtBroadphase>();
   b->solver = std::make_unique<btSequentialImpulseConstraintSolver>();

@@ -323,3 +323,13 @@ TEST(SideBySide, PlacesImagesLeftToRight) {
 
 }  // namespace
 }  // namespace blocks::render
+
+TEST(ToRgb, DropsAlphaKeepingRowOrder) {
+  blocks::render::Image im;
+  im.width = 2;
+  im.height = 2;
+  im.rgba = {1, 2, 3, 255, 4, 5, 6, 128, 7, 8, 9, 0, 10, 11, 12, 255};
+  std::vector<uint8_t> rgb(12, 0);
+  blocks::render::ToRgb(im, rgb.data());
+  EXPECT_EQ(rgb, (std::vector<uint8_t>{1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12}));
+}

@@ -8,8 +8,11 @@
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
 
+#include <malloc.h>
+
 #include <cstring>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -82,14 +85,7 @@ learn::World BoardFrom(const Points& a) { return agent::WorldFromPoints(FromArra
 // An RGBA image as (H, W, 3) uint8, copied once (no PNG round trip).
 py::array_t<uint8_t> ImageArray(const render::Image& im) {
   py::array_t<uint8_t> a({static_cast<py::ssize_t>(im.height), static_cast<py::ssize_t>(im.width), static_cast<py::ssize_t>(3)});
-  uint8_t* out = a.mutable_data();
-  const uint8_t* in = im.rgba.data();
-  const size_t n = static_cast<size_t>(im.width) * static_cast<size_t>(im.height);
-  for (size_t i = 0; i < n; ++i) {
-    out[3 * i] = in[4 * i];
-    out[3 * i + 1] = in[4 * i + 1];
-    out[3 * i + 2] = in[4 * i + 2];
-  }
+  render::ToRgb(im, a.mutable_data());
   return a;
 }
 
@@ -100,6 +96,39 @@ render::RenderOptions ImageOptions(const std::string& view, int size) {
   o.view = view == "top" ? render::View::kTop : render::View::kPerspective;
   return o;
 }
+
+// render(): an offscreen GL context costs ~15 ms to make, so contexts are kept and lent, one per
+// thread rendering at once (safe from any thread). Kept to the end of the process on purpose: a
+// context destroyed during the interpreter's shutdown could outlive the GL library.
+class RendererLease {
+ public:
+  RendererLease() {
+    std::lock_guard<std::mutex> lock(Mutex());
+    if (!Free().empty()) {
+      renderer_ = Free().back();
+      Free().pop_back();
+    }
+    if (renderer_ == nullptr) renderer_ = new render::Renderer();
+  }
+  ~RendererLease() {
+    std::lock_guard<std::mutex> lock(Mutex());
+    Free().push_back(renderer_);
+  }
+  RendererLease(const RendererLease&) = delete;
+  RendererLease& operator=(const RendererLease&) = delete;
+  render::Renderer& get() { return *renderer_; }
+
+ private:
+  static std::mutex& Mutex() {
+    static auto* m = new std::mutex;
+    return *m;
+  }
+  static std::vector<render::Renderer*>& Free() {
+    static auto* v = new std::vector<render::Renderer*>;
+    return *v;
+  }
+  render::Renderer* renderer_ = nullptr;
+};
 
 // A plan and whose it is (recorded with the move).
 struct Plan {
@@ -168,6 +197,10 @@ py::object BoardImage(Env& e, const sim::WorldModel& model, const sim::WorldStat
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "advice-blocks: the C++ core (use the advice_blocks package)";
+  // As the program does (tools/blocks_main.cpp): large Eigen buffers stay in the heap instead of
+  // fresh mmap()s, whose page faults cost ~20% of prediction time. Process-wide (glibc's malloc).
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
 
   m.def("find_data_dir", [](std::optional<std::string> flag) {
     return learn::FindDataDir(flag ? std::optional<std::filesystem::path>(*flag) : std::nullopt).string();
@@ -347,9 +380,8 @@ PYBIND11_MODULE(_core, m) {
     render::Image im;
     {
       py::gil_scoped_release release;
-      // One renderer per call keeps the function safe from any thread; an Env with images keeps its own.
-      render::Renderer renderer;
-      im = tools::RenderBoard(renderer, sim::WorldModel{}, sim::StateFromPositions(agent::ToSimPositions(w)), o);
+      RendererLease renderer;
+      im = tools::RenderBoard(renderer.get(), sim::WorldModel{}, sim::StateFromPositions(agent::ToSimPositions(w)), o);
     }
     return ImageArray(im);
   }, py::arg("board"), py::arg("view") = "top", py::arg("size") = 512);

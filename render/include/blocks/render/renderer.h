@@ -50,6 +50,10 @@ Image Stacked(const std::vector<Image>& images, int gap = 8);
 void WritePng(const std::filesystem::path& path, const Image& image,
               const std::map<std::string, std::string>& text = {});
 
+// The image's RGB bytes, row-major, top row first, 3 per pixel, into `rgb` (width * height * 3
+// bytes): how an image is handed to a caller that keeps no alpha (the Python package's arrays).
+void ToRgb(const Image& image, uint8_t* rgb);
+
 // Reads a PNG (RGBA8) and its text chunks; used by tests and validation.
 Image ReadPng(const std::filesystem::path& path, std::map<std::string, std::string>* text = nullptr);
 
