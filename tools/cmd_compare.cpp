@@ -48,6 +48,10 @@ Side Select(const ErrorFile& f, const std::string& model, const char* flag) {
 }
 
 void RunCompare(const CompareOptions& o) {
+  if (!o.json_file.empty())
+    for (const std::string& input : {o.a, o.b})
+      if (std::filesystem::weakly_canonical(o.json_file) == std::filesystem::weakly_canonical(input))
+        throw std::invalid_argument("--json " + o.json_file + " is an input; give another file");
   const ErrorFile fa = ReadErrorFile(o.a), fb = ReadErrorFile(o.b);
   CheckSameInstructions(fa, fb);
   const Side a = Select(fa, o.model_a, "--model-a"), b = Select(fb, o.model_b, "--model-b");

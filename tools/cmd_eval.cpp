@@ -16,6 +16,8 @@
 
 namespace blocks::tools {
 
+namespace fs = std::filesystem;
+
 namespace {
 
 struct PairScore {
@@ -248,6 +250,11 @@ void RegisterEval(CLI::App* app) {
   eval->callback([o] {
     if (o->follow_from_centre && o->follow_style == "condition")
       throw std::invalid_argument("--follow-from-centre ablates --follow-style project (conditioning reads no advised point)");
+    if (!o->predictions_out.empty() && !o->json_file.empty() &&
+        fs::weakly_canonical(o->predictions_out) == fs::weakly_canonical(o->json_file))
+      throw std::invalid_argument("--predictions-out and --json name one file (" + o->json_file + "): give two");
+    if (!o->predictions_out.empty() && fs::is_directory(o->predictions_out))
+      throw std::invalid_argument("--predictions-out " + o->predictions_out + " is a directory; give a file name");
     if (!o->predictions_out.empty() && o->models.size() != 1)
       throw std::invalid_argument("--predictions-out writes one pair's predictions: give one --models directory (" +
                                   std::to_string(o->models.size()) + " given)");

@@ -39,6 +39,14 @@ void RunScore(const ScoreOpts& o) {
   const agent::PredictionSet set = agent::ReadPredictions(o.predictions, split, o.allow_partial);
   const agent::PredictionScore score = agent::ScorePredictions(set, split);
   const int n = static_cast<int>(score.indices.size());
+  if (!o.out.empty()) {
+    // A folder of episodes belongs to the run that wrote them: a score without them would sit
+    // beside another run's episodes (a --physics run checks its identity in the batch).
+    if (!o.physics && (fs::exists(fs::path(o.out) / "run.json") || fs::exists(fs::path(o.out) / "episodes.jsonl")))
+      throw std::runtime_error(o.out + " holds a run's episodes (run.json, episodes.jsonl): score into another folder, or "
+                               "repeat that run's --physics");
+    MakeOutputDirectory(o.out);
+  }
   std::printf("%s split: %d of %zu instructions scored from %s; error in block lengths (0.1524 m)\n", o.split.c_str(), n,
               split.examples.size(), o.predictions.c_str());
   if (n < static_cast<int>(split.examples.size()))
@@ -82,7 +90,6 @@ void RunScore(const ScoreOpts& o) {
                      json::array({LedgerRow(label + " score", score.source, score.target)}));
   }
   if (o.out.empty()) return;
-  MakeOutputDirectory(o.out);
   if (o.physics) {
     EpisodeBatch batch;
     batch.out = o.out;

@@ -134,24 +134,39 @@ ErrorFile ReadErrorFile(const fs::path& file) {
   if (!split.is_string()) Bad(file, "split", "is not a string");
   f.split = split.get<std::string>();
   const json& n = Field(file, j, "", "n");
-  if (!n.is_number_integer() || n.get<int64_t>() < 1) Bad(file, "n", "is not a positive integer: " + n.dump());
+  if (!n.is_number_integer() || n.get<int64_t>() < 1 || n.get<int64_t>() > 100000000)
+    Bad(file, "n", "is not a number of instructions (1..10^8): " + n.dump());
   f.n = n.get<int>();
-  if (j.contains("data_crc32")) {
-    if (!j["data_crc32"].is_number_unsigned()) Bad(file, "data_crc32", "is not a checksum: " + j["data_crc32"].dump());
-    f.data_crc32 = j["data_crc32"].get<int64_t>();
+  {
+    // Without it, two files of different corpora could be paired.
+    const json& crc = Field(file, j, "", "data_crc32");
+    if (!crc.is_number_unsigned()) Bad(file, "data_crc32", "is not a checksum: " + crc.dump());
+    f.data_crc32 = crc.get<int64_t>();
   }
   const json& clusters = Field(file, j, "", "clusters");
   if (!clusters.is_array()) Bad(file, "clusters", "is not an array (a file of an eval without intervals?)");
   for (size_t k = 0; k < clusters.size(); ++k) {
     const json& c = clusters[k];
-    if (!c.is_array() || c.size() != 2 || !c[0].is_number_integer() || !c[1].is_number_integer())
-      Bad(file, "clusters[" + std::to_string(k) + "]", "is not [begin, end]: " + c.dump());
+    if (!c.is_array() || c.size() != 2 || !c[0].is_number_integer() || !c[1].is_number_integer() ||
+        c[0].get<int64_t>() < 0 || c[1].get<int64_t>() > f.n)
+      Bad(file, "clusters[" + std::to_string(k) + "]", "is not [begin, end] within 0.." + std::to_string(f.n) + ": " + c.dump());
     f.clusters.emplace_back(c[0].get<int>(), c[1].get<int>());
   }
   try {
     learn::CheckClusters(f.clusters, static_cast<size_t>(f.n));
   } catch (const std::invalid_argument& e) {
     Bad(file, "clusters", std::string("do not cover its n = ") + std::to_string(f.n) + " instructions: " + e.what());
+  }
+  // A partial score names the split's instructions it holds; every other file holds 0..n-1.
+  if (j.contains("indices")) {
+    const json& ix = j["indices"];
+    if (!ix.is_array() || ix.size() != static_cast<size_t>(f.n)) Bad(file, "indices", "is not an array of n = " + std::to_string(f.n) + " indices");
+    for (const auto& i : ix) {
+      if (!i.is_number_integer() || i.get<int64_t>() < 0) Bad(file, "indices", "holds " + i.dump() + ", not an index");
+      f.indices.push_back(i.get<int64_t>());
+    }
+  } else {
+    for (int64_t i = 0; i < f.n; ++i) f.indices.push_back(i);
   }
   const json& rows = Field(file, j, "", "rows");
   if (!rows.is_array() || rows.empty()) Bad(file, "rows", "is not a non-empty array");
@@ -170,8 +185,8 @@ ErrorFile ReadErrorFile(const fs::path& file) {
                                            (errors.is_array() ? std::to_string(errors.size()) + " given" : errors.type_name()) + ")");
       std::vector<double>& v = std::string(q) == "source" ? row.source : row.target;
       for (size_t i = 0; i < errors.size(); ++i) {
-        if (!errors[i].is_number() || !std::isfinite(errors[i].get<double>()))
-          Bad(file, side_at + ".errors[" + std::to_string(i) + "]", "is not a finite number: " + errors[i].dump());
+        if (!errors[i].is_number() || !std::isfinite(errors[i].get<double>()) || errors[i].get<double>() < 0)
+          Bad(file, side_at + ".errors[" + std::to_string(i) + "]", "is not a distance (finite, >= 0): " + errors[i].dump());
         v.push_back(errors[i].get<double>());
       }
       // The stated figures must be those of the errors (a file edited by hand, or mixed up).
@@ -197,6 +212,8 @@ void CheckSameInstructions(const ErrorFile& a, const ErrorFile& b) {
     throw std::runtime_error(both + " are of different data (data_crc32 " + std::to_string(a.data_crc32) + ", " +
                              std::to_string(b.data_crc32) + ")");
   if (a.clusters != b.clusters) throw std::runtime_error(both + " have different clusters (moves) of their instructions");
+  if (a.indices != b.indices)
+    throw std::runtime_error(both + " score different instructions of the split (a partial score's \"indices\")");
 }
 
 }  // namespace blocks::tools

@@ -65,6 +65,7 @@ struct ErrorFile {
   int n = 0;
   int64_t data_crc32 = -1;  // -1: not recorded
   learn::Clusters clusters;
+  std::vector<int64_t> indices;  // the split's instructions the rows are of (0..n-1 unless a partial score says otherwise)
   struct Row {
     std::string model;
     std::vector<double> source, target;  // per instruction

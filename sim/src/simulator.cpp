@@ -335,7 +335,11 @@ MoveResult Simulator::ExecuteMove(const MoveRequest& request, MoveRecording* rec
   for (size_t i = 0; i < end.blocks.size(); ++i) {
     const double d = Distance(start.blocks[i].position, end.blocks[i].position);
     r.displacement.push_back(d);
-    if (static_cast<int>(i) == r.moved_block) continue;
+    if (static_cast<int>(i) == r.moved_block) {
+      // Released on another block's edge near the table's edge, the moved block can tip off the table.
+      if (end.blocks[i].position.y < 0) ++r.fallen;
+      continue;
+    }
     r.max_other_displacement = std::max(r.max_other_displacement, d);
     // Fell during this move: a block lying on its side since an earlier move is not counted again.
     if ((Toppled(end.blocks[i].orientation) && !Toppled(start.blocks[i].orientation)) ||

@@ -120,6 +120,33 @@ TEST(Score, BadFilesAreRefusedNamingTheLineAndWriteNothing) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("1 predicted source point(s) lie off the board"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("instructions 5\n"), std::string::npos) << r.output;
+  // Found by a hostile pass: a score without --physics into a physics run's folder dropped its physics.
+  const fs::path phys = Temp("phys");
+  r = Blocks("score --split dev --allow-partial --physics --predictions " + with(7, "").string() + " --out " + phys.string() +
+             DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = Blocks("score --split dev --predictions " + preds.string() + " --out " + phys.string() + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("holds a run's episodes"), std::string::npos) << r.output;
+  // Two partial scores of different instructions are not paired.
+  const fs::path half_a = Temp("half_a"), half_b = Temp("half_b"), ha = Temp("ha.jsonl"), hb = Temp("hb.jsonl");
+  {
+    std::ofstream a(ha), b(hb);
+    for (size_t i = 0; i < lines.size(); ++i) (i < 180 ? a : b) << lines[i] << "\n";
+  }
+  ASSERT_EQ(Blocks("score --split dev --allow-partial --predictions " + ha.string() + " --out " +
+                   half_a.string() + DataFlag()).code, 0);
+  ASSERT_EQ(Blocks("score --split dev --allow-partial --predictions " + hb.string() + " --out " +
+                   half_b.string() + DataFlag()).code, 0);
+  r = Blocks("compare " + (half_a / "score.json").string() + " " + (half_b / "score.json").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("score different instructions"), std::string::npos) << r.output;
+  // One file named as two outputs is refused.
+  const fs::path same = Temp("same");
+  r = Blocks("eval --split dev --models " + models.string() + " --json " + same.string() + " --predictions-out " + same.string() +
+             DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("--predictions-out and --json name one file"), std::string::npos) << r.output;
   // eval writes one pair's predictions.
   r = Blocks("eval --split dev --models " + models.string() + " " + models.string() + " --predictions-out " +
              Temp("two.jsonl").string() + DataFlag());

@@ -100,12 +100,29 @@ TEST(Predictions, EveryBadLineIsRefusedNamingItsLine) {
       {at(359, ""), "1 of 360 dev instructions have no prediction (first: 359)"},
       {GoldLines().substr(0, GoldLines().size() - 1), ":360: the file ends without a newline"},
       {"", "360 of 360 dev instructions have no prediction (first: 0, 1, 2, 3, 4, ...)"},
+      // Found by a hostile pass: nesting too deep to print crashed the message; a NUL hid trailing garbage.
+      {at(3, "{\"split\": \"dev\", \"index\": 3, \"source\": " + std::string(100000, '[') + std::string(100000, ']') +
+                 ", \"target\": [0, 0.07, 0]}\n"),
+       ":4: \"source\" must be [x, y, z] (three numbers, metres), not an array of 1 values"},
+      {at(3, std::string("{\"split\": \"dev\", \"index\": 3, \"source\": [0, 0.07, 0], \"target\": [0, 0.07, 0]}") + '\0' +
+                 " garbage {{\n"),
+       ":4: a NUL byte at column 77"},
+      {at(3, "{\"split\": \"dev\", \"index\": 3.0, \"source\": [0, 0.07, 0], \"target\": [0, 0.07, 0]}\n"),
+       ":4: \"index\" is 3.0, not a whole number (write it without a decimal point)"},
+      {at(3, "{\"split\": \"dev\", \"index\": 18446744073709551621, \"source\": [0, 0.07, 0], \"target\": [0, 0.07, 0]}\n"),
+       ":4: index 1.8446744073709552e+19 outside the dev split (0..359)"},
   };
   for (const auto& c : cases) {
     const std::string e = ErrorOf(c.text);
     EXPECT_NE(e.find(c.expected), std::string::npos) << "expected \"" << c.expected << "\", got \"" << e << "\"";
   }
   EXPECT_NE(ErrorOf("\n\n", true).find("no predictions"), std::string::npos);
+  try {
+    ReadPredictions(fs::temp_directory_path(), Dev(), true);
+    ADD_FAILURE() << "a directory was read";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("is a directory"), std::string::npos) << e.what();
+  }
   EXPECT_NE(ErrorOf("x", true).find("ends without a newline"), std::string::npos);
 }
 

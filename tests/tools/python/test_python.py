@@ -222,3 +222,44 @@ def test_the_readme_example_runs_and_scores_both_models(baseline_dir, tmp_path):
     floor = ab.Corpus(DATA).stats()["splits"]["dev"]["board_centre"]
     assert centre["rows"][0]["source"]["mean"] == pytest.approx(floor["source"]["mean"], abs=1e-12)
     assert ours["rows"][0]["target"]["mean"] < centre["rows"][0]["target"]["mean"] + 1.0
+
+
+def test_a_block_that_tips_off_the_tables_edge_is_counted_as_fallen(corpus):
+    # Found by a hostile pass: released near the top edge beside another block (dev 36, target
+    # z = 0.91 m, inside the table and not clamped), the moved block tipped off the table and the
+    # record said fallen 0.
+    env = ab.Env(corpus=corpus, split="dev")
+    env.reset(options={"index": 36})
+    _, reward, _, _, record = env.step({"source": env.gold()["source"], "target": [0.233557, 0.0762, 0.91]})
+    if record["physics"]["rest_position"][1] < 0:
+        assert record["physics"]["fallen"] >= 1
+    else:  # the physics kept it on the table: then it lies on it
+        assert record["physics"]["rest_position"][1] > 0.07
+    assert reward == -record["physics"]["placement_error_vs_gold"]
+
+
+def test_hostile_inputs_found_by_review_are_refused_with_clear_errors(corpus, baseline_dir, tmp_path):
+    models = ab.Models.load(baseline_dir)
+    board = corpus.example("dev", 0)["board"]
+    with pytest.raises(TypeError, match="the instruction must be a str, not NoneType"):
+        models.predict(board, None)
+    with pytest.raises(TypeError, match="must be a str, not bytes"):
+        models.predict(board, b"move it")
+    with pytest.raises(TypeError, match="advice must be a str or a list of str, not int"):
+        models.advise(board, "move it", 5)
+    with pytest.raises(ValueError, match="not float64"):
+        ab.write_png(np.full((4, 4, 3), 0.5), tmp_path / "f.png")
+    with pytest.raises(TypeError, match="whole number, not bool"):
+        corpus.example("dev", True)
+    with pytest.raises(IndexError, match=r"index 1000000000000 outside the dev split \(0..359\)"):
+        corpus.example("dev", 10**12)
+    env = ab.Env(corpus=corpus, split="dev")
+    with pytest.raises(ValueError, match=r"index 9223372036854775808 outside the dev split \(0..359\)"):
+        env.reset(options={"index": 2**63})
+    with pytest.raises(ValueError, match="image_size 0"):
+        ab.Env(corpus=corpus, images=True, image_size=0)
+    with pytest.raises(ValueError, match="size 100000"):
+        ab.render(board, size=10**5)
+    env.close()
+    with pytest.raises(RuntimeError, match="the environment is closed"):
+        env.reset(options={"index": 0})

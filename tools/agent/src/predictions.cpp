@@ -14,19 +14,28 @@ namespace blocks::agent {
 
 namespace {
 
+// A value as an error names it: scalars as written (cut at 60 characters), arrays and objects by
+// their size -- a line may hold a megabyte of them, or nesting too deep to print.
+std::string Describe(const nlohmann::json& v) {
+  if (v.is_array()) return "an array of " + std::to_string(v.size()) + " values";
+  if (v.is_object()) return "an object of " + std::to_string(v.size()) + " fields";
+  const std::string s = v.dump();
+  return s.size() > 60 ? s.substr(0, 57) + "..." : s;
+}
+
 Eigen::Vector3d ReadPoint(const nlohmann::json& j, const char* key, const std::string& where) {
   const auto& v = j.at(key);
   if (!v.is_array() || v.size() != 3)
-    throw std::runtime_error(where + ": \"" + key + "\" must be [x, y, z] (three numbers, metres), not " + v.dump());
+    throw std::runtime_error(where + ": \"" + key + "\" must be [x, y, z] (three numbers, metres), not " + Describe(v));
   Eigen::Vector3d p;
   for (int k = 0; k < 3; ++k) {
     // nlohmann reads NaN and Infinity as null (they are not JSON), an overflowing literal as inf.
     if (!v[static_cast<size_t>(k)].is_number())
-      throw std::runtime_error(where + ": \"" + key + "\"[" + std::to_string(k) + "] is " + v[static_cast<size_t>(k)].dump() +
+      throw std::runtime_error(where + ": \"" + key + "\"[" + std::to_string(k) + "] is " + Describe(v[static_cast<size_t>(k)]) +
                                ", not a number (NaN and infinities are refused)");
     p(k) = v[static_cast<size_t>(k)].get<double>();
     if (!std::isfinite(p(k)) || std::abs(p(k)) > kMaxPredictionMagnitude)
-      throw std::runtime_error(where + ": \"" + key + "\"[" + std::to_string(k) + "] = " + v[static_cast<size_t>(k)].dump() +
+      throw std::runtime_error(where + ": \"" + key + "\"[" + std::to_string(k) + "] = " + Describe(v[static_cast<size_t>(k)]) +
                                " is not a coordinate on the table (finite, within " +
                                std::to_string(static_cast<int>(kMaxPredictionMagnitude)) + " m)");
   }
@@ -51,6 +60,7 @@ std::vector<int> PredictionSet::Missing() const {
 }
 
 PredictionSet ReadPredictions(const std::filesystem::path& file, const learn::Split& split, bool allow_partial) {
+  if (std::filesystem::is_directory(file)) throw std::runtime_error(file.string() + ": is a directory, not a predictions file");
   std::ifstream in(file, std::ios::binary);
   if (!in) throw std::runtime_error(file.string() + ": cannot read the predictions file");
   std::stringstream ss;
@@ -74,6 +84,8 @@ PredictionSet ReadPredictions(const std::filesystem::path& file, const learn::Sp
     pos = end + 1;
     const std::string where = file.string() + ":" + std::to_string(line);
     if (body.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank lines carry nothing
+    if (const size_t nul = body.find('\0'); nul != std::string::npos)
+      throw std::runtime_error(where + ": a NUL byte at column " + std::to_string(nul + 1) + " (not text)");
     if (last)
       throw std::runtime_error(where + ": the file ends without a newline after its last line (cut short?); "
                                "every line, the last too, ends in a newline");
@@ -90,9 +102,13 @@ PredictionSet ReadPredictions(const std::filesystem::path& file, const learn::Sp
     for (const char* key : {"split", "index", "source", "target"})
       if (!j.contains(key)) throw std::runtime_error(where + ": no \"" + key + "\" field");
     if (!j["split"].is_string() || j["split"].get<std::string>() != split.name)
-      throw std::runtime_error(where + ": a prediction for split " + j["split"].dump() + ", not for " + split.name);
+      throw std::runtime_error(where + ": a prediction for split " + Describe(j["split"]) + ", not for " + split.name);
+    if (j["index"].is_number_float() && std::floor(j["index"].get<double>()) == j["index"].get<double>() &&
+        (j["index"].get<double>() < 0 || j["index"].get<double>() >= static_cast<double>(split.examples.size())))
+      throw std::runtime_error(where + ": index " + Describe(j["index"]) + " outside the " + split.name + " split (0.." +
+                               std::to_string(split.examples.size() - 1) + ")");
     if (!j["index"].is_number_integer())
-      throw std::runtime_error(where + ": \"index\" is " + j["index"].dump() + ", not a whole number");
+      throw std::runtime_error(where + ": \"index\" is " + Describe(j["index"]) + ", not a whole number (write it without a decimal point)");
     const int64_t index = j["index"].get<int64_t>();
     if (index < 0 || index >= static_cast<int64_t>(split.examples.size()))
       throw std::runtime_error(where + ": index " + std::to_string(index) + " outside the " + split.name + " split (0.." +

@@ -22,6 +22,7 @@ from .env import Env
 __all__ = ["Corpus", "Models", "Env", "Plan", "render", "write_png", "read_png", "BLOCK_SIDE"]
 
 BLOCK_SIDE = 0.1524  # m: errors are distances divided by this
+MAX_IMAGE_SIDE = 8192  # px, as the renderer allows
 SPLITS = ("train", "dev", "test")
 
 
@@ -50,7 +51,11 @@ class Corpus:
 
     def example(self, split, index):
         """One instruction: board (n, 3) in metres, instruction, gold source and target, task and move."""
-        return self.split(split).example(index)
+        s = self.split(split)
+        i = _index(index, "index")
+        if not 0 <= i < len(s):
+            raise IndexError(f"index {i} outside the {split} split (0..{len(s) - 1})")
+        return s.example(i)
 
     def examples(self, split):
         s = self.split(split)
@@ -61,6 +66,19 @@ class Corpus:
         j = _json.loads(_core.corpus_stats(self.split("train"), self.split("dev"), self.split("test"), int(min_count)))
         j["data"] = self.data_dir
         return j
+
+
+def _text(value, what):
+    if not isinstance(value, str):
+        raise TypeError(f"{what} must be a str, not {type(value).__name__}")
+    return value
+
+
+def _index(value, what):
+    """A whole number in 0..size-1 (bools and floats refused), with the program's wording."""
+    if isinstance(value, bool) or not isinstance(value, (int, _np.integer)):
+        raise TypeError(f"{what} must be a whole number, not {type(value).__name__}")
+    return int(value)
 
 
 def _split_of(split, corpus):
@@ -90,7 +108,7 @@ class Models:
 
     def predict(self, board, instruction):
         """The plan for one instruction on a board ((n, 3) metres): .source, .target, .grasp."""
-        return self._core.plan(_np.asarray(board, dtype=float), str(instruction), [], True)
+        return self._core.plan(_np.asarray(board, dtype=float), _text(instruction, "the instruction"), [], True)
 
     def advise(self, board, instruction, advice, about=None, follow=True):
         """The plan with advice: a sentence or a list of sentences ("the target is in the lower
@@ -98,8 +116,12 @@ class Models:
         "source"/"target"); follow=False keeps the network's advised point as it is."""
         if isinstance(advice, str):
             advice = [advice]
-        given = [(str(a), str(about or "auto")) for a in advice]
-        return self._core.plan(_np.asarray(board, dtype=float), str(instruction), given, bool(follow))
+        if not isinstance(advice, (list, tuple)):
+            raise TypeError(f"advice must be a str or a list of str, not {type(advice).__name__}")
+        if about not in (None, "auto", "source", "target"):
+            raise ValueError(f"about {about!r}: source, target or None (from the advice's words)")
+        given = [(_text(a, "each piece of advice"), about or "auto") for a in advice]
+        return self._core.plan(_np.asarray(board, dtype=float), _text(instruction, "the instruction"), given, bool(follow))
 
     def predict_split(self, split="test", corpus=None):
         """Every instruction of a split through the networks alone (batched): (source, target), each (N, 3)."""
@@ -108,17 +130,22 @@ class Models:
     def ground(self, advice, points):
         """A sentence read at points ((n, 3) metres): restrictive advice gives {"inside": (n,)
         probabilities}, corrective advice {"corrected": (n, 3)}."""
-        return self._core.ground(str(advice), _np.atleast_2d(_np.asarray(points, dtype=float)))
+        return self._core.ground(_text(advice, "advice"), _np.atleast_2d(_np.asarray(points, dtype=float)))
 
 
 def render(board, view="top", size=512):
     """A board ((n, 3) metres) drawn offscreen: an (size, size, 3) uint8 array."""
-    return _core.render_board(_np.asarray(board, dtype=float), str(view), int(size))
+    if isinstance(size, bool) or not isinstance(size, (int, _np.integer)) or not 1 <= size <= MAX_IMAGE_SIDE:
+        raise ValueError(f"size {size!r}: a whole number of pixels, 1..{MAX_IMAGE_SIDE}")
+    return _core.render_board(_np.asarray(board, dtype=float), _text(view, "view"), int(size))
 
 
 def write_png(image, path):
     """Writes an (H, W, 3) uint8 image as PNG (whole, through a temporary file)."""
-    _core.write_png(_np.asarray(image, dtype=_np.uint8), str(path))
+    image = _np.asarray(image)
+    if image.dtype != _np.uint8:
+        raise ValueError(f"an image is an (H, W, 3) uint8 array, not {image.dtype} (scale and convert it first)")
+    _core.write_png(image, str(path))
 
 
 def read_png(path):

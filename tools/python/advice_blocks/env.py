@@ -30,6 +30,12 @@ class Env:
         self.models = models
         self.images = bool(images)
         self.whole_task = bool(whole_task)
+        from . import MAX_IMAGE_SIDE
+
+        if isinstance(image_size, bool) or not isinstance(image_size, (int, _np.integer)) or not 1 <= image_size <= MAX_IMAGE_SIDE:
+            raise ValueError(f"image_size {image_size!r}: a whole number of pixels, 1..{MAX_IMAGE_SIDE}")
+        if isinstance(instruction_set, bool) or not isinstance(instruction_set, (int, _np.integer)):
+            raise ValueError(f"instruction_set {instruction_set!r}: a whole number, 0..8")
         self._view, self._image_size, self._instruction_set = str(view), int(image_size), int(instruction_set)
         self._split_name = None
         self._core = None
@@ -56,6 +62,11 @@ class Env:
         self._obs = obs
         return obs
 
+    def _open(self):
+        if self._core is None:
+            raise RuntimeError("the environment is closed")
+        return self._core
+
     def reset(self, seed=None, options=None):
         """options: {"split": "dev"|"test"|"train", "index": i} (an instruction; with whole_task a
         task); without an index, one is drawn (seeded by `seed`)."""
@@ -72,7 +83,11 @@ class Env:
             index = int(self._rng.integers(split.num_tasks if self.whole_task else len(split)))
         if isinstance(index, bool) or not isinstance(index, (int, _np.integer)):
             raise ValueError(f"index {index!r}: a whole number")
-        d = self._core.reset(int(index))
+        if not -2**31 <= index < 2**31:  # the C++ side's range; the split's own bounds are checked there
+            split = self.corpus.split(self._split_name)
+            n = split.num_tasks if self.whole_task else len(split)
+            raise ValueError(f"index {index} outside the {self._split_name} split (0..{n - 1})")
+        d = self._open().reset(int(index))
         self._terminated = False
         info = {"split": self._split_name, "index": self._core.current()["index"]}
         return self._observation(d), info
@@ -80,7 +95,7 @@ class Env:
     def gold(self):
         """The current move's gold on the board as it is now: index (in the split), task, move,
         source, target (metres), moved_block. For scoring and oracles; a model must not read it."""
-        return self._core.current()
+        return self._open().current()
 
     def plan(self, observation):
         """The Env's models' plan for an observation."""
@@ -103,7 +118,7 @@ class Env:
                                       None if action.get("grasp") is None else _np.asarray(action["grasp"], dtype=float))
         elif not isinstance(action, _core.Plan):
             raise ValueError(f"an action is a Plan or a dict with source and target, not {type(action).__name__}")
-        d = self._core.step(action)
+        d = self._open().step(action)
         self._terminated = bool(d["terminated"])
         info = _json.loads(d["record"])
         if self.whole_task:

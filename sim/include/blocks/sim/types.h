@@ -84,7 +84,7 @@ struct MoveResult {
   Vec3 clamped_target;              // m, the x-z actually used
   std::vector<double> displacement; // m, every block's rest displacement from its start (moved block too)
   double max_other_displacement = 0.0;  // m, largest among the other blocks
-  int fallen = 0;                   // blocks that toppled (tilt > 30 degrees) or dropped half a block during this move
+  int fallen = 0;                   // blocks that toppled (tilt > 30 degrees) or dropped half a block during this move, and the moved block if it left the table
   bool settled = false;             // came to rest before max_settle_time
   double sim_seconds = 0.0;         // s simulated by this move
   int64_t steps = 0;
