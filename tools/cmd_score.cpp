@@ -92,6 +92,7 @@ void RunScore(const ScoreOpts& o) {
   if (o.out.empty()) return;
   if (o.physics) {
     EpisodeBatch batch;
+    batch.command = "score --physics";
     batch.out = o.out;
     batch.identity = {{"predictions", report["predictions"]}, {"predictions_crc32", set.checksum}, {"split", o.split},
                       {"images", o.images}, {"data_crc32", split.checksum}, {"split_size", split.examples.size()}};

@@ -72,7 +72,8 @@ agent::RunSummary RunEpisodeBatch(const EpisodeBatch& b) {
                                "); use a fresh --out directory");
   } else {
     if (fs::exists(lines))
-      throw std::runtime_error(lines.string() + " was not written by this kind of run (no run.json beside it); use a fresh --out directory");
+      throw std::runtime_error(lines.string() + " was not written by " + b.command +
+                               " (no run.json beside it); use a fresh --out directory");
     learn::WriteFileAtomic(meta_file, b.identity.dump(2) + "\n");
   }
   std::vector<agent::MoveRecord> done = ReadEpisodeLog(lines, true);

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <filesystem>
+#include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -16,6 +17,7 @@
 namespace blocks::tools {
 
 struct EpisodeBatch {
+  std::string command = "simulate";  // who writes such folders, for messages ("score --physics")
   std::filesystem::path out;
   nlohmann::json identity;  // run.json: what the results are of (a resume must match it exactly)
   const learn::Split* split = nullptr;
