@@ -263,3 +263,21 @@ def test_hostile_inputs_found_by_review_are_refused_with_clear_errors(corpus, ba
     env.close()
     with pytest.raises(RuntimeError, match="the environment is closed"):
         env.reset(options={"index": 0})
+
+
+def test_registers_with_gymnasium_where_it_is_importable(tmp_path):
+    # Debian has no gymnasium package: a stand-in module with its registry API checks the call.
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "gymnasium.py").write_text(
+        "registry = {}\n"
+        "def register(id, entry_point):\n"
+        "    registry[id] = entry_point\n")
+    code = ("import gymnasium, advice_blocks, importlib; ep = gymnasium.registry['AdviceBlocks-v0']; print(ep); "
+            "module, name = ep.split(':'); assert getattr(importlib.import_module(module), name) is advice_blocks.Env")
+    env = dict(os.environ, PYTHONPATH=f"{tmp_path}{os.pathsep}{os.environ['PYTHONPATH']}")
+    r = subprocess.run([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert r.returncode == 0, r.stdout
+    assert r.stdout.strip() == "advice_blocks.env:Env"
