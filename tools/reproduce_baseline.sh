@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduces docs/RESULTS.md's learning-core tables: the faithful baseline (M2) and the
+# Reproduces docs/RESULTS.md's baseline tables: the faithful baseline (M2) and the
 # board-aware variant (M2-board), 3 seeds each, epochs chosen on dev, reported on test.
 # Usage: tools/reproduce_baseline.sh [RUNS_DIR]   (default: runs). Resumes interrupted runs.
 set -euo pipefail

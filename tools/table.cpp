@@ -43,7 +43,7 @@ constexpr int kCorrectiveGroundingSteps = 5000;
 constexpr int kSquaresGroundingSteps = 600000;  // held-out 99.69% at 150k, 99.87% at 300k; RESULTS
 constexpr int kSquaresPointsPerSentence = 32;
 // The squares' examples symmetric about their borders, their filler words dropped (RESULTS,
-// "Input-specific squares, second recipe").
+// "Input-specific squares: the recipes tried").
 constexpr learn::SquareSampling kSquaresSampling = learn::SquareSampling::kSymmetric;
 constexpr double kSquaresWordDropout = 0.2;
 constexpr bool kSquaresNumberValues = true;  // a centre's numbers enter as their values
@@ -62,7 +62,7 @@ constexpr double kM9Jitter = 0.4;   // m; chosen on dev (seed 1, mean of the fou
 constexpr int kBoardFeatures = 32;
 
 // What each step costs, for the whole run's ETA (RunProgress): core-seconds on the reference
-// machine (2-core AMD EPYC, Release; RESULTS, "The whole table's progress and ETA"), per epoch of a pair's two
+// machine (2-core AMD EPYC, Release; RESULTS, "Progress and ETA of a whole run"), per epoch of a pair's two
 // models and per grounding step. Only their ratios matter: the ETA scales them by this run's rate.
 struct FamilyCost {
   const char* family;
