@@ -112,6 +112,37 @@ void WriteFolderAtomically(const fs::path& dir, const std::string& marker, const
   fs::remove_all(old, ec);
 }
 
+ProgressLine::ProgressLine(std::FILE* out, std::string unit, int total)
+    : out_(out), unit_(std::move(unit)), total_(total), terminal_(::isatty(::fileno(out)) == 1),
+      start_(std::chrono::steady_clock::now()), last_line_(start_) {}
+
+void ProgressLine::Update(int done) {
+  const auto now = std::chrono::steady_clock::now();
+  const double elapsed = std::chrono::duration<double>(now - start_).count();
+  const std::string eta = done > 0 ? FormatDuration(elapsed / done * (total_ - done)) : "?";
+  const double rate = elapsed > 0 ? done / elapsed : 0.0;
+  if (terminal_) {
+    const int width = 30, filled = total_ > 0 ? width * done / total_ : width;
+    std::fprintf(out_, "\r[%s%s] %d/%d  %.1f %s/s  ETA %s   ", std::string(static_cast<size_t>(filled), '#').c_str(),
+                 std::string(static_cast<size_t>(width - filled), '.').c_str(), done, total_, rate, unit_.c_str(), eta.c_str());
+    std::fflush(out_);
+    return;
+  }
+  // A whole line at each 5% of the work, or when 30 s have passed without one, and at the end.
+  const bool step = total_ > 0 && 20 * done / total_ > 20 * last_done_ / total_;
+  if (!step && done != total_ && std::chrono::duration<double>(now - last_line_).count() < 30) return;
+  if (done == last_done_ && done != 0) return;
+  std::fprintf(out_, "%d/%d %s (%d%%), %.1f %s/s, ETA %s\n", done, total_, unit_.c_str(), total_ > 0 ? 100 * done / total_ : 100,
+               rate, unit_.c_str(), eta.c_str());
+  std::fflush(out_);
+  last_line_ = now;
+  last_done_ = done;
+}
+
+void ProgressLine::Finish() {
+  if (terminal_) std::fprintf(out_, "\n");
+}
+
 void PrintEpoch(const learn::ProgressEvent& ev) {
   std::printf("[%s] epoch %3d/%d  loss %.5f  dev mean %.3f median %.3f%s  %.1fs/epoch  ETA %s\n",
               learn::QuantityName(ev.predicts), ev.record.epoch, ev.epochs, ev.record.train_loss, ev.record.dev_mean,

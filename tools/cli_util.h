@@ -1,6 +1,8 @@
 // Small helpers shared by the subcommands.
 #pragma once
 
+#include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <functional>
 #include <optional>
@@ -51,6 +53,26 @@ class DirectoryLock {
 // (siblings DIR.tmp.P / DIR.old.P of processes no longer running) are removed first.
 void WriteFolderAtomically(const std::filesystem::path& dir, const std::string& marker,
                            const std::function<void(const std::filesystem::path& tmp)>& write);
+
+// Progress through `total` items, for people and for log files: on a terminal one line redrawn in
+// place; otherwise (output to a file or a pipe) a whole line at every 5% of the work or 30 s, whichever
+// comes first, so a log holds one line per step. Each line has the count, the rate and the ETA.
+// Not thread-safe: callers that update from several threads hold their own lock.
+class ProgressLine {
+ public:
+  ProgressLine(std::FILE* out, std::string unit, int total);
+  void Update(int done);
+  // Ends a redrawn line (a terminal); a log's lines are already whole.
+  void Finish();
+
+ private:
+  std::FILE* out_;
+  std::string unit_;
+  int total_;
+  bool terminal_;
+  std::chrono::steady_clock::time_point start_, last_line_;
+  int last_done_ = 0;
+};
 
 // One line per training epoch (train baseline/advice, table, demo).
 // Calls job(i) for i in [0, n) on up to `threads` threads (the caller's among them); the first

@@ -118,14 +118,14 @@ void RunWholeTasks(const ReplayOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   std::atomic<int> done{0};
   std::mutex print;
+  ProgressLine progress(stderr, "tasks", static_cast<int>(work.size()));
   RunParallel(work.size(), o.jobs, [&](size_t i) {
     runs[i] = agent::RunTask(splits[static_cast<size_t>(work[i].first)], work[i].second, agent::TaskMover{});
     const int d = ++done;
-    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::lock_guard<std::mutex> lock(print);
-    std::fprintf(stderr, "\r  %d/%zu tasks  ETA %s   ", d, work.size(), FormatDuration(el / d * (static_cast<double>(work.size()) - d)).c_str());
+    progress.Update(d);
   });
-  std::fprintf(stderr, "\n");
+  progress.Finish();
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const agent::TaskSummary sum = agent::SummarizeTasks(runs);
   nlohmann::json failures = nlohmann::json::array(), tasks = nlohmann::json::array();

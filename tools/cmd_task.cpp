@@ -132,20 +132,17 @@ void SimulateWholeTasks(const WholeTaskOptions& o) {
               o.models.c_str(), o.split.c_str(), o.protocol.c_str(), split.tasks.size(), sets, work.size(),
               split.tasks.empty() ? size_t{0} : split.tasks[0].moves.size(), o.jobs);
   std::vector<agent::TaskRun> runs(work.size());
-  const auto t0 = std::chrono::steady_clock::now();
   std::mutex mu;
   int done = 0;
+  ProgressLine progress(stderr, "runs", static_cast<int>(work.size()));
   RunParallel(work.size(), o.jobs, [&](size_t i) {
     agent::TaskMover m = mover;
     m.instruction_set = work[i].second;
     runs[i] = agent::RunTask(split, work[i].first, m);
     std::lock_guard<std::mutex> lock(mu);
-    ++done;
-    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::fprintf(stderr, "\r  %d/%zu runs  ETA %s   ", done, work.size(),
-                 FormatDuration(el / done * static_cast<double>(work.size() - static_cast<size_t>(done))).c_str());
+    progress.Update(++done);
   });
-  std::fprintf(stderr, "\n");
+  progress.Finish();
   const agent::TaskSummary s = agent::SummarizeTasks(runs);
   json per_run = json::array();
   for (const auto& r : runs) {

@@ -104,6 +104,7 @@ agent::RunSummary RunEpisodeBatch(const EpisodeBatch& b) {
   int finished = 0;
   std::string error;
   const auto t0 = std::chrono::steady_clock::now();
+  ProgressLine progress(stderr, "episodes", static_cast<int>(todo.size()));
   auto worker = [&] {
     std::unique_ptr<render::Renderer> renderer;
     if (b.images) renderer = std::make_unique<render::Renderer>();
@@ -146,13 +147,7 @@ agent::RunSummary RunEpisodeBatch(const EpisodeBatch& b) {
         break;
       }
       done.push_back(std::move(rec));
-      ++finished;
-      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      const int n = static_cast<int>(todo.size());
-      const int width = 30, filled = n > 0 ? width * finished / n : width;
-      std::fprintf(stderr, "\r[%s%s] %d/%d  %.1f episodes/s  ETA %s   ", std::string(static_cast<size_t>(filled), '#').c_str(),
-                   std::string(static_cast<size_t>(width - filled), '.').c_str(), finished, n, finished / el,
-                   FormatDuration(el / finished * (n - finished)).c_str());
+      progress.Update(++finished);
     }
   };
   std::vector<std::thread> threads;
@@ -163,7 +158,7 @@ agent::RunSummary RunEpisodeBatch(const EpisodeBatch& b) {
   ::close(fd);
   std::signal(SIGINT, old_handler);
   const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::fprintf(stderr, "\n");
+  progress.Finish();
   if (!error.empty()) throw std::runtime_error(error + " (completed episodes are kept; re-run to resume)");
   if (g_interrupted) {
     std::printf("interrupted: %zu of %d episodes are in %s; run the same command to resume\n", done.size(), total,

@@ -44,6 +44,12 @@ TEST(Score, OurOwnPredictionsReproduceEvalExactlyAndSimulateInPhysics) {
     ASSERT_EQ(r.code, 0) << r.output;
     r = Blocks("score --split dev --physics --jobs 2 --predictions " + preds.string() + " --out " + out.string() + DataFlag());
     ASSERT_EQ(r.code, 0) << r.output;
+    // Output to a pipe is a log: whole progress lines, one per 5% (no carriage returns redrawing one line).
+    EXPECT_EQ(r.output.find('\r'), std::string::npos);
+    int progress_lines = 0;
+    for (size_t p = r.output.find(" episodes ("); p != std::string::npos; p = r.output.find(" episodes (", p + 1)) ++progress_lines;
+    EXPECT_EQ(progress_lines, 20) << r.output;
+    EXPECT_NE(r.output.find("360/360 episodes (100%)"), std::string::npos) << r.output;
     const json e = ReadJson(eval_json)["rows"][0], s = ReadJson(out / "score.json");
     ASSERT_EQ(s["n"], 360);
     for (const char* q : {"source", "target"})
