@@ -104,3 +104,5 @@ row "an advisor that takes advice (an M5 pair)" "$B" eval --models "$W/m5" --pro
 row "an advisor folder that does not exist" "$B" simulate --models "$W/m5" --protocol M8 --advisor "$W/nowhere" --split dev --out "$W/s6" --data "$D"
 row "train grounding, square sampling without squares" "$B" train grounding --kind restrictive --square-sampling symmetric --steps 10 --out "$W/x"
 row "train grounding, square word dropout out of range" "$B" train grounding --kind restrictive --centred-squares --square-sampling symmetric --square-word-dropout 1.5 --steps 10 --out "$W/x"
+row "train advice, NaN advice fraction" "$B" train advice --protocol M5 --advice-fraction nan --grounding "$W/g/restrictive.blkm" --out "$W/x" --data "$D"
+row "train grounding, absurd coordinate scale" "$B" train grounding --kind restrictive --coordinate-scale 1e308 --steps 10 --out "$W/x"

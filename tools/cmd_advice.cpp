@@ -104,6 +104,11 @@ struct EvalGroundingOpts {
 
 }  // namespace
 
+// Points (|x|, |z| about 1 m) enter the network times the scale, in float; 1e4 keeps them and the
+// first layer's sums far from overflow (1e308 made them infinite, then NaN), and is 50 times the
+// recipes' 200.
+constexpr double kMaxCoordinateScale = 1e4;
+
 void RegisterAdvice(CLI::App* app) {
   CLI::App* train = app->get_subcommand("train");
   auto* tg = train->add_subcommand("grounding", "Pre-train an advice grounding model");
@@ -112,9 +117,10 @@ void RegisterAdvice(CLI::App* app) {
   tg->add_option("--out", o->out, "Output directory (writes KIND.blkm)")->required();
   tg->add_option("--steps", o->config.steps, "Optimisation steps")->check(PositiveNumber());
   tg->add_option("--seed", o->config.seed, "Random seed");
-  tg->add_option("--coordinate-scale", o->config.coordinate_scale, "Input coordinate scale (1/m)")->check(PositiveNumber());
+  tg->add_option("--coordinate-scale", o->config.coordinate_scale, "Input coordinate scale (1/m)")
+      ->check(FiniteRange(0.0, kMaxCoordinateScale, true));
   tg->add_option("--final-lr", o->config.final_lr_fraction, "Final learning rate as a fraction of the first (linear decay)")
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(FiniteRange(0.0, 1.0));
   tg->add_option("--eval-points", o->eval_points, "Points for the final accuracy")->check(PositiveNumber());
   tg->add_option("--points-per-sentence", o->config.points_per_sentence, "Points per sentence in a step")->check(CLI::Range(2, 1024));
   tg->add_flag("--centred-squares", o->config.centred_squares,
@@ -129,7 +135,7 @@ void RegisterAdvice(CLI::App* app) {
           {"balanced", learn::SquareSampling::kBalanced}, {"symmetric", learn::SquareSampling::kSymmetric}}));
   tg->add_option("--square-word-dropout", o->config.square_word_dropout,
                  "With --square-sampling symmetric: a square sentence's filler words become <unk> with this probability")
-      ->check(CLI::Range(0.0, 0.99));
+      ->check(FiniteRange(0.0, 0.99));
   tg->callback([o] { RunTrainGrounding(*o); });
 
   auto* g = app->add_subcommand("ground", "Ground one advice sentence at one point");

@@ -236,7 +236,7 @@ void RegisterEval(CLI::App* app) {
       ->check(CLI::IsMember({"project", "condition"}));
   eval->add_option("--follow-margin", o->follow_margin,
                    "How far inside the advised region (m) a followed prediction must lie")
-      ->check(CLI::Range(0.0, learn::kBoardHalf));
+      ->check(FiniteRange(0.0, learn::kBoardHalf));
   eval->add_option("--protocol", o->protocol,
                    "Advice protocol (default: the models' own person: M5 for M4/M5 models, M6 for M6): M5, M6, M7, M8 or M9")
       ->check(CLI::IsMember(std::vector<std::string>(agent::ProtocolNames().begin() + 1, agent::ProtocolNames().end())));

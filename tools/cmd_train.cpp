@@ -76,10 +76,10 @@ void AddCommonOptions(CLI::App* base, TrainOptions* o) {
                    "P-dimensional embedding of each block's board features)")
       ->check(NonNegativeNumber());
   base->add_flag("--shuffle", o->config.shuffle, "Shuffle the move order every epoch");
-  base->add_option("--lr", o->config.adam.learning_rate, "Adam learning rate")->check(PositiveNumber());
+  base->add_option("--lr", o->config.adam.learning_rate, "Adam learning rate")->check(FiniteRange(0.0, 1.0, true));
   base->add_option("--weight-average", o->config.weight_average,
                    "Decay of a moving average of the parameters, which dev evaluates and the model files hold (0: off)")
-      ->check(CLI::Range(0.0, 0.99999));
+      ->check(FiniteRange(0.0, 0.99999));
 }
 
 struct RegionOptions {
@@ -116,7 +116,7 @@ void RegisterTrain(CLI::App* app) {
       ->check(CLI::IsMember({"auto", "masked", "bisk_padding"}));
   base->add_option("--loss-scale", o->loss_scale, "Loss = scale x squared error (default: 1/2, Bisk's quadloss, for the "
                    "faithful model; 1 for board-aware)")
-      ->check(CLI::Range(0.01, 100.0));
+      ->check(FiniteRange(0.01, 100.0));
   base->callback([o] { RunTrainBaseline(*o); });
 
   auto* aut = train->add_subcommand("auto", "The no-person model 'auto': block choice for the source, a reference "
@@ -128,15 +128,15 @@ void RegisterTrain(CLI::App* app) {
   m->target_readout = learn::MixtureReadoutName(m->config.target_readout);
   AddCommonOptions(aut, m.get());
   aut->add_option("--source-sigma", m->config.source_sigma, "Mixture standard deviation of the source head (block lengths)")
-      ->check(CLI::Range(0.01, 100.0));
+      ->check(FiniteRange(0.01, 100.0));
   aut->add_option("--target-sigma", m->config.target_sigma, "Mixture standard deviation of the target head (block lengths)")
-      ->check(CLI::Range(0.01, 100.0));
+      ->check(FiniteRange(0.01, 100.0));
   aut->add_option("--source-readout-loss", m->config.source_readout_loss,
                   "Weight of the source readout's distance to gold (block lengths) added to the mixture's loss")
-      ->check(CLI::Range(0.0, 100.0));
+      ->check(FiniteRange(0.0, 100.0));
   aut->add_option("--target-readout-loss", m->config.target_readout_loss,
                   "Weight of the target readout's distance to gold (block lengths) added to the mixture's loss")
-      ->check(CLI::Range(0.0, 100.0));
+      ->check(FiniteRange(0.0, 100.0));
   aut->add_option("--source-readout", m->source_readout, "mode (the likeliest block) or mean (the mixture's mean)")
       ->check(CLI::IsMember({"mode", "mean"}));
   aut->add_option("--target-readout", m->target_readout, "mode (the likeliest reference's proposal) or mean")
@@ -154,21 +154,21 @@ void RegisterTrain(CLI::App* app) {
                  "The target model reads which block is moved (the source model's likeliest block)");
   aut->add_option("--target-source-aux", m->config.target_source_aux,
                   "Weight of an auxiliary loss that trains the target model to choose the moved block too")
-      ->check(CLI::Range(0.0, 100.0));
+      ->check(FiniteRange(0.0, 100.0));
   AddTrueOrFalse(aut, "--target-landmarks", &m->config.target_landmarks,
                  "The target's references include 9 board points (centre, edges, corners)");
   AddTrueOrFalse(aut, "--attention", &m->config.model.attention, "Add an attention-weighted sum of the words' hidden states");
   AddTrueOrFalse(aut, "--direction-attention", &m->config.model.direction_attention,
                  "The target's direction head reads its own attention over the words");
   aut->add_option("--word-dropout", m->config.word_dropout, "Probability that a training word becomes <unk>")
-      ->check(CLI::Range(0.0, 0.9));
+      ->check(FiniteRange(0.0, 0.9));
   aut->add_option("--features", m->features, "Block features: basic (M2-board's 10) or relational (36)")
       ->check(CLI::IsMember({"basic", "relational"}));
   aut->add_option("--embed", m->config.model.embed, "Word embedding size")->check(CLI::Range(8, 1024));
   aut->add_option("--hidden", m->config.model.hidden, "LSTM size")->check(CLI::Range(8, 1024));
   aut->add_option("--target-hidden", m->config.target_hidden, "LSTM size of the target model (0: --hidden)")->check(CLI::Range(0, 1024));
   aut->add_option("--directions", m->config.model.directions, "Learned offset directions of the target head")->check(CLI::Range(1, 64));
-  aut->add_option("--dropout", m->config.model.dropout, "Dropout on the LSTM's last hidden state")->check(CLI::Range(0.0, 0.9));
+  aut->add_option("--dropout", m->config.model.dropout, "Dropout on the LSTM's last hidden state")->check(FiniteRange(0.0, 0.9));
   aut->callback([m] {
     if (m->config.model.board_features < 1) throw std::invalid_argument("train auto needs --board-features >= 1 (it chooses blocks by their features)");
     RunTrainBaseline(*m);
@@ -190,16 +190,16 @@ void RegisterTrain(CLI::App* app) {
                 "chosen with squares around the network's own prediction");
   adv->add_option("--square-jitter", a->config.square_jitter,
                   "With --centred-squares: shift each training square by up to this much (m) in x and z")
-      ->check(CLI::Range(0.0, 0.4));
+      ->check(FiniteRange(0.0, 0.4));
   adv->add_flag("--advise-when-wrong", a->config.advise_when_wrong,
                 "M6: advise the examples whose current prediction is in the wrong quadrant (not a random fraction)");
   adv->add_option("--advice-fraction", a->config.advice_fraction, "Fraction of training examples advised per epoch")
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(FiniteRange(0.0, 1.0));
   adv->add_flag("--select-with-follow", a->config.select_with_follow,
                 "M5: choose the epoch on dev with the advised predictions following their advice");
   adv->add_option("--follow-margin", a->config.follow_margin,
                   "With --select-with-follow: how far inside the advised region (m) a followed prediction must lie")
-      ->check(CLI::Range(0.0, learn::kBoardHalf));
+      ->check(FiniteRange(0.0, learn::kBoardHalf));
   auto* reg = train->add_subcommand("regions", "The region classifiers that self-generate advice (paper's A1-A3, M7-M8)");
   auto r = std::make_shared<RegionOptions>();
   reg->add_option("--out", r->out, "Output directory (resumes from its checkpoints)")->required();
@@ -208,8 +208,8 @@ void RegisterTrain(CLI::App* app) {
   reg->add_option("--seed", r->config.seed, "Random seed");
   reg->add_option("--threads", r->config.threads, "Threads (2: source and target classifiers train concurrently)")
       ->check(CLI::Range(1, 64));
-  reg->add_option("--lr", r->config.adam.learning_rate, "Adam learning rate (the paper: 1e-4)")->check(PositiveNumber());
-  reg->add_option("--dropout", r->config.model.dropout, "Dropout on the LSTM's last hidden state")->check(CLI::Range(0.0, 0.9));
+  reg->add_option("--lr", r->config.adam.learning_rate, "Adam learning rate (the paper: 1e-4)")->check(FiniteRange(0.0, 1.0, true));
+  reg->add_option("--dropout", r->config.model.dropout, "Dropout on the LSTM's last hidden state")->check(FiniteRange(0.0, 0.9));
   reg->add_option("--min-count", r->config.min_word_count, "Train words seen fewer times map to <unk>")->check(PositiveNumber());
   reg->callback([r] { RunTrainRegions(*r); });
 

@@ -5,29 +5,51 @@
 #include <CLI/CLI.hpp>
 
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 namespace blocks::tools {
 
 // Number checks with a plain message (CLI11's own PositiveNumber says "Value 0 not in range
-// 0.000000 to 1.797...e+308").
+// 0.000000 to 1.797...e+308"). Every one refuses NaN and infinities: CLI11's Range compares with < and >,
+// which NaN passes (issue 32).
+// The whole text as a finite number, or an error message.
+inline std::string ParseFinite(const std::string& text, double* v) {
+  size_t used = 0;
+  try {
+    *v = std::stod(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != text.size() || !std::isfinite(*v)) return "'" + text + "' is not a finite number";
+  return {};
+}
 inline CLI::Validator NumberAtLeast(double lowest, bool strictly, const char* what) {
   return CLI::Validator(
       [=](std::string& text) -> std::string {
         double v = 0;
-        size_t used = 0;
-        try {
-          v = std::stod(text, &used);
-        } catch (const std::exception&) {
-          used = 0;
-        }
-        if (used != text.size() || !std::isfinite(v)) return "'" + text + "' is not a finite number";
+        if (auto error = ParseFinite(text, &v); !error.empty()) return error;
         return (strictly ? v > lowest : v >= lowest) ? std::string() : text + " is not " + what;
       },
       what);
 }
 inline CLI::Validator PositiveNumber() { return NumberAtLeast(0, true, "a positive number"); }
 inline CLI::Validator NonNegativeNumber() { return NumberAtLeast(0, false, "a number >= 0"); }
+// A finite number in [lowest, highest], or (lowest, highest] when low_open; for floating-point options
+// in place of CLI::Range. The message names the range: "--lr: 5 is not in (0, 1]".
+inline CLI::Validator FiniteRange(double lowest, double highest, bool low_open = false) {
+  char range[80];
+  std::snprintf(range, sizeof range, "%s%g, %g]", low_open ? "(" : "[", lowest, highest);
+  const std::string what = std::string("in ") + range;
+  return CLI::Validator(
+      [=](std::string& text) -> std::string {
+        double v = 0;
+        if (auto error = ParseFinite(text, &v); !error.empty()) return error;
+        const bool in = (low_open ? v > lowest : v >= lowest) && v <= highest;
+        return in ? std::string() : text + " is not " + what;
+      },
+      "NUMBER " + what);
+}
 // An option holding a bool, given as "true" or "false" (CLI11 alone would take any number, "--mirror 2"
 // as true); its help says so and shows the default.
 inline CLI::Option* AddTrueOrFalse(CLI::App* app, const std::string& name, bool* value, const std::string& help) {

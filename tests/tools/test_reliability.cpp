@@ -308,4 +308,51 @@ TEST(Reliability, OverlongAndEmptyInstructionsAndBadCommandLinesAreErrors) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+// Issue 32, item 4: NaN passed CLI::Range (it compares with < and >) and some float options had no
+// check, so `--advice-fraction nan` trained as no advice and `--final-lr nan` ended in an internal
+// check. Every floating-point option of every command: NaN, infinities and absurd values are refused
+// at option parsing (exit 2, nothing written), the message naming the flag and the value.
+TEST(Reliability, EveryFloatOptionRefusesNanInfinityAndOutOfRangeValuesNamingTheFlag) {
+  const fs::path out = Temp("float_options");
+  // Otherwise valid command lines, short, so that a value let through fails the test quickly.
+  const std::string o = " --out " + out.string();
+  const std::string grounding = "train grounding --kind restrictive --steps 10 --eval-points 100" + o;
+  const std::string baseline = "train baseline --epochs 1" + o, automatic = "train auto --epochs 1" + o;
+  const std::string advice = "train advice --protocol M4 --epochs 1" + o, regions = "train regions --epochs 1" + o;
+  const std::string eval = "eval --split dev --models " + out.string();  // (eval has no --out)
+  const struct {
+    std::string command;
+    const char* flag;
+  } options[] = {{grounding, "--coordinate-scale"}, {grounding, "--final-lr"},
+                 {grounding + " --centred-squares --square-sampling symmetric", "--square-word-dropout"},
+                 {eval, "--follow-margin"},
+                 {baseline, "--lr"}, {baseline, "--weight-average"}, {baseline, "--loss-scale"},
+                 {automatic, "--lr"}, {automatic, "--weight-average"}, {automatic, "--source-sigma"},
+                 {automatic, "--target-sigma"}, {automatic, "--source-readout-loss"},
+                 {automatic, "--target-readout-loss"}, {automatic, "--target-source-aux"},
+                 {automatic, "--word-dropout"}, {automatic, "--dropout"},
+                 {advice, "--lr"}, {advice, "--weight-average"}, {advice, "--advice-fraction"},
+                 {advice + " --centred-squares", "--square-jitter"}, {advice + " --select-with-follow", "--follow-margin"},
+                 {regions, "--lr"}, {regions, "--dropout"}};
+  const auto expect_refused = [&](const std::string& args, const std::string& message) {
+    const CliRun r = Blocks(args + DataFlag());
+    EXPECT_EQ(r.code, 2) << args << ": " << r.output.substr(0, 400);
+    EXPECT_NE(r.output.find(message), std::string::npos) << args << ": " << r.output.substr(0, 400);
+    EXPECT_FALSE(fs::exists(out)) << args << ": nothing is trained or written";
+    fs::remove_all(out);
+  };
+  for (const auto& c : options) expect_refused(c.command + " " + c.flag + " nan", std::string(c.flag) + ": 'nan' is not a finite number");
+  // Infinities and finite values out of range, on a few.
+  expect_refused(advice + " --advice-fraction inf", "--advice-fraction: 'inf' is not a finite number");
+  expect_refused(baseline + " --loss-scale=-inf", "--loss-scale: '-inf' is not a finite number");
+  expect_refused(baseline + " --lr 1e999", "--lr: '1e999' is not a finite number");
+  expect_refused(grounding + " --coordinate-scale 1e308", "--coordinate-scale: 1e308 is not in (0, 10000]");
+  expect_refused(grounding + " --final-lr 1.5", "--final-lr: 1.5 is not in [0, 1]");
+  expect_refused(baseline + " --lr 5", "--lr: 5 is not in (0, 1]");
+  expect_refused(baseline + " --weight-average 1", "--weight-average: 1 is not in [0, 0.99999]");
+  expect_refused(advice + " --advice-fraction 2", "--advice-fraction: 2 is not in [0, 1]");
+  expect_refused(eval + " --follow-margin 1e300", "--follow-margin: 1e300 is not in [0, 0.8]");
+  expect_refused(automatic + " --target-sigma 1e9", "--target-sigma: 1e9 is not in [0.01, 100]");
+}
+
 }  // namespace
