@@ -31,6 +31,16 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterTask(&app);
   blocks::tools::RegisterView(&app);
   blocks::tools::RegisterScore(&app);
+  // CLI11 answers `blocks nosuch --help` with the top-level help and exit 0, as if nosuch were a
+  // command: a first word that names no command is an error, whatever follows it.
+  if (argc > 1 && argv[1][0] != '-') {
+    bool known = false;
+    for (const CLI::App* sub : app.get_subcommands({})) known = known || sub->get_name() == argv[1];
+    if (!known) {
+      std::fprintf(stderr, "blocks: error: '%s' is not a command (blocks --help lists them)\n", argv[1]);
+      return 2;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -14,6 +14,7 @@
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/train.h"
 #include "cli_util.h"
+#include "test_ledger.h"
 #include "commands.h"
 #include "episode_images.h"
 #include "recipes.h"
@@ -136,6 +137,12 @@ void RunDemo(const DemoOptions& o) {
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (inside the advised quadrant %.0f%% / %.0f%%, network alone %.0f%% / %.0f%%)\n",
               "M5+follow ours (demo), when wrong", rs.error.median, rs.error.mean, rt.error.median, rt.error.mean,
               100 * rs.inside_rate(), 100 * rt.inside_rate(), 100 * rs.inside_network_rate(), 100 * rt.inside_network_rate());
+
+  // The demo read test: on record beside its models, as every evaluation of test is.
+  AppendTestLedger({{base_dir, base.Fingerprint()}, {auto_dir, no_person.Fingerprint()}, {m5_dir, m5.Fingerprint()}},
+                   nlohmann::json::array({LedgerRow("M2 (demo)", bs, bt), LedgerRow("auto (demo)", as, at),
+                                          LedgerRow("M5 (demo), advice when wrong", rs.network, rt.network),
+                                          LedgerRow("M5+follow (demo), when wrong", rs.error, rt.error)}));
 
   // Episodes: the first instruction of the first few test moves, with and without advice.
   render::Renderer renderer;

@@ -305,6 +305,11 @@ TEST(Reliability, OverlongAndEmptyInstructionsAndBadCommandLinesAreErrors) {
   r = Blocks("eval --split nope --models x");
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_EQ(Blocks("--help").code, 0);
+  EXPECT_EQ(Blocks("score --help").code, 0);
+  // Issue 32, item 13: an unknown command with --help was answered as if it were one.
+  r = Blocks("nosuch --help");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("'nosuch' is not a command"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(out));
 }
 
