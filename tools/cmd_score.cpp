@@ -25,13 +25,6 @@ struct ScoreOpts {
   int jobs = 1;
 };
 
-// "17 (test 17), 402, ..." : the first few of a list of indices.
-std::string FirstFew(const std::vector<int>& v) {
-  std::string s;
-  for (size_t k = 0; k < v.size() && k < 5; ++k) s += (k ? ", " : "") + std::to_string(v[k]);
-  return s + (v.size() > 5 ? ", ..." : "");
-}
-
 void RunScore(const ScoreOpts& o) {
   if (o.physics && o.out.empty()) throw std::invalid_argument("--physics needs --out DIR (the episodes' folder)");
   const learn::Split split = learn::LoadSplit(ResolveData(o.data), o.split);
@@ -51,7 +44,7 @@ void RunScore(const ScoreOpts& o) {
               split.examples.size(), o.predictions.c_str());
   if (n < static_cast<int>(split.examples.size()))
     std::fprintf(stderr, "blocks: warning: %zu instructions have no prediction (first: %s); the figures are of the %d given "
-                 "(--allow-partial)\n", split.examples.size() - static_cast<size_t>(n), FirstFew(set.Missing()).c_str(), n);
+                 "(--allow-partial)\n", split.examples.size() - static_cast<size_t>(n), agent::FirstFew(set.Missing()).c_str(), n);
   // The intervals resample the moves of the instructions scored (a partial file: the moves it has).
   learn::Clusters clusters;
   for (const auto& [begin, end] : split.moves) {
@@ -69,7 +62,7 @@ void RunScore(const ScoreOpts& o) {
                                   {"target", &score.target_off_board}})
     if (!off->empty())
       std::printf("%zu predicted %s point(s) lie off the board (|x| or |z| > %.1f m, or y outside 0..%.1f m), scored as given: "
-                  "instructions %s\n", off->size(), what, learn::kMaxAbsXZ, learn::kMaxHeight, FirstFew(*off).c_str());
+                  "instructions %s\n", off->size(), what, learn::kMaxAbsXZ, learn::kMaxHeight, agent::FirstFew(*off).c_str());
   // As `eval --json` writes its files, so that `compare` pairs a score with an eval or another score.
   json report = ErrorFileJson(split);
   json row_json = ErrorRowJson(row);

@@ -1,29 +1,18 @@
 // `blocks simulate`: every episode of a split, headless, one JSON line per episode, resumable and
 // shardable; `blocks merge`: joins shards. Each writes summary.json and an error-CDF plot.
-#include <fcntl.h>
-#include <unistd.h>
 
-#include <atomic>
-#include <chrono>
-#include <csignal>
 #include <cstdio>
-#include <fstream>
-#include <mutex>
-#include <set>
 #include <sstream>
-#include <thread>
 
 #include "blocks/agent/episode.h"
 #include "blocks/agent/evaluate.h"
 #include "blocks/learn/model_io.h"
-#include "blocks/render/plot.h"
 #include "cli_util.h"
 #include "test_ledger.h"
 #include "episode_log.h"
 #include "task_batch.h"
 #include "commands.h"
 #include "episode_batch.h"
-#include "episode_images.h"
 
 namespace blocks::tools {
 

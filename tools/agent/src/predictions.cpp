@@ -127,15 +127,18 @@ PredictionSet ReadPredictions(const std::filesystem::path& file, const learn::Sp
   }
   const std::vector<int> missing = set.Missing();
   if (!missing.empty() && !allow_partial) {
-    std::string first;
-    for (size_t k = 0; k < missing.size() && k < 5; ++k) first += (k ? ", " : "") + std::to_string(missing[k]);
     throw std::runtime_error(file.string() + ": " + std::to_string(missing.size()) + " of " +
-                             std::to_string(split.examples.size()) + " " + split.name +
-                             " instructions have no prediction (first: " + first + (missing.size() > 5 ? ", ..." : "") +
-                             "); predict every one, or pass --allow-partial to score those given");
+                             std::to_string(split.examples.size()) + " " + split.name + " instructions have no prediction (first: " +
+                             FirstFew(missing) + "); predict every one, or pass --allow-partial to score those given");
   }
   if (set.Count() == 0) throw std::runtime_error(file.string() + ": no predictions");
   return set;
+}
+
+std::string FirstFew(const std::vector<int>& indices) {
+  std::string s;
+  for (size_t k = 0; k < indices.size() && k < 5; ++k) s += (k ? ", " : "") + std::to_string(indices[k]);
+  return s + (indices.size() > 5 ? ", ..." : "");
 }
 
 std::string PredictionLine(const std::string& split, int index, const Eigen::Vector3d& source,

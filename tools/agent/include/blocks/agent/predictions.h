@@ -48,6 +48,9 @@ struct PredictionSet {
 // prediction (naming how many and the first few).
 PredictionSet ReadPredictions(const std::filesystem::path& file, const learn::Split& split, bool allow_partial);
 
+// "3, 17, 402, 500, 611, ...": the first five of a list of instructions, for messages.
+std::string FirstFew(const std::vector<int>& indices);
+
 // One line of the file (with a trailing newline).
 std::string PredictionLine(const std::string& split, int index, const Eigen::Vector3d& source,
                            const Eigen::Vector3d& target, const std::optional<Eigen::Vector3d>& grasp);
