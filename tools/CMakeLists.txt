@@ -26,6 +26,8 @@ add_executable(blocks
   table.cpp
   run_progress.cpp
   cmd_table.cpp
+  cv.cpp
+  cmd_cv.cpp
   cmd_task.cpp
   cmd_view.cpp
   cmd_score.cpp

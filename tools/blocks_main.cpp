@@ -28,6 +28,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterInteractive(&app);
   blocks::tools::RegisterSimulate(&app);
   blocks::tools::RegisterTable(&app);
+  blocks::tools::RegisterCv(&app);
   blocks::tools::RegisterTask(&app);
   blocks::tools::RegisterView(&app);
   blocks::tools::RegisterScore(&app);

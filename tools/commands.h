@@ -71,6 +71,7 @@ void RegisterEpisode(CLI::App* app);
 void RegisterInteractive(CLI::App* app);
 void RegisterSimulate(CLI::App* app);
 void RegisterTable(CLI::App* app);
+void RegisterCv(CLI::App* app);
 void RegisterTask(CLI::App* app);
 void RegisterView(CLI::App* app);
 void RegisterScore(CLI::App* app);

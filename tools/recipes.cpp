@@ -40,6 +40,29 @@ void ApplyAutoRecipe(learn::TrainConfig* c) {
   c->flip = true;
 }
 
+PairRecipe NoAdviceRecipe(NoAdviceFamily family, int seed, int threads, int epochs) {
+  PairRecipe r;
+  learn::TrainConfig& c = r.config;
+  c.seed = static_cast<uint64_t>(seed);
+  c.threads = threads;
+  switch (family) {
+    case NoAdviceFamily::kM2:
+      c.name = "M2";
+      learn::MakeBiskFaithful(&c.model);
+      break;
+    case NoAdviceFamily::kM2Board:
+      c.name = "M2-board";
+      c.model.board_features = kBoardFeatures;
+      break;
+    case NoAdviceFamily::kAuto:
+      c.epochs = kAutoEpochs;
+      ApplyAutoRecipe(&c);  // (sets no epochs)
+      break;
+  }
+  if (epochs > 0) c.epochs = epochs;
+  return r;
+}
+
 std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& r) {
   auto p = std::make_unique<PreparedPair>();
   learn::TrainConfig& config = p->config;

@@ -43,6 +43,14 @@ struct PairRecipe {
 learn::TrainResult TrainPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out,
                              const learn::ProgressFn& on_epoch = {});
 
+// The table's pairs without advice, shared by `table` and `cv`: the faithful M2 (Bisk's code as
+// published), M2 with the board-aware features, and the no-person model. `epochs` > 0 overrides
+// the recipe's (smoke tests); the seed and thread count are the run's.
+enum class NoAdviceFamily { kM2, kM2Board, kAuto };
+inline constexpr int kBoardFeatures = 32;  // M2-board's, M5-board's and M9-board's board features
+inline constexpr int kAutoEpochs = 30;     // auto's dev-best epoch was at most 20 in the 60-epoch table (table.cpp)
+PairRecipe NoAdviceRecipe(NoAdviceFamily family, int seed, int threads, int epochs = 0);
+
 // The region classifiers (source and target) into `out`, locked against a second run on it.
 // Prints each epoch (PrintRegionEpoch), then tells `on_epoch` (when set).
 learn::RegionTrainResult TrainRegions(const learn::RegionTrainConfig& config, const Splits& data, const std::filesystem::path& out,

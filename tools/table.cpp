@@ -56,10 +56,8 @@ constexpr int kM6Epochs = 30;       // the second iteration
 // epoch is within the cap (FinishedRun).
 constexpr int kM4Epochs = 20;
 constexpr int kM5Epochs = 20;
-constexpr int kM5BoardEpochs = 30;
-constexpr int kAutoEpochs = 30;
+constexpr int kM5BoardEpochs = 30;  // (auto's cap, kAutoEpochs, is in recipes.h, shared with cv)
 constexpr double kM9Jitter = 0.4;   // m; chosen on dev (seed 1, mean of the four +follow numbers: 3.55 vs 3.60 at 0, board-aware 2.96 vs 3.08); RESULTS
-constexpr int kBoardFeatures = 32;
 
 // What each step costs, for the whole run's ETA (RunProgress): core-seconds on the reference
 // machine (2-core AMD EPYC, Release; RESULTS, "Progress and ETA of a whole run"), per epoch of a pair's two
@@ -371,14 +369,8 @@ class Table {
     BackgroundJob squares(squares_job, &cancel_);
     RunParallel(jobs.size(), squares_job ? o_.threads - 1 : o_.threads, [&](size_t i) { jobs[i](); });
     for (int s = 1; s <= o_.seeds; ++s) {
-      PairRecipe m2{Base(s, "M2"), learn::AdviceProtocol::kNone, {}, {}};
-      learn::MakeBiskFaithful(&m2.config.model);
-      Pair("m2", s, m2);
-      if (o_.board) {
-        PairRecipe b{Base(s, "M2-board"), learn::AdviceProtocol::kNone, {}, {}};
-        b.config.model.board_features = kBoardFeatures;
-        Pair("board", s, b);
-      }
+      Pair("m2", s, NoAdviceRecipe(NoAdviceFamily::kM2, s, o_.threads, o_.epochs));
+      if (o_.board) Pair("board", s, NoAdviceRecipe(NoAdviceFamily::kM2Board, s, o_.threads, o_.epochs));
       Pair("m4", s, {Base(s, "M4", kM4Epochs), learn::AdviceProtocol::kM4, {}, {}});
       Pair("m5", s, {Base(s, "M5", kM5Epochs), learn::AdviceProtocol::kM5, GroundingFile(learn::GroundingKind::kRestrictive), {}});
       if (o_.board) {
@@ -391,9 +383,7 @@ class Table {
                     Dir("m2", s)};
       m6.config.advise_when_wrong = true;
       Pair("m6", s, m6);
-      PairRecipe au{Base(s, "auto", kAutoEpochs), learn::AdviceProtocol::kNone, {}, {}};
-      ApplyAutoRecipe(&au.config);  // (sets no epochs)
-      Pair("auto", s, au);
+      Pair("auto", s, NoAdviceRecipe(NoAdviceFamily::kAuto, s, o_.threads, o_.epochs));
       const fs::path rd = Dir("regions", s);
       learn::RegionTrainConfig rc;
       rc.seed = static_cast<uint64_t>(s);
@@ -849,6 +839,8 @@ class Table {
 };
 
 }  // namespace
+
+double PairEpochCoreSeconds(const std::string& family) { return EpochCost(family); }
 
 void RunTable(const TableOptions& options) {
   if (options.seeds < 1) throw std::invalid_argument("--seeds must be at least 1");

@@ -29,4 +29,9 @@ struct TableOptions {
 
 void RunTable(const TableOptions& options);
 
+// Core-seconds of one epoch of a pair of `family` (m2, board, auto, ...; the table's model folder
+// prefixes) on the reference machine with the standard split's 2,493 training instructions: the
+// whole run's ETA weighs its steps by these.
+double PairEpochCoreSeconds(const std::string& family);
+
 }  // namespace blocks::tools

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <initializer_list>
 #include <optional>
+#include <set>
 #include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -399,6 +400,59 @@ Split WithFlippedMoves(const Split& split) {
       if (std::optional<Example> f = FlipExample(split.examples[i])) out.examples.push_back(std::move(*f));
     const int end = static_cast<int>(out.examples.size());
     if (end > begin) out.moves.emplace_back(begin, end);
+  }
+  return out;
+}
+
+Split SplitOfTasks(const std::vector<const Split*>& parts, const std::vector<TaskRef>& tasks, const std::string& name) {
+  Split out;
+  out.name = name;
+  std::set<std::pair<int, int>> seen;
+  uLong crc = crc32(0L, Z_NULL, 0);
+  auto mix = [&crc](const void* data, size_t n) { crc = crc32(crc, static_cast<const Bytef*>(data), static_cast<uInt>(n)); };
+  for (const TaskRef& ref : tasks) {
+    const std::string where = "task (" + std::to_string(ref.part) + ", " + std::to_string(ref.task) + ")";
+    if (ref.part < 0 || ref.part >= static_cast<int>(parts.size()) || parts[static_cast<size_t>(ref.part)] == nullptr)
+      throw std::invalid_argument(where + ": no such split among the " + std::to_string(parts.size()) + " given");
+    const Split& from = *parts[static_cast<size_t>(ref.part)];
+    if (ref.task < 0 || ref.task >= static_cast<int>(from.tasks.size()))
+      throw std::invalid_argument(where + ": " + from.name + " has " + std::to_string(from.tasks.size()) + " tasks");
+    if (!seen.insert({ref.part, ref.task}).second) throw std::invalid_argument(where + " (" + from.name + ") is chosen twice");
+    Task task = from.tasks[static_cast<size_t>(ref.task)];
+    for (Task::Move& m : task.moves) {
+      const int begin = static_cast<int>(out.examples.size());
+      for (int i = m.begin; i < m.end; ++i) out.examples.push_back(from.examples[static_cast<size_t>(i)]);
+      const int end = static_cast<int>(out.examples.size());
+      if (end > begin) out.moves.emplace_back(begin, end);
+      m.begin = begin;
+      m.end = end;
+    }
+    mix(&from.checksum, sizeof from.checksum);
+    mix(task.name.data(), task.name.size());
+    mix(&task.line, sizeof task.line);
+    out.tasks.push_back(std::move(task));
+  }
+  out.checksum = static_cast<uint32_t>(crc);
+  return out;
+}
+
+std::vector<Fold> DealFolds(int tasks, int folds) {
+  constexpr int kDevEvery = 8;
+  if (folds < 2) throw std::invalid_argument("folds: " + std::to_string(folds) + " (at least 2)");
+  if (tasks < folds) throw std::invalid_argument("folds: " + std::to_string(folds) + " for only " + std::to_string(tasks) + " tasks");
+  std::vector<Fold> out(static_cast<size_t>(folds));
+  for (int k = 0; k < folds; ++k) {
+    Fold& f = out[static_cast<size_t>(k)];
+    int rest = 0;  // the other folds' tasks, counted in order
+    for (int t = 0; t < tasks; ++t) {
+      if (t % folds == k)
+        f.held_out.push_back({0, t});
+      else
+        (++rest % kDevEvery == 0 ? f.dev : f.train).push_back({0, t});
+    }
+    if (f.dev.empty() || f.train.empty())
+      throw std::invalid_argument("folds: " + std::to_string(folds) + " leave too few tasks of " + std::to_string(tasks) +
+                                  " to carve a dev set from the others");
   }
   return out;
 }

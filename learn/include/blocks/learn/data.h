@@ -102,6 +102,27 @@ std::optional<Example> FlipExample(const Example& ex);
 // and is left out when none does.
 Split WithFlippedMoves(const Split& split);
 
+// A split made of whole tasks of other splits (task-level cross-validation): `tasks` names each as
+// (index into `parts`, index into that part's tasks), in the order the new split keeps them. Its
+// examples, moves and tasks are re-indexed; its checksum is the CRC-32 of the parts' checksums and
+// the tasks chosen, so it names the data as the source files' checksums do. Throws
+// std::invalid_argument naming an index out of range or a task chosen twice.
+struct TaskRef {
+  int part = 0;
+  int task = 0;
+};
+Split SplitOfTasks(const std::vector<const Split*>& parts, const std::vector<TaskRef>& tasks, const std::string& name);
+
+// Task-level cross-validation folds of `tasks` tasks (indices into one pooled split, as TaskRefs
+// of part 0): task i is held out by fold i mod `folds`; of the other tasks, in order, every 8th is
+// dev (4 of 32 with 40 tasks and 5 folds, the standard split's proportion) and the rest train.
+// Deterministic: the same arguments deal the same folds anywhere. Throws std::invalid_argument when
+// folds < 2 or a fold would have no dev or no training task.
+struct Fold {
+  std::vector<TaskRef> held_out, dev, train;
+};
+std::vector<Fold> DealFolds(int tasks, int folds);
+
 // Reads any gzip'd (or plain) JSON Lines file of tasks.
 Split LoadSplitFile(const std::filesystem::path& file, const std::string& name);
 // The same from the text (`file` names it in errors).

@@ -1,0 +1,22 @@
+// `blocks cv --out DIR [--folds 5] [--rows M2 M2-board auto] [--seeds S]`: task-level
+// cross-validation (tools/cv.h).
+#include "commands.h"
+#include "cv.h"
+
+namespace blocks::tools {
+
+void RegisterCv(CLI::App* app) {
+  auto* cmd = app->add_subcommand("cv", "Task-level cross-validation over the pooled train, dev and test tasks: out-of-fold errors with intervals");
+  auto o = std::make_shared<CvOptions>();
+  cmd->add_option("--out", o->out, "Output directory (models/ is the cache; cv.json, cv.md)")->required();
+  cmd->add_option("--data", o->data, "Data directory");
+  cmd->add_option("--folds", o->folds, "Folds, dealt by task")->check(CLI::Range(2, 40));
+  cmd->add_option("--rows", o->rows, "Rows: M2 (faithful), M2-board, auto")->check(CLI::IsMember(kCvRows));
+  cmd->add_option("--seeds", o->seeds, "Seeds per model")->check(CLI::Range(1, 10));
+  cmd->add_option("--threads", o->threads, "Threads (2: source and target models train concurrently)")->check(CLI::Range(1, 64));
+  cmd->add_flag("!--no-train", o->train, "Assemble only what is trained; fail if a model is missing");
+  cmd->add_option("--epochs", o->epochs, "Smoke tests: every pair trains this many epochs (not the recipe)")->check(NonNegativeNumber());
+  cmd->callback([o] { RunCv(*o); });
+}
+
+}  // namespace blocks::tools
