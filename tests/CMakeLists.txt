@@ -53,6 +53,11 @@ blocks_test(test_ledger tools/test_ledger.cpp ${PROJECT_SOURCE_DIR}/tools/test_l
 target_include_directories(test_ledger PRIVATE ${PROJECT_SOURCE_DIR}/tools ${PROJECT_SOURCE_DIR}/learn/include)
 target_link_libraries(test_ledger PRIVATE Eigen3::Eigen)
 
+set(BLOCKS_TEST_LIBS blocks_tool_support nlohmann_json::nlohmann_json)
+blocks_test(test_plan tools/test_plan.cpp ${PROJECT_SOURCE_DIR}/tools/work_plan.cpp)
+add_dependencies(test_plan blocks)
+target_compile_definitions(test_plan PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
+
 set(BLOCKS_TEST_LIBS "")
 blocks_test(test_fetch_data tools/test_fetch_data.cpp)
 blocks_test(test_view tools/test_view.cpp)

@@ -24,6 +24,8 @@ add_executable(blocks
   cmd_simulate.cpp
   recipes.cpp
   table.cpp
+  table_plan.cpp
+  work_plan.cpp
   run_progress.cpp
   cmd_table.cpp
   cmd_task.cpp

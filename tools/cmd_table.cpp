@@ -20,6 +20,9 @@ void RegisterTable(CLI::App* app) {
       ->check(NonNegativeNumber());
   cmd->add_option("--grounding-steps", o->grounding_steps, "Smoke tests: every grounding model trains this many steps")
       ->check(NonNegativeNumber());
+  cmd->add_flag("--plan", o->plan,
+                 "Write the training steps with their dependencies to DIR/plan/ (for tools/parallel/, tools/slurm/); train nothing");
+  cmd->add_option("--step", o->step, "Train only this step of the plan (its dependencies trained), evaluate nothing");
   cmd->callback([o] { RunTable(*o); });
 }
 

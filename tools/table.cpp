@@ -28,6 +28,7 @@
 #include "recipes.h"
 #include "run_progress.h"
 #include "test_ledger.h"
+#include "work_plan.h"
 
 namespace blocks::tools {
 
@@ -146,17 +147,26 @@ class Table {
   void Run() {
     const auto t0 = std::chrono::steady_clock::now();
     const auto data_dir = ResolveData(o_.data);
-    data_.train = learn::LoadSplit(data_dir, "train");
-    data_.dev = learn::LoadSplit(data_dir, "dev");
-    test_ = learn::LoadSplit(data_dir, "test");
     // The steps are counted first (with their costs, for the whole run's ETA), then run.
     planning_ = true;
     TrainAll();
     planning_ = false;
+    if (o_.plan) {
+      WritePlan();
+      return;
+    }
+    if (!o_.step.empty()) CheckStep();
+    data_.train = learn::LoadSplit(data_dir, "train");
+    data_.dev = learn::LoadSplit(data_dir, "dev");
+    if (o_.step.empty()) test_ = learn::LoadSplit(data_dir, "test");
     run_start_ = std::chrono::steady_clock::now();
     TrainAll();
     BLOCKS_CHECK(step_ == static_cast<int>(progress_.steps()), "table: planned and run steps differ");
     const double trained = Since(t0);
+    if (!o_.step.empty()) {
+      std::printf("step %s done (%s)\n", o_.step.c_str(), FormatDuration(trained).c_str());
+      return;
+    }
     if (!o_.rows.empty()) {
       // Some rows only: their own files, so a whole table in the same folder is not overwritten.
       const json t1 = Rows().empty() ? json(nullptr) : Table1();
@@ -196,15 +206,71 @@ class Table {
   fs::path GroundingFile(learn::GroundingKind k) const { return models_ / "grounding" / (std::string(learn::GroundingKindName(k)) + ".blkm"); }
   fs::path SquaresFile() const { return models_ / "squares" / "restrictive.blkm"; }
 
+  // --step NAME: whether step `id` is another one, which this run skips (counted, not checked: another
+  // process may be training it).
+  bool OtherStep(const std::string& id) {
+    if (planning_ || o_.step.empty() || id == o_.step) return false;
+    ++step_;
+    return true;
+  }
+
+  std::vector<std::string> PlanCommand(const std::vector<std::string>& tail) {
+    if (table_command_.empty()) table_command_ = TableCommand(o_);
+    std::vector<std::string> argv = table_command_;
+    argv.insert(argv.end(), tail.begin(), tail.end());
+    return argv;
+  }
+
+  // --step NAME: a step of this plan whose dependencies are done.
+  void CheckStep() const {
+    std::map<std::string, bool> done;
+    std::string names;
+    for (const PlanStep& p : plan_.steps) {
+      done[p.name] = p.done;
+      names += (names.empty() ? "" : " ") + p.name;
+    }
+    const auto it = std::find_if(plan_.steps.begin(), plan_.steps.end(), [&](const PlanStep& p) { return p.name == o_.step; });
+    if (it == plan_.steps.end())
+      throw std::invalid_argument("--step " + o_.step + ": not a step of this table (with these options its steps are: " + names + ")");
+    for (const std::string& d : it->depends)
+      if (!done.at(d))
+        throw std::runtime_error("--step " + o_.step + " reads " + d + ", which is not trained yet in " + models_.string() +
+                                 " (run --step " + d + " first)");
+  }
+
+  // --plan: the steps as DIR/plan/ (tools/work_plan.h), nothing trained.
+  void WritePlan() {
+    plan_.assemble = PlanCommand({"--no-train"});
+    const fs::path dir = o_.out / "plan";
+    WritePlanFolder(plan_, dir);
+    const nlohmann::json j = PlanJson(plan_);
+    size_t done = 0;
+    int levels = 0;
+    for (const auto& s : j["steps"]) {
+      done += s["done"].get<bool>();
+      levels = std::max(levels, s["level"].get<int>() + 1);
+    }
+    std::printf("wrote %s/plan.json, steps.txt, steps.tsv, level-*.txt, assemble.txt: %zu steps (%zu done) in %d level%s; "
+                "%s of training left, the longest chain %s (core-seconds of the reference machine)\n"
+                "run them, e.g.: tools/parallel/run_plan.sh %s --jobs 2   or   tools/slurm/submit_plan.sh %s\n",
+                dir.c_str(), plan_.steps.size(), done, levels, levels == 1 ? "" : "s",
+                FormatDuration(j["total_core_seconds"].get<double>()).c_str(),
+                FormatDuration(j["critical_path_core_seconds"].get<double>()).c_str(), dir.c_str(), dir.c_str());
+  }
+
   // A step of the recipe: skipped when its output is there. While planning, only counted (with
   // its cost, core-seconds); then run, with the whole run's progress. `train` gets the step's
   // index in `progress_` to report its share done and its end (a grounding model's job may end on
   // another thread after `train` returns).
-  void Step(const std::string& what, bool done, double cost, const std::function<void(size_t)>& train) {
+  // `id` names the step in the plan (--plan, --step), `depends` the steps it reads.
+  void Step(const std::string& what, const std::string& id, std::vector<std::string> depends, bool done, double cost,
+            const std::function<void(size_t)>& train) {
     if (planning_) {
       progress_.Plan(what, cost, done);
+      plan_.steps.push_back({id, std::move(depends), cost, done, PlanCommand({"--step", id})});
       return;
     }
+    if (OtherStep(id)) return;
     const size_t index = static_cast<size_t>(step_++);
     BLOCKS_CHECK(index < progress_.steps() && progress_.name(index) == what, "table step " + what + " was not planned there");
     const std::string counter = "[" + std::to_string(step_) + "/" + std::to_string(progress_.steps()) + "] ";
@@ -267,12 +333,17 @@ class Table {
   void Pair(const std::string& family, int seed, PairRecipe r) {
     if (!Needs(family)) return;
     const fs::path dir = Dir(family, seed);
+    const std::string id = dir.filename().string();
     bool trained = learn::ModelDir(dir).Trained();
     const double cost = r.config.epochs * EpochCost(family);
     if (planning_) {  // (the checks below run when the step does: a grounding model may not exist yet)
-      Step(dir.filename().string(), trained, cost, {});
+      std::vector<std::string> depends;
+      if (!r.grounding.empty()) depends.push_back(grounding_steps_.at(r.grounding));
+      if (!r.init_dir.empty()) depends.push_back(r.init_dir.filename().string());
+      Step(id, id, std::move(depends), trained, cost, {});
       return;
     }
+    if (OtherStep(id)) return;  // --step: another process may be training this one
     if (trained && !r.grounding.empty()) {
       // An advice pair reads a frozen grounding model: it must be the table's current one.
       auto [at, fresh] = grounding_fingerprints_.try_emplace(r.grounding, 0u);
@@ -312,7 +383,7 @@ class Table {
                                    std::to_string(want.loss_scale) + "); move it away to retrain it");
       }
     }
-    Step(dir.filename().string(), trained, cost, [&](size_t index) {
+    Step(id, id, {}, trained, cost, [&](size_t index) {
       PairProgress share(&progress_, index);
       TrainPair(r, data_, dir, [&](const learn::ProgressEvent& ev) {
         share.Report(static_cast<int>(ev.predicts), ev.record.epoch, ev.epochs);
@@ -342,6 +413,7 @@ class Table {
         {"restrictive grounding", learn::GroundingKind::kRestrictive, rg, GroundingFile(learn::GroundingKind::kRestrictive)},
         {"input-specific-square grounding", learn::GroundingKind::kRestrictive, sg, SquaresFile()},
         {"corrective grounding", learn::GroundingKind::kCorrective, cg, GroundingFile(learn::GroundingKind::kCorrective)}};
+    const char* grounding_ids[] = {"grounding-restrictive", "grounding-squares", "grounding-corrective"};  // in the plan
     // Which families read each grounding model (through their recipe's file).
     const std::vector<std::vector<std::string>> readers = {{"m5", "m5board"}, {"m9", "m9board"}, {"m6"}};
     // The squares' model is the longest single job and only M9 reads it: with two threads or more it
@@ -352,11 +424,12 @@ class Table {
       const auto& [what, kind, config, file] = groundings[g];
       if (std::none_of(readers[g].begin(), readers[g].end(), [&](const std::string& f) { return Needs(f); })) continue;
       const bool cached = fs::exists(file);
+      grounding_steps_[file] = grounding_ids[g];
       if (cached && !planning_) CheckGroundingRecipe(file, kind, config);
       const double per_step = file == SquaresFile()                      ? kSquaresStepCoreSeconds
                               : kind == learn::GroundingKind::kCorrective ? kCorrectiveStepCoreSeconds
                                                                           : kRestrictiveStepCoreSeconds;
-      Step(what, cached, config.steps * per_step, [&, kind = kind, config = config, file = file](size_t index) {
+      Step(what, grounding_ids[g], {}, cached, config.steps * per_step, [&, kind = kind, config = config, file = file](size_t index) {
         std::function<void()> job = [this, kind, config, file, index] {
           TrainGroundingFile(kind, config, file, &cancel_,
                              [this, index](double done, double before) { progress_.Report(index, done, before); });
@@ -400,7 +473,7 @@ class Table {
       rc.threads = o_.threads;
       if (o_.epochs > 0) rc.epochs = o_.epochs;
       if (Needs("regions"))
-        Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), rc.epochs * EpochCost("regions"), [&](size_t index) {
+        Step(rd.filename().string(), rd.filename().string(), {}, learn::ModelDir(rd).RegionsTrained(), rc.epochs * EpochCost("regions"), [&](size_t index) {
           PairProgress share(&progress_, index);
           TrainRegions(rc, data_, rd, [&](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double) {
             share.Report(static_cast<int>(q), e.epoch, epochs);
@@ -839,6 +912,9 @@ class Table {
   std::vector<LedgerModel> ledger_models_;
   json ledger_rows_ = json::array();
   std::map<fs::path, uint32_t> grounding_fingerprints_;  // of the grounding files the pairs read
+  std::map<fs::path, std::string> grounding_steps_;      // each grounding file's step in the plan
+  WorkPlan plan_{"table", {}, {}};                        // the steps, as the planning pass found them
+  std::vector<std::string> table_command_;                // TableCommand(o_), once
   std::atomic<bool> cancel_{false};  // the background grounding job stops (TrainAll unwinding)
   Splits data_;
   learn::Split test_;
@@ -852,7 +928,12 @@ class Table {
 
 void RunTable(const TableOptions& options) {
   if (options.seeds < 1) throw std::invalid_argument("--seeds must be at least 1");
-  const DirectoryLock lock(options.out);  // two tables on one folder would train the same models twice
+  if (options.plan && !options.step.empty()) throw std::invalid_argument("--plan and --step " + options.step + ": one or the other");
+  if (!options.step.empty() && !options.train) throw std::invalid_argument("--step " + options.step + " with --no-train: a step trains");
+  // Two tables on one folder would train the same models twice; the steps of one plan run at once
+  // on one folder, each locking its own output (TrainPair, TrainRegions, TrainGroundingFile).
+  std::optional<DirectoryLock> lock;
+  if (options.step.empty()) lock.emplace(options.out);
   Table(options).Run();
 }
 

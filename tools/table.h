@@ -25,8 +25,16 @@ struct TableOptions {
   // they need, written to DIR/table1_rows.json, DIR/table2_rows.json and DIR/tables_rows.md (a whole
   // table's files stay). Empty: both tables, every row.
   std::vector<std::string> rows;
+  // The work as a plan for another engine (tools/work_plan.h): `plan` writes DIR/plan/ and trains
+  // nothing; `step` trains that one step of the plan (its dependencies done) and evaluates nothing.
+  bool plan = false;
+  std::string step;
 };
 
 void RunTable(const TableOptions& options);
+
+// The command line of `blocks table` with these options (absolute paths), without --plan, --step
+// and --no-train: what each step of the plan and its assembling command run (tools/table_plan.cpp).
+std::vector<std::string> TableCommand(const TableOptions& options);
 
 }  // namespace blocks::tools

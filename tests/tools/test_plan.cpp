@@ -1,0 +1,328 @@
+// The table's work as a plan (tools/work_plan.h, `blocks table --plan` / `--step`) and the drivers
+// that run one: GNU parallel (tools/parallel/run_plan.sh) and Slurm (tools/slurm/submit_plan.sh).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "../cli_run.h"
+#include "../data_dir.h"
+#include "work_plan.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using blocks::testing::Blocks;
+using blocks::testing::CliRun;
+using blocks::testing::RunShell;
+using blocks::tools::PlanStep;
+using blocks::tools::WorkPlan;
+
+fs::path Temp(const std::string& name) { return blocks::testing::FreshTemp("blocks_plan_", name); }
+std::string DataFlag() { return " --data " + blocks::testing::DataDir().string(); }
+std::string Source() { return BLOCKS_SOURCE_DIR; }
+
+std::string ReadAll(const fs::path& f) {
+  std::ifstream in(f, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::vector<std::string> Lines(const std::string& text) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
+PlanStep S(const std::string& name, std::vector<std::string> depends, double cost, bool done = false) {
+  return {name, std::move(depends), cost, done, {"run", name}};
+}
+
+// a -> c, b -> c -> d; e alone. Levels 0 0 1 2 0; chains: a 1+3+4, b 2+3+4, c 7, d 4, e 5.
+WorkPlan Diamond() { return {"test", {S("a", {}, 1), S("b", {}, 2), S("c", {"a", "b"}, 3), S("d", {"c"}, 4), S("e", {}, 5)}, {"assemble"}}; }
+
+TEST(WorkPlan, LevelsAndChainsFollowTheDependencies) {
+  const WorkPlan p = Diamond();
+  EXPECT_EQ(blocks::tools::PlanLevels(p), (std::vector<int>{0, 0, 1, 2, 0}));
+  EXPECT_EQ(blocks::tools::ChainCosts(p), (std::vector<double>{8, 9, 7, 4, 5}));
+  const auto j = blocks::tools::PlanJson(p);
+  EXPECT_EQ(j["critical_path_core_seconds"], 9);
+  EXPECT_EQ(j["total_core_seconds"], 15);
+  // A done step costs nothing: the chain through it is its dependents'.
+  WorkPlan done = p;
+  done.steps[1].done = true;
+  EXPECT_EQ(blocks::tools::ChainCosts(done), (std::vector<double>{8, 7, 7, 4, 5}));
+  EXPECT_EQ(blocks::tools::PlanJson(done)["total_core_seconds"], 13);
+}
+
+TEST(WorkPlan, RefusesABrokenPlanNamingTheStep) {
+  auto refused = [](WorkPlan p, const std::string& want) {
+    try {
+      blocks::tools::CheckPlan(p);
+      ADD_FAILURE() << "accepted; wanted " << want;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(want), std::string::npos) << e.what();
+    }
+  };
+  WorkPlan p = Diamond();
+  p.steps.push_back(S("a", {}, 1));
+  refused(p, "plan step 'a' is there twice");
+  p = Diamond();
+  p.steps[0].depends = {"c"};  // later, so a cycle could hide there
+  refused(p, "plan step 'a' depends on 'c', which is not an earlier step");
+  p = Diamond();
+  p.steps[2].depends = {"zz"};
+  refused(p, "depends on 'zz'");
+  p = Diamond();
+  p.steps[4].name = "e f";
+  refused(p, "plan step 'e f': a name is");
+  p = Diamond();
+  p.steps[4].cost_core_seconds = std::nan("");
+  refused(p, "plan step 'e' has a cost");
+  p = Diamond();
+  p.assemble.clear();
+  refused(p, "no assembling command");
+}
+
+TEST(WorkPlan, TheFolderHoldsEveryFileTheDriversRead) {
+  WorkPlan p = Diamond();
+  p.steps[4].command = {"echo", "it's", "a b", "$HOME"};  // quoted for the shell
+  const fs::path dir = Temp("folder") / "plan";
+  blocks::tools::WritePlanFolder(p, dir);
+  // By level, the longest chain first within one.
+  EXPECT_EQ(ReadAll(dir / "level-00.txt"), "run b\nrun a\necho 'it'\\''s' 'a b' '$HOME'\n");
+  EXPECT_EQ(ReadAll(dir / "level-01.txt"), "run c\n");
+  EXPECT_EQ(ReadAll(dir / "level-02.txt"), "run d\n");
+  EXPECT_EQ(ReadAll(dir / "steps.txt"), ReadAll(dir / "level-00.txt") + "run c\nrun d\n");
+  EXPECT_EQ(RunShell("bash -c \"$(sed -n 3p " + (dir / "level-00.txt").string() + ")\"").output, "it's a b $HOME\n");
+  const auto tsv = Lines(ReadAll(dir / "steps.tsv"));
+  ASSERT_EQ(tsv.size(), 6u);
+  EXPECT_EQ(tsv[0], "name\tlevel\tdepends\tcost_core_seconds\tcommand");
+  EXPECT_EQ(tsv[3], "c\t1\ta,b\t3\trun c");
+  EXPECT_EQ(tsv[1], "a\t0\t-\t1\trun a");
+  EXPECT_EQ(ReadAll(dir / "assemble.txt"), "assemble\n");
+  EXPECT_EQ(nlohmann::json::parse(ReadAll(dir / "plan.json")), blocks::tools::PlanJson(p));
+  // Written again whole (a plan's folder), but not over a folder of something else.
+  blocks::tools::WritePlanFolder(Diamond(), dir);
+  EXPECT_EQ(ReadAll(dir / "level-00.txt"), "run b\nrun a\nrun e\n");
+  const fs::path other = Temp("other");
+  fs::create_directories(other);
+  std::ofstream(other / "mine.txt") << "x";
+  EXPECT_THROW(blocks::tools::WritePlanFolder(Diamond(), other), std::runtime_error);
+  EXPECT_TRUE(fs::exists(other / "mine.txt"));
+}
+
+// The smoke recipe, some rows only: M5 reads the restrictive grounding model, M6 the corrective one
+// and M2, M9 the squares' model (and auto advises M9's auto-advised rows); two levels.
+const std::string kSmoke = " --seeds 1 --no-board --epochs 1 --grounding-steps 300 --threads 2 --rows M2 M5 M6 M9";
+
+nlohmann::json PlanOf(const fs::path& out) { return nlohmann::json::parse(std::ifstream(out / "plan" / "plan.json")); }
+
+TEST(TablePlan, ListsTheStepsWithTheirDependencies) {
+  const fs::path out = Temp("list");
+  CliRun r = Blocks("table --out " + out.string() + kSmoke + " --plan" + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("8 steps (0 done) in 2 levels"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out / "models")) << "a plan trains nothing";
+  const auto plan = PlanOf(out);
+  EXPECT_EQ(plan["format"], "blocks-plan/1");
+  EXPECT_EQ(plan["job"], "table");
+  std::map<std::string, std::vector<std::string>> depends;
+  for (const auto& s : plan["steps"]) {
+    depends[s["name"]] = s["depends"].get<std::vector<std::string>>();
+    // Each step is this table's command, absolute, with --step NAME.
+    const auto argv = s["command"].get<std::vector<std::string>>();
+    ASSERT_GE(argv.size(), 4u);
+    EXPECT_TRUE(fs::path(argv[0]).is_absolute()) << argv[0];
+    EXPECT_EQ(argv[1], "table");
+    EXPECT_EQ(argv[argv.size() - 2], "--step");
+    EXPECT_EQ(argv.back(), s["name"]);
+    EXPECT_GT(s["cost_core_seconds"].get<double>(), 0) << s.dump();
+    EXPECT_FALSE(s["done"].get<bool>());
+  }
+  const std::map<std::string, std::vector<std::string>> want = {
+      {"grounding-restrictive", {}}, {"grounding-squares", {}},       {"grounding-corrective", {}},
+      {"m2-seed1", {}},              {"m5-seed1", {"grounding-restrictive"}}, {"m6-seed1", {"grounding-corrective", "m2-seed1"}},
+      {"m9-seed1", {"grounding-squares"}}, {"auto-seed1", {}}};  // (auto advises M9's auto-advised rows)
+  EXPECT_EQ(depends, want);
+  const auto assemble = plan["assemble"].get<std::vector<std::string>>();
+  EXPECT_EQ(assemble.back(), "--no-train");
+  EXPECT_EQ(std::count(assemble.begin(), assemble.end(), "--rows"), 1);
+  EXPECT_EQ(Lines(ReadAll(out / "plan" / "steps.txt")).size(), 8u);
+  // A step's dependencies must be done; an unknown step is named with the ones there are.
+  r = Blocks("table --out " + out.string() + kSmoke + " --step m6-seed1" + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--step m6-seed1 reads grounding-corrective, which is not trained yet"), std::string::npos) << r.output;
+  r = Blocks("table --out " + out.string() + kSmoke + " --step m4-seed1" + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--step m4-seed1: not a step of this table (with these options its steps are: grounding-restrictive "),
+            std::string::npos)
+      << r.output;
+  r = Blocks("table --out " + out.string() + kSmoke + " --step m2-seed1 --plan" + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--plan and --step m2-seed1: one or the other"), std::string::npos) << r.output;
+  r = Blocks("table --out " + out.string() + kSmoke + " --step m2-seed1 --no-train" + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_FALSE(fs::exists(out / "models" / "m2-seed1" / "train_log.jsonl"));
+  fs::remove_all(out);
+}
+
+// The acceptance test of the GNU parallel driver: the plan run two steps at a time gives the very
+// bytes of the single-machine table of the same recipe.
+TEST(TablePlan, GnuParallelReproducesTheSingleMachineTableByteForByte) {
+  const fs::path one = Temp("one_machine");
+  CliRun r = Blocks("table --out " + one.string() + kSmoke + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const fs::path spread = Temp("parallel");
+  r = Blocks("table --out " + spread.string() + kSmoke + " --plan" + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = RunShell("bash " + Source() + "/tools/parallel/run_plan.sh " + (spread / "plan").string() + " --jobs 2");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("run_plan.sh: level-01: 3 step(s)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("step m9-seed1 done"), std::string::npos) << r.output;
+  for (const char* file : {"tables_rows.md", "table1_rows.json"}) {
+    const std::string a = ReadAll(one / file), b = ReadAll(spread / file);
+    EXPECT_FALSE(a.empty()) << file;
+    EXPECT_EQ(a, b) << file << " differs between " << one << " and " << spread;
+  }
+  // Again: every step is done (each returns at once), the same table.
+  const std::string before = ReadAll(spread / "tables_rows.md");
+  r = RunShell("bash " + Source() + "/tools/parallel/run_plan.sh " + (spread / "plan").string() + " --jobs 2");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(r.output.find(": training"), std::string::npos) << r.output;
+  EXPECT_EQ(ReadAll(spread / "tables_rows.md"), before);
+  fs::remove_all(one);
+  fs::remove_all(spread);
+}
+
+TEST(TablePlan, GnuParallelStopsAtAFailedStep) {
+  const fs::path dir = Temp("fail");
+  WorkPlan p{"test", {S("a", {}, 1), S("b", {"a"}, 1)}, {"touch", (dir / "assembled").string()}};
+  p.steps[0].command = {"false"};
+  p.steps[1].command = {"touch", (dir / "b_ran").string()};
+  blocks::tools::WritePlanFolder(p, dir / "plan");
+  const CliRun r = RunShell("bash " + Source() + "/tools/parallel/run_plan.sh " + (dir / "plan").string() + " --jobs 2");
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "b_ran")) << "a step ran before the step it depends on succeeded";
+  EXPECT_FALSE(fs::exists(dir / "assembled"));
+  EXPECT_NE(RunShell("bash " + Source() + "/tools/parallel/run_plan.sh " + dir.string()).output.find("no plan there"), std::string::npos);
+}
+
+// Slurm: the jobs submit_plan.sh submits (a stand-in sbatch on PATH records them) carry the plan's
+// dependency graph, the steps' commands and the options given.
+TEST(TablePlan, SlurmJobsCarryThePlansDependencies) {
+  const fs::path dir = Temp("slurm");
+  const fs::path out = dir / "table";
+  CliRun r = Blocks("table --out " + out.string() + kSmoke + " --plan" + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  fs::create_directories(dir / "bin");
+  const fs::path log = dir / "sbatch.log";
+  {
+    // One line per call: its arguments separated by \x1f; job ids from 501, printed as "id;cluster".
+    std::ofstream fake(dir / "bin" / "sbatch");
+    fake << "#!/bin/bash\nn=$(( $(cat " << log << " 2>/dev/null | wc -l) + 501 ))\n"
+         << "(IFS=$'\\x1f'; echo \"$*\") >> " << log << "\necho \"$n;cluster\"\n";
+  }
+  fs::permissions(dir / "bin" / "sbatch", fs::perms::owner_all);
+  EXPECT_EQ(RunShell("bash -n " + Source() + "/tools/slurm/submit_plan.sh").code, 0);
+  r = RunShell("PATH=" + (dir / "bin").string() + ":$PATH bash " + Source() + "/tools/slurm/submit_plan.sh " +
+               (out / "plan").string() + " --cpus-per-task=2 '--output=logs/%x %j.out'");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto plan = PlanOf(out);
+  const auto calls = Lines(ReadAll(log));
+  ASSERT_EQ(calls.size(), plan["steps"].size() + 1) << r.output;
+  std::map<std::string, std::string> id_of;  // step -> job id
+  std::map<std::string, std::string> name_of;
+  const auto tsv = Lines(ReadAll(out / "plan" / "steps.tsv"));
+  for (size_t i = 0; i < calls.size(); ++i) {
+    std::vector<std::string> args;
+    std::istringstream in(calls[i]);
+    for (std::string a; std::getline(in, a, '\x1f');) args.push_back(a);
+    std::string name, dependency, wrap;
+    std::set<std::string> rest;
+    for (const std::string& a : args) {
+      if (a.rfind("--job-name=", 0) == 0) name = a.substr(11);
+      else if (a.rfind("--dependency=", 0) == 0) dependency = a.substr(13);
+      else if (a.rfind("--wrap=", 0) == 0) wrap = a.substr(7);
+      else rest.insert(a);
+    }
+    EXPECT_TRUE(rest.count("--parsable") && rest.count("--cpus-per-task=2") && rest.count("--output=logs/%x %j.out")) << calls[i];
+    const std::string id = std::to_string(501 + i);
+    EXPECT_NE(r.output.find(name + " " + id + "\n"), std::string::npos) << r.output;
+    std::set<std::string> after;  // the step names behind afterok:ID:ID
+    if (!dependency.empty()) {
+      ASSERT_EQ(dependency.rfind("afterok:", 0), 0u) << calls[i];
+      std::istringstream ids(dependency.substr(8));
+      for (std::string d; std::getline(ids, d, ':');) after.insert(name_of.at(d));
+      EXPECT_TRUE(rest.count("--kill-on-invalid-dep=yes")) << calls[i];
+    }
+    if (i + 1 < calls.size()) {
+      const auto& step = plan["steps"][i];
+      ASSERT_EQ(name, step["name"]) << calls[i];
+      const auto depends = step["depends"].get<std::vector<std::string>>();
+      EXPECT_EQ(after, std::set<std::string>(depends.begin(), depends.end())) << name;
+      EXPECT_EQ(wrap, tsv[i + 1].substr(tsv[i + 1].rfind('\t') + 1)) << name;
+      EXPECT_EQ(wrap, blocks::tools::ShellCommand(step["command"].get<std::vector<std::string>>()));
+    } else {
+      EXPECT_EQ(name, "assemble");
+      EXPECT_EQ(after.size(), plan["steps"].size()) << "the assembling job waits for every step";
+      EXPECT_EQ(wrap + "\n", ReadAll(out / "plan" / "assemble.txt"));
+    }
+    id_of[name] = id;
+    name_of[id] = name;
+  }
+  fs::remove_all(dir);
+}
+
+// A real Slurm on this machine (tests/tools/slurm_local.sh: munged, slurmctld, slurmd as root): the
+// submitted plan's table equals the single-machine one. Needs root and Debian's slurm-wlm and munge
+// (CI installs them); elsewhere skipped, saying why.
+TEST(TablePlan, SlurmOnOneNodeReproducesTheSingleMachineTable) {
+  if (geteuid() != 0) GTEST_SKIP() << "a test Slurm cluster runs its daemons as root";
+  for (const char* program : {"munged", "slurmctld", "slurmd", "sbatch", "squeue"})
+    if (RunShell(std::string("command -v ") + program).code != 0) GTEST_SKIP() << program << " is not installed (slurm-wlm, munge)";
+  // M6 reads M2 and the corrective grounding model: two chains into one step.
+  const std::string recipe = " --seeds 1 --no-board --epochs 1 --grounding-steps 300 --threads 2 --rows M2 M6";
+  const fs::path dir = Temp("slurm_cluster");
+  const fs::path one = dir / "one_machine", spread = dir / "slurm";
+  CliRun r = Blocks("table --out " + one.string() + recipe + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = Blocks("table --out " + spread.string() + recipe + " --plan" + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const std::string local = "bash " + Source() + "/tests/tools/slurm_local.sh ";
+  r = RunShell(local + "start " + (dir / "cluster").string());
+  struct Stop {
+    std::string command;
+    ~Stop() { RunShell(command); }
+  } stop{local + "stop " + (dir / "cluster").string()};
+  ASSERT_EQ(r.code, 0) << r.output;
+  const std::string env = "SLURM_CONF=" + (dir / "cluster" / "slurm.conf").string() + " ";
+  fs::create_directories(dir / "logs");
+  r = RunShell(env + "bash " + Source() + "/tools/slurm/submit_plan.sh " + (spread / "plan").string() + " --output=" +
+               (dir / "logs").string() + "/%x-%j.out");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(Lines(r.output).size(), 4u) << r.output;  // three steps and the assembling job
+  // Until no job is left (done, or cancelled behind a failed one).
+  for (int i = 0; i < blocks::testing::kWaitSeconds && !RunShell(env + "squeue -h").output.empty(); ++i) sleep(1);
+  const std::string logs = RunShell("tail -n 5 " + (dir / "logs").string() + "/*").output;
+  for (const char* file : {"tables_rows.md", "table1_rows.json"}) {
+    const std::string a = ReadAll(one / file), b = ReadAll(spread / file);
+    EXPECT_FALSE(a.empty()) << file;
+    EXPECT_EQ(a, b) << file << " differs; the jobs' logs:\n" << logs;
+  }
+  RunShell(std::exchange(stop.command, "true"));
+  fs::remove_all(dir);
+}
+
+}  // namespace

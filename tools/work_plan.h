@@ -1,0 +1,63 @@
+// A job's work as a plan another engine runs: named steps, each a command of this program with the
+// steps it depends on and an estimated cost. `blocks table --plan` writes one (its models), and a
+// driver (tools/parallel/, tools/slurm/) runs the steps on one machine or several, each step as
+// `blocks table --step NAME`, then the plan's assembling command. Every command that splits its
+// work this way builds a WorkPlan and writes it with WritePlanFolder, so one set of drivers runs
+// them all.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+namespace blocks::tools {
+
+struct PlanStep {
+  std::string name;                  // letters, digits, '-', '_', '.' (a file and job name)
+  std::vector<std::string> depends;  // steps that must be done first (earlier in the plan)
+  double cost_core_seconds = 0;      // estimate on the reference machine; only ratios matter
+  bool done = false;                 // already done when planned (its command then returns at once)
+  std::vector<std::string> command;  // argv; absolute paths, so it runs from any directory
+};
+
+struct WorkPlan {
+  std::string job;                    // "table", ...
+  std::vector<PlanStep> steps;        // in an order where every step follows its dependencies
+  std::vector<std::string> assemble;  // argv run once every step is done
+};
+
+// Throws std::invalid_argument naming the step when a name is empty, repeated or has other
+// characters than the ones above, or a dependency is not an earlier step.
+void CheckPlan(const WorkPlan& plan);
+
+// Per step, its level: 0 without dependencies, else one more than its dependencies' highest. A
+// level's steps may all run at once once the levels before it are done.
+std::vector<int> PlanLevels(const WorkPlan& plan);
+
+// Per step, the cost of the longest chain of steps not yet done that starts with it (itself
+// included; a done step costs 0). The largest is the plan's critical path: no number of machines
+// finishes sooner.
+std::vector<double> ChainCosts(const WorkPlan& plan);
+
+// One argument quoted for a POSIX shell (as is when it needs no quoting).
+std::string ShellQuote(const std::string& arg);
+std::string ShellCommand(const std::vector<std::string>& argv);
+
+// The plan as JSON: {"format": "blocks-plan/1", "job", "steps": [{"name", "depends", "level",
+// "cost_core_seconds", "chain_core_seconds", "done", "command"}], "assemble",
+// "critical_path_core_seconds", "total_core_seconds"} (costs of the steps not done).
+nlohmann::json PlanJson(const WorkPlan& plan);
+
+// Writes the folder `dir` whole (WriteFolderAtomically): plan.json; steps.txt, every step's shell
+// command, one a line, by level and within a level the longest chain first; level-00.txt, ... the
+// same per level (GNU parallel reads one at a time); steps.tsv, a header line then "name, level,
+// depends (comma-separated, '-' for none), cost_core_seconds, command" tab-separated in plan
+// order (Slurm); assemble.txt, the assembling command. An existing `dir` must be a plan's folder.
+void WritePlanFolder(const WorkPlan& plan, const std::filesystem::path& dir);
+
+// This program's absolute path (/proc/self/exe), for the commands a plan holds.
+std::filesystem::path SelfExecutable();
+
+}  // namespace blocks::tools
