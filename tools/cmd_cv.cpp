@@ -16,6 +16,8 @@ void RegisterCv(CLI::App* app) {
   cmd->add_option("--threads", o->threads, "Threads (2: source and target models train concurrently)")->check(CLI::Range(1, 64));
   cmd->add_flag("!--no-train", o->train, "Assemble only what is trained; fail if a model is missing");
   cmd->add_option("--epochs", o->epochs, "Smoke tests: every pair trains this many epochs (not the recipe)")->check(NonNegativeNumber());
+  cmd->add_flag("--plan", o->plan, "Write the training steps to DIR/plan/ (for tools/parallel/, tools/slurm/); train nothing");
+  cmd->add_option("--step", o->step, "Train only this step of the plan (a fold's pair), assemble nothing");
   cmd->callback([o] { RunCv(*o); });
 }
 

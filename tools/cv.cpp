@@ -1,6 +1,8 @@
 #include "cv.h"
 
+#include <algorithm>
 #include <array>
+#include <optional>
 #include <chrono>
 #include <cstdio>
 #include <set>
@@ -19,6 +21,7 @@
 #include "run_progress.h"
 #include "table.h"
 #include "test_ledger.h"
+#include "work_plan.h"
 
 namespace blocks::tools {
 
@@ -95,11 +98,23 @@ class Cv {
                               static_cast<double>(data[k].splits.train.examples.size()) / 2493.0;  // the cost's train size
           const bool done = Finished(recipe, data[k].splits, dir);
           jobs.push_back({static_cast<int>(k), s, r, progress.Plan(dir.filename().string(), cost, done)});
+          jobs_plan_.steps.push_back({dir.filename().string(), {}, cost, done, Command({"--step", dir.filename().string()})});
         }
+    }
+    if (o_.plan) {
+      WritePlan(jobs_plan_);
+      return;
+    }
+    if (!o_.step.empty() && std::none_of(jobs_plan_.steps.begin(), jobs_plan_.steps.end(), [&](const PlanStep& p) { return p.name == o_.step; })) {
+      std::string names;
+      for (const PlanStep& p : jobs_plan_.steps) names += (names.empty() ? "" : " ") + p.name;
+      throw std::invalid_argument("--step " + o_.step + ": not a step of this cross-validation (with these options its steps are: " +
+                                  names + ")");
     }
     const auto run_start = std::chrono::steady_clock::now();
     for (const Job& j : jobs) {
       const fs::path dir = Dir(static_cast<size_t>(j.fold), *j.row, j.seed);
+      if (!o_.step.empty() && dir.filename().string() != o_.step) continue;  // another process's step
       const std::string counter = "[" + std::to_string(j.index + 1) + "/" + std::to_string(jobs.size()) + "] ";
       const std::string what = dir.filename().string();
       const PairRecipe recipe = Recipe(*j.row, j.seed);
@@ -118,6 +133,10 @@ class Cv {
       share.Finish();
     }
     const double trained = Since(t0);
+    if (!o_.step.empty()) {
+      std::printf("step %s done (%s)\n", o_.step.c_str(), FormatDuration(trained).c_str());
+      return;
+    }
     const json report = Assemble(data);
     learn::WriteFileAtomic(o_.out / "cv.json", report.dump(2) + "\n");
     const std::string md = Markdown(report);
@@ -141,6 +160,33 @@ class Cv {
     return models_ / (FoldName(k) + "-" + r.family + "-seed" + std::to_string(seed));
   }
   PairRecipe Recipe(const CvRow& r, int seed) const { return NoAdviceRecipe(r.recipe, seed, o_.threads, o_.epochs); }
+
+  // This run's command line (absolute paths) with `tail`: what a plan's steps and its assembling run.
+  std::vector<std::string> Command(const std::vector<std::string>& tail) const {
+    std::vector<std::string> argv = {SelfExecutable().string(), "cv", "--out", fs::absolute(o_.out).lexically_normal().string(),
+                                     "--data", fs::absolute(ResolveData(o_.data)).lexically_normal().string(),
+                                     "--folds", std::to_string(o_.folds), "--seeds", std::to_string(o_.seeds),
+                                     "--threads", std::to_string(o_.threads), "--rows"};
+    for (const CvRow* r : rows_) argv.push_back(r->row);
+    if (o_.epochs > 0) argv.insert(argv.end(), {"--epochs", std::to_string(o_.epochs)});
+    argv.insert(argv.end(), tail.begin(), tail.end());
+    return argv;
+  }
+
+  // --plan: the steps as DIR/plan/ (tools/work_plan.h), nothing trained.
+  void WritePlan(WorkPlan plan) const {
+    plan.assemble = Command({"--no-train"});
+    const fs::path dir = o_.out / "plan";
+    WritePlanFolder(plan, dir);
+    const json j = PlanJson(plan);
+    size_t done = 0;
+    for (const PlanStep& p : plan.steps) done += p.done;
+    std::printf("wrote %s/plan.json, steps.txt, steps.tsv, level-*.txt, assemble.txt: %zu steps (%zu done), independent; "
+                "%s of training left, the longest step %s (core-seconds of the reference machine)\n"
+                "run them, e.g.: tools/parallel/run_plan.sh %s --jobs 2   or   tools/slurm/submit_plan.sh %s\n",
+                dir.c_str(), plan.steps.size(), done, FormatDuration(j["total_core_seconds"].get<double>()).c_str(),
+                FormatDuration(j["critical_path_core_seconds"].get<double>()).c_str(), dir.c_str(), dir.c_str());
+  }
 
   // A finished run of this recipe (the table's rule: with its checkpoints, every epoch done).
   static bool Finished(const PairRecipe& recipe, const Splits& data, const fs::path& dir) {
@@ -357,13 +403,19 @@ class Cv {
   learn::Split pooled_;
   std::set<std::string> test_tasks_;
   std::vector<learn::Fold> folds_;
+  WorkPlan jobs_plan_{"cv", {}, {}};  // every (fold, row, seed) pair, as planned
 };
 
 }  // namespace
 
 void RunCv(const CvOptions& options) {
   if (options.seeds < 1) throw std::invalid_argument("--seeds must be at least 1");
-  const DirectoryLock lock(options.out);  // two runs on one folder would train the same models twice
+  if (options.plan && !options.step.empty()) throw std::invalid_argument("--plan and --step " + options.step + ": one or the other");
+  if (!options.step.empty() && !options.train) throw std::invalid_argument("--step " + options.step + " with --no-train: a step trains");
+  // Two runs on one folder would train the same models twice; the steps of one plan run at once on
+  // one folder, each locking its own pair's folder (TrainPair).
+  std::optional<DirectoryLock> lock;
+  if (options.step.empty()) lock.emplace(options.out);
   Cv(options).Run();
 }
 

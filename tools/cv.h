@@ -31,12 +31,19 @@ struct CvOptions {
   std::vector<std::string> rows = {"M2", "M2-board", "auto"};  // of kCvRows
   bool train = true;  // false: assemble what is trained, refuse to train
   int epochs = 0;     // smoke tests: every pair trains this many epochs (not the recipe)
+  // The work as a plan for another engine (tools/work_plan.h, as the table's): `plan` writes
+  // DIR/plan/ and trains nothing; `step` trains that one pair (a fold's row and seed; the steps
+  // depend on nothing) and assembles nothing; `--no-train` then assembles.
+  bool plan = false;
+  std::string step;
 };
 
 inline const std::vector<std::string> kCvRows = {"M2", "M2-board", "auto"};
 
 
 // Trains what is not cached (each step resumable), then writes DIR/cv.json and DIR/cv.md.
+// Throws std::invalid_argument on --plan with --step, --step with --no-train, or a step that is
+// not this run's (naming its steps).
 void RunCv(const CvOptions& options);
 
 }  // namespace blocks::tools

@@ -103,6 +103,25 @@ TEST(Cv, SmokeRunPoolsEveryInstructionResumesAsCachedAndRefusesAnotherDeal) {
   EXPECT_EQ(r.output.find("training (") , std::string::npos) << r.output;
   EXPECT_NE(r.output.find("read 1 time before"), std::string::npos) << r.output;
   EXPECT_EQ(Slurp(out / "cv.json"), first);
+  // The same run as a plan (every fold's pair a step) run two at a time by the GNU parallel driver,
+  // then assembled: the very same file.
+  const fs::path spread = blocks::testing::FreshTemp("blocks_cv_", "spread");
+  const std::string spread_args = "cv --folds 2 --rows M2 --epochs 1 --out " + spread.string() + " --data " +
+                                  blocks::testing::DataDir().string();
+  r = Blocks(spread_args + " --plan");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("2 steps (0 done)"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(spread / "cv.json"));
+  r = Blocks(spread_args + " --step no-such-step");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("folds2-fold1-m2-seed1 folds2-fold2-m2-seed1"), std::string::npos) << r.output;
+  r = Blocks(spread_args + " --no-train");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("not trained yet"), std::string::npos) << r.output;
+  r = blocks::testing::RunShell("bash " + std::string(BLOCKS_SOURCE_DIR) + "/tools/parallel/run_plan.sh " + (spread / "plan").string() +
+                                " --jobs 2");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(Slurp(spread / "cv.json"), first);
   // A fold record that does not match this deal (other data, another rule) is refused by name.
   const fs::path record = out / "models" / "folds2-fold1.json";
   json f = json::parse(Slurp(record));
