@@ -58,6 +58,8 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.11 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(ZLIB REQUIRED)
+# SHA-256 of the corpus files against SHA256SUMS (libssl-dev's libcrypto).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 # Bullet's installed CMake config carries relative include paths on Debian 12; pkg-config is right.

@@ -1,5 +1,6 @@
 add_library(blocks_learn
   src/data.cpp
+  src/data_verify.cpp
   src/tokenizer.cpp
   src/metric.cpp
   src/layers.cpp
@@ -14,11 +15,12 @@ add_library(blocks_learn
   src/rng.cpp
   src/region_classifier.cpp
   src/bootstrap.cpp
+  src/json_strict.cpp
 )
 target_include_directories(blocks_learn PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> PRIVATE src)
 target_link_libraries(blocks_learn
-  PUBLIC Eigen3::Eigen
-  PRIVATE nlohmann_json::nlohmann_json ZLIB::ZLIB Threads::Threads $<BUILD_INTERFACE:blocks_warnings>)
+  PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json
+  PRIVATE ZLIB::ZLIB OpenSSL::Crypto Threads::Threads $<BUILD_INTERFACE:blocks_warnings>)
 # Its headers are C++20 (std::type_identity_t), so users of the installed package need it too.
 target_compile_features(blocks_learn PUBLIC cxx_std_20)
 # Eigen's own threading stays off: parallelism is across models, which keeps results independent

@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <exception>
 
+#include "blocks/learn/data.h"
 #include "commands.h"
 #include "test_ledger.h"
 
@@ -15,6 +16,16 @@ int main(int argc, char** argv) {
   blocks::tools::SetCommandLine(argc, argv);  // for the test ledger
   CLI::App app{"advice-blocks: blocks-world instructions, advice, physics and rendering"};
   app.require_subcommand(1);
+  // One flag for every command that reads the corpus, given before or after the command's name
+  // (fallthrough: a subcommand passes what it does not know to the program).
+  bool no_verify = false;
+  app.add_flag("--no-verify", no_verify,
+               "Do not check the corpus files against SHA256SUMS beside them (a file whose counts are not the "
+               "published ones still gets a warning)");
+  app.fallthrough();
+  app.parse_complete_callback([&no_verify] {
+    if (no_verify) blocks::learn::SetDefaultVerify(blocks::learn::Verify::kSkip);
+  });
   blocks::tools::RegisterData(&app);
   blocks::tools::RegisterTrain(&app);
   blocks::tools::RegisterEval(&app);

@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "blocks/learn/data.h"
+#include "blocks/learn/json_strict.h"
 
 namespace blocks::tools {
 
@@ -26,6 +27,11 @@ namespace fs = std::filesystem;
 
 fs::path ResolveData(const std::string& flag) {
   return learn::FindDataDir(flag.empty() ? std::nullopt : std::optional<fs::path>(flag));
+}
+
+void WarnIfUnfinished(const agent::ModelSet& models) {
+  if (!models.unfinished().empty())
+    std::fprintf(stderr, "blocks: warning: %s; using the models as they are (--allow-unfinished)\n", models.unfinished().c_str());
 }
 
 int InteractiveThreads() { return std::thread::hardware_concurrency() >= 2 ? 2 : 1; }
@@ -200,12 +206,10 @@ std::string FormatPaperRow(const PaperRow& r, int width) {
 }
 
 nlohmann::json ReadJsonFile(const std::filesystem::path& file, const std::string& what) {
-  std::ifstream in(file);
-  if (!in) throw std::runtime_error(file.string() + ": cannot read");
   try {
-    return nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {
-    throw std::runtime_error(file.string() + ": not " + what + ": " + e.what());
+    return learn::ReadJsonFileStrict(file.string());
+  } catch (const learn::JsonError& e) {
+    throw std::runtime_error(file.string() + ":" + std::to_string(e.line()) + ": not " + what + ": " + e.reason());
   }
 }
 

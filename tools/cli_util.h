@@ -11,10 +11,15 @@
 
 #include <nlohmann/json.hpp>
 
+#include "blocks/agent/models.h"
 #include "blocks/learn/region_classifier.h"
 #include "blocks/learn/train.h"
 
 namespace blocks::tools {
+
+// After loading with --allow-unfinished: a warning on stderr naming what did not finish (nothing
+// when everything did).
+void WarnIfUnfinished(const agent::ModelSet& models);
 
 // "--data" as given (empty = not given) resolved through learn::FindDataDir.
 std::filesystem::path ResolveData(const std::string& flag);

@@ -1,5 +1,6 @@
 // `blocks data stats`: split sizes, vocabulary, unknown-word rates and trivial baselines.
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -48,6 +49,57 @@ void RunStats(const StatsOptions& o) {
                 s["board_centre"]["target"]["mean"].get<double>());
   }
   std::printf("(unk-rate: tokens mapped to <unk> by the model's vocabulary; unseen: tokens absent from train)\n");
+  for (const learn::Split* s : {&train, &dev, &test}) {
+    const auto p = learn::PublishedSplitCounts(s->name);
+    std::printf("%s: %zu instructions in %zu moves (published: %d in %d), %s\n", s->file.c_str(), s->examples.size(),
+                s->moves.size(), p->instructions, p->moves, learn::CheckedName(s->checked));
+  }
+}
+
+// `blocks data verify`: every file SHA256SUMS lists, and every split's counts against the
+// published ones. Exit 0 only when all of it holds.
+void RunVerify(const std::string& data) {
+  const auto dir = ResolveData(data);
+  std::printf("data: %s\n", dir.c_str());
+  std::vector<std::string> problems;
+  const auto sums = learn::ReadSha256Sums(dir);
+  if (sums.empty()) {
+    problems.push_back("no SHA256SUMS in " + dir.string() + " (tools/fetch_data.sh DIR writes the published checksums there)");
+  } else {
+    std::printf("%s: %zu files\n", (dir / "SHA256SUMS").c_str(), sums.size());
+    for (const auto& [name, expected] : sums) {
+      std::string state = "ok";
+      if (!std::filesystem::exists(dir / name)) {
+        state = "MISSING";
+      } else if (const std::string actual = learn::Sha256OfFile(dir / name); actual != expected) {
+        state = "MISMATCH (SHA-256 " + actual + ", listed " + expected + ")";
+      }
+      std::printf("  %-24s %s\n", name.c_str(), state.c_str());
+      if (state != "ok") problems.push_back(name + ": " + state);
+    }
+  }
+  std::printf("%-6s %22s %16s\n", "split", "instructions (pub.)", "moves (pub.)");
+  for (const char* name : {"train", "dev", "test"}) {
+    const auto p = learn::PublishedSplitCounts(name);
+    const std::filesystem::path file = dir / (std::string(name) + "set_blank.json.gz");
+    try {
+      const learn::Split s = learn::LoadSplitFile(file, name);
+      std::printf("%-6s %14zu (%5d) %9zu (%4d)\n", name, s.examples.size(), p->instructions, s.moves.size(), p->moves);
+      if (static_cast<int>(s.examples.size()) != p->instructions || static_cast<int>(s.moves.size()) != p->moves)
+        problems.push_back(file.filename().string() + ": " + std::to_string(s.examples.size()) + " instructions in " +
+                           std::to_string(s.moves.size()) + " moves, published " + std::to_string(p->instructions) + " in " +
+                           std::to_string(p->moves));
+    } catch (const std::exception& e) {
+      std::printf("%-6s unreadable: %s\n", name, e.what());
+      problems.push_back(e.what());
+    }
+  }
+  if (!problems.empty()) {
+    std::string msg = std::to_string(problems.size()) + " problem(s) in " + dir.string() + ":";
+    for (const auto& p : problems) msg += "\n  " + p;
+    throw std::runtime_error(msg);
+  }
+  std::printf("corpus verified: every file SHA256SUMS lists matches, and every split has the published counts\n");
 }
 
 }  // namespace
@@ -62,6 +114,10 @@ void RegisterData(CLI::App* app) {
   stats->add_option("--json-file", o->json_file, "Also write the JSON to this file");
   stats->add_option("--min-count", o->min_count, "Minimum train count for a word to enter the vocabulary")->check(PositiveNumber());
   stats->callback([o] { RunStats(*o); });
+  auto* verify = data->add_subcommand("verify", "Check the corpus files against SHA256SUMS and the splits' counts against the published ones");
+  auto vdata = std::make_shared<std::string>();
+  verify->add_option("--data", *vdata, "Data directory (default: $BLOCKS_DATA, ./data, ../shared/data/bisk2016)");
+  verify->callback([vdata] { RunVerify(*vdata); });
 }
 
 }  // namespace blocks::tools

@@ -20,12 +20,15 @@ struct EpisodeOpts {
   int size = 512;
   bool no_follow = false;
   bool animate = false;
+  bool allow_unfinished = false;
 };
 
 void RunEpisodeCommand(const EpisodeOpts& o) {
   agent::LoadOptions lo;
   lo.threads = InteractiveThreads();
+  lo.allow_unfinished = o.allow_unfinished;
   const agent::ModelSet models = agent::ModelSet::Load(o.models, lo);
+  WarnIfUnfinished(models);
   agent::EpisodeRequest req;
   if (!o.scene.empty()) {
     if (o.index >= 0) throw std::invalid_argument("give either --scene or --split/--index, not both");
@@ -84,6 +87,7 @@ void RegisterEpisode(CLI::App* app) {
   cmd->add_option("--scene", o->scene, "Scene file");
   auto* instruction = cmd->add_option("--instruction", o->instruction, "Instruction text (default: the scene's or the data's)");
   cmd->add_option("--data", o->data, "Data directory");
+  AddAllowUnfinished(cmd, &o->allow_unfinished);
   cmd->add_option("--split", o->split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
   cmd->add_option("--index", o->index, "Instruction index in the split")->check(NonNegativeNumber());
   cmd->add_option("--advice", o->advice, "Advice text (advice models; corrective advice needs a corrective model)");

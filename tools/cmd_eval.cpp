@@ -39,6 +39,7 @@ struct EvalOptions {
   std::string regions;   // region classifiers for M7, M8
   std::string advisor;   // a no-person pair advising M7-M9
   std::string predictions_out;  // the pair's predictions as a `blocks score` file
+  bool allow_unfinished = false;
 };
 
 // The points a pair's plans give, as `blocks score` reads them: the final point of each coordinate,
@@ -76,7 +77,9 @@ void RunEval(const EvalOptions& o) {
     agent::LoadOptions lo;
     lo.regions_dir = o.regions;
     lo.advisor_dir = o.advisor;
+    lo.allow_unfinished = o.allow_unfinished;
     const agent::ModelSet pair = agent::ModelSet::Load(m, lo);
+    WarnIfUnfinished(pair);
     ledger_models.push_back({m, pair.Fingerprint()});
     const std::string& model_name = pair.name();
     if (pair.TakesAdvice()) {
@@ -228,6 +231,7 @@ void RegisterEval(CLI::App* app) {
   eval->add_option("--models", o->models, "Model directories (each with source.blkm and target.blkm)")->required();
   eval->add_option("--split", o->split, "dev or test")->check(CLI::IsMember({"dev", "test"}));
   eval->add_option("--data", o->data, "Data directory");
+  AddAllowUnfinished(eval, &o->allow_unfinished);
   eval->add_option("--json", o->json_file, "Write the rows as JSON to this file");
   eval->add_option("--seed", o->seed, "Seed of the advice paraphrase choice");
   eval->add_option("--follow-style", o->follow_style,

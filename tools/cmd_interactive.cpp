@@ -25,6 +25,7 @@ struct InteractiveOpts {
   std::string corrective, advisor;
   int index = -1;
   bool no_follow = false;
+  bool allow_unfinished = false;
 };
 
 void PrintPoint(const char* label, const Eigen::Vector3d& p) { std::printf("%s (%.3f, %.3f, %.3f)", label, p.x(), p.y(), p.z()); }
@@ -34,7 +35,9 @@ void RunInteractive(const InteractiveOpts& o) {
   lo.threads = InteractiveThreads();
   lo.corrective_file = o.corrective;
   lo.advisor_dir = o.advisor;
+  lo.allow_unfinished = o.allow_unfinished;
   const agent::ModelSet models = agent::ModelSet::Load(o.models, lo);
+  WarnIfUnfinished(models);
   learn::World world;
   if (!o.scene.empty()) {
     world = WorldFromScene(LoadSceneFile(o.scene));
@@ -163,6 +166,7 @@ void RegisterInteractive(CLI::App* app) {
   cmd->add_option("--models", o->models, "Model directory (an M5 directory takes advice)")->required();
   cmd->add_option("--scene", o->scene, "Scene file");
   cmd->add_option("--data", o->data, "Data directory");
+  AddAllowUnfinished(cmd, &o->allow_unfinished);
   cmd->add_option("--split", o->split, "train, dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
   cmd->add_option("--index", o->index, "Instruction index whose board to start from")->check(NonNegativeNumber());
   cmd->add_option("--out", o->out, "Directory for the images");

@@ -16,10 +16,13 @@ void RegisterTable(CLI::App* app) {
   cmd->add_flag("!--no-train", o->train, "Evaluate only what is cached; fail if a model is missing");
   cmd->add_option("--rows", o->rows, "Only these rows: of Table 1 (M2 M4 M5 M6 M7 M8 M9 auto) and A for Table 2 (A1-A3)")
       ->check(CLI::IsMember({"M2", "M4", "M5", "M6", "M7", "M8", "M9", "auto", "A"}));
-  cmd->add_option("--epochs", o->epochs, "Smoke tests: every model trains this many epochs (not the recipe)")
-      ->check(NonNegativeNumber());
-  cmd->add_option("--grounding-steps", o->grounding_steps, "Smoke tests: every grounding model trains this many steps")
-      ->check(NonNegativeNumber());
+  // 0 would have meant "the recipe" (TableOptions' default) without a word: a model of 0 epochs has
+  // nothing to evaluate, and leaving the option out is how to ask for the recipe.
+  cmd->add_option("--epochs", o->epochs, "Smoke tests: every model trains this many epochs, at least 1 (not the recipe; "
+                                         "leave it out for each recipe's own)")
+      ->check(NumberAtLeast(1, false, "at least 1 (leave --epochs out for each recipe's own epochs)"));
+  cmd->add_option("--grounding-steps", o->grounding_steps, "Smoke tests: every grounding model trains this many steps, at least 1")
+      ->check(NumberAtLeast(1, false, "at least 1 (leave --grounding-steps out for each recipe's own steps)"));
   cmd->callback([o] { RunTable(*o); });
 }
 

@@ -8,6 +8,7 @@
 #include "blocks/agent/task.h"
 #include "blocks/learn/model_io.h"
 #include "cli_util.h"
+#include "episode_batch.h"
 #include "test_ledger.h"
 #include "commands.h"
 #include "episode_images.h"
@@ -58,7 +59,9 @@ void RunTaskCommand(const TaskOpts& o) {
   if (!o.gold) {
     agent::LoadOptions lo;
     lo.threads = InteractiveThreads();
+    lo.allow_unfinished = o.batch.allow_unfinished;
     models.emplace(agent::ModelSet::Load(o.batch.models, lo));
+    WarnIfUnfinished(*models);
     mover.models = &*models;
     mover.protocol = agent::ParseProtocol(o.batch.protocol);
     mover.follow = agent::FollowFor(mover.protocol, *models, o.batch.no_follow);
@@ -113,7 +116,10 @@ void RunTaskCommand(const TaskOpts& o) {
 
 void SimulateWholeTasks(const WholeTaskOptions& o) {
   const learn::Split split = learn::LoadSplit(ResolveData(o.data), o.split);
-  const agent::ModelSet models = agent::ModelSet::Load(o.models);
+  agent::LoadOptions lo;
+  lo.allow_unfinished = o.allow_unfinished;
+  const agent::ModelSet models = agent::ModelSet::Load(o.models, lo);
+  WarnIfUnfinished(models);
   agent::TaskMover mover;
   mover.models = &models;
   mover.protocol = agent::ParseProtocol(o.protocol);
@@ -125,6 +131,17 @@ void SimulateWholeTasks(const WholeTaskOptions& o) {
     for (const auto& m : t.moves) sets = sets == 0 ? m.end - m.begin : std::min(sets, m.end - m.begin);
   MakeOutputDirectory(o.out);
   const DirectoryLock folder_lock(o.out);
+  // One folder, one run: a per-episode simulate's folder (or another whole-task run's) is refused,
+  // not overwritten; the same run again rewrites its own files.
+  const json identity = {{"command", "simulate --whole-tasks"},
+                         {"models", fs::absolute(o.models).lexically_normal().string()},
+                         {"split", o.split},
+                         {"protocol", o.protocol},
+                         {"follow", mover.follow.enabled},
+                         {"model_fingerprints", models.Fingerprint()},
+                         {"data_crc32", split.checksum},
+                         {"tasks", split.tasks.size()}};
+  ClaimRunFolder(o.out, identity, "simulate --whole-tasks", {"summary.json", "tasks.json"});
   std::vector<std::pair<int, int>> work;  // (task, instruction set)
   for (int t = 0; t < static_cast<int>(split.tasks.size()); ++t)
     for (int k = 0; k < sets; ++k) work.emplace_back(t, k);
@@ -190,6 +207,7 @@ void RegisterTask(CLI::App* app) {
   cmd->add_flag("--no-follow", o->batch.no_follow, "The network's advised predictions as they are");
   cmd->add_option("--out", o->batch.out, "Output folder (task.json, state_NN.png)")->required();
   cmd->add_option("--data", o->batch.data, "Data directory");
+  AddAllowUnfinished(cmd, &o->batch.allow_unfinished);
   cmd->add_option("--size", o->size, "Image size (px)")->check(CLI::Range(64, 4096));
   auto* no_images = cmd->add_flag("--no-images", o->no_images, "Only task.json");
   cmd->add_flag("--animate", o->animate, "Also move_NN.gif: each move in physics (perspective view)")->excludes(no_images);

@@ -58,6 +58,13 @@ inline CLI::Option* AddTrueOrFalse(CLI::App* app, const std::string& name, bool*
       ->check(CLI::IsMember({"true", "false"}));
 }
 
+// --allow-unfinished, on every command that loads models (agent::LoadOptions::allow_unfinished).
+inline CLI::Option* AddAllowUnfinished(CLI::App* cmd, bool* allow) {
+  return cmd->add_flag("--allow-unfinished", *allow,
+                       "Use models whose training did not finish (killed or interrupted; by default refused, naming the "
+                       "model and its epochs done), with a warning");
+}
+
 void RegisterData(CLI::App* app);
 void RegisterTrain(CLI::App* app);
 void RegisterEval(CLI::App* app);

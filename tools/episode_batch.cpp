@@ -30,7 +30,63 @@ extern "C" void OnSigint(int) { g_interrupted = true; }
 
 }  // namespace
 
-agent::RunSummary WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const json& meta) {
+bool SameRun(const json& a, const json& b) {
+  if (a == b) return true;
+  if (!a.is_object() || !b.is_object() || !a.contains("model_fingerprints") || a["model_fingerprints"] != b.value("model_fingerprints", json()))
+    return false;
+  json x = a, y = b;
+  for (const char* path : {"models", "regions", "advisor"}) {
+    x.erase(path);
+    y.erase(path);
+  }
+  return x == y;
+}
+
+std::string DescribeRun(const json& id) {
+  if (!id.is_object()) return "an unreadable run";
+  const std::string command =
+      id.contains("command") && id["command"].is_string() ? id["command"].get<std::string>() : id.contains("predictions") ? "score --physics" : "simulate";
+  std::string what;
+  for (const char* key : {"models", "predictions", "split", "protocol", "shard"})
+    if (id.contains(key) && id[key].is_string()) what += std::string(what.empty() ? "" : ", ") + key + " " + id[key].get<std::string>();
+  return "a " + command + " run (" + what + ")";
+}
+
+json ClaimRunFolder(const fs::path& out, const json& identity, const std::string& command, const std::vector<std::string>& own_files) {
+  const fs::path meta_file = out / "run.json";
+  if (fs::exists(meta_file)) {
+    const json old = ReadJsonFile(meta_file, "a run description");
+    if (SameRun(old, identity)) {
+      if (old != identity)
+        std::printf("%s: the same models (every fingerprint equal) at another path; resuming the run of %s\n", out.c_str(),
+                    old.value("models", std::string("?")).c_str());
+      return old;
+    }
+    std::string differs;
+    for (const auto& [key, value] : identity.items())
+      if (!old.contains(key) || old[key] != value) differs += (differs.empty() ? "" : ", ") + key;
+    for (const auto& [key, value] : old.items())
+      if (!identity.contains(key)) differs += (differs.empty() ? "" : ", ") + key;
+    throw std::runtime_error(out.string() + " holds another run: " + DescribeRun(old) + "; this one is " + DescribeRun(identity) +
+                             " (run.json differs in " + differs + ": " + old.dump() + " vs " + identity.dump() +
+                             "); use a fresh --out directory");
+  }
+  // No run.json: files of another run (an older version's, another command's) are not mixed with ours.
+  std::string foreign;
+  for (const char* f : {"episodes.jsonl", "summary.json", "tasks.json", "score.json"})
+    if (fs::exists(out / f) && std::find(own_files.begin(), own_files.end(), f) == own_files.end())
+      foreign += std::string(foreign.empty() ? "" : ", ") + f;
+  if (foreign == "episodes.jsonl")  // (the first round's message, which the tests hold)
+    throw std::runtime_error((out / "episodes.jsonl").string() + " was not written by " + command +
+                             " (no run.json beside it); use a fresh --out directory");
+  if (!foreign.empty())
+    throw std::runtime_error(out.string() + " holds another run's files (" + foreign + ") and no run.json saying whose; " + command +
+                             " writes into a folder of its own: use a fresh --out directory");
+  learn::WriteFileAtomic(meta_file, identity.dump(2) + "\n");
+  return identity;
+}
+
+agent::RunSummary WriteSummary(const fs::path& dir, std::vector<agent::MoveRecord> eps, const json& meta, const fs::path& shown) {
   std::sort(eps.begin(), eps.end(), [](const auto& a, const auto& b) { return a.index < b.index; });
   const agent::RunSummary sum = agent::Summarize(eps);
   json s = meta;
@@ -55,7 +111,8 @@ agent::RunSummary WriteSummary(const fs::path& dir, std::vector<agent::MoveRecor
   if (sum.target_advice_given > 0)
     std::printf("target advice given in %d episodes (%s): the block came to rest inside the advised region in %d\n",
                 sum.target_advice_given, meta.value("follow", false) ? "followed" : "not followed", sum.rest_in_advised_region);
-  std::printf("wrote %s/summary.json and %s/error_cdf.png\n", dir.c_str(), dir.c_str());
+  const fs::path named = shown.empty() ? dir : shown;
+  std::printf("wrote %s/summary.json and %s/error_cdf.png\n", named.c_str(), named.c_str());
   return sum;
 }
 
@@ -63,19 +120,10 @@ agent::RunSummary RunEpisodeBatch(const EpisodeBatch& b) {
   const learn::Split& split = *b.split;
   // One run per folder: a second one would write every episode again.
   const DirectoryLock folder_lock(b.out);
-  const fs::path meta_file = b.out / "run.json";
   const fs::path lines = b.out / "episodes.jsonl";
-  if (fs::exists(meta_file)) {
-    const json old = ReadJsonFile(meta_file, "a run description");
-    if (old != b.identity)
-      throw std::runtime_error(b.out.string() + " holds another run (" + old.dump() + ", this one is " + b.identity.dump() +
-                               "); use a fresh --out directory");
-  } else {
-    if (fs::exists(lines))
-      throw std::runtime_error(lines.string() + " was not written by " + b.command +
-                               " (no run.json beside it); use a fresh --out directory");
-    learn::WriteFileAtomic(meta_file, b.identity.dump(2) + "\n");
-  }
+  // score --physics writes score.json itself (after this batch); a plain score's is replaced by it.
+  const json identity = ClaimRunFolder(b.out, b.identity, b.command,
+                                       b.command == "simulate" ? std::vector<std::string>{} : std::vector<std::string>{"score.json"});
   std::vector<agent::MoveRecord> done = ReadEpisodeLog(lines, true);
   // The summary is computed from these lines: each must be one of this run's episodes, once.
   const std::set<int> wanted(b.indices.begin(), b.indices.end());
@@ -166,7 +214,7 @@ agent::RunSummary RunEpisodeBatch(const EpisodeBatch& b) {
     throw std::runtime_error("interrupted");
   }
   std::printf("ran %d episodes in %.2f s (%.1f episodes/s)\n", finished, el, finished / std::max(el, 1e-9));
-  json m = b.identity;
+  json m = identity;
   m["episodes_per_s_last_run"] = finished / std::max(el, 1e-9);
   return WriteSummary(b.out, done, m);
 }

@@ -29,13 +29,29 @@ struct EpisodeBatch {
   int jobs = 1;
 };
 
+// Two identities (run.json) of one run: equal, or equal but for the paths of the models, region
+// classifiers and advisor when every model's fingerprint is the same (a byte-identical copy of the
+// models at another path is the same run).
+bool SameRun(const nlohmann::json& a, const nlohmann::json& b);
+// "a simulate --whole-tasks run (models M, split S, protocol P)", for messages.
+std::string DescribeRun(const nlohmann::json& identity);
+
+// One folder, one run: claims `out` (locked by the caller) for the run `identity` (written by
+// `command`). A folder whose run.json is of the same run (SameRun) is resumed or rewritten by it
+// and its identity returned; one of another run is refused naming both; one without run.json but
+// with another run's files (episodes.jsonl, summary.json, tasks.json, score.json, except those in
+// `own_files`) is refused naming them; otherwise run.json is written and `identity` returned.
+nlohmann::json ClaimRunFolder(const std::filesystem::path& out, const nlohmann::json& identity, const std::string& command,
+                              const std::vector<std::string>& own_files = {});
+
 // Runs what the folder lacks, then writes the summary of every episode in it. A resumed log whose
 // lines are not unique episodes of `indices` is refused (naming the line), as is one written by
 // another run. Throws std::runtime_error "interrupted" after Ctrl-C (finished episodes kept).
 agent::RunSummary RunEpisodeBatch(const EpisodeBatch& batch);
 
-// summary.json (meta + the summary) and error_cdf.png, written whole; prints the figures.
+// summary.json (meta + the summary) and error_cdf.png, written whole; prints the figures (naming
+// the folder as `shown`, when it is written elsewhere first).
 agent::RunSummary WriteSummary(const std::filesystem::path& dir, std::vector<agent::MoveRecord> episodes,
-                               const nlohmann::json& meta);
+                               const nlohmann::json& meta, const std::filesystem::path& shown = {});
 
 }  // namespace blocks::tools

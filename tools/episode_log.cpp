@@ -4,6 +4,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "blocks/learn/json_strict.h"
+
 namespace blocks::tools {
 
 namespace fs = std::filesystem;
@@ -23,7 +25,7 @@ std::vector<agent::MoveRecord> ReadEpisodeLog(const fs::path& file, bool repair)
     ++line;
     if (end == std::string::npos) break;  // torn line
     try {
-      out.push_back(agent::MoveRecordFromJson(json::parse(text.substr(pos, end - pos))));
+      out.push_back(agent::MoveRecordFromJson(learn::ParseJsonStrict(std::string_view(text).substr(pos, end - pos))));
     } catch (const std::exception& e) {
       throw std::runtime_error(file.string() + ":" + std::to_string(line) + ": not an episode record: " + e.what());
     }

@@ -7,6 +7,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "blocks/learn/json_strict.h"
 #include "blocks/learn/model_io.h"
 
 namespace blocks::tools {
@@ -51,12 +52,7 @@ SceneFile SceneFromJson(const json& j, const fs::path& path);
 }  // namespace
 
 SceneFile ParseSceneText(const std::string& text, const fs::path& path) {
-  json j;
-  try {
-    j = json::parse(text);
-  } catch (const json::exception& e) {
-    Fail(path, std::string("malformed JSON: ") + e.what());
-  }
+  const json j = learn::ParseJsonStrict(text, path.string());  // FILE:LINE for bad JSON or a key given twice
   try {
     return SceneFromJson(j, path);
   } catch (const json::exception& e) {  // a field of a type the checks did not foresee
@@ -104,6 +100,10 @@ SceneFile SceneFromJson(const json& j, const fs::path& path) {
       if (!ins.contains("text") || !ins["text"].is_string()) Fail(path, where + ": missing 'text'");
       si.text = ins["text"].get<std::string>();
       if (si.text.find_first_not_of(" \t\r\n") == std::string::npos) Fail(path, where + ": empty instruction");
+      // As for the corpus and --instruction: every command reading the scene refuses it alike.
+      if (si.text.size() > learn::kMaxInstructionChars)
+        Fail(path, where + ": the instruction has " + std::to_string(si.text.size()) + " characters (at most " +
+                       std::to_string(learn::kMaxInstructionChars) + ")");
       if (ins.contains("source")) si.source = Triple(ins["source"], path, where + ".source");
       if (ins.contains("target")) si.target = Triple(ins["target"], path, where + ".target");
       s.instructions.push_back(si);

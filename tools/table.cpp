@@ -83,6 +83,16 @@ double EpochCost(const std::string& family) {
 struct MeanSd {
   double mean = 0, sd = 0;
 };
+// A spread over seeds as JSON: null for one seed, which has none (0 would read as "no spread").
+json SdJson(double sd, size_t seeds) { return seeds > 1 ? json(sd) : json(nullptr); }
+// " ± SD" for the tables, or nothing for one seed.
+std::string SpreadText(const json& sd, double scale = 1.0, int digits = 2) {
+  if (sd.is_null()) return "";
+  char buf[48];
+  std::snprintf(buf, sizeof buf, " ± %.*f", digits, scale * sd.get<double>());
+  return buf;
+}
+
 MeanSd Stat(const std::vector<double>& v) {
   MeanSd s;
   for (double x : v) s.mean += x;
@@ -602,7 +612,7 @@ class Table {
       for (const char* q : {"source", "target"}) {
         const MeanSd med = Stat(v[std::string(q) + ".median"]), mean = Stat(v[std::string(q) + ".mean"]);
         const learn::ErrorEstimate& e = estimates[r * 2 + (std::string(q) == "source" ? 0 : 1)];
-        ours[q] = {{"median", med.mean}, {"mean", mean.mean}, {"median_sd", med.sd}, {"mean_sd", mean.sd},
+        ours[q] = {{"median", med.mean}, {"mean", mean.mean}, {"median_sd", SdJson(med.sd, seeds)}, {"mean_sd", SdJson(mean.sd, seeds)},
                    {"median_ci95", IntervalJson(e.median_ci)}, {"mean_ci95", IntervalJson(e.mean_ci)},
                    {"per_seed", {{"median", v[std::string(q) + ".median"]}, {"mean", v[std::string(q) + ".mean"]}}}};
       }
@@ -739,7 +749,8 @@ class Table {
                         {"variant", p.variants[v]},
                         {"name", p.name},
                         {"paper", {{"source", p.source}, {"target", p.target}}},
-                        {"ours", {{"source", s.mean}, {"target", t.mean}, {"source_sd", s.sd}, {"target_sd", t.sd},
+                        {"ours", {{"source", s.mean}, {"target", t.mean}, {"source_sd", SdJson(s.sd, static_cast<size_t>(o_.seeds))},
+                                  {"target_sd", SdJson(t.sd, static_cast<size_t>(o_.seeds))},
                                   {"source_ci95", ci("source")}, {"target_ci95", ci("target")},
                                   {"per_seed", {{"source", of("source")}, {"target", of("target")}}}}},
                         {"seeds", o_.seeds}});
@@ -747,6 +758,13 @@ class Table {
                                 {"target", {{"accuracy", t.mean}}}});
       }
     return {{"split", "test"}, {"n", test_.examples.size()}, {"moves", clusters.size()}, {"rows", rows}};
+  }
+
+  // What "ours" is in a table's heading: one seed has no spread to show.
+  static std::string OursLabel(const json& t) {
+    for (const auto& r : t["rows"])
+      if (r.contains("seeds") && r["seeds"] == 1) return "one seed";
+    return "mean ± sd over seeds";
   }
 
   // Either may be null (rows of one table only).
@@ -766,7 +784,7 @@ class Table {
           "outside our 95% interval (a descriptive comparison: the interval does not hold the published figure's own "
           "sampling or training noise); unmarked, it lies inside.\n\n";
     if (!t1.is_null()) {
-      md << "## Table 1 (test, " << t1["n"] << " instructions; block lengths; ours: mean ± sd over seeds [95% interval])\n\n"
+      md << "## Table 1 (test, " << t1["n"] << " instructions; block lengths; ours: " << OursLabel(t1) << " [95% interval])\n\n"
          << "| row | variant | source median (paper / ours) | source mean | target median | target mean | advised |\n"
          << "| --- | --- | --- | --- | --- | --- | --- |\n";
       for (const auto& r : t1["rows"]) {
@@ -782,8 +800,8 @@ class Table {
             if (!ours) {
               std::snprintf(buf, sizeof buf, " %s / — |", paper);
             } else {
-              std::snprintf(buf, sizeof buf, " %s / %.2f ± %.2f [%.2f, %.2f] |", paper, r["ours"][q][k].get<double>(),
-                            r["ours"][q][std::string(k) + "_sd"].get<double>(), ci[0].get<double>(), ci[1].get<double>());
+              std::snprintf(buf, sizeof buf, " %s / %.2f%s [%.2f, %.2f] |", paper, r["ours"][q][k].get<double>(),
+                            SpreadText(r["ours"][q][std::string(k) + "_sd"]).c_str(), ci[0].get<double>(), ci[1].get<double>());
             }
             cells += buf;
           }
@@ -816,15 +834,15 @@ class Table {
     }
     if (t2.is_null()) return md.str();
     md << (t1.is_null() ? "" : "\n")
-       << "## Table 2 (test; accuracy of self-generated advice, paper / ours: mean ± sd over seeds [95% interval])\n\n"
+       << "## Table 2 (test; accuracy of self-generated advice, paper / ours: " << OursLabel(t2) << " [95% interval])\n\n"
        << "| row | variant | source | target |\n| --- | --- | --- | --- |\n";
     for (const auto& r : t2["rows"]) {
       md << "| " << r["row"].get<std::string>() << " " << r["name"].get<std::string>() << " | " << r["variant"].get<std::string>() << " |";
       for (const char* q : {"source", "target"}) {
         const json& ci = r["ours"][std::string(q) + "_ci95"];
         const double paper = r["paper"][q].get<double>();
-        std::snprintf(buf, sizeof buf, " %.0f%%%s / %.1f%% ± %.1f [%.1f, %.1f] |", 100 * paper, outside(paper, ci) ? "†" : "",
-                      100 * r["ours"][q].get<double>(), 100 * r["ours"][std::string(q) + "_sd"].get<double>(),
+        std::snprintf(buf, sizeof buf, " %.0f%%%s / %.1f%%%s [%.1f, %.1f] |", 100 * paper, outside(paper, ci) ? "†" : "",
+                      100 * r["ours"][q].get<double>(), SpreadText(r["ours"][std::string(q) + "_sd"], 100, 1).c_str(),
                       100 * ci[0].get<double>(), 100 * ci[1].get<double>());
         md << buf;
       }

@@ -13,6 +13,7 @@ struct WholeTaskOptions {
   std::string data;
   std::string out;
   bool no_follow = false;
+  bool allow_unfinished = false;  // agent::LoadOptions::allow_unfinished
   int jobs = 1;
 };
 

@@ -10,6 +10,8 @@
 #include <set>
 #include <stdexcept>
 
+#include "blocks/learn/json_strict.h"
+
 namespace blocks::tools {
 
 namespace fs = std::filesystem;
@@ -100,8 +102,8 @@ int CountTestReads(const fs::path& ledger, const std::vector<std::string>& finge
     ++number;
     json line;
     try {
-      line = json::parse(text);
-    } catch (const json::exception& e) {
+      line = learn::ParseJsonStrict(text);
+    } catch (const learn::JsonError& e) {
       throw std::runtime_error(ledger.string() + ":" + std::to_string(number) + ": not a test-ledger line: " + e.what());
     }
     if (!line.is_object() || !line.contains("models") || !line["models"].is_array())

@@ -1,5 +1,6 @@
 #include "blocks/learn/data.h"
 
+#include "blocks/learn/json_strict.h"
 #include "blocks/learn/tokenizer.h"
 
 #include <zlib.h>
@@ -9,6 +10,7 @@
 #include <cmath>
 #include <initializer_list>
 #include <optional>
+#include <cstdio>
 #include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -191,12 +193,9 @@ Split ParseSplitText(const std::string& text, const fs::path& file, const std::s
     const std::string_view row(text.data() + pos, end - pos);
     pos = end + 1;
     if (row.find_first_not_of(" \t\r") == std::string_view::npos) continue;
-    json task;
-    try {
-      task = json::parse(row);
-    } catch (const json::exception& e) {  // parse errors and number overflow
-      Fail(file, line, std::string("malformed JSON: ") + e.what());
-    }
+    // Malformed JSON and a key given twice ("states", an instruction's "text") are errors naming
+    // the line: with nlohmann's default the last of two keys would win, silently.
+    const json task = ParseJsonStrict(row, file.string(), line);
     try {
       ParseTask(task, file, line, &split);
     } catch (const json::exception& e) {  // a field of a type the checks above did not foresee
@@ -207,10 +206,38 @@ Split ParseSplitText(const std::string& text, const fs::path& file, const std::s
   return split;
 }
 
-Split LoadSplit(const fs::path& dir, const std::string& split) {
+Split LoadSplit(const fs::path& dir, const std::string& split) { return LoadSplit(dir, split, DefaultVerify()); }
+
+Split LoadSplit(const fs::path& dir, const std::string& split, Verify verify) {
   if (split != "train" && split != "dev" && split != "test")
     throw std::invalid_argument("unknown split '" + split + "' (train, dev or test)");
-  return LoadSplitFile(dir / (split + "set_blank.json.gz"), split);
+  const std::string name = split + "set_blank.json.gz";
+  const fs::path file = dir / name;
+  Checked checked = Checked::kSkipped;
+  if (verify == Verify::kChecksums) {
+    // A damaged or replaced file is found before anything is computed from it.
+    const auto sums = ReadSha256Sums(dir);
+    checked = sums.empty() ? Checked::kNoSums : Checked::kNotListed;
+    for (const auto& [listed, expected] : sums) {
+      if (listed != name) continue;
+      if (!fs::exists(file)) break;  // (the loader names the missing file)
+      const std::string actual = Sha256OfFile(file);
+      if (actual != expected)
+        throw std::runtime_error(file.string() + ": its SHA-256 (" + actual + ") is not the one " + (dir / "SHA256SUMS").string() +
+                                 " lists (" + expected + "): the file is damaged or not the published one; fetch it again "
+                                 "(tools/fetch_data.sh), or pass --no-verify to use it as it is");
+      checked = Checked::kVerified;
+    }
+  }
+  Split s = LoadSplitFile(file, split);
+  s.checked = checked;
+  if (const auto published = PublishedSplitCounts(split);
+      published && (static_cast<int>(s.examples.size()) != published->instructions ||
+                    static_cast<int>(s.moves.size()) != published->moves))
+    std::fprintf(stderr, "warning: %s: %zu instructions in %zu moves, the published %s split has %d in %d (%s)\n",
+                 file.c_str(), s.examples.size(), s.moves.size(), split.c_str(), published->instructions, published->moves,
+                 CheckedName(checked));
+  return s;
 }
 
 fs::path FindDataDir(const std::optional<fs::path>& flag) {

@@ -1,3 +1,4 @@
+#include "blocks/learn/json_strict.h"
 #include "blocks/learn/grounding.h"
 
 #include <zlib.h>
@@ -868,7 +869,7 @@ GroundingModel GroundingModelFromFile(const TensorFile& f, const std::filesystem
   if (f.kind != "grounding-model") throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a grounding model");
   GroundingModel m;
   try {
-    const json meta = json::parse(f.metadata);
+    const json meta = ParseJsonStrict(f.metadata);  // a key given twice is an error
     const std::string kind = meta.at("kind").get<std::string>();
     if (kind != "restrictive" && kind != "corrective") throw std::runtime_error("kind '" + kind + "'");
     m.config.kind = kind == "restrictive" ? GroundingKind::kRestrictive : GroundingKind::kCorrective;

@@ -1,3 +1,4 @@
+#include "blocks/learn/json_strict.h"
 #include "blocks/learn/model_io.h"
 
 #include "config_json.h"
@@ -321,12 +322,13 @@ void WriteCheckpoint(const fs::path& path, const std::string& kind, const std::s
                      const TensorList<float>& params, const AdamState& adam, const TensorList<float>& extra) {
   TensorFile f;
   f.kind = kind;
-  f.metadata = json{{"identity", json::parse(identity)},
-                    {"history", json::parse(progress.history)},
-                    {"best_epoch", progress.best_epoch},
-                    {"best_dev", progress.best_dev},  // +inf is written as null
-                    {"adam_step", adam.step}}
-                   .dump();
+  json meta = {{"identity", json::parse(identity)},
+               {"history", json::parse(progress.history)},
+               {"best_epoch", progress.best_epoch},
+               {"best_dev", progress.best_dev},  // +inf is written as null
+               {"adam_step", adam.step}};
+  if (progress.epochs > 0) meta["epochs"] = progress.epochs;
+  f.metadata = meta.dump();
   f.words = words;
   AppendWithAdam(params, adam, &f);
   for (const auto& t : extra) f.tensors.push_back({t.name, *t.tensor});
@@ -340,7 +342,7 @@ bool ReadCheckpoint(const fs::path& path, const std::string& kind, const std::st
   const TensorFile f = ReadTensorFile(path);
   if (f.kind != kind) throw std::runtime_error(path.string() + ": not a " + kind + " (a " + f.kind + ")");
   try {
-    const json meta = json::parse(f.metadata);
+    const json meta = ParseJsonStrict(f.metadata);  // a key given twice is an error
     if (meta.at("identity") != json::parse(identity) || f.words != words)
       throw std::runtime_error(path.string() + ": checkpoint of a different configuration (" + meta.at("identity").dump() +
                                " vs " + identity + "); use a fresh --out directory");
@@ -351,7 +353,10 @@ bool ReadCheckpoint(const fs::path& path, const std::string& kind, const std::st
     progress->best_dev =
         meta.at("best_dev").is_null() ? std::numeric_limits<double>::infinity() : meta.at("best_dev").get<double>();
     progress->history = meta.at("history").dump();
+    progress->epochs = meta.value("epochs", 0);
   } catch (const json::exception& e) {
+    throw std::runtime_error(path.string() + ": malformed checkpoint metadata: " + e.what());
+  } catch (const JsonError& e) {
     throw std::runtime_error(path.string() + ": malformed checkpoint metadata: " + e.what());
   }
   return true;
@@ -404,7 +409,7 @@ BaselineModel BaselineModelFromFile(const TensorFile& f, const fs::path& path) {
     throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a baseline or auto model");
   BaselineModel m;
   try {
-    const json meta = json::parse(f.metadata);
+    const json meta = ParseJsonStrict(f.metadata);  // a key given twice is an error
     m.name = meta.at("name").get<std::string>();
     m.predicts = ParseQuantity(meta.at("predicts").get<std::string>());
     m.config = ConfigFromJson(meta.at("config"));

@@ -1,3 +1,4 @@
+#include "blocks/learn/json_strict.h"
 #include "blocks/learn/region_classifier.h"
 
 #include <algorithm>
@@ -255,7 +256,7 @@ struct RegionTrainer {
   }
 
   void SaveCheckpoint(const fs::path& path) {
-    WriteCheckpoint(path, "region-checkpoint", Identity().dump(), {HistoryJson(history).dump(), best_epoch, best_dev},
+    WriteCheckpoint(path, "region-checkpoint", Identity().dump(), {HistoryJson(history).dump(), best_epoch, best_dev, config.epochs},
                     model.vocabulary.words(), model.params.List(), adam);
   }
 
@@ -389,7 +390,7 @@ RegionClassifierModel RegionClassifierFromFile(const TensorFile& f, const fs::pa
   if (f.kind != "region-classifier") throw std::runtime_error(path.string() + ": holds a '" + f.kind + "', not a region classifier");
   RegionClassifierModel m;
   try {
-    const json meta = json::parse(f.metadata);
+    const json meta = ParseJsonStrict(f.metadata);  // a key given twice is an error
     m.predicts = ParseQuantity(meta.at("predicts").get<std::string>());
     m.config.vocab = CheckedDimension("vocab", meta.at("vocab").get<int>(), 1, kMaxVocabulary);
     m.config.embed = CheckedDimension("embed", meta.at("embed").get<int>(), 1, kMaxModelWidth);

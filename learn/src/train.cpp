@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "blocks/learn/json_strict.h"
 #include "blocks/learn/metric.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
@@ -303,7 +304,7 @@ struct Trainer {
   }
 
   void SaveCheckpoint(const fs::path& path) {
-    WriteCheckpoint(path, "baseline-checkpoint", Identity().dump(), {HistoryJson(history).dump(), best_epoch, best_dev},
+    WriteCheckpoint(path, "baseline-checkpoint", Identity().dump(), {HistoryJson(history).dump(), best_epoch, best_dev, config.epochs},
                     model.vocabulary.words(), model.params.List(), adam, AverageTensors());
   }
 
@@ -425,9 +426,59 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
   return result;
 }
 
+std::string UnfinishedTraining(const fs::path& dir, TrainedPair which) {
+  const ModelDir layout(dir);
+  const bool regions = which == TrainedPair::kRegionClassifiers;
+  const fs::path log_file = regions ? layout.RegionLog() : layout.TrainLog();
+  std::optional<json> log;
+  if (fs::exists(log_file)) {
+    log = ReadJsonFileStrict(log_file.string());
+    if (!log->is_object()) throw std::runtime_error(log_file.string() + ": not a training log (not a JSON object)");
+  }
+  std::string reasons;
+  for (const auto q : kQuantities) {
+    const std::string name = QuantityName(q);
+    const fs::path ckpt = regions ? layout.RegionCheckpoint(q) : layout.Checkpoint(q);
+    int logged = -1;  // epochs the log records for this model
+    if (log && log->contains(name) && (*log)[name].is_object() && (*log)[name].contains("history") &&
+        (*log)[name]["history"].is_array())
+      logged = static_cast<int>((*log)[name]["history"].size());
+    std::string reason;
+    if (!fs::exists(ckpt)) {
+      if (!log) reason = "no checkpoint";
+    } else {
+      const TensorFile f = ReadTensorFile(ckpt);
+      json meta;
+      try {
+        meta = ParseJsonStrict(f.metadata);
+        if (!meta.is_object() || !meta.contains("history") || !meta["history"].is_array())
+          throw std::runtime_error("no history");
+      } catch (const std::exception& e) {
+        throw std::runtime_error(ckpt.string() + ": malformed checkpoint metadata: " + e.what());
+      }
+      const int done = static_cast<int>(meta["history"].size());
+      const int planned = meta.contains("epochs") && meta["epochs"].is_number_integer() ? meta["epochs"].get<int>() : 0;
+      if (!log || done != logged)
+        reason = std::to_string(done) + (planned > 0 ? " of " + std::to_string(planned) : std::string()) + " epochs done";
+    }
+    if (reason.empty()) continue;
+    reasons += std::string(reasons.empty() ? "" : "; ") + (regions ? "region classifier of the " : "") + name + " model: " + reason;
+  }
+  if (reasons.empty()) return "";
+  std::string log_note;
+  if (!log)
+    log_note = "no " + log_file.filename().string();
+  else
+    log_note = log_file.filename().string() + " is of an earlier run of " +
+               (log->contains("epochs") ? (*log)["epochs"].dump() : std::string("?")) + " epochs";
+  return dir.string() + ": the training of its " + (regions ? "region classifiers" : "models") + " did not finish (" + reasons +
+         "; " + log_note + ")";
+}
+
 bool FinishedRun(const TrainConfig& config, const Split& train, const fs::path& out_dir) {
   const ModelDir layout(out_dir);
-  if (!layout.Trained()) return false;
+  // The folder's own run first: killed mid-way, it is resumed (the one check every command uses).
+  if (!layout.Trained() || !UnfinishedTraining(out_dir).empty()) return false;
   const Vocabulary vocab = BuildVocabulary(train, config.min_word_count, UsesAdviceWords(config));
   std::optional<BaselineModel> source;  // a target reading the moved block was selected with it
   if (config.auto_model && config.target_source_feature) source = LoadBaselineModel(layout.Model(Quantity::kSource));

@@ -5,6 +5,7 @@
 
 #include "../data_dir.h"
 #include "blocks/learn/data.h"
+#include "blocks/learn/json_strict.h"
 #include "blocks/learn/metric.h"
 #include "blocks/learn/tokenizer.h"
 
@@ -161,6 +162,67 @@ TEST(Data, ATruncatedGzipSplitIsAnErrorNamingTheFile) {
     EXPECT_NE(std::string(e.what()).find("gzip stream ends early"), std::string::npos) << e.what();
   }
   fs::remove(cut);
+}
+
+// Issue 32, item 10: a key given twice is an error naming its line, in any text.
+TEST(JsonStrict, AKeyGivenTwiceIsNamedWithItsLineAndTheFirstOnes) {
+  EXPECT_NO_THROW(ParseJsonStrict(R"({"a": {"x": 1}, "b": {"x": 2}, "c": [{"x": 1}, {"x": 2}]})"));
+  const auto reason = [](const std::string& text, const std::string& where = "", int first = 1) -> std::string {
+    try {
+      ParseJsonStrict(text, where, first);
+    } catch (const JsonError& e) {
+      return std::string(e.what()) + " @" + std::to_string(e.line());
+    }
+    return "parsed";
+  };
+  EXPECT_EQ(reason(R"({"a": 1, "a": 2})"), "the key \"a\" is given twice in one object @1");
+  EXPECT_EQ(reason("{\n \"a\": [{\"x\": 1,\n   \"y\": 2,\n   \"x\": 3}]}", "f.json"),
+            "f.json:4: the key \"x\" is given twice in one object (first at line 2) @4");
+  EXPECT_EQ(reason(R"({"notes": [], "states": [], "states": []})", "split.json.gz", 17),
+            "split.json.gz:17: the key \"states\" is given twice in one object @17");
+  // Keys with escapes are compared as read; a key in a nested object is not the outer one's.
+  EXPECT_EQ(reason(R"({"a": {"a": 1}, "\u0061": 2})"), "the key \"a\" is given twice in one object @1");
+  EXPECT_EQ(reason(R"({"a": {"a": 1}})"), "parsed");
+  // Malformed text: the line where the parser stopped.
+  const std::string bad = reason("{\n\"a\": 1,\n\"b\": }", "g.json");
+  EXPECT_EQ(bad.rfind("g.json:3: malformed JSON: ", 0), 0u) << bad;
+  EXPECT_EQ(reason("[1e999]", "h.json").rfind("h.json:1: malformed JSON", 0), 0u) << reason("[1e999]", "h.json");
+}
+
+// Issue 32, item 9: SHA256SUMS beside the corpus is checked at load; a file it does not match is an
+// error naming it, unless verification is skipped.
+TEST(Data, TheCorpusIsCheckedAgainstItsSha256Sums) {
+  const fs::path dir = fs::temp_directory_path() / ("blocks_sums_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "abc") << "abc";
+  EXPECT_EQ(Sha256OfFile(dir / "abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");  // FIPS 180-2
+  fs::copy_file(DataDir() / "devset_blank.json.gz", dir / "devset_blank.json.gz");
+  fs::permissions(dir / "devset_blank.json.gz", fs::perms::owner_write, fs::perm_options::add);
+  EXPECT_EQ(LoadSplit(dir, "dev").checked, Checked::kNoSums);
+  fs::copy_file(DataDir() / "SHA256SUMS", dir / "SHA256SUMS");
+  fs::permissions(dir / "SHA256SUMS", fs::perms::owner_write, fs::perm_options::add);
+  EXPECT_EQ(LoadSplit(dir, "dev").checked, Checked::kVerified);
+  EXPECT_EQ(LoadSplit(DataDir(), "test").checked, Checked::kVerified) << "the shared corpus has its SHA256SUMS";
+  // Another file under the dev split's name (whole and valid, but not the published dev split).
+  fs::copy_file(DataDir() / "testset_blank.json.gz", dir / "devset_blank.json.gz", fs::copy_options::overwrite_existing);
+  try {
+    LoadSplit(dir, "dev");
+    ADD_FAILURE() << "a file that does not match SHA256SUMS loaded";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find((dir / "devset_blank.json.gz").string() + ": its SHA-256"), std::string::npos) << e.what();
+  }
+  const Split unchecked = LoadSplit(dir, "dev", Verify::kSkip);  // (with a warning: 720 instructions, not 360)
+  EXPECT_EQ(unchecked.checked, Checked::kSkipped);
+  EXPECT_EQ(unchecked.examples.size(), 720u);
+  std::ofstream(dir / "SHA256SUMS", std::ios::app) << "not a checksum line\n";
+  try {
+    ReadSha256Sums(dir);
+    ADD_FAILURE() << "a malformed SHA256SUMS was read";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("SHA256SUMS:7: not a checksum line"), std::string::npos) << e.what();
+  }
+  fs::remove_all(dir);
 }
 
 TEST(Mirror, SwapsLeftAndRightWordsButNotRightMeaningDirectly) {

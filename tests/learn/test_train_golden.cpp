@@ -163,6 +163,57 @@ TEST(TrainGolden, AFinishedRunIsRecognisedOnlyForItsOwnConfiguration) {
   fs::remove_all(dir);
 }
 
+// Issue 32, item 3: from a folder's files alone, whether its training finished, and if not which
+// model has how many epochs of how many (every command that loads models asks this).
+TEST(TrainGolden, AnUnfinishedTrainingIsToldFromTheFolderAlone) {
+  const Split train = LoadSplit(DataDir(), "train");
+  const Split dev = TinyDev();
+  const fs::path dir = fs::temp_directory_path() / ("blocks_unfinished_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  TrainConfig c = TinyConfig();
+  c.epochs = 2;
+  TrainBaseline(c, train, dev, dir, nullptr);
+  EXPECT_EQ(UnfinishedTraining(dir), "");
+  const fs::path log = dir / "train_log.json", kept = dir / "kept_log.json";
+  fs::copy_file(log, kept);
+  // Killed before the log: both checkpoints there, no log.
+  fs::remove(log);
+  EXPECT_EQ(UnfinishedTraining(dir), dir.string() + ": the training of its models did not finish (source model: 2 of 2 epochs "
+                                                    "done; target model: 2 of 2 epochs done; no train_log.json)");
+  EXPECT_FALSE(FinishedRun(c, train, dir)) << "the same check: demo and table resume it";
+  // A later run for more epochs, killed after its third (its files then are these, beside the
+  // first run's log).
+  c.epochs = 3;
+  TrainBaseline(c, train, dev, dir, nullptr);
+  EXPECT_EQ(UnfinishedTraining(dir), "");
+  fs::copy_file(kept, log, fs::copy_options::overwrite_existing);
+  const std::string later = UnfinishedTraining(dir);
+  EXPECT_NE(later.find("source model: 3 of 3 epochs done; target model: 3 of 3 epochs done; train_log.json is of an earlier run of 2 "
+                       "epochs"),
+            std::string::npos)
+      << later;
+  EXPECT_FALSE(FinishedRun(c, train, dir));
+  // Models copied without their checkpoints but with the log: finished; without either: unknown.
+  TrainBaseline(c, train, dev, dir, nullptr);
+  fs::remove(dir / "source.ckpt");
+  fs::remove(dir / "target.ckpt");
+  EXPECT_EQ(UnfinishedTraining(dir), "");
+  fs::remove(log);
+  EXPECT_NE(UnfinishedTraining(dir).find("source model: no checkpoint; target model: no checkpoint; no train_log.json"),
+            std::string::npos);
+  // A log whose JSON gives a key twice is named with its line.
+  std::ofstream(log) << "{\"epochs\": 3,\n \"epochs\": 4}\n";
+  try {
+    UnfinishedTraining(dir);
+    ADD_FAILURE() << "a log with a key given twice was read";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(log.string() + ":2: the key \"epochs\" is given twice in one object (first at line 1)"),
+              std::string::npos)
+        << e.what();
+  }
+  fs::remove_all(dir);
+}
+
 TEST(TrainGolden, ATargetReadingTheMovedBlockIsTiedToItsSourceModel) {
   const Split train = LoadSplit(DataDir(), "train");
   const Split dev = TinyDev();

@@ -422,12 +422,15 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
     rows.push_back(row["row"].get<std::string>() + " " + row["variant"].get<std::string>());
     if (row["row"] == "M1") continue;  // the paper's only
     EXPECT_EQ(row["seeds"], 1);
-    for (const char* q : {"source", "target"})
-      for (const char* k : {"median", "mean", "median_sd", "mean_sd"}) {
+    for (const char* q : {"source", "target"}) {
+      for (const char* k : {"median", "mean"}) {
         ASSERT_TRUE(row["ours"][q][k].is_number()) << row.dump();
         const double v = row["ours"][q][k].get<double>();
         EXPECT_TRUE(std::isfinite(v) && v >= 0 && v < 20) << rows.back() << " " << q << " " << k << " " << v;
       }
+      // One seed has no spread (issue 32, item 13: it was written and printed as "± 0.00").
+      for (const char* k : {"median_sd", "mean_sd"}) EXPECT_TRUE(row["ours"][q][k].is_null()) << row.dump();
+    }
     // Each median and mean with its 95% interval over moves, around it.
     for (const char* q : {"source", "target"})
       for (const char* k : {"median", "mean"}) {
@@ -497,9 +500,11 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   EXPECT_NE(text.find("## Paired differences"), std::string::npos) << text;
   EXPECT_NE(text.find("| M5 | +follow | M5 network |"), std::string::npos) << text;
   EXPECT_NE(text.find("† marks a published figure"), std::string::npos) << text;
-  // A cell: paper / ours ± sd [lo, hi].
-  EXPECT_TRUE(std::regex_search(text, std::regex(R"(\| M2 baseline \(Bisk et al\. 2016\) \| network \| 3\.13†? / [0-9.]+ ± 0\.00 \[[0-9.]+, [0-9.]+\] \|)")))
+  // A cell: paper / ours [lo, hi]; one seed has no "± sd" (it was printed as "± 0.00", issue 32, item 13).
+  EXPECT_TRUE(std::regex_search(text, std::regex(R"(\| M2 baseline \(Bisk et al\. 2016\) \| network \| 3\.13†? / [0-9.]+ \[[0-9.]+, [0-9.]+\] \|)")))
       << text;
+  EXPECT_EQ(text.find("± 0.0"), std::string::npos) << text;
+  EXPECT_NE(text.find("ours: one seed [95% interval]"), std::string::npos) << text;
   // Again on one thread, Table 2 only: every model is cached, and the numbers do not depend on
   // how the evaluation was split over threads.
   r = Blocks("table --out " + out.string() + " --rows A --no-train" + smoke + " --threads 1");

@@ -12,6 +12,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -358,6 +359,359 @@ TEST(Reliability, EveryFloatOptionRefusesNanInfinityAndOutOfRangeValuesNamingThe
   expect_refused(advice + " --advice-fraction 2", "--advice-fraction: 2 is not in [0, 1]");
   expect_refused(eval + " --follow-margin 1e300", "--follow-margin: 1e300 is not in [0, 0.8]");
   expect_refused(automatic + " --target-sigma 1e9", "--target-sigma: 1e9 is not in [0.01, 100]");
+}
+
+// ---- Issue 32, second round: runs, folders, the corpus and JSON files -------------------------
+
+std::string ReadAll(const fs::path& f) {
+  std::ifstream in(f, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// A copy of the corpus folder to damage (the shared one is read-only), with or without its SHA256SUMS.
+fs::path CorpusCopy(const std::string& name, bool with_sums) {
+  const fs::path d = Temp(name);
+  fs::create_directories(d);
+  for (const char* f : {"trainset_blank.json.gz", "devset_blank.json.gz", "testset_blank.json.gz"})
+    fs::copy_file(blocks::testing::DataDir() / f, d / f);
+  if (with_sums) fs::copy_file(blocks::testing::DataDir() / "SHA256SUMS", d / "SHA256SUMS");
+  for (const auto& e : fs::directory_iterator(d)) fs::permissions(e.path(), fs::perms::owner_write, fs::perm_options::add);
+  return d;
+}
+
+// Item 1: `merge --out T` replaced a finished test run's 720 episodes by the shards' while run.json
+// still described T's run; `merge s0 s1 --out s0` rewrote one of its own inputs.
+TEST(Reliability, MergeNeverReplacesAnotherRunNorWritesIntoItsInputs) {
+  const fs::path root = Temp("merge_out");
+  const fs::path s0 = root / "s0", s1 = root / "s1", run = root / "run", merged = root / "merged";
+  const std::string m = " --models " + (Models() / "m2").string() + DataFlag();
+  ASSERT_EQ(Blocks("simulate --split dev --shard 0/2 --out " + s0.string() + m).code, 0);
+  ASSERT_EQ(Blocks("simulate --split dev --shard 1/2 --out " + s1.string() + m).code, 0);
+  ASSERT_EQ(Blocks("simulate --split dev --shard 0/3 --out " + run.string() + m).code, 0);
+  const std::string run_episodes = ReadAll(run / "episodes.jsonl"), s0_episodes = ReadAll(s0 / "episodes.jsonl");
+  const std::string shards = "merge " + s0.string() + " " + s1.string() + " --out ";
+  CliRun r = Blocks(shards + run.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(run.string() + " holds a simulate run"), std::string::npos) << r.output;
+  EXPECT_EQ(ReadAll(run / "episodes.jsonl"), run_episodes) << "the run's episodes are untouched";
+  // Into one of its inputs, however spelled: as given, with "..", through a symlink.
+  fs::create_directory_symlink(s0, root / "link");
+  for (const fs::path& out : {s0, root / "s1" / ".." / "s0", root / "link", s0 / "inside", root}) {
+    r = Blocks(shards + out.string());
+    EXPECT_EQ(r.code, 2) << out << ": " << r.output;
+    EXPECT_NE(r.output.find("shard"), std::string::npos) << r.output;
+  }
+  r = Blocks("merge " + (root / "link").string() + " " + s1.string() + " --out " + s0.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  r = Blocks("merge " + s0.string() + " " + (root / "link").string() + " --out " + merged.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("are one folder"), std::string::npos) << r.output;
+  EXPECT_EQ(ReadAll(s0 / "episodes.jsonl"), s0_episodes) << "the shard is untouched";
+  EXPECT_FALSE(fs::exists(s0 / "inside"));
+  // A folder of the user's own is never replaced.
+  const fs::path mine = root / "mine";
+  fs::create_directories(mine);
+  std::ofstream(mine / "notes.txt") << "mine";
+  r = Blocks(shards + mine.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_TRUE(fs::exists(mine / "notes.txt"));
+  // A new folder, then the same merge again (in any order of its shards): an earlier merge of the
+  // very same inputs is replaced; one of other shards is not.
+  r = Blocks(shards + merged.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(CountLines(merged / "episodes.jsonl"), 360u);
+  r = Blocks("merge " + s1.string() + " " + s0.string() + " --out " + merged.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  r = Blocks("merge " + s0.string() + " --allow-partial --out " + merged.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("is a merge of other shards"), std::string::npos) << r.output;
+  EXPECT_EQ(CountLines(merged / "episodes.jsonl"), 360u);
+  // And the merged folder is not a shard to simulate into.
+  r = Blocks("simulate --split dev --shard 0/2 --out " + merged.string() + m);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("holds another run: a merge run"), std::string::npos) << r.output;
+  fs::remove_all(root);
+}
+
+// Issue 33, item 2 (merge's part): a merged folder had no pictures; it carries the shards' images and
+// animations, and its records and `blocks view` name the merged copies.
+TEST(Reliability, MergeCarriesTheShardsImagesAndAnimations) {
+  const fs::path root = Temp("merge_images");
+  const fs::path s0 = root / "s0", s1 = root / "s1", merged = root / "merged";
+  const std::string m = " --images --animate --models " + (Models() / "m2").string() + DataFlag();
+  ASSERT_EQ(Blocks("simulate --split dev --shard 0/120 --out " + s0.string() + m).code, 0);
+  ASSERT_EQ(Blocks("simulate --split dev --shard 1/120 --out " + s1.string() + m).code, 0);
+  const CliRun r = Blocks("merge " + s0.string() + " " + s1.string() + " --allow-partial --out " + merged.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::ifstream in(merged / "episodes.jsonl");
+  int episodes = 0;
+  for (std::string line; std::getline(in, line); ++episodes) {
+    const auto rec = nlohmann::json::parse(line);
+    const int i = rec["index"].get<int>();
+    ASSERT_EQ(rec["images"].size(), 2u) << line.substr(0, 200);
+    for (const auto& [k, ext] : {std::pair{0, ".png"}, std::pair{1, ".gif"}}) {
+      const fs::path img = rec["images"][k].get<std::string>();
+      EXPECT_EQ(img, merged / "images" / ("episode_" + std::to_string(i) + ext));
+      ASSERT_TRUE(fs::exists(img)) << img;
+      const fs::path shard = (i % 120 == 0 ? s0 : s1) / "images" / img.filename();
+      EXPECT_EQ(ReadAll(img), ReadAll(shard)) << img;
+    }
+  }
+  EXPECT_EQ(episodes, 6);
+  const CliRun v = Blocks("view " + merged.string());
+  ASSERT_EQ(v.code, 0) << v.output;
+  const std::string page = ReadAll(merged / "index.html");
+  EXPECT_NE(page.find("images/episode_0.png"), std::string::npos);
+  EXPECT_NE(page.find("images/episode_241.gif"), std::string::npos);
+  fs::remove_all(root);
+}
+
+// Item 3: `train baseline --epochs 5` killed with SIGKILL after an epoch or two; eval, episode,
+// simulate, task and interactive then ran on the epoch-N files as if the training had finished.
+TEST(Reliability, ModelsOfAKilledTrainingAreRefusedNamingTheEpochsUnlessAllowed) {
+  const fs::path root = Temp("killed_train");
+  const fs::path u = root / "u";
+  const std::string train = "train baseline --epochs 5 --threads 2 --out " + u.string() + DataFlag();
+  const int pid = Spawn(train);
+  ASSERT_GT(pid, 0);
+  // Both models' first epochs checkpointed, then the kill, mid-way through a later epoch.
+  for (int i = 0; i < blocks::testing::kWaitSeconds * 100 && kill(pid, 0) == 0 &&
+                  !(fs::exists(u / "source.ckpt") && fs::exists(u / "target.ckpt"));
+       ++i)
+    usleep(10000);
+  kill(pid, SIGKILL);
+  WaitGone(pid);
+  ASSERT_TRUE(fs::exists(u / "source.blkm") && fs::exists(u / "target.blkm")) << "the kill came before the first models";
+  ASSERT_FALSE(fs::exists(u / "train_log.json")) << "the training finished before the kill";
+  const std::string models = " --models " + u.string() + DataFlag();
+  const std::vector<std::string> uses = {
+      "eval --split dev" + models,
+      "episode --split dev --index 0 --out " + (root / "ep").string() + models,
+      "simulate --split dev --shard 0/40 --out " + (root / "sim").string() + models,
+      "task --split dev --index 0 --no-images --out " + (root / "task").string() + models,
+      "interactive --split dev --index 0 < /dev/null" + models};
+  for (const auto& use : uses) {
+    CliRun r = Blocks(use);
+    EXPECT_EQ(r.code, 2) << use << ": " << r.output;
+    EXPECT_NE(r.output.find(u.string() + ": the training of its models did not finish (source model: "), std::string::npos)
+        << use << ": " << r.output;
+    EXPECT_NE(r.output.find(" of 5 epochs done"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("no train_log.json"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("--allow-unfinished"), std::string::npos) << r.output;
+    r = Blocks(use + " --allow-unfinished");
+    EXPECT_EQ(r.code, 0) << use << ": " << r.output;
+    EXPECT_NE(r.output.find("warning: " + u.string() + ": the training of its models did not finish"), std::string::npos)
+        << use << ": " << r.output;
+  }
+  // (simulate --whole-tasks loads its models through the same check: refused too, not run here for time.)
+  CliRun w = Blocks("simulate --split dev --whole-tasks --out " + (root / "whole").string() + models);
+  EXPECT_EQ(w.code, 2) << w.output;
+  EXPECT_NE(w.output.find("did not finish"), std::string::npos) << w.output;
+  // The same train command finishes it; then it is used without a word.
+  ASSERT_EQ(Blocks(train).code, 0);
+  CliRun r = Blocks(uses[0]);
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(r.output.find("did not finish"), std::string::npos) << r.output;
+  // A later run asking for more epochs, killed: the log of the earlier 5 no longer covers the models.
+  const int more = Spawn("train baseline --epochs 60 --threads 2 --out " + u.string() + DataFlag());
+  const auto stamp = fs::last_write_time(u / "target.ckpt");
+  for (int i = 0; i < blocks::testing::kWaitSeconds * 100 && kill(more, 0) == 0 && fs::last_write_time(u / "target.ckpt") == stamp; ++i)
+    usleep(10000);
+  kill(more, SIGKILL);
+  WaitGone(more);
+  r = Blocks(uses[0]);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("of 60 epochs done"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("train_log.json is of an earlier run of 5 epochs"), std::string::npos) << r.output;
+  fs::remove_all(root);
+}
+
+// Item 8: `simulate` and `simulate --whole-tasks` into one folder overwrote each other's summary.json.
+TEST(Reliability, ASimulateAndAWholeTaskRunNeverShareAFolder) {
+  const fs::path root = Temp("two_runs");
+  const fs::path single = root / "single", whole = root / "whole";
+  const std::string m = " --split dev --jobs 2 --models " + (Models() / "m2").string() + DataFlag();
+  ASSERT_EQ(Blocks("simulate --shard 0/40 --out " + single.string() + m).code, 0);
+  const std::string summary = ReadAll(single / "summary.json");
+  CliRun r = Blocks("simulate --whole-tasks --out " + single.string() + m);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(single.string() + " holds another run: a simulate run"), std::string::npos) << r.output;
+  EXPECT_EQ(ReadAll(single / "summary.json"), summary);
+  EXPECT_FALSE(fs::exists(single / "tasks.json"));
+  ASSERT_EQ(Blocks("simulate --whole-tasks --out " + whole.string() + m).code, 0);
+  const std::string tasks = ReadAll(whole / "tasks.json");
+  r = Blocks("simulate --shard 0/40 --out " + whole.string() + m);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(whole.string() + " holds another run: a simulate --whole-tasks run"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(whole / "episodes.jsonl"));
+  // The same whole-task run again writes its own folder again; another model's is refused.
+  EXPECT_EQ(Blocks("simulate --whole-tasks --out " + whole.string() + m).code, 0);
+  EXPECT_EQ(ReadAll(whole / "tasks.json"), tasks);
+  r = Blocks("simulate --whole-tasks --protocol M5 --out " + whole.string() + " --split dev --models " + (Models() / "m5").string() +
+             DataFlag());
+  EXPECT_NE(r.output.find("holds another run"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_EQ(ReadAll(whole / "tasks.json"), tasks);
+  // A folder of an older version (its files without run.json) is not taken over either.
+  fs::remove(whole / "run.json");
+  r = Blocks("simulate --shard 0/40 --out " + whole.string() + m);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("holds another run's files (summary.json, tasks.json)"), std::string::npos) << r.output;
+  fs::remove_all(root);
+}
+
+// Item 9: a dev file cut to its first two tasks loaded 180 of 360 instructions with exit 0, and
+// SHA256SUMS beside the data was read only by fetch_data.sh.
+TEST(Reliability, AShortOrDamagedCorpusIsRefusedOrAtLeastCounted) {
+  const fs::path d = CorpusCopy("short_corpus", true);
+  ASSERT_EQ(blocks::testing::RunShell("zcat " + (blocks::testing::DataDir() / "devset_blank.json.gz").string() + " | head -n 2 | gzip > " +
+                                      (d / "devset_blank.json.gz").string()).code, 0);
+  CliRun r = Blocks("data stats --data " + d.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find((d / "devset_blank.json.gz").string() + ": its SHA-256 ("), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("--no-verify"), std::string::npos) << r.output;
+  r = Blocks("data verify --data " + d.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("devset_blank.json.gz     MISMATCH"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("devset_blank.json.gz: 180 instructions in 20 moves, published 360 in 40"), std::string::npos) << r.output;
+  // --no-verify before or after the command's name: loaded, with the counts against the published ones.
+  for (const std::string& args : {"--no-verify data stats --data " + d.string(), "data stats --no-verify --data " + d.string(),
+                                  "eval --no-verify --split dev --models " + (Models() / "m2").string() + " --data " + d.string()}) {
+    r = Blocks(args);
+    EXPECT_EQ(r.code, 0) << args << ": " << r.output;
+    EXPECT_NE(r.output.find("warning: " + (d / "devset_blank.json.gz").string() +
+                            ": 180 instructions in 20 moves, the published dev split has 360 in 40 (not verified: --no-verify)"),
+              std::string::npos)
+        << args << ": " << r.output;
+  }
+  // Without SHA256SUMS the short file is not silent either.
+  fs::remove(d / "SHA256SUMS");
+  r = Blocks("data stats --data " + d.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("the published dev split has 360 in 40 (not verified: no SHA256SUMS beside it)"), std::string::npos)
+      << r.output;
+  r = Blocks("data verify --data " + d.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("no SHA256SUMS"), std::string::npos) << r.output;
+  // The published corpus verifies.
+  r = Blocks("data verify" + DataFlag());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("corpus verified"), std::string::npos) << r.output;
+  r = Blocks("data stats" + DataFlag());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(r.output.find("warning"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("720 instructions in 80 moves (published: 720 in 80), verified against SHA256SUMS"), std::string::npos)
+      << r.output;
+  fs::remove_all(d);
+}
+
+// Item 10: a key given twice took the last value without a word, in every JSON file read.
+TEST(Reliability, AKeyGivenTwiceIsRefusedWithFileAndLineInEveryJsonFile) {
+  const fs::path root = Temp("dup_keys");
+  fs::create_directories(root);
+  const auto expect_refused = [](const std::string& args, const std::string& message) {
+    const CliRun r = Blocks(args);
+    EXPECT_EQ(r.code, 2) << args << ": " << r.output;
+    EXPECT_NE(r.output.find(message), std::string::npos) << args << ": " << r.output;
+  };
+  // Scenes: a block's "position", the top-level "blocks", an instruction's "text".
+  const fs::path scene = root / "scene.json";
+  std::ofstream(scene) << "{\"format\": \"blocks-scene-1\",\n \"blocks\": [{\"position\": [0, 0.0762, 0],\n"
+                          "             \"position\": [0.3, 0.0762, 0]}]}\n";
+  expect_refused("render --scene " + scene.string() + " --out " + (root / "r").string(),
+                 scene.string() + ":3: the key \"position\" is given twice in one object (first at line 2)");
+  std::ofstream(scene) << "{\"format\": \"blocks-scene-1\", \"blocks\": [{\"position\": [0, 0.0762, 0]}],\n"
+                          " \"blocks\": [{\"position\": [0.3, 0.0762, 0]}]}\n";
+  expect_refused("render --scene " + scene.string() + " --out " + (root / "r").string(),
+                 scene.string() + ":2: the key \"blocks\" is given twice");
+  std::ofstream(scene) << "{\"format\": \"blocks-scene-1\", \"blocks\": [{\"position\": [0, 0.0762, 0]}],\n"
+                          " \"instructions\": [{\"text\": \"move it left\", \"text\": \"move it right\"}]}\n";
+  expect_refused("episode --scene " + scene.string() + " --models " + (Models() / "m2").string() + " --out " + (root / "e").string(),
+                 scene.string() + ":2: the key \"text\" is given twice");
+  EXPECT_FALSE(fs::exists(root / "r") || fs::exists(root / "e"));
+  // The corpus: a task's "states" twice (second line of the file).
+  const fs::path corpus = CorpusCopy("dup_corpus", false);
+  ASSERT_EQ(blocks::testing::RunShell("zcat " + (blocks::testing::DataDir() / "devset_blank.json.gz").string() +
+                                      " | sed '2s/^{/{\"states\": [], /' | gzip > " + (corpus / "devset_blank.json.gz").string())
+                .code,
+            0);
+  expect_refused("data stats --data " + corpus.string(), (corpus / "devset_blank.json.gz").string() + ":2: the key \"states\" is given twice");
+  // run.json (a resume), episodes.jsonl (merge), summary.json (view), train_log.json (every use of the models).
+  const fs::path sim = root / "sim";
+  const std::string simulate = "simulate --split dev --shard 0/40 --out " + sim.string() + " --models " + (Models() / "m2").string() + DataFlag();
+  ASSERT_EQ(Blocks(simulate).code, 0);
+  const std::string run = ReadAll(sim / "run.json"), summary = ReadAll(sim / "summary.json");
+  std::ofstream(sim / "run.json") << run.substr(0, run.rfind('}')) << ",\n  \"split\": \"test\"\n}\n";
+  expect_refused(simulate, (sim / "run.json").string() + ":");
+  expect_refused(simulate, "the key \"split\" is given twice");
+  std::ofstream(sim / "run.json") << run;
+  std::ofstream(sim / "summary.json") << summary.substr(0, summary.rfind('}')) << ",\n  \"split\": \"test\"\n}\n";
+  expect_refused("view " + sim.string(), "summary.json:");
+  expect_refused("view " + sim.string(), "the key \"split\" is given twice");
+  std::ofstream(sim / "summary.json") << summary;
+  {
+    std::ifstream in(sim / "episodes.jsonl");
+    std::string first, second, rest, line;
+    std::getline(in, first);
+    std::getline(in, second);
+    while (std::getline(in, line)) rest += line + "\n";
+    in.close();
+    std::ofstream(sim / "episodes.jsonl") << first << "\n{\"index\": 1, " << second.substr(1) << "\n" << rest;
+  }
+  expect_refused("merge " + sim.string() + " --allow-partial --out " + (root / "merged").string(),
+                 (sim / "episodes.jsonl").string() + ":2: not an episode record: the key \"index\" is given twice");
+  const fs::path copy = root / "m2";
+  fs::copy(Models() / "m2", copy);
+  const std::string log = ReadAll(copy / "train_log.json");
+  std::ofstream(copy / "train_log.json") << "{\"epochs\": 7,\n" << log.substr(log.find('{') + 1);
+  expect_refused("eval --split dev --models " + copy.string() + DataFlag(), (copy / "train_log.json").string() + ":");
+  expect_refused("eval --split dev --models " + copy.string() + DataFlag(), "the key \"epochs\" is given twice");
+  fs::remove_all(root);
+  fs::remove_all(corpus);
+}
+
+// Item 13 (the smaller ones): a scene instruction of 2,001 characters rendered; `table --epochs 0`
+// trained the whole recipe; a byte-identical copy of the models at another path was refused on resume.
+TEST(Reliability, TheSmallerOnesOfTheSecondRound) {
+  const fs::path root = Temp("smaller");
+  fs::create_directories(root);
+  const fs::path scene = root / "long.json";
+  std::ofstream(scene) << R"({"format": "blocks-scene-1", "blocks": [{"position": [0, 0.0762, 0]}], "instructions": [{"text": ")"
+                       << std::string(2001, 'a') << "\"}]}\n";
+  CliRun r = Blocks("render --scene " + scene.string() + " --out " + (root / "r").string());
+  EXPECT_EQ(r.code, 2) << r.output.substr(0, 300);
+  EXPECT_NE(r.output.find("instructions[0]: the instruction has 2001 characters (at most 2000)"), std::string::npos)
+      << r.output.substr(0, 300);
+  EXPECT_FALSE(fs::exists(root / "r"));
+  for (const char* flag : {"--epochs 0", "--grounding-steps 0"}) {
+    r = Blocks("table --out " + (root / "t").string() + " " + flag + DataFlag());
+    EXPECT_EQ(r.code, 2) << flag << ": " << r.output;
+    EXPECT_NE(r.output.find("0 is not at least 1 (leave"), std::string::npos) << r.output;
+  }
+  EXPECT_FALSE(fs::exists(root / "t" / "models")) << "nothing trained";
+  // Resume with a byte-identical copy of the models at another path: the same run (fingerprints).
+  const fs::path sim = root / "sim", copy = root / "m2_copy";
+  const std::string args = "simulate --split dev --shard 0/4 --out " + sim.string() + DataFlag();
+  ASSERT_EQ(Blocks(args + " --models " + (Models() / "m2").string()).code, 0);
+  {
+    std::ifstream in(sim / "episodes.jsonl");
+    std::string kept, line;
+    for (int i = 0; i < 30 && std::getline(in, line); ++i) kept += line + "\n";
+    in.close();
+    std::ofstream(sim / "episodes.jsonl") << kept;  // as an interrupted run leaves it
+  }
+  fs::copy(Models() / "m2", copy);
+  r = Blocks(args + " --models " + copy.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("the same models (every fingerprint equal) at another path"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("90 episodes, 30 already done, 60 to run"), std::string::npos) << r.output;
+  EXPECT_EQ(CountLines(sim / "episodes.jsonl"), 90u);
+  // Models that differ are still another run.
+  r = Blocks(args + " --models " + (Models() / "m5").string() + " --protocol M5");
+  EXPECT_EQ(r.code, 2) << r.output;
+  fs::remove_all(root);
 }
 
 }  // namespace

@@ -13,7 +13,6 @@ add_library(blocks_agent
   src/scene.cpp
   src/task.cpp
   src/predictions.cpp
-  src/json_strict.cpp
   src/environment.cpp
   src/corpus_stats.cpp
 )

@@ -223,10 +223,10 @@ PYBIND11_MODULE(_core, m) {
         return py::make_tuple(ToArray(src), ToArray(tgt));
       });
 
-  m.def("load_split", [](const std::string& dir, const std::string& name) {
+  m.def("load_split", [](const std::string& dir, const std::string& name, bool verify) {
     py::gil_scoped_release release;
-    return std::make_shared<learn::Split>(learn::LoadSplit(dir, name));
-  }, py::arg("data_dir"), py::arg("split"));
+    return std::make_shared<learn::Split>(learn::LoadSplit(dir, name, verify ? learn::Verify::kChecksums : learn::Verify::kSkip));
+  }, py::arg("data_dir"), py::arg("split"), py::arg("verify") = true);
 
   m.def("corpus_stats", [](const learn::Split& train, const learn::Split& dev, const learn::Split& test, int min_count) {
     std::string text;
@@ -253,8 +253,9 @@ PYBIND11_MODULE(_core, m) {
 
   py::class_<agent::ModelSet, std::shared_ptr<agent::ModelSet>>(m, "ModelSet")
       .def_static("load", [](const std::string& dir, const std::string& regions, const std::string& advisor,
-                             const std::string& corrective, int threads) {
+                             const std::string& corrective, int threads, bool allow_unfinished) {
         agent::LoadOptions o;
+        o.allow_unfinished = allow_unfinished;
         o.regions_dir = regions;
         o.advisor_dir = advisor;
         o.corrective_file = corrective;
@@ -262,12 +263,14 @@ PYBIND11_MODULE(_core, m) {
         o.threads = threads;
         py::gil_scoped_release release;
         return std::make_shared<agent::ModelSet>(agent::ModelSet::Load(dir, o));
-      }, py::arg("dir"), py::arg("regions") = "", py::arg("advisor") = "", py::arg("corrective") = "", py::arg("threads") = 1)
+      }, py::arg("dir"), py::arg("regions") = "", py::arg("advisor") = "", py::arg("corrective") = "", py::arg("threads") = 1,
+         py::arg("allow_unfinished") = false)
       .def_property_readonly("dir", [](const agent::ModelSet& s) { return s.dir().string(); })
       .def_property_readonly("name", &agent::ModelSet::name)
       .def_property_readonly("advice", [](const agent::ModelSet& s) { return learn::AdviceProtocolName(s.advice()); })
       .def_property_readonly("takes_advice", &agent::ModelSet::TakesAdvice)
       .def_property_readonly("fingerprint", &agent::ModelSet::Fingerprint)
+      .def_property_readonly("unfinished", &agent::ModelSet::unfinished)
       .def("plan", [](const agent::ModelSet& s, const Points& board, const std::string& instruction,
                       const std::vector<std::pair<std::string, std::string>>& advice, bool follow) {
         const learn::World world = BoardFrom(board);

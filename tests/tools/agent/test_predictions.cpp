@@ -11,7 +11,7 @@
 #include "../../data_dir.h"
 #include "blocks/agent/convert.h"
 #include "blocks/agent/environment.h"
-#include "blocks/agent/json_strict.h"
+#include "blocks/learn/json_strict.h"
 #include "blocks/agent/predictions.h"
 #include "blocks/agent/task.h"
 
@@ -144,10 +144,10 @@ TEST(Predictions, APartialFileIsScoredOnlyWhenAllowedAndOffBoardPointsAreCounted
 }
 
 TEST(JsonStrict, DuplicateKeysAreRefusedAtEveryDepthAndSiblingsMayShareKeys) {
-  EXPECT_NO_THROW(ParseJsonStrict(R"({"a": {"x": 1}, "b": {"x": 2}, "c": [{"x": 1}, {"x": 2}]})"));
-  EXPECT_THROW(ParseJsonStrict(R"({"a": 1, "a": 2})"), std::runtime_error);
-  EXPECT_THROW(ParseJsonStrict(R"({"a": [{"x": 1, "y": 2, "x": 3}]})"), std::runtime_error);
-  EXPECT_THROW(ParseJsonStrict(R"({"a": 1)"), std::runtime_error);
+  EXPECT_NO_THROW(learn::ParseJsonStrict(R"({"a": {"x": 1}, "b": {"x": 2}, "c": [{"x": 1}, {"x": 2}]})"));
+  EXPECT_THROW(learn::ParseJsonStrict(R"({"a": 1, "a": 2})"), std::runtime_error);
+  EXPECT_THROW(learn::ParseJsonStrict(R"({"a": [{"x": 1, "y": 2, "x": 3}]})"), std::runtime_error);
+  EXPECT_THROW(learn::ParseJsonStrict(R"({"a": 1)"), std::runtime_error);
 }
 
 TEST(WorldFromPoints, ABoardOffTheTableOrWithNaNIsRefusedNamingTheBlock) {

@@ -2,6 +2,7 @@
 predictions, the same episode records; errors with the program's messages."""
 
 import json
+import shutil
 import threading
 
 import numpy as np
@@ -281,3 +282,30 @@ def test_registers_with_gymnasium_where_it_is_importable(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert r.returncode == 0, r.stdout
     assert r.stdout.strip() == "advice_blocks.env:Env"
+
+
+def test_models_of_an_unfinished_training_are_refused_unless_allowed(baseline_dir, tmp_path):
+    """Issue 32, item 3: a folder whose training was killed before its end (here: its log removed, as
+    a kill before the last epoch leaves it) is refused by name, or loaded with a warning when asked."""
+    killed = tmp_path / "killed"
+    shutil.copytree(baseline_dir, killed)
+    (killed / "train_log.json").unlink()
+    with pytest.raises(RuntimeError, match=r"the training of its models did not finish \(source model: 1 of 1 epochs done"):
+        ab.Models.load(killed)
+    with pytest.warns(RuntimeWarning, match="did not finish"):
+        models = ab.Models.load(killed, allow_unfinished=True)
+    assert "no train_log.json" in models.unfinished
+    assert ab.Models.load(baseline_dir).unfinished == ""
+    with pytest.raises(TypeError):
+        ab.Models.load(killed, allow_unfinished="yes")
+
+
+def test_a_corpus_file_that_does_not_match_its_sha256sums_is_refused(tmp_path):
+    """Issue 32, item 9: SHA256SUMS beside the data is checked when a split is loaded."""
+    for f in ("trainset_blank.json.gz", "testset_blank.json.gz", "SHA256SUMS"):
+        shutil.copyfile(f"{DATA}/{f}", tmp_path / f)
+    shutil.copyfile(f"{DATA}/testset_blank.json.gz", tmp_path / "devset_blank.json.gz")  # another split under dev's name
+    with pytest.raises(RuntimeError, match="devset_blank.json.gz: its SHA-256"):
+        ab.Corpus(tmp_path).split("dev")
+    assert len(ab.Corpus(tmp_path, verify=False).split("dev")) == 720
+    assert len(ab.Corpus(tmp_path).split("test")) == 720

@@ -5,11 +5,27 @@
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/region_classifier.h"
+#include "blocks/learn/train.h"
 
 namespace blocks::agent {
 
 namespace fs = std::filesystem;
 using learn::Quantity;
+
+namespace {
+
+// A command must not use models whose training was killed as if it had finished (their files are
+// of some epoch before the end): refused, or with allow_unfinished kept for the caller's warning.
+void CheckFinished(const fs::path& dir, learn::TrainedPair which, const LoadOptions& options, std::string* unfinished) {
+  const std::string reason = learn::UnfinishedTraining(dir, which);
+  if (reason.empty()) return;
+  if (!options.allow_unfinished)
+    throw std::runtime_error(reason + ": finish it by running the same train command again, or pass --allow-unfinished "
+                             "(Python: allow_unfinished=True) to use the models as they are");
+  *unfinished += (unfinished->empty() ? "" : "; ") + reason;
+}
+
+}  // namespace
 
 ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   if (!fs::is_directory(dir)) throw std::runtime_error(dir.string() + ": no such model directory");
@@ -23,6 +39,7 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   const learn::AdviceProtocol kind = m.source_->advice;
   if (m.target_->advice != kind)
     throw std::runtime_error(dir.string() + ": source and target models use different advice protocols");
+  CheckFinished(dir, learn::TrainedPair::kModels, options, &m.unfinished_);
   // The frozen grounding model an M5 (restrictive) or M6 (corrective) pair was trained with.
   auto frozen = [&](learn::GroundingKind k) {
     const fs::path g = layout.Grounding(k);
@@ -56,13 +73,19 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
                                   learn::GroundingKindName(m.corrective_->config.kind) + ")");
   }
   const learn::ModelDir regions(options.regions_dir.empty() ? dir : fs::path(options.regions_dir));
-  if (!options.regions_dir.empty() || regions.RegionsTrained())
+  // Classifiers in the folder are used, finished or (with allow_unfinished) not: a killed
+  // classifier training must not make M7 fall back to another advisor without a word.
+  const bool has_regions = fs::exists(regions.RegionClassifier(Quantity::kSource)) ||
+                           fs::exists(regions.RegionClassifier(Quantity::kTarget));
+  if (!options.regions_dir.empty() || has_regions) {
+    CheckFinished(regions.path(), learn::TrainedPair::kRegionClassifiers, options, &m.unfinished_);
     for (const auto q : learn::kQuantities) {
       auto r = std::make_unique<learn::RegionClassifierModel>(learn::LoadRegionClassifier(regions.RegionClassifier(q)));
       if (r->predicts != q)
         throw std::runtime_error(regions.RegionClassifier(q).string() + ": a classifier of the " + learn::QuantityName(r->predicts));
       m.regions_[static_cast<int>(q)] = std::move(r);
     }
+  }
   if (m.restrictive_) m.restrictive_readings_ = std::make_unique<learn::GroundedAdviceCache>(*m.restrictive_);
   if (m.corrective_) m.corrective_readings_ = std::make_unique<learn::GroundedAdviceCache>(*m.corrective_);
   m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.source_, options.threads);
@@ -70,6 +93,7 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   if (!options.advisor_dir.empty()) {
     if (!fs::is_directory(options.advisor_dir)) throw std::runtime_error(options.advisor_dir + ": no such advisor model directory");
     const learn::ModelDir advisor(options.advisor_dir);
+    CheckFinished(options.advisor_dir, learn::TrainedPair::kModels, options, &m.unfinished_);
     for (const auto q : learn::kQuantities) {
       auto a = std::make_unique<learn::BaselineModel>(learn::LoadBaselineModel(advisor.Model(q)));
       if (a->predicts != q)

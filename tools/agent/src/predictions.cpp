@@ -8,7 +8,7 @@
 #include <stdexcept>
 
 #include "blocks/agent/convert.h"
-#include "blocks/agent/json_strict.h"
+#include "blocks/learn/json_strict.h"
 
 namespace blocks::agent {
 
@@ -91,9 +91,9 @@ PredictionSet ReadPredictions(const std::filesystem::path& file, const learn::Sp
                                "every line, the last too, ends in a newline");
     nlohmann::json j;
     try {
-      j = ParseJsonStrict(body);
-    } catch (const std::exception& e) {
-      throw std::runtime_error(where + ": not a JSON line: " + e.what());
+      j = learn::ParseJsonStrict(body);
+    } catch (const learn::JsonError& e) {
+      throw std::runtime_error(where + ": not a JSON line: " + e.detail());
     }
     if (!j.is_object()) throw std::runtime_error(where + ": not a JSON object");
     for (const auto& [key, value] : j.items())

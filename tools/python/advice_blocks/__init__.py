@@ -12,6 +12,7 @@ thread.
 """
 
 import json as _json
+import warnings as _warnings
 
 import numpy as _np
 
@@ -30,11 +31,16 @@ class Corpus:
     """The Bisk et al. (2016) blank-blocks corpus.
 
     data_dir: the folder with trainset_blank.json.gz and its siblings; None searches as the
-    program does ($BLOCKS_DATA, ./data/, ../shared/data/bisk2016/).
+    program does ($BLOCKS_DATA, ./data/, ../shared/data/bisk2016/). verify: check each split's
+    file against the folder's SHA256SUMS when it has one (RuntimeError naming a file that does not
+    match); False is the program's --no-verify.
     """
 
-    def __init__(self, data_dir=None):
+    def __init__(self, data_dir=None, verify=True):
+        if not isinstance(verify, bool):
+            raise TypeError(f"verify must be True or False, not {type(verify).__name__}")
         self.data_dir = _core.find_data_dir(None if data_dir is None else str(data_dir))
+        self._verify = verify
         self._splits = {}
 
     def split(self, name):
@@ -42,7 +48,7 @@ class Corpus:
         if name not in SPLITS:
             raise ValueError(f"split {name!r}: one of train, dev, test")
         if name not in self._splits:
-            self._splits[name] = _core.load_split(self.data_dir, name)
+            self._splits[name] = _core.load_split(self.data_dir, name, self._verify)
         return self._splits[name]
 
     @property
@@ -94,17 +100,27 @@ class Models:
         self._core = core
 
     @classmethod
-    def load(cls, dir, regions=None, advisor=None, corrective=None, threads=1):
+    def load(cls, dir, regions=None, advisor=None, corrective=None, threads=1, allow_unfinished=False):
         """Loads DIR's source and target models (and their grounding models). regions: region
         classifiers for M7/M8; advisor: a no-person pair that self-generates advice; threads:
-        single-instruction prediction threads (never changes a result)."""
-        return cls(_core.ModelSet.load(str(dir), str(regions or ""), str(advisor or ""), str(corrective or ""), int(threads)))
+        single-instruction prediction threads (never changes a result). Models whose training did
+        not finish (killed mid-way) raise RuntimeError naming the model and its epochs done, unless
+        allow_unfinished=True: then a warning (RuntimeWarning) says so, and .unfinished tells why."""
+        if not isinstance(allow_unfinished, bool):
+            raise TypeError(f"allow_unfinished must be True or False, not {type(allow_unfinished).__name__}")
+        core = _core.ModelSet.load(str(dir), str(regions or ""), str(advisor or ""), str(corrective or ""), int(threads),
+                                   allow_unfinished)
+        if core.unfinished:
+            _warnings.warn(core.unfinished + "; using the models as they are (allow_unfinished=True)", RuntimeWarning,
+                           stacklevel=2)
+        return cls(core)
 
     name = property(lambda self: self._core.name)
     dir = property(lambda self: self._core.dir)
     advice = property(lambda self: self._core.advice)
     takes_advice = property(lambda self: self._core.takes_advice)
     fingerprint = property(lambda self: self._core.fingerprint)
+    unfinished = property(lambda self: self._core.unfinished)  # "" when every model's training finished
 
     def predict(self, board, instruction):
         """The plan for one instruction on a board ((n, 3) metres): .source, .target, .grasp."""

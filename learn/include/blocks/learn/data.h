@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -65,6 +66,15 @@ struct Task {
   std::vector<Move> moves;
 };
 
+// How a split's file was checked against the data folder's SHA256SUMS when it was loaded.
+enum class Checked {
+  kVerified,   // its SHA-256 matches the folder's SHA256SUMS
+  kNoSums,     // the folder has no SHA256SUMS
+  kNotListed,  // SHA256SUMS does not list it
+  kSkipped,    // not checked (--no-verify)
+};
+const char* CheckedName(Checked c);  // "verified", "no SHA256SUMS", ...
+
 // A move groups the 9 instructions written for it; the baseline's minibatch is one move.
 struct Split {
   std::string name;
@@ -73,13 +83,37 @@ struct Split {
   std::vector<std::pair<int, int>> moves;  // [begin, end) into examples
   std::vector<Task> tasks;                 // in file order
   uint32_t checksum = 0;                   // CRC-32 of the file's (decompressed) text: which data a result is of
+  Checked checked = Checked::kNoSums;      // LoadSplit: against SHA256SUMS
 };
 
+// The published blank-blocks corpus (Bisk et al. 2016): instructions and moves of each split
+// (train 2,493 / 277, dev 360 / 40, test 720 / 80). nullopt for another name.
+struct PublishedCounts {
+  int instructions = 0, moves = 0;
+};
+std::optional<PublishedCounts> PublishedSplitCounts(const std::string& split);
+
+// Checking the data against `<dir>/SHA256SUMS` (sha256sum's format; tools/fetch_data.sh writes the
+// published checksums there). kChecksums: a listed file whose SHA-256 differs is an error naming it.
+enum class Verify { kChecksums, kSkip };
+// The process's default for LoadSplit: kChecksums unless the program was given --no-verify (set
+// once, at start).
+void SetDefaultVerify(Verify verify);
+Verify DefaultVerify();
+// The SHA-256 of a file's bytes in lowercase hex; throws naming the file when it cannot be read.
+std::string Sha256OfFile(const std::filesystem::path& file);
+// `<dir>/SHA256SUMS` as file name -> lowercase hex (empty when there is none); throws naming
+// SHA256SUMS:LINE for a line that is not "HEX  NAME".
+std::vector<std::pair<std::string, std::string>> ReadSha256Sums(const std::filesystem::path& dir);
+
 // Reads `<dir>/<split>set_blank.json.gz` (split = train|dev|test). Throws std::runtime_error naming
-// the file and line on malformed input (bad JSON, missing fields, NaN coordinates or ones outside
-// the box above, empty or overlong instructions, a move whose states do not differ) and on a
-// truncated or corrupt gzip stream.
+// the file and line on malformed input (bad JSON, a key given twice, missing fields, NaN
+// coordinates or ones outside the box above, empty or overlong instructions, a move whose states
+// do not differ), on a truncated or corrupt gzip stream, and (verify = kChecksums) when the file's
+// SHA-256 is not the one SHA256SUMS lists. A split whose counts are not the published ones (a
+// short or edited file) is loaded with a warning on stderr naming the file and both counts.
 Split LoadSplit(const std::filesystem::path& dir, const std::string& split);
+Split LoadSplit(const std::filesystem::path& dir, const std::string& split, Verify verify);
 
 // Training augmentation: the board mirrored left to right (x -> -x; the board is symmetric) with
 // the instruction's left and right words swapped ("left" <-> "right", "northeast" <-> "northwest",

@@ -61,6 +61,9 @@ struct CheckpointProgress {
   std::string history;    // JSON list of epoch records (the trainer's own shape)
   int best_epoch = 0;
   double best_dev = 0;    // +inf before the first evaluation
+  // The epochs the run that wrote it was asked for (0: not recorded, checkpoints before it was):
+  // outside the identity, since a resume may ask for more.
+  int epochs = 0;
 };
 // Writes a checkpoint of `kind` whose `identity` (JSON: the run's configuration) a resume must
 // match; the Adam step is stored with the moments.

@@ -123,6 +123,18 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
 // as TrainPair completes it (its advice setup).
 bool FinishedRun(const TrainConfig& config, const Split& train, const std::filesystem::path& out_dir);
 
+// Whether the training that wrote a model directory's pair finished, from its files alone (no
+// configuration: for a command about to use the models). A run writes its log (train_log.json;
+// regions_log.json for the region classifiers) only when every epoch is done, and a checkpoint
+// after each epoch; a finished run's log covers every epoch its checkpoints hold. Returns "" when
+// finished, else the reason naming each unfinished model with its epochs done of its run's ("no
+// log": killed before the end; a log with fewer epochs: a later run, resumed for more epochs, was
+// killed). A pair with neither checkpoints nor log (copied without them) cannot be told finished
+// and is reported too. FinishedRun (demo, table) starts from this check. Throws naming the file
+// for an unreadable checkpoint or log.
+enum class TrainedPair { kModels, kRegionClassifiers };
+std::string UnfinishedTraining(const std::filesystem::path& dir, TrainedPair which = TrainedPair::kModels);
+
 // Trains one model in memory; the tiny golden run and the benchmark use it. Returns the mean
 // training loss of each epoch.
 std::vector<double> TrainBaselineInMemory(const TrainConfig& config, Quantity predicts,

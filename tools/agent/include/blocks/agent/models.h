@@ -37,6 +37,9 @@ struct LoadOptions {
   std::string corrective_file;  // a corrective grounding model; "" = DIR/corrective.blkm when present
   std::string regions_dir;      // region classifiers (regions_*.blkm); "" = DIR's when present
   std::string advisor_dir;      // a pair that takes no advice (auto), advising M7-M9; "" = none
+  // Models whose training did not finish (learn::UnfinishedTraining) are refused unless this is
+  // set; then ModelSet::unfinished() says what is unfinished, for a warning.
+  bool allow_unfinished = false;
 };
 
 class ModelSet {
@@ -44,7 +47,8 @@ class ModelSet {
   // Throws std::runtime_error naming the directory or file: missing files, models that predict
   // the wrong quantity, source and target trained for different advice, an M5 pair whose
   // restrictive.blkm is not the grounding model it was trained with (fingerprint), a
-  // corrective file of the wrong kind, or an advisor pair that takes advice.
+  // corrective file of the wrong kind, an advisor pair that takes advice, or (unless
+  // options.allow_unfinished) a pair, region classifiers or advisor whose training did not finish.
   static ModelSet Load(const std::filesystem::path& dir, const LoadOptions& options = {});
 
   const std::filesystem::path& dir() const { return dir_; }
@@ -62,9 +66,13 @@ class ModelSet {
   CoordinateModel Coordinate(learn::Quantity q) const;
   // What a run's results are of: every model's fingerprint (CRC-32), as "source=...,target=...".
   std::string Fingerprint() const;
+  // Loaded with allow_unfinished: why the training of these models (or their classifiers or
+  // advisor) is unfinished, one reason per folder joined by "; "; "" when every one finished.
+  const std::string& unfinished() const { return unfinished_; }
 
  private:
   std::filesystem::path dir_;
+  std::string unfinished_;
   std::unique_ptr<learn::BaselineModel> source_, target_;
   std::unique_ptr<learn::GroundingModel> restrictive_, corrective_;
   std::unique_ptr<learn::GroundedAdviceCache> restrictive_readings_, corrective_readings_;
