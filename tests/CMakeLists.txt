@@ -51,7 +51,7 @@ blocks_test(test_predictions tools/agent/test_predictions.cpp)
 set(BLOCKS_TEST_LIBS nlohmann_json::nlohmann_json)
 blocks_test(test_ledger tools/test_ledger.cpp ${PROJECT_SOURCE_DIR}/tools/test_ledger.cpp)
 target_include_directories(test_ledger PRIVATE ${PROJECT_SOURCE_DIR}/tools ${PROJECT_SOURCE_DIR}/learn/include)
-target_link_libraries(test_ledger PRIVATE Eigen3::Eigen)
+target_link_libraries(test_ledger PRIVATE blocks_learn)  # (the strict JSON reader)
 
 set(BLOCKS_TEST_LIBS "")
 blocks_test(test_fetch_data tools/test_fetch_data.cpp)

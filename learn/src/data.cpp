@@ -217,7 +217,7 @@ Split LoadSplit(const fs::path& dir, const std::string& split, Verify verify) {
   if (verify == Verify::kChecksums) {
     // A damaged or replaced file is found before anything is computed from it.
     const auto sums = ReadSha256Sums(dir);
-    checked = sums.empty() ? Checked::kNoSums : Checked::kNotListed;
+    checked = fs::exists(dir / "SHA256SUMS") ? Checked::kNotListed : Checked::kNoSums;
     for (const auto& [listed, expected] : sums) {
       if (listed != name) continue;
       if (!fs::exists(file)) break;  // (the loader names the missing file)

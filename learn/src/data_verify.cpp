@@ -60,6 +60,7 @@ std::vector<std::pair<std::string, std::string>> ReadSha256Sums(const fs::path& 
   const fs::path file = dir / "SHA256SUMS";
   std::vector<std::pair<std::string, std::string>> sums;
   if (!fs::exists(file)) return sums;
+  if (!fs::is_regular_file(file)) throw std::runtime_error(file.string() + ": not a file (a checksum list is expected there)");
   std::ifstream in(file);
   if (!in) throw std::runtime_error(file.string() + ": cannot read");
   std::string text;

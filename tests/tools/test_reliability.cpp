@@ -164,7 +164,7 @@ TEST(Reliability, MergeRefusesIncompleteShardsUnlessTold) {
   EXPECT_EQ(CountLines(merged / "episodes.jsonl"), 300u);
   r = Blocks("merge " + s1.string() + " " + s1.string() + " --out " + Temp("merged2").string());
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.output.find("is also in"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("a shard given twice"), std::string::npos) << r.output;
   // A line of the wrong schema is named by file and line (it used to be read through operator[]
   // on a const json: undefined behaviour).
   {

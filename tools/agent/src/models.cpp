@@ -78,7 +78,8 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   const bool has_regions = fs::exists(regions.RegionClassifier(Quantity::kSource)) ||
                            fs::exists(regions.RegionClassifier(Quantity::kTarget));
   if (!options.regions_dir.empty() || has_regions) {
-    CheckFinished(regions.path(), learn::TrainedPair::kRegionClassifiers, options, &m.unfinished_);
+    // (A --regions folder without classifiers: the loader names the missing file.)
+    if (has_regions) CheckFinished(regions.path(), learn::TrainedPair::kRegionClassifiers, options, &m.unfinished_);
     for (const auto q : learn::kQuantities) {
       auto r = std::make_unique<learn::RegionClassifierModel>(learn::LoadRegionClassifier(regions.RegionClassifier(q)));
       if (r->predicts != q)
