@@ -9,6 +9,7 @@ add_library(blocks_learn
   src/model_io.cpp
   src/train.cpp
   src/advice.cpp
+  src/advice_reader.cpp
   src/grounding.cpp
   src/advice_model.cpp
   src/rng.cpp

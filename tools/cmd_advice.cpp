@@ -3,8 +3,10 @@
 #include <chrono>
 #include <cstdio>
 #include <map>
+#include <memory>
 #include <sstream>
 
+#include "blocks/learn/advice_reader.h"
 #include "blocks/learn/grounding.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
@@ -61,46 +63,41 @@ Eigen::Vector3d ParsePoint(const std::string& s) {
   char c1 = 0, c2 = 0;
   if (!(ss >> p.x() >> c1 >> p.y() >> c2 >> p.z()) || c1 != ',' || c2 != ',' || !ss.eof() || !p.allFinite())
     throw std::invalid_argument("--point '" + s + "': expected three finite numbers x,y,z in metres");
+  // The grounding models know the board; far off it they extrapolate ("move it left" at (5, 0, 5)
+  // moved the point right; 1e308 gave NaN).
+  if (!learn::InTableBox(p, 0.0)) throw std::invalid_argument("--point '" + s + "': " + learn::OutsideTableBoxMessage(p, 0.0));
   return p;
 }
 
 void RunGround(const GroundOpts& o) {
   const Eigen::Vector3d p = ParsePoint(o.point);
-  std::vector<std::string> kinds;
-  if (!o.kind.empty()) {
-    kinds.push_back(o.kind);
+  std::unique_ptr<learn::GroundingModel> models[2];  // restrictive, corrective
+  for (const char* k : {"restrictive", "corrective"}) {
+    const fs::path f = learn::ModelDir(o.models).Grounding(KindOf(k));
+    if ((o.kind.empty() || o.kind == k) && fs::exists(f))
+      models[std::string(k) == "corrective"] = std::make_unique<learn::GroundingModel>(learn::LoadGroundingModel(f));
+  }
+  if (!models[0] && !models[1])
+    throw std::runtime_error(o.models + ": no " + (o.kind.empty() ? std::string("restrictive.blkm or corrective.blkm") : o.kind + ".blkm"));
+  // Read as typed advice is read (the advice reader, then the grounding model of its kind).
+  const learn::TypedAdvice t = learn::GroundTypedAdvice(o.advice, models[0].get(), models[1].get());
+  const bool corrective = t.reading.kind == learn::ReadingKind::kCorrection;
+  const std::string k = corrective ? "corrective" : "restrictive";
+  std::printf("read as %s\n", t.reading.Describe().c_str());
+  if (t.missing_model)
+    throw std::runtime_error(o.models + ": \"" + o.advice + "\" is " + k + " advice and there is no " + k + ".blkm" +
+                             (o.kind.empty() ? "" : " (or --kind excludes it)"));
+  if (!t.ok()) throw std::invalid_argument(k + " advice \"" + o.advice + "\" not understood: " + t.refusal);
+  if (t.grounded_text != o.advice) std::printf("grounded as \"%s\"\n", t.grounded_text.c_str());
+  const std::string& note = t.grounded->reason();
+  if (!corrective) {
+    std::printf("%s: P(point inside the advised region) = %.4f%s%s\n", k.c_str(), t.grounded->InsideProbability({p})[0],
+                note.empty() ? "" : "; ", note.c_str());
   } else {
-    for (const char* k : {"restrictive", "corrective"})
-      if (fs::exists(learn::ModelDir(o.models).Grounding(KindOf(k)))) kinds.push_back(k);
-  }
-  if (kinds.empty()) throw std::runtime_error(o.models + ": no restrictive.blkm or corrective.blkm");
-  // Restrictive advice names regions; corrective advice names directions. Try the kind whose
-  // words the advice uses: a direction word alone ("move down") is corrective.
-  // The kind the words say (a direction and no region word: corrective), unless --kind is given.
-  if (o.kind.empty()) {
-    const std::string said = learn::IsCorrectiveAdvice(o.advice) ? "corrective" : "restrictive";
-    if (std::find(kinds.begin(), kinds.end(), said) == kinds.end())
-      throw std::runtime_error(o.models + ": \"" + o.advice + "\" is " + said + " advice and there is no " + said + ".blkm");
-    kinds = {said};
-  }
-  for (const auto& k : kinds) {
-    const auto m = learn::LoadGroundingModel(learn::ModelDir(o.models).Grounding(KindOf(k)));
-    const auto r = learn::Ground(m, o.advice, p);
-    if (!r.understood) throw std::invalid_argument(k + " advice \"" + o.advice + "\" not understood: " + r.reason);
-    if (m.config.kind == learn::GroundingKind::kRestrictive)
-      std::printf("%s: P(point inside the advised region) = %.4f%s%s\n", k.c_str(), r.inside_probability,
-                  r.reason.empty() ? "" : "; ", r.reason.c_str());
-    else
-      std::printf("%s: corrected point = %.4f,%.4f,%.4f%s%s\n", k.c_str(), r.corrected.x(), r.corrected.y(),
-                  r.corrected.z(), r.reason.empty() ? "" : "; ", r.reason.c_str());
+    const Eigen::Vector3d c = t.grounded->Corrected({p})[0];
+    std::printf("%s: corrected point = %.4f,%.4f,%.4f%s%s\n", k.c_str(), c.x(), c.y(), c.z(), note.empty() ? "" : "; ", note.c_str());
   }
 }
-
-struct EvalGroundingOpts {
-  std::string models;
-  int points = 100000;
-  uint64_t seed = 7;
-};
 
 }  // namespace
 

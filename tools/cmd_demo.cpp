@@ -127,9 +127,12 @@ void RunDemo(const DemoOptions& o) {
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "auto ours (demo), no person", as.median, as.mean, at.median, at.mean);
   // One evaluation gives the network's advised predictions and the agent that follows its advice
   // (learn::FollowRestrictiveAdvice), as the episodes below run.
-  agent::RestrictivePerson source_person(agent::AdviceMode::kWhenWrong, 1), target_person(agent::AdviceMode::kWhenWrong, 2);
-  const auto rs = agent::EvaluateCoordinate(m5.Coordinate(learn::Quantity::kSource), test, &source_person, follow);
-  const auto rt = agent::EvaluateCoordinate(m5.Coordinate(learn::Quantity::kTarget), test, &target_person, follow);
+  agent::PairRun run;  // as `eval` and `table` run it (run seed 1)
+  run.protocol = agent::Protocol::kRestrictive;
+  run.follow = follow;
+  const agent::PairEval m5_eval = agent::EvaluatePair(m5, test, run);
+  const agent::CoordinateEval& rs = m5_eval.source;
+  const agent::CoordinateEval& rt = m5_eval.target;
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M5 ours (demo), no advice", rs.without.median, rs.without.mean,
               rt.without.median, rt.without.mean);
   std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (advised %d / %d)\n", "M5 ours (demo), advice when wrong",

@@ -19,6 +19,7 @@ struct EpisodeOpts {
   int index = -1;
   int size = 512;
   bool no_follow = false;
+  bool allow_unknown_words = false;
   bool animate = false;
 };
 
@@ -59,6 +60,8 @@ void RunEpisodeCommand(const EpisodeOpts& o) {
     if (o.advice_about != "auto") g.about = learn::ParseQuantity(o.advice_about);
     req.advice.push_back(g);
   }
+  // Before any advice is read or anything written: an instruction of no known word is refused.
+  const agent::InstructionWords words = agent::CheckInstructionWords(models, req.context.instruction, o.allow_unknown_words);
   agent::FollowSettings follow;
   follow.enabled = !o.no_follow;
   const agent::EpisodeResult e = agent::RunEpisode(models, req, follow, o.animate ? agent::Frames::kAnimate : agent::Frames::kNone);
@@ -68,10 +71,9 @@ void RunEpisodeCommand(const EpisodeOpts& o) {
   ro.view = o.view == "top" ? render::View::kTop : render::View::kPerspective;
   const agent::MoveRecord r = WriteEpisodeFolder(renderer, e, ro, o.out);
   const nlohmann::json j = agent::ToJson(r);
+  std::printf("instruction: %s\n", words.Describe().c_str());
   for (const auto q : learn::kQuantities)
-    for (const auto& s : r.of(q).advice)
-      std::printf("advice \"%s\": %s advice about the %s%s\n", s.text.c_str(), agent::AdviceKindName(s.kind),
-                  learn::QuantityName(q), s.moved ? "; the network's prediction was moved to follow it" : "");
+    for (const auto& s : e.plan.of(q).steps) std::printf("%s\n", agent::DescribeAdviceStep(s).c_str());
   std::printf("%s\n", j.dump(2).c_str());
 }
 
@@ -92,6 +94,8 @@ void RegisterEpisode(CLI::App* app) {
                   "without \"target\" is the source, anything else the target)")
       ->check(CLI::IsMember({"auto", "source", "target"}));
   cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
+  cmd->add_flag("--allow-unknown-words", o->allow_unknown_words,
+                "Run an instruction none of whose words the models know (refused otherwise: it gets the same guess as any such text)");
   cmd->add_option("--view", o->view, "top or perspective")->check(CLI::IsMember({"top", "perspective"}));
   cmd->add_option("--size", o->size, "Image side in px")->check(CLI::Range(16, 4096));
   cmd->add_flag("--animate", o->animate, "Also write episode.gif: the move in physics, in the perspective view");

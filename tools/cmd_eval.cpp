@@ -90,31 +90,41 @@ void RunEval(const EvalOptions& o) {
         throw std::invalid_argument(m + ": --protocol " + o.protocol + " needs models trained for it (these: " +
                                     learn::AdviceProtocolName(pair.advice()) + ")");
       const bool can_follow = protocol == agent::Protocol::kCorrective ? pair.corrective() != nullptr : pair.restrictive() != nullptr;
-      follow.enabled = can_follow;
-      using SourceTarget = std::pair<agent::CoordinateEval, agent::CoordinateEval>;
-      std::vector<std::pair<agent::AdviceMode, SourceTarget>> by_mode;
-      for (const auto mode : {agent::AdviceMode::kWhenWrong, agent::AdviceMode::kAlways}) {
-        const auto source_person = agent::MakeAdviceSource(protocol, mode, o.seed, pair.Coordinate(learn::Quantity::kSource));
-        const auto target_person = agent::MakeAdviceSource(protocol, mode, o.seed + 1, pair.Coordinate(learn::Quantity::kTarget));
-        by_mode.emplace_back(mode, SourceTarget{agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, source_person.get(), follow),
-                                                agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, target_person.get(), follow)});
+      // The network's rows and the +follow rows are separate runs, as `table` runs them: where the
+      // person looks again (M7's retry), what they see depends on whether the agent followed.
+      // agent::EvaluatePair: the one way a pair is run, with one seeding rule (--seed s: the
+      // person's sentences seeded 2s - 1 and 2s).
+      std::map<std::pair<bool, agent::AdviceMode>, agent::PairEval> runs;
+      for (const bool with_follow : {false, true}) {
+        if (with_follow && !can_follow) continue;
+        for (const auto mode : {agent::AdviceMode::kWhenWrong, agent::AdviceMode::kAlways}) {
+          agent::PairRun run;
+          run.protocol = protocol;
+          run.mode = mode;
+          run.follow = follow;
+          run.follow.enabled = with_follow;
+          run.seed = o.seed;
+          runs[{with_follow, mode}] = agent::EvaluatePair(pair, split, run);
+        }
       }
       if (!o.predictions_out.empty()) {
-        const auto& [rs, rt] = by_mode.front().second;  // advice when wrong, followed where the protocol follows
-        WritePredictions(o.predictions_out, o.split, rs.plans, rt.plans);
+        // Advice when wrong, followed where the protocol follows.
+        const agent::PairEval& e = runs.at({can_follow, agent::AdviceMode::kWhenWrong});
+        WritePredictions(o.predictions_out, o.split, e.source.plans, e.target.plans);
       }
       for (const bool with_follow : {false, true}) {
         if (with_follow && !can_follow) continue;
-        for (const auto& [mode, st] : by_mode) {
-          const auto& [rs, rt] = st;
+        for (const auto mode : {agent::AdviceMode::kWhenWrong, agent::AdviceMode::kAlways}) {
+          const agent::PairEval& ev = runs.at({with_follow, mode});
+          const agent::CoordinateEval& rs = ev.source;
+          const agent::CoordinateEval& rt = ev.target;
           // The row's view of one evaluation: with or without following.
           const learn::ErrorSummary& es = with_follow ? rs.error : rs.network;
           const learn::ErrorSummary& et = with_follow ? rt.error : rt.network;
           const std::vector<double>& errors_s = with_follow ? rs.errors : rs.network_errors;
           const std::vector<double>& errors_t = with_follow ? rt.errors : rt.network_errors;
           auto inside = [&](const agent::CoordinateEval& r) { return with_follow ? r.inside_rate() : r.inside_network_rate(); };
-          int any = 0;
-          for (size_t i = 0; i < rs.plans.size(); ++i) any += rs.plans[i].advised() || rt.plans[i].advised();
+          const int any = ev.advised;
           const bool always = mode == agent::AdviceMode::kAlways;
           const std::string name =
               model_name + (with_follow ? std::string("+follow") + (o.follow_style == "condition" ? "-cond" : "") +
@@ -123,8 +133,15 @@ void RunEval(const EvalOptions& o) {
           const std::string label = name + (always ? " always" : "") + " (" +
                                     std::filesystem::path(m).filename().string() + ")";
           const ErrorRow row = MakeErrorRow(label, {errors_s}, {errors_t}, clusters);
-          std::printf("%s   advised %d src / %d tgt / %d any; inside %.1f%% / %.1f%%\n", FormatErrorRow(row).c_str(),
-                      rs.advised, rt.advised, any, 100 * inside(rs), 100 * inside(rt));
+          // Corrective advice (M6) names no region: no share inside one ("-", JSON null).
+          auto inside_text = [&](const agent::CoordinateEval& r) {
+            char b[32];
+            if (r.with_region == 0) return std::string("\u2013");
+            std::snprintf(b, sizeof b, "%.1f%%", 100 * inside(r));
+            return std::string(b);
+          };
+          std::printf("%s   advised %d src / %d tgt / %d any; inside %s / %s\n", FormatErrorRow(row).c_str(), rs.advised,
+                      rt.advised, any, inside_text(rs).c_str(), inside_text(rt).c_str());
           ledger_rows.push_back(LedgerRow(label, es, et));
           const ErrorRow before = MakeErrorRow("  (" + model_name + " before advice)", {rs.without_errors}, {rt.without_errors}, clusters);
           if (!always) {
@@ -139,8 +156,9 @@ void RunEval(const EvalOptions& o) {
           auto side = [&](const agent::CoordinateEval& r, const ErrorSide& e, const ErrorSide& b, int epoch) {
             nlohmann::json j = ErrorSideJson(e);
             j.update({{"advised", r.advised},
-                      {"inside_advised_quadrant", inside(r)},
-                      {"inside_advised_quadrant_network", r.inside_network_rate()},
+                      {"inside_advised_quadrant", r.with_region == 0 ? nlohmann::json(nullptr) : nlohmann::json(inside(r))},
+                      {"inside_advised_quadrant_network",
+                       r.with_region == 0 ? nlohmann::json(nullptr) : nlohmann::json(r.inside_network_rate())},
                       {"moved_by_following", with_follow ? r.followed_moved : 0},
                       {"epoch", epoch},
                       {"before_advice", {{"median", r.without.median},
@@ -229,7 +247,8 @@ void RegisterEval(CLI::App* app) {
   eval->add_option("--split", o->split, "dev or test")->check(CLI::IsMember({"dev", "test"}));
   eval->add_option("--data", o->data, "Data directory");
   eval->add_option("--json", o->json_file, "Write the rows as JSON to this file");
-  eval->add_option("--seed", o->seed, "Seed of the advice paraphrase choice");
+  eval->add_option("--seed", o->seed, "Seed of the advice paraphrase choice (the person's sentences seeded 2s-1 and 2s, as every command seeds a run; `table` runs seed 1)")
+      ->check(CLI::Range(uint64_t{1}, uint64_t{1} << 62));
   eval->add_option("--follow-style", o->follow_style,
                    "project: move the advised prediction to the nearest point inside the region; condition: "
                    "first restrict the network's reference-block distribution to votes inside it")

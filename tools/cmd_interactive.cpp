@@ -25,6 +25,7 @@ struct InteractiveOpts {
   std::string corrective, advisor;
   int index = -1;
   bool no_follow = false;
+  bool allow_unknown_words = false;
 };
 
 void PrintPoint(const char* label, const Eigen::Vector3d& p) { std::printf("%s (%.3f, %.3f, %.3f)", label, p.x(), p.y(), p.z()); }
@@ -48,6 +49,7 @@ void RunInteractive(const InteractiveOpts& o) {
   agent::FollowSettings follow;
   follow.enabled = !o.no_follow;
   agent::Session session(models, world, follow);
+  session.AllowUnknownWords(o.allow_unknown_words);
   render::Renderer renderer;
   const render::RenderOptions ro;
   int image = 0;
@@ -88,6 +90,9 @@ void RunInteractive(const InteractiveOpts& o) {
     try {
       switch (kind) {
         case agent::LineKind::kEmpty: continue;
+        case agent::LineKind::kNotText:
+          std::printf("not used: this line is not text: %s\n", agent::Session::NotText(line).c_str());
+          continue;
         case agent::LineKind::kQuit: std::printf("\n"); return;
         case agent::LineKind::kGo: {
           if (!session.has_instruction()) {
@@ -132,7 +137,10 @@ void RunInteractive(const InteractiveOpts& o) {
         case agent::LineKind::kCorrectiveAdvice: {
           try {
             const agent::Advice& a = session.Advise(line);
-            std::printf("understood: %s advice about the %s\n", agent::AdviceKindName(a.kind()), learn::QuantityName(a.about));
+            std::printf("understood: %s advice about the %s, read as %s%s\n", agent::AdviceKindName(a.kind()),
+                        learn::QuantityName(a.about), a.reading ? a.reading->Describe().c_str() : "it is",
+                        a.grounded_text.empty() || a.grounded_text == a.text() ? ""
+                                                                               : ("; grounded as \"" + a.grounded_text + "\"").c_str());
           } catch (const std::invalid_argument& e) {
             std::printf("%s; the text was not used\n", e.what());
             continue;
@@ -143,8 +151,10 @@ void RunInteractive(const InteractiveOpts& o) {
         case agent::LineKind::kInstruction:
           if (!session.has_instruction() && session.ReadsLikeAdvice(line))
             std::printf("this reads like advice, but there is no instruction yet: taken as the instruction\n");
+          else if (session.has_instruction() && session.ReadsLikeAdvice(line))
+            std::printf("this reads like an instruction, not advice: taken as a new instruction (the advice so far is dropped)\n");
           session.SetInstruction(line);
-          std::printf("instruction: %s\n", session.instruction().c_str());
+          std::printf("instruction: %s (%s)\n", session.instruction().c_str(), session.words().Describe().c_str());
           print_prediction();
           continue;
       }
@@ -167,6 +177,8 @@ void RegisterInteractive(CLI::App* app) {
   cmd->add_option("--index", o->index, "Instruction index whose board to start from")->check(NonNegativeNumber());
   cmd->add_option("--out", o->out, "Directory for the images");
   cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
+  cmd->add_flag("--allow-unknown-words", o->allow_unknown_words,
+                "Run instructions none of whose words the models know (refused otherwise: each gets the same guess)");
   cmd->add_option("--advisor", o->advisor, "A pair that takes no advice (e.g. `train auto`) whose quadrant mass ranks the quadrants \"retry\" tries, in place of the region classifier");
   cmd->add_option("--corrective", o->corrective, "Corrective grounding model for \"move it down\" (default DIR/corrective.blkm)");
   cmd->callback([o] { RunInteractive(*o); });

@@ -53,12 +53,8 @@ void RunSimulate(const SimulateOpts& o) {
                                 learn::AdviceProtocolName(models.advice()) + ")");
   const learn::Split split = learn::LoadSplit(ResolveData(o.data), o.split);
   // The advice sources before the folder is touched: a protocol these models cannot serve is
-  // refused with nothing written. The person's sentences are seeded 1 (source) and 2 (target),
-  // as `blocks eval` seeds them.
-  std::vector<std::unique_ptr<agent::AdviceSource>> sources;
-  for (const auto q : learn::kQuantities)
-    sources.push_back(agent::MakeAdviceSource(protocol, agent::AdviceMode::kWhenWrong, q == learn::Quantity::kSource ? 1 : 2,
-                                              models.Coordinate(q)));
+  // refused with nothing written (M7, M8 without a ranker; M9 without squares).
+  for (const auto q : learn::kQuantities) agent::MakeAdviceSource(protocol, agent::AdviceMode::kWhenWrong, 1, models.Coordinate(q));
   const agent::FollowSettings follow = agent::FollowFor(protocol, models, o.no_follow);
   EpisodeBatch batch;
   batch.out = o.out;
@@ -71,14 +67,17 @@ void RunSimulate(const SimulateOpts& o) {
   if (o.animate) batch.identity["animate"] = true;  // only when set: earlier runs' identities stay valid
   if (!o.regions.empty()) batch.identity["regions"] = fs::absolute(o.regions).lexically_normal().string();
   if (!o.advisor.empty()) batch.identity["advisor"] = fs::absolute(o.advisor).lexically_normal().string();
-  // Plans for the whole split at once (batched), with the protocol's advice.
+  // Plans for the whole split at once (batched), with the protocol's advice, as `eval` and `table`
+  // plan it (agent::PlanPair, run seed 1).
   std::vector<const learn::Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);
+  agent::PairRun run;
+  run.protocol = protocol;
+  run.follow = follow;
+  agent::PairPlans p = agent::PlanPair(models, exs, run);
   batch.plans.resize(exs.size());
-  for (const auto q : learn::kQuantities) {
-    const auto p = agent::PlanWithSource(models.Coordinate(q), exs, sources[static_cast<size_t>(q)].get(), follow);
-    for (size_t i = 0; i < exs.size(); ++i) batch.plans[i].of(q) = p[i];
-  }
+  for (const auto q : learn::kQuantities)
+    for (size_t i = 0; i < exs.size(); ++i) batch.plans[i].of(q) = std::move(p.of(q)[i]);
   batch.split = &split;
   for (int i = 0; i < static_cast<int>(exs.size()); ++i)
     if (i % shards == shard) batch.indices.push_back(i);

@@ -47,6 +47,10 @@ void PrintPerMove(const agent::TaskSummary& s, bool gold) {
   for (double d : s.placement_error_by_move) std::printf(" %5.2f", d);
   std::printf("\n  fallen:        ");
   for (int d : s.fallen_by_move) std::printf(" %5d", d);
+  std::printf("\n  tilted:        ");
+  for (int d : s.tilted_by_move) std::printf(" %5d", d);
+  std::printf("\n  two supports:  ");
+  for (int d : s.two_supports_by_move) std::printf(" %5d", d);
   std::printf("\n  (block lengths; drift: every block vs the recorded state after the move)\n");
 }
 
@@ -152,7 +156,8 @@ void SimulateWholeTasks(const WholeTaskOptions& o) {
                        {"target_error", m.record.ModelError(learn::Quantity::kTarget)},
                        {"placement_error", m.record.PlacementErrorVsGold()},
                        {"grasped_recorded_block", m.record.physics.grasped_block == m.record.gold->block},
-                       {"drift_mean", m.drift_mean}, {"drift_max", m.drift_max}, {"fallen", m.record.physics.fallen}});
+                       {"drift_mean", m.drift_mean}, {"drift_max", m.drift_max}, {"fallen", m.record.physics.fallen},
+                     {"tilted", m.record.physics.tilted.value_or(0)}, {"on_two_supports", m.record.physics.on_two_supports.value_or(0)}});
     per_run.push_back({{"task", r.task}, {"instruction_set", r.instruction_set}, {"fallen", r.Fallen()}, {"moves", moves}});
   }
   json summary = agent::ToJson(s);
@@ -162,10 +167,21 @@ void SimulateWholeTasks(const WholeTaskOptions& o) {
   summary["follow"] = mover.follow.enabled;
   summary["blocks_fallen"] = 0;
   for (int f : s.fallen_by_move) summary["blocks_fallen"] = summary["blocks_fallen"].get<int>() + f;
+  // Moves after which some block is tilted or rests on two supports ("0 fallen" does not say so).
+  int moves_tilted = 0, moves_two = 0;
+  for (const auto& r : runs)
+    for (const auto& m : r.moves) {
+      moves_tilted += m.record.physics.tilted.value_or(0) > 0;
+      moves_two += m.record.physics.on_two_supports.value_or(0) > 0;
+    }
+  summary["moves_ending_with_a_tilted_block"] = moves_tilted;
+  summary["moves_ending_with_a_block_on_two_supports"] = moves_two;
   learn::WriteFileAtomic(fs::path(o.out) / "tasks.json", json{{"summary", summary}, {"runs", per_run}}.dump(1) + "\n");
   learn::WriteFileAtomic(fs::path(o.out) / "summary.json", summary.dump(2) + "\n");
   std::printf("%d runs: every block within 0.25 block lengths of the recorded final state in %d; %d block(s) fell\n", s.runs,
               s.runs_within_0_25, summary["blocks_fallen"].get<int>());
+  std::printf("moves after which a block is tilted more than 10 degrees: %d; after which a block rests on two supports: %d\n",
+              moves_tilted, moves_two);
   PrintPerMove(s, false);
   if (o.split == "test")
     AppendTestLedger({{o.models, models.Fingerprint()}},

@@ -52,6 +52,9 @@ agent::RunSummary WriteSummary(const fs::path& dir, std::vector<agent::MoveRecor
               sum.episodes, sum.model_source.median, sum.model_source.mean, sum.model_target.median, sum.model_target.mean,
               sum.placement_vs_gold.median, sum.placement_vs_gold.mean, sum.placement_vs_prediction.median,
               sum.placement_vs_prediction.mean, sum.grasped_gold_block, sum.blocks_fallen);
+  std::printf("after the moves: %d block(s) tilted more than 10 degrees, %d resting on two supports (%d episodes with either)%s\n",
+              sum.blocks_tilted, sum.blocks_on_two_supports, sum.episodes_unsteady,
+              sum.unsteady_not_recorded > 0 ? (" ; " + std::to_string(sum.unsteady_not_recorded) + " episodes recorded before these were").c_str() : "");
   if (sum.target_advice_given > 0)
     std::printf("target advice given in %d episodes (%s): the block came to rest inside the advised region in %d\n",
                 sum.target_advice_given, meta.value("follow", false) ? "followed" : "not followed", sum.rest_in_advised_region);

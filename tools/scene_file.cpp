@@ -7,6 +7,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "blocks/learn/data.h"
 #include "blocks/learn/model_io.h"
 
 namespace blocks::tools {
@@ -104,8 +105,16 @@ SceneFile SceneFromJson(const json& j, const fs::path& path) {
       if (!ins.contains("text") || !ins["text"].is_string()) Fail(path, where + ": missing 'text'");
       si.text = ins["text"].get<std::string>();
       if (si.text.find_first_not_of(" \t\r\n") == std::string::npos) Fail(path, where + ": empty instruction");
-      if (ins.contains("source")) si.source = Triple(ins["source"], path, where + ".source");
-      if (ins.contains("target")) si.target = Triple(ins["target"], path, where + ".target");
+      // A gold point off the table's box is scored as if it were a move (a target 5 m away, a
+      // 37.9 block-length error; 1e308, a null error): refused like a block there.
+      auto gold = [&](const char* key) {
+        const auto v = Triple(ins[key], path, where + "." + key);
+        const Eigen::Vector3d p(v[0], v[1], v[2]);
+        if (!learn::InTableBox(p)) Fail(path, where + "." + key + " " + learn::OutsideTableBoxMessage(p));
+        return v;
+      };
+      if (ins.contains("source")) si.source = gold("source");
+      if (ins.contains("target")) si.target = gold("target");
       s.instructions.push_back(si);
     }
   }

@@ -522,22 +522,21 @@ class Table {
     if (spec.regions) lo.regions_dir = Dir("regions", s).string();
     if (spec.advisor) lo.advisor_dir = Dir("auto", s).string();
     const agent::ModelSet models = agent::ModelSet::Load(Dir(spec.family, s), lo);
-    agent::FollowSettings follow;
-    follow.enabled = spec.follow;
-    agent::CoordinateEval ev[2];
+    agent::PairRun run;  // the one seeding rule (run seed 1: the person's sentences seeded 1 and 2)
+    run.protocol = spec.protocol;
+    run.follow.enabled = spec.follow;
+    agent::PairEval ev = agent::EvaluatePair(models, test_, run);
     SeedScore r;
     r.models = {Dir(spec.family, s), models.Fingerprint()};
+    r.retried = ev.retried;
+    r.advised = ev.advised;
     for (const auto q : learn::kQuantities) {
-      const auto coordinate = models.Coordinate(q);
-      const auto source = agent::MakeAdviceSource(spec.protocol, agent::AdviceMode::kWhenWrong, q == Quantity::kSource ? 1 : 2, coordinate);
       const int i = static_cast<int>(q);
-      ev[i] = agent::EvaluateCoordinate(coordinate, test_, source.get(), follow);
-      if (const auto* retry = dynamic_cast<const agent::RetrySource*>(source.get())) r.retried += retry->retries();
-      r.median[i] = ev[i].error.median;
-      r.mean[i] = ev[i].error.mean;
-      r.errors[i] = std::move(ev[i].errors);
+      agent::CoordinateEval& c = q == Quantity::kSource ? ev.source : ev.target;
+      r.median[i] = c.error.median;
+      r.mean[i] = c.error.mean;
+      r.errors[i] = std::move(c.errors);
     }
-    for (size_t i = 0; i < test_.examples.size(); ++i) r.advised += ev[0].plans[i].advised() || ev[1].plans[i].advised();
     return r;
   }
 

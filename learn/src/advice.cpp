@@ -6,6 +6,7 @@
 #include <set>
 #include <stdexcept>
 
+#include "blocks/learn/advice_reader.h"
 #include "blocks/learn/tokenizer.h"
 
 namespace blocks::learn {
@@ -55,57 +56,24 @@ const char* SubjectWord(Quantity s) { return s == Quantity::kSource ? "block" : 
 
 }  // namespace
 
-bool IsCorrectiveAdvice(const std::string& text) {
-  static const std::set<std::string> kDirections = {"up", "down", "left", "right"};
-  static const std::set<std::string> kRegionWords = {"in",     "half",  "part",  "area",  "region", "quadrant",
-                                                      "corner", "side",  "upper", "lower", "top",    "bottom"};
-  bool direction = false;
-  for (const auto& t : TokenizeAdvice(text)) {
-    if (kRegionWords.count(t)) return false;
-    direction |= kDirections.count(t) > 0;
-  }
-  return direction;
-}
+// Both read by the advice reader (advice_reader.h), so that a verb particle ("wind up in the lower
+// left"), an intensifier ("right in the corner") or "on top of" is neither a second region nor a
+// direction, and "over on the right" is a region.
+bool IsCorrectiveAdvice(const std::string& text) { return ReadAdviceText(text).kind == ReadingKind::kCorrection; }
 
 std::optional<std::string> RefusedAdvice(const std::string& text) {
-  const auto t = TokenizeAdvice(text);
-  static const std::set<std::string> kNegations = {"not", "no", "never", "nowhere", "except", "outside", "without",
-                                                   "neither", "nor", "anywhere"};
-  static const std::set<std::string> kContracted = {"isn", "doesn", "aren", "won", "can", "don", "wasn", "shouldn", "couldn"};
-  for (size_t i = 0; i < t.size(); ++i) {
-    const bool contraction = i + 2 < t.size() && kContracted.count(t[i]) && t[i + 1] == "'" && t[i + 2] == "t";
-    if (kNegations.count(t[i]) || contraction)
-      return "it negates (\"" + (contraction ? t[i] + "'t" : t[i]) +
-             "\"): advice says where the block or target is, or which way to move it";
-  }
-  // Region mentions: runs of region words ("upper left", "left half"), top/bottom read as upper/lower.
-  static const std::map<std::string, std::string> kRegionWords = {{"upper", "upper"}, {"top", "upper"}, {"lower", "lower"},
-                                                                  {"bottom", "lower"}, {"left", "left"}, {"right", "right"},
-                                                                  {"up", "up"}, {"down", "down"}};
-  std::set<std::string> mentions;
-  std::string run;
-  auto close = [&] {
-    if (!run.empty()) mentions.insert(run);
-    run.clear();
-  };
-  for (const auto& w : t) {
-    const auto it = kRegionWords.find(w);
-    if (it == kRegionWords.end()) {
-      close();
-      continue;
-    }
-    run += (run.empty() ? "" : " ") + it->second;
-  }
-  close();
-  const bool choice = std::find(t.begin(), t.end(), "or") != t.end();
-  if (mentions.size() >= 2 && !choice) {
-    std::string names;
-    for (const auto& m : mentions) names += (names.empty() ? "" : ", ") + m;
-    const bool directions = IsCorrectiveAdvice(text);
-    return std::string(directions ? "it names two directions (" : "it names two regions (") + names +
-           (directions ? "): say one" : "): say one, or join them with \"or\"");
-  }
-  return std::nullopt;
+  const AdviceReading r = ReadAdviceText(text);
+  if (r.kind != ReadingKind::kRefused) return std::nullopt;
+  if (!r.no_content) return r.refusal;
+  // No region or direction word read as such: refused only where such a word is there in another
+  // sense (otherwise the grounding model's own check names what is missing, or it is a square).
+  static const std::set<std::string> kContent = {"left", "right", "top", "bottom", "upper", "lower", "up", "down"};
+  std::string other;
+  for (const auto& w : TokenizeAdvice(text))
+    if (kContent.count(w) && other.find("\"" + w + "\"") == std::string::npos) other += (other.empty() ? "\"" : ", \"") + w + "\"";
+  if (other.empty()) return std::nullopt;
+  return "no region or direction word: " + other +
+         " is used in another sense here (a verb's particle as in \"pick it up\", \"on top of\", \"right in\")";
 }
 
 AdviceSubjectReading ReadAdviceSubject(const std::string& text) {

@@ -16,6 +16,17 @@
 
 namespace blocks::learn {
 
+bool InTableBox(const Eigen::Vector3d& p, double min_height) {
+  return p.allFinite() && std::abs(p.x()) <= kMaxAbsXZ && std::abs(p.z()) <= kMaxAbsXZ && p.y() >= min_height && p.y() <= kMaxHeight;
+}
+
+std::string OutsideTableBoxMessage(const Eigen::Vector3d& p, double min_height) {
+  std::ostringstream os;
+  os << "(" << p.x() << ", " << p.y() << ", " << p.z() << ") m is outside the table's box (|x|, |z| <= " << kMaxAbsXZ << " m, "
+     << min_height << " <= y <= " << kMaxHeight << " m)";
+  return os.str();
+}
+
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -69,13 +80,7 @@ Eigen::Vector3d ReadBlock(const json& b, const fs::path& file, int line, int sta
       Fail(file, line, "state " + std::to_string(state) + " block " + std::to_string(index) +
                            " has a non-finite coordinate");
   }
-  if (std::abs(p.x()) > kMaxAbsXZ || std::abs(p.z()) > kMaxAbsXZ || p.y() < kMinHeight || p.y() > kMaxHeight) {
-    std::ostringstream os;
-    os << "state " << state << " block " << index << " at (" << p.x() << ", " << p.y() << ", " << p.z()
-       << ") m is outside the table's box (|x|, |z| <= " << kMaxAbsXZ << " m, " << kMinHeight << " <= y <= " << kMaxHeight
-       << " m)";
-    Fail(file, line, os.str());
-  }
+  if (!InTableBox(p)) Fail(file, line, "state " + std::to_string(state) + " block " + std::to_string(index) + " at " + OutsideTableBoxMessage(p));
   return p;
 }
 

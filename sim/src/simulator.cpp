@@ -346,10 +346,56 @@ MoveResult Simulator::ExecuteMove(const MoveRequest& request, MoveRecording* rec
         end.blocks[i].position.y < start.blocks[i].position.y - model_.block_side / 2)
       ++r.fallen;
   }
+  // How the board rests now (reading the contacts changes nothing in the simulation).
+  const std::vector<BlockRest> rests = Rests();
+  for (size_t i = 0; i < rests.size(); ++i) {
+    r.tilted += rests[i].tilted();
+    r.on_two_supports += rests[i].on_two_supports();
+    if (rests[i].tilted() || rests[i].on_two_supports()) r.unsteady_blocks.push_back(static_cast<int>(i));
+  }
   r.sim_seconds = time_ - t0;
   r.steps = steps_ - s0;
   r.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return r;
+}
+
+double TiltDegrees(const Quat& q) {
+  // The world-y components of the block's three axes; the largest in magnitude is the axis nearest vertical.
+  const double ax = 2 * (q.x * q.y + q.w * q.z), ay = 1 - 2 * (q.x * q.x + q.z * q.z), az = 2 * (q.y * q.z - q.w * q.x);
+  const double c = std::min(1.0, std::max({std::abs(ax), std::abs(ay), std::abs(az)}));
+  return std::acos(c) * 180.0 / M_PI;
+}
+
+std::vector<BlockRest> Simulator::Rests() const {
+  const WorldState s = State();
+  std::vector<BlockRest> out(s.blocks.size());
+  for (size_t i = 0; i < s.blocks.size(); ++i) out[i].tilt_deg = TiltDegrees(s.blocks[i].orientation);
+  auto index = [&](const btCollisionObject* o) -> int {
+    if (o == bullet_->table.get()) return -1;
+    for (size_t i = 0; i < bullet_->blocks.size(); ++i)
+      if (bullet_->blocks[i].get() == o) return static_cast<int>(i);
+    return -2;  // not a block or the table
+  };
+  // A contact whose normal is mostly vertical: the lower body supports the upper one.
+  btDispatcher* d = bullet_->world->getDispatcher();
+  for (int m = 0; m < d->getNumManifolds(); ++m) {
+    const btPersistentManifold* pm = d->getManifoldByIndexInternal(m);
+    const int a = index(pm->getBody0()), b = index(pm->getBody1());
+    if (a == -2 || b == -2) continue;
+    for (int k = 0; k < pm->getNumContacts(); ++k) {
+      const btManifoldPoint& pt = pm->getContactPoint(k);
+      if (pt.getDistance() > 0.002f) continue;
+      const double ny = pt.m_normalWorldOnB.y();  // from B towards A
+      int upper = -2, lower = -2;
+      if (ny > 0.5) upper = a, lower = b;
+      else if (ny < -0.5) upper = b, lower = a;
+      if (upper < 0) continue;
+      auto& sup = out[static_cast<size_t>(upper)].supports;
+      if (std::find(sup.begin(), sup.end(), lower) == sup.end()) sup.push_back(lower);
+    }
+  }
+  for (auto& r : out) std::sort(r.supports.begin(), r.supports.end());
+  return out;
 }
 
 uint64_t HashState(const WorldState& state) {

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "blocks/learn/advice.h"
+#include "blocks/learn/advice_reader.h"
 #include "blocks/learn/grounding.h"
 #include "blocks/learn/tokenizer.h"
 
@@ -40,6 +41,16 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   (void)learn::RefusedAdvice(text);
   (void)learn::ReadAdviceSubject(text);
   (void)learn::DirectionOf(text);
+  // The advice reader and typed advice's whole path (a refusal is a reason, never an exception).
+  const learn::AdviceReading reading = learn::ReadAdviceText(text, true);
+  if (reading.kind == learn::ReadingKind::kRefused && reading.refusal.empty()) __builtin_trap();
+  if (reading.kind == learn::ReadingKind::kRegion && reading.regions.empty()) __builtin_trap();
+  if (reading.kind == learn::ReadingKind::kCorrection && !reading.direction) __builtin_trap();
+  (void)reading.Describe();
+  (void)reading.Restated();
+  const learn::TypedAdvice typed = learn::GroundTypedAdvice(text, &Model(learn::GroundingKind::kRestrictive),
+                                                            &Model(learn::GroundingKind::kCorrective));
+  if (typed.ok() != (typed.grounded != nullptr)) __builtin_trap();
   const bool corrective = learn::IsCorrectiveAdvice(text);
   try {
     const learn::GroundedAdvice a(Model(corrective ? learn::GroundingKind::kCorrective : learn::GroundingKind::kRestrictive), text);

@@ -1,7 +1,9 @@
 // Physics: stacking, falling, covering, source choice, clamping, validation, determinism.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "blocks/sim/render_scene.h"
 #include "blocks/sim/simulator.h"
@@ -41,6 +43,50 @@ TEST(Simulator, BlockReleasedHalfOverTheEdgeOfAStackFallsOff) {
   const MoveResult r = s.ExecuteMove({At(0.6, 0, 0.6), At(0.6 * kS, 2, 0)});
   EXPECT_GT(r.release_point.y, At(0, 2, 0).y - 0.01) << "released on top of the stack";
   EXPECT_LT(r.rest_position.y, At(0, 1, 0).y) << "it must fall below the stack's top";
+}
+
+// Issue 32, item 11: a block put down across two stacks, or leaning from a tall stack onto a short
+// one, was reported as "0 fallen" and nothing else. The move's result says which blocks are
+// tilted (more than 10 degrees) or rest on two supports; a block flat on one stack is neither.
+TEST(Simulator, ABlockAcrossTwoStacksOrTiltedIsReportedAfterTheMove) {
+  {
+    // Two blocks a hair apart (centres 0.16 m, gap 7.6 mm); the third put down between them.
+    Simulator s(WorldModel{}, {At(-0.08, 0, 0), At(0.08, 0, 0), At(0.6, 0, 0.6)});
+    s.Settle();
+    const MoveResult r = s.ExecuteMove({At(0.6, 0, 0.6), At(0, 1, 0)});
+    EXPECT_EQ(r.fallen, 0);
+    EXPECT_EQ(r.on_two_supports, 1);
+    EXPECT_EQ(r.unsteady_blocks, std::vector<int>{2});
+    const auto rests = s.Rests();
+    EXPECT_EQ(rests[2].supports, (std::vector<int>{0, 1}));
+    EXPECT_EQ(rests[0].supports, std::vector<int>{-1}) << "the table";
+    EXPECT_FALSE(rests[2].tilted()) << rests[2].tilt_deg;
+  }
+  {
+    // Two blocks 0.3 m apart (a gap just under a block's side): put down off centre over the gap,
+    // the block tips into it and comes to rest leaning across both, about 43 degrees, none fallen.
+    Simulator s(WorldModel{}, {At(0, 0, 0), At(0.30, 0, 0), At(0.6, 0, 0.6)});
+    s.Settle();
+    const MoveResult r = s.ExecuteMove({At(0.6, 0, 0.6), At(0.12, 1, 0)});
+    EXPECT_EQ(r.fallen, 0);
+    EXPECT_EQ(r.tilted, 1);
+    EXPECT_EQ(r.on_two_supports, 1);
+    EXPECT_EQ(r.unsteady_blocks, std::vector<int>{2});
+    const auto rests = s.Rests();
+    EXPECT_GT(rests[2].tilt_deg, 30) << rests[2].tilt_deg;
+    EXPECT_EQ(rests[2].supports, (std::vector<int>{0, 1}));
+  }
+  {
+    Simulator s(WorldModel{}, {At(0, 0, 0), At(0.6, 0, 0.6)});
+    s.Settle();
+    const MoveResult r = s.ExecuteMove({At(0.6, 0, 0.6), At(0, 1, 0)});
+    EXPECT_EQ(r.tilted, 0);
+    EXPECT_EQ(r.on_two_supports, 0);
+    EXPECT_TRUE(r.unsteady_blocks.empty());
+    EXPECT_EQ(s.Rests()[1].supports, std::vector<int>{0});
+  }
+  EXPECT_NEAR(TiltDegrees(Quat{std::cos(M_PI / 8), std::sin(M_PI / 8), 0, 0}), 45.0, 1e-9);
+  EXPECT_NEAR(TiltDegrees(Quat{std::cos(M_PI / 4), 0, 0, std::sin(M_PI / 4)}), 0.0, 1e-6) << "on another face: flat";
 }
 
 TEST(Simulator, CoveredTargetGetsTheBlockOnTop) {

@@ -563,6 +563,42 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   EXPECT_NE(r.output.find("input-specific-square grounding: training"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(squares)) << "the cancelled squares' model was written";
   EXPECT_EQ(r.output.find("step  20000/20000"), std::string::npos) << r.output;
+  // (Last: its test reads go on the ledger counted above.)
+  // Issue 32, item 12: `eval` on the table's own models gives the table's figures, network rows and
+  // +follow rows alike (eval ran the network rows with following on, so M7's retry saw the
+  // followed point; and each command seeded the person its own way). One function runs a pair.
+  {
+    auto row_of = [&](const std::string& row, const std::string& variant) {
+      for (const auto& t1_row : t1["rows"])
+        if (t1_row["row"] == row && t1_row["variant"] == variant) return t1_row["ours"];
+      ADD_FAILURE() << "no row " << row << " " << variant;
+      return nlohmann::json();
+    };
+    const fs::path models = out / "models";
+    const struct {
+      std::string row, dir, extra;
+    } cases[] = {{"M5", "m5-seed1", ""},
+                 {"M6", "m6-seed1", ""},
+                 {"M7", "m5-seed1", " --protocol M7 --regions " + (models / "regions-seed1").string()}};
+    for (const auto& c : cases) {
+      const fs::path j = out / ("eval_" + c.row + ".json");
+      const CliRun e = Blocks("eval --split test --models " + (models / c.dir).string() + c.extra + " --json " + j.string() + DataFlag());
+      ASSERT_EQ(e.code, 0) << e.output;
+      const auto ev = nlohmann::json::parse(std::ifstream(j));
+      int compared = 0;
+      for (const auto& eval_row : ev["rows"]) {
+        if (eval_row["mode"] != "when-wrong") continue;
+        const auto ours = row_of(c.row, eval_row["follow"].get<bool>() ? "+follow" : "network");
+        for (const char* q : {"source", "target"})
+          for (const char* k : {"median", "mean"})
+            EXPECT_DOUBLE_EQ(eval_row[q][k].get<double>(), ours[q][k].get<double>())
+                << c.row << " " << eval_row["model"] << " " << q << " " << k;
+        ++compared;
+      }
+      EXPECT_EQ(compared, 2) << c.row << ": the network and +follow rows";
+      if (c.row == "M6") EXPECT_NE(e.output.find("inside \u2013 / \u2013"), std::string::npos) << "corrective advice names no region: " << e.output;
+    }
+  }
   fs::remove_all(out);
 }
 

@@ -360,4 +360,113 @@ TEST(Reliability, EveryFloatOptionRefusesNanInfinityAndOutOfRangeValuesNamingThe
   expect_refused(automatic + " --target-sigma 1e9", "--target-sigma: 1e9 is not in [0.01, 100]");
 }
 
+// Issue 32, item 5: a scene's gold target at x = 1e308 gave `model_error.target: null`, one 5 m off
+// the board a 37.9 block-length error; `ground --point 1e308,0,0` printed NaN, and at (5, 0, 5)
+// "move it left" moved the point right. Points must lie in the table's box.
+TEST(Reliability, GoldPointsAndGroundPointsOffTheTableAreRefusedNamingThem) {
+  const fs::path scene = Temp("far_target.json"), out = Temp("far_ep");
+  for (const std::string x : {"1e308", "5.0"}) {
+    std::ofstream(scene) << R"({"format": "blocks-scene-1", "blocks": [{"position": [0, 0.0762, 0]}, {"position": [0.4, 0.0762, 0.4]}],
+      "instructions": [{"text": "Move the block on the left onto the other one.", "source": [0, 0.0762, 0], "target": [)" << x
+                         << R"(, 0.0762, 0]}]})";
+    const CliRun r = Blocks("episode --models " + (Models() / "m2").string() + " --scene " + scene.string() + " --out " + out.string());
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find(scene.string() + ": instructions[0].target ("), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("outside the table's box"), std::string::npos) << r.output;
+    EXPECT_FALSE(fs::exists(out));
+  }
+  for (const std::string point : {"1e308,0,0", "5,0,5", "0,-1,0", "0,9,0"}) {
+    const CliRun r = Blocks("ground --models " + (Models() / "m5").string() + " --advice 'The target is in the lower left.' --point " + point);
+    EXPECT_EQ(r.code, 2) << point << ": " << r.output;
+    EXPECT_NE(r.output.find("--point '" + point + "': ("), std::string::npos) << r.output;
+    EXPECT_EQ(r.output.find("nan"), std::string::npos) << r.output;
+  }
+  EXPECT_EQ(Blocks("ground --models " + (Models() / "m5").string() + " --advice 'The target is in the lower left.' --point 0.9,0,-0.9").code, 0)
+      << "the table's corner is on the table";
+  fs::remove(scene);
+}
+
+// Issue 32, item 6: emoji, Chinese, zero-width spaces or "!!!" all got the same all-unknown guess,
+// exit 0; in `interactive` a lone NUL byte ran as an empty instruction and binary garbage became
+// the instruction. Now: how many words were known, and none is refused unless allowed.
+TEST(Reliability, AnInstructionWithNoKnownWordIsRefusedUnlessAllowedAndBinaryLinesAreNotRun) {
+  const fs::path out = Temp("unknown_ep");
+  const std::string e = "episode --split test --index 0 --models " + (Models() / "m2").string() + DataFlag() + " --out " + out.string();
+  for (const std::string text : {"\xF0\x9F\x99\x82\xF0\x9F\x99\x82", "\xE5\xB7\xA6\xE4\xB8\x8B", "!!!", "\xE2\x80\x8B\xE2\x80\x8B", "florp zibble"}) {
+    const CliRun r = Blocks(e + " --instruction '" + text + "'");
+    EXPECT_EQ(r.code, 2) << text << ": " << r.output;
+    EXPECT_NE(r.output.find("has no word these models know"), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("--allow-unknown-words"), std::string::npos) << r.output;
+    EXPECT_FALSE(fs::exists(out));
+  }
+  CliRun r = Blocks(e + " --instruction 'florp zibble' --allow-unknown-words");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("instruction: 0 of 2 words known (unknown: florp, zibble)"), std::string::npos) << r.output;
+  r = Blocks(e + " --instruction 'Move the florp block onto the stack.'");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("instruction: 5 of 6 words known (unknown: florp)"), std::string::npos) << r.output;
+  // interactive: a NUL byte, bytes that are not UTF-8, then an instruction of unknown words only.
+  const fs::path script = Temp("binary.txt"), images = Temp("interactive_bin");
+  {
+    std::ofstream f(script, std::ios::binary);
+    f << std::string(1, '\0') << "\n" << "\xff\xfe\x01garbage\x80\n" << "florp\n" << "Move the top block to the left.\nquit\n";
+  }
+  r = Blocks("interactive --models " + (Models() / "m2").string() + " --split dev --index 0 --out " + images.string() + DataFlag() + " < " +
+             script.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("not used: this line is not text: it holds a NUL byte"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("not used: this line is not text: it is not UTF-8 text"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("error: the instruction \"florp\" has no word these models know"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("instruction: Move the top block to the left. (7 of 7 words known)"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("instruction: florp"), std::string::npos) << r.output;
+  fs::remove(script);
+  fs::remove_all(images);
+  fs::remove_all(out);
+}
+
+// Issue 32, item 7: "the lower upper left" was read as the lower left; a phrasal verb ("wind up
+// in", "set it down in") was a second region and refused; "over on the right" was corrective; in
+// `interactive` a new instruction was taken as advice; nothing said what region was understood.
+TEST(Reliability, AdviceIsReadAsItsWordsSayAndWhatWasReadIsPrinted) {
+  const fs::path out = Temp("advice_ep");
+  const std::string e = "episode --split test --index 0 --models " + (Models() / "m5").string() + DataFlag() + " --out " + out.string();
+  CliRun r = Blocks(e + " --advice 'It should wind up in the lower left.'");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("advice \"It should wind up in the lower left.\": read as the lower left (ignored: should, wind, up); "
+                          "restrictive advice about the target, grounded as \"In the lower left.\""),
+            std::string::npos)
+      << r.output;
+  r = Blocks(e + " --advice 'Set it down in the top right.'");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("read as the upper right (ignored: set, down)"), std::string::npos) << r.output;
+  r = Blocks(e + " --advice 'Over on the right.'");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("read as the right half (ignored: over); restrictive advice"), std::string::npos) << r.output;
+  r = Blocks(e + " --advice 'The target lies in the lower left.'");  // one of the language's own sentences: grounded as it is
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("read as the lower left (ignored: lies); restrictive advice about the target"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("grounded as"), std::string::npos) << r.output;
+  for (const std::string bad : {"the lower upper left", "The left right corner.", "Stack the block on the top right block."}) {
+    r = Blocks(e + " --advice '" + bad + "'");
+    EXPECT_EQ(r.code, 2) << bad << ": " << r.output;
+    EXPECT_NE(r.output.find("advice \"" + bad + "\" not understood: it "), std::string::npos) << r.output;
+    EXPECT_FALSE(fs::exists(out)) << bad;
+  }
+  fs::remove_all(out);
+  const fs::path script = Temp("advice.txt"), images = Temp("interactive_adv");
+  std::ofstream(script) << "Move the top block to the left.\nit should wind up in the lower left\nthe lower upper left\n"
+                           "Stack the block on the top right block.\ngo\nquit\n";
+  r = Blocks("interactive --models " + (Models() / "m5").string() + " --split dev --index 0 --out " + images.string() + DataFlag() + " < " +
+             script.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("understood: restrictive advice about the target, read as the lower left (ignored: should, wind, up)"),
+            std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("advice \"the lower upper left\" not understood: it contradicts itself"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("this reads like an instruction, not advice: taken as a new instruction"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("instruction: Stack the block on the top right block."), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("executed: block"), std::string::npos) << r.output;
+  fs::remove(script);
+  fs::remove_all(images);
+}
+
 }  // namespace

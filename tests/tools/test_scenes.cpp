@@ -58,6 +58,16 @@ TEST(Scenes, UnknownFieldsAndBadValuesAreNamed) {
                 .find("empty instruction"),
             std::string::npos);
   EXPECT_NE(error_of(R"({"blocks": [{"position": [0, 0.0762, 0]}]})").find("'format'"), std::string::npos);
+  // Issue 32, item 5: gold points off the table's box (1e308 made the error null, 5 m a 37.9 error).
+  for (const char* target : {"[1e308, 0.0762, 0]", "[5, 0.0762, 0]", "[0, -0.5, 0]", "[0, 0.0762, -1.2]"}) {
+    const std::string e = error_of(std::string(R"({"format": "blocks-scene-1", "blocks": [{"position": [0, 0.0762, 0]}], )") +
+                                   R"("instructions": [{"text": "Move it.", "source": [0, 0.0762, 0], "target": )" + target + "}]}");
+    EXPECT_NE(e.find("instructions[0].target ("), std::string::npos) << target << ": " << e;
+    EXPECT_NE(e.find("outside the table's box"), std::string::npos) << e;
+  }
+  EXPECT_NE(error_of(R"({"format": "blocks-scene-1", "blocks": [{"position": [0, 0.0762, 0]}], "instructions": [{"text": "Move it.", "source": [2, 0.0762, 0]}]})")
+                .find("instructions[0].source ("),
+            std::string::npos);
   fs::remove(f);
 }
 

@@ -22,6 +22,7 @@
 #include "blocks/agent/environment.h"
 #include "blocks/agent/episode.h"
 #include "blocks/agent/models.h"
+#include "blocks/agent/evaluate.h"
 #include "blocks/agent/predictions.h"
 #include "blocks/learn/data.h"
 #include "blocks/render/renderer.h"
@@ -134,6 +135,7 @@ class RendererLease {
 struct Plan {
   agent::MovePlan plan;
   std::string models;  // the model directory; "" for given points
+  agent::InstructionWords words;  // the instruction's words the models know (plans of models)
 };
 
 py::dict CoordinateDict(const agent::CoordinatePlan& c) {
@@ -147,6 +149,11 @@ py::dict CoordinateDict(const agent::CoordinatePlan& c) {
     d["point"] = ToArray(s.point);
     d["followed"] = s.followed;
     d["moved"] = s.moved;
+    if (s.advice.reading) {
+      d["read_as"] = s.advice.reading->Summary();
+      d["ignored"] = s.advice.reading->ignored;
+      d["grounded_as"] = s.advice.grounded_text;
+    }
     steps.append(d);
   }
   py::dict d;
@@ -242,13 +249,15 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("target", [](const Plan& p) { return ToArray(p.plan.target.point()); })
       .def_property_readonly("grasp", [](const Plan& p) { return ToArray(p.plan.source.GraspPoint()); })
       .def_property_readonly("models", [](const Plan& p) { return p.models; })
+      .def_property_readonly("known_words", [](const Plan& p) { return py::make_tuple(p.words.known, p.words.words); },
+                             "(known, words): how many of the instruction's words the models know")
       .def("coordinate", [](const Plan& p, const std::string& q) { return CoordinateDict(p.plan.of(learn::ParseQuantity(q))); },
            py::arg("which"));
 
   m.def("point_plan", [](const Points& source, const Points& target, std::optional<Points> grasp) {
     return Plan{agent::PointPlan(PointFrom(source, "source"), PointFrom(target, "target"),
                                  grasp ? std::optional<Eigen::Vector3d>(PointFrom(*grasp, "grasp")) : std::nullopt),
-                ""};
+                "", {}};
   }, py::arg("source"), py::arg("target"), py::arg("grasp") = py::none());
 
   py::class_<agent::ModelSet, std::shared_ptr<agent::ModelSet>>(m, "ModelSet")
@@ -269,7 +278,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("takes_advice", &agent::ModelSet::TakesAdvice)
       .def_property_readonly("fingerprint", &agent::ModelSet::Fingerprint)
       .def("plan", [](const agent::ModelSet& s, const Points& board, const std::string& instruction,
-                      const std::vector<std::pair<std::string, std::string>>& advice, bool follow) {
+                      const std::vector<std::pair<std::string, std::string>>& advice, bool follow, bool allow_unknown_words) {
         const learn::World world = BoardFrom(board);
         std::vector<agent::GivenAdvice> given;
         for (const auto& [text, about] : advice) {
@@ -282,20 +291,28 @@ PYBIND11_MODULE(_core, m) {
         agent::FollowSettings f;
         f.enabled = follow;
         py::gil_scoped_release release;
-        return Plan{agent::PlanGiven(s, world, instruction, given, f), s.dir().string()};
+        const agent::InstructionWords words = agent::CheckInstructionWords(s, instruction, allow_unknown_words);
+        return Plan{agent::PlanGiven(s, world, instruction, given, f), s.dir().string(), words};
       }, py::arg("board"), py::arg("instruction"), py::arg("advice") = std::vector<std::pair<std::string, std::string>>{},
-         py::arg("follow") = true)
-      .def("predict_split", [](const agent::ModelSet& s, const learn::Split& split) {
+         py::arg("follow") = true, py::arg("allow_unknown_words") = false)
+      .def("predict_split", [](const agent::ModelSet& s, const learn::Split& split, const std::string& protocol, bool follow,
+                               uint64_t seed) {
         std::vector<const learn::Example*> exs;
         for (const auto& ex : split.examples) exs.push_back(&ex);
         std::vector<Eigen::Vector3d> points[2];
+        agent::PairRun run;  // the one way a pair is run (agent::PlanPair), as `eval` and `table` run it
+        run.protocol = agent::ParseProtocol(protocol);
+        run.follow = agent::FollowFor(run.protocol, s, !follow);
+        if (seed < 1) throw std::invalid_argument("seed " + std::to_string(seed) + ": run seeds start at 1");
+        run.seed = seed;
         {
           py::gil_scoped_release release;
+          const agent::PairPlans plans = agent::PlanPair(s, exs, run);
           for (const auto q : learn::kQuantities)
-            for (const auto& b : agent::PredictUnadvised(s.Coordinate(q), exs)) points[static_cast<int>(q)].push_back(b.prediction);
+            for (const auto& p : plans.of(q)) points[static_cast<int>(q)].push_back(p.point());
         }
         return py::make_tuple(ToArray(points[0]), ToArray(points[1]));
-      }, py::arg("split"))
+      }, py::arg("split"), py::arg("protocol") = "none", py::arg("follow") = true, py::arg("seed") = 1)
       .def("ground", [](const agent::ModelSet& s, const std::string& text, const Points& points) {
         const std::vector<Eigen::Vector3d> p = FromArray(points, "points");
         agent::GroundedPoints g;
@@ -306,6 +323,8 @@ PYBIND11_MODULE(_core, m) {
         py::dict d;
         d["kind"] = agent::AdviceKindName(g.kind);
         d["note"] = g.note;
+        d["read_as"] = g.reading.Summary();
+        d["ignored"] = g.reading.ignored;
         if (g.kind == agent::AdviceKind::kRestrictive)
           d["inside"] = py::array_t<double>(static_cast<py::ssize_t>(g.inside.size()), g.inside.data());
         else

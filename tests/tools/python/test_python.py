@@ -179,8 +179,35 @@ def test_advice_and_grounding_through_an_m5_pair(m5_dir, corpus):
     assert g["kind"] == "restrictive" and g["inside"][0] > 0.9 > 0.1 > g["inside"][1]
     with pytest.raises(ValueError, match="not understood"):
         models.ground("florp wibble", [[0, 0.0762, 0]])
-    with pytest.raises(ValueError, match="not on the table"):
+    with pytest.raises(ValueError, match="outside the table's box"):
         models.ground("the target is in the lower left", [[1e308, 0, 0]])
+    # Issue 32, item 5: far off the board the grounding models extrapolate ("move it left" at
+    # (5, 0, 5) moved the point right): refused.
+    with pytest.raises(ValueError, match=r"point \(5, 0, 5\) m is outside the table's box"):
+        models.ground("the target is in the lower left", [[5, 0, 5]])
+    # Issue 32, item 7: what the reader made of the words, in the plan and in ground's answer.
+    plan = models.advise(ex["board"], ex["instruction"], "It should wind up in the lower left.")
+    step = plan.coordinate("target")["advice"][0]
+    assert step["read_as"] == "the lower left" and step["ignored"] == ["should", "wind", "up"]
+    assert step["grounded_as"] == "In the lower left."
+    assert models.ground("over on the right", [[0.5, 0.0762, 0]])["read_as"] == "the right half"
+    with pytest.raises(ValueError, match="contradicts itself"):
+        models.advise(ex["board"], ex["instruction"], "the lower upper left")
+    # Issue 32, item 12: a protocol's points, as `eval --predictions-out` writes them (one way to run a pair).
+    src, tgt = models.predict_split("test", corpus, protocol="M5")
+    assert src.shape == tgt.shape == (720, 3)
+
+
+# Issue 32, item 6: an instruction with no word the models know got the all-unknown guess, silently.
+def test_an_instruction_with_no_known_word_is_refused_unless_allowed(baseline_dir, corpus):
+    models = ab.Models.load(baseline_dir)
+    ex = corpus.example("test", 3)
+    for text in ["!!!", "\U0001F642\U0001F642", "\u5de6\u4e0b", "\u200b\u200b", "florp zibble"]:
+        with pytest.raises(ValueError, match="has no word these models know"):
+            models.predict(ex["board"], text)
+    plan = models.predict(ex["board"], "florp zibble", allow_unknown_words=True)
+    assert plan.known_words == (0, 2)
+    assert models.predict(ex["board"], ex["instruction"]).known_words[0] > 0
 
 
 def test_two_environments_step_in_parallel_threads_as_they_do_one_after_the_other(corpus, baseline_dir):

@@ -29,31 +29,29 @@ AdviceOrigin ParseAdviceOrigin(const std::string& name) {
 }
 
 AdviceKind KindOfText(const std::string& text) {
-  return learn::IsCorrectiveAdvice(text) ? AdviceKind::kCorrective : AdviceKind::kRestrictive;
+  return learn::ReadAdviceText(text).kind == learn::ReadingKind::kCorrection ? AdviceKind::kCorrective : AdviceKind::kRestrictive;
 }
 
 GroundedPoints GroundAt(const ModelSet& models, const std::string& text, const std::vector<Eigen::Vector3d>& points) {
   GroundedPoints out;
-  out.kind = KindOfText(text);
+  // The grounding models know the board: far off it they extrapolate (issue 32, item 5).
+  for (const Eigen::Vector3d& p : points)
+    if (!learn::InTableBox(p, 0.0)) throw std::invalid_argument("point " + learn::OutsideTableBoxMessage(p, 0.0));
+  const learn::TypedAdvice t = learn::GroundTypedAdvice(text, models.restrictive(), models.corrective());
+  out.reading = t.reading;
+  out.kind = t.reading.kind == learn::ReadingKind::kCorrection ? AdviceKind::kCorrective : AdviceKind::kRestrictive;
   const bool restrictive = out.kind == AdviceKind::kRestrictive;
-  const learn::GroundingModel* m = restrictive ? models.restrictive() : models.corrective();
-  if (m == nullptr)
+  if (t.missing_model)
     throw std::invalid_argument(models.dir().string() + ": \"" + text + "\" is " + AdviceKindName(out.kind) +
                                 " advice and these models have no " + AdviceKindName(out.kind) + " grounding model");
-  for (const Eigen::Vector3d& p : points)
-    if (!p.allFinite() || p.cwiseAbs().maxCoeff() > 100.0)
-      throw std::invalid_argument("point (" + std::to_string(p.x()) + ", " + std::to_string(p.y()) + ", " +
-                                  std::to_string(p.z()) + ") is not on the table (finite, within 100 m)");
-  for (const Eigen::Vector3d& p : points) {
-    const learn::GroundResult r = learn::Ground(*m, text, p);
-    if (!r.understood)
-      throw std::invalid_argument(std::string(AdviceKindName(out.kind)) + " advice \"" + text + "\" not understood: " + r.reason);
-    out.note = r.reason;
-    if (restrictive)
-      out.inside.push_back(r.inside_probability);
-    else
-      out.corrected.push_back(r.corrected);
-  }
+  if (!t.ok())
+    throw std::invalid_argument(std::string(AdviceKindName(out.kind)) + " advice \"" + text + "\" not understood: " + t.refusal);
+  out.grounded_text = t.grounded_text;
+  out.note = t.grounded->reason();
+  if (restrictive)
+    out.inside = t.grounded->InsideProbability(points);
+  else
+    out.corrected = t.grounded->Corrected(points);
   return out;
 }
 
@@ -66,12 +64,42 @@ std::shared_ptr<const learn::GroundedAdvice> Read(const learn::GroundingModel& m
   }
   return std::make_shared<const learn::GroundedAdvice>(model, text);
 }
+// Typed advice: the reader first, then the grounding model of the reading's kind.
+Advice ReadTyped(const CoordinateModel& model, AdviceText text, learn::Quantity about) {
+  Advice a;
+  a.about = about;
+  const std::string quoted = "advice \"" + text.text + "\"";
+  const bool m4 = model.setup != nullptr && model.setup->protocol() != learn::AdviceProtocol::kM6 && model.restrictive == nullptr;
+  const learn::GroundingModel* restrictive = m4 ? nullptr : model.restrictive;
+  const learn::TypedAdvice t = learn::GroundTypedAdvice(text.text, restrictive, model.corrective);
+  text.kind = t.reading.kind == learn::ReadingKind::kCorrection ? AdviceKind::kCorrective : AdviceKind::kRestrictive;
+  if (t.reading.kind == learn::ReadingKind::kRefused) throw std::invalid_argument(quoted + " not understood: " + t.refusal);
+  if (text.kind == AdviceKind::kRestrictive) {
+    if (model.setup == nullptr || model.setup->protocol() == learn::AdviceProtocol::kM6)
+      throw std::invalid_argument(quoted + ": these models take no advice (train advice --protocol M5)");
+    if (!m4 && !t.ok()) throw std::invalid_argument(quoted + " not understood: " + t.refusal);
+    // M4 reads the advice's words itself (no grounding model): the text as typed, once the reader
+    // has accepted it.
+  } else {
+    if (model.corrective == nullptr)
+      throw std::invalid_argument(quoted + ": corrective advice needs a corrective grounding model (blocks train "
+                                  "grounding --kind corrective, then --corrective FILE or DIR/corrective.blkm)");
+    if (!t.ok()) throw std::invalid_argument(quoted + " not understood: " + t.refusal);
+  }
+  a.grounded = t.grounded;
+  a.reading = t.reading;
+  a.grounded_text = t.grounded_text;
+  a.given = std::move(text);
+  return a;
+}
+
 }  // namespace
 
 Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity about) {
   Advice a;
   a.about = about;
   const std::string quoted = "advice \"" + text.text + "\"";
+  if (text.origin == AdviceOrigin::kTyped) return ReadTyped(model, std::move(text), about);
   if (text.kind == AdviceKind::kRestrictive) {
     if (model.setup == nullptr || model.setup->protocol() == learn::AdviceProtocol::kM6)
       throw std::invalid_argument(quoted + ": these models take no advice (train advice --protocol M5)");

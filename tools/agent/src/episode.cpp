@@ -76,6 +76,9 @@ MoveRecord RunMove(sim::Simulator& simulator, const MovePlan& plan, const MoveCo
   r.physics.target_clamped = m.target_clamped;
   r.physics.max_other_displacement = m.max_other_displacement / learn::kBlockSide;
   r.physics.fallen = m.fallen;
+  r.physics.tilted = m.tilted;
+  r.physics.on_two_supports = m.on_two_supports;
+  r.physics.unsteady_blocks = m.unsteady_blocks;
   r.physics.settled = m.settled;
   r.physics.sim_seconds = m.sim_seconds;
   r.physics.wall_seconds = m.wall_seconds;

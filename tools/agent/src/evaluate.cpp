@@ -32,15 +32,19 @@ CoordinateEval EvaluateCoordinate(const CoordinateModel& model, const learn::Spl
                                   const FollowSettings& follow) {
   std::vector<const learn::Example*> exs;
   for (const auto& ex : split.examples) exs.push_back(&ex);
+  return ScoreCoordinate(model.about(), split, PlanWithSource(model, exs, source, follow));
+}
+
+CoordinateEval ScoreCoordinate(learn::Quantity q, const learn::Split& split, std::vector<CoordinatePlan> plans) {
+  BLOCKS_CHECK(plans.size() == split.examples.size(), "a plan per example of the split");
   CoordinateEval r;
-  r.plans = PlanWithSource(model, exs, source, follow);
-  const learn::Quantity q = model.about();
+  r.plans = std::move(plans);
   std::vector<double>& final_e = r.errors;
   std::vector<double>& network_e = r.network_errors;
   std::vector<double>& without_e = r.without_errors;
-  for (size_t i = 0; i < exs.size(); ++i) {
+  for (size_t i = 0; i < r.plans.size(); ++i) {
     const CoordinatePlan& p = r.plans[i];
-    const Eigen::Vector3d& gold = learn::Gold(*exs[i], q);
+    const Eigen::Vector3d& gold = learn::Gold(split.examples[i], q);
     final_e.push_back(learn::BlockDistance(p.point(), gold));
     network_e.push_back(learn::BlockDistance(p.network(), gold));
     without_e.push_back(learn::BlockDistance(p.unadvised.prediction, gold));
@@ -48,6 +52,7 @@ CoordinateEval EvaluateCoordinate(const CoordinateModel& model, const learn::Spl
     ++r.advised;
     for (const auto& s : p.steps) r.followed_moved += s.moved && s.advice.kind() == AdviceKind::kRestrictive;
     if (const AdvisedStep* s = p.restrictive(); s != nullptr && s->advice.given.named_region) {
+      ++r.with_region;
       r.inside += s->advice.given.named_region->Contains(p.point());
       r.inside_network += s->advice.given.named_region->Contains(p.network());
     }
@@ -55,6 +60,42 @@ CoordinateEval EvaluateCoordinate(const CoordinateModel& model, const learn::Spl
   r.error = learn::Summarize(final_e);
   r.network = learn::Summarize(network_e);
   r.without = learn::Summarize(without_e);
+  return r;
+}
+
+uint64_t PersonSeed(uint64_t run_seed, learn::Quantity q) {
+  BLOCKS_CHECK(run_seed >= 1, "run seeds start at 1");
+  return 2 * run_seed - (q == learn::Quantity::kSource ? 1 : 0);
+}
+
+uint64_t TaskMoveSeed(size_t move, int instruction_set) {
+  BLOCKS_CHECK(instruction_set >= 0 && instruction_set < 16, "an instruction set of 0..15");
+  return 1 + 16 * static_cast<uint64_t>(move) + static_cast<uint64_t>(instruction_set);
+}
+
+PairPlans PlanPair(const ModelSet& models, const std::vector<const learn::Example*>& examples, const PairRun& run) {
+  if (!ProtocolFits(run.protocol, models.advice()))
+    throw std::invalid_argument(models.dir().string() + ": protocol " + ProtocolName(run.protocol) +
+                                " needs models trained for it (these: " + learn::AdviceProtocolName(models.advice()) + ")");
+  PairPlans out;
+  for (const auto q : learn::kQuantities) {
+    const CoordinateModel m = models.Coordinate(q);
+    const auto source = MakeAdviceSource(run.protocol, run.mode, PersonSeed(run.seed, q), m);
+    out.of(q) = PlanWithSource(m, examples, source.get(), run.follow);
+    if (const auto* retry = dynamic_cast<const RetrySource*>(source.get())) out.retried += retry->retries();
+  }
+  return out;
+}
+
+PairEval EvaluatePair(const ModelSet& models, const learn::Split& split, const PairRun& run) {
+  std::vector<const learn::Example*> exs;
+  for (const auto& ex : split.examples) exs.push_back(&ex);
+  PairPlans plans = PlanPair(models, exs, run);
+  PairEval r;
+  r.retried = plans.retried;
+  r.source = ScoreCoordinate(learn::Quantity::kSource, split, std::move(plans.source));
+  r.target = ScoreCoordinate(learn::Quantity::kTarget, split, std::move(plans.target));
+  for (size_t i = 0; i < split.examples.size(); ++i) r.advised += r.source.plans[i].advised() || r.target.plans[i].advised();
   return r;
 }
 

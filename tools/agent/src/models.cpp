@@ -1,6 +1,10 @@
 #include "blocks/agent/models.h"
 
+#include <algorithm>
+#include <cctype>
 #include <stdexcept>
+
+#include "blocks/learn/tokenizer.h"
 
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
@@ -115,6 +119,44 @@ CoordinateModel ModelSet::Coordinate(Quantity q) const {
   c.regions = regions_[static_cast<int>(q)].get();
   c.advisor = advisor(q);
   return c;
+}
+
+std::string InstructionWords::Describe() const {
+  std::string s = std::to_string(known) + " of " + std::to_string(words) + " word" + (words == 1 ? "" : "s") + " known";
+  if (!unknown.empty()) {
+    s += " (unknown: ";
+    for (size_t i = 0; i < unknown.size() && i < 8; ++i) s += (i ? ", " : "") + unknown[i];
+    if (unknown.size() > 8) s += ", ... " + std::to_string(unknown.size() - 8) + " more";
+    s += ")";
+  }
+  return s;
+}
+
+InstructionWords CountKnownWords(const ModelSet& models, const std::string& instruction) {
+  InstructionWords w;
+  for (const auto& t : learn::Tokenize(instruction)) {
+    const auto c = static_cast<unsigned char>(t[0]);
+    if (!std::isalnum(c) && c < 0x80) continue;  // punctuation
+    ++w.words;
+    const bool known = models.model(learn::Quantity::kSource).vocabulary.Id(t) != learn::Vocabulary::kUnknown &&
+                       models.model(learn::Quantity::kTarget).vocabulary.Id(t) != learn::Vocabulary::kUnknown;
+    if (known)
+      ++w.known;
+    else if (std::find(w.unknown.begin(), w.unknown.end(), t) == w.unknown.end())
+      w.unknown.push_back(t);
+  }
+  return w;
+}
+
+InstructionWords CheckInstructionWords(const ModelSet& models, const std::string& instruction, bool allow_unknown_words) {
+  InstructionWords w = CountKnownWords(models, instruction);
+  if (w.known == 0 && !allow_unknown_words) {
+    std::string shown = instruction.size() > 80 ? instruction.substr(0, 80) + "..." : instruction;
+    throw std::invalid_argument("the instruction \"" + shown + "\" has no word these models know (" + w.Describe() +
+                                "): every such text gets the same guess; rephrase it, or allow it with "
+                                "--allow-unknown-words (Python: allow_unknown_words=True)");
+  }
+  return w;
 }
 
 }  // namespace blocks::agent

@@ -4,6 +4,16 @@
 
 namespace blocks::agent {
 
+std::string DescribeAdviceStep(const AdvisedStep& s) {
+  const Advice& a = s.advice;
+  std::string line = "advice \"" + a.text() + "\": ";
+  if (a.reading) line += "read as " + a.reading->Describe() + "; ";
+  line += std::string(AdviceKindName(a.kind())) + " advice about the " + learn::QuantityName(a.about);
+  if (!a.grounded_text.empty() && a.grounded_text != a.text()) line += ", grounded as \"" + a.grounded_text + "\"";
+  if (s.moved) line += a.kind() == AdviceKind::kRestrictive ? "; the network's prediction was moved to follow it" : "; the prediction was moved as it says";
+  return line;
+}
+
 using learn::BaselinePredictor;
 
 const AdvisedStep* CoordinatePlan::restrictive() const {
@@ -99,7 +109,8 @@ AdvisedStep CorrectiveStep(const Advice& a, const Eigen::Vector3d& before, const
                "corrective advice without its corrective reading");
   if (network != nullptr && !follow.enabled) return s;
   if (!a.grounded->understood()) return s;  // generated advice a weak grounding model cannot read
-  const auto d = learn::DirectionOf(a.text());
+  // Typed advice's direction is the reader's ("bring it up"); a generated sentence names one.
+  const auto d = a.reading ? a.reading->direction : learn::DirectionOf(a.text());
   if (network != nullptr && d && learn::Follows(*d, before, *network)) {
     s.followed = true;
     return s;

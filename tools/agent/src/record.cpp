@@ -152,6 +152,11 @@ json ToJson(const MoveRecord& r) {
                   {"sim_seconds", p.sim_seconds},
                   {"wall_seconds", p.wall_seconds},
                   {"placement_error_vs_prediction", r.PlacementErrorVsPrediction()}};
+  if (p.tilted) {
+    j["physics"]["tilted"] = *p.tilted;
+    j["physics"]["on_two_supports"] = p.on_two_supports.value_or(0);
+    j["physics"]["unsteady_blocks"] = p.unsteady_blocks;
+  }
   if (r.gold) j["physics"]["placement_error_vs_gold"] = r.PlacementErrorVsGold();
   if (const auto in = r.RestInAdvisedRegion()) j["physics"]["rest_in_advised_region"] = *in;
   j["images"] = r.images;
@@ -187,6 +192,11 @@ MoveRecord MoveRecordFromJson(const json& j) {
   m.physics.target_clamped = p.Get<bool>("target_clamped");
   m.physics.max_other_displacement = p.Get<double>("max_other_displacement");
   m.physics.fallen = p.Get<int>("fallen");
+  if (p.Has("tilted")) {  // (records from before these fields have none)
+    m.physics.tilted = p.Get<int>("tilted");
+    m.physics.on_two_supports = p.Get<int>("on_two_supports");
+    m.physics.unsteady_blocks = p.Get<std::vector<int>>("unsteady_blocks");
+  }
   m.physics.settled = p.Get<bool>("settled");
   m.physics.sim_seconds = p.Get<double>("sim_seconds");
   m.physics.wall_seconds = p.Get<double>("wall_seconds");
@@ -206,6 +216,13 @@ RunSummary Summarize(const std::vector<MoveRecord>& records) {
     pp.push_back(e.PlacementErrorVsPrediction());
     other.push_back(e.physics.max_other_displacement);
     s.blocks_fallen += e.physics.fallen;
+    if (e.physics.tilted) {
+      s.blocks_tilted += *e.physics.tilted;
+      s.blocks_on_two_supports += e.physics.on_two_supports.value_or(0);
+      s.episodes_unsteady += !e.physics.unsteady_blocks.empty();
+    } else {
+      ++s.unsteady_not_recorded;
+    }
     s.grasped_gold_block += e.physics.grasped_block == e.gold->block;
     s.targets_clamped += e.physics.target_clamped;
     if (const auto in = e.RestInAdvisedRegion()) {
@@ -230,6 +247,10 @@ json ToJson(const RunSummary& s) {
           {"placement_error_vs_prediction", summ(s.placement_vs_prediction)},
           {"max_other_displacement", summ(s.max_other_displacement)},
           {"blocks_fallen", s.blocks_fallen},
+          {"blocks_tilted", s.blocks_tilted},
+          {"blocks_on_two_supports", s.blocks_on_two_supports},
+          {"episodes_with_unsteady_blocks", s.episodes_unsteady},
+          {"episodes_without_unsteady_record", s.unsteady_not_recorded},
           {"grasped_gold_block", s.grasped_gold_block},
           {"targets_clamped", s.targets_clamped},
           {"target_advice_given", s.target_advice_given},

@@ -36,6 +36,7 @@ const char* LineKindName(LineKind k) {
     case LineKind::kRestrictiveAdvice: return "restrictive advice";
     case LineKind::kCorrectiveAdvice: return "corrective advice";
     case LineKind::kInstruction: return "instruction";
+    case LineKind::kNotText: return "not text";
   }
   return "?";
 }
@@ -46,7 +47,27 @@ Session::Session(const ModelSet& models, const learn::World& board, const Follow
   simulator_->Settle();
 }
 
+std::string Session::NotText(const std::string& line) {
+  // UTF-8 by its lead bytes and continuations; no control characters but tab and CR.
+  for (size_t i = 0; i < line.size();) {
+    const auto c = static_cast<unsigned char>(line[i]);
+    if (c == 0) return "it holds a NUL byte (at byte " + std::to_string(i) + ")";
+    if (c < 0x20 && c != '\t' && c != '\r') return "it holds a control character (byte " + std::to_string(c) + " at " + std::to_string(i) + ")";
+    if (c == 0x7f) return "it holds a control character (byte 127 at " + std::to_string(i) + ")";
+    // (0xC0, 0xC1: overlong encodings; above 0xF4: beyond U+10FFFF.)
+    const int extra = c < 0x80 ? 0 : c == 0xc0 || c == 0xc1 || c > 0xf4 ? -1 : (c >> 5) == 0x6 ? 1 : (c >> 4) == 0xe ? 2 : (c >> 3) == 0x1e ? 3 : -1;
+    if (extra < 0 || (extra > 0 && i + static_cast<size_t>(extra) >= line.size()))
+      return "it is not UTF-8 text (byte " + std::to_string(c) + " at " + std::to_string(i) + ")";
+    for (int k = 1; k <= extra; ++k)
+      if ((static_cast<unsigned char>(line[i + static_cast<size_t>(k)]) >> 6) != 0x2)
+        return "it is not UTF-8 text (byte " + std::to_string(c) + " at " + std::to_string(i) + ")";
+    i += 1 + static_cast<size_t>(extra);
+  }
+  return "";
+}
+
 LineKind Session::Classify(const std::string& line) const {
+  if (!NotText(line).empty()) return LineKind::kNotText;
   const std::string text = Trim(line);
   const std::string cmd = Lower(text);
   if (text.empty()) return LineKind::kEmpty;
@@ -56,21 +77,16 @@ LineKind Session::Classify(const std::string& line) const {
   // Advice is a short sentence, given after an instruction.
   const auto tokens = learn::TokenizeAdvice(text);
   if (!has_instruction() || tokens.size() > 10) return LineKind::kInstruction;
-  if (learn::IsCorrectiveAdvice(text)) return LineKind::kCorrectiveAdvice;
+  const bool squares = models_.restrictive() != nullptr && models_.restrictive()->config.centred_squares;
+  const learn::AdviceReading reading = learn::ReadAdviceText(text, squares);
+  if (reading.instruction) return LineKind::kInstruction;  // "Stack the block on the top right block."
+  if (reading.kind == learn::ReadingKind::kCorrection) return LineKind::kCorrectiveAdvice;
+  if (reading.kind != learn::ReadingKind::kRefused) return LineKind::kRestrictiveAdvice;
   // A short line that does not say "move" (or is very short) is meant as advice even when the
-  // grounding model does not understand it: Advise says why.
+  // reader refuses it (Advise says why); without a grounding model, only one with a region word.
   const bool meant_as_advice = cmd.find("move") == std::string::npos || tokens.size() <= 3;
-  if (models_.restrictive() != nullptr) {
-    if (learn::GroundedAdvice(*models_.restrictive(), text).understood() || meant_as_advice)
-      return LineKind::kRestrictiveAdvice;
-    return LineKind::kInstruction;
-  }
-  static const std::vector<std::string> kRegionWords = {"left", "right", "top", "bottom", "upper", "lower"};
-  const bool names_region = std::any_of(tokens.begin(), tokens.end(), [](const std::string& t) {
-    return std::find(kRegionWords.begin(), kRegionWords.end(), t) != kRegionWords.end();
-  });
-  if (names_region && meant_as_advice) return LineKind::kRestrictiveAdvice;
-  return LineKind::kInstruction;
+  return meant_as_advice && (models_.restrictive() != nullptr || ReadsLikeAdvice(text)) ? LineKind::kRestrictiveAdvice
+                                                                                      : LineKind::kInstruction;
 }
 
 bool Session::ReadsLikeAdvice(const std::string& line) const {
@@ -92,6 +108,8 @@ void Session::Replan() {
 void Session::SetInstruction(const std::string& instruction) {
   const std::string text = Trim(instruction);
   if (text.empty()) throw std::invalid_argument("empty instruction");
+  if (const std::string why = NotText(text); !why.empty()) throw std::invalid_argument("the instruction is not text: " + why);
+  words_ = CheckInstructionWords(models_, text, allow_unknown_words_);
   instruction_ = text;
   source_advice_ = {};
   target_advice_ = {};

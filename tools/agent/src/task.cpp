@@ -107,12 +107,13 @@ TaskRun RunTask(const learn::Split& split, int task_index, const TaskMover& move
     if (gold) {
       plan = GoldPlan(ex);
     } else {
-      for (const auto q : learn::kQuantities) {
-        // The person's sentences: a seed per coordinate, move and instruction set.
-        const uint64_t seed = (q == Quantity::kSource ? 1u : 2u) + 2u * (static_cast<uint64_t>(m) * 16u + static_cast<uint64_t>(mover.instruction_set));
-        const auto source = MakeAdviceSource(mover.protocol, AdviceMode::kWhenWrong, seed, mover.models->Coordinate(q));
-        plan.of(q) = PlanWithSource(mover.models->Coordinate(q), {&ex}, source.get(), mover.follow).front();
-      }
+      // A move is a run of its own (agent::PlanPair's seeding rule: seed TaskMoveSeed(m, set)).
+      PairRun pair_run;
+      pair_run.protocol = mover.protocol;
+      pair_run.follow = mover.follow;
+      pair_run.seed = TaskMoveSeed(m, mover.instruction_set);
+      PairPlans p = PlanPair(*mover.models, {&ex}, pair_run);
+      for (const auto q : learn::kQuantities) plan.of(q) = std::move(p.of(q).front());
     }
     MoveContext c = ContextOf(ex, split.name, index);
     c.name = split.name + " " + task.name + " move " + std::to_string(m) +
@@ -137,6 +138,8 @@ nlohmann::json ToJson(const TaskRun& run) {
           {"protocol", ProtocolName(run.protocol)},
           {"initial_settle", run.initial_settle},
           {"fallen", run.Fallen()},
+          {"tilted_after", run.moves.empty() ? 0 : run.moves.back().record.physics.tilted.value_or(0)},
+          {"on_two_supports_after", run.moves.empty() ? 0 : run.moves.back().record.physics.on_two_supports.value_or(0)},
           {"final_drift_max", run.FinalDriftMax()},
           {"moves", moves}};
 }
@@ -155,6 +158,8 @@ TaskSummary SummarizeTasks(const std::vector<TaskRun>& runs) {
   s.target_error_by_move.assign(n, 0);
   s.placement_error_by_move.assign(n, 0);
   s.fallen_by_move.assign(n, 0);
+  s.tilted_by_move.assign(n, 0);
+  s.two_supports_by_move.assign(n, 0);
   std::vector<double> finals;
   for (const auto& r : runs) {
     for (size_t m = 0; m < r.moves.size(); ++m) {
@@ -166,6 +171,8 @@ TaskSummary SummarizeTasks(const std::vector<TaskRun>& runs) {
       s.target_error_by_move[m] += t.record.ModelError(Quantity::kTarget);
       s.placement_error_by_move[m] += t.record.PlacementErrorVsGold();
       s.fallen_by_move[m] += t.record.physics.fallen;
+      s.tilted_by_move[m] += t.record.physics.tilted.value_or(0);
+      s.two_supports_by_move[m] += t.record.physics.on_two_supports.value_or(0);
     }
     finals.push_back(r.FinalDriftMax());
     s.runs_within_0_25 += r.FinalDriftMax() <= 0.25;
@@ -188,6 +195,8 @@ nlohmann::json ToJson(const TaskSummary& s) {
           {"target_error_by_move", s.target_error_by_move},
           {"placement_error_by_move", s.placement_error_by_move},
           {"fallen_by_move", s.fallen_by_move},
+          {"tilted_by_move", s.tilted_by_move},
+          {"on_two_supports_by_move", s.two_supports_by_move},
           {"final_drift_max", {{"mean", s.final_drift_max.mean}, {"median", s.final_drift_max.median}}}};
 }
 

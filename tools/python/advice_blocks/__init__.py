@@ -106,14 +106,18 @@ class Models:
     takes_advice = property(lambda self: self._core.takes_advice)
     fingerprint = property(lambda self: self._core.fingerprint)
 
-    def predict(self, board, instruction):
-        """The plan for one instruction on a board ((n, 3) metres): .source, .target, .grasp."""
-        return self._core.plan(_np.asarray(board, dtype=float), _text(instruction, "the instruction"), [], True)
+    def predict(self, board, instruction, allow_unknown_words=False):
+        """The plan for one instruction on a board ((n, 3) metres): .source, .target, .grasp, and
+        .known_words, (known, words) of the instruction. An instruction none of whose words the
+        models know is a ValueError (every such text gets the same guess) unless allow_unknown_words."""
+        return self._core.plan(_np.asarray(board, dtype=float), _text(instruction, "the instruction"), [], True,
+                               bool(allow_unknown_words))
 
-    def advise(self, board, instruction, advice, about=None, follow=True):
+    def advise(self, board, instruction, advice, about=None, follow=True, allow_unknown_words=False):
         """The plan with advice: a sentence or a list of sentences ("the target is in the lower
         left", "move it down a bit"), each about the coordinate its words name (or `about`:
-        "source"/"target"); follow=False keeps the network's advised point as it is."""
+        "source"/"target"); follow=False keeps the network's advised point as it is. Each advice
+        step of .coordinate(q)["advice"] says what it was read as ("read_as", "ignored")."""
         if isinstance(advice, str):
             advice = [advice]
         if not isinstance(advice, (list, tuple)):
@@ -121,11 +125,15 @@ class Models:
         if about not in (None, "auto", "source", "target"):
             raise ValueError(f"about {about!r}: source, target or None (from the advice's words)")
         given = [(_text(a, "each piece of advice"), about or "auto") for a in advice]
-        return self._core.plan(_np.asarray(board, dtype=float), _text(instruction, "the instruction"), given, bool(follow))
+        return self._core.plan(_np.asarray(board, dtype=float), _text(instruction, "the instruction"), given, bool(follow),
+                               bool(allow_unknown_words))
 
-    def predict_split(self, split="test", corpus=None):
-        """Every instruction of a split through the networks alone (batched): (source, target), each (N, 3)."""
-        return self._core.predict_split(_split_of(split, corpus))
+    def predict_split(self, split="test", corpus=None, protocol="none", follow=True, seed=1):
+        """Every instruction of a split (batched): (source, target), each (N, 3). protocol "none": the
+        networks alone; "M5" ... "M9": the final points of that protocol, advice when wrong, as
+        `blocks eval` and `blocks table` run it (the same seeding rule; follow=False: the networks'
+        advised points)."""
+        return self._core.predict_split(_split_of(split, corpus), str(protocol), bool(follow), int(seed))
 
     def ground(self, advice, points):
         """A sentence read at points ((n, 3) metres): restrictive advice gives {"inside": (n,)

@@ -81,8 +81,8 @@ std::string RestrictiveSentence(RegionName region, Quantity subject, SentenceSet
 std::string CorrectiveSentence(Direction d, SentenceSet set, Rng* rng);
 
 // Corrective advice ("move it down", "further left", "up") rather than restrictive advice ("in the
-// lower left", "the left half"): a direction word and no region word (in, half, part, area,
-// region, quadrant, corner, side, upper, lower, top, bottom).
+// lower left", "the left half", "over on the right"): the advice reader's (advice_reader.h)
+// reading is a correction.
 bool IsCorrectiveAdvice(const std::string& text);
 
 // What typed advice is about, from its words: the source when it names the block or the source
@@ -95,9 +95,12 @@ struct AdviceSubjectReading {
 };
 AdviceSubjectReading ReadAdviceSubject(const std::string& text);
 
-// Why advice is refused rather than misread, or nullopt: it negates ("not in the upper left",
-// "isn't", "except", "outside"), it names two regions without "or" ("the upper left and the lower
-// right"; with "or" it is a choice, M8), or it names two directions ("move it left and up").
+// Why advice is refused rather than misread, or nullopt (the advice reader's refusals): it negates
+// ("not in the upper left", "isn't", "except", "outside"), contradicts itself ("the lower upper
+// left"), names two regions without "or" ("the upper left and the lower right"; with "or" it is a
+// choice, M8), names two directions ("move it left and up"), reads as an instruction ("Stack the
+// block on the top right block."), or its only region words are used in another sense ("pick it
+// up"). No region word at all is left to the grounding model's check (squares have none).
 std::optional<std::string> RefusedAdvice(const std::string& text);
 
 // Every sentence the templates can produce (for vocabularies and tests).

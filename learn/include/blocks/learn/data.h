@@ -20,6 +20,12 @@ inline constexpr int kMaxBlocks = 20;          // world slots (the labelled data
 inline constexpr double kMaxAbsXZ = 1.0;     // m
 inline constexpr double kMinHeight = 0.06;   // m
 inline constexpr double kMaxHeight = 3.1;    // m
+// Whether a point lies in that box (finite, |x|, |z| <= kMaxAbsXZ, min_height <= y <= kMaxHeight):
+// block coordinates and gold points (min_height kMinHeight), and points the grounding models are
+// asked about (`blocks ground`, min_height 0, the table top).
+bool InTableBox(const Eigen::Vector3d& p, double min_height = kMinHeight);
+// "(1e+308, 0, 0) m is outside the table's box (|x|, |z| <= 1 m, 0.06 <= y <= 3.1 m)".
+std::string OutsideTableBoxMessage(const Eigen::Vector3d& p, double min_height = kMinHeight);
 // Instructions longer than this are refused (the corpus's longest has 510 characters).
 inline constexpr size_t kMaxInstructionChars = 2000;
 

@@ -32,6 +32,9 @@ class Simulator {
   WorldState State() const;
   int num_blocks() const;
 
+  // How every block rests now (its tilt and its supports, from the contacts of the last step).
+  std::vector<BlockRest> Rests() const;
+
   // The index of the block that would be grasped for this source point (no simulation).
   int ChooseSourceBlock(const Vec3& source) const;
 

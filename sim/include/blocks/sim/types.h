@@ -53,6 +53,19 @@ struct WorldState {
   int64_t steps = 0;
 };
 
+// How a block rests: a cube stands on a face when one of its axes is vertical; tilted (resting on
+// an edge, or leaning across two stacks) when its axis nearest vertical is more than
+// kTiltLimitDeg from it. A block lying on another face is flat again (counted as fallen if it
+// toppled during a move, not as tilted).
+inline constexpr double kTiltLimitDeg = 10.0;
+struct BlockRest {
+  double tilt_deg = 0.0;      // degrees between vertical and the block's axis nearest it
+  std::vector<int> supports;  // what holds it up: block indices, -1 the table (in index order, -1 first)
+  bool tilted() const { return tilt_deg > kTiltLimitDeg; }
+  bool on_two_supports() const { return supports.size() >= 2; }
+};
+double TiltDegrees(const Quat& q);
+
 struct MoveRequest {
   Vec3 source;  // m, predicted source point: the top block of the stack nearest to it in x-z is taken
   Vec3 target;  // m, predicted target point: the block is lowered at its x-z
@@ -85,6 +98,11 @@ struct MoveResult {
   std::vector<double> displacement; // m, every block's rest displacement from its start (moved block too)
   double max_other_displacement = 0.0;  // m, largest among the other blocks
   int fallen = 0;                   // blocks that toppled (tilt > 30 degrees) or dropped half a block during this move, and the moved block if it left the table
+  // After the move, over every block on the board (what its picture shows): blocks tilted (BlockRest),
+  // blocks resting on two supports (across two stacks, or a block and the table), their indices.
+  int tilted = 0;
+  int on_two_supports = 0;
+  std::vector<int> unsteady_blocks;  // tilted or on two supports, ascending
   bool settled = false;             // came to rest before max_settle_time
   double sim_seconds = 0.0;         // s simulated by this move
   int64_t steps = 0;

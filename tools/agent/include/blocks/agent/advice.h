@@ -10,6 +10,7 @@
 
 #include "blocks/agent/models.h"
 #include "blocks/learn/advice.h"
+#include "blocks/learn/advice_reader.h"
 #include "blocks/learn/grounding.h"
 
 namespace blocks::agent {
@@ -42,18 +43,25 @@ struct Advice {
   // The grounding model's reading; null where the model has no grounding model for this kind
   // (M4 reads advice tokens itself) or for a record read back from JSON.
   std::shared_ptr<const learn::GroundedAdvice> grounded;
+  // Typed advice: what the advice reader made of its words (the region or direction, the ignored
+  // words), and the sentence the grounding model read (the text itself when it is one of the
+  // language's sentences, else the reading restated in them). Empty for generated advice.
+  std::optional<learn::AdviceReading> reading;
+  std::string grounded_text;
   const std::string& text() const { return given.text; }
   AdviceKind kind() const { return given.kind; }
 };
 
-// Reads advice about `about` with the grounding model of its kind. Throws std::invalid_argument
-// naming the text and why when the models cannot use it: they take no advice and have no
-// grounding model for it, the grounding model does not understand typed advice, or restrictive
+// Reads advice about `about` with the grounding model of its kind. Typed advice is first read by
+// the advice reader (learn::GroundTypedAdvice; its kind is the reading's, whatever `text.kind`
+// says). Throws std::invalid_argument naming the text and why when the models cannot use it: the
+// reader refuses it, they take no advice and have no grounding model for it, the grounding model
+// does not understand typed advice or reads another region than the words say, or restrictive
 // advice for a network that takes none. Generated advice the grounding model does not understand
 // is kept (the network reads its features; it is not followed).
 Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity about);
 
-// Typed text's kind: corrective when learn::IsCorrectiveAdvice, else restrictive.
+// Typed text's kind: corrective when the advice reader reads a correction, else restrictive.
 AdviceKind KindOfText(const std::string& text);
 
 // A sentence read by the models' grounding model of its kind (KindOfText) at each of `points`:
@@ -65,6 +73,8 @@ struct GroundedPoints {
   std::vector<double> inside;             // restrictive: one probability per point
   std::vector<Eigen::Vector3d> corrected; // corrective: m, one per point
   std::string note;                       // the grounding model's notes (ignored unknown words)
+  learn::AdviceReading reading;           // what the advice reader made of the words
+  std::string grounded_text;              // the sentence the grounding model read
 };
 GroundedPoints GroundAt(const ModelSet& models, const std::string& text, const std::vector<Eigen::Vector3d>& points);
 

@@ -53,6 +53,11 @@ struct PhysicsRecord {
   bool target_clamped = false;
   double max_other_displacement = 0;  // block lengths
   int fallen = 0;
+  // After the move, over the whole board (sim::MoveResult): blocks tilted more than 10 degrees,
+  // blocks resting on two supports, and their indices. nullopt: a record written before these
+  // were recorded.
+  std::optional<int> tilted, on_two_supports;
+  std::vector<int> unsteady_blocks;
   bool settled = false;
   double sim_seconds = 0;   // s simulated
   double wall_seconds = 0;  // s
@@ -168,6 +173,9 @@ struct RunSummary {
   learn::ErrorSummary model_source, model_target;       // block lengths
   learn::ErrorSummary placement_vs_gold, placement_vs_prediction, max_other_displacement;
   int blocks_fallen = 0;
+  // Blocks tilted, or resting on two supports, after each episode's move (summed), the episodes
+  // with any such block, and the episodes whose records predate these fields.
+  int blocks_tilted = 0, blocks_on_two_supports = 0, episodes_unsteady = 0, unsteady_not_recorded = 0;
   int grasped_gold_block = 0;
   int targets_clamped = 0;
   int target_advice_given = 0;      // episodes whose target got advice naming a region

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "blocks/learn/advice_model.h"
 #include "blocks/learn/baseline.h"
@@ -74,5 +75,18 @@ class ModelSet {
   std::unique_ptr<learn::BaselineModel> advisor_[2];
   std::unique_ptr<learn::BaselinePredictor> advisor_predictor_[2];
 };
+
+// How many of an instruction's words the networks know: a word (letters or digits; punctuation is
+// not one) is known when both networks' vocabularies have it. Text with no known word gets the
+// same prediction as any other such text (every word is <unk>).
+struct InstructionWords {
+  int known = 0, words = 0;
+  std::vector<std::string> unknown;  // in order, each once
+  std::string Describe() const;      // "7 of 8 words known (unknown: zorp)"
+};
+InstructionWords CountKnownWords(const ModelSet& models, const std::string& instruction);
+// The count, or std::invalid_argument naming the instruction when no word is known, unless
+// `allow_unknown_words` (for experiments).
+InstructionWords CheckInstructionWords(const ModelSet& models, const std::string& instruction, bool allow_unknown_words);
 
 }  // namespace blocks::agent

@@ -32,6 +32,11 @@ struct AdvisedStep {
   bool moved = false;     // following moved the network's prediction
 };
 
+// One line saying what an advice step was taken to be, for every command that prints it:
+// `advice "TEXT": read as the lower left (ignored: wind, up); restrictive advice about the target,
+// grounded as "In the lower left."; the network's prediction was moved to follow it`.
+std::string DescribeAdviceStep(const AdvisedStep& s);
+
 struct CoordinatePlan {
   learn::Quantity about = learn::Quantity::kTarget;
   learn::BaselinePredictor::Breakdown unadvised;  // the network alone

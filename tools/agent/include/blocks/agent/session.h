@@ -25,6 +25,7 @@ enum class LineKind {
   kRestrictiveAdvice,  // names a region: advice about the source or the target
   kCorrectiveAdvice,   // names a direction: "move it down"
   kInstruction,        // anything else
+  kNotText,            // a NUL byte, control characters or bytes that are not UTF-8: refused, never run
 };
 const char* LineKindName(LineKind k);
 
@@ -33,13 +34,21 @@ class Session {
   Session(const ModelSet& models, const learn::World& board, const FollowSettings& follow);
 
   // Takes the line for what it reads as: a command, advice (only after an instruction, short,
-  // and naming a region or a direction) or an instruction.
+  // and naming a region or a direction, as the advice reader reads it; a line the reader takes
+  // for an instruction, "Stack the block on the top right block.", is one), an instruction, or
+  // not text.
   LineKind Classify(const std::string& line) const;
+  // Why a line is not text (kNotText), or "".
+  static std::string NotText(const std::string& line);
+  // Instructions none of whose words the models know are refused unless allowed.
+  void AllowUnknownWords(bool allow) { allow_unknown_words_ = allow; }
+  // The current instruction's words (CountKnownWords).
+  const InstructionWords& words() const { return words_; }
   // A short line with a region or direction word: advice, were there an instruction.
   bool ReadsLikeAdvice(const std::string& line) const;
 
   // A new instruction: drops the advice of the previous one and predicts. Throws
-  // std::invalid_argument for an empty instruction.
+  // std::invalid_argument for an empty instruction or one with no known word (unless allowed).
   void SetInstruction(const std::string& instruction);
   // Reads advice (its subject from its words, learn::ReadAdviceSubject), adds it to that
   // coordinate's advice and replans. Throws std::invalid_argument (nothing changes) when there is
@@ -72,6 +81,8 @@ class Session {
   std::vector<learn::RegionName> tried_;  // retry: target quadrants rejected or tried
   MovePlan plan_;
   int moves_ = 0;
+  bool allow_unknown_words_ = false;
+  InstructionWords words_;
 };
 
 }  // namespace blocks::agent

@@ -107,6 +107,8 @@ struct TaskSummary {
   std::vector<double> source_error_by_move, target_error_by_move;  // block lengths, model error (gold: 0)
   std::vector<double> placement_error_by_move;                     // block lengths, rest vs gold target
   std::vector<int> fallen_by_move;                                 // blocks fallen, summed over runs
+  // Blocks tilted more than 10 degrees / resting on two supports after the move, summed over runs.
+  std::vector<int> tilted_by_move, two_supports_by_move;
   int runs_within_0_25 = 0;  // runs whose every block ends within 0.25 block lengths of the recorded final state
   learn::ErrorSummary final_drift_max;
 };
