@@ -11,6 +11,7 @@ find_package(GIF 5 REQUIRED)
 add_library(blocks_render
   src/renderer.cpp
   src/png_io.cpp
+  src/downscale.cpp
   src/gif_io.cpp
   src/atomic_file.cpp
   src/text.cpp

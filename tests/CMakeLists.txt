@@ -44,6 +44,12 @@ set(BLOCKS_TEST_LIBS Threads::Threads)
 blocks_test(test_run_progress tools/test_run_progress.cpp ${PROJECT_SOURCE_DIR}/tools/run_progress.cpp)
 target_include_directories(test_run_progress PRIVATE ${PROJECT_SOURCE_DIR}/tools)
 
+set(BLOCKS_TEST_LIBS blocks_tool_support util Threads::Threads)
+blocks_test(test_progress_log tools/test_progress_log.cpp ${PROJECT_SOURCE_DIR}/tools/training_progress.cpp
+            ${PROJECT_SOURCE_DIR}/tools/run_progress.cpp)
+add_dependencies(test_progress_log blocks)
+target_compile_definitions(test_progress_log PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
+
 set(BLOCKS_TEST_LIBS blocks_agent)
 blocks_test(test_agent tools/agent/test_agent.cpp)
 blocks_test(test_predictions tools/agent/test_predictions.cpp)
@@ -57,6 +63,7 @@ set(BLOCKS_TEST_LIBS "")
 blocks_test(test_fetch_data tools/test_fetch_data.cpp)
 blocks_test(test_view tools/test_view.cpp)
 add_dependencies(test_view blocks)
+target_link_libraries(test_view PRIVATE nlohmann_json::nlohmann_json blocks_render)
 target_compile_definitions(test_view PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 blocks_test(test_score tools/test_score.cpp)
 add_dependencies(test_score blocks)
@@ -75,6 +82,22 @@ if(TARGET advice_blocks_core AND blocks_python)
   set_tests_properties(Python.Pytest PROPERTIES
     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;BLOCKS_BINARY=$<TARGET_FILE:blocks>;BLOCKS_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
     TIMEOUT 900)
+endif()
+
+# The results viewer in headless Chromium through Selenium (Debian's chromium, chromium-driver,
+# python3-selenium). Without them it is skipped, saying so, unless BLOCKS_REQUIRE_BROWSER (CI).
+option(BLOCKS_REQUIRE_BROWSER "Fail the viewer's browser test, rather than skip it, when Chromium or Selenium is missing" OFF)
+set(blocks_browser_python "${blocks_python}")
+if(NOT blocks_browser_python)
+  find_program(blocks_browser_python NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+endif()
+if(blocks_browser_python)
+  add_test(NAME View.Browser
+           COMMAND ${blocks_browser_python} ${CMAKE_CURRENT_SOURCE_DIR}/tools/view_browser_test.py $<TARGET_FILE:blocks>)
+  set_tests_properties(View.Browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
+    ENVIRONMENT "BLOCKS_SOURCE_DIR=${PROJECT_SOURCE_DIR};BLOCKS_REQUIRE_BROWSER=$<BOOL:${BLOCKS_REQUIRE_BROWSER}>")
+elseif(BLOCKS_REQUIRE_BROWSER)
+  message(FATAL_ERROR "BLOCKS_REQUIRE_BROWSER: no python3 for the viewer's browser test")
 endif()
 
 # The installed package used by a project outside this one (tests/package/). The outside build gets

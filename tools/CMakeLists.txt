@@ -6,6 +6,16 @@ add_library(blocks_tool_support episode_images.cpp cli_util.cpp)
 target_include_directories(blocks_tool_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(blocks_tool_support PUBLIC blocks_agent blocks_render PRIVATE blocks_warnings)
 
+# The results viewer's page (tools/view/: plain HTML, CSS and JavaScript) compiled in as text.
+set(view_dir ${CMAKE_CURRENT_SOURCE_DIR}/view)
+set(view_assets ${CMAKE_CURRENT_BINARY_DIR}/view_assets.cpp)
+add_custom_command(OUTPUT ${view_assets}
+  COMMAND ${CMAKE_COMMAND} "-DOUT=${view_assets}"
+    "-DPAIRS=kViewHtml=${view_dir}/index.html,kViewCss=${view_dir}/viewer.css,kViewJs=${view_dir}/viewer.js"
+    -P ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
+  DEPENDS ${view_dir}/index.html ${view_dir}/viewer.css ${view_dir}/viewer.js ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
+  VERBATIM)
+
 add_executable(blocks
   blocks_main.cpp
   cmd_data.cpp
@@ -28,6 +38,9 @@ add_executable(blocks
   cmd_table.cpp
   cmd_task.cpp
   cmd_view.cpp
+  view_site.cpp
+  training_progress.cpp
+  ${view_assets}
   cmd_score.cpp
   episode_batch.cpp
   episode_log.cpp

@@ -6,6 +6,7 @@
 #include <string>
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 
 #include "blocks/agent/episode.h"
 #include "blocks/agent/evaluate.h"
@@ -18,6 +19,7 @@
 #include "commands.h"
 #include "episode_images.h"
 #include "recipes.h"
+#include "training_progress.h"
 
 namespace blocks::tools {
 
@@ -37,12 +39,6 @@ struct DemoOptions {
   int episodes = 4;
 };
 
-void Progress(const learn::ProgressEvent& ev) {
-  std::printf("\r  [%s] epoch %d/%d dev mean %.2f ETA %s   ", learn::QuantityName(ev.predicts), ev.record.epoch, ev.epochs,
-              ev.record.dev_mean, FormatDuration(ev.eta_seconds).c_str());
-  std::fflush(stdout);
-}
-
 void RunDemo(const DemoOptions& o) {
   const auto dir = ResolveData(o.data);
   std::printf("data: %s\n", dir.c_str());
@@ -54,59 +50,77 @@ void RunDemo(const DemoOptions& o) {
   const fs::path auto_dir = fs::path(o.cache) / "demo-auto";
   // A cached model is reused only when its checkpoints are of this recipe (an older version's are
   // refused, naming the folder, rather than silently evaluated); unfinished runs resume.
-  const auto train_cached = [&](const learn::TrainConfig& cfg, const fs::path& model_dir, const std::string& what) {
+  const auto finished = [&](const learn::TrainConfig& cfg, const fs::path& model_dir) {
     try {
-      if (learn::FinishedRun(cfg, train, model_dir)) return;
+      return learn::FinishedRun(cfg, train, model_dir);
     } catch (const std::runtime_error& e) {
       throw std::runtime_error(model_dir.string() + " holds models of another recipe (an earlier version's?); delete it or pass "
                                "another --cache to train them afresh. " + e.what());
     }
-    std::printf("training %s into %s\n", what.c_str(), model_dir.c_str());
-    learn::TrainBaseline(cfg, train, dev, model_dir, Progress);
-    std::printf("\n");
   };
-  {
-    learn::TrainConfig cfg;
-    cfg.epochs = o.baseline_epochs;
-    cfg.threads = o.threads;
-    train_cached(cfg, base_dir, "a quick baseline (M2, " + std::to_string(o.baseline_epochs) + " epochs, " +
-                                    std::to_string(o.threads) + " threads; resumable)");
+  learn::TrainConfig base_cfg;
+  base_cfg.epochs = o.baseline_epochs;
+  base_cfg.threads = o.threads;
+  learn::TrainConfig auto_cfg;
+  ApplyAutoRecipe(&auto_cfg);
+  auto_cfg.epochs = o.auto_epochs;
+  auto_cfg.threads = o.threads;
+  fs::create_directories(m5_dir);
+  const fs::path gpath = learn::ModelDir(m5_dir).Grounding(learn::GroundingKind::kRestrictive);
+  const bool grounding_cached = fs::exists(gpath);
+  learn::GroundingModel g;
+  if (grounding_cached) g = learn::LoadGroundingModel(gpath);
+  std::unique_ptr<learn::AdviceSetup> setup;
+  learn::TrainConfig m5_cfg;
+  const auto make_m5 = [&] {
+    setup = std::make_unique<learn::AdviceSetup>(learn::AdviceProtocol::kM5, &g);
+    m5_cfg = learn::TrainConfig{};
+    m5_cfg.name = "M5";
+    m5_cfg.epochs = o.advice_epochs;
+    m5_cfg.threads = o.threads;
+    m5_cfg.advice = setup.get();
+    m5_cfg.dev_error = agent::DevSelection(*setup, agent::Protocol::kRestrictive, m5_cfg.seed, m5_cfg.select_with_follow,
+                                           m5_cfg.follow_margin);
+  };
+  if (grounding_cached) make_m5();
+  // The whole demo's training on one progress line, with one ETA for all of it.
+  TrainingProgress progress(stdout);
+  const bool base_done = finished(base_cfg, base_dir), auto_done = finished(auto_cfg, auto_dir);
+  bool m5_done = grounding_cached && finished(m5_cfg, m5_dir);
+  const size_t base_step = progress.Plan("M2", o.baseline_epochs * PairEpochCoreSeconds("m2"), base_done);
+  const size_t grounding_step = progress.Plan("grounding", o.grounding_steps * kRestrictiveStepCoreSeconds, grounding_cached);
+  const size_t m5_step = progress.Plan("M5", o.advice_epochs * PairEpochCoreSeconds("m5"), m5_done);
+  const size_t auto_step = progress.Plan("auto", o.auto_epochs * PairEpochCoreSeconds("auto"), auto_done);
+  const auto train_pair = [&](const learn::TrainConfig& cfg, const fs::path& model_dir, const std::string& what, size_t step) {
+    progress.Say("training " + what + " into " + model_dir.string());
+    learn::TrainBaseline(cfg, train, dev, model_dir, progress.PairSink(step, cfg.name));
+    progress.Finish(step);
+  };
+  if (!base_done)
+    train_pair(base_cfg, base_dir, "a quick baseline (M2, " + std::to_string(o.baseline_epochs) + " epochs, " +
+                                       std::to_string(o.threads) + " threads; resumable)", base_step);
+  if (!grounding_cached) {
+    progress.Say("pre-training the restrictive grounding model (" + std::to_string(o.grounding_steps) + " steps)");
+    learn::GroundingTrainConfig gc;
+    gc.steps = o.grounding_steps;
+    gc.coordinate_scale = 200;
+    gc.final_lr_fraction = 0.05;
+    g = learn::TrainGrounding(learn::GroundingKind::kRestrictive, gc, [&](int64_t step, double, double acc) {
+      char status[96];
+      std::snprintf(status, sizeof status, "step %lld/%d batch accuracy %.3f", static_cast<long long>(step), gc.steps, acc);
+      progress.GroundingStep(grounding_step, "grounding", static_cast<double>(step) / gc.steps, 0, status);
+    });
+    learn::SaveGroundingModel(gpath, g);
+    progress.Finish(grounding_step);
+    make_m5();
+    m5_done = finished(m5_cfg, m5_dir);
+    if (m5_done) progress.Finish(m5_step);
   }
-  {
-    fs::create_directories(m5_dir);
-    const fs::path gpath = learn::ModelDir(m5_dir).Grounding(learn::GroundingKind::kRestrictive);
-    learn::GroundingModel g;
-    if (fs::exists(gpath)) {
-      g = learn::LoadGroundingModel(gpath);
-    } else {
-      std::printf("pre-training the restrictive grounding model (%d steps)\n", o.grounding_steps);
-      learn::GroundingTrainConfig gc;
-      gc.steps = o.grounding_steps;
-      gc.coordinate_scale = 200;
-      gc.final_lr_fraction = 0.05;
-      g = learn::TrainGrounding(learn::GroundingKind::kRestrictive, gc, [&](int64_t step, double, double acc) {
-        std::printf("\r  step %lld/%d batch accuracy %.3f   ", static_cast<long long>(step), gc.steps, acc);
-        std::fflush(stdout);
-      });
-      learn::SaveGroundingModel(gpath, g);
-      std::printf("\n");
-    }
-    const learn::AdviceSetup setup(learn::AdviceProtocol::kM5, &g);
-    learn::TrainConfig cfg;
-    cfg.name = "M5";
-    cfg.epochs = o.advice_epochs;
-    cfg.threads = o.threads;
-    cfg.advice = &setup;
-    cfg.dev_error = agent::DevSelection(setup, agent::Protocol::kRestrictive, cfg.seed, cfg.select_with_follow, cfg.follow_margin);
-    train_cached(cfg, m5_dir, "a quick advice model (M5, " + std::to_string(o.advice_epochs) + " epochs)");
-  }
-  {
-    learn::TrainConfig cfg;
-    ApplyAutoRecipe(&cfg);
-    cfg.epochs = o.auto_epochs;
-    cfg.threads = o.threads;
-    train_cached(cfg, auto_dir, "a quick no-person model (auto, " + std::to_string(o.auto_epochs) + " epochs; resumable)");
-  }
+  if (!m5_done) train_pair(m5_cfg, m5_dir, "a quick advice model (M5, " + std::to_string(o.advice_epochs) + " epochs)", m5_step);
+  if (!auto_done)
+    train_pair(auto_cfg, auto_dir, "a quick no-person model (auto, " + std::to_string(o.auto_epochs) + " epochs; resumable)",
+               auto_step);
+  progress.End();
   agent::LoadOptions lo;
   lo.threads = InteractiveThreads();
   const agent::ModelSet base = agent::ModelSet::Load(base_dir, lo);

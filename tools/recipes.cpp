@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <memory>
+#include <stdexcept>
 
 #include "blocks/agent/evaluate.h"
 #include "blocks/learn/model_dir.h"
@@ -81,32 +82,70 @@ std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& r) {
   return p;
 }
 
-learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out, const learn::ProgressFn& on_epoch) {
+double PairEpochCoreSeconds(const std::string& family) {
+  struct FamilyCost {
+    const char* family;
+    double epoch_core_seconds;
+  };
+  static constexpr FamilyCost kCosts[] = {{"m2", 4.7}, {"board", 4.7}, {"m4", 5.5},   {"m5", 5.1},      {"m5board", 5.2},
+                                          {"m6", 5.5}, {"auto", 6.0},  {"m9", 5.4},   {"m9board", 5.5}, {"regions", 4.4}};
+  for (const FamilyCost& c : kCosts)
+    if (family == c.family) return c.epoch_core_seconds;
+  throw std::invalid_argument("no training cost for the model family " + family);
+}
+
+namespace {
+
+// The caller's progress, or one of its own for a single step (finished when the trainer returns).
+struct ProgressFor {
+  ProgressFor(TrainingProgress* given, size_t given_step, const std::string& name) {
+    if (given != nullptr) {
+      progress = given;
+      step = given_step;
+      return;
+    }
+    own = std::make_unique<TrainingProgress>(stdout);
+    progress = own.get();
+    step = own->Plan(name, 1.0, false);
+  }
+  void Done() {
+    if (!own) return;
+    own->Finish(step);
+    own->End();
+  }
+  std::unique_ptr<TrainingProgress> own;
+  TrainingProgress* progress = nullptr;
+  size_t step = 0;
+};
+
+}  // namespace
+
+learn::TrainResult TrainPair(const PairRecipe& r, const Splits& data, const fs::path& out, TrainingProgress* progress, size_t step) {
   const std::unique_ptr<PreparedPair> p = PreparePair(r);
   const learn::TrainConfig& config = p->config;
   // Two runs on one folder would race on its checkpoints and best models.
   const DirectoryLock lock(out);
   // The frozen grounding model travels with the end-to-end model.
   if (p->grounding) learn::SaveGroundingModel(learn::ModelDir(out).Grounding(p->grounding->config.kind), *p->grounding);
-  std::printf("training %s (source and target models): %zu train / %zu dev instructions, %d epochs, seed %llu, "
-              "%d thread(s) -> %s\n",
-              config.name.c_str(), data.train.examples.size(), data.dev.examples.size(), config.epochs,
-              static_cast<unsigned long long>(config.seed), config.threads, out.c_str());
-  std::fflush(stdout);
-  return learn::TrainBaseline(config, data.train, data.dev, out, [&](const learn::ProgressEvent& ev) {
-    PrintEpoch(ev);
-    if (on_epoch) on_epoch(ev);
-  });
+  ProgressFor pf(progress, step, out.filename().string());
+  char line[512];
+  std::snprintf(line, sizeof line, "training %s (source and target models): %zu train / %zu dev instructions, %d epochs, seed %llu, "
+                "%d thread(s) -> %s", config.name.c_str(), data.train.examples.size(), data.dev.examples.size(), config.epochs,
+                static_cast<unsigned long long>(config.seed), config.threads, out.c_str());
+  pf.progress->Say(line);
+  learn::TrainResult result = learn::TrainBaseline(config, data.train, data.dev, out, pf.progress->PairSink(pf.step, config.name));
+  pf.Done();
+  return result;
 }
 
 learn::RegionTrainResult TrainRegions(const learn::RegionTrainConfig& config, const Splits& data, const fs::path& out,
-                                      const learn::RegionProgressFn& on_epoch) {
+                                      TrainingProgress* progress, size_t step) {
   const DirectoryLock lock(out);  // two runs on one folder would race on its checkpoints
-  return learn::TrainRegionClassifiers(config, data.train, data.dev, out,
-                                       [&](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double eta) {
-                                         PrintRegionEpoch(q, e, epochs, eta);
-                                         if (on_epoch) on_epoch(q, e, epochs, eta);
-                                       });
+  ProgressFor pf(progress, step, out.filename().string());
+  learn::RegionTrainResult result = learn::TrainRegionClassifiers(config, data.train, data.dev, out,
+                                                                  pf.progress->RegionSink(pf.step, "regions"));
+  pf.Done();
+  return result;
 }
 
 bool FinishedPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
@@ -114,32 +153,31 @@ bool FinishedPair(const PairRecipe& r, const Splits& data, const fs::path& out) 
 }
 
 learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
-                                         const fs::path& file, const std::atomic<bool>* cancel,
-                                         const std::function<void(double, double)>& progress) {
+                                         const fs::path& file, const std::atomic<bool>* cancel, TrainingProgress* progress,
+                                         size_t step) {
   const DirectoryLock lock(file.has_parent_path() ? file.parent_path() : fs::path("."), file.filename().string());
-  const auto t0 = std::chrono::steady_clock::now();
   fs::path checkpoint = file;
   checkpoint.replace_extension(".ckpt");
-  if (fs::exists(checkpoint)) std::printf("resuming from %s\n", checkpoint.c_str());
+  ProgressFor pf(progress, step, file.string());
+  if (fs::exists(checkpoint)) pf.progress->Say("resuming from " + checkpoint.string());
   constexpr int kReportEvery = 500;  // steps
   // Progress names the file: two models of one kind (the table's quadrant and squares models) may
   // train side by side.
   const std::string label = (file.parent_path().filename() / file.stem()).string();
   int64_t start = -1;  // the step this process started after (a resumed run's checkpoint)
-  const learn::GroundingModel m = learn::TrainGrounding(kind, config, [&](int64_t step, double loss, double acc) {
+  const learn::GroundingModel m = learn::TrainGrounding(kind, config, [&](int64_t step_done, double loss, double acc) {
     if (cancel != nullptr && cancel->load()) throw std::runtime_error(file.string() + ": training cancelled (its checkpoint resumes it)");
-    if (start < 0) start = std::max<int64_t>(0, step - kReportEvery);
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::printf("[%s] step %6lld/%d  loss %.5f  train-batch accuracy %.4f  ETA %s\n", label.c_str(),
-                static_cast<long long>(step), config.steps, loss, acc,
-                FormatDuration(s / static_cast<double>(step - start) * static_cast<double>(config.steps - step)).c_str());
-    std::fflush(stdout);
-    if (progress)
-      progress(static_cast<double>(step) / static_cast<double>(config.steps), static_cast<double>(start) / static_cast<double>(config.steps));
+    if (start < 0) start = std::max<int64_t>(0, step_done - kReportEvery);
+    char status[128];
+    std::snprintf(status, sizeof status, "step %lld/%d loss %.4f batch accuracy %.3f", static_cast<long long>(step_done), config.steps,
+                  loss, acc);
+    pf.progress->GroundingStep(pf.step, label, static_cast<double>(step_done) / static_cast<double>(config.steps),
+                               static_cast<double>(start) / static_cast<double>(config.steps), status);
   }, kReportEvery, checkpoint);
   learn::SaveGroundingModel(file, m);
   fs::remove(checkpoint);  // the model is there: nothing to resume
-  std::printf("wrote %s\n", file.c_str());
+  pf.Done();
+  pf.progress->Say("wrote " + file.string());
   return m;
 }
 

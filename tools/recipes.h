@@ -14,6 +14,7 @@
 #include "blocks/learn/grounding.h"
 #include "blocks/learn/region_classifier.h"
 #include "blocks/learn/train.h"
+#include "training_progress.h"
 
 namespace blocks::tools {
 
@@ -24,6 +25,16 @@ namespace blocks::tools {
 // both heads read out by the mixture's mean and trained on its distance to gold.
 void ApplyAutoRecipe(learn::TrainConfig* config);
 
+// What each training step costs, for a whole run's ETA (RunProgress; `table`, `demo`): core-seconds
+// on the reference machine (2-core AMD EPYC, Release; RESULTS, "Progress and ETA of a whole run"),
+// per epoch of a pair's two models and per grounding step. Only their ratios matter: the ETA scales
+// them by the run's own rate.
+// The family is a table's model directory prefix: m2, board, m4, m5, m5board, m6, auto, m9, m9board, regions.
+double PairEpochCoreSeconds(const std::string& family);
+inline constexpr double kRestrictiveStepCoreSeconds = 0.0027;
+inline constexpr double kCorrectiveStepCoreSeconds = 0.0016;
+inline constexpr double kSquaresStepCoreSeconds = 0.0039;
+
 struct Splits {
   learn::Split train, dev;
 };
@@ -32,21 +43,22 @@ struct Splits {
 // restrictive advice read by `grounding` (copied into the directory as the frozen model; with
 // config.centred_squares: input-specific squares, the paper's M9). M6: corrective advice read by
 // `grounding`, continuing the pair in `init_dir`. The epoch is chosen on dev by the matching
-// test-time protocol (agent::DevSelection). Prints one line per epoch.
+// test-time protocol (agent::DevSelection).
 struct PairRecipe {
   learn::TrainConfig config;
   learn::AdviceProtocol protocol = learn::AdviceProtocol::kNone;
   std::filesystem::path grounding;  // M5, M6
   std::filesystem::path init_dir;   // M6
 };
-// Prints each epoch (PrintEpoch), then tells `on_epoch` (when set; from the side's thread).
+// Progress: each trainer here reports as step `step` of `progress` (its epochs or steps and its
+// messages; the caller planned the step and finishes it); without one, on a progress of its own
+// (stdout) for that one step.
 learn::TrainResult TrainPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out,
-                             const learn::ProgressFn& on_epoch = {});
+                             TrainingProgress* progress = nullptr, size_t step = 0);
 
 // The region classifiers (source and target) into `out`, locked against a second run on it.
-// Prints each epoch (PrintRegionEpoch), then tells `on_epoch` (when set).
 learn::RegionTrainResult TrainRegions(const learn::RegionTrainConfig& config, const Splits& data, const std::filesystem::path& out,
-                                      const learn::RegionProgressFn& on_epoch = {});
+                                      TrainingProgress* progress = nullptr, size_t step = 0);
 
 // What a pair trains from: the recipe's configuration with its frozen grounding model, advice
 // setup and M6's first iteration loaded (owned here; `config` points into it, so it does not move).
@@ -63,11 +75,11 @@ std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& recipe);
 bool FinishedPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out);
 
 // A grounding model written to `file` (atomically). An interrupted run resumes from `file` with
-// the extension .ckpt (written every 10,000 steps, removed once the model is written). Prints
-// progress every 500 steps, where a raised `cancel` stops it with an exception and `progress`
-// (when set) is told the share of the steps done, and the share done before this run (resumed).
+// the extension .ckpt (written every 10,000 steps, removed once the model is written). Reports
+// every 500 steps (the share done, and the share done before this run when resumed), where a
+// raised `cancel` stops it with an exception.
 learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,
                                          const std::filesystem::path& file, const std::atomic<bool>* cancel = nullptr,
-                                         const std::function<void(double done, double before_run)>& progress = {});
+                                         TrainingProgress* progress = nullptr, size_t step = 0);
 
 }  // namespace blocks::tools

@@ -60,6 +60,18 @@ size_t RunProgress::finished_steps() const {
   return n;
 }
 
+double RunProgress::DoneShare() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  double done = 0, total = 0, steps_done = 0;
+  for (const Step& s : steps_) {
+    done += s.cost * s.done;
+    total += s.cost;
+    steps_done += s.done;
+  }
+  if (total > 0) return std::clamp(done / total, 0.0, 1.0);
+  return steps_.empty() ? 1.0 : steps_done / static_cast<double>(steps_.size());
+}
+
 double RunProgress::EtaSeconds(double elapsed_seconds) const {
   std::lock_guard<std::mutex> lock(mu_);
   double done = 0, left = 0;

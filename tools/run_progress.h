@@ -29,6 +29,9 @@ class RunProgress {
   // do (a pair's side finished before a resume reports nothing) knows it only at its end.
   void Finish(size_t i, double before_run = 0);
 
+  // The share of the whole run's cost done, cached steps included, in [0, 1] (1 for a run without
+  // cost: all its steps are then weighed alike).
+  double DoneShare() const;
   std::string name(size_t i) const;  // step `i`'s (throws std::invalid_argument if not planned)
   size_t steps() const;           // planned, cached ones included
   size_t finished_steps() const;  // done, cached ones included

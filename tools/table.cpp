@@ -61,25 +61,6 @@ constexpr int kAutoEpochs = 30;
 constexpr double kM9Jitter = 0.4;   // m; chosen on dev (seed 1, mean of the four +follow numbers: 3.55 vs 3.60 at 0, board-aware 2.96 vs 3.08); RESULTS
 constexpr int kBoardFeatures = 32;
 
-// What each step costs, for the whole run's ETA (RunProgress): core-seconds on the reference
-// machine (2-core AMD EPYC, Release; RESULTS, "Progress and ETA of a whole run"), per epoch of a pair's two
-// models and per grounding step. Only their ratios matter: the ETA scales them by this run's rate.
-struct FamilyCost {
-  const char* family;
-  double epoch_core_seconds;
-};
-constexpr FamilyCost kPairEpochCost[] = {{"m2", 4.7},      {"board", 4.7}, {"m4", 5.5},   {"m5", 5.1},     {"m5board", 5.2},
-                                         {"m6", 5.5},      {"auto", 6.0},  {"m9", 5.4},   {"m9board", 5.5}, {"regions", 4.4}};
-constexpr double kRestrictiveStepCoreSeconds = 0.0027;
-constexpr double kCorrectiveStepCoreSeconds = 0.0016;
-constexpr double kSquaresStepCoreSeconds = 0.0039;
-double EpochCost(const std::string& family) {
-  for (const FamilyCost& c : kPairEpochCost)
-    if (family == c.family) return c.epoch_core_seconds;
-  BLOCKS_CHECK(false, "no cost for the model family " + family);
-  return 0;
-}
-
 struct MeanSd {
   double mean = 0, sd = 0;
 };
@@ -155,7 +136,8 @@ class Table {
     planning_ = false;
     run_start_ = std::chrono::steady_clock::now();
     TrainAll();
-    BLOCKS_CHECK(step_ == static_cast<int>(progress_.steps()), "table: planned and run steps differ");
+    progress_.End();
+    BLOCKS_CHECK(step_ == static_cast<int>(progress_.run().steps()), "table: planned and run steps differ");
     const double trained = Since(t0);
     if (!o_.rows.empty()) {
       // Some rows only: their own files, so a whole table in the same folder is not overwritten.
@@ -206,17 +188,17 @@ class Table {
       return;
     }
     const size_t index = static_cast<size_t>(step_++);
-    BLOCKS_CHECK(index < progress_.steps() && progress_.name(index) == what, "table step " + what + " was not planned there");
-    const std::string counter = "[" + std::to_string(step_) + "/" + std::to_string(progress_.steps()) + "] ";
+    RunProgress& run = progress_.run();
+    BLOCKS_CHECK(index < run.steps() && run.name(index) == what, "table step " + what + " was not planned there");
+    const std::string counter = "[" + std::to_string(step_) + "/" + std::to_string(run.steps()) + "] ";
     if (done) {
-      std::printf("%s%s: cached\n", counter.c_str(), what.c_str());
+      progress_.Say(counter + what + ": cached");
       progress_.Finish(index);
       return;
     }
     if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
-    std::printf("%s%s: training (%zu/%zu steps done, training ETA %s)\n", counter.c_str(), what.c_str(), progress_.finished_steps(),
-                progress_.steps(), FormatDuration(progress_.EtaSeconds(Since(run_start_))).c_str());
-    std::fflush(stdout);
+    progress_.Say(counter + what + ": training (" + std::to_string(run.finished_steps()) + "/" + std::to_string(run.steps()) +
+                  " steps done, training ETA " + FormatDuration(run.EtaSeconds(Since(run_start_))) + ")");
     train(index);
   }
 
@@ -268,7 +250,7 @@ class Table {
     if (!Needs(family)) return;
     const fs::path dir = Dir(family, seed);
     bool trained = learn::ModelDir(dir).Trained();
-    const double cost = r.config.epochs * EpochCost(family);
+    const double cost = r.config.epochs * PairEpochCoreSeconds(family);
     if (planning_) {  // (the checks below run when the step does: a grounding model may not exist yet)
       Step(dir.filename().string(), trained, cost, {});
       return;
@@ -313,11 +295,8 @@ class Table {
       }
     }
     Step(dir.filename().string(), trained, cost, [&](size_t index) {
-      PairProgress share(&progress_, index);
-      TrainPair(r, data_, dir, [&](const learn::ProgressEvent& ev) {
-        share.Report(static_cast<int>(ev.predicts), ev.record.epoch, ev.epochs);
-      });
-      share.Finish();
+      TrainPair(r, data_, dir, &progress_, index);
+      progress_.Finish(index);
     });
   }
 
@@ -358,8 +337,7 @@ class Table {
                                                                           : kRestrictiveStepCoreSeconds;
       Step(what, cached, config.steps * per_step, [&, kind = kind, config = config, file = file](size_t index) {
         std::function<void()> job = [this, kind, config, file, index] {
-          TrainGroundingFile(kind, config, file, &cancel_,
-                             [this, index](double done, double before) { progress_.Report(index, done, before); });
+          TrainGroundingFile(kind, config, file, &cancel_, &progress_, index);
           progress_.Finish(index);
         };
         if (file == SquaresFile() && o_.threads >= 2)
@@ -400,12 +378,9 @@ class Table {
       rc.threads = o_.threads;
       if (o_.epochs > 0) rc.epochs = o_.epochs;
       if (Needs("regions"))
-        Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), rc.epochs * EpochCost("regions"), [&](size_t index) {
-          PairProgress share(&progress_, index);
-          TrainRegions(rc, data_, rd, [&](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double) {
-            share.Report(static_cast<int>(q), e.epoch, epochs);
-          });
-          share.Finish();
+        Step(rd.filename().string(), learn::ModelDir(rd).RegionsTrained(), rc.epochs * PairEpochCoreSeconds("regions"), [&](size_t index) {
+          TrainRegions(rc, data_, rd, &progress_, index);
+          progress_.Finish(index);
         });
     }
     squares.Join();  // the M9 pairs read the squares' model
@@ -844,7 +819,7 @@ class Table {
   learn::Split test_;
   int step_ = 0;  // steps run so far
   bool planning_ = false;  // TrainAll only counts the steps
-  RunProgress progress_;
+  TrainingProgress progress_{stdout};
   std::chrono::steady_clock::time_point run_start_;
 };
 

@@ -1,18 +1,12 @@
 #!/usr/bin/env bash
-# Opens a `blocks view` page in a real browser (Debian's headless Chromium) and takes a
-# screenshot, to see what a reader sees. Installs chromium when missing (apt).
-# Usage: tools/view_screenshot.sh DIR [OUT.png]   (DIR holds index.html; default OUT: DIR/index.png)
+# A screenshot of a folder's results viewer as a reader sees it: headless Chromium driven by
+# Selenium (Debian's chromium, chromium-driver, python3-selenium; tools/setup.sh installs them)
+# opens DIR/index.html (written by `blocks view DIR` first when missing) and waits for its images.
+# Usage: tools/view_screenshot.sh DIR [OUT.png]   (default OUT: DIR/index.png)
 set -euo pipefail
+cd "$(dirname "$0")/.."
 DIR="$1"
 OUT="${2:-$DIR/index.png}"
-[ -f "$DIR/index.html" ] || { echo "error: $DIR/index.html not found (run blocks view $DIR first)" >&2; exit 2; }
-if ! command -v chromium >/dev/null; then
-  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y chromium
-fi
-PAGE="file://$(cd "$DIR" && pwd)/index.html"
-TMP="$OUT.tmp.$$.png"
-chromium --headless --no-sandbox --disable-gpu --hide-scrollbars --window-size=1280,1400 \
-  --screenshot="$TMP" "$PAGE" > /dev/null 2>&1
-mv "$TMP" "$OUT"
-echo "wrote $OUT"
+BLOCKS="${BLOCKS:-./build/tools/blocks}"
+[ -f "$DIR/index.html" ] || "$BLOCKS" view "$DIR"
+/usr/bin/python3 tests/tools/view_browser_test.py "$BLOCKS" --screenshot "$DIR" "$OUT"

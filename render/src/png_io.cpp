@@ -85,6 +85,12 @@ Image ReadPng(const fs::path& path, std::map<std::string, std::string>* text) {
   png_init_io(png, f.get());
   png_set_sig_bytes(png, 8);
   png_read_info(png, info);
+  // A hostile or broken file's header must not make us allocate gigabytes.
+  if (png_get_image_width(png, info) > static_cast<png_uint_32>(kMaxImageSide) ||
+      png_get_image_height(png, info) > static_cast<png_uint_32>(kMaxImageSide)) {
+    png_destroy_read_struct(&png, &info, nullptr);
+    throw std::runtime_error(path.string() + ": PNG larger than " + std::to_string(kMaxImageSide) + " px a side");
+  }
   png_set_expand(png);
   png_set_strip_16(png);
   png_set_gray_to_rgb(png);

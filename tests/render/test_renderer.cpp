@@ -3,6 +3,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -332,4 +333,57 @@ TEST(ToRgb, DropsAlphaKeepingRowOrder) {
   std::vector<uint8_t> rgb(12, 0);
   blocks::render::ToRgb(im, rgb.data());
   EXPECT_EQ(rgb, (std::vector<uint8_t>{1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12}));
+}
+
+// Downscale against the plain definition: every output pixel the mean of the source square it
+// covers, each source pixel weighted by the area of it inside (a double loop over all pixels).
+TEST(Downscale, MatchesThePlainAreaAverage) {
+  blocks::render::Image im;
+  im.width = 37;
+  im.height = 23;
+  im.rgba.resize(37 * 23 * 4);
+  uint32_t state = 12345;
+  for (auto& v : im.rgba) {
+    state = state * 1664525u + 1013904223u;
+    v = static_cast<uint8_t>(state >> 24);
+  }
+  const blocks::render::Image small = blocks::render::Downscale(im, 10);
+  ASSERT_EQ(small.width, 10);
+  ASSERT_EQ(small.height, 6) << "23 * 10 / 37 = 6.2, rounded";
+  const double sx = 37.0 / 10, sy = 23.0 / 6;
+  int worst = 0;
+  for (int oy = 0; oy < 6; ++oy)
+    for (int ox = 0; ox < 10; ++ox)
+      for (int c = 0; c < 4; ++c) {
+        double sum = 0;
+        for (int y = 0; y < 23; ++y)
+          for (int x = 0; x < 37; ++x) {
+            const double wx = std::max(0.0, std::min(x + 1.0, (ox + 1) * sx) - std::max(1.0 * x, ox * sx));
+            const double wy = std::max(0.0, std::min(y + 1.0, (oy + 1) * sy) - std::max(1.0 * y, oy * sy));
+            sum += wx * wy * im.At(x, y)[static_cast<size_t>(c)];
+          }
+        const long ref = std::lround(sum / (sx * sy));
+        worst = std::max(worst, static_cast<int>(std::abs(ref - small.At(ox, oy)[static_cast<size_t>(c)])));
+      }
+  EXPECT_LE(worst, 1) << "only the last rounding may differ";
+}
+
+TEST(Downscale, AveragesWholeBlocksExactlyAndRefusesBadWidths) {
+  blocks::render::Image im;
+  im.width = 4;
+  im.height = 2;
+  // Left 2x2 block: 0, 10, 20, 30 (mean 15); right: all 200.
+  im.rgba = {0, 0, 0, 255, 10, 10, 10, 255, 200, 200, 200, 255, 200, 200, 200, 255,
+             20, 20, 20, 255, 30, 30, 30, 255, 200, 200, 200, 255, 200, 200, 200, 255};
+  const blocks::render::Image small = blocks::render::Downscale(im, 2);
+  ASSERT_EQ(small.width, 2);
+  ASSERT_EQ(small.height, 1);
+  EXPECT_EQ(small.At(0, 0)[0], 15);
+  EXPECT_EQ(small.At(1, 0)[0], 200);
+  EXPECT_EQ(small.At(1, 0)[3], 255);
+  EXPECT_EQ(blocks::render::Downscale(im, 4).rgba, im.rgba) << "no upscaling";
+  EXPECT_THROW(blocks::render::Downscale(im, 0), std::invalid_argument);
+  blocks::render::Image broken = im;
+  broken.rgba.pop_back();
+  EXPECT_THROW(blocks::render::Downscale(broken, 2), std::invalid_argument);
 }

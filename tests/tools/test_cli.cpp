@@ -562,7 +562,7 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   EXPECT_NE(r.output.find("m2-seed1: trained with another recipe"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("input-specific-square grounding: training"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(squares)) << "the cancelled squares' model was written";
-  EXPECT_EQ(r.output.find("step  20000/20000"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("wrote " + squares.string()), std::string::npos) << r.output;
   fs::remove_all(out);
 }
 

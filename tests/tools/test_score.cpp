@@ -197,9 +197,11 @@ TEST(Score, ImagesOfAPartialPhysicsRunAreBrowsableWithView) {
   for (const int i : {0, 60, 300}) EXPECT_TRUE(fs::exists(out / "images" / ("episode_" + std::to_string(i) + ".png"))) << i;
   r = Blocks("view " + out.string());
   ASSERT_EQ(r.code, 0) << r.output;
-  std::ifstream page(out / "index.html");
-  const std::string html((std::istreambuf_iterator<char>(page)), std::istreambuf_iterator<char>());
-  EXPECT_NE(html.find("images/episode_300.png"), std::string::npos);
+  EXPECT_TRUE(fs::exists(out / "index.html"));
+  std::ifstream page(out / "view" / "data.js");  // the viewer's rows
+  const std::string data((std::istreambuf_iterator<char>(page)), std::istreambuf_iterator<char>());
+  EXPECT_NE(data.find("\"images/episode_300.png\""), std::string::npos);
+  EXPECT_NE(data.find("\"kind\":\"score\""), std::string::npos);
   for (const auto& d : {preds, part, out}) fs::remove_all(d);
 }
 

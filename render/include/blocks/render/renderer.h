@@ -45,6 +45,13 @@ Image SideBySide(const std::vector<Image>& images, int gap = 8);
 // Places images top to bottom on a white background (widths may differ).
 Image Stacked(const std::vector<Image>& images, int gap = 8);
 
+// The image shrunk to `width` px (the height in proportion, rounded, at least 1) by area
+// averaging: each output pixel is the mean of the source pixels it covers, weighted by the share
+// of each it covers (a box filter; no ringing, thin lines fade rather than vanish). Thumbnails.
+// A width at or above the image's returns a copy; throws std::invalid_argument for width < 1 or
+// an inconsistent image.
+Image Downscale(const Image& image, int width);
+
 // Writes a PNG with tEXt chunks (key -> value), atomically: a temporary file in the same
 // directory, then rename. Throws std::runtime_error naming the path when it cannot be written.
 void WritePng(const std::filesystem::path& path, const Image& image,
@@ -54,7 +61,8 @@ void WritePng(const std::filesystem::path& path, const Image& image,
 // bytes): how an image is handed to a caller that keeps no alpha (the Python package's arrays).
 void ToRgb(const Image& image, uint8_t* rgb);
 
-// Reads a PNG (RGBA8) and its text chunks; used by tests and validation.
+// Reads a PNG (RGBA8) and its text chunks (tests, validation, thumbnails). Throws
+// std::runtime_error naming the file when it is not a PNG, is corrupt, or has a side above kMaxImageSide.
 Image ReadPng(const std::filesystem::path& path, std::map<std::string, std::string>* text = nullptr);
 
 }  // namespace blocks::render
