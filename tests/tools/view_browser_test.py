@@ -4,7 +4,8 @@ checks its paging, filters, search, sorting and a row's detail against figures c
 episodes.jsonl itself.
 
     view_browser_test.py BLOCKS_BINARY [--data DIR]            the test (ctest: View.Browser)
-    view_browser_test.py BLOCKS_BINARY --screenshot FOLDER OUT  a screenshot of FOLDER's viewer
+    view_browser_test.py BLOCKS_BINARY --screenshot FOLDER OUT [--detail]  a screenshot of FOLDER's viewer
+                                                           (--detail: its first row opened)
 
 Exit 77 (ctest: skipped) with the reason when Chromium, its driver or Selenium is missing, unless
 BLOCKS_REQUIRE_BROWSER=1 (then exit 1)."""
@@ -262,10 +263,13 @@ def test(binary, data):
         shutil.rmtree(work, ignore_errors=True)
 
 
-def screenshot(folder, out):
+def screenshot(folder, out, detail=False):
     d = browser(1400, 1000)
     try:
-        Page(d, folder)
+        p = Page(d, folder)
+        if detail:  # the first row opened: its sheet, animation and record
+            p.rows()[0].click()
+            p.wait(lambda: p.el("detail").is_displayed())
         d.execute_script("document.body.style.zoom = '1'")
         height = d.execute_script("return Math.min(document.body.scrollHeight, 1500)")
         d.set_window_size(1400, height)
@@ -285,6 +289,7 @@ def main():
     ap.add_argument("binary")
     ap.add_argument("--data", default=data_dir())
     ap.add_argument("--screenshot", nargs=2, metavar=("FOLDER", "OUT"))
+    ap.add_argument("--detail", action="store_true", help="with --screenshot: the first row opened")
     a = ap.parse_args()
     why = missing_browser()
     if why:
@@ -296,7 +301,7 @@ def main():
               "-DBLOCKS_REQUIRE_BROWSER=ON makes this a failure)")
         return SKIP
     if a.screenshot:
-        screenshot(*a.screenshot)
+        screenshot(*a.screenshot, detail=a.detail)
         return 0
     if not a.data:
         print("error: the corpus was not found (--data DIR or BLOCKS_DATA)", file=sys.stderr)
