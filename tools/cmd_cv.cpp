@@ -15,7 +15,8 @@ void RegisterCv(CLI::App* app) {
   cmd->add_option("--seeds", o->seeds, "Seeds per model")->check(CLI::Range(1, 10));
   cmd->add_option("--threads", o->threads, "Threads (2: source and target models train concurrently)")->check(CLI::Range(1, 64));
   cmd->add_flag("!--no-train", o->train, "Assemble only what is trained; fail if a model is missing");
-  cmd->add_option("--epochs", o->epochs, "Smoke tests: every pair trains this many epochs (not the recipe)")->check(NonNegativeNumber());
+  cmd->add_option("--epochs", o->epochs, "Smoke tests: every pair trains this many epochs, at least 1 (not the recipe; leave it out for each recipe's own)")
+      ->check(NumberAtLeast(1, false, "at least 1 (leave --epochs out for each recipe's own epochs)"));
   cmd->add_flag("--plan", o->plan, "Write the training steps to DIR/plan/ (for tools/parallel/, tools/slurm/); train nothing");
   cmd->add_option("--step", o->step, "Train only this step of the plan (a fold's pair), assemble nothing");
   cmd->callback([o] { RunCv(*o); });

@@ -18,8 +18,7 @@
 #include "cli_util.h"
 #include "error_rows.h"
 #include "recipes.h"
-#include "run_progress.h"
-#include "table.h"
+#include "training_progress.h"
 #include "test_ledger.h"
 #include "work_plan.h"
 
@@ -80,7 +79,7 @@ class Cv {
     std::fflush(stdout);
 
     // Every step (fold, row, seed) first counted with its cost, then run.
-    RunProgress progress;
+    TrainingProgress progress{stdout};
     struct Job {
       int fold, seed;
       const CvRow* row;
@@ -119,19 +118,18 @@ class Cv {
       const std::string what = dir.filename().string();
       const PairRecipe recipe = Recipe(*j.row, j.seed);
       if (Finished(recipe, data[static_cast<size_t>(j.fold)].splits, dir)) {
-        std::printf("%s%s: cached\n", counter.c_str(), what.c_str());
+        progress.Say(counter + what + ": cached");
         progress.Finish(j.index);
         continue;
       }
       if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
-      std::printf("%s%s: training (%zu/%zu steps done, training ETA %s)\n", counter.c_str(), what.c_str(), progress.finished_steps(),
-                  progress.steps(), FormatDuration(progress.EtaSeconds(Since(run_start))).c_str());
-      std::fflush(stdout);
-      PairProgress share(&progress, j.index);
-      TrainPair(recipe, data[static_cast<size_t>(j.fold)].splits, dir,
-                [&](const learn::ProgressEvent& ev) { share.Report(static_cast<int>(ev.predicts), ev.record.epoch, ev.epochs); });
-      share.Finish();
+      RunProgress& run = progress.run();
+      progress.Say(counter + what + ": training (" + std::to_string(run.finished_steps()) + "/" + std::to_string(run.steps()) +
+                   " steps done, training ETA " + FormatDuration(run.EtaSeconds(Since(run_start))) + ")");
+      TrainPair(recipe, data[static_cast<size_t>(j.fold)].splits, dir, &progress, j.index);
+      progress.Finish(j.index);
     }
+    progress.End();
     const double trained = Since(t0);
     if (!o_.step.empty()) {
       std::printf("step %s done (%s)\n", o_.step.c_str(), FormatDuration(trained).c_str());

@@ -33,11 +33,6 @@ struct TableOptions {
 
 void RunTable(const TableOptions& options);
 
-// Core-seconds of one epoch of a pair of `family` (m2, board, auto, ...; the table's model folder
-// prefixes) on the reference machine with the standard split's 2,493 training instructions: the
-// whole run's ETA weighs its steps by these.
-double PairEpochCoreSeconds(const std::string& family);
-
 // The command line of `blocks table` with these options (absolute paths), without --plan, --step
 // and --no-train: what each step of the plan and its assembling command run (tools/table_plan.cpp).
 std::vector<std::string> TableCommand(const TableOptions& options);
