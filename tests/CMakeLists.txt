@@ -67,6 +67,34 @@ add_dependencies(test_reliability blocks)
 target_link_libraries(test_reliability PRIVATE nlohmann_json::nlohmann_json)
 target_compile_definitions(test_reliability PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
+# `blocks serve`: HTTP through a real client (test_serve), and from Python (Debian's interpreter) the
+# browser test (headless Chromium through Selenium) and SIGKILL mid-load (bench/serve_load.py), on
+# tiny models that the fixture Serve.Models writes once.
+set(BLOCKS_TEST_LIBS blocks_serve blocks_agent PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)
+blocks_test(test_serve tools/serve/test_serve.cpp)
+add_dependencies(test_serve blocks)
+target_compile_definitions(test_serve PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
+add_executable(make_test_models tools/serve/make_test_models.cpp)
+target_link_libraries(make_test_models PRIVATE blocks_learn GTest::gtest blocks_warnings)
+target_compile_definitions(make_test_models PRIVATE BLOCKS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+find_program(BLOCKS_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+option(BLOCKS_REQUIRE_BROWSER "Fail (not skip) the browser test where Chromium, its driver or Selenium is missing" OFF)
+if(BLOCKS_SYSTEM_PYTHON)
+  set(serve_models ${CMAKE_CURRENT_BINARY_DIR}/serve_models)
+  add_test(NAME Serve.Models COMMAND make_test_models ${serve_models})
+  set_tests_properties(Serve.Models PROPERTIES FIXTURES_SETUP serve_models)
+  set(browser_args --blocks $<TARGET_FILE:blocks> --models ${serve_models} --work ${CMAKE_CURRENT_BINARY_DIR}/serve_browser)
+  if(BLOCKS_REQUIRE_BROWSER)
+    list(APPEND browser_args --require-browser)
+  endif()
+  add_test(NAME Serve.Browser COMMAND ${BLOCKS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/serve/test_browser.py ${browser_args})
+  set_tests_properties(Serve.Browser PROPERTIES FIXTURES_REQUIRED serve_models SKIP_RETURN_CODE 77 TIMEOUT 600)
+  add_test(NAME Serve.SigkillMidLoadLeavesEveryLineWhole
+           COMMAND ${BLOCKS_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/bench/serve_load.py --blocks $<TARGET_FILE:blocks>
+                   --models ${serve_models} --sessions 8 --moves 4 --kill-after-lines 30 --work ${CMAKE_CURRENT_BINARY_DIR}/serve_kill)
+  set_tests_properties(Serve.SigkillMidLoadLeavesEveryLineWhole PROPERTIES FIXTURES_REQUIRED serve_models TIMEOUT 600)
+endif()
+
 # The Python package through pytest (Debian's python3-pytest), when it is built.
 get_property(blocks_python GLOBAL PROPERTY BLOCKS_PYTHON_EXECUTABLE)
 if(TARGET advice_blocks_core AND blocks_python)

@@ -6,6 +6,8 @@ add_library(blocks_tool_support episode_images.cpp cli_util.cpp)
 target_include_directories(blocks_tool_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(blocks_tool_support PUBLIC blocks_agent blocks_render PRIVATE blocks_warnings)
 
+add_subdirectory(serve)
+
 add_executable(blocks
   blocks_main.cpp
   cmd_data.cpp
@@ -32,7 +34,8 @@ add_executable(blocks
   episode_batch.cpp
   episode_log.cpp
   scene_file.cpp
+  cmd_serve.cpp
 )
-target_link_libraries(blocks PRIVATE blocks_tool_support blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
+target_link_libraries(blocks PRIVATE blocks_serve blocks_tool_support blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
 
 add_subdirectory(python)

@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterTask(&app);
   blocks::tools::RegisterView(&app);
   blocks::tools::RegisterScore(&app);
+  blocks::tools::RegisterServe(&app);
   // CLI11 answers `blocks nosuch --help` with the top-level help and exit 0, as if nosuch were a
   // command: a first word that names no command is an error, whatever follows it.
   if (argc > 1 && argv[1][0] != '-') {

@@ -6,6 +6,8 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstring>
+#include <stdexcept>
 #include <cstdlib>
 
 #include <algorithm>
@@ -228,6 +230,29 @@ void RunParallel(size_t n, int threads, const std::function<void(size_t)>& job) 
   worker();
   for (auto& t : pool) t.join();
   if (error) std::rethrow_exception(error);
+}
+
+LineLog::LineLog(const std::filesystem::path& file, bool sync) : file_(file), sync_(sync) {
+  fd_ = ::open(file.c_str(), O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw std::runtime_error(file.string() + ": cannot open for appending (" + std::strerror(errno) + ")");
+}
+
+LineLog::~LineLog() {
+  if (fd_ >= 0) {
+    ::fdatasync(fd_);
+    ::close(fd_);
+  }
+}
+
+void LineLog::Append(std::string line) {
+  if (line.empty() || line.back() != '\n') line += '\n';
+  if (line.find('\n') != line.size() - 1) throw std::invalid_argument(file_.string() + ": a log line holds a newline");
+  const std::lock_guard<std::mutex> lock(mu_);
+  // One write() per line: O_APPEND places it whole at the end.
+  const ssize_t wrote = ::write(fd_, line.data(), line.size());
+  if (wrote != static_cast<ssize_t>(line.size()))
+    throw std::runtime_error(file_.string() + ": cannot append (" + (wrote < 0 ? std::string(std::strerror(errno)) : "short write") + ")");
+  if (sync_ && ::fdatasync(fd_) != 0) throw std::runtime_error(file_.string() + ": cannot flush to disk (" + std::strerror(errno) + ")");
 }
 
 }  // namespace blocks::tools

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <functional>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -44,6 +45,28 @@ class DirectoryLock {
 
  private:
   int fd_ = -1;
+};
+
+// A log of whole lines (JSON Lines) that other processes may read while it grows: the file is opened
+// with O_APPEND and each line goes out in one write(), so a reader, a crash or SIGKILL sees every
+// line whole or not at all (at most the last line torn by a power failure mid-write, never by a
+// killed process). With `sync`, each line is flushed to the disk (fdatasync) before Append
+// returns: a line acknowledged is on disk. Append is thread-safe. Throws std::runtime_error naming
+// the file when it cannot be opened or written.
+class LineLog {
+ public:
+  LineLog(const std::filesystem::path& file, bool sync);
+  ~LineLog();
+  LineLog(const LineLog&) = delete;
+  LineLog& operator=(const LineLog&) = delete;
+  void Append(std::string line);  // a '\n' is added when missing; a line must hold no other newline
+  const std::filesystem::path& file() const { return file_; }
+
+ private:
+  std::filesystem::path file_;
+  bool sync_;
+  int fd_ = -1;
+  std::mutex mu_;
 };
 
 // Writes a whole folder at once: `write` fills a temporary sibling (DIR.tmp.PID), which then

@@ -74,6 +74,7 @@ void RegisterTable(CLI::App* app);
 void RegisterTask(CLI::App* app);
 void RegisterView(CLI::App* app);
 void RegisterScore(CLI::App* app);
+void RegisterServe(CLI::App* app);
 void RegisterBenchRender(CLI::App* bench);  // adds `bench render` to the bench command
 
 }  // namespace blocks::tools

@@ -8,6 +8,7 @@ cd "$(dirname "$0")/.."
 PACKAGES=(build-essential cmake pkg-config libbullet-dev libeigen3-dev libosmesa6-dev libpng-dev libgif-dev
           libgtest-dev nlohmann-json3-dev libcli11-dev zlib1g-dev libfreetype-dev fonts-dejavu-core
           pybind11-dev python3-dev python3-numpy python3-pytest
+          libcpp-httplib-dev chromium chromium-driver python3-selenium
           curl ca-certificates)
 missing=()
 for p in "${PACKAGES[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done

@@ -10,6 +10,7 @@ add_library(blocks_agent
   src/episode.cpp
   src/record.cpp
   src/session.cpp
+  src/study.cpp
   src/scene.cpp
   src/task.cpp
   src/predictions.cpp

@@ -10,11 +10,13 @@
 
 #include "../../data_dir.h"
 #include "../../fixture_dir.h"
+#include "../tiny_m5.h"
 #include "blocks/agent/convert.h"
 #include "blocks/agent/episode.h"
 #include "blocks/agent/evaluate.h"
 #include "blocks/agent/protocol.h"
 #include "blocks/agent/session.h"
+#include "blocks/agent/study.h"
 #include "blocks/agent/task.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
@@ -29,40 +31,8 @@ namespace fs = std::filesystem;
 using learn::Quantity;
 using learn::RegionName;
 
-// A model directory as `blocks train advice --protocol M5` writes it, from tiny in-memory runs:
-// a restrictive grounding model (3,000 steps: its boundaries are good enough to follow), a
-// corrective one, and a one-epoch M5 pair on a few training moves (built once per test binary).
-void BuildTinyM5(const fs::path& d) {
-    fs::create_directories(d);
-    const learn::ModelDir layout(d);
-    learn::GroundingTrainConfig gc;
-    gc.steps = 3000;
-    gc.coordinate_scale = 200;
-    gc.final_lr_fraction = 0.01;
-    const learn::GroundingModel g = learn::TrainGrounding(learn::GroundingKind::kRestrictive, gc, nullptr);
-    learn::SaveGroundingModel(layout.Grounding(learn::GroundingKind::kRestrictive), g);
-    learn::GroundingTrainConfig cc;
-    cc.steps = 300;
-    learn::SaveGroundingModel(layout.Grounding(learn::GroundingKind::kCorrective),
-                              learn::TrainGrounding(learn::GroundingKind::kCorrective, cc, nullptr));
-    const learn::AdviceSetup setup(learn::AdviceProtocol::kM5, &g);
-    const learn::Split train = learn::LoadSplit(testing::DataDir(), "train");
-    learn::TrainConfig c;
-    c.name = "M5";
-    c.epochs = 1;
-    c.model.embed = 16;
-    c.model.hidden = 16;
-    c.max_train_moves = 20;
-    c.advice = &setup;
-    for (const auto q : learn::kQuantities) {
-      learn::BaselineModel m;
-      learn::TrainBaselineInMemory(c, q, train, &m);
-      learn::SaveBaselineModel(layout.Model(q), m);
-    }
-}
-
 const fs::path& TinyM5Dir() {
-  static const fs::path dir = testing::CachedFixture("tiny_m5", BuildTinyM5);
+  static const fs::path dir = testing::CachedFixture("tiny_m5", testing::BuildTinyM5);
   return dir;
 }
 
@@ -563,6 +533,109 @@ TEST(Session, LinesAreTakenForWhatTheyRead) {
       << "retry leaves the rejected quadrant";
   EXPECT_TRUE(retried->given.named_region->Contains(s.plan().target.point())) << "and follows the new one";
   EXPECT_THROW(s.SetInstruction(" "), std::invalid_argument);
+}
+
+TEST(StudySession, EveryStepIsAnEventNumberedInOrderWithWhatWasShown) {
+  const learn::Split dev = learn::LoadSplit(testing::DataDir(), "dev");
+  std::vector<nlohmann::json> lines;
+  const int index = dev.tasks[0].moves[2].begin + 4;  // task 0, move 2, instruction set 4
+  StudySession s(TinyM5(), dev, index, FollowSettings{}, {{"participant", "p"}, {"session", "s1"}},
+                 [&](const nlohmann::json& l) { lines.push_back(l); });
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_EQ(lines[0]["event"], "start");
+  EXPECT_EQ(lines[0]["board"]["move"], 2);
+  EXPECT_EQ(lines[0]["board"]["instruction_set"], 4);
+  const auto corpus = s.CorpusMove();
+  ASSERT_TRUE(corpus);
+  EXPECT_EQ(corpus->instruction, dev.examples[static_cast<size_t>(index)].instruction);
+
+  nlohmann::json e = s.Instruct("", true);
+  EXPECT_EQ(e["from"], "corpus");
+  EXPECT_EQ(e["text"], corpus->instruction);
+  ASSERT_TRUE(e["gold"].is_object());
+  s.Commit(e);
+  // Advice read and used; the reading names the word it read past.
+  e = s.Advise("the target is in the lower left zork");
+  EXPECT_EQ(e["used"], true);
+  EXPECT_EQ(e["reading"]["ignored_words"], nlohmann::json::array({"zork"}));
+  EXPECT_FALSE(e["reading"]["cells"].empty());
+  EXPECT_NE(e["before"]["target"], e["after"]["target"]);
+  s.Commit(e);
+  // Refused advice is an event with its reason, and changes nothing.
+  e = s.Advise("not in the upper right");
+  EXPECT_EQ(e["used"], false);
+  EXPECT_NE(e["reading"]["refusal"].get<std::string>().find("negat"), std::string::npos) << e["reading"].dump();
+  EXPECT_EQ(e["before"], e["after"]);
+  s.Commit(e);
+  e = s.Advise("florp");
+  EXPECT_EQ(e["used"], false);
+  EXPECT_FALSE(e["reading"]["refusal"].get<std::string>().empty());
+  e = s.Advise("move it down a bit");
+  EXPECT_EQ(e["reading"]["kind"], "corrective");
+  ASSERT_TRUE(e["reading"].contains("corrected_to"));
+  EXPECT_EQ(e["reading"]["corrected_to"], e["after"]["target"]) << "the reading shows where the advice moves it";
+  s.Commit(e);
+  e = s.Advise("retry");
+  EXPECT_EQ(e["event"], "retry");
+  EXPECT_EQ(e["used"], true);
+  s.Commit(e);
+  EXPECT_THROW(s.Advise(std::string(kMaxAdviceTextChars + 1, 'a')), std::invalid_argument);
+  EXPECT_THROW(s.Instruct(std::string(kMaxInstructionChars + 1, 'a'), false), std::invalid_argument);
+
+  Session::Executed x;
+  e = s.Go(Frames::kAnimate, &x);
+  EXPECT_FALSE(x.frames.empty());
+  ASSERT_TRUE(x.record.gold);
+  EXPECT_TRUE(e["record"].contains("model_error"));
+  EXPECT_EQ(e["record"]["gold"]["block"], dev.tasks[0].moves[2].moved_block);
+  s.Commit(e);
+  // The next move on the same board is the task's next recorded one, in the same instruction set.
+  const auto next = s.CorpusMove();
+  ASSERT_TRUE(next);
+  EXPECT_EQ(next->move, 3);
+  EXPECT_EQ(next->instruction, dev.examples[static_cast<size_t>(dev.tasks[0].moves[3].begin + 4)].instruction);
+  EXPECT_THROW(s.Advise("in the lower left"), std::invalid_argument) << "no instruction after the move";
+  e = s.Instruct("Move the red block to the left.", false);
+  EXPECT_TRUE(e["gold"].is_null());
+  s.Commit(e);
+  s.Commit(s.Go(Frames::kNone, nullptr));
+  EXPECT_EQ(s.CorpusMove()->move, 3) << "a typed move is not the corpus's: its move is still to come";
+  s.Commit(s.End("done"));
+
+  for (size_t i = 0; i < lines.size(); ++i) {
+    EXPECT_EQ(lines[i]["seq"], i);
+    EXPECT_EQ(lines[i]["participant"], "p");
+    EXPECT_TRUE(lines[i]["time"].is_string());
+  }
+  const nlohmann::json sum = SummarizeStudyLog(lines);
+  EXPECT_EQ(sum["moves"], 2);
+  EXPECT_EQ(sum["gold_moves"], 1);
+  EXPECT_EQ(sum["instructions"], 2);
+  EXPECT_EQ(sum["advice"], 3);
+  EXPECT_EQ(sum["retries"], 1);
+  EXPECT_EQ(sum["advice_refused"], 1);
+  EXPECT_EQ(sum["ended"], "done");
+  EXPECT_DOUBLE_EQ(sum["target_error_mean"].get<double>(), x.record.ModelError(Quantity::kTarget));
+  EXPECT_THROW(StudySession(TinyM5(), dev, static_cast<int>(dev.examples.size()), FollowSettings{}, {}, [](const nlohmann::json&) {}),
+               std::invalid_argument);
+}
+
+TEST(StudySession, TheReaderOfTypedAdviceSaysWhyItRefuses) {
+  const AdviceReading none = ReadTypedAdvice(TinyM5(), "   ");
+  EXPECT_FALSE(none.understood);
+  EXPECT_EQ(none.refusal, "empty advice");
+  const AdviceReading unknown = ReadTypedAdvice(TinyM5(), "glorp the blarg");
+  EXPECT_FALSE(unknown.understood);
+  EXPECT_NE(unknown.refusal.find("no region or direction word"), std::string::npos) << unknown.refusal;
+  EXPECT_EQ(unknown.ignored_words, (std::vector<std::string>{"glorp", "blarg"}));
+  const AdviceReading source = ReadTypedAdvice(TinyM5(), "the block you should move is in the upper right");
+  EXPECT_TRUE(source.understood);
+  EXPECT_EQ(source.about, Quantity::kSource);
+  EXPECT_TRUE(source.about_named);
+  for (const learn::Region& c : source.cells) EXPECT_GT(c.x_max, -0.3) << "upper right cells";
+  const AdviceReading m2 = ReadTypedAdvice(ModelSet::Load(TinyM5Dir()), "move it up");
+  EXPECT_TRUE(m2.understood);
+  EXPECT_FALSE(m2.corrected_to) << "no current point given";
 }
 
 TEST(Agent, AGoldReplayLandsOnTheRecordedTarget) {

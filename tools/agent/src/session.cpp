@@ -89,10 +89,11 @@ void Session::Replan() {
   plan_ = std::move(p);
 }
 
-void Session::SetInstruction(const std::string& instruction) {
+void Session::SetInstruction(const std::string& instruction, std::optional<GoldMove> gold) {
   const std::string text = Trim(instruction);
   if (text.empty()) throw std::invalid_argument("empty instruction");
   instruction_ = text;
+  gold_ = std::move(gold);
   source_advice_ = {};
   target_advice_ = {};
   tried_.clear();
@@ -100,6 +101,7 @@ void Session::SetInstruction(const std::string& instruction) {
     Replan();
   } catch (...) {
     instruction_.clear();
+    gold_.reset();
     throw;
   }
 }
@@ -150,21 +152,31 @@ std::optional<Advice> Session::Retry() {
 
 int Session::GraspedBlock() const { return simulator_->ChooseSourceBlock(ToSim(plan_.source.GraspPoint())); }
 
-MoveRecord Session::Go() {
+MoveRecord Session::Go() { return Execute(Frames::kNone).record; }
+
+Session::Executed Session::Execute(Frames frames) {
   if (!has_instruction()) throw std::invalid_argument("nothing to execute: type an instruction first");
   MoveContext c;
   c.name = "interactive move " + std::to_string(moves_);
   c.index = moves_;
   c.instruction = instruction_;
   c.models = models_.dir().string();
-  MoveRecord r = RunMove(*simulator_, plan_, c);
+  c.gold = gold_;
+  Executed e;
+  e.before = simulator_->State();
+  sim::MoveRecording recording;
+  e.record = RunMove(*simulator_, plan_, c, frames == Frames::kAnimate ? &recording : nullptr);
+  e.after = simulator_->State();
+  e.frames = std::move(recording.frames);
+  e.plan = std::move(plan_);
   ++moves_;
   instruction_.clear();
+  gold_.reset();
   source_advice_ = {};
   target_advice_ = {};
   tried_.clear();
   plan_ = {};
-  return r;
+  return e;
 }
 
 }  // namespace blocks::agent

@@ -35,27 +35,33 @@ TaskStepper::~TaskStepper() = default;
 const sim::WorldModel& TaskStepper::world_model() const { return simulator_->model(); }
 sim::WorldState TaskStepper::State() const { return simulator_->State(); }
 
-learn::Example TaskStepper::Next(int instruction_set, int* index) const {
-  if (Done()) throw std::invalid_argument("task " + task_->name + " has no move left (all " + std::to_string(task_->moves.size()) + " done)");
-  const learn::Task::Move& tm = task_->moves[next_];
+learn::Example TaskMoveOn(const learn::Split& split, const learn::Task& task, size_t move, const learn::World& board,
+                          int instruction_set, int* index) {
+  if (move >= task.moves.size())
+    throw std::invalid_argument("task " + task.name + " has no move left (all " + std::to_string(task.moves.size()) + " done)");
+  const learn::Task::Move& tm = task.moves[move];
   if (instruction_set < -1 || instruction_set >= tm.end - tm.begin)
     throw std::invalid_argument("instruction set " + std::to_string(instruction_set) + " outside 0.." +
-                                std::to_string(tm.end - tm.begin - 1) + " (task " + task_->name + ")");
+                                std::to_string(tm.end - tm.begin - 1) + " (task " + task.name + ")");
   const int b = tm.moved_block;
-  const learn::World& after = task_->states[static_cast<size_t>(tm.finish)];
+  const learn::World& after = task.states[static_cast<size_t>(tm.finish)];
   // The move on the board as it is now: the recorded block where it lies, its recorded target.
   learn::Example ex;
-  ex.world = WorldFromState(simulator_->State());
+  ex.world = board;
   ex.source = ex.world.xyz.col(b);
   ex.target = after.xyz.col(b);
   ex.moved_block = b;
-  ex.task = task_->name;
-  ex.move = static_cast<int>(next_);
-  ex.line = task_->line;
+  ex.task = task.name;
+  ex.move = static_cast<int>(move);
+  ex.line = task.line;
   const int i = instruction_set < 0 ? -1 : tm.begin + instruction_set;
-  if (i >= 0 || tm.end > tm.begin) ex.instruction = split_->examples[static_cast<size_t>(i >= 0 ? i : tm.begin)].instruction;
+  if (i >= 0 || tm.end > tm.begin) ex.instruction = split.examples[static_cast<size_t>(i >= 0 ? i : tm.begin)].instruction;
   if (index != nullptr) *index = i;
   return ex;
+}
+
+learn::Example TaskStepper::Next(int instruction_set, int* index) const {
+  return TaskMoveOn(*split_, *task_, next_, WorldFromState(simulator_->State()), instruction_set, index);
 }
 
 TaskMoveRecord TaskStepper::Step(const MovePlan& plan, MoveContext context, Frames frames) {

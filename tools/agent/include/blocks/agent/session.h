@@ -38,9 +38,10 @@ class Session {
   // A short line with a region or direction word: advice, were there an instruction.
   bool ReadsLikeAdvice(const std::string& line) const;
 
-  // A new instruction: drops the advice of the previous one and predicts. Throws
-  // std::invalid_argument for an empty instruction.
-  void SetInstruction(const std::string& instruction);
+  // A new instruction: drops the advice of the previous one and predicts. `gold`: the move the
+  // instruction asks for, when known (a corpus instruction on its board), recorded with the move.
+  // Throws std::invalid_argument for an empty instruction.
+  void SetInstruction(const std::string& instruction, std::optional<GoldMove> gold = std::nullopt);
   // Reads advice (its subject from its words, learn::ReadAdviceSubject), adds it to that
   // coordinate's advice and replans. Throws std::invalid_argument (nothing changes) when there is
   // no instruction, the models cannot take it, or it is not understood.
@@ -52,10 +53,20 @@ class Session {
   std::optional<Advice> Retry();
   // Executes the planned move on the board and clears the instruction and its advice.
   MoveRecord Go();
+  // The same, with what drawing the move needs: the boards before and after, the plan executed and
+  // (kAnimate) the move's animation frames.
+  struct Executed {
+    MoveRecord record;
+    MovePlan plan;
+    sim::WorldState before, after;
+    std::vector<sim::MoveFrame> frames;
+  };
+  Executed Execute(Frames frames);
 
   bool has_instruction() const { return !instruction_.empty(); }
   const std::string& instruction() const { return instruction_; }
   const MovePlan& plan() const { return plan_; }
+  const std::optional<GoldMove>& gold() const { return gold_; }
   const CoordinateAdvice& advice(learn::Quantity q) const { return q == learn::Quantity::kSource ? source_advice_ : target_advice_; }
   const sim::Simulator& simulator() const { return *simulator_; }
   int moves() const { return moves_; }
@@ -68,6 +79,7 @@ class Session {
   FollowSettings follow_;
   std::unique_ptr<sim::Simulator> simulator_;
   std::string instruction_;
+  std::optional<GoldMove> gold_;
   CoordinateAdvice source_advice_, target_advice_;
   std::vector<learn::RegionName> tried_;  // retry: target quadrants rejected or tried
   MovePlan plan_;

@@ -60,6 +60,14 @@ struct TaskRun {
   double FinalDriftMax() const { return moves.empty() ? 0.0 : moves.back().drift_max; }
 };
 
+// Move `move` of `task` (a task of `split`) on `board` as it is now (see above): the recorded
+// instruction of `instruction_set` (0..8; -1: the move's first), its index in the split (-1 for -1),
+// the gold source where the recorded block lies on `board`, the gold target its recorded place
+// after the move. Throws std::invalid_argument for a move past the task's last or an instruction
+// set the move does not have.
+learn::Example TaskMoveOn(const learn::Split& split, const learn::Task& task, size_t move, const learn::World& board,
+                          int instruction_set, int* index = nullptr);
+
 // A corpus task stepped move by move on one simulated board: RunTask's loop, and the Python
 // environment's whole-task mode, where the moves come from outside.
 class TaskStepper {

@@ -1,0 +1,345 @@
+#include "blocks/agent/study.h"
+
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <ctime>
+#include <stdexcept>
+
+#include "blocks/agent/convert.h"
+#include "blocks/agent/task.h"
+#include "blocks/learn/grounding.h"
+
+namespace blocks::agent {
+
+using nlohmann::json;
+using learn::Quantity;
+
+namespace {
+
+json Point(const Eigen::Vector3d& p) { return json::array({p.x(), p.y(), p.z()}); }
+
+std::string Trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r\n");
+  if (b == std::string::npos) return "";
+  return s.substr(b, s.find_last_not_of(" \t\r\n") - b + 1);
+}
+
+// "a, b, c" -> {"a", "b", "c"}.
+std::vector<std::string> SplitWords(const std::string& list) {
+  std::vector<std::string> out;
+  size_t at = 0;
+  while (at <= list.size()) {
+    const size_t comma = std::min(list.find(',', at), list.size());
+    if (const std::string w = Trim(list.substr(at, comma - at)); !w.empty()) out.push_back(w);
+    at = comma + 1;
+  }
+  return out;
+}
+
+// The words after `marker` in the reader's message, up to the next ';' (the reader lists unknown
+// words as "ignored unknown words: a, b" when it understood, "...; unknown words: a, b" when not).
+std::vector<std::string> WordsAfter(const std::string& message, const std::string& marker) {
+  const size_t at = message.find(marker);
+  if (at == std::string::npos) return {};
+  const size_t from = at + marker.size();
+  return SplitWords(message.substr(from, message.find(';', from) - from));
+}
+
+std::string ToLower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+json Gold(const std::optional<GoldMove>& g) {
+  if (!g) return nullptr;
+  return {{"source", Point(g->source)}, {"target", Point(g->target)}, {"block", g->block}};
+}
+
+}  // namespace
+
+std::string UtcTimestamp() {
+  const auto now = std::chrono::system_clock::now();
+  const std::time_t t = std::chrono::system_clock::to_time_t(now);
+  const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()).count() % 1000;
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "%04d-%02d-%02dT%02d:%02d:%02d.%03dZ", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday, tm.tm_hour,
+                tm.tm_min, tm.tm_sec, static_cast<int>(ms));
+  return buf;
+}
+
+json ToJson(const AdviceReading& r) {
+  json cells = json::array();
+  for (const learn::Region& c : r.cells) cells.push_back({c.x_min, c.x_max, c.z_min, c.z_max});
+  json j = {{"text", r.text},
+            {"kind", AdviceKindName(r.kind)},
+            {"about", learn::QuantityName(r.about)},
+            {"about_named", r.about_named},
+            {"understood", r.understood},
+            {"refusal", r.refusal},
+            {"ignored_words", r.ignored_words},
+            {"notes", r.notes},
+            {"cells", cells}};
+  if (r.corrected_from) j["corrected_from"] = Point(*r.corrected_from);
+  if (r.corrected_to) j["corrected_to"] = Point(*r.corrected_to);
+  return j;
+}
+
+AdviceReading ReadingOf(const learn::GroundedAdvice& g, Quantity about) {
+  AdviceReading r;
+  r.text = g.text();
+  r.kind = g.kind() == learn::GroundingKind::kRestrictive ? AdviceKind::kRestrictive : AdviceKind::kCorrective;
+  r.about = about;
+  r.understood = g.understood();
+  r.notes = g.reason();
+  if (g.understood()) {
+    r.ignored_words = WordsAfter(g.reason(), "ignored unknown words:");
+    if (r.kind == AdviceKind::kRestrictive) r.cells = learn::RegionCells(g, kReadingCells);
+  } else {
+    r.refusal = g.reason();
+    r.ignored_words = WordsAfter(g.reason(), "unknown words:");
+  }
+  return r;
+}
+
+AdviceReading ReadTypedAdvice(const ModelSet& models, const std::string& text, const std::optional<Eigen::Vector3d>& current) {
+  const std::string t = Trim(text);
+  const learn::AdviceSubjectReading subject = learn::ReadAdviceSubject(t);
+  AdviceReading r;
+  r.text = t;
+  r.kind = KindOfText(t);
+  r.about = subject.about;
+  auto refuse = [&](const std::string& why) {
+    r.refusal = why;
+    r.about_named = subject.named;
+    return r;
+  };
+  if (t.empty()) return refuse("empty advice");
+  const CoordinateModel m = models.Coordinate(subject.about);
+  const bool restrictive = r.kind == AdviceKind::kRestrictive;
+  if (restrictive && (m.setup == nullptr || m.setup->protocol() == learn::AdviceProtocol::kM6))
+    return refuse("these models take no restrictive advice (train advice --protocol M5)");
+  const learn::GroundingModel* reader = restrictive ? m.restrictive : m.corrective;
+  const learn::GroundedAdviceCache* kept = restrictive ? m.restrictive_readings : m.corrective_readings;
+  if (reader == nullptr) {
+    if (!restrictive)
+      return refuse("corrective advice needs a corrective grounding model (blocks serve --corrective FILE)");
+    // M4 reads the advice's words itself: nothing to show but that it is taken.
+    r.understood = true;
+    r.about_named = subject.named;
+    r.notes = "read by the network itself (M4): no region to draw";
+    return r;
+  }
+  const auto g = kept != nullptr ? kept->Read(t) : std::make_shared<const learn::GroundedAdvice>(*reader, t);
+  r = ReadingOf(*g, subject.about);
+  r.about_named = subject.named;
+  if (r.understood && !restrictive && current) {
+    r.corrected_from = *current;
+    r.corrected_to = g->Corrected({*current}).front();
+  }
+  return r;
+}
+
+StudySession::StudySession(const ModelSet& models, const learn::Split& split, int index, const FollowSettings& follow,
+                           json identity, Sink sink)
+    : models_(models),
+      split_(&split),
+      index_(index),
+      session_(models, [&]() -> const learn::World& {
+        if (index < 0 || index >= static_cast<int>(split.examples.size()))
+          throw std::invalid_argument("index " + std::to_string(index) + " outside the " + split.name + " split (0.." +
+                                      std::to_string(split.examples.size() - 1) + ")");
+        return split.examples[static_cast<size_t>(index)].world;
+      }(), follow),
+      identity_(std::move(identity)),
+      sink_(std::move(sink)) {
+  const learn::Example& ex = board_example();
+  for (const learn::Task& t : split.tasks)
+    if (t.name == ex.task && t.line == ex.line) task_ = &t;
+  if (task_ != nullptr) {
+    task_move_ = static_cast<size_t>(ex.move);
+    instruction_set_ = index - task_->moves[task_move_].begin;
+  }
+  json blocks = json::array();
+  const learn::World w = WorldFromState(session_.simulator().State());
+  for (int k = 0; k < w.num_blocks; ++k) blocks.push_back(Point(w.xyz.col(k)));
+  Commit({{"event", "start"},
+          {"models", models.dir().string()},
+          {"model_name", models.name()},
+          {"fingerprint", models.Fingerprint()},
+          {"takes_advice", models.TakesAdvice()},
+          {"board", {{"split", split.name}, {"index", index}, {"task", ex.task}, {"move", ex.move}, {"instruction_set", instruction_set_}}},
+          {"blocks", blocks}});
+}
+
+std::optional<learn::Example> StudySession::CorpusMove() const {
+  if (task_ == nullptr || task_move_ >= task_->moves.size()) return std::nullopt;
+  const learn::Task::Move& tm = task_->moves[task_move_];
+  const int set = std::min(instruction_set_, tm.end - tm.begin - 1);
+  return TaskMoveOn(*split_, *task_, task_move_, WorldFromState(session_.simulator().State()), set);
+}
+
+json StudySession::PredictionJson() const {
+  if (!session_.has_instruction()) return nullptr;
+  const MovePlan& p = session_.plan();
+  json advice = json::object();
+  for (const auto q : learn::kQuantities) {
+    json steps = json::array();
+    for (const AdvisedStep& s : p.of(q).steps)
+      steps.push_back({{"text", s.advice.text()}, {"kind", AdviceKindName(s.advice.kind())}, {"origin", AdviceOriginName(s.advice.given.origin)},
+                       {"network", Point(s.network)}, {"point", Point(s.point)}, {"followed", s.followed}, {"moved", s.moved}});
+    advice[learn::QuantityName(q)] = steps;
+  }
+  return {{"source", Point(p.source.point())},
+          {"target", Point(p.target.point())},
+          {"source_network", Point(p.source.unadvised.prediction)},
+          {"target_network", Point(p.target.unadvised.prediction)},
+          {"grasped_block", session_.GraspedBlock()},
+          {"advice", advice}};
+}
+
+json StudySession::Instruct(const std::string& text, bool corpus) {
+  std::string instruction = text;
+  std::optional<GoldMove> gold;
+  if (corpus) {
+    const auto ex = CorpusMove();
+    if (!ex) throw std::invalid_argument("the board's task has no recorded move left: type an instruction");
+    instruction = ex->instruction;
+    gold = GoldMove{ex->source, ex->target, ex->moved_block};
+  }
+  if (instruction.size() > kMaxInstructionChars)
+    throw std::invalid_argument("the instruction is " + std::to_string(instruction.size()) + " characters long; at most " +
+                                std::to_string(kMaxInstructionChars) + " are taken");
+  session_.SetInstruction(instruction, gold);
+  return {{"event", "instruction"},
+          {"move", session_.moves()},
+          {"text", session_.instruction()},
+          {"from", corpus ? "corpus" : "typed"},
+          {"gold", Gold(gold)},
+          {"prediction", PredictionJson()}};
+}
+
+json StudySession::Advise(const std::string& text) {
+  if (text.size() > kMaxAdviceTextChars)
+    throw std::invalid_argument("the advice is " + std::to_string(text.size()) + " characters long; at most " +
+                                std::to_string(kMaxAdviceTextChars) + " are taken");
+  if (!session_.has_instruction()) throw std::invalid_argument("advice needs an instruction first");
+  const json before = PredictionJson();
+  const std::string t = Trim(text);
+  if (ToLower(t) == "retry") {
+    json e = {{"event", "retry"}, {"move", session_.moves()}, {"text", t}, {"before", before}};
+    std::optional<Advice> a;
+    try {
+      a = session_.Retry();
+    } catch (const std::invalid_argument& err) {
+      e["used"] = false;
+      e["refusal"] = err.what();
+      e["after"] = before;
+      return e;
+    }
+    e["used"] = a.has_value();
+    if (!a) e["refusal"] = "every quadrant has been tried; give advice or a new instruction";
+    if (a) {
+      e["advice"] = a->text();
+      AdviceReading reading;
+      if (a->grounded) {
+        reading = ReadingOf(*a->grounded, a->about);
+      } else {
+        reading.text = a->text();
+        reading.kind = a->kind();
+        reading.about = a->about;
+        reading.understood = true;
+      }
+      e["reading"] = ToJson(reading);
+    }
+    e["after"] = PredictionJson();
+    return e;
+  }
+  const Quantity about = learn::ReadAdviceSubject(t).about;
+  AdviceReading reading = ReadTypedAdvice(models_, t, session_.plan().of(about).point());
+  json e = {{"event", "advice"}, {"move", session_.moves()}, {"text", t}, {"before", before}};
+  bool used = false;
+  if (reading.refusal.empty()) {
+    try {
+      session_.Advise(t);
+      used = true;
+    } catch (const std::invalid_argument& err) {
+      reading.refusal = err.what();
+      reading.understood = false;
+    }
+  }
+  e["reading"] = ToJson(reading);
+  e["used"] = used;
+  e["after"] = PredictionJson();
+  return e;
+}
+
+json StudySession::Go(Frames frames, Session::Executed* executed) {
+  Session::Executed x = session_.Execute(frames);
+  json e = {{"event", "go"}, {"move", session_.moves() - 1}, {"record", ToJson(x.record)}};
+  if (x.record.gold) ++task_move_;  // the corpus's move was made: the task's next one follows
+  if (executed != nullptr) *executed = std::move(x);
+  return e;
+}
+
+json StudySession::End(const std::string& reason) { return {{"event", "end"}, {"reason", reason}, {"moves", session_.moves()}}; }
+
+void StudySession::Commit(json event) {
+  event["seq"] = seq_++;
+  event["time"] = UtcTimestamp();
+  for (const auto& [k, v] : identity_.items()) event[k] = v;
+  sink_(event);
+}
+
+json SummarizeStudyLog(const std::vector<json>& lines) {
+  json out = {{"started", ""}, {"last", ""}, {"ended", nullptr}, {"board", nullptr}, {"models", ""}, {"model_name", ""},
+              {"events", 0}, {"moves", 0}, {"instructions", 0}, {"advice", 0}, {"advice_used", 0}, {"advice_refused", 0},
+              {"retries", 0}, {"gold_moves", 0}, {"fallen", 0}, {"other_lines", 0}};
+  double source = 0, target = 0, placement = 0;
+  int gold = 0;
+  for (const json& l : lines) {
+    if (!l.is_object() || !l.contains("event") || !l["event"].is_string()) {
+      out["other_lines"] = out["other_lines"].get<int>() + 1;
+      continue;
+    }
+    auto bump = [&](const char* k) { out[k] = out[k].get<int>() + 1; };
+    bump("events");
+    const std::string ev = l["event"];
+    if (l.contains("time") && l["time"].is_string()) {
+      if (out["started"] == "") out["started"] = l["time"];
+      out["last"] = l["time"];
+    }
+    if (ev == "start") {
+      out["board"] = l.value("board", json(nullptr));
+      out["models"] = l.value("models", "");
+      out["model_name"] = l.value("model_name", "");
+    } else if (ev == "instruction") {
+      bump("instructions");
+    } else if (ev == "advice" || ev == "retry") {
+      bump(ev == "advice" ? "advice" : "retries");
+      if (l.value("used", false)) bump("advice_used");
+      else bump("advice_refused");
+    } else if (ev == "go") {
+      bump("moves");
+      const json& r = l.value("record", json::object());
+      if (r.contains("physics") && r["physics"].is_object()) out["fallen"] = out["fallen"].get<int>() + r["physics"].value("fallen", 0);
+      if (r.contains("model_error") && r["model_error"].is_object()) {
+        ++gold;
+        source += r["model_error"].value("source", 0.0);
+        target += r["model_error"].value("target", 0.0);
+        placement += r["physics"].value("placement_error_vs_gold", 0.0);
+      }
+    } else if (ev == "end") {
+      out["ended"] = l.value("reason", "");
+    }
+  }
+  out["gold_moves"] = gold;
+  out["source_error_mean"] = gold > 0 ? json(source / gold) : json(nullptr);
+  out["target_error_mean"] = gold > 0 ? json(target / gold) : json(nullptr);
+  out["placement_error_mean"] = gold > 0 ? json(placement / gold) : json(nullptr);
+  return out;
+}
+
+}  // namespace blocks::agent
