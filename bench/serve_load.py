@@ -67,7 +67,7 @@ threading.Thread(target=lambda: [banner.append(l) for l in server.stdout], daemo
 base = "http://127.0.0.1:%d" % port
 
 lock = threading.Lock()
-times = {"start": [], "instruction": [], "advice": [], "go": []}
+times = {"start": [], "instruction": [], "advice": [], "go": [], "go_work": [], "go_queue": []}
 answered = {}      # session -> number of requests answered 200 (each writes one line), before any kill
 errors = []
 retries_503 = [0]
@@ -115,6 +115,9 @@ def run_session(k):
                     if not killed.is_set():
                         answered[sid][1] += 1
                     times[name].append(dt)
+                    if name == "go" and "timing" in s:
+                        times["go_work"].append(s["timing"]["work_s"])
+                        times["go_queue"].append(s["timing"]["queue_s"])
         post("/api/sessions/%s/end" % sid, {})
         with lock:
             if not killed.is_set():

@@ -160,8 +160,8 @@ function addEvent(ev) {
     text = "go: block " + r.physics.grasped_block + " moved" + (r.model_error ? ", target error " + fmtErr(r.model_error.target) + " bl" : "") +
       (r.physics.fallen ? ", " + r.physics.fallen + " fell" : "");
   } else text = ev.event;
-  li.textContent = text;
-  $("events").prepend(li);
+  li.textContent = (ev.seq !== undefined ? ev.seq + " · " : "") + text;
+  $("events").prepend(li);  // newest first
 }
 
 function afterStep(out) {
@@ -200,7 +200,8 @@ function showSession() {
 
 function showResult(ev) {
   const r = ev.record, box = $("result");
-  box.replaceChildren();
+  box.replaceChildren(el("h3", {text: "move " + (ev.move + 1) + ": " + r.instruction}));
+  $("animation-caption").textContent = "move " + (ev.move + 1) + " in physics (grasp, lift, carry, lower, settle)";
   const rows = [["came to rest", fmtPoint(r.physics.rest_position)],
     ["from the predicted target", fmtErr(r.physics.placement_error_vs_prediction) + " block lengths"]];
   if (r.model_error) {
@@ -230,6 +231,7 @@ function wire() {
     $("instruction-count").textContent = n + " / 2000";
   });
   const give = (text) => step("reading the advice", async () => {
+    clearTimeout(readTimer);
     const out = await api("POST", "/api/sessions/" + state.session + "/advice", {text});
     afterStep(out);
     const ev = out.event;
@@ -252,11 +254,13 @@ function wire() {
     readTimer = setTimeout(async () => {
       if (busy) return;
       try {
-        showReading(await api("POST", "/api/sessions/" + state.session + "/read", {text}), false);
+        const r = await api("POST", "/api/sessions/" + state.session + "/read", {text});
+        if (!busy && $("advice").value === text) showReading(r, false);  // still what is typed
       } catch (e) { /* the preview is a courtesy; "Give" reports errors */ }
     }, 350);
   });
   $("go").addEventListener("click", () => step("executing the move in physics", async () => {
+    clearTimeout(readTimer);
     const out = await api("POST", "/api/sessions/" + state.session + "/go", {});
     afterStep(out);
     showResult(out.event);

@@ -433,11 +433,20 @@ struct Server::Impl {
     s->last_used = std::chrono::steady_clock::now();
     json out;
     std::future<void> done;
-    if (!pool->Submit([&](render::Renderer& r) { out = step(*s, r); }, &done)) {
+    using Clock = std::chrono::steady_clock;
+    const Clock::time_point queued = Clock::now();
+    Clock::time_point began;
+    if (!pool->Submit([&](render::Renderer& r) {
+          began = Clock::now();
+          out = step(*s, r);
+        }, &done)) {
       res.set_header("Retry-After", "1");
       throw HttpError(503, "the server is busy (" + std::to_string(o.queue) + " requests wait already); try again in a second");
     }
     done.get();  // rethrows the step's exception
+    // Where the time went (the load benchmark reads it): waiting for a worker, then the step itself.
+    out["timing"] = {{"queue_s", std::chrono::duration<double>(began - queued).count()},
+                     {"work_s", std::chrono::duration<double>(Clock::now() - began).count()}};
     Reply(res, 200, out);
   }
 

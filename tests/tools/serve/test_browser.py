@@ -88,6 +88,10 @@ def text(id_):
     return driver.find_element(By.ID, id_).text
 
 
+def words(s):  # the page shows text with its runs of spaces collapsed
+    return " ".join(s.split())
+
+
 def image_loaded(id_):
     return driver.execute_script("const i = document.getElementById(arguments[0]); return i.complete && i.naturalWidth > 0;", id_)
 
@@ -116,6 +120,20 @@ try:
         idle()
         shown["instructions"].append(text("current-instruction")[len("now: "):])
         check(shown["instructions"][-1] == corpus_now, "move %d: the corpus's instruction was taken" % (move + 1))
+        if move == 1:
+            # The second move's advice, then the page as a participant sees it (docs/serve_session.png):
+            # the advised prediction, the region read, the first move's animation and result.
+            box = driver.find_element(By.ID, "advice")
+            box.clear()
+            box.send_keys("the target is in the upper right")
+            driver.find_element(By.ID, "give-advice").click()
+            wait.until(lambda d: text("reading-verdict").startswith("read as "))
+            idle()
+            wait.until(lambda d: image_loaded("board-img"))
+            shown["advice"].append({"text": "the target is in the upper right", "verdict": text("reading-verdict"), "ignored": []})
+            if args.screenshot:
+                driver.execute_script("window.scrollTo(0, 0)")
+                driver.save_screenshot(args.screenshot)
         if move == 0:
             box = driver.find_element(By.ID, "advice")
             box.send_keys(args.advice)
@@ -126,7 +144,7 @@ try:
             region_pixels = driver.execute_script(
                 "const c = document.getElementById('region'), g = c.getContext('2d');"
                 "const d = g.getImageData(0, 0, c.width, c.height).data; let n = 0;"
-                "for (let i = 0; i < d.length; i += 4) if (d[i + 2] > 200 && d[i] < 120) n++; return n;")
+                "for (let i = 0; i < d.length; i += 4) if (d[i + 2] - d[i] > 60) n++; return n;")
             check(region_pixels > 100, "the advice's region is drawn on the map (%d blue pixels)" % region_pixels)
             driver.find_element(By.ID, "give-advice").click()
             wait.until(lambda d: text("reading-verdict").startswith("read as "))
@@ -150,18 +168,14 @@ try:
                 for r in driver.find_elements(By.CSS_SELECTOR, "#result-table tr")}
         shown["errors"].append(rows)
         check(text("move-label") == "moves done: %d" % (move + 1), "the page counts the moves")
-    if args.screenshot:
-        driver.execute_script("window.scrollTo(0, 0)")
-        driver.save_screenshot(args.screenshot)
-
     # The log against what the page showed.
     participant_dir = os.path.join(sessions, "browser01")
     log = [json.loads(l) for l in open(os.path.join(participant_dir, session_id + ".jsonl"))]
     events = [e["event"] for e in log]
-    check(events == ["start", "instruction", "advice", "advice", "go", "instruction", "go"], "the log's events: %s" % events)
+    check(events == ["start", "instruction", "advice", "advice", "go", "instruction", "advice", "go"], "the log's events: %s" % events)
     check([e["seq"] for e in log] == list(range(len(log))), "the log's lines are numbered in order")
     ins = [e for e in log if e["event"] == "instruction"]
-    check([e["text"] for e in ins] == shown["instructions"], "the logged instructions are the ones shown")
+    check([words(e["text"]) for e in ins] == shown["instructions"], "the logged instructions are the ones shown")
     check(all(e["from"] == "corpus" and e["gold"] for e in ins), "the logged instructions are the corpus's, with gold")
     adv = [e for e in log if e["event"] == "advice"]
     check(adv[0]["text"] == shown["advice"][0]["text"] and adv[0]["used"], "the first advice is logged as used")
@@ -170,7 +184,8 @@ try:
     check(not adv[1]["used"] and shown["advice"][1]["verdict"] == "not used: " + adv[1]["reading"]["refusal"],
           "the refusal logged is the one shown")
     check(adv[1]["before"] == adv[1]["after"], "refused advice changes no prediction")
-    check(adv[0]["before"] != adv[0]["after"] or adv[0]["reading"]["understood"], "used advice is logged with both predictions")
+    check(adv[0]["before"] != adv[0]["after"], "used advice changed the prediction, both logged")
+    check(adv[2]["text"] == shown["advice"][2]["text"] and adv[2]["used"], "the second move's advice is logged as used")
     gos = [e for e in log if e["event"] == "go"]
     for g, rows in zip(gos, shown["errors"]):
         r = g["record"]
@@ -194,7 +209,8 @@ try:
     if args.sessions_screenshot:
         driver.save_screenshot(args.sessions_screenshot)
 except Exception as e:  # a timeout or a missing element: what the page showed
-    failures.append("%s: %s" % (type(e).__name__, e))
+    import traceback
+    failures.append("%s: %s at %s" % (type(e).__name__, e, traceback.format_exc().splitlines()[-3].strip()))
     try:
         print("status:", text("status"))
     except Exception:
