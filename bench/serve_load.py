@@ -176,7 +176,7 @@ for sid, (participant, n) in sorted(answered.items()):
         if len(lines) < counted.get(sid, 0):
             problems.append("%s: %d lines, but %d requests were answered before the kill" % (path, len(lines), counted[sid]))
     else:
-        want = 3 + 3 * args.moves  # start, 3 per move, end by the participant
+        want = 2 + 3 * args.moves  # start, 3 per move, end by the participant
         if len(lines) != want:
             problems.append("%s: %d lines, want %d" % (path, len(lines), want))
 
