@@ -16,6 +16,8 @@ add_custom_command(OUTPUT ${view_assets}
   DEPENDS ${view_dir}/index.html ${view_dir}/viewer.css ${view_dir}/viewer.js ${PROJECT_SOURCE_DIR}/cmake/embed_text.cmake
   VERBATIM)
 
+add_subdirectory(serve)
+
 add_executable(blocks
   blocks_main.cpp
   cmd_data.cpp
@@ -49,7 +51,8 @@ add_executable(blocks
   episode_batch.cpp
   episode_log.cpp
   scene_file.cpp
+  cmd_serve.cpp
 )
-target_link_libraries(blocks PRIVATE blocks_tool_support blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
+target_link_libraries(blocks PRIVATE blocks_serve blocks_tool_support blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
 
 add_subdirectory(python)

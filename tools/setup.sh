@@ -7,7 +7,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PACKAGES=(build-essential cmake pkg-config libbullet-dev libeigen3-dev libosmesa6-dev libpng-dev libgif-dev
           libgtest-dev nlohmann-json3-dev libcli11-dev zlib1g-dev libssl-dev libfreetype-dev fonts-dejavu-core
-          pybind11-dev python3-dev python3-numpy python3-pytest chromium chromium-driver python3-selenium
+          pybind11-dev python3-dev python3-numpy python3-pytest
+          libcpp-httplib-dev chromium chromium-driver python3-selenium
           parallel slurm-wlm munge  # the plan drivers' tests (tools/parallel/, tools/slurm/)
           curl ca-certificates)
 missing=()
