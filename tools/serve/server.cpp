@@ -25,7 +25,7 @@
 #include <nlohmann/json.hpp>
 
 #include "blocks/agent/convert.h"
-#include "blocks/agent/json_strict.h"
+#include "blocks/learn/json_strict.h"
 #include "blocks/agent/scene.h"
 #include "blocks/agent/study.h"
 #include "blocks/learn/data.h"
@@ -393,7 +393,7 @@ struct Server::Impl {
     if (req.body.empty()) return json::object();
     json j;
     try {
-      j = agent::ParseJsonStrict(req.body);
+      j = learn::ParseJsonStrict(req.body);
     } catch (const std::exception& e) {
       throw HttpError(400, std::string("the request body is not JSON: ") + e.what());
     }
