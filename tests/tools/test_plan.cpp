@@ -121,6 +121,8 @@ TEST(WorkPlan, TheFolderHoldsEveryFileTheDriversRead) {
   std::ofstream(other / "mine.txt") << "x";
   EXPECT_THROW(blocks::tools::WritePlanFolder(Diamond(), other), std::runtime_error);
   EXPECT_TRUE(fs::exists(other / "mine.txt"));
+  fs::remove_all(dir.parent_path());
+  fs::remove_all(other);
 }
 
 // The smoke recipe, some rows only: M5 reads the restrictive grounding model, M6 the corrective one
@@ -217,6 +219,7 @@ TEST(TablePlan, GnuParallelStopsAtAFailedStep) {
   EXPECT_FALSE(fs::exists(dir / "b_ran")) << "a step ran before the step it depends on succeeded";
   EXPECT_FALSE(fs::exists(dir / "assembled"));
   EXPECT_NE(RunShell("bash " + Source() + "/tools/parallel/run_plan.sh " + dir.string()).output.find("no plan there"), std::string::npos);
+  fs::remove_all(dir);
 }
 
 // Slurm: the jobs submit_plan.sh submits (a stand-in sbatch on PATH records them) carry the plan's
