@@ -503,6 +503,8 @@ ViewResult WriteView(const fs::path& dir, const ViewOptions& options) {
                   {"fallen", fallen},
                   {"blocks_fallen", blocks_fallen},
                   {"tilted", any_tilted ? json(tilted) : json(nullptr)},
+                  // What the intervals resample (Entry::cluster): a task's runs share its boards and gold moves.
+                  {"unit", f.kind == "whole-tasks" ? "tasks (each with its instruction sets)" : "moves (each with its instructions)"},
                   {"source_error", ErrorFigures(f.entries, &Entry::source_error)},
                   {"target_error", ErrorFigures(f.entries, &Entry::target_error)},
                   {"placement_error", ErrorFigures(f.entries, &Entry::placement_error)}};

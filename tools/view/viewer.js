@@ -74,7 +74,7 @@
   $('summary').innerHTML = cards.join('');
   $('units').textContent = summary.source_error ?
     'Errors in block lengths (0.1524 m) from the gold coordinate; [95% interval] of the whole folder by resampling its ' +
-    summary.source_error.units + ' moves (a move’s instructions together).' : '';
+    summary.source_error.units + ' ' + summary.unit + '.' : '';
 
   // ---- filters ----
   function fillSelect(id, key) {
