@@ -99,6 +99,12 @@ void RunGround(const GroundOpts& o) {
   }
 }
 
+struct EvalGroundingOpts {
+  std::string models;
+  int points = 100000;
+  uint64_t seed = 7;
+};
+
 }  // namespace
 
 // Points (|x|, |z| about 1 m) enter the network times the scale, in float; 1e4 keeps them and the

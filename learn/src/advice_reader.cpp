@@ -154,16 +154,14 @@ Clause ReadClause(const Words& t, size_t begin, size_t end) {
     for (; j < end && role[j] == Role::kRegion; ++j) {
       const Axis& a = axis[j];
       said += (said.empty() ? "" : " ") + t[j];
-      if ((a.vertical && run.vertical && a.vertical != run.vertical) || (a.horizontal && run.horizontal && a.horizontal != run.horizontal)) {
-        c.refusal = "it contradicts itself (\"" + said + "\"): a region is one of upper or lower, and one of left or right";
-      }
+      if ((a.vertical && run.vertical && a.vertical != run.vertical) || (a.horizontal && run.horizontal && a.horizontal != run.horizontal))
+        c.refusal = "contradiction";  // the message, with the whole run, below
       if (a.vertical) run.vertical = a.vertical;
       if (a.horizontal) run.horizontal = a.horizontal;
       c.used.insert(j);
     }
     if (!c.refusal.empty()) {
-      // The whole run, for the message.
-      for (size_t k = j; k < end && role[k] == Role::kRegion; ++k) said += " " + t[k];
+      c.refusal = "it contradicts itself (\"" + said + "\"): a region is one of upper or lower, and one of left or right";
       return c;
     }
     runs.push_back(run);
