@@ -580,23 +580,25 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
     } cases[] = {{"M5", "m5-seed1", ""},
                  {"M6", "m6-seed1", ""},
                  {"M7", "m5-seed1", " --protocol M7 --regions " + (models / "regions-seed1").string()}};
-    for (const auto& c : cases) {
-      const fs::path j = out / ("eval_" + c.row + ".json");
-      const CliRun e = Blocks("eval --split test --models " + (models / c.dir).string() + c.extra + " --json " + j.string() + DataFlag());
+    for (const auto& eval_case : cases) {
+      const fs::path j = out / ("eval_" + eval_case.row + ".json");
+      const CliRun e = Blocks("eval --split test --models " + (models / eval_case.dir).string() + eval_case.extra + " --json " + j.string() + DataFlag());
       ASSERT_EQ(e.code, 0) << e.output;
       const auto ev = nlohmann::json::parse(std::ifstream(j));
       int compared = 0;
       for (const auto& eval_row : ev["rows"]) {
         if (eval_row["mode"] != "when-wrong") continue;
-        const auto ours = row_of(c.row, eval_row["follow"].get<bool>() ? "+follow" : "network");
+        const auto ours = row_of(eval_case.row, eval_row["follow"].get<bool>() ? "+follow" : "network");
         for (const char* q : {"source", "target"})
           for (const char* k : {"median", "mean"})
             EXPECT_DOUBLE_EQ(eval_row[q][k].get<double>(), ours[q][k].get<double>())
-                << c.row << " " << eval_row["model"] << " " << q << " " << k;
+                << eval_case.row << " " << eval_row["model"] << " " << q << " " << k;
         ++compared;
       }
-      EXPECT_EQ(compared, 2) << c.row << ": the network and +follow rows";
-      if (c.row == "M6") EXPECT_NE(e.output.find("inside \u2013 / \u2013"), std::string::npos) << "corrective advice names no region: " << e.output;
+      EXPECT_EQ(compared, 2) << eval_case.row << ": the network and +follow rows";
+      if (eval_case.row == "M6") {
+        EXPECT_NE(e.output.find("inside \u2013 / \u2013"), std::string::npos) << "corrective advice names no region: " << e.output;
+      }
     }
   }
   fs::remove_all(out);

@@ -404,7 +404,7 @@ TEST(Reliability, AnInstructionWithNoKnownWordIsRefusedUnlessAllowedAndBinaryLin
   EXPECT_NE(r.output.find("instruction: 0 of 2 words known (unknown: florp, zibble)"), std::string::npos) << r.output;
   r = Blocks(e + " --instruction 'Move the florp block onto the stack.'");
   EXPECT_EQ(r.code, 0) << r.output;
-  EXPECT_NE(r.output.find("instruction: 5 of 6 words known (unknown: florp)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("instruction: 6 of 7 words known (unknown: florp)"), std::string::npos) << r.output;
   // interactive: a NUL byte, bytes that are not UTF-8, then an instruction of unknown words only.
   const fs::path script = Temp("binary.txt"), images = Temp("interactive_bin");
   {
@@ -446,6 +446,7 @@ TEST(Reliability, AdviceIsReadAsItsWordsSayAndWhatWasReadIsPrinted) {
   EXPECT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("read as the lower left (ignored: lies); restrictive advice about the target"), std::string::npos) << r.output;
   EXPECT_EQ(r.output.find("grounded as"), std::string::npos) << r.output;
+  fs::remove_all(out);  // (a refusal leaves an earlier episode's folder as it was)
   for (const std::string bad : {"the lower upper left", "The left right corner.", "Stack the block on the top right block."}) {
     r = Blocks(e + " --advice '" + bad + "'");
     EXPECT_EQ(r.code, 2) << bad << ": " << r.output;
