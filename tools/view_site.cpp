@@ -12,7 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "blocks/agent/episode.h"
-#include "blocks/agent/json_strict.h"
+#include "blocks/learn/json_strict.h"
 #include "blocks/learn/bootstrap.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/render/renderer.h"
@@ -66,7 +66,7 @@ std::string ReadText(const fs::path& file) {
 
 json ReadJson(const fs::path& file) {
   try {
-    return agent::ParseJsonStrict(ReadText(file));
+    return learn::ParseJsonStrict(ReadText(file));
   } catch (const std::exception& e) {
     throw std::runtime_error(file.string() + ": not JSON: " + e.what());
   }
@@ -166,7 +166,7 @@ void ReadEpisodes(const fs::path& root, Folder* f) {
     json raw;
     agent::MoveRecord r;
     try {
-      raw = agent::ParseJsonStrict(body);
+      raw = learn::ParseJsonStrict(body);
       r = agent::MoveRecordFromJson(raw);
     } catch (const std::exception& e) {
       throw std::runtime_error(file.string() + ":" + std::to_string(line) + ": not an episode record: " + e.what());
