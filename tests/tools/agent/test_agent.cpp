@@ -67,7 +67,13 @@ const fs::path& TinyM5Dir() {
 }
 
 const ModelSet& TinyM5() {
-  static const ModelSet m = ModelSet::Load(TinyM5Dir());
+  // Models trained in memory and saved without a training log or checkpoints: not a training run's
+  // folder, so it is loaded as one whose training cannot be told finished.
+  static const ModelSet m = ModelSet::Load(TinyM5Dir(), [] {
+    LoadOptions o;
+    o.allow_unfinished = true;
+    return o;
+  }());
   return m;
 }
 
@@ -399,6 +405,7 @@ void BuildTinyAuto(const fs::path& d) {
 TEST(AdviceSources, AnAdvisorSelfGeneratesM7ToM9sAdviceFromItsQuadrantMassAndItsPrediction) {
   static const fs::path advisor_dir = testing::CachedFixture("tiny_auto", BuildTinyAuto);
   LoadOptions lo;
+  lo.allow_unfinished = true;  // (a hand-made folder, as above)
   lo.advisor_dir = advisor_dir.string();
   const ModelSet m = ModelSet::Load(TinyM5Dir(), lo);
   EXPECT_NE(m.Fingerprint().find(",advisor_source="), std::string::npos) << m.Fingerprint();
@@ -501,6 +508,7 @@ TEST(AdviceSources, AnAdvisorSelfGeneratesM7ToM9sAdviceFromItsQuadrantMassAndIts
   // An advisor speaks before any advice exists: a pair trained for advice is refused, by name, and
   // so is a folder that is not there.
   LoadOptions bad;
+  bad.allow_unfinished = true;  // (a hand-made folder, as above)
   bad.advisor_dir = TinyM5Dir().string();
   try {
     ModelSet::Load(TinyM5Dir(), bad);
