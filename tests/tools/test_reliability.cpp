@@ -712,6 +712,7 @@ TEST(Reliability, TheSmallerOnesOfTheSecondRound) {
   r = Blocks(args + " --models " + (Models() / "m5").string() + " --protocol M5");
   EXPECT_EQ(r.code, 2) << r.output;
   fs::remove_all(root);
+}
 
 // Issue 32, item 5: a scene's gold target at x = 1e308 gave `model_error.target: null`, one 5 m off
 // the board a 37.9 block-length error; `ground --point 1e308,0,0` printed NaN, and at (5, 0, 5)
