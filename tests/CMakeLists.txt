@@ -108,7 +108,8 @@ if(BLOCKS_SYSTEM_PYTHON)
   set_tests_properties(Serve.Browser PROPERTIES FIXTURES_REQUIRED serve_models SKIP_RETURN_CODE 77 TIMEOUT 600)
   add_test(NAME Serve.SigkillMidLoadLeavesEveryLineWhole
            COMMAND ${BLOCKS_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/bench/serve_load.py --blocks $<TARGET_FILE:blocks>
-                   --models ${serve_models} --sessions 8 --moves 4 --kill-after-lines 30 --work ${CMAKE_CURRENT_BINARY_DIR}/serve_kill)
+                   --models ${serve_models} --sessions 8 --moves 4 --kill-after-lines 30 --work ${CMAKE_CURRENT_BINARY_DIR}/serve_kill
+                   --server-args=--allow-unfinished)  # (hand-made test models)
   set_tests_properties(Serve.SigkillMidLoadLeavesEveryLineWhole PROPERTIES FIXTURES_REQUIRED serve_models TIMEOUT 600)
 endif()
 

@@ -57,6 +57,7 @@ void RegisterServe(CLI::App* app) {
   cmd->add_option("--data", o->data, "Data directory");
   cmd->add_option("--corrective", o->corrective, "Corrective grounding model for \"move it down\" (default DIR/corrective.blkm)");
   cmd->add_option("--advisor", o->advisor, "A pair that takes no advice (e.g. `train auto`) ranking the quadrants \"retry\" tries");
+  AddAllowUnfinished(cmd, &o->allow_unfinished);
   cmd->add_flag("--no-follow", o->no_follow, "Use the network's advised prediction as it is (no FollowRestrictiveAdvice)");
   cmd->add_option("--workers", o->workers, "Threads that run moves and draw")->check(CLI::Range(1, 64));
   cmd->add_option("--queue", o->queue, "Requests that may wait for a worker; more are answered 503 with Retry-After")->check(CLI::Range(1, 100000));

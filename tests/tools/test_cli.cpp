@@ -233,10 +233,12 @@ TEST(Cli, EpisodesGivenCorrectAdviceEndInsideTheAdvisedQuadrant) {
   }
   EXPECT_GT(moved, 0) << "a one-epoch network's advised prediction is often outside; following must have acted";
   EXPECT_EQ(episodes, 16);
-  // A held-out phrasing that names "the block" reaches the target model when told it is about the
-  // target (it used to be routed by its words to the source model).
+  // Advice whose words name "the block" reaches the target model when told it is about the target
+  // (it used to be routed by its words to the source model). (A training phrasing: this fixture's
+  // small grounding model misreads the held-out "The block's region is ...", which the advice
+  // reader then refuses, as it must.)
   const fs::path out = Temp("follow_about");
-  const CliRun r = Blocks("episode --models " + m5.string() + " --split test --index 90 --advice \"The block's region is "
+  const CliRun r = Blocks("episode --models " + m5.string() + " --split test --index 90 --advice \"The block is in "
                           "the lower left.\" --advice-about target --out " + out.string() + DataFlag());
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("restrictive advice about the target"), std::string::npos) << r.output;

@@ -462,7 +462,7 @@ TEST(Reliability, MergeCarriesTheShardsImagesAndAnimations) {
   EXPECT_EQ(episodes, 6);
   const CliRun v = Blocks("view " + merged.string());
   ASSERT_EQ(v.code, 0) << v.output;
-  const std::string page = ReadAll(merged / "index.html");
+  const std::string page = ReadAll(merged / "view" / "data.js");  // the viewer's rows
   EXPECT_NE(page.find("images/episode_0.png"), std::string::npos);
   EXPECT_NE(page.find("images/episode_241.gif"), std::string::npos);
   fs::remove_all(root);

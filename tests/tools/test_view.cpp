@@ -112,7 +112,13 @@ TEST(View, ASimulateFolderHasARowPerEpisodeWithThumbnailsAndItsOwnFigures) {
   EXPECT_LE(s["source_error"]["median_ci95"][0].get<double>(), s["source_error"]["median"].get<double>());
   EXPECT_GE(s["source_error"]["mean_ci95"][1].get<double>(), s["source_error"]["mean"].get<double>());
   EXPECT_EQ(s["advised"], 0) << "protocol none";
-  EXPECT_TRUE(s["tilted"].is_null()) << "no record says how many blocks are tilted";
+  ASSERT_TRUE(s["tilted"].is_number()) << "every record says how many blocks are tilted";
+  int tilted = 0;
+  {
+    std::ifstream in(out / "episodes.jsonl");
+    for (std::string line; std::getline(in, line);) tilted += json::parse(line)["physics"]["tilted"].get<int>();
+  }
+  EXPECT_EQ(s["tilted"], tilted);
   // A second view makes no thumbnail again.
   CliRun again = Blocks("view " + out.string());
   EXPECT_NE(again.output.find("0 thumbnails made, 12 kept"), std::string::npos) << again.output;

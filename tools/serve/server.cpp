@@ -761,6 +761,7 @@ Server::Server(ServeOptions options) : impl_(std::make_unique<Impl>(std::move(op
     lo.threads = 1;  // many sessions share the cores; a prediction takes a core's turn
     lo.corrective_file = o.corrective;
     lo.advisor_dir = o.advisor;
+    lo.allow_unfinished = o.allow_unfinished;
     m.models.emplace(agent::ModelSet::Load(o.models, lo));
     const fs::path data = ResolveData(o.data);
     for (const char* s : {"train", "dev", "test"}) m.splits.emplace(s, learn::LoadSplit(data, s));

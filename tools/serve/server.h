@@ -22,6 +22,7 @@ struct ServeOptions {
   std::string data;      // the corpus (--data), "" to find it
   std::string corrective, advisor;  // as `blocks interactive`
   bool no_follow = false;
+  bool allow_unfinished = false;  // models whose training did not finish, with a warning (as every command)
   int workers = 2;         // threads that run moves and draw, each with its own renderer
   int queue = 64;          // jobs waiting for a worker at most; past that 503 with Retry-After
   int max_sessions = 64;   // live sessions at most; past that 503

@@ -641,7 +641,9 @@ TEST(StudySession, TheReaderOfTypedAdviceSaysWhyItRefuses) {
   EXPECT_EQ(source.about, Quantity::kSource);
   EXPECT_TRUE(source.about_named);
   for (const learn::Region& c : source.cells) EXPECT_GT(c.x_max, -0.3) << "upper right cells";
-  const AdviceReading m2 = ReadTypedAdvice(ModelSet::Load(TinyM5Dir()), "move it up");
+  LoadOptions lo;
+  lo.allow_unfinished = true;  // (a hand-made folder, as above)
+  const AdviceReading m2 = ReadTypedAdvice(ModelSet::Load(TinyM5Dir(), lo), "move it up");
   EXPECT_TRUE(m2.understood);
   EXPECT_FALSE(m2.corrected_to) << "no current point given";
 }

@@ -54,7 +54,7 @@ if missing:
 shutil.rmtree(args.work, ignore_errors=True)
 os.makedirs(args.work)
 sessions = os.path.join(args.work, "sessions")
-cmd = [args.blocks, "serve", "--port", "0", "--models", args.models, "--sessions", sessions]
+cmd = [args.blocks, "serve", "--port", "0", "--models", args.models, "--sessions", sessions, "--allow-unfinished"]  # hand-made test models
 if args.data:
     cmd += ["--data", args.data]
 server = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -49,7 +49,10 @@ fs::path Fresh(const std::string& name) {
 struct Running {
   explicit Running(ServeOptions o) : options(std::move(o)) {
     if (options.sessions == "sessions") options.sessions = Fresh("sessions_" + std::to_string(counter++)).string();
-    if (options.models.empty() && options.results.empty()) options.models = Models().string();
+    if (options.models.empty() && options.results.empty()) {
+      options.models = Models().string();
+      options.allow_unfinished = true;  // (hand-made models: no training log)
+    }
     options.data = testing::DataDir().string();
     options.port = 0;
     server = std::make_unique<Server>(options);
@@ -272,7 +275,10 @@ TEST(ServeHttp, HostileRequestsAreRefusedWithAMessage) {
   ASSERT_TRUE(big);
   EXPECT_EQ(big->status, 413);
   Post(c, base + "/instruction", {{"text", std::string(2001, 'x')}}, 413);
-  Post(c, base + "/instruction", {{"text", std::string(2000, 'x')}}, 200);  // exactly the limit is taken
+  std::string at_limit;  // exactly the limit, of words the models know (an instruction of none is refused)
+  while (at_limit.size() < 1990) at_limit += "block ";
+  at_limit.resize(2000, '.');
+  Post(c, base + "/instruction", {{"text", at_limit}}, 200);  // exactly the limit is taken
   Post(c, base + "/advice", {{"text", std::string(501, 'a')}}, 413);
   const json long_advice = Post(c, base + "/advice", {{"text", std::string(300, 'a')}}, 200);  // taken, then refused by the reader
   EXPECT_EQ(long_advice["event"]["used"], false);
@@ -458,7 +464,7 @@ TEST(ServeResults, AResultsFolderIsServedReadOnlyAndNothingOutsideIt) {
 // on disk and every line whole.
 TEST(ServeProgram, SigtermStopsItWithEveryLineOnDisk) {
   const fs::path sessions = Fresh("sigterm"), out = Fresh("sigterm_out") / "stdout.txt";
-  const std::string cmd = std::string(BLOCKS_BINARY) + " serve --port 0 --models " + Models().string() + " --sessions " +
+  const std::string cmd = std::string(BLOCKS_BINARY) + " serve --allow-unfinished --port 0 --models " + Models().string() + " --sessions " +
                           sessions.string() + " --data " + testing::DataDir().string() + " > " + out.string() + " 2>&1 & echo $!";
   FILE* p = popen(cmd.c_str(), "r");
   int pid = 0;

@@ -174,6 +174,10 @@ InstructionWords CountKnownWords(const ModelSet& models, const std::string& inst
 }
 
 InstructionWords CheckInstructionWords(const ModelSet& models, const std::string& instruction, bool allow_unknown_words) {
+  // An overlong instruction is refused as such first (what the person must change is its length).
+  if (instruction.size() > learn::kMaxInstructionChars)
+    throw std::invalid_argument("the instruction has " + std::to_string(instruction.size()) + " characters (at most " +
+                                std::to_string(learn::kMaxInstructionChars) + ")");
   InstructionWords w = CountKnownWords(models, instruction);
   if (w.known == 0 && !allow_unknown_words) {
     std::string shown = instruction.size() > 80 ? instruction.substr(0, 80) + "..." : instruction;

@@ -25,27 +25,6 @@ std::string Trim(const std::string& s) {
   return s.substr(b, s.find_last_not_of(" \t\r\n") - b + 1);
 }
 
-// "a, b, c" -> {"a", "b", "c"}.
-std::vector<std::string> SplitWords(const std::string& list) {
-  std::vector<std::string> out;
-  size_t at = 0;
-  while (at <= list.size()) {
-    const size_t comma = std::min(list.find(',', at), list.size());
-    if (const std::string w = Trim(list.substr(at, comma - at)); !w.empty()) out.push_back(w);
-    at = comma + 1;
-  }
-  return out;
-}
-
-// The words after `marker` in the reader's message, up to the next ';' (the reader lists unknown
-// words as "ignored unknown words: a, b" when it understood, "...; unknown words: a, b" when not).
-std::vector<std::string> WordsAfter(const std::string& message, const std::string& marker) {
-  const size_t at = message.find(marker);
-  if (at == std::string::npos) return {};
-  const size_t from = at + marker.size();
-  return SplitWords(message.substr(from, message.find(';', from) - from));
-}
-
 std::string ToLower(std::string s) {
   for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
@@ -87,57 +66,55 @@ json ToJson(const AdviceReading& r) {
   return j;
 }
 
-AdviceReading ReadingOf(const learn::GroundedAdvice& g, Quantity about) {
+AdviceReading ReadingOf(const Advice& advice) {
   AdviceReading r;
-  r.text = g.text();
-  r.kind = g.kind() == learn::GroundingKind::kRestrictive ? AdviceKind::kRestrictive : AdviceKind::kCorrective;
-  r.about = about;
-  r.understood = g.understood();
-  r.notes = g.reason();
-  if (g.understood()) {
-    r.ignored_words = WordsAfter(g.reason(), "ignored unknown words:");
-    if (r.kind == AdviceKind::kRestrictive) r.cells = learn::RegionCells(g, kReadingCells);
-  } else {
-    r.refusal = g.reason();
-    r.ignored_words = WordsAfter(g.reason(), "unknown words:");
+  r.text = advice.text();
+  r.kind = advice.kind();
+  r.about = advice.about;
+  r.understood = true;
+  if (advice.reading) {
+    r.ignored_words = advice.reading->ignored;
+    r.about_named = advice.reading->subject.named;
+    r.notes = advice.reading->Summary();
+  }
+  if (advice.grounded != nullptr) {
+    if (!r.notes.empty() && !advice.grounded->reason().empty()) r.notes += "; ";
+    r.notes += advice.grounded->reason();
+    if (r.kind == AdviceKind::kRestrictive) r.cells = learn::RegionCells(*advice.grounded, kReadingCells);
+  } else if (r.kind == AdviceKind::kRestrictive) {
+    r.notes += r.notes.empty() ? "" : "; ";
+    r.notes += "read by the network itself (M4): no region to draw";
   }
   return r;
 }
 
 AdviceReading ReadTypedAdvice(const ModelSet& models, const std::string& text, const std::optional<Eigen::Vector3d>& current) {
   const std::string t = Trim(text);
-  const learn::AdviceSubjectReading subject = learn::ReadAdviceSubject(t);
+  const learn::AdviceReading words = learn::ReadAdviceText(t);
+  const learn::Quantity about = words.subject.about;
   AdviceReading r;
   r.text = t;
   r.kind = KindOfText(t);
-  r.about = subject.about;
-  auto refuse = [&](const std::string& why) {
-    r.refusal = why;
-    r.about_named = subject.named;
-    return r;
-  };
-  if (t.empty()) return refuse("empty advice");
-  const CoordinateModel m = models.Coordinate(subject.about);
-  const bool restrictive = r.kind == AdviceKind::kRestrictive;
-  if (restrictive && (m.setup == nullptr || m.setup->protocol() == learn::AdviceProtocol::kM6))
-    return refuse("these models take no restrictive advice (train advice --protocol M5)");
-  const learn::GroundingModel* reader = restrictive ? m.restrictive : m.corrective;
-  const learn::GroundedAdviceCache* kept = restrictive ? m.restrictive_readings : m.corrective_readings;
-  if (reader == nullptr) {
-    if (!restrictive)
-      return refuse("corrective advice needs a corrective grounding model (blocks serve --corrective FILE)");
-    // M4 reads the advice's words itself: nothing to show but that it is taken.
-    r.understood = true;
-    r.about_named = subject.named;
-    r.notes = "read by the network itself (M4): no region to draw";
+  r.about = about;
+  r.about_named = words.subject.named;
+  r.ignored_words = words.ignored;
+  if (t.empty()) {
+    r.refusal = "empty advice";
     return r;
   }
-  const auto g = kept != nullptr ? kept->Read(t) : std::make_shared<const learn::GroundedAdvice>(*reader, t);
-  r = ReadingOf(*g, subject.about);
-  r.about_named = subject.named;
-  if (r.understood && !restrictive && current) {
-    r.corrected_from = *current;
-    r.corrected_to = g->Corrected({*current}).front();
+  // Exactly as the session will use it (ReadAdvice, its refusals included): a preview never
+  // promises what "go" would refuse.
+  try {
+    AdviceText typed;
+    typed.text = t;  // (typed: the reader gives its kind)
+    const Advice advice = ReadAdvice(models.Coordinate(about), typed, about);
+    r = ReadingOf(advice);
+    if (r.kind == AdviceKind::kCorrective && current && advice.grounded != nullptr) {
+      r.corrected_from = *current;
+      r.corrected_to = advice.grounded->Corrected({*current}).front();
+    }
+  } catch (const std::invalid_argument& e) {
+    r.refusal = e.what();
   }
   return r;
 }
@@ -243,16 +220,7 @@ json StudySession::Advise(const std::string& text) {
     if (!a) e["refusal"] = "every quadrant has been tried; give advice or a new instruction";
     if (a) {
       e["advice"] = a->text();
-      AdviceReading reading;
-      if (a->grounded) {
-        reading = ReadingOf(*a->grounded, a->about);
-      } else {
-        reading.text = a->text();
-        reading.kind = a->kind();
-        reading.about = a->about;
-        reading.understood = true;
-      }
-      e["reading"] = ToJson(reading);
+      e["reading"] = ToJson(ReadingOf(*a));
     }
     e["after"] = PredictionJson();
     return e;

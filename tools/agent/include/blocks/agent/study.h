@@ -41,9 +41,9 @@ struct AdviceReading {
 inline constexpr int kReadingCells = 16;
 nlohmann::json ToJson(const AdviceReading& r);
 
-// The one place where the advice reader's output (learn::GroundedAdvice: understood, its reason or
-// notes) becomes a reading: a richer reader plugs in here.
-AdviceReading ReadingOf(const learn::GroundedAdvice& grounded, learn::Quantity about);
+// The one place where advice as the session reads it (ReadAdvice: the advice reader's words, the
+// grounding model's region) becomes what a page shows.
+AdviceReading ReadingOf(const Advice& advice);
 
 // Reads `text` as the models would use it (ReadAdvice's refusals included), changing nothing.
 // `current`: the coordinate's current point, which corrective advice moves.
