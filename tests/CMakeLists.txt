@@ -104,12 +104,15 @@ if(BLOCKS_SYSTEM_PYTHON)
   if(BLOCKS_REQUIRE_BROWSER)
     list(APPEND browser_args --require-browser)
   endif()
-  add_test(NAME Serve.Browser COMMAND ${BLOCKS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/serve/test_browser.py ${browser_args})
+  # From the source folder, so the server finds the corpus as a user's run there does (./data, ../shared/…).
+  add_test(NAME Serve.Browser COMMAND ${BLOCKS_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tools/serve/test_browser.py ${browser_args}
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(Serve.Browser PROPERTIES FIXTURES_REQUIRED serve_models SKIP_RETURN_CODE 77 TIMEOUT 600)
   add_test(NAME Serve.SigkillMidLoadLeavesEveryLineWhole
            COMMAND ${BLOCKS_SYSTEM_PYTHON} ${PROJECT_SOURCE_DIR}/bench/serve_load.py --blocks $<TARGET_FILE:blocks>
                    --models ${serve_models} --sessions 8 --moves 4 --kill-after-lines 30 --work ${CMAKE_CURRENT_BINARY_DIR}/serve_kill
-                   --server-args=--allow-unfinished)  # (hand-made test models)
+                   --server-args=--allow-unfinished  # (hand-made test models)
+           WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   set_tests_properties(Serve.SigkillMidLoadLeavesEveryLineWhole PROPERTIES FIXTURES_REQUIRED serve_models TIMEOUT 600)
 endif()
 
