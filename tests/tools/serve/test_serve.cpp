@@ -387,21 +387,24 @@ TEST(ServeHttp, TwentySessionsAtOnceLoseAndDuplicateNoLine) {
   for (int i = 0; i < kSessions; ++i)
     threads.emplace_back([&, i] {
       auto c = srv.Client();
-      // A request answered 503 (the queue is full) is sent again after its Retry-After.
+      // A request answered 503 (the work queue is full), or whose connection the full connection
+      // queue closed unanswered (no line written for it), is sent again after a pause, as a client
+      // of a bounded server does; anything else not 200 is a failure.
       auto post = [&](const std::string& path, const json& body) {
         for (int attempt = 0; attempt < 600; ++attempt) {
           const auto r = c.Post(path.c_str(), body.dump(), "application/json");
-          if (r && r->status == 503) {
+          if (!r || r->status == 503) {
             std::this_thread::sleep_for(std::chrono::milliseconds(200));
             continue;
           }
-          if (!r || r->status != 200) ++failures;
-          return r ? json::parse(r->body) : json();
+          if (r->status != 200) ++failures;
+          return json::parse(r->body);
         }
         ++failures;
-        return json();
+        return json::object();
       };
-      ids[static_cast<size_t>(i)] = post("/api/sessions", {{"participant", "c" + std::to_string(i % 4)}, {"split", "dev"}, {"index", 20 + i}}).value("session", "");
+      const json started = post("/api/sessions", {{"participant", "c" + std::to_string(i % 4)}, {"split", "dev"}, {"index", 20 + i}});
+      ids[static_cast<size_t>(i)] = started.is_object() ? started.value("session", "") : "";
       const std::string base = "/api/sessions/" + ids[static_cast<size_t>(i)];
       for (int m = 0; m < kMoves; ++m) {
         post(base + "/instruction", {{"corpus", true}});
