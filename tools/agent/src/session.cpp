@@ -7,25 +7,11 @@
 #include "blocks/agent/convert.h"
 #include "blocks/agent/protocol.h"
 #include "blocks/learn/tokenizer.h"
+#include "text.h"
 
 namespace blocks::agent {
 
 using learn::Quantity;
-
-namespace {
-
-std::string Trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t\r\n");
-  if (b == std::string::npos) return "";
-  return s.substr(b, s.find_last_not_of(" \t\r\n") - b + 1);
-}
-
-std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
-}  // namespace
 
 const char* LineKindName(LineKind k) {
   switch (k) {

@@ -9,6 +9,7 @@
 #include "blocks/agent/convert.h"
 #include "blocks/agent/task.h"
 #include "blocks/learn/grounding.h"
+#include "text.h"
 
 namespace blocks::agent {
 
@@ -18,17 +19,6 @@ using learn::Quantity;
 namespace {
 
 json Point(const Eigen::Vector3d& p) { return json::array({p.x(), p.y(), p.z()}); }
-
-std::string Trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t\r\n");
-  if (b == std::string::npos) return "";
-  return s.substr(b, s.find_last_not_of(" \t\r\n") - b + 1);
-}
-
-std::string ToLower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
 
 json Gold(const std::optional<GoldMove>& g) {
   if (!g) return nullptr;
@@ -205,7 +195,7 @@ json StudySession::Advise(const std::string& text) {
   if (!session_.has_instruction()) throw std::invalid_argument("advice needs an instruction first");
   const json before = PredictionJson();
   const std::string t = Trim(text);
-  if (ToLower(t) == "retry") {
+  if (Lower(t) == "retry") {
     json e = {{"event", "retry"}, {"move", session_.moves()}, {"text", t}, {"before", before}};
     std::optional<Advice> a;
     try {
