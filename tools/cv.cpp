@@ -104,12 +104,7 @@ class Cv {
       WritePlan(jobs_plan_);
       return;
     }
-    if (!o_.step.empty() && std::none_of(jobs_plan_.steps.begin(), jobs_plan_.steps.end(), [&](const PlanStep& p) { return p.name == o_.step; })) {
-      std::string names;
-      for (const PlanStep& p : jobs_plan_.steps) names += (names.empty() ? "" : " ") + p.name;
-      throw std::invalid_argument("--step " + o_.step + ": not a step of this cross-validation (with these options its steps are: " +
-                                  names + ")");
-    }
+    if (!o_.step.empty()) FindStep(jobs_plan_, o_.step, "cross-validation");
     const auto run_start = std::chrono::steady_clock::now();
     for (const Job& j : jobs) {
       const fs::path dir = Dir(static_cast<size_t>(j.fold), *j.row, j.seed);
@@ -174,16 +169,7 @@ class Cv {
   // --plan: the steps as DIR/plan/ (tools/work_plan.h), nothing trained.
   void WritePlan(WorkPlan plan) const {
     plan.assemble = Command({"--no-train"});
-    const fs::path dir = o_.out / "plan";
-    WritePlanFolder(plan, dir);
-    const json j = PlanJson(plan);
-    size_t done = 0;
-    for (const PlanStep& p : plan.steps) done += p.done;
-    std::printf("wrote %s/plan.json, steps.txt, steps.tsv, level-*.txt, assemble.txt: %zu steps (%zu done), independent; "
-                "%s of training left, the longest step %s (core-seconds of the reference machine)\n"
-                "run them, e.g.: tools/parallel/run_plan.sh %s --jobs 2   or   tools/slurm/submit_plan.sh %s\n",
-                dir.c_str(), plan.steps.size(), done, FormatDuration(j["total_core_seconds"].get<double>()).c_str(),
-                FormatDuration(j["critical_path_core_seconds"].get<double>()).c_str(), dir.c_str(), dir.c_str());
+    WritePlanAndSay(plan, o_.out / "plan");
   }
 
   // A finished run of this recipe (the table's rule: with its checkpoints, every epoch done).
@@ -315,13 +301,8 @@ class Cv {
             json d = {{"against", rows_[b]->row}};
             for (const auto q : learn::kQuantities) {
               const int i = static_cast<int>(q);
-              const learn::Difference x =
-                  learn::BootstrapDifference(errors[r][static_cast<size_t>(i)], errors[b][static_cast<size_t>(i)], clusters);
-              auto figure = [](double diff, const learn::Interval& ci, double p) {
-                return json{{"difference", diff}, {"ci95", IntervalJson(ci)}, {"p", p}, {"excludes_zero", learn::ExcludesZero(ci)}};
-              };
-              d[learn::QuantityName(q)] = {{"median", figure(x.median, x.median_ci, x.median_p)},
-                                           {"mean", figure(x.mean, x.mean_ci, x.mean_p)}};
+              d[learn::QuantityName(q)] = DifferenceJson(
+                  learn::BootstrapDifference(errors[r][static_cast<size_t>(i)], errors[b][static_cast<size_t>(i)], clusters));
             }
             row["difference"] = d;
           }
@@ -374,15 +355,8 @@ class Cv {
        << "| row | against | source median | source mean | target median | target mean |\n| --- | --- | --- | --- | --- | --- |\n";
     for (const json& r : report["rows"]) {
       if (!r.contains("difference")) continue;
-      md << "| " << r["row"].get<std::string>() << " | " << r["difference"]["against"].get<std::string>() << " |";
-      for (const char* q : {"source", "target"})
-        for (const char* k : {"median", "mean"}) {
-          const json& f = r["difference"][q][k];
-          std::snprintf(buf, sizeof buf, " %+.2f [%+.2f, %+.2f]%s |", f["difference"].get<double>(), f["ci95"][0].get<double>(),
-                        f["ci95"][1].get<double>(), f["excludes_zero"].get<bool>() ? " *" : "");
-          md << buf;
-        }
-      md << "\n";
+      md << "| " << r["row"].get<std::string>() << " | " << r["difference"]["against"].get<std::string>() << " |"
+         << DifferenceCells(r["difference"]) << "\n";
     }
     md << "\n### Per fold (seeds averaged; median / mean)\n\n| row | fold | instructions | source | target |\n| --- | --- | --- | --- | --- |\n";
     for (const json& r : report["rows"])
@@ -408,8 +382,7 @@ class Cv {
 
 void RunCv(const CvOptions& options) {
   if (options.seeds < 1) throw std::invalid_argument("--seeds must be at least 1");
-  if (options.plan && !options.step.empty()) throw std::invalid_argument("--plan and --step " + options.step + ": one or the other");
-  if (!options.step.empty() && !options.train) throw std::invalid_argument("--step " + options.step + " with --no-train: a step trains");
+  CheckPlanFlags(options.plan, options.step, options.train);
   // Two runs on one folder would train the same models twice; the steps of one plan run at once on
   // one folder, each locking its own pair's folder (TrainPair).
   std::optional<DirectoryLock> lock;

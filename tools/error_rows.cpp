@@ -41,6 +41,26 @@ ErrorRow MakeErrorRow(std::string label, std::vector<std::vector<double>> source
 
 json IntervalJson(const learn::Interval& ci) { return json::array({ci.lo, ci.hi}); }
 
+json DifferenceJson(const learn::Difference& d) {
+  auto figure = [](double diff, const learn::Interval& ci, double p) {
+    return json{{"difference", diff}, {"ci95", IntervalJson(ci)}, {"p", p}, {"excludes_zero", learn::ExcludesZero(ci)}};
+  };
+  return {{"median", figure(d.median, d.median_ci, d.median_p)}, {"mean", figure(d.mean, d.mean_ci, d.mean_p)}};
+}
+
+std::string DifferenceCells(const json& difference) {
+  std::string cells;
+  char buf[96];
+  for (const char* q : {"source", "target"})
+    for (const char* k : {"median", "mean"}) {
+      const json& f = difference[q][k];
+      std::snprintf(buf, sizeof buf, " %+.2f [%+.2f, %+.2f]%s |", f["difference"].get<double>(), f["ci95"][0].get<double>(),
+                    f["ci95"][1].get<double>(), f["excludes_zero"].get<bool>() ? " *" : "");
+      cells += buf;
+    }
+  return cells;
+}
+
 json ErrorSideJson(const ErrorSide& side) {
   json j = {{"median", side.estimate.point.median},
             {"median_ci95", IntervalJson(side.estimate.median_ci)},

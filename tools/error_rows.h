@@ -42,6 +42,12 @@ ErrorRow MakeErrorRow(std::string label, std::vector<std::vector<double>> source
 nlohmann::json ErrorRowJson(const ErrorRow& row);
 nlohmann::json ErrorSideJson(const ErrorSide& side);
 nlohmann::json IntervalJson(const learn::Interval& ci);  // [lo, hi]
+// A paired difference as `table` and `cv` write it: {"median": F, "mean": F}, each F
+// {"difference", "ci95", "p", "excludes_zero"}.
+nlohmann::json DifferenceJson(const learn::Difference& d);
+// Its four cells of a markdown row (source and target of `difference_json`, which holds
+// "source" and "target" DifferenceJson's), each " +0.12 [-0.01, +0.25] * |" ('*': excludes 0).
+std::string DifferenceCells(const nlohmann::json& difference_json);
 
 // The file's fields beside "rows": {"split", "n", "data_crc32", "clusters"}.
 nlohmann::json ErrorFileJson(const learn::Split& split);

@@ -214,15 +214,8 @@ class Table {
   // --step NAME: a step of this plan whose dependencies are done.
   void CheckStep() const {
     std::map<std::string, bool> done;
-    std::string names;
-    for (const PlanStep& p : plan_.steps) {
-      done[p.name] = p.done;
-      names += (names.empty() ? "" : " ") + p.name;
-    }
-    const auto it = std::find_if(plan_.steps.begin(), plan_.steps.end(), [&](const PlanStep& p) { return p.name == o_.step; });
-    if (it == plan_.steps.end())
-      throw std::invalid_argument("--step " + o_.step + ": not a step of this table (with these options its steps are: " + names + ")");
-    for (const std::string& d : it->depends)
+    for (const PlanStep& p : plan_.steps) done[p.name] = p.done;
+    for (const std::string& d : FindStep(plan_, o_.step, "table").depends)
       if (!done.at(d))
         throw std::runtime_error("--step " + o_.step + " reads " + d + ", which is not trained yet in " + models_.string() +
                                  " (run --step " + d + " first)");
@@ -231,21 +224,7 @@ class Table {
   // --plan: the steps as DIR/plan/ (tools/work_plan.h), nothing trained.
   void WritePlan() {
     plan_.assemble = PlanCommand({"--no-train"});
-    const fs::path dir = o_.out / "plan";
-    WritePlanFolder(plan_, dir);
-    const nlohmann::json j = PlanJson(plan_);
-    size_t done = 0;
-    int levels = 0;
-    for (const auto& s : j["steps"]) {
-      done += s["done"].get<bool>();
-      levels = std::max(levels, s["level"].get<int>() + 1);
-    }
-    std::printf("wrote %s/plan.json, steps.txt, steps.tsv, level-*.txt, assemble.txt: %zu steps (%zu done) in %d level%s; "
-                "%s of training left, the longest chain %s (core-seconds of the reference machine)\n"
-                "run them, e.g.: tools/parallel/run_plan.sh %s --jobs 2   or   tools/slurm/submit_plan.sh %s\n",
-                dir.c_str(), plan_.steps.size(), done, levels, levels == 1 ? "" : "s",
-                FormatDuration(j["total_core_seconds"].get<double>()).c_str(),
-                FormatDuration(j["critical_path_core_seconds"].get<double>()).c_str(), dir.c_str(), dir.c_str());
+    WritePlanAndSay(plan_, o_.out / "plan");
   }
 
   // A step of the recipe: skipped when its output is there. While planning, only counted (with
@@ -661,11 +640,7 @@ class Table {
         const RowSpec& ref = specs[static_cast<size_t>(reference[r])];
         json d = {{"against", std::string(ref.row) + " " + ref.variant}};
         for (const char* q : {"source", "target"}) {
-          const learn::Difference& x = differences[r * 2 + (std::string(q) == "source" ? 0 : 1)];
-          auto figure = [](double diff, const learn::Interval& ci, double p) {
-            return json{{"difference", diff}, {"ci95", IntervalJson(ci)}, {"p", p}, {"excludes_zero", learn::ExcludesZero(ci)}};
-          };
-          d[q] = {{"median", figure(x.median, x.median_ci, x.median_p)}, {"mean", figure(x.mean, x.mean_ci, x.mean_p)}};
+          d[q] = DifferenceJson(differences[r * 2 + (std::string(q) == "source" ? 0 : 1)]);
         }
         row["difference"] = d;
       }
@@ -859,15 +834,7 @@ class Table {
         if (!r.contains("difference")) continue;
         const json& d = r["difference"];
         md << "| " << r["row"].get<std::string>() << " | " << r["variant"].get<std::string>() << " | "
-           << d["against"].get<std::string>() << " |";
-        for (const char* q : {"source", "target"})
-          for (const char* k : {"median", "mean"}) {
-            const json& f = d[q][k];
-            std::snprintf(buf, sizeof buf, " %+.2f [%+.2f, %+.2f]%s |", f["difference"].get<double>(), f["ci95"][0].get<double>(),
-                          f["ci95"][1].get<double>(), f["excludes_zero"].get<bool>() ? " *" : "");
-            md << buf;
-          }
-        md << "\n";
+           << d["against"].get<std::string>() << " |" << DifferenceCells(d) << "\n";
       }
     }
     if (t2.is_null()) return md.str();
@@ -911,8 +878,7 @@ class Table {
 
 void RunTable(const TableOptions& options) {
   if (options.seeds < 1) throw std::invalid_argument("--seeds must be at least 1");
-  if (options.plan && !options.step.empty()) throw std::invalid_argument("--plan and --step " + options.step + ": one or the other");
-  if (!options.step.empty() && !options.train) throw std::invalid_argument("--step " + options.step + " with --no-train: a step trains");
+  CheckPlanFlags(options.plan, options.step, options.train);
   // Two tables on one folder would train the same models twice; the steps of one plan run at once
   // on one folder, each locking its own output (TrainPair, TrainRegions, TrainGroundingFile).
   std::optional<DirectoryLock> lock;

@@ -156,4 +156,34 @@ fs::path SelfExecutable() {
   return self;
 }
 
+void WritePlanAndSay(const WorkPlan& plan, const fs::path& dir) {
+  WritePlanFolder(plan, dir);
+  const nlohmann::json j = PlanJson(plan);
+  size_t done = 0;
+  int levels = 0;
+  for (const auto& s : j["steps"]) {
+    done += s["done"].get<bool>();
+    levels = std::max(levels, s["level"].get<int>() + 1);
+  }
+  std::printf("wrote %s/plan.json, steps.txt, steps.tsv, level-*.txt, assemble.txt: %zu steps (%zu done) in %d level%s; "
+              "%s of training left, the longest chain %s (core-seconds of the reference machine)\n"
+              "run them, e.g.: tools/parallel/run_plan.sh %s --jobs 2   or   tools/slurm/submit_plan.sh %s\n",
+              dir.c_str(), plan.steps.size(), done, levels, levels == 1 ? "" : "s",
+              FormatDuration(j["total_core_seconds"].get<double>()).c_str(),
+              FormatDuration(j["critical_path_core_seconds"].get<double>()).c_str(), dir.c_str(), dir.c_str());
+}
+
+void CheckPlanFlags(bool plan, const std::string& step, bool train) {
+  if (plan && !step.empty()) throw std::invalid_argument("--plan and --step " + step + ": one or the other");
+  if (!step.empty() && !train) throw std::invalid_argument("--step " + step + " with --no-train: a step trains");
+}
+
+const PlanStep& FindStep(const WorkPlan& plan, const std::string& name, const std::string& what) {
+  const auto it = std::find_if(plan.steps.begin(), plan.steps.end(), [&](const PlanStep& p) { return p.name == name; });
+  if (it != plan.steps.end()) return *it;
+  std::string names;
+  for (const PlanStep& p : plan.steps) names += (names.empty() ? "" : " ") + p.name;
+  throw std::invalid_argument("--step " + name + ": not a step of this " + what + " (with these options its steps are: " + names + ")");
+}
+
 }  // namespace blocks::tools

@@ -57,6 +57,18 @@ nlohmann::json PlanJson(const WorkPlan& plan);
 // order (Slurm); assemble.txt, the assembling command. An existing `dir` must be a plan's folder.
 void WritePlanFolder(const WorkPlan& plan, const std::filesystem::path& dir);
 
+// Writes the folder (WritePlanFolder) and prints what it holds: the steps (done), their levels, the
+// training left and the longest chain, and how to run it.
+void WritePlanAndSay(const WorkPlan& plan, const std::filesystem::path& dir);
+
+// --plan and --step NAME of a command that splits its work: one or the other, and a step trains.
+// Throws std::invalid_argument naming the flags.
+void CheckPlanFlags(bool plan, const std::string& step, bool train);
+
+// The step `name` of `plan`; throws std::invalid_argument naming it and listing the plan's steps
+// ("--step NAME: not a step of this WHAT (with these options its steps are: ...)").
+const PlanStep& FindStep(const WorkPlan& plan, const std::string& name, const std::string& what);
+
 // This program's absolute path (/proc/self/exe), for the commands a plan holds.
 std::filesystem::path SelfExecutable();
 
