@@ -1,7 +1,7 @@
 # Fuzz targets. With BLOCKS_FUZZ=ON (clang) each is a libFuzzer executable (tools/fuzz.sh runs
 # them); in every build each also has a replay executable that runs the committed regression
 # inputs (regressions/TARGET/) as a test.
-set(BLOCKS_FUZZ_TARGETS corpus scene model_file advice)
+set(BLOCKS_FUZZ_TARGETS corpus scene model_file advice predictions)
 foreach(t ${BLOCKS_FUZZ_TARGETS})
   set(libs blocks_learn)
   set(extra "")
@@ -11,6 +11,9 @@ foreach(t ${BLOCKS_FUZZ_TARGETS})
   endif()
   if(t STREQUAL "model_file")
     list(APPEND libs ZLIB::ZLIB)
+  endif()
+  if(t STREQUAL "predictions")
+    set(libs blocks_agent)
   endif()
   add_executable(fuzz_replay_${t} fuzz_${t}.cpp replay_main.cpp ${extra})
   target_link_libraries(fuzz_replay_${t} PRIVATE ${libs} blocks_warnings)

@@ -74,6 +74,20 @@ int main(int argc, char** argv) {
   }
   for (const char* s : {"not in the upper left", "the upper left or the lower-right", "move it left and up", "Somewhere near x -41, z 3."})
     std::ofstream(out / "advice" / ("s" + std::to_string(n++))) << s;
+  // Predictions files for the five-instruction split of fuzz_predictions.cpp: whole, partial, with
+  // grasp points (the first byte, odd or even, chooses whether a partial file is allowed).
+  fs::create_directories(out / "predictions");
+  std::string whole, partial;
+  for (int i = 0; i < 5; ++i) {
+    const std::string line = "{\"split\": \"test\", \"index\": " + std::to_string(i) +
+                             ", \"source\": [0.1, 0.0762, -0.2], \"target\": [-0.3, 0.0762, 0.25]" +
+                             (i % 2 ? ", \"grasp\": [0.1, 0.0762, -0.2]" : "") + "}\n";
+    whole += line;
+    if (i < 2) partial += line;
+  }
+  std::ofstream(out / "predictions" / "whole") << whole;
+  std::ofstream(out / "predictions" / "partial") << partial;
+  std::ofstream(out / "predictions" / "partial-allowed") << "\n" << partial;
   std::printf("wrote seeds to %s\n", out.c_str());
   return 0;
 }

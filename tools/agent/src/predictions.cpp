@@ -65,7 +65,11 @@ PredictionSet ReadPredictions(const std::filesystem::path& file, const learn::Sp
   if (!in) throw std::runtime_error(file.string() + ": cannot read the predictions file");
   std::stringstream ss;
   ss << in.rdbuf();
-  const std::string text = ss.str();
+  return ParsePredictionsText(ss.str(), file, split, allow_partial);
+}
+
+PredictionSet ParsePredictionsText(const std::string& text, const std::filesystem::path& file, const learn::Split& split,
+                                   bool allow_partial) {
   PredictionSet set;
   set.file = file;
   set.split = split.name;

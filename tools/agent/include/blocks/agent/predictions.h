@@ -47,6 +47,9 @@ struct PredictionSet {
 // beyond kMaxPredictionMagnitude; and, unless `allow_partial`, for instructions without a
 // prediction (naming how many and the first few).
 PredictionSet ReadPredictions(const std::filesystem::path& file, const learn::Split& split, bool allow_partial);
+// The same checks on a file's text already read (`file` names it in messages; the fuzz target's way in).
+PredictionSet ParsePredictionsText(const std::string& text, const std::filesystem::path& file, const learn::Split& split,
+                                   bool allow_partial);
 
 // "3, 17, 402, 500, 611, ...": the first five of a list of instructions, for messages.
 std::string FirstFew(const std::vector<int>& indices);
