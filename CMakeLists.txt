@@ -20,11 +20,21 @@ if(NOT DEFINED CMAKE_CXX_COMPILER_LAUNCHER AND NOT DEFINED ENV{CMAKE_CXX_COMPILE
     set(CMAKE_CXX_COMPILER_LAUNCHER ${BLOCKS_CCACHE})
   endif()
 endif()
+# A build from nothing in minutes (docs/RESULTS.md, "Building from nothing"). Unity build: the
+# program's files compile in batches, so the heavy headers (CLI11, nlohmann/json, Eigen) are parsed
+# and their inline code optimized once a batch rather than once a file (-DCMAKE_UNITY_BUILD=OFF: one
+# file at a time). Not the libraries that compute (learn, agent, sim, render each set UNITY_BUILD
+# OFF): GCC contracts a*b+c to an FMA even in ISO C++, so inlining across files could change a
+# number's last bit, and every figure is reproduced byte for byte. Precompiled headers change no code.
+if(NOT DEFINED CMAKE_UNITY_BUILD)
+  set(CMAKE_UNITY_BUILD ON)
+endif()
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
 option(BLOCKS_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(BLOCKS_PCH "Precompile the heavy third-party headers (Eigen, nlohmann/json, GoogleTest)" ON)
 option(BLOCKS_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(BLOCKS_SANITIZE_THREAD "Build with ThreadSanitizer (the LSTM engine, simulate --jobs)" OFF)
 option(BLOCKS_WERROR "Treat warnings as errors (on in CI)" OFF)
@@ -39,6 +49,13 @@ target_compile_options(blocks_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshad
 # (GCC bugs 105651, 105593); they are not in this project's code.
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   target_compile_options(blocks_warnings INTERFACE -Wno-restrict -Wno-maybe-uninitialized)
+endif()
+# With a precompiled header GCC 12 no longer treats the inlined libstdc++ code as a system header's
+# and reports its known false positives there (std::string's memcpy bounds; none in this project's
+# code: a file compiled without the header gives none). Those two are off where the header is used;
+# -DBLOCKS_PCH=OFF keeps them, and the ASan runs check bounds at run time.
+if(BLOCKS_PCH AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(blocks_warnings INTERFACE -Wno-stringop-overflow -Wno-array-bounds)
 endif()
 if(BLOCKS_WERROR)
   target_compile_options(blocks_warnings INTERFACE -Werror)

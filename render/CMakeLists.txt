@@ -23,3 +23,4 @@ target_link_libraries(blocks_render
   PRIVATE PkgConfig::OSMESA PNG::PNG GIF::GIF Freetype::Freetype $<BUILD_INTERFACE:blocks_warnings>)
 target_compile_definitions(blocks_render PRIVATE
   BLOCKS_DEFAULT_FONT="/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf")
+set_target_properties(blocks_render PROPERTIES UNITY_BUILD OFF)  # (the top CMakeLists says why)

@@ -1,8 +1,23 @@
+# The headers most test files spend their compile time parsing, precompiled once for all of them
+# (an executable like the tests, so that the flags match).
+add_library(blocks_test_common INTERFACE)
+target_link_libraries(blocks_test_common INTERFACE GTest::gtest_main Eigen3::Eigen nlohmann_json::nlohmann_json blocks_warnings)
+target_compile_definitions(blocks_test_common INTERFACE EIGEN_DONT_PARALLELIZE BLOCKS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+if(BLOCKS_PCH)
+  add_executable(blocks_test_pch test_pch.cpp)
+  target_link_libraries(blocks_test_pch PRIVATE blocks_test_common)
+  target_precompile_headers(blocks_test_pch PRIVATE <gtest/gtest.h> <Eigen/Dense> <nlohmann/json.hpp> <algorithm>
+                            <filesystem> <fstream> <sstream> <string> <vector>)
+endif()
+
 # One executable per test file, each registered with gtest_discover_tests.
 function(blocks_test name)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE GTest::gtest_main blocks_warnings ${BLOCKS_TEST_LIBS})
-  target_compile_definitions(${name} PRIVATE BLOCKS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  set_target_properties(${name} PROPERTIES UNITY_BUILD OFF)  # one file each: a batch would gain nothing
+  target_link_libraries(${name} PRIVATE blocks_test_common ${BLOCKS_TEST_LIBS})
+  if(BLOCKS_PCH)
+    target_precompile_headers(${name} REUSE_FROM blocks_test_pch)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
@@ -38,16 +53,12 @@ add_dependencies(test_cli blocks)
 target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json blocks_render blocks_learn)
 target_compile_definitions(test_cli PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
-set(BLOCKS_TEST_LIBS blocks_agent nlohmann_json::nlohmann_json)
-blocks_test(test_scenes tools/test_scenes.cpp ${PROJECT_SOURCE_DIR}/tools/scene_file.cpp)
-
-set(BLOCKS_TEST_LIBS Threads::Threads)
-blocks_test(test_run_progress tools/test_run_progress.cpp ${PROJECT_SOURCE_DIR}/tools/run_progress.cpp)
-target_include_directories(test_run_progress PRIVATE ${PROJECT_SOURCE_DIR}/tools)
+set(BLOCKS_TEST_LIBS blocks_tool_support)
+blocks_test(test_scenes tools/test_scenes.cpp)
+blocks_test(test_run_progress tools/test_run_progress.cpp)
 
 set(BLOCKS_TEST_LIBS blocks_tool_support util Threads::Threads)
-blocks_test(test_progress_log tools/test_progress_log.cpp ${PROJECT_SOURCE_DIR}/tools/training_progress.cpp
-            ${PROJECT_SOURCE_DIR}/tools/run_progress.cpp)
+blocks_test(test_progress_log tools/test_progress_log.cpp)
 add_dependencies(test_progress_log blocks)
 target_compile_definitions(test_progress_log PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
@@ -55,13 +66,9 @@ set(BLOCKS_TEST_LIBS blocks_agent)
 blocks_test(test_agent tools/agent/test_agent.cpp)
 blocks_test(test_predictions tools/agent/test_predictions.cpp)
 
-set(BLOCKS_TEST_LIBS nlohmann_json::nlohmann_json)
-blocks_test(test_ledger tools/test_ledger.cpp ${PROJECT_SOURCE_DIR}/tools/test_ledger.cpp)
-target_include_directories(test_ledger PRIVATE ${PROJECT_SOURCE_DIR}/tools ${PROJECT_SOURCE_DIR}/learn/include)
-target_link_libraries(test_ledger PRIVATE blocks_learn)  # (the strict JSON reader)
-
-set(BLOCKS_TEST_LIBS blocks_tool_support nlohmann_json::nlohmann_json)
-blocks_test(test_plan tools/test_plan.cpp ${PROJECT_SOURCE_DIR}/tools/work_plan.cpp)
+set(BLOCKS_TEST_LIBS blocks_tool_support)
+blocks_test(test_ledger tools/test_ledger.cpp)
+blocks_test(test_plan tools/test_plan.cpp)
 add_dependencies(test_plan blocks)
 target_compile_definitions(test_plan PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 

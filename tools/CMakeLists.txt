@@ -1,10 +1,13 @@
 add_subdirectory(agent)
 
 # What the program and the Python module share: drawing an episode's scene (the agent layer fills
-# it, the renderer draws it), output folders written whole, locks.
-add_library(blocks_tool_support episode_images.cpp cli_util.cpp)
+# it, the renderer draws it), output folders written whole, locks; and what the program and the tests
+# share: the work plan, progress lines, the test ledger, scene files (each compiled once).
+add_library(blocks_tool_support episode_images.cpp cli_util.cpp work_plan.cpp run_progress.cpp training_progress.cpp
+            test_ledger.cpp scene_file.cpp)
 target_include_directories(blocks_tool_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(blocks_tool_support PUBLIC blocks_agent blocks_render PRIVATE blocks_warnings)
+target_link_libraries(blocks_tool_support PUBLIC blocks_agent blocks_render nlohmann_json::nlohmann_json Threads::Threads
+                      PRIVATE blocks_warnings)
 
 # The results viewer's page (tools/view/: plain HTML, CSS and JavaScript) compiled in as text.
 set(view_dir ${CMAKE_CURRENT_SOURCE_DIR}/view)
@@ -25,7 +28,6 @@ add_executable(blocks
   cmd_eval.cpp
   cmd_compare.cpp
   error_rows.cpp
-  test_ledger.cpp
   cmd_bench.cpp
   cmd_demo.cpp
   cmd_replay.cpp
@@ -37,20 +39,16 @@ add_executable(blocks
   recipes.cpp
   table.cpp
   table_plan.cpp
-  work_plan.cpp
-  run_progress.cpp
   cmd_table.cpp
   cv.cpp
   cmd_cv.cpp
   cmd_task.cpp
   cmd_view.cpp
   view_site.cpp
-  training_progress.cpp
   ${view_assets}
   cmd_score.cpp
   episode_batch.cpp
   episode_log.cpp
-  scene_file.cpp
   cmd_serve.cpp
 )
 target_link_libraries(blocks PRIVATE blocks_serve blocks_tool_support blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
