@@ -1,4 +1,6 @@
 // Loading the real corpus, the tokenizer, the metric and malformed-input errors.
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -81,7 +83,7 @@ TEST(Tokenizer, LowerCasesAndSplitsPunctuation) {
 class MalformedData : public ::testing::Test {
  protected:
   fs::path Write(const std::string& text) {
-    const fs::path p = fs::temp_directory_path() / ("blocks_test_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+    const fs::path p = fs::temp_directory_path() / ("blocks_test_" + std::to_string(::getpid()) + "_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
                                                     "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name() + ".jsonl");
     std::ofstream(p) << text;
     return p;
@@ -147,7 +149,7 @@ TEST_F(MalformedData, AbsurdFiniteCoordinatesAndOverlongInstructionsAreErrors) {
 TEST(Data, ATruncatedGzipSplitIsAnErrorNamingTheFile) {
   // The first 3306 bytes of the dev split: whole JSON lines of the first tasks, then a cut.
   const fs::path full = DataDir() / "devset_blank.json.gz";
-  const fs::path cut = fs::temp_directory_path() / "blocks_dev_cut.json.gz";
+  const fs::path cut = fs::temp_directory_path() / ("blocks_dev_cut_" + std::to_string(::getpid()) + ".json.gz");
   {
     std::ifstream in(full, std::ios::binary);
     std::string bytes(3306, '\0');

@@ -1,4 +1,6 @@
 // Model files: round trip and every kind of damage gives an error naming the file and problem.
+#include <unistd.h>
+
 #include <algorithm>
 #include <gtest/gtest.h>
 
@@ -17,7 +19,8 @@ class ModelFile : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = fs::temp_directory_path() /
-           ("blocks_model_io_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+           ("blocks_model_io_" + std::to_string(::getpid()) + "_" +
+            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     model_.vocabulary = Vocabulary::Build({{"move", "the", "block"}}, 1);

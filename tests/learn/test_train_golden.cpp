@@ -79,7 +79,7 @@ void TrainInterruptedAndResumed(TrainConfig c, const Split& train, const Split& 
 TEST(TrainGolden, ResumedRunEqualsUninterruptedAndThreadsDoNotMatter) {
   const Split train = LoadSplit(DataDir(), "train");
   const Split dev = TinyDev();
-  const fs::path base = fs::temp_directory_path() / "blocks_train_resume";
+  const fs::path base = fs::temp_directory_path() / ("blocks_train_resume_" + std::to_string(::getpid()));
   fs::remove_all(base);
   TrainConfig c = TinyConfig();
   c.threads = 1;

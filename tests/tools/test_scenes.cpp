@@ -1,5 +1,7 @@
 // The hand-written scenes in scenes/: valid files, and every gold move in them executes in physics
 // and lands on its target (a regression bound on physical placement error).
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -38,7 +40,7 @@ TEST(Scenes, HandWrittenScenesLoadAndTheirGoldMovesLand) {
 }
 
 TEST(Scenes, UnknownFieldsAndBadValuesAreNamed) {
-  const fs::path f = fs::temp_directory_path() / "blocks_scene_bad.json";
+  const fs::path f = fs::temp_directory_path() / ("blocks_scene_bad_" + std::to_string(::getpid()) + ".json");
   auto error_of = [&](const std::string& text) {
     std::ofstream(f) << text;
     try {
