@@ -52,10 +52,10 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
 endif()
 # With a precompiled header GCC 12 no longer treats the inlined libstdc++ code as a system header's
 # and reports its known false positives there (std::string's memcpy bounds; none in this project's
-# code: a file compiled without the header gives none). Those two are off where the header is used;
-# -DBLOCKS_PCH=OFF keeps them, and the ASan runs check bounds at run time.
+# code: a file compiled without the header gives none). That family is off where the header is
+# used; -DBLOCKS_PCH=OFF keeps it, and the ASan runs check bounds at run time.
 if(BLOCKS_PCH AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
-  target_compile_options(blocks_warnings INTERFACE -Wno-stringop-overflow -Wno-array-bounds)
+  target_compile_options(blocks_warnings INTERFACE -Wno-stringop-overflow -Wno-stringop-overread -Wno-array-bounds)
 endif()
 if(BLOCKS_WERROR)
   target_compile_options(blocks_warnings INTERFACE -Werror)
