@@ -7,11 +7,12 @@
 #include <unistd.h>
 
 #include <array>
-#include <cerrno>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
+
+#include "temp_dir.h"
 
 namespace blocks::testing {
 
@@ -65,28 +66,6 @@ inline size_t CountLines(const std::filesystem::path& f) {
 // Waits (up to kWaitSeconds) until `f` has at least `lines` lines, or the process `pid` is gone.
 inline void WaitForLines(const std::filesystem::path& f, size_t lines, int pid) {
   for (int i = 0; i < kWaitSeconds * 100 && CountLines(f) < lines && kill(pid, 0) == 0; ++i) usleep(10000);
-}
-
-// A fresh (removed) path in the temporary folder, of this process alone: two suites at once (a CI
-// dry run beside a developer's build) must not remove each other's folders. The same path of a
-// process that is gone is removed too, so runs do not pile up.
-inline std::filesystem::path FreshTemp(const std::string& prefix, const std::string& name) {
-  namespace fs = std::filesystem;
-  const fs::path tmp = fs::temp_directory_path();
-  const std::string tail = "_" + name;
-  std::error_code ec;
-  for (fs::directory_iterator it(tmp, ec), end; !ec && it != end; it.increment(ec)) {
-    const std::string n = it->path().filename().string();
-    if (n.size() <= prefix.size() + tail.size() || n.compare(0, prefix.size(), prefix) != 0 ||
-        n.compare(n.size() - tail.size(), tail.size(), tail) != 0)
-      continue;
-    const std::string pid = n.substr(prefix.size(), n.size() - prefix.size() - tail.size());
-    if (pid.empty() || pid.find_first_not_of("0123456789") != std::string::npos || pid.size() > 9) continue;
-    if (kill(std::stoi(pid), 0) != 0 && errno == ESRCH) fs::remove_all(it->path(), ec);
-  }
-  const fs::path p = tmp / (prefix + std::to_string(::getpid()) + tail);
-  fs::remove_all(p);
-  return p;
 }
 
 }  // namespace blocks::testing

@@ -5,8 +5,6 @@
 #include <array>
 #include <cmath>
 #include <filesystem>
-#include <unistd.h>
-
 #include <set>
 
 #include "../data_dir.h"
@@ -15,6 +13,7 @@
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/train.h"
 #include "gradcheck.h"
+#include "../temp_dir.h"
 
 namespace blocks::learn {
 namespace {
@@ -175,7 +174,7 @@ TEST(Grounding, AnInterruptedRunResumesFromItsCheckpointExactly) {
   tc.square_sampling = SquareSampling::kSymmetric;
   tc.square_word_dropout = 0.2;
   tc.final_lr_fraction = 0.1;  // the schedule depends on the step
-  const auto dir = std::filesystem::temp_directory_path() / ("blocks_grounding_ckpt_" + std::to_string(::getpid()));
+  const auto dir = blocks::testing::FreshTemp("blocks_grounding_ckpt_", "dir");
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   const auto ckpt = dir / "run.ckpt";
@@ -226,7 +225,7 @@ TEST(Grounding, HowTheSquaresWereDrawnIsRecordedAndChecked) {
   EXPECT_THROW(TrainGrounding(GroundingKind::kRestrictive, tc, nullptr), std::invalid_argument) << "dropout is the second recipe's";
   tc.square_sampling = SquareSampling::kSymmetric;
   const GroundingModel m = TrainGrounding(GroundingKind::kRestrictive, tc, nullptr);
-  const auto dir = std::filesystem::temp_directory_path() / ("blocks_squares_" + std::to_string(::getpid()));
+  const auto dir = blocks::testing::FreshTemp("blocks_squares_", "dir");
   std::filesystem::create_directories(dir);
   SaveGroundingModel(dir / "a.blkm", m);
   const GroundingModel back = LoadGroundingModel(dir / "a.blkm");

@@ -1,14 +1,13 @@
 // The whole Bisk baseline model: gradient check and forward-pass properties.
 #include <gtest/gtest.h>
 
-#include <unistd.h>
-
 #include <filesystem>
 
 #include "blocks/learn/baseline.h"
 #include "blocks/learn/data.h"
 #include "blocks/learn/model_io.h"
 #include "gradcheck.h"
+#include "../temp_dir.h"
 
 namespace blocks::learn {
 namespace {
@@ -498,7 +497,7 @@ TEST(Auto, TheMirrorAveragedReadoutIsTheMeanOfBothPassesAndCommutesWithTheMirror
     EXPECT_LT((d.proposals - 0.5 * (plain.proposals + flip.asDiagonal() * back_parts.proposals)).norm(), 1e-6);
     EXPECT_LT((d.proposals.col(best) - *d.likeliest).norm(), 1e-9);
     // The readout is recorded in the model file.
-    const auto path = std::filesystem::temp_directory_path() / ("mirror_average_" + std::to_string(::getpid()) + ".blkm");
+    const auto path = blocks::testing::FreshTemp("blocks_mirror_average_", "model.blkm");
     SaveBaselineModel(path, avg);
     EXPECT_TRUE(LoadBaselineModel(path).config.mirror_average);
     std::filesystem::remove(path);

@@ -1,6 +1,4 @@
 // Loading the real corpus, the tokenizer, the metric and malformed-input errors.
-#include <unistd.h>
-
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -10,6 +8,7 @@
 #include "blocks/learn/json_strict.h"
 #include "blocks/learn/metric.h"
 #include "blocks/learn/tokenizer.h"
+#include "../temp_dir.h"
 
 namespace blocks::learn {
 namespace {
@@ -83,8 +82,8 @@ TEST(Tokenizer, LowerCasesAndSplitsPunctuation) {
 class MalformedData : public ::testing::Test {
  protected:
   fs::path Write(const std::string& text) {
-    const fs::path p = fs::temp_directory_path() / ("blocks_test_" + std::to_string(::getpid()) + "_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
-                                                    "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name() + ".jsonl");
+    const fs::path p = blocks::testing::FreshTemp("blocks_test_", std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
+                                                                   ::testing::UnitTest::GetInstance()->current_test_info()->name() + ".jsonl");
     std::ofstream(p) << text;
     return p;
   }
@@ -149,7 +148,7 @@ TEST_F(MalformedData, AbsurdFiniteCoordinatesAndOverlongInstructionsAreErrors) {
 TEST(Data, ATruncatedGzipSplitIsAnErrorNamingTheFile) {
   // The first 3306 bytes of the dev split: whole JSON lines of the first tasks, then a cut.
   const fs::path full = DataDir() / "devset_blank.json.gz";
-  const fs::path cut = fs::temp_directory_path() / ("blocks_dev_cut_" + std::to_string(::getpid()) + ".json.gz");
+  const fs::path cut = blocks::testing::FreshTemp("blocks_dev_", "cut.json.gz");
   {
     std::ifstream in(full, std::ios::binary);
     std::string bytes(3306, '\0');
@@ -194,7 +193,7 @@ TEST(JsonStrict, AKeyGivenTwiceIsNamedWithItsLineAndTheFirstOnes) {
 // Issue 32, item 9: SHA256SUMS beside the corpus is checked at load; a file it does not match is an
 // error naming it, unless verification is skipped.
 TEST(Data, TheCorpusIsCheckedAgainstItsSha256Sums) {
-  const fs::path dir = fs::temp_directory_path() / ("blocks_sums_" + std::to_string(::getpid()));
+  const fs::path dir = blocks::testing::FreshTemp("blocks_sums_", "dir");
   fs::remove_all(dir);
   fs::create_directories(dir);
   std::ofstream(dir / "abc") << "abc";

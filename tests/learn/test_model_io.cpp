@@ -1,6 +1,4 @@
 // Model files: round trip and every kind of damage gives an error naming the file and problem.
-#include <unistd.h>
-
 #include <algorithm>
 #include <gtest/gtest.h>
 
@@ -9,6 +7,7 @@
 
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/optim.h"
+#include "../temp_dir.h"
 
 namespace blocks::learn {
 namespace {
@@ -18,9 +17,7 @@ namespace fs = std::filesystem;
 class ModelFile : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("blocks_model_io_" + std::to_string(::getpid()) + "_" +
-            std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    dir_ = blocks::testing::FreshTemp("blocks_model_io_", ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     model_.vocabulary = Vocabulary::Build({{"move", "the", "block"}}, 1);

@@ -1,12 +1,11 @@
 // The region classifier: gradient check of the whole model, encoding, and a tiny training run.
-#include <unistd.h>
-
 #include <gtest/gtest.h>
 
 #include "../data_dir.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/region_classifier.h"
 #include "gradcheck.h"
+#include "../temp_dir.h"
 
 namespace blocks::learn {
 namespace {
@@ -79,7 +78,7 @@ TEST(RegionClassifier, TinyRunLearnsAndTheFileRoundTrips) {
   ASSERT_EQ(losses.size(), 4u);
   EXPECT_LT(losses.back(), losses.front()) << "the training loss falls";
   EXPECT_EQ(losses, TrainRegionClassifierInMemory(c, Quantity::kTarget, train, nullptr)) << "same seed, same losses";
-  const auto path = std::filesystem::temp_directory_path() / ("blocks_regions_roundtrip_" + std::to_string(::getpid()) + ".blkm");
+  const auto path = blocks::testing::FreshTemp("blocks_regions_", "roundtrip.blkm");
   SaveRegionClassifier(path, m);
   const RegionClassifierModel back = LoadRegionClassifier(path);
   std::vector<const Example*> exs = {&train.examples[0], &train.examples[100]};

@@ -2,8 +2,6 @@
 // count independence.
 #include <gtest/gtest.h>
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -11,6 +9,7 @@
 #include "../data_dir.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/train.h"
+#include "../temp_dir.h"
 
 namespace blocks::learn {
 namespace {
@@ -79,7 +78,7 @@ void TrainInterruptedAndResumed(TrainConfig c, const Split& train, const Split& 
 TEST(TrainGolden, ResumedRunEqualsUninterruptedAndThreadsDoNotMatter) {
   const Split train = LoadSplit(DataDir(), "train");
   const Split dev = TinyDev();
-  const fs::path base = fs::temp_directory_path() / ("blocks_train_resume_" + std::to_string(::getpid()));
+  const fs::path base = blocks::testing::FreshTemp("blocks_train_", "resume");
   fs::remove_all(base);
   TrainConfig c = TinyConfig();
   c.threads = 1;
@@ -100,7 +99,7 @@ TEST(TrainGolden, ResumedRunEqualsUninterruptedAndThreadsDoNotMatter) {
 TEST(TrainGolden, TheWeightAverageIsWhatDevScoresItResumesExactlyAndLeavesTrainingAlone) {
   const Split train = LoadSplit(DataDir(), "train");
   const Split dev = TinyDev();
-  const fs::path base = fs::temp_directory_path() / ("blocks_train_average_" + std::to_string(::getpid()));
+  const fs::path base = blocks::testing::FreshTemp("blocks_train_average_", "dir");
   fs::remove_all(base);
   TrainConfig c = TinyConfig();
   c.threads = 1;
@@ -127,7 +126,7 @@ TEST(TrainGolden, TheWeightAverageIsWhatDevScoresItResumesExactlyAndLeavesTraini
 TEST(TrainGolden, AFinishedRunIsRecognisedOnlyForItsOwnConfiguration) {
   const Split train = LoadSplit(DataDir(), "train");
   const Split dev = TinyDev();
-  const fs::path dir = fs::temp_directory_path() / ("blocks_finished_run_" + std::to_string(::getpid()));
+  const fs::path dir = blocks::testing::FreshTemp("blocks_finished_run_", "dir");
   fs::remove_all(dir);
   TrainConfig c = TinyConfig();
   c.epochs = 2;
@@ -168,7 +167,7 @@ TEST(TrainGolden, AFinishedRunIsRecognisedOnlyForItsOwnConfiguration) {
 TEST(TrainGolden, AnUnfinishedTrainingIsToldFromTheFolderAlone) {
   const Split train = LoadSplit(DataDir(), "train");
   const Split dev = TinyDev();
-  const fs::path dir = fs::temp_directory_path() / ("blocks_unfinished_" + std::to_string(::getpid()));
+  const fs::path dir = blocks::testing::FreshTemp("blocks_unfinished_", "dir");
   fs::remove_all(dir);
   TrainConfig c = TinyConfig();
   c.epochs = 2;
@@ -217,7 +216,7 @@ TEST(TrainGolden, AnUnfinishedTrainingIsToldFromTheFolderAlone) {
 TEST(TrainGolden, ATargetReadingTheMovedBlockIsTiedToItsSourceModel) {
   const Split train = LoadSplit(DataDir(), "train");
   const Split dev = TinyDev();
-  const fs::path dir = fs::temp_directory_path() / ("blocks_source_feature_" + std::to_string(::getpid()));
+  const fs::path dir = blocks::testing::FreshTemp("blocks_source_feature_", "dir");
   fs::remove_all(dir);
   TrainConfig c = TinyConfig();
   c.epochs = 1;

@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include "blocks/render/gif.h"
+#include "../temp_dir.h"
 
 namespace blocks::render {
 namespace {
@@ -35,7 +36,7 @@ void Paint(Image* im, int x0, int y0, int w, int h, std::array<uint8_t, 3> c) {
       for (int k = 0; k < 3; ++k) im->rgba[(static_cast<size_t>(y) * im->width + x) * 4 + k] = c[static_cast<size_t>(k)];
 }
 
-fs::path Temp(const std::string& name) { return fs::temp_directory_path() / ("blocks_gif_" + std::to_string(::getpid()) + "_" + name); }
+fs::path Temp(const std::string& name) { return blocks::testing::FreshTemp("blocks_gif_", name); }
 
 TEST(Gif, FramesRoundTripExactlyAndAnUnchangedFrameLengthensTheOneBefore) {
   Animation a;

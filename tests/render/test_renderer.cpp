@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "blocks/render/renderer.h"
+#include "../temp_dir.h"
 
 namespace blocks::render {
 namespace {
@@ -261,7 +262,7 @@ TEST_F(RendererTest, TheLegendDrawsEachMarkersGlyphInItsColourUnderTheCaption) {
 }
 
 TEST_F(RendererTest, SameSceneGivesByteIdenticalPngsAndTextChunks) {
-  const fs::path dir = fs::temp_directory_path() / ("blocks_render_test_" + std::to_string(::getpid()));
+  const fs::path dir = blocks::testing::FreshTemp("blocks_render_", "test");
   fs::remove_all(dir);
   fs::create_directories(dir);
   Scene s = OneBlock(0.1, 0.2, PaletteColour(3));
@@ -300,7 +301,7 @@ TEST_F(RendererTest, BadInputGetsClearErrorsAndNoPartialFile) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/dir/x.png"), std::string::npos);
   }
-  const fs::path ro = fs::temp_directory_path() / ("blocks_render_readonly_" + std::to_string(::getpid()));
+  const fs::path ro = blocks::testing::FreshTemp("blocks_render_", "readonly");
   fs::remove_all(ro);
   fs::create_directories(ro);
   fs::permissions(ro, fs::perms::owner_read | fs::perms::owner_exec);

@@ -1,7 +1,5 @@
 // The hand-written scenes in scenes/: valid files, and every gold move in them executes in physics
 // and lands on its target (a regression bound on physical placement error).
-#include <unistd.h>
-
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -9,6 +7,7 @@
 #include "blocks/agent/convert.h"
 #include "../../tools/scene_file.h"
 #include "blocks/sim/simulator.h"
+#include "../temp_dir.h"
 
 namespace blocks::tools {
 using agent::ToSimPositions;
@@ -40,7 +39,7 @@ TEST(Scenes, HandWrittenScenesLoadAndTheirGoldMovesLand) {
 }
 
 TEST(Scenes, UnknownFieldsAndBadValuesAreNamed) {
-  const fs::path f = fs::temp_directory_path() / ("blocks_scene_bad_" + std::to_string(::getpid()) + ".json");
+  const fs::path f = blocks::testing::FreshTemp("blocks_scene_", "bad.json");
   auto error_of = [&](const std::string& text) {
     std::ofstream(f) << text;
     try {

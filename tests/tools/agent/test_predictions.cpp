@@ -2,8 +2,6 @@
 // environment the Python bindings step: its records are the episode layer's own.
 #include <gtest/gtest.h>
 
-#include <unistd.h>
-
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -14,6 +12,7 @@
 #include "blocks/learn/json_strict.h"
 #include "blocks/agent/predictions.h"
 #include "blocks/agent/task.h"
+#include "../../temp_dir.h"
 
 namespace blocks::agent {
 namespace {
@@ -26,7 +25,7 @@ const learn::Split& Dev() {
 }
 
 fs::path WriteFile(const std::string& name, const std::string& text) {
-  const fs::path p = fs::temp_directory_path() / ("blocks_pred_" + std::to_string(::getpid()) + "_" + name);
+  const fs::path p = blocks::testing::FreshTemp("blocks_pred_", name);
   std::ofstream(p, std::ios::binary) << text;
   return p;
 }

@@ -39,8 +39,7 @@ const fs::path& Models() {
 }
 
 fs::path Fresh(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("blocks_serve_test_" + std::to_string(::getpid()) + "_" + name);
-  fs::remove_all(p);
+  const fs::path p = testing::FreshTemp("blocks_serve_test_", name);
   fs::create_directories(p);
   return p;
 }
