@@ -9,8 +9,12 @@ With --kill-after-lines K it sends SIGKILL to the server once the logs hold K li
 checks that every line on disk is whole and that every request answered 200 before the kill has
 its line (the server answers after the line is written and flushed).
 
+With --think T each session pauses before every request for a time drawn uniformly from
+[T/2, 3T/2] seconds (its own seeded draw): a participant reads the board and types. Without it the
+sessions send without pause, so the server is saturated and the time is mostly the queue.
+
     /usr/bin/python3 bench/serve_load.py --blocks build/tools/blocks --models out/models/demo-m5 \
-        [--sessions 20] [--moves 10] [--json FILE] [--kill-after-lines K] [--server-args "..."]
+        [--sessions 20] [--moves 10] [--think T] [--json FILE] [--kill-after-lines K] [--server-args "..."]
 Exit code 0 when every check holds.
 """
 import argparse
@@ -40,8 +44,11 @@ p.add_argument("--data", default=os.environ.get("BLOCKS_DATA", ""))
 p.add_argument("--json")
 p.add_argument("--work", help="folder for the session logs (default: a fresh temporary one)")
 p.add_argument("--kill-after-lines", type=int, default=0)
+p.add_argument("--think", type=float, default=0.0, help="a participant's mean pause before each request (s)")
 p.add_argument("--server-args", default="", help="more options for blocks serve")
 args = p.parse_args()
+if not (0 <= args.think <= 600):
+    sys.exit("--think %r: a pause of 0 to 600 seconds" % args.think)
 
 work = args.work or tempfile.mkdtemp(prefix="serve_load_")
 os.makedirs(work, exist_ok=True)
@@ -108,6 +115,8 @@ def run_session(k):
             steps = [("instruction", {"corpus": True} if s.get("corpus") else {"text": "Move the left block to the right."}),
                      ("advice", {"text": rng.choice(ADVICE)}), ("go", {})]
             for name, body in steps:
+                if args.think:
+                    time.sleep(rng.uniform(0.5 * args.think, 1.5 * args.think))
                 status, s, dt = post("/api/sessions/%s/%s" % (sid, name), body)
                 if status != 200:
                     raise RuntimeError("%s: %d %s" % (name, status, s))
@@ -182,7 +191,8 @@ for sid, (participant, n) in sorted(answered.items()):
 
 summary = {"sessions": args.sessions, "moves_per_session": args.moves, "wall_seconds": round(wall, 2),
            "log_lines": total_lines, "answered_503_then_retried": retries_503[0], "server_exit": code,
-           "cpus": len(os.sched_getaffinity(0))}
+           "cpus": len(os.sched_getaffinity(0)),
+           "think_s": args.think}
 for name, v in times.items():
     if v:
         v = sorted(v)

@@ -125,6 +125,9 @@ void RegisterAdvice(CLI::App* app) {
   tg->add_option("--final-lr", o->config.final_lr_fraction, "Final learning rate as a fraction of the first (linear decay)")
       ->check(FiniteRange(0.0, 1.0));
   tg->add_option("--eval-points", o->eval_points, "Points for the final accuracy")->check(PositiveNumber());
+  tg->add_option("--sentences-per-batch", o->config.sentences_per_batch, "Sentences per step (their LSTMs run as one batch)")
+      ->check(CLI::Range(1, 4096));
+  tg->add_option("--lr", o->config.learning_rate, "Adam learning rate (the first; see --final-lr)")->check(FiniteRange(0.0, 1.0, true));
   tg->add_option("--points-per-sentence", o->config.points_per_sentence, "Points per sentence in a step")->check(CLI::Range(2, 1024));
   tg->add_flag("--centred-squares", o->config.centred_squares,
                "Restrictive: the language also names input-specific squares by their centre (M9)");

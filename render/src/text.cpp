@@ -52,12 +52,33 @@ TextRenderer::~TextRenderer() {
   if (library_ != nullptr) FT_Done_FreeType(static_cast<FT_Library>(library_));
 }
 
-int TextRenderer::Measure(const std::string& utf8, int line_height) {
+const TextRenderer::Glyph& TextRenderer::GlyphAt(char32_t code_point, int pixel_size) {
+  const auto key = std::make_pair(pixel_size, code_point);
+  if (const auto it = glyphs_.find(key); it != glyphs_.end()) return it->second;
   auto face = static_cast<FT_Face>(face_);
-  FT_Set_Pixel_Sizes(face, 0, static_cast<FT_UInt>(line_height * 3 / 4));
+  FT_Set_Pixel_Sizes(face, 0, static_cast<FT_UInt>(pixel_size));
+  Glyph g;
+  if (FT_Load_Char(face, code_point, FT_LOAD_RENDER) == 0) {
+    const FT_GlyphSlot slot = face->glyph;
+    const FT_Bitmap& bm = slot->bitmap;
+    g.loaded = true;
+    g.advance = static_cast<int>(slot->advance.x >> 6);
+    g.left = slot->bitmap_left;
+    g.top = slot->bitmap_top;
+    g.width = static_cast<int>(bm.width);
+    g.rows = static_cast<int>(bm.rows);
+    g.coverage.resize(static_cast<size_t>(g.width) * static_cast<size_t>(g.rows));
+    for (unsigned r = 0; r < bm.rows; ++r)
+      for (unsigned c = 0; c < bm.width; ++c) g.coverage[r * bm.width + c] = bm.buffer[r * static_cast<unsigned>(bm.pitch) + c];
+  }
+  return glyphs_.emplace(key, std::move(g)).first->second;
+}
+
+int TextRenderer::Measure(const std::string& utf8, int line_height) {
+  const int size = line_height * 3 / 4;
   int w = 0;
   for (char32_t cp : DecodeUtf8(utf8))
-    if (FT_Load_Char(face, cp, FT_LOAD_DEFAULT) == 0) w += static_cast<int>(face->glyph->advance.x >> 6);
+    if (const Glyph& g = GlyphAt(cp, size); g.loaded) w += g.advance;
   return w;
 }
 
@@ -84,25 +105,25 @@ std::vector<std::string> TextRenderer::Wrap(const std::string& utf8, int line_he
 
 void TextRenderer::Draw(const std::string& utf8, int x, int y, int line_height, std::vector<uint8_t>* rgba, int width,
                         int height) {
+  const int size = line_height * 3 / 4;
   auto face = static_cast<FT_Face>(face_);
-  FT_Set_Pixel_Sizes(face, 0, static_cast<FT_UInt>(line_height * 3 / 4));
+  FT_Set_Pixel_Sizes(face, 0, static_cast<FT_UInt>(size));
   const int baseline = y + static_cast<int>(face->size->metrics.ascender >> 6);
   int pen = x;
   for (char32_t cp : DecodeUtf8(utf8)) {
-    if (FT_Load_Char(face, cp, FT_LOAD_RENDER) != 0) continue;
-    const FT_GlyphSlot g = face->glyph;
-    const FT_Bitmap& bm = g->bitmap;
-    for (unsigned r = 0; r < bm.rows; ++r) {
-      for (unsigned c = 0; c < bm.width; ++c) {
-        const int px = pen + g->bitmap_left + static_cast<int>(c);
-        const int py = baseline - g->bitmap_top + static_cast<int>(r);
+    const Glyph& g = GlyphAt(cp, size);
+    if (!g.loaded) continue;
+    for (int r = 0; r < g.rows; ++r) {
+      for (int c = 0; c < g.width; ++c) {
+        const int px = pen + g.left + c;
+        const int py = baseline - g.top + r;
         if (px < 0 || py < 0 || px >= width || py >= height) continue;
-        const float a = bm.buffer[r * static_cast<unsigned>(bm.pitch) + c] / 255.0f;
+        const float a = g.coverage[static_cast<size_t>(r) * static_cast<size_t>(g.width) + static_cast<size_t>(c)] / 255.0f;
         uint8_t* p = rgba->data() + (static_cast<size_t>(py) * static_cast<size_t>(width) + static_cast<size_t>(px)) * 4;
         for (int k = 0; k < 3; ++k) p[k] = static_cast<uint8_t>(p[k] * (1 - a) + 30 * a + 0.5f);
       }
     }
-    pen += static_cast<int>(g->advance.x >> 6);
+    pen += g.advance;
     if (pen >= width) break;
   }
 }

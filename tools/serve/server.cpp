@@ -1,6 +1,7 @@
 #include "server.h"
 
 #include <arpa/inet.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -200,21 +201,31 @@ class WorkPool {
   bool stopping_ = false;
 };
 
-// httplib's connection queue with a bound: when every connection thread is busy and `capacity`
-// connections wait, accepting pauses (the kernel's backlog holds the rest) instead of queueing
-// without end.
+constexpr int kRejectThreads = 2;
+constexpr int kListenBacklog = 1024;  // connections the kernel holds before accept (capped by net.core.somaxconn)  // threads that answer connections over the bound with a 503
+
+// Set on the threads that answer connections over the bound: such a connection gets a 503 at once.
+thread_local bool t_over_connection_bound = false;
+
+// httplib's connection queue with a bound: `threads` serve connections and at most `capacity` wait
+// for them. A connection past that is answered by one of `reject_threads` threads with a 503 and
+// Retry-After (the pre-routing handler reads t_over_connection_bound), so a client of a full server
+// hears why; only when `reject_capacity` of those wait too does accepting pause (the kernel's
+// backlog holds the rest) instead of queueing without end.
 class ConnectionQueue : public httplib::TaskQueue {
  public:
-  ConnectionQueue(int threads, int capacity) : capacity_(static_cast<size_t>(capacity)) {
-    for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { Work(); });
+  ConnectionQueue(int threads, int capacity, int reject_threads, int reject_capacity)
+      : capacity_(static_cast<size_t>(capacity)), reject_capacity_(static_cast<size_t>(reject_capacity)) {
+    for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { Work(&jobs_, false); });
+    for (int i = 0; i < reject_threads; ++i) threads_.emplace_back([this] { Work(&rejects_, true); });
   }
   void enqueue(std::function<void()> fn) override {
     {
       std::unique_lock<std::mutex> lock(mu_);
-      space_.wait(lock, [&] { return jobs_.size() < capacity_ || stopping_; });
-      jobs_.push_back(std::move(fn));
+      space_.wait(lock, [&] { return jobs_.size() < capacity_ || rejects_.size() < reject_capacity_ || stopping_; });
+      (jobs_.size() < capacity_ ? jobs_ : rejects_).push_back(std::move(fn));
     }
-    ready_.notify_one();
+    ready_.notify_all();  // (the two kinds of thread wait on one variable)
   }
   void shutdown() override {
     {
@@ -227,24 +238,25 @@ class ConnectionQueue : public httplib::TaskQueue {
   }
 
  private:
-  void Work() {
+  void Work(std::deque<std::function<void()>>* queue, bool over_bound) {
+    t_over_connection_bound = over_bound;
     for (;;) {
       std::function<void()> fn;
       {
         std::unique_lock<std::mutex> lock(mu_);
-        ready_.wait(lock, [&] { return stopping_ || !jobs_.empty(); });
-        if (jobs_.empty()) return;
-        fn = std::move(jobs_.front());
-        jobs_.pop_front();
+        ready_.wait(lock, [&] { return stopping_ || !queue->empty(); });
+        if (queue->empty()) return;
+        fn = std::move(queue->front());
+        queue->pop_front();
       }
       space_.notify_one();
       fn();
     }
   }
-  size_t capacity_;
+  size_t capacity_, reject_capacity_;
   std::mutex mu_;
   std::condition_variable ready_, space_;
-  std::deque<std::function<void()>> jobs_;
+  std::deque<std::function<void()>> jobs_, rejects_;
   std::vector<std::thread> threads_;
   bool stopping_ = false;
 };
@@ -289,6 +301,7 @@ struct Server::Impl {
   std::map<std::string, learn::Split> splits;
   std::unique_ptr<WorkPool> pool;
   httplib::Server http;
+  int listen_fd = -1;  // the listening socket, as httplib's socket options see it
   std::shared_mutex sessions_mu;
   std::map<std::string, std::shared_ptr<LiveSession>> sessions;
   std::mutex rng_mu;
@@ -456,8 +469,12 @@ struct Server::Impl {
     http.set_keep_alive_max_count(1000);
     http.set_read_timeout(10);
     http.set_write_timeout(10);
+    http.set_socket_options([this](socket_t sock) {
+      httplib::default_socket_options(sock);
+      listen_fd = sock;
+    });
     const int threads = o.http_threads, backlog = o.http_threads * 4;
-    http.new_task_queue = [threads, backlog] { return new ConnectionQueue(threads, backlog); };
+    http.new_task_queue = [threads, backlog] { return new ConnectionQueue(threads, backlog, kRejectThreads, backlog); };
     http.set_default_headers({{"X-Content-Type-Options", "nosniff"}, {"Referrer-Policy", "no-referrer"}});
     http.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
       try {
@@ -479,6 +496,12 @@ struct Server::Impl {
       Error(res, res.status, "request refused (HTTP " + std::to_string(res.status) + ")");
     });
     http.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+      if (t_over_connection_bound) {
+        res.set_header("Retry-After", "1");
+        res.set_header("Connection", "close");  // (its thread is for refusals: the client should not keep it)
+        Error(res, 503, "the server is busy (" + std::to_string(o.http_threads * 5) + " connections open already); try again in a second");
+        return httplib::Server::HandlerResponse::Handled;
+      }
       return Authorize(req, res) ? httplib::Server::HandlerResponse::Unhandled : httplib::Server::HandlerResponse::Handled;
     });
     if (!o.results.empty()) {
@@ -778,6 +801,11 @@ int Server::Bind() {
   Impl& m = *impl_;
   const int port = m.o.port == 0 ? m.http.bind_to_any_port(m.o.bind) : (m.http.bind_to_port(m.o.bind, m.o.port) ? m.o.port : -1);
   if (port < 0) throw std::runtime_error("cannot listen on " + m.o.bind + ":" + std::to_string(m.o.port) + " (in use, or not an address of this machine)");
+  // httplib listens with a backlog of 5: 20 clients connecting at once overflowed it, and the
+  // kernel then dropped or (rarely) reset connections. Listening again only enlarges the backlog.
+  if (m.listen_fd < 0 || ::listen(m.listen_fd, kListenBacklog) != 0)
+    throw std::runtime_error("cannot enlarge the listen backlog of " + m.o.bind + ":" + std::to_string(port) + " to " +
+                             std::to_string(kListenBacklog));
   return port;
 }
 

@@ -4,7 +4,10 @@
 // line, and the program stopped by SIGTERM with every line on disk.
 #include <gtest/gtest.h>
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -377,6 +380,48 @@ TEST(ServeHttp, AFullQueueAnswers503WithRetryAfter) {
   EXPECT_GE(busy, 1);  // 8 moves at once on one worker with one place in its queue
 }
 
+// A connected socket that sends nothing: it holds a connection thread (or a place in the queue)
+// until the server's keep-alive wait (2 s) gives up on it.
+int SilentConnection(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  EXPECT_EQ(::connect(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a), 0);
+  return fd;
+}
+
+TEST(ServeHttp, AConnectionOverTheBoundIsAnswered503NotDropped) {
+  ServeOptions o;
+  o.http_threads = 1;  // 1 connection served, 4 waiting; the rest are refused with a 503
+  Running srv(o);
+  std::vector<int> silent;
+  for (int i = 0; i < 5; ++i) {
+    silent.push_back(SilentConnection(srv.port));
+    std::this_thread::sleep_for(std::chrono::milliseconds(60));  // (accepted, and the first taken by its thread)
+  }
+  {
+    auto c = srv.Client();
+    const auto r = c.Get("/api/info");
+    ASSERT_TRUE(r) << "a connection over the bound went unanswered";
+    EXPECT_EQ(r->status, 503);
+    EXPECT_EQ(r->get_header_value("Retry-After"), "1");
+    EXPECT_EQ(r->get_header_value("Connection"), "close");
+    EXPECT_NE(Parse(r)["error"].get<std::string>().find("connections open already"), std::string::npos) << r->body;
+  }
+  for (const int fd : silent) ::close(fd);
+  // Once they are gone the server answers again (a client retries after Retry-After).
+  int status = 0;
+  for (int attempt = 0; attempt < 50 && status != 200; ++attempt) {
+    auto c = srv.Client();
+    const auto r = c.Get("/api/info");
+    status = r ? r->status : -1;
+    if (status != 200) std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  EXPECT_EQ(status, 200);
+}
+
 TEST(ServeHttp, TwentySessionsAtOnceLoseAndDuplicateNoLine) {
   Running& srv = Shared();
   constexpr int kSessions = 20, kMoves = 2;
@@ -386,13 +431,16 @@ TEST(ServeHttp, TwentySessionsAtOnceLoseAndDuplicateNoLine) {
   for (int i = 0; i < kSessions; ++i)
     threads.emplace_back([&, i] {
       auto c = srv.Client();
-      // A request answered 503 (the work queue is full), or whose connection the full connection
-      // queue closed unanswered (no line written for it), is sent again after a pause, as a client
-      // of a bounded server does; anything else not 200 is a failure.
+      // A request answered 503 (a full work or connection queue) is sent again after a pause, as a
+      // client of a bounded server does; anything else not 200, or no answer, is a failure.
       auto post = [&](const std::string& path, const json& body) {
         for (int attempt = 0; attempt < 600; ++attempt) {
           const auto r = c.Post(path.c_str(), body.dump(), "application/json");
-          if (!r || r->status == 503) {
+          if (!r) {
+            ++failures;
+            return json::object();
+          }
+          if (r->status == 503) {
             std::this_thread::sleep_for(std::chrono::milliseconds(200));
             continue;
           }
