@@ -1,5 +1,6 @@
 // `blocks bench train`: seconds per training epoch, prediction latency, and a large-GEMM
 // throughput measured in the same run for scale.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -47,6 +48,60 @@ double GemmGflops(int n) {
     ++reps;
   }
   return 2.0 * n * n * n * reps / Since(t0) / 1e9;
+}
+
+// GFLOP/s of C (m x n) = A (m x k) B (k x n) in float on one core: the rate Eigen's GEMM reaches on
+// a model's own shapes, which for a few columns is far below the large square one's.
+double ShapeGemmGflops(int m, int k, int n) {
+  learn::Rng rng(11);
+  learn::MatF a(m, k), b(k, n), c(m, n);
+  learn::FillUniform(&a, -1, 1, &rng);
+  learn::FillUniform(&b, -1, 1, &rng);
+  c.noalias() = a * b;  // warm-up
+  long reps = 0;
+  const auto t0 = Clock::now();
+  while (Since(t0) < 0.4 || reps < 3) {
+    c.noalias() = a * b;
+    ++reps;
+  }
+  return 2.0 * m * k * n * static_cast<double>(reps) / Since(t0) / 1e9;
+}
+
+// An LSTM's forward and backward products in an epoch (per word three products with the input
+// weights, 4H x E, and three with the recurrent ones, 4H x H; 2 FLOP a multiply-add) and the time
+// they would take at the plain GEMM's rate on their shapes: the input products over all words of a
+// step's batch at once, the recurrent ones over one word of each of its sequences.
+struct LstmWork {
+  double gflop = 0;
+  double input_gflops = 0, recurrent_gflops = 0;  // the plain GEMM's rates on those shapes
+  double limit_seconds = 0;
+};
+LstmWork LstmAtGemmRate(int embed, int hidden, double tokens, double sequences_per_step, double tokens_per_step) {
+  LstmWork w;
+  const double input = 3.0 * 2.0 * 4 * hidden * embed * tokens, recurrent = 3.0 * 2.0 * 4 * hidden * hidden * tokens;
+  w.gflop = (input + recurrent) / 1e9;
+  w.input_gflops = ShapeGemmGflops(4 * hidden, embed, std::max(1, static_cast<int>(tokens_per_step + 0.5)));
+  w.recurrent_gflops = ShapeGemmGflops(4 * hidden, hidden, std::max(1, static_cast<int>(sequences_per_step + 0.5)));
+  w.limit_seconds = input / 1e9 / w.input_gflops + recurrent / 1e9 / w.recurrent_gflops;
+  return w;
+}
+
+// One model's line and JSON: its time, its LSTM's arithmetic rate, and that against the large
+// GEMM and against the plain GEMM on its own shapes.
+nlohmann::json Share(const char* what, double seconds, const LstmWork& w, double gemm1) {
+  const double rate = w.gflop / seconds;
+  std::printf("  %s: %.2f s, %.1f GFLOP of LSTM work = %.1f GFLOP/s: %.0f%% of the 1024^3 GEMM; the plain GEMM on its "
+              "shapes (%.1f GFLOP/s input, %.1f recurrent) would take %.2f s: %.0f%% of that limit\n",
+              what, seconds, w.gflop, rate, 100 * rate / gemm1, w.input_gflops, w.recurrent_gflops, w.limit_seconds,
+              100 * w.limit_seconds / seconds);
+  return {{"seconds", seconds},
+          {"lstm_gflop", w.gflop},
+          {"lstm_gflops", rate},
+          {"fraction_of_gemm_1024", rate / gemm1},
+          {"same_shape_gemm_gflops_input", w.input_gflops},
+          {"same_shape_gemm_gflops_recurrent", w.recurrent_gflops},
+          {"same_shape_gemm_seconds", w.limit_seconds},
+          {"fraction_of_same_shape_gemm", w.limit_seconds / seconds}};
 }
 
 void RunBench(const BenchOptions& o) {
@@ -99,6 +154,34 @@ void RunBench(const BenchOptions& o) {
               "%.0f%% of the 1-core GEMM); %.2f s per epoch of both models on 2 cores (%.2f s per model-epoch)\n",
               tokens, flop_per_epoch / 1e9, one, flop_per_epoch / one / 1e9, 100 * flop_per_epoch / one / 1e9 / gemm1,
               pair, pair / 2);
+  // Where the time goes against the limit, one model on one core each (issue: the share of the
+  // GEMM peak an epoch of the baseline, auto and a grounding model reach).
+  std::printf("against the GEMM, one model on 1 core (LSTM products only; the rest of each model is extra work):\n");
+  const double m2_sequences = static_cast<double>(train.examples.size()) / static_cast<double>(train.moves.size());
+  const nlohmann::json m2_share = Share("M2 source, one epoch", one, LstmAtGemmRate(cfg.model.embed, cfg.model.hidden,
+      static_cast<double>(tokens), m2_sequences, static_cast<double>(tokens) / static_cast<double>(train.moves.size())), gemm1);
+  learn::TrainConfig auto_one = auto_cfg;
+  auto_one.epochs = 1;
+  t0 = Clock::now();
+  learn::TrainBaselineInMemory(auto_one, learn::Quantity::kTarget, train, nullptr);
+  const double auto_target = Since(t0);
+  long auto_tokens = 0;
+  for (const auto& ex : auto_moves.examples) auto_tokens += static_cast<long>(learn::Tokenize(ex.instruction).size());
+  const double auto_sequences = static_cast<double>(auto_moves.examples.size()) / static_cast<double>(auto_moves.moves.size());
+  const nlohmann::json auto_share = Share("auto target (its larger model), one epoch", auto_target,
+      LstmAtGemmRate(auto_cfg.model.embed, auto_cfg.target_hidden, static_cast<double>(auto_tokens), auto_sequences,
+                     static_cast<double>(auto_tokens) / static_cast<double>(auto_moves.moves.size())), gemm1);
+  learn::GroundingTrainConfig squares = SquaresGroundingRecipe();
+  squares.steps = 1000;
+  learn::GroundingWork work;
+  t0 = Clock::now();
+  const learn::GroundingModel grounding = learn::TrainGrounding(learn::GroundingKind::kRestrictive, squares, nullptr, 500, {}, 10000, &work);
+  const double grounding_seconds = Since(t0);
+  const nlohmann::json grounding_share = Share("input-specific squares' grounding model, 1,000 steps", grounding_seconds,
+      LstmAtGemmRate(grounding.config.embed, grounding.config.hidden, static_cast<double>(work.tokens), squares.sentences_per_batch,
+                     static_cast<double>(work.tokens) / squares.steps), gemm1);
+  std::printf("  (the grounding steps: %lld sentences, %lld words, %lld points)\n", static_cast<long long>(work.sentences),
+              static_cast<long long>(work.tokens), static_cast<long long>(work.points));
   // Prediction latency: one instruction at a time, as an interactive session runs it, with the
   // LSTM on one core and split over two (LstmEngine).
   const learn::BaselinePredictor predictor(model);
@@ -146,7 +229,12 @@ void RunBench(const BenchOptions& o) {
                       {"fraction_of_gemm_1core", flop_per_epoch / one / 1e9 / gemm1},
                       {"predict_ms_per_instruction", latency_ms},
                       {"predict_ms_per_instruction_2cores", latency2_ms},
-                      {"batched_predict_ms_per_instruction", batched_ms}};
+                      {"batched_predict_ms_per_instruction", batched_ms},
+                      {"against_gemm", {{"m2_source_epoch", m2_share},
+                                        {"auto_target_epoch", auto_share},
+                                        {"squares_grounding_1000_steps", grounding_share},
+                                        {"squares_grounding_sentences", work.sentences},
+                                        {"squares_grounding_tokens", work.tokens}}}};
   if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
 }
 

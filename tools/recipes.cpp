@@ -41,6 +41,33 @@ void ApplyAutoRecipe(learn::TrainConfig* c) {
   c->flip = true;
 }
 
+learn::GroundingTrainConfig QuadrantGroundingRecipe() {
+  learn::GroundingTrainConfig c;
+  c.steps = 100000;
+  c.coordinate_scale = 200;
+  c.final_lr_fraction = 0.01;
+  return c;
+}
+
+learn::GroundingTrainConfig SquaresGroundingRecipe() {
+  learn::GroundingTrainConfig c = QuadrantGroundingRecipe();
+  c.steps = 600000;  // held-out 99.69% at 150k, 99.87% at 300k
+  c.centred_squares = true;
+  c.points_per_sentence = 32;
+  // The examples symmetric about the squares' borders, their filler words dropped, a centre's
+  // numbers entering as their values ("Input-specific squares: the recipes tried").
+  c.square_sampling = learn::SquareSampling::kSymmetric;
+  c.square_word_dropout = 0.2;
+  c.number_values = true;
+  return c;
+}
+
+learn::GroundingTrainConfig CorrectiveGroundingRecipe() {
+  learn::GroundingTrainConfig c;
+  c.steps = 5000;
+  return c;
+}
+
 PairRecipe NoAdviceRecipe(NoAdviceFamily family, int seed, int threads, int epochs) {
   PairRecipe r;
   learn::TrainConfig& c = r.config;

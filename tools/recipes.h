@@ -25,6 +25,13 @@ namespace blocks::tools {
 // both heads read out by the mixture's mean and trained on its distance to gold.
 void ApplyAutoRecipe(learn::TrainConfig* config);
 
+// The table's three grounding models (docs/RESULTS.md has the choices behind each number): the
+// quadrants' (M5), the input-specific squares' (M9) and the corrective one (M6), each with its
+// recipe's number of steps.
+learn::GroundingTrainConfig QuadrantGroundingRecipe();
+learn::GroundingTrainConfig SquaresGroundingRecipe();
+learn::GroundingTrainConfig CorrectiveGroundingRecipe();
+
 // What each training step costs, for a whole run's ETA (RunProgress; `table`, `demo`): core-seconds
 // on the reference machine (2-core AMD EPYC, Release; RESULTS, "Progress and ETA of a whole run"),
 // per epoch of a pair's two models and per grounding step. Only their ratios matter: the ETA scales

@@ -39,15 +39,6 @@ using nlohmann::json;
 namespace {
 
 // The recipes (docs/RESULTS.md has the choices behind each number).
-constexpr int kRestrictiveGroundingSteps = 100000;
-constexpr int kCorrectiveGroundingSteps = 5000;
-constexpr int kSquaresGroundingSteps = 600000;  // held-out 99.69% at 150k, 99.87% at 300k; RESULTS
-constexpr int kSquaresPointsPerSentence = 32;
-// The squares' examples symmetric about their borders, their filler words dropped (RESULTS,
-// "Input-specific squares: the recipes tried").
-constexpr learn::SquareSampling kSquaresSampling = learn::SquareSampling::kSymmetric;
-constexpr double kSquaresWordDropout = 0.2;
-constexpr bool kSquaresNumberValues = true;  // a centre's numbers enter as their values
 constexpr int kM6Epochs = 30;       // the second iteration
 // Families whose dev error bottoms out early train fewer than the default 60 epochs. In the 60-epoch
 // table of 2026-12-16 (3 seeds) their dev-best epochs were at most: M4 9, M5 7, M5-board 17, auto 20,
@@ -362,19 +353,8 @@ class Table {
 
   void TrainAll() {
     // The grounding models train on one thread each: two at a time.
-    learn::GroundingTrainConfig rg;
-    rg.steps = Steps(kRestrictiveGroundingSteps);
-    rg.coordinate_scale = 200;
-    rg.final_lr_fraction = 0.01;
-    learn::GroundingTrainConfig cg;
-    cg.steps = Steps(kCorrectiveGroundingSteps);
-    learn::GroundingTrainConfig sg = rg;
-    sg.steps = Steps(kSquaresGroundingSteps);
-    sg.centred_squares = true;
-    sg.points_per_sentence = kSquaresPointsPerSentence;
-    sg.square_sampling = kSquaresSampling;
-    sg.square_word_dropout = kSquaresWordDropout;
-    sg.number_values = kSquaresNumberValues;
+    learn::GroundingTrainConfig rg = QuadrantGroundingRecipe(), sg = SquaresGroundingRecipe(), cg = CorrectiveGroundingRecipe();
+    for (learn::GroundingTrainConfig* c : {&rg, &sg, &cg}) c->steps = Steps(c->steps);
     const std::vector<std::tuple<std::string, learn::GroundingKind, learn::GroundingTrainConfig, fs::path>> groundings = {
         {"restrictive grounding", learn::GroundingKind::kRestrictive, rg, GroundingFile(learn::GroundingKind::kRestrictive)},
         {"input-specific-square grounding", learn::GroundingKind::kRestrictive, sg, SquaresFile()},

@@ -406,7 +406,7 @@ json GroundingRunIdentity(GroundingKind kind, const GroundingTrainConfig& tc, co
 
 GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc,
                               const std::function<void(int64_t, double, double)>& progress, int report_every,
-                              const std::filesystem::path& checkpoint, int checkpoint_every) {
+                              const std::filesystem::path& checkpoint, int checkpoint_every, GroundingWork* work) {
   if (report_every < 1 || checkpoint_every < 1 || checkpoint_every % report_every != 0)
     throw std::invalid_argument("grounding checkpoints every " + std::to_string(checkpoint_every) +
                                 " steps: a positive multiple of the report interval " + std::to_string(report_every));
@@ -468,6 +468,11 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   }
   for (int step = first; step <= tc.steps; ++step) {
     const auto batch = SampleBatch(m, tc.sentences_per_batch, tc.points_per_sentence, SentenceSet::kTrain, &rng, &tc);
+    if (work != nullptr) {
+      work->sentences += static_cast<int64_t>(batch.tokens.size());
+      for (const auto& t : batch.tokens) work->tokens += static_cast<int64_t>(t.size());
+      work->points += batch.points.cols();
+    }
     ZeroAll(glist);
     loss_sum += GroundingForward(m.config, m.params, batch, &cache);
     acc_sum += BatchAccuracy(m, batch, cache);

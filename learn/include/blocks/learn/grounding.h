@@ -156,9 +156,15 @@ Vocabulary GroundingVocabulary(GroundingKind kind, bool centred_squares = false,
 // With `checkpoint`: the run resumes from it when it is there (and of this very configuration,
 // else throws naming it), and writes it (atomically) every `checkpoint_every` steps, a multiple of
 // `report_every`; a resumed run ends with the parameters of an uninterrupted one.
+// With `work`: the words and points the steps run here saw are added to it (the benchmark's
+// arithmetic count).
+struct GroundingWork {
+  int64_t sentences = 0, tokens = 0, points = 0;
+};
 GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc,
                               const std::function<void(int64_t, double, double)>& progress, int report_every = 500,
-                              const std::filesystem::path& checkpoint = {}, int checkpoint_every = 10000);
+                              const std::filesystem::path& checkpoint = {}, int checkpoint_every = 10000,
+                              GroundingWork* work = nullptr);
 
 // Fresh uniform random points on the board (any level) with sentences from `set`: every kind the
 // model's language has, or (`centred_only`) input-specific squares alone.
