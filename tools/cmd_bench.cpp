@@ -34,37 +34,28 @@ std::string CpuModel() {
   return "unknown";
 }
 
-// GFLOP/s of an n x n x n float GEMM on one core (Eigen's threading is off in this build).
-double GemmGflops(int n) {
+// GFLOP/s of C (m x n) = A (m x k) B (k x n) in float on one core (Eigen's threading is off in this
+// build), timed for at least `seconds`: the large square one for scale, and a model's own shapes,
+// which for a few columns run far below it.
+double GemmGflops(int m, int k, int n, double seconds) {
   learn::Rng rng(7);
-  learn::MatF a(n, n), b(n, n), c(n, n);
-  learn::FillUniform(&a, -1, 1, &rng);
-  learn::FillUniform(&b, -1, 1, &rng);
-  c.noalias() = a * b;  // warm-up
-  int reps = 0;
-  const auto t0 = Clock::now();
-  while (Since(t0) < 1.0 || reps < 3) {
-    c.noalias() = a * b;
-    ++reps;
-  }
-  return 2.0 * n * n * n * reps / Since(t0) / 1e9;
-}
-
-// GFLOP/s of C (m x n) = A (m x k) B (k x n) in float on one core: the rate Eigen's GEMM reaches on
-// a model's own shapes, which for a few columns is far below the large square one's.
-double ShapeGemmGflops(int m, int k, int n) {
-  learn::Rng rng(11);
   learn::MatF a(m, k), b(k, n), c(m, n);
   learn::FillUniform(&a, -1, 1, &rng);
   learn::FillUniform(&b, -1, 1, &rng);
   c.noalias() = a * b;  // warm-up
   long reps = 0;
   const auto t0 = Clock::now();
-  while (Since(t0) < 0.4 || reps < 3) {
+  while (Since(t0) < seconds || reps < 3) {
     c.noalias() = a * b;
     ++reps;
   }
   return 2.0 * m * k * n * static_cast<double>(reps) / Since(t0) / 1e9;
+}
+
+long CountTokens(const learn::Split& s) {
+  long tokens = 0;
+  for (const auto& ex : s.examples) tokens += static_cast<long>(learn::Tokenize(ex.instruction).size());
+  return tokens;
 }
 
 // An LSTM's forward and backward products in an epoch (per word three products with the input
@@ -80,10 +71,15 @@ LstmWork LstmAtGemmRate(int embed, int hidden, double tokens, double sequences_p
   LstmWork w;
   const double input = 3.0 * 2.0 * 4 * hidden * embed * tokens, recurrent = 3.0 * 2.0 * 4 * hidden * hidden * tokens;
   w.gflop = (input + recurrent) / 1e9;
-  w.input_gflops = ShapeGemmGflops(4 * hidden, embed, std::max(1, static_cast<int>(tokens_per_step + 0.5)));
-  w.recurrent_gflops = ShapeGemmGflops(4 * hidden, hidden, std::max(1, static_cast<int>(sequences_per_step + 0.5)));
+  w.input_gflops = GemmGflops(4 * hidden, embed, std::max(1, static_cast<int>(tokens_per_step + 0.5)), 0.4);
+  w.recurrent_gflops = GemmGflops(4 * hidden, hidden, std::max(1, static_cast<int>(sequences_per_step + 0.5)), 0.4);
   w.limit_seconds = input / 1e9 / w.input_gflops + recurrent / 1e9 / w.recurrent_gflops;
   return w;
+}
+// The same for an epoch over `split`, one move a step (a move's instructions are a batch).
+LstmWork LstmEpochAtGemmRate(int embed, int hidden, const learn::Split& split) {
+  const double tokens = static_cast<double>(CountTokens(split)), moves = static_cast<double>(split.moves.size());
+  return LstmAtGemmRate(embed, hidden, tokens, static_cast<double>(split.examples.size()) / moves, tokens / moves);
 }
 
 // One model's line and JSON: its time, its LSTM's arithmetic rate, and that against the large
@@ -108,17 +104,16 @@ void RunBench(const BenchOptions& o) {
   const auto dir = ResolveData(o.data);
   const learn::Split train = learn::LoadSplit(dir, "train");
   const learn::Split dev = learn::LoadSplit(dir, "dev");
-  long tokens = 0;
-  for (const auto& ex : train.examples) tokens += static_cast<long>(learn::Tokenize(ex.instruction).size());
+  const long tokens = CountTokens(train);
   learn::TrainConfig cfg;
   cfg.epochs = o.epochs;
   std::printf("machine: %u hardware threads, %s\n", std::thread::hardware_concurrency(), CpuModel().c_str());
-  const double gemm1 = GemmGflops(1024);
+  const double gemm1 = GemmGflops(1024, 1024, 1024, 1.0);
   double gemm2 = 0.0;
   {
     double other = 0.0;
-    std::thread t([&] { other = GemmGflops(1024); });
-    gemm2 = GemmGflops(1024);
+    std::thread t([&] { other = GemmGflops(1024, 1024, 1024, 1.0); });
+    gemm2 = GemmGflops(1024, 1024, 1024, 1.0);
     t.join();
     gemm2 += other;
   }
@@ -148,8 +143,9 @@ void RunBench(const BenchOptions& o) {
   std::printf("auto (no-person model): %.2f s per epoch of both models on 2 cores (%zu moves, %zu instructions, with "
               "their mirror images and flips)\n",
               auto_pair, auto_moves.moves.size(), auto_moves.examples.size());
-  // The LSTM's forward+backward work: per token 3 GEMV-like products of (4H x (E+H)), 2 FLOP each.
-  const double flop_per_epoch = 3.0 * 2.0 * 4 * cfg.model.hidden * (cfg.model.embed + cfg.model.hidden) * tokens;
+  // The LSTM's forward+backward work (LstmAtGemmRate), with the plain GEMM on its shapes.
+  const LstmWork m2_work = LstmEpochAtGemmRate(cfg.model.embed, cfg.model.hidden, train);
+  const double flop_per_epoch = m2_work.gflop * 1e9;
   std::printf("train epoch (%ld tokens, %.0f GFLOP of LSTM work): %.2f s for one model on 1 core (%.1f GFLOP/s = "
               "%.0f%% of the 1-core GEMM); %.2f s per epoch of both models on 2 cores (%.2f s per model-epoch)\n",
               tokens, flop_per_epoch / 1e9, one, flop_per_epoch / one / 1e9, 100 * flop_per_epoch / one / 1e9 / gemm1,
@@ -157,20 +153,14 @@ void RunBench(const BenchOptions& o) {
   // Where the time goes against the limit, one model on one core each (issue: the share of the
   // GEMM peak an epoch of the baseline, auto and a grounding model reach).
   std::printf("against the GEMM, one model on 1 core (LSTM products only; the rest of each model is extra work):\n");
-  const double m2_sequences = static_cast<double>(train.examples.size()) / static_cast<double>(train.moves.size());
-  const nlohmann::json m2_share = Share("M2 source, one epoch", one, LstmAtGemmRate(cfg.model.embed, cfg.model.hidden,
-      static_cast<double>(tokens), m2_sequences, static_cast<double>(tokens) / static_cast<double>(train.moves.size())), gemm1);
+  const nlohmann::json m2_share = Share("M2 source, one epoch", one, m2_work, gemm1);
   learn::TrainConfig auto_one = auto_cfg;
   auto_one.epochs = 1;
   t0 = Clock::now();
   learn::TrainBaselineInMemory(auto_one, learn::Quantity::kTarget, train, nullptr);
   const double auto_target = Since(t0);
-  long auto_tokens = 0;
-  for (const auto& ex : auto_moves.examples) auto_tokens += static_cast<long>(learn::Tokenize(ex.instruction).size());
-  const double auto_sequences = static_cast<double>(auto_moves.examples.size()) / static_cast<double>(auto_moves.moves.size());
   const nlohmann::json auto_share = Share("auto target (its larger model), one epoch", auto_target,
-      LstmAtGemmRate(auto_cfg.model.embed, auto_cfg.target_hidden, static_cast<double>(auto_tokens), auto_sequences,
-                     static_cast<double>(auto_tokens) / static_cast<double>(auto_moves.moves.size())), gemm1);
+                                          LstmEpochAtGemmRate(auto_cfg.model.embed, auto_cfg.target_hidden, auto_moves), gemm1);
   learn::GroundingTrainConfig squares = SquaresGroundingRecipe();
   squares.steps = 1000;
   learn::GroundingWork work;

@@ -201,8 +201,8 @@ class WorkPool {
   bool stopping_ = false;
 };
 
-constexpr int kRejectThreads = 2;
-constexpr int kListenBacklog = 1024;  // connections the kernel holds before accept (capped by net.core.somaxconn)  // threads that answer connections over the bound with a 503
+constexpr int kRejectThreads = 2;      // threads that answer connections over the bound with a 503
+constexpr int kListenBacklog = 1024;  // connections the kernel holds before accept (capped by net.core.somaxconn)
 
 // Set on the threads that answer connections over the bound: such a connection gets a 503 at once.
 thread_local bool t_over_connection_bound = false;
@@ -495,11 +495,11 @@ struct Server::Impl {
       if (res.status == 404) return Error(res, 404, "no such page: " + req.path);
       Error(res, res.status, "request refused (HTTP " + std::to_string(res.status) + ")");
     });
-    http.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+    http.set_pre_routing_handler([this, bound = threads + backlog](const httplib::Request& req, httplib::Response& res) {
       if (t_over_connection_bound) {
         res.set_header("Retry-After", "1");
         res.set_header("Connection", "close");  // (its thread is for refusals: the client should not keep it)
-        Error(res, 503, "the server is busy (" + std::to_string(o.http_threads * 5) + " connections open already); try again in a second");
+        Error(res, 503, "the server is busy (" + std::to_string(bound) + " connections open already); try again in a second");
         return httplib::Server::HandlerResponse::Handled;
       }
       return Authorize(req, res) ? httplib::Server::HandlerResponse::Unhandled : httplib::Server::HandlerResponse::Handled;
