@@ -2,6 +2,13 @@
 # (an executable like the tests, so that the flags match).
 add_library(blocks_test_common INTERFACE)
 target_link_libraries(blocks_test_common INTERFACE GTest::gtest_main Eigen3::Eigen nlohmann_json::nlohmann_json blocks_warnings)
+target_compile_options(blocks_test_common INTERFACE -O1)  # (why: below, at blocks_test)
+# At -O1 GCC 12 reports its AVX-512 intrinsics' false positive (bug 105593, `__Y` used
+# uninitialized in avx512fintrin.h, inlined from Eigen) as -Wuninitialized, which -O3 reports as
+# the -Wmaybe-uninitialized the warnings already leave out.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(blocks_test_common INTERFACE -Wno-uninitialized)
+endif()
 target_compile_definitions(blocks_test_common INTERFACE EIGEN_DONT_PARALLELIZE BLOCKS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 if(BLOCKS_PCH)
   add_executable(blocks_test_pch test_pch.cpp)
@@ -10,10 +17,14 @@ if(BLOCKS_PCH)
                             <filesystem> <fstream> <sstream> <string> <vector>)
 endif()
 
-# One executable per test file, each registered with gtest_discover_tests.
+# One executable per module's tests, each registered with gtest_discover_tests (ctest still runs
+# every test in a process of its own). Their files compile as unity batches and at -O1: the tests'
+# own code is GoogleTest's and nlohmann/json's templates and calls into the libraries, which keep
+# their -O3; one batch instantiates those templates once instead of once a file (docs/RESULTS.md,
+# "Building from nothing"). Each file keeps its helpers in a namespace named after it.
 function(blocks_test name)
   add_executable(${name} ${ARGN})
-  set_target_properties(${name} PROPERTIES UNITY_BUILD OFF)  # one file each: a batch would gain nothing
+  set_target_properties(${name} PROPERTIES UNITY_BUILD_BATCH_SIZE 7)
   target_link_libraries(${name} PRIVATE blocks_test_common ${BLOCKS_TEST_LIBS})
   if(BLOCKS_PCH)
     target_precompile_headers(${name} REUSE_FROM blocks_test_pch)
@@ -21,82 +32,33 @@ function(blocks_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-set(BLOCKS_TEST_LIBS blocks_learn)
-blocks_test(test_layers_gradcheck learn/test_layers_gradcheck.cpp)
-blocks_test(test_baseline learn/test_baseline.cpp)
-blocks_test(test_data learn/test_data.cpp)
-blocks_test(test_model_io learn/test_model_io.cpp)
-blocks_test(test_train_golden learn/test_train_golden.cpp)
-blocks_test(test_advice learn/test_advice.cpp)
-blocks_test(test_advice_heldout learn/test_advice_heldout.cpp)
-blocks_test(test_lstm_engine learn/test_lstm_engine.cpp)
-blocks_test(test_regions learn/test_regions.cpp)
-blocks_test(test_packed_gemm learn/test_packed_gemm.cpp)
-blocks_test(test_bootstrap learn/test_bootstrap.cpp)
-target_include_directories(test_packed_gemm PRIVATE ${PROJECT_SOURCE_DIR}/learn/src)  # a private header's own test
-target_link_libraries(test_train_golden PRIVATE nlohmann_json::nlohmann_json)
-
-set(BLOCKS_TEST_LIBS blocks_sim)
-blocks_test(test_simulator sim/test_simulator.cpp)
-blocks_test(test_placement sim/test_placement.cpp)
+set(BLOCKS_TEST_LIBS blocks_learn nlohmann_json::nlohmann_json)
+blocks_test(test_learn learn/test_layers_gradcheck.cpp learn/test_baseline.cpp learn/test_data.cpp learn/test_model_io.cpp
+            learn/test_train_golden.cpp learn/test_advice.cpp learn/test_advice_heldout.cpp learn/test_lstm_engine.cpp
+            learn/test_regions.cpp learn/test_packed_gemm.cpp learn/test_bootstrap.cpp)
+target_include_directories(test_learn PRIVATE ${PROJECT_SOURCE_DIR}/learn/src)  # test_packed_gemm: a private header's own test
 
 set(BLOCKS_TEST_LIBS blocks_sim blocks_learn)
-blocks_test(test_replay_dev sim/test_replay_dev.cpp)
+blocks_test(test_sim sim/test_simulator.cpp sim/test_placement.cpp sim/test_replay_dev.cpp)
 
 set(BLOCKS_TEST_LIBS blocks_render)
-blocks_test(test_renderer render/test_renderer.cpp)
-blocks_test(test_gif render/test_gif.cpp)
+blocks_test(test_render render/test_renderer.cpp render/test_gif.cpp)
 
-set(BLOCKS_TEST_LIBS "")
-blocks_test(test_cli tools/test_cli.cpp)
-add_dependencies(test_cli blocks)
-target_link_libraries(test_cli PRIVATE nlohmann_json::nlohmann_json blocks_render blocks_learn)
-target_compile_definitions(test_cli PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
-
-set(BLOCKS_TEST_LIBS blocks_tool_support)
-blocks_test(test_scenes tools/test_scenes.cpp)
-blocks_test(test_run_progress tools/test_run_progress.cpp)
-
-set(BLOCKS_TEST_LIBS blocks_tool_support util Threads::Threads)
-blocks_test(test_progress_log tools/test_progress_log.cpp)
-add_dependencies(test_progress_log blocks)
-target_compile_definitions(test_progress_log PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
-
-set(BLOCKS_TEST_LIBS blocks_agent)
-blocks_test(test_agent tools/agent/test_agent.cpp)
-blocks_test(test_predictions tools/agent/test_predictions.cpp)
-
-set(BLOCKS_TEST_LIBS blocks_tool_support)
-blocks_test(test_ledger tools/test_ledger.cpp)
-blocks_test(test_plan tools/test_plan.cpp)
-add_dependencies(test_plan blocks)
-target_compile_definitions(test_plan PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
-
-set(BLOCKS_TEST_LIBS "")
-blocks_test(test_fetch_data tools/test_fetch_data.cpp)
-blocks_test(test_view tools/test_view.cpp)
-add_dependencies(test_view blocks)
-target_link_libraries(test_view PRIVATE nlohmann_json::nlohmann_json blocks_render)
-target_compile_definitions(test_view PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
-blocks_test(test_score tools/test_score.cpp)
-add_dependencies(test_score blocks)
-target_link_libraries(test_score PRIVATE nlohmann_json::nlohmann_json)
-target_compile_definitions(test_score PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
-blocks_test(test_cv tools/test_cv.cpp)
-add_dependencies(test_cv blocks)
-target_link_libraries(test_cv PRIVATE nlohmann_json::nlohmann_json blocks_learn)
-target_compile_definitions(test_cv PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
-blocks_test(test_reliability tools/test_reliability.cpp)
-add_dependencies(test_reliability blocks)
-target_link_libraries(test_reliability PRIVATE nlohmann_json::nlohmann_json)
-target_compile_definitions(test_reliability PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
+# The program's tests: most run the `blocks` binary itself, which a whole build (`cmake --build
+# build`) makes too. Not a target dependency: that would hold these files' compilation back until
+# the program is linked, the build's longest chain (a build of --target test_tools alone needs
+# --target blocks beside it; tools/sanitize.sh names both).
+set(BLOCKS_TEST_LIBS blocks_tool_support blocks_agent blocks_render blocks_learn util Threads::Threads nlohmann_json::nlohmann_json)
+blocks_test(test_tools tools/test_cli.cpp tools/test_scenes.cpp tools/test_run_progress.cpp tools/test_progress_log.cpp
+            tools/agent/test_agent.cpp tools/agent/test_predictions.cpp tools/test_ledger.cpp tools/test_plan.cpp
+            tools/test_fetch_data.cpp tools/test_view.cpp tools/test_score.cpp tools/test_cv.cpp tools/test_reliability.cpp)
+target_compile_definitions(test_tools PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
 # `blocks serve`: HTTP through a real client (test_serve), and from Python (Debian's interpreter) the
 # browser test (headless Chromium through Selenium) and SIGKILL mid-load (bench/serve_load.py), on
 # tiny models that the fixture Serve.Models writes once.
 set(BLOCKS_TEST_LIBS blocks_serve blocks_agent PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)
 blocks_test(test_serve tools/serve/test_serve.cpp)
-add_dependencies(test_serve blocks)
 target_compile_definitions(test_serve PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 add_executable(make_test_models tools/serve/make_test_models.cpp)
 target_link_libraries(make_test_models PRIVATE blocks_learn GTest::gtest blocks_warnings)

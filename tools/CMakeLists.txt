@@ -52,5 +52,9 @@ add_executable(blocks
   cmd_serve.cpp
 )
 target_link_libraries(blocks PRIVATE blocks_serve blocks_tool_support blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
+if(BLOCKS_PCH)  # every command file parses CLI11 and nlohmann/json (commands.h), most Eigen too
+  target_precompile_headers(blocks PRIVATE <CLI/CLI.hpp> <nlohmann/json.hpp> <Eigen/Dense> <algorithm> <filesystem> <map>
+                            <string> <vector>)
+endif()
 
 add_subdirectory(python)

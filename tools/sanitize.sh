@@ -17,7 +17,7 @@ fi
 if [ "$WHICH" = tsan ] || [ "$WHICH" = both ]; then
   cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBLOCKS_SANITIZE_THREAD=ON > /dev/null
   # Only what the threaded tests need (a whole second build would double the time).
-  cmake --build build-tsan -j"$(nproc)" --target blocks test_lstm_engine test_train_golden test_cli test_reliability
+  cmake --build build-tsan -j"$(nproc)" --target blocks test_learn test_tools
   ctest --test-dir build-tsan --output-on-failure -j"$(nproc)" --timeout 3000 \
     -R 'LstmEngine|TrainGolden|Cli.SimulateSurvives|Cli.WholeGold|Reliability.TwoSimulate|Reliability.ASimulateKilled'
 fi

@@ -16,7 +16,7 @@
 #include "../temp_dir.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_advice {
 
 using testing::ExpectGradientsMatch;
 using testing::RandomMat;
@@ -489,5 +489,5 @@ TEST(AdviceModel, M4AppendsAdviceTokensAfterTheSeparator) {
   EXPECT_THROW(AdviceSetup(AdviceProtocol::kM5, nullptr), std::invalid_argument);
 }
 
-}  // namespace
+}  // namespace test_advice
 }  // namespace blocks::learn

@@ -19,7 +19,7 @@
 #include "blocks/learn/grounding.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_advice_heldout {
 
 struct Phrasing {
   int line = 0;
@@ -62,7 +62,7 @@ const GroundingModel& Restrictive() {
   static const GroundingModel m = [] {
     if (const char* f = std::getenv("BLOCKS_HELDOUT_GROUNDING"); f != nullptr && *f) return LoadGroundingModel(f);
     // A shorter run of the demo's recipe (`blocks demo`: 6000 steps), kept between this binary's test processes.
-    const auto dir = testing::CachedFixture("heldout_grounding", [](const std::filesystem::path& d) {
+    const auto dir = blocks::testing::CachedFixture("heldout_grounding", [](const std::filesystem::path& d) {
       GroundingTrainConfig tc;
       tc.steps = 3000;
       tc.coordinate_scale = 200;
@@ -139,5 +139,5 @@ TEST(AdviceReader, HeldOutPhrasingsAreReadRight) {
   EXPECT_GE(share, 0.97);
 }
 
-}  // namespace
+}  // namespace test_advice_heldout
 }  // namespace blocks::learn

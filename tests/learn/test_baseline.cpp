@@ -10,7 +10,7 @@
 #include "../temp_dir.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_baseline {
 
 using testing::ExpectGradientsMatch;
 using testing::RandomMat;
@@ -619,5 +619,5 @@ TEST(Baseline, EmptyInstructionIsRejectedWithAClearError) {
   EXPECT_THROW(predictor.Predict(w, "move it"), std::invalid_argument);
 }
 
-}  // namespace
+}  // namespace test_baseline
 }  // namespace blocks::learn

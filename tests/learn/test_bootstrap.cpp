@@ -12,7 +12,7 @@
 #include "blocks/learn/tensor.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_bootstrap {
 
 // 80 moves of 9 instructions, as the test split: value = mean + move effect + noise, both normal
 // with sd 1 (intra-cluster correlation 0.5, so the unclustered bootstrap's variance is too small by
@@ -228,5 +228,5 @@ TEST(Bootstrap, TheTestSplitsClustersAreItsMoves) {
   }
 }
 
-}  // namespace
+}  // namespace test_bootstrap
 }  // namespace blocks::learn

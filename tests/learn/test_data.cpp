@@ -11,7 +11,7 @@
 #include "../temp_dir.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_data {
 
 namespace fs = std::filesystem;
 
@@ -326,5 +326,5 @@ TEST(DataDir, MissingDirectoryGivesAClearError) {
   EXPECT_THROW(LoadSplit(DataDir(), "validation"), std::invalid_argument);
 }
 
-}  // namespace
+}  // namespace test_data
 }  // namespace blocks::learn

@@ -6,7 +6,7 @@
 #include "gradcheck.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_layers_gradcheck {
 
 using testing::ExpectGradientsMatch;
 using testing::RandomMat;
@@ -193,5 +193,5 @@ TEST(ClipGlobalNorm, ScalesToTheLimitOnlyWhenAbove) {
   EXPECT_NEAR(std::sqrt(a.squaredNorm() + b.squaredNorm()), 1.0, 1e-5);
 }
 
-}  // namespace
+}  // namespace test_layers_gradcheck
 }  // namespace blocks::learn

@@ -7,7 +7,7 @@
 #include "blocks/learn/lstm_engine.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_lstm_engine {
 
 struct Fixture {
   LstmParams<float> lstm;
@@ -114,5 +114,5 @@ TEST(LstmEngine, PredictorSingleInstructionMatchesTheBatchForAnyThreadCount) {
   EXPECT_THROW(BaselinePredictor(m, 0), std::invalid_argument);
 }
 
-}  // namespace
+}  // namespace test_lstm_engine
 }  // namespace blocks::learn

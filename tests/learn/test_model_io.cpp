@@ -10,7 +10,7 @@
 #include "../temp_dir.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_model_io {
 
 namespace fs = std::filesystem;
 
@@ -195,5 +195,5 @@ TEST_F(ModelFile, MissingFileAndUnwritableDirectory) {
   EXPECT_THROW(SaveBaselineModel("/nonexistent/dir/m.blkm", model_), std::runtime_error);
 }
 
-}  // namespace
+}  // namespace test_model_io
 }  // namespace blocks::learn

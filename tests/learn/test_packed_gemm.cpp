@@ -9,7 +9,7 @@
 #include "packed_gemm.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_packed_gemm {
 
 template <typename T>
 Mat<T> RandomMat(Eigen::Index rows, Eigen::Index cols, Rng* rng) {
@@ -72,5 +72,5 @@ TEST(PackedGemm, WrongShapesAreRefused) {
   EXPECT_THROW(packed_t.AddProduct(x_t, y_t), std::exception);
 }
 
-}  // namespace
+}  // namespace test_packed_gemm
 }  // namespace blocks::learn

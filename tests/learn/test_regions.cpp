@@ -8,7 +8,7 @@
 #include "../temp_dir.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_regions {
 
 using testing::ExpectGradientsMatch;
 using testing::RandomMat;
@@ -90,5 +90,5 @@ TEST(RegionClassifier, TinyRunLearnsAndTheFileRoundTrips) {
   std::filesystem::remove(path);
 }
 
-}  // namespace
+}  // namespace test_regions
 }  // namespace blocks::learn

@@ -12,7 +12,7 @@
 #include "../temp_dir.h"
 
 namespace blocks::learn {
-namespace {
+namespace test_train_golden {
 
 namespace fs = std::filesystem;
 
@@ -241,5 +241,5 @@ TEST(TrainGolden, ATargetReadingTheMovedBlockIsTiedToItsSourceModel) {
   fs::remove_all(dir);
 }
 
-}  // namespace
+}  // namespace test_train_golden
 }  // namespace blocks::learn

@@ -12,7 +12,7 @@
 #include "../temp_dir.h"
 
 namespace blocks::render {
-namespace {
+namespace test_gif {
 
 namespace fs = std::filesystem;
 
@@ -99,5 +99,5 @@ TEST(Gif, BadAnimationsAndPathsAreRefusedByName) {
   fs::remove(cut);
 }
 
-}  // namespace
+}  // namespace test_gif
 }  // namespace blocks::render

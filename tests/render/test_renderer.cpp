@@ -13,7 +13,7 @@
 #include "../temp_dir.h"
 
 namespace blocks::render {
-namespace {
+namespace test_renderer {
 
 namespace fs = std::filesystem;
 
@@ -323,7 +323,7 @@ TEST(SideBySide, PlacesImagesLeftToRight) {
   EXPECT_EQ(c.At(3, 1)[0], 100);
 }
 
-}  // namespace
+}  // namespace test_renderer
 }  // namespace blocks::render
 
 TEST(ToRgb, DropsAlphaKeepingRowOrder) {

@@ -7,7 +7,7 @@
 #include "blocks/sim/simulator.h"
 
 namespace blocks::sim {
-namespace {
+namespace test_placement {
 
 constexpr double kS = 0.1524;  // m, block side
 constexpr double kH = kS / 2;
@@ -70,5 +70,5 @@ TEST(Placement, BadQueriesAreRejected) {
   EXPECT_THROW(StablePlacements(s.model(), s.State(), q), std::invalid_argument);
 }
 
-}  // namespace
+}  // namespace test_placement
 }  // namespace blocks::sim

@@ -7,12 +7,12 @@
 #include "blocks/sim/simulator.h"
 
 namespace blocks {
-namespace {
+namespace test_replay_dev {
 
 sim::Vec3 ToSim(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
 TEST(ReplayDev, GoldMovesLandOnTheirRecordedTargets) {
-  const learn::Split dev = learn::LoadSplit(testing::DataDir(), "dev");
+  const learn::Split dev = learn::LoadSplit(blocks::testing::DataDir(), "dev");
   double worst_settle = 0, worst_rest = 0, worst_other = 0;
   for (const auto& [begin, end] : dev.moves) {
     const learn::Example& ex = dev.examples[static_cast<size_t>(begin)];
@@ -38,5 +38,5 @@ TEST(ReplayDev, GoldMovesLandOnTheirRecordedTargets) {
               worst_rest, worst_other);
 }
 
-}  // namespace
+}  // namespace test_replay_dev
 }  // namespace blocks

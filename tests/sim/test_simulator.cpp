@@ -9,7 +9,7 @@
 #include "blocks/sim/simulator.h"
 
 namespace blocks::sim {
-namespace {
+namespace test_simulator {
 
 constexpr double kS = 0.1524;  // m, block side
 constexpr double kH = kS / 2;
@@ -203,11 +203,11 @@ TEST(Simulator, RecordingAMoveKeepsItsPhysicsAndItsPhasesInOrder) {
   EXPECT_THROW(s.ExecuteMove({At(0, 0, 0), At(0.3, 0, 0)}, &rec), std::invalid_argument);
 }
 
-}  // namespace
+}  // namespace test_simulator
 }  // namespace blocks::sim
 
 namespace blocks::sim {
-namespace {
+namespace test_simulator {
 
 // The render scene labels every stack of two or more with its height, on its top block only.
 TEST(RenderScene, StacksAreLabelledWithTheirHeightOnTheirTopBlock) {
@@ -221,5 +221,5 @@ TEST(RenderScene, StacksAreLabelledWithTheirHeightOnTheirTopBlock) {
   EXPECT_DOUBLE_EQ(scene.labels[0].position[0], 0.3);
 }
 
-}  // namespace
+}  // namespace test_simulator
 }  // namespace blocks::sim

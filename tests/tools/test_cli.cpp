@@ -22,7 +22,7 @@
 #include "blocks/render/gif.h"
 #include "../data_dir.h"
 
-namespace {
+namespace test_cli {
 
 namespace fs = std::filesystem;
 
@@ -725,4 +725,4 @@ TEST(Cli, TaskAnimationsDecodeToTheMovesFramesWithTheGraspedBlockMoving) {
   fs::remove_all(out);
 }
 
-}  // namespace
+}  // namespace test_cli

@@ -14,7 +14,7 @@
 #include "../fixture_dir.h"
 #include "blocks/learn/data.h"
 
-namespace {
+namespace test_cv {
 
 namespace fs = std::filesystem;
 using blocks::testing::Blocks;
@@ -133,4 +133,4 @@ TEST(Cv, SmokeRunPoolsEveryInstructionResumesAsCachedAndRefusesAnotherDeal) {
   EXPECT_NE(r.output.find("dealt from other data"), std::string::npos) << r.output;
 }
 
-}  // namespace
+}  // namespace test_cv

@@ -9,7 +9,7 @@
 #include "../cli_run.h"
 #include "../data_dir.h"
 
-namespace {
+namespace test_fetch_data {
 
 namespace fs = std::filesystem;
 using blocks::testing::CliRun;
@@ -65,4 +65,4 @@ TEST(FetchData, ACorruptedFileIsRefusedAndOfflineItSaysWhatToFetch) {
   for (const auto& d : {mirror, out, offline}) fs::remove_all(d);
 }
 
-}  // namespace
+}  // namespace test_fetch_data

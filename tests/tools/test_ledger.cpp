@@ -12,7 +12,7 @@
 #include "test_ledger.h"
 
 namespace blocks::tools {
-namespace {
+namespace test_ledger {
 
 namespace fs = std::filesystem;
 
@@ -69,5 +69,5 @@ TEST(TestLedger, ConcurrentAppendsLandWholeAndAreCountedByFingerprint) {
   fs::remove_all(dir);
 }
 
-}  // namespace
+}  // namespace test_ledger
 }  // namespace blocks::tools

@@ -18,7 +18,7 @@
 #include "../data_dir.h"
 #include "work_plan.h"
 
-namespace {
+namespace test_plan {
 
 namespace fs = std::filesystem;
 using blocks::testing::Blocks;
@@ -328,4 +328,4 @@ TEST(TablePlan, SlurmOnOneNodeReproducesTheSingleMachineTable) {
   fs::remove_all(dir);
 }
 
-}  // namespace
+}  // namespace test_plan

@@ -19,7 +19,7 @@
 #include "cli_util.h"
 #include "training_progress.h"
 
-namespace {
+namespace test_progress_log {
 
 namespace fs = std::filesystem;
 using blocks::tools::TrainingProgress;
@@ -172,4 +172,4 @@ TEST(ProgressLog, ADemoLogHasOneLinePerStepAndOneEtaForTheWholeDemo) {
   fs::remove_all(dir);
 }
 
-}  // namespace
+}  // namespace test_progress_log

@@ -21,7 +21,7 @@
 #include "../data_dir.h"
 #include "../fixture_dir.h"
 
-namespace {
+namespace test_reliability {
 
 namespace fs = std::filesystem;
 
@@ -824,4 +824,4 @@ TEST(Reliability, AdviceIsReadAsItsWordsSayAndWhatWasReadIsPrinted) {
   fs::remove_all(images);
 }
 
-}  // namespace
+}  // namespace test_reliability

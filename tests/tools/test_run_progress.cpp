@@ -10,6 +10,8 @@
 #include <thread>
 #include <vector>
 
+namespace test_run_progress {
+
 using blocks::tools::PairProgress;
 using blocks::tools::RunProgress;
 
@@ -114,3 +116,5 @@ TEST(PairProgress, ASideFinishedBeforeAResumeCountsAsEarlierWork) {
   EXPECT_EQ(p.finished_steps(), 2u);
   EXPECT_EQ(p.EtaSeconds(60), 0);
 }
+
+}  // namespace test_run_progress

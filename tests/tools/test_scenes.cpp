@@ -10,8 +10,8 @@
 #include "../temp_dir.h"
 
 namespace blocks::tools {
+namespace test_scenes {
 using agent::ToSimPositions;
-namespace {
 
 namespace fs = std::filesystem;
 
@@ -72,5 +72,5 @@ TEST(Scenes, UnknownFieldsAndBadValuesAreNamed) {
   fs::remove(f);
 }
 
-}  // namespace
+}  // namespace test_scenes
 }  // namespace blocks::tools

@@ -11,7 +11,7 @@
 #include "../data_dir.h"
 #include "../fixture_dir.h"
 
-namespace {
+namespace test_score {
 
 namespace fs = std::filesystem;
 using blocks::testing::Blocks;
@@ -255,4 +255,4 @@ TEST(Score, APhysicsRunResumesAfterItsLogIsCutAndRefusesAnotherRunsFolder) {
   for (const auto& d : {preds, out, other}) fs::remove_all(d);
 }
 
-}  // namespace
+}  // namespace test_score

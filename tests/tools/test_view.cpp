@@ -19,7 +19,7 @@
 #include "../fixture_dir.h"
 #include "blocks/render/renderer.h"
 
-namespace {
+namespace test_view {
 
 namespace fs = std::filesystem;
 using blocks::testing::Blocks;
@@ -235,4 +235,4 @@ TEST(View, DamagedFoldersAreShownWithNotesOrRefusedByName) {
   fs::remove_all(other);
 }
 
-}  // namespace
+}  // namespace test_view

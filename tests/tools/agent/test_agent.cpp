@@ -25,7 +25,7 @@
 #include "blocks/sim/simulator.h"
 
 namespace blocks::agent {
-namespace {
+namespace test_agent {
 
 namespace fs = std::filesystem;
 using learn::Quantity;
@@ -713,5 +713,5 @@ TEST(WholeTasks, AModelsMovesChangeTheBoardTheNextInstructionIsReadOn) {
   EXPECT_THROW(RunTask(dev, 1, mover), std::invalid_argument);
 }
 
-}  // namespace
+}  // namespace test_agent
 }  // namespace blocks::agent

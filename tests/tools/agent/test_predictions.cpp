@@ -15,7 +15,7 @@
 #include "../../temp_dir.h"
 
 namespace blocks::agent {
-namespace {
+namespace test_predictions {
 
 namespace fs = std::filesystem;
 
@@ -208,5 +208,5 @@ TEST(Environment, AWholeTaskOfGoldMovesEndsWhereRunTaskEnds) {
   EXPECT_EQ(m, run.moves.size());
 }
 
-}  // namespace
+}  // namespace test_predictions
 }  // namespace blocks::agent

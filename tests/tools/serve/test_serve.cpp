@@ -31,7 +31,7 @@
 #include <httplib.h>
 
 namespace blocks::tools::serve {
-namespace {
+namespace test_serve {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -550,5 +550,5 @@ TEST(ServeProgram, SigtermStopsItWithEveryLineOnDisk) {
 }
 #endif
 
-}  // namespace
+}  // namespace test_serve
 }  // namespace blocks::tools::serve
