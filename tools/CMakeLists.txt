@@ -52,9 +52,8 @@ add_executable(blocks
   cmd_serve.cpp
 )
 target_link_libraries(blocks PRIVATE blocks_serve blocks_tool_support blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
-if(BLOCKS_PCH)  # every command file parses CLI11 and nlohmann/json (commands.h), most Eigen too
-  target_precompile_headers(blocks PRIVATE <CLI/CLI.hpp> <nlohmann/json.hpp> <Eigen/Dense> <algorithm> <filesystem> <map>
-                            <string> <vector>)
-endif()
+# No precompiled header here: the unity batches already parse CLI11, nlohmann/json and Eigen once
+# each, and one did not pay (docs/RESULTS.md, "Building from nothing"); nor -O2, which moved a
+# figure's last bit (a seeds' standard deviation in table1.json).
 
 add_subdirectory(python)
