@@ -129,6 +129,9 @@ void RegisterAdvice(CLI::App* app) {
       ->check(CLI::Range(1, 4096));
   tg->add_option("--lr", o->config.learning_rate, "Adam learning rate (the first; see --final-lr)")->check(FiniteRange(0.0, 1.0, true));
   tg->add_option("--points-per-sentence", o->config.points_per_sentence, "Points per sentence in a step")->check(CLI::Range(2, 1024));
+  tg->add_option("--embed", o->config.embed, "Word embedding width")->check(CLI::Range(1, learn::kMaxModelWidth));
+  tg->add_option("--hidden", o->config.hidden, "LSTM width")->check(CLI::Range(1, learn::kMaxModelWidth));
+  tg->add_option("--fc", o->config.fc, "Width of the layer that joins the sentence and the point")->check(CLI::Range(1, learn::kMaxModelWidth));
   tg->add_flag("--centred-squares", o->config.centred_squares,
                "Restrictive: the language also names input-specific squares by their centre (M9)");
   tg->add_option("--square-step", o->config.square_step_cm, "With --centred-squares: the centres' grid (cm, a divisor of 40)")

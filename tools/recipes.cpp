@@ -51,7 +51,12 @@ learn::GroundingTrainConfig QuadrantGroundingRecipe() {
 
 learn::GroundingTrainConfig SquaresGroundingRecipe() {
   learn::GroundingTrainConfig c = QuadrantGroundingRecipe();
-  c.steps = 600000;  // held-out 99.69% at 150k, 99.87% at 300k
+  c.steps = 600000;  // held-out 99.69% at 150k, 99.87% at 300k (256 wide)
+  // Narrower than the quadrants' model (embedding 64 and LSTM 96 against 100 and 256): a step 4.7
+  // times faster, still over the 99.9% bar on held-out phrasings (RESULTS, "Input-specific
+  // squares"); this model is the table's longest chain.
+  c.embed = 64;
+  c.hidden = 96;
   c.centred_squares = true;
   c.points_per_sentence = 32;
   // The examples symmetric about the squares' borders, their filler words dropped, a centre's

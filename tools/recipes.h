@@ -40,7 +40,7 @@ learn::GroundingTrainConfig CorrectiveGroundingRecipe();
 double PairEpochCoreSeconds(const std::string& family);
 inline constexpr double kRestrictiveStepCoreSeconds = 0.0027;
 inline constexpr double kCorrectiveStepCoreSeconds = 0.0016;
-inline constexpr double kSquaresStepCoreSeconds = 0.0039;
+inline constexpr double kSquaresStepCoreSeconds = 0.00083;  // 3.9 ms when 256 wide; 64 / 96: 0.59 ms against 2.77 (2026-12-22)
 
 struct Splits {
   learn::Split train, dev;

@@ -274,16 +274,17 @@ class Table {
   void CheckGroundingRecipe(const fs::path& file, learn::GroundingKind kind, const learn::GroundingTrainConfig& c) {
     const learn::GroundingModel m = learn::LoadGroundingModel(file);
     auto describe = [](learn::GroundingKind k, int64_t steps, double scale, bool squares, learn::SquareSampling sampling,
-                       double dropout, bool numbers) {
+                       double dropout, bool numbers, int embed, int hidden, int fc) {
       std::ostringstream os;
       os << learn::GroundingKindName(k) << ", " << steps << " steps, coordinate scale " << scale << ", squares " << squares << " ("
-         << learn::SquareSamplingName(sampling) << ", word dropout " << dropout << ", number values " << numbers << ")";
+         << learn::SquareSamplingName(sampling) << ", word dropout " << dropout << ", number values " << numbers << "), widths "
+         << embed << " / " << hidden << " / " << fc;
       return os.str();
     };
-    const std::string have = describe(m.config.kind, m.steps, m.config.coordinate_scale, m.config.centred_squares,
-                                      m.square_sampling, m.square_word_dropout, m.config.number_values);
-    const std::string want = describe(kind, c.steps, c.coordinate_scale, c.centred_squares, c.square_sampling,
-                                      c.square_word_dropout, c.number_values);
+    const std::string have = describe(m.config.kind, m.steps, m.config.coordinate_scale, m.config.centred_squares, m.square_sampling,
+                                      m.square_word_dropout, m.config.number_values, m.config.embed, m.config.hidden, m.config.fc);
+    const std::string want = describe(kind, c.steps, c.coordinate_scale, c.centred_squares, c.square_sampling, c.square_word_dropout,
+                                      c.number_values, c.embed, c.hidden, c.fc);
     if (have != want)
       throw std::runtime_error(file.string() + ": trained by another recipe (" + have + "; this table's: " + want +
                                "); move it away, with the folders of the models that read it, to retrain them");

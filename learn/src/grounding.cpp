@@ -413,6 +413,13 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   GroundingModel m;
   m.config.kind = kind;
   m.config.coordinate_scale = tc.coordinate_scale;
+  for (const auto& [name, width] : {std::pair{"embedding", tc.embed}, {"hidden", tc.hidden}, {"fc", tc.fc}})
+    if (width < 1 || width > kMaxModelWidth)
+      throw std::invalid_argument(std::string("grounding model ") + name + " width " + std::to_string(width) + " (in [1, " +
+                                  std::to_string(kMaxModelWidth) + "])");
+  m.config.embed = tc.embed;
+  m.config.hidden = tc.hidden;
+  m.config.fc = tc.fc;
   if (tc.centred_squares && kind != GroundingKind::kRestrictive)
     throw std::invalid_argument("input-specific squares are restrictive advice");
   if (tc.square_step_cm < 1 || 40 % tc.square_step_cm != 0)

@@ -253,6 +253,42 @@ TEST(Grounding, HowTheSquaresWereDrawnIsRecordedAndChecked) {
   std::filesystem::remove_all(dir);
 }
 
+// A recipe's widths (the table's squares model is narrower than the quadrants') are the model's,
+// kept by its file; a width out of range is refused by name.
+TEST(Grounding, TheRecipesWidthsAreTheModelsAndItsFiles) {
+  GroundingTrainConfig tc;
+  tc.steps = 5;
+  tc.embed = 8;
+  tc.hidden = 12;
+  tc.fc = 10;
+  const GroundingModel m = TrainGrounding(GroundingKind::kRestrictive, tc, nullptr);
+  EXPECT_EQ(m.config.embed, 8);
+  EXPECT_EQ(m.config.hidden, 12);
+  EXPECT_EQ(m.config.fc, 10);
+  EXPECT_EQ(m.params.lstm.hidden(), 12);
+  const auto dir = blocks::testing::FreshTemp("blocks_widths_", "dir");
+  std::filesystem::create_directories(dir);
+  SaveGroundingModel(dir / "a.blkm", m);
+  const GroundingModel back = LoadGroundingModel(dir / "a.blkm");
+  EXPECT_EQ(back.config.embed, 8);
+  EXPECT_EQ(back.config.hidden, 12);
+  EXPECT_EQ(back.config.fc, 10);
+  EXPECT_EQ(GroundingFingerprint(back), GroundingFingerprint(m));
+  std::filesystem::remove_all(dir);
+  for (int GroundingTrainConfig::*width : {&GroundingTrainConfig::embed, &GroundingTrainConfig::hidden, &GroundingTrainConfig::fc}) {
+    GroundingTrainConfig bad = tc;
+    bad.*width = 0;
+    EXPECT_THROW(TrainGrounding(GroundingKind::kRestrictive, bad, nullptr), std::invalid_argument);
+  }
+  tc.hidden = 5000;
+  try {
+    TrainGrounding(GroundingKind::kRestrictive, tc, nullptr);
+    ADD_FAILURE() << "a 5,000-wide LSTM was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("hidden width 5000"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Grounding, UngroundableAdviceIsReportedNotUsed) {
   const auto& m = SmallGrounding();
   const Eigen::Vector3d p(0.3, 0.0762, 0.3);

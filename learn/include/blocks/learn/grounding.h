@@ -141,6 +141,8 @@ struct GroundingTrainConfig {
   // `square_word_dropout`, one more <unk> inserted with that probability.
   SquareSampling square_sampling = SquareSampling::kBalanced;
   double square_word_dropout = 0;
+  // The model's widths (GroundingConfig's: the paper's 100 / 256 / 100 unless a recipe says).
+  int embed = 100, hidden = 256, fc = 100;
 };
 
 struct GroundingEval {
