@@ -163,6 +163,7 @@ void RunEval(const EvalOptions& o) {
                       {"inside_advised_quadrant_network",
                        r.with_region == 0 ? nlohmann::json(nullptr) : nlohmann::json(r.inside_network_rate())},
                       {"moved_by_following", with_follow ? r.followed_moved : 0},
+                      {"unfollowable", r.unfollowable},
                       {"epoch", epoch},
                       {"before_advice", {{"median", r.without.median},
                                          {"mean", r.without.mean},

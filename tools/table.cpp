@@ -523,7 +523,7 @@ class Table {
   struct SeedScore {
     double median[2] = {0, 0}, mean[2] = {0, 0};  // by learn::Quantity
     std::vector<double> errors[2];                // per test instruction (the intervals)
-    int advised = 0, retried = 0;
+    int advised = 0, retried = 0, unfollowable = 0;
     LedgerModel models;  // what was read (the test ledger)
   };
   SeedScore Score(const RowSpec& spec, int s) const {
@@ -545,6 +545,7 @@ class Table {
       r.median[i] = c.error.median;
       r.mean[i] = c.error.mean;
       r.errors[i] = std::move(c.errors);
+      r.unfollowable += c.unfollowable;
     }
     return r;
   }
@@ -593,7 +594,7 @@ class Table {
     for (size_t r = 0; r < specs.size(); ++r) {
       const RowSpec& spec = specs[r];
       std::map<std::string, std::vector<double>> v;  // source.median, ...
-      std::vector<double> advised, retries;
+      std::vector<double> advised, retries, unfollowable;
       std::vector<std::string> fingerprints;
       for (size_t s = 0; s < seeds; ++s) {
         const SeedScore& sc = scores[r * seeds + s];
@@ -603,6 +604,7 @@ class Table {
         }
         advised.push_back(sc.advised);
         retries.push_back(sc.retried);
+        unfollowable.push_back(sc.unfollowable);
         fingerprints.push_back(sc.models.fingerprint);
         ledger_models_.push_back(sc.models);
       }
@@ -617,6 +619,9 @@ class Table {
       json row = {{"row", spec.row}, {"variant", spec.variant}, {"name", RowName(spec.row)}, {"paper", PaperJson(spec.row)},
                   {"ours", ours}, {"advised", Stat(advised).mean}, {"seeds", o_.seeds}};
       if (spec.protocol == agent::Protocol::kRetry) row["retries"] = Stat(retries).mean;
+      // Advice the grounding model placed on no point of the board, not followed (AdvisedStep): a
+      // count per seed where there was any, so that the rows without it keep their bytes.
+      if (std::any_of(unfollowable.begin(), unfollowable.end(), [](double n) { return n > 0; })) row["unfollowable"] = unfollowable;
       if (reference[r] >= 0) {
         const RowSpec& ref = specs[static_cast<size_t>(reference[r])];
         json d = {{"against", std::string(ref.row) + " " + ref.variant}};

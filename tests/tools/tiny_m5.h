@@ -3,6 +3,7 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 
 #include "../data_dir.h"
 #include "blocks/learn/advice_model.h"
@@ -16,14 +17,16 @@ namespace blocks::testing {
 // A model directory as `blocks train advice --protocol M5` writes it, from tiny in-memory runs:
 // a restrictive grounding model (3,000 steps: its boundaries are good enough to follow), a
 // corrective one, and a one-epoch M5 pair on a few training moves (built once per test binary).
-inline void BuildTinyM5(const std::filesystem::path& d) {
+// `edit` changes the restrictive grounding model before the pair is trained on it.
+inline void BuildTinyM5With(const std::filesystem::path& d, const std::function<void(learn::GroundingModel*)>& edit) {
     std::filesystem::create_directories(d);
     const learn::ModelDir layout(d);
     learn::GroundingTrainConfig gc;
     gc.steps = 3000;
     gc.coordinate_scale = 200;
     gc.final_lr_fraction = 0.01;
-    const learn::GroundingModel g = learn::TrainGrounding(learn::GroundingKind::kRestrictive, gc, nullptr);
+    learn::GroundingModel g = learn::TrainGrounding(learn::GroundingKind::kRestrictive, gc, nullptr);
+    if (edit) edit(&g);
     learn::SaveGroundingModel(layout.Grounding(learn::GroundingKind::kRestrictive), g);
     learn::GroundingTrainConfig cc;
     cc.steps = 300;
@@ -44,5 +47,7 @@ inline void BuildTinyM5(const std::filesystem::path& d) {
       learn::SaveBaselineModel(layout.Model(q), m);
     }
 }
+
+inline void BuildTinyM5(const std::filesystem::path& d) { BuildTinyM5With(d, nullptr); }
 
 }  // namespace blocks::testing

@@ -98,6 +98,48 @@ TEST(Agent, AnAdvisedMoveOnAHandMadeSceneEndsInsideTheAdvisedRegion) {
   EXPECT_EQ(n.target.prediction, n.target.advice[0].network);
 }
 
+// A grounding model that places a region on no point of the board (here: every point outside):
+// a person's generated advice is then kept unfollowed and counted, not the end of a run (a table's
+// M9 row once stopped on one such square); typed advice is refused by name.
+TEST(Agent, AdviceWhoseRegionHoldsNoPointOfTheBoardIsNotFollowed) {
+  const fs::path dir = testing::CachedFixture("tiny_m5_nowhere", [](const fs::path& d) {
+    testing::BuildTinyM5With(d, [](learn::GroundingModel* g) { g->params.out.b << 100.0f, -100.0f; });  // (outside, inside)
+  });
+  LoadOptions o;
+  o.allow_unfinished = true;
+  const ModelSet models = ModelSet::Load(dir, o);
+  EpisodeRequest req = HandMadeRequest("The target is in the lower left.", Quantity::kTarget);
+  req.advice[0].text.origin = AdviceOrigin::kPerson;
+  req.advice[0].text.named_region = learn::RegionSet{{learn::RegionOf(RegionName::kLowerLeft)}};
+  const MoveRecord r = RunEpisode(models, req, FollowSettings{}).record;
+  ASSERT_EQ(r.target.advice.size(), 1u);
+  EXPECT_FALSE(r.target.advice[0].followed);
+  EXPECT_EQ(r.target.prediction, r.target.advice[0].network) << "the network's point kept";
+  // The same through the evaluation: counted.
+  const learn::Split train = learn::LoadSplit(testing::DataDir(), "train");
+  learn::Split few = train;
+  few.examples.resize(9);  // (a move's instructions)
+  few.moves = {{0, 9}};
+  few.tasks.clear();
+  PairRun run;
+  run.protocol = Protocol::kRestrictive;
+  run.mode = AdviceMode::kAlways;
+  const PairEval ev = EvaluatePair(models, few, run);
+  EXPECT_EQ(ev.target.advised, 9);
+  EXPECT_EQ(ev.target.unfollowable, 9);
+  EXPECT_EQ(ev.target.followed_moved, 0);
+  EXPECT_EQ(ev.target.errors, ev.target.network_errors);
+  // Typed advice the agent cannot follow is an error naming it.
+  req.advice[0].text.origin = AdviceOrigin::kTyped;
+  req.advice[0].text.named_region.reset();
+  try {
+    RunEpisode(models, req, FollowSettings{});
+    ADD_FAILURE() << "typed advice that cannot be followed was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("The target is in the lower left."), std::string::npos) << e.what();
+  }
+}
+
 TEST(Agent, ABlockChoiceSourceGraspsItsLikeliestBlockNotTheBlockNearestItsMeanReadout) {
   const learn::World w = HandMadeBoard();
   MovePlan plan;

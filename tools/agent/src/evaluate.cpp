@@ -50,7 +50,10 @@ CoordinateEval ScoreCoordinate(learn::Quantity q, const learn::Split& split, std
     without_e.push_back(learn::BlockDistance(p.unadvised.prediction, gold));
     if (!p.advised()) continue;
     ++r.advised;
-    for (const auto& s : p.steps) r.followed_moved += s.moved && s.advice.kind() == AdviceKind::kRestrictive;
+    for (const auto& s : p.steps) {
+      r.followed_moved += s.moved && s.advice.kind() == AdviceKind::kRestrictive;
+      r.unfollowable += s.unfollowable;
+    }
     if (const AdvisedStep* s = p.restrictive(); s != nullptr && s->advice.given.named_region) {
       ++r.with_region;
       r.inside += s->advice.given.named_region->Contains(p.point());

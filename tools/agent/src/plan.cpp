@@ -88,7 +88,12 @@ AdvisedStep RestrictiveStep(const Advice& a, const learn::World& world, const Ba
   const learn::FollowResult f = o.style == learn::FollowStyle::kCondition
                                     ? learn::FollowByConditioning(*a.grounded, world, advised, o.margin)
                                     : learn::FollowRestrictiveAdvice(*a.grounded, from, o.margin);
-  if (!f.understood) throw std::invalid_argument("advice \"" + a.text() + "\" cannot be followed: " + f.reason);
+  if (!f.understood) {
+    if (a.given.origin == AdviceOrigin::kTyped)
+      throw std::invalid_argument("advice \"" + a.text() + "\" cannot be followed: " + f.reason);
+    s.unfollowable = true;
+    return s;
+  }
   s.point = f.point;
   s.moved = f.moved;
   s.followed = true;

@@ -23,6 +23,7 @@ struct CoordinateEval {
   int inside_network = 0;       // the same for the network's predictions
   int with_region = 0;          // advised examples whose advice named a region (corrective advice names none)
   int followed_moved = 0;       // advised predictions that following moved
+  int unfollowable = 0;         // advised examples whose advice could not be followed (AdvisedStep::unfollowable)
   std::vector<CoordinatePlan> plans;  // per example
   // Per example, in block lengths (what `error`, `network` and `without` summarise; the intervals'
   // and paired comparisons' input).

@@ -30,6 +30,10 @@ struct AdvisedStep {
   Eigen::Vector3d point = Eigen::Vector3d::Zero();    // m, after following or correcting
   bool followed = false;  // restrictive advice read by a grounding model and followed
   bool moved = false;     // following moved the network's prediction
+  // Generated restrictive advice (a person's, an advisor's) whose region, as the grounding model
+  // reads it, holds no point of the board: not followed, the network's point kept, as generated
+  // advice the grounding model does not understand (ReadAdvice). Typed advice is refused instead.
+  bool unfollowable = false;
 };
 
 // One line saying what an advice step was taken to be, for every command that prints it:
