@@ -21,11 +21,13 @@ if(NOT DEFINED CMAKE_CXX_COMPILER_LAUNCHER AND NOT DEFINED ENV{CMAKE_CXX_COMPILE
   endif()
 endif()
 # A build from nothing in minutes (docs/RESULTS.md, "Building from nothing"). Unity build: the
-# program's files compile in batches, so the heavy headers (CLI11, nlohmann/json, Eigen) are parsed
-# and their inline code optimized once a batch rather than once a file (-DCMAKE_UNITY_BUILD=OFF: one
-# file at a time). Not the libraries that compute (learn, agent, sim, render each set UNITY_BUILD
-# OFF): GCC contracts a*b+c to an FMA even in ISO C++, so inlining across files could change a
-# number's last bit, and every figure is reproduced byte for byte. Precompiled headers change no code.
+# files of the program, the tests, learn and agent compile in batches, so the heavy headers (CLI11,
+# nlohmann/json, Eigen) are parsed and their templates instantiated and optimized once a batch
+# rather than once a file (-DCMAKE_UNITY_BUILD=OFF: one file at a time). GCC contracts a*b+c to an
+# FMA even in ISO C++, so what inlines across files can move a number's last bit, and every figure
+# is reproduced byte for byte: learn's and agent's batches were checked to train and evaluate every
+# family to the same bytes (RESULTS), and the golden tests guard it when a batch's files change.
+# sim and render stay one file at a time (little to gain). Precompiled headers change no code.
 if(NOT DEFINED CMAKE_UNITY_BUILD)
   set(CMAKE_UNITY_BUILD ON)
 endif()

@@ -27,8 +27,8 @@ target_compile_features(blocks_learn PUBLIC cxx_std_20)
 # Eigen's own threading stays off: parallelism is across models, which keeps results independent
 # of the thread count.
 target_compile_definitions(blocks_learn PUBLIC EIGEN_DONT_PARALLELIZE)
-# One file at a time (the top CMakeLists says why); Eigen and nlohmann/json parsed once.
-set_target_properties(blocks_learn PROPERTIES UNITY_BUILD OFF)
+# In unity batches (the top CMakeLists says why and what guards the figures); Eigen and
+# nlohmann/json also parsed once, precompiled.
 if(BLOCKS_PCH)
   target_precompile_headers(blocks_learn PRIVATE <Eigen/Dense> <nlohmann/json.hpp> <algorithm> <filesystem> <string> <vector>)
 endif()

@@ -21,7 +21,7 @@ target_include_directories(blocks_agent PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT
 target_link_libraries(blocks_agent
   PUBLIC blocks_learn blocks_sim nlohmann_json::nlohmann_json
   PRIVATE ZLIB::ZLIB $<BUILD_INTERFACE:blocks_warnings>)
-set_target_properties(blocks_agent PROPERTIES UNITY_BUILD OFF)  # (the top CMakeLists says why)
+# In unity batches, as learn (the top CMakeLists says why and what guards the figures).
 if(BLOCKS_PCH)
   target_precompile_headers(blocks_agent REUSE_FROM blocks_learn)
 endif()
