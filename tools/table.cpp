@@ -273,18 +273,25 @@ class Table {
   // the fingerprint recorded here).
   void CheckGroundingRecipe(const fs::path& file, learn::GroundingKind kind, const learn::GroundingTrainConfig& c) {
     const learn::GroundingModel m = learn::LoadGroundingModel(file);
-    auto describe = [](learn::GroundingKind k, int64_t steps, double scale, bool squares, learn::SquareSampling sampling,
-                       double dropout, bool numbers, int embed, int hidden, int fc) {
+    // What a model file records of its recipe, in the recipe's own terms (its steps as recorded:
+    // the file's count is 64-bit).
+    learn::GroundingTrainConfig recorded;
+    recorded.coordinate_scale = m.config.coordinate_scale;
+    recorded.centred_squares = m.config.centred_squares;
+    recorded.square_sampling = m.square_sampling;
+    recorded.square_word_dropout = m.square_word_dropout;
+    recorded.number_values = m.config.number_values;
+    recorded.embed = m.config.embed;
+    recorded.hidden = m.config.hidden;
+    recorded.fc = m.config.fc;
+    auto describe = [](learn::GroundingKind k, int64_t steps, const learn::GroundingTrainConfig& r) {
       std::ostringstream os;
-      os << learn::GroundingKindName(k) << ", " << steps << " steps, coordinate scale " << scale << ", squares " << squares << " ("
-         << learn::SquareSamplingName(sampling) << ", word dropout " << dropout << ", number values " << numbers << "), widths "
-         << embed << " / " << hidden << " / " << fc;
+      os << learn::GroundingKindName(k) << ", " << steps << " steps, coordinate scale " << r.coordinate_scale << ", squares "
+         << r.centred_squares << " (" << learn::SquareSamplingName(r.square_sampling) << ", word dropout " << r.square_word_dropout
+         << ", number values " << r.number_values << "), widths " << r.embed << " / " << r.hidden << " / " << r.fc;
       return os.str();
     };
-    const std::string have = describe(m.config.kind, m.steps, m.config.coordinate_scale, m.config.centred_squares, m.square_sampling,
-                                      m.square_word_dropout, m.config.number_values, m.config.embed, m.config.hidden, m.config.fc);
-    const std::string want = describe(kind, c.steps, c.coordinate_scale, c.centred_squares, c.square_sampling, c.square_word_dropout,
-                                      c.number_values, c.embed, c.hidden, c.fc);
+    const std::string have = describe(m.config.kind, m.steps, recorded), want = describe(kind, c.steps, c);
     if (have != want)
       throw std::runtime_error(file.string() + ": trained by another recipe (" + have + "; this table's: " + want +
                                "); move it away, with the folders of the models that read it, to retrain them");
