@@ -35,7 +35,7 @@ endfunction()
 set(BLOCKS_TEST_LIBS blocks_learn nlohmann_json::nlohmann_json)
 blocks_test(test_learn learn/test_layers_gradcheck.cpp learn/test_baseline.cpp learn/test_data.cpp learn/test_model_io.cpp
             learn/test_train_golden.cpp learn/test_advice.cpp learn/test_advice_heldout.cpp learn/test_lstm_engine.cpp
-            learn/test_regions.cpp learn/test_packed_gemm.cpp learn/test_bootstrap.cpp)
+            learn/test_regions.cpp learn/test_packed_gemm.cpp learn/test_bootstrap.cpp learn/test_ensemble.cpp)
 target_include_directories(test_learn PRIVATE ${PROJECT_SOURCE_DIR}/learn/src)  # test_packed_gemm: a private header's own test
 
 set(BLOCKS_TEST_LIBS blocks_sim blocks_learn)
@@ -111,10 +111,11 @@ elseif(BLOCKS_REQUIRE_BROWSER)
 endif()
 
 # The installed package used by a project outside this one (tests/package/). The outside build gets
-# the global compile and link options too: -march=native and the sanitizers change the ABI and the
-# runtime the static libraries need.
+# the global compile and link options too (the sanitizers change the runtime the static libraries
+# need), but not -march=native: the package's targets must bring that themselves.
 get_directory_property(global_compile_options DIRECTORY ${PROJECT_SOURCE_DIR} COMPILE_OPTIONS)
 get_directory_property(global_link_options DIRECTORY ${PROJECT_SOURCE_DIR} LINK_OPTIONS)
+list(REMOVE_ITEM global_compile_options -march=native)
 list(JOIN global_compile_options " " global_compile_options)
 list(JOIN global_link_options " " global_link_options)
 add_test(NAME Package.OutsideProjectBuildsAgainstTheInstalledPackage

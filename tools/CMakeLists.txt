@@ -50,6 +50,7 @@ add_executable(blocks
   episode_batch.cpp
   episode_log.cpp
   cmd_serve.cpp
+  cmd_ensemble.cpp
 )
 target_link_libraries(blocks PRIVATE blocks_serve blocks_tool_support blocks_agent blocks_learn blocks_sim blocks_render nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads blocks_warnings)
 # No precompiled header here: the unity batches already parse CLI11, nlohmann/json and Eigen once

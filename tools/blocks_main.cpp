@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterTrain(&app);
   blocks::tools::RegisterEval(&app);
   blocks::tools::RegisterCompare(&app);
+  blocks::tools::RegisterEnsemble(&app);
   blocks::tools::RegisterBench(&app);
   blocks::tools::RegisterDemo(&app);
   blocks::tools::RegisterReplay(&app);

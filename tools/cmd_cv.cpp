@@ -17,6 +17,8 @@ void RegisterCv(CLI::App* app) {
   cmd->add_flag("!--no-train", o->train, "Assemble only what is trained; fail if a model is missing");
   cmd->add_option("--epochs", o->epochs, "Smoke tests: every pair trains this many epochs, at least 1 (not the recipe; leave it out for each recipe's own)")
       ->check(NumberAtLeast(1, false, "at least 1 (leave --epochs out for each recipe's own epochs)"));
+  cmd->add_flag("--ensemble", o->ensemble,
+                "With --seeds 2 or more: also each fold's auto seeds as one ensemble (the row 'auto xS', geometric-median readout)");
   cmd->add_flag("--plan", o->plan, "Write the training steps to DIR/plan/ (for tools/parallel/, tools/slurm/); train nothing");
   cmd->add_option("--step", o->step, "Train only this step of the plan (a fold's pair), assemble nothing");
   cmd->callback([o] { RunCv(*o); });

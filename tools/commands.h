@@ -69,6 +69,7 @@ void RegisterData(CLI::App* app);
 void RegisterTrain(CLI::App* app);
 void RegisterEval(CLI::App* app);
 void RegisterCompare(CLI::App* app);
+void RegisterEnsemble(CLI::App* app);
 void RegisterBench(CLI::App* app);
 void RegisterDemo(CLI::App* app);
 void RegisterReplay(CLI::App* app);

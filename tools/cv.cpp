@@ -162,6 +162,7 @@ class Cv {
                                      "--threads", std::to_string(o_.threads), "--rows"};
     for (const CvRow* r : rows_) argv.push_back(r->row);
     if (o_.epochs > 0) argv.insert(argv.end(), {"--epochs", std::to_string(o_.epochs)});
+    if (o_.ensemble) argv.push_back("--ensemble");
     argv.insert(argv.end(), tail.begin(), tail.end());
     return argv;
   }
@@ -219,8 +220,6 @@ class Cv {
     for (const learn::Fold& f : folds_) order.insert(order.end(), f.held_out.begin(), f.held_out.end());
     const learn::Split out_of_fold = learn::SplitOfTasks({&pooled_}, order, "out-of-fold");
     const learn::Clusters clusters = learn::MoveClusters(out_of_fold);
-    // errors[row][q][seed]: per instruction of out_of_fold.
-    std::vector<std::array<std::vector<std::vector<double>>, 2>> errors(rows_.size());
     json per_fold = json::array();
     std::vector<LedgerModel> read;
     struct Job {
@@ -236,39 +235,75 @@ class Cv {
       LedgerModel model;
     };
     std::vector<Result> results(jobs.size());
+    // With --ensemble, each row's seeds of a fold also run as one ensemble (seed 0 here).
+    const bool ensembles = o_.ensemble && o_.seeds >= 2;
+    if (ensembles)
+      for (size_t r = 0; r < rows_.size(); ++r)
+        if (rows_[r]->recipe == NoAdviceFamily::kAuto)
+          for (size_t k = 0; k < folds_.size(); ++k) jobs.push_back({r, k, 0});
+    results.resize(jobs.size());
     RunParallel(jobs.size(), o_.threads, [&](size_t j) {
       const Job& job = jobs[j];
-      const fs::path dir = Dir(job.fold, *rows_[job.row], job.seed);
-      const agent::ModelSet models = agent::ModelSet::Load(dir);
+      std::optional<agent::ModelSet> models;
+      fs::path dir;
+      if (job.seed > 0) {
+        dir = Dir(job.fold, *rows_[job.row], job.seed);
+        models.emplace(agent::ModelSet::Load(dir));
+      } else {
+        std::vector<fs::path> members;
+        for (int s = 1; s <= o_.seeds; ++s) members.push_back(Dir(job.fold, *rows_[job.row], s));
+        dir = models_ / (FoldName(job.fold) + "-" + rows_[job.row]->family + "-ensemble" + std::to_string(o_.seeds));
+        models.emplace(agent::ModelSet::LoadEnsemble(dir, members, learn::EnsembleReadout::kMedian, ""));
+      }
       agent::FollowSettings follow;
       follow.enabled = false;
       for (const auto q : learn::kQuantities)
         results[j].errors[static_cast<int>(q)] =
-            agent::EvaluateCoordinate(models.Coordinate(q), data[job.fold].held_out, nullptr, follow).errors;
-      results[j].model = {dir, models.Fingerprint()};
+            agent::EvaluateCoordinate(models->Coordinate(q), data[job.fold].held_out, nullptr, follow).errors;
+      results[j].model = {dir, models->Fingerprint()};
     });
-    for (size_t r = 0; r < rows_.size(); ++r)
-      for (auto& side : errors[r]) side.assign(static_cast<size_t>(o_.seeds), {});
+    // The report's rows: each row, then its ensemble; errors[q][seed] per instruction of out_of_fold.
+    struct ReportRow {
+      std::string name, reference;
+      int seeds = 1;
+      bool ensemble = false;
+      std::array<std::vector<std::vector<double>>, 2> errors;
+      std::vector<std::string> fingerprints;
+    };
+    std::vector<ReportRow> report;
+    std::vector<size_t> single_of(rows_.size()), ensemble_of(rows_.size(), SIZE_MAX);
+    for (size_t r = 0; r < rows_.size(); ++r) {
+      single_of[r] = report.size();
+      report.push_back({rows_[r]->row, rows_[r]->reference ? rows_[r]->reference : "", o_.seeds, false, {}, {}});
+      if (ensembles && rows_[r]->recipe == NoAdviceFamily::kAuto) {
+        ensemble_of[r] = report.size();
+        report.push_back({std::string(rows_[r]->row) + " x" + std::to_string(o_.seeds), rows_[r]->row, 1, true, {}, {}});
+      }
+    }
+    for (ReportRow& row : report)
+      for (auto& side : row.errors) side.assign(static_cast<size_t>(row.seeds), {});
     for (size_t j = 0; j < jobs.size(); ++j) {
       const Job& job = jobs[j];
+      ReportRow& row = report[job.seed > 0 ? single_of[job.row] : ensemble_of[job.row]];
       for (int q = 0; q < 2; ++q) {
-        auto& pooled = errors[job.row][static_cast<size_t>(q)][static_cast<size_t>(job.seed - 1)];
+        auto& pooled = row.errors[static_cast<size_t>(q)][static_cast<size_t>(std::max(job.seed, 1) - 1)];
         pooled.insert(pooled.end(), results[j].errors[q].begin(), results[j].errors[q].end());
       }
+      row.fingerprints.push_back(results[j].model.fingerprint);
       read.push_back(results[j].model);
     }
     json rows = json::array();
     json ledger_rows = json::array();
     const fs::path ledger = models_ / kTestLedgerName;
-    for (size_t r = 0; r < rows_.size(); ++r) {
+    for (const ReportRow& rr : report) {
       json ours;
       learn::ErrorSummary summary[2];
       for (const auto q : learn::kQuantities) {
         const int i = static_cast<int>(q);
-        const learn::ErrorEstimate e = learn::BootstrapErrors(errors[r][static_cast<size_t>(i)], clusters);
+        const learn::ErrorEstimate e = learn::BootstrapErrors(rr.errors[static_cast<size_t>(i)], clusters);
         summary[i] = e.point;
         json seeds = json::array();
-        for (const auto& s : errors[r][static_cast<size_t>(i)]) {
+        for (const auto& s : rr.errors[static_cast<size_t>(i)]) {
           const learn::ErrorSummary one = learn::Summarize(s);
           seeds.push_back({{"median", one.median}, {"mean", one.mean}});
         }
@@ -283,37 +318,35 @@ class Cv {
         json f = {{"fold", k + 1}, {"instructions", n}};
         for (const auto q : learn::kQuantities) {
           double median = 0, mean = 0;
-          for (const auto& s : errors[r][static_cast<size_t>(q)]) {
+          for (const auto& s : rr.errors[static_cast<size_t>(q)]) {
             const learn::ErrorSummary one = learn::Summarize(std::vector<double>(s.begin() + static_cast<long>(at),
                                                                                  s.begin() + static_cast<long>(at + n)));
-            median += one.median / o_.seeds;
-            mean += one.mean / o_.seeds;
+            median += one.median / rr.seeds;
+            mean += one.mean / rr.seeds;
           }
           f[learn::QuantityName(q)] = {{"median", median}, {"mean", mean}};
         }
         folds.push_back(f);
         at += n;
       }
-      json row = {{"row", rows_[r]->row}, {"ours", ours}, {"folds", folds}, {"seeds", o_.seeds}};
-      if (rows_[r]->reference != nullptr)
-        for (size_t b = 0; b < rows_.size(); ++b)
-          if (std::string(rows_[b]->row) == rows_[r]->reference) {
-            json d = {{"against", rows_[b]->row}};
+      json row = {{"row", rr.name}, {"ours", ours}, {"folds", folds}, {"seeds", rr.seeds}};
+      if (rr.ensemble) row["ensemble_of_seeds"] = o_.seeds;  // one model: the row's seeds of each fold, pooled
+      if (!rr.reference.empty())
+        for (const ReportRow& b : report)
+          if (b.name == rr.reference) {
+            json d = {{"against", b.name}};
             for (const auto q : learn::kQuantities) {
               const int i = static_cast<int>(q);
               d[learn::QuantityName(q)] = DifferenceJson(
-                  learn::BootstrapDifference(errors[r][static_cast<size_t>(i)], errors[b][static_cast<size_t>(i)], clusters));
+                  learn::BootstrapDifference(rr.errors[static_cast<size_t>(i)], b.errors[static_cast<size_t>(i)], clusters));
             }
             row["difference"] = d;
           }
-      std::vector<std::string> fingerprints;
-      for (size_t j = 0; j < jobs.size(); ++j)
-        if (jobs[j].row == r) fingerprints.push_back(results[j].model.fingerprint);
-      const int reads = CountTestReads(ledger, fingerprints);
+      const int reads = CountTestReads(ledger, rr.fingerprints);
       std::printf("%-9s source %.2f / %.2f  target %.2f / %.2f  (out of fold; its folds' test tasks read %d time%s before)\n",
-                  rows_[r]->row, summary[0].median, summary[0].mean, summary[1].median, summary[1].mean, reads, reads == 1 ? "" : "s");
+                  rr.name.c_str(), summary[0].median, summary[0].mean, summary[1].median, summary[1].mean, reads, reads == 1 ? "" : "s");
       rows.push_back(row);
-      ledger_rows.push_back(LedgerRow(std::string("cv ") + rows_[r]->row, summary[0], summary[1]));
+      ledger_rows.push_back(LedgerRow("cv " + rr.name, summary[0], summary[1]));
     }
     std::fflush(stdout);
     // The held-out folds hold the test split's tasks: this run read test.
@@ -382,6 +415,10 @@ class Cv {
 
 void RunCv(const CvOptions& options) {
   if (options.seeds < 1) throw std::invalid_argument("--seeds must be at least 1");
+  if (options.ensemble && options.seeds < 2)
+    throw std::invalid_argument("--ensemble pools a row's seeds: give --seeds 2 or more (" + std::to_string(options.seeds) + " given)");
+  if (options.ensemble && std::find(options.rows.begin(), options.rows.end(), "auto") == options.rows.end())
+    throw std::invalid_argument("--ensemble pools the auto row's seeds: --rows has no auto");
   CheckPlanFlags(options.plan, options.step, options.train);
   // Two runs on one folder would train the same models twice; the steps of one plan run at once on
   // one folder, each locking its own pair's folder (TrainPair).

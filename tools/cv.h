@@ -31,6 +31,9 @@ struct CvOptions {
   std::vector<std::string> rows = {"M2", "M2-board", "auto"};  // of kCvRows
   bool train = true;  // false: assemble what is trained, refuse to train
   int epochs = 0;     // smoke tests: every pair trains this many epochs (not the recipe)
+  // With 2 or more seeds: the auto row's seeds of each fold also as one ensemble (ModelSet::LoadEnsemble,
+  // geometric-median readout), reported as the row "auto xS" beside it, with its paired difference.
+  bool ensemble = false;
   // The work as a plan for another engine (tools/work_plan.h, as the table's): `plan` writes
   // DIR/plan/ and trains nothing; `step` trains that one pair (a fold's row and seed; the steps
   // depend on nothing) and assembles nothing; `--no-train` then assembles.

@@ -672,6 +672,68 @@ MixtureReadout ParseMixtureReadout(const std::string& name) {
   return ParseByName(name, {MixtureReadout::kMode, MixtureReadout::kMean}, MixtureReadoutName, "mixture readout");
 }
 
+const char* EnsembleReadoutName(EnsembleReadout r) { return r == EnsembleReadout::kMedian ? "median" : "mean"; }
+
+EnsembleReadout ParseEnsembleReadout(const std::string& name) {
+  return ParseByName(name, {EnsembleReadout::kMedian, EnsembleReadout::kMean}, EnsembleReadoutName, "ensemble readout");
+}
+
+Eigen::Vector3d GeometricMedian(const Eigen::Matrix3Xd& points, const Eigen::VectorXd& weights) {
+  if (points.cols() != weights.size())
+    throw std::invalid_argument("geometric median: " + std::to_string(points.cols()) + " points and " +
+                                std::to_string(weights.size()) + " weights");
+  std::vector<Eigen::Index> used;
+  for (Eigen::Index i = 0; i < weights.size(); ++i) {
+    if (!std::isfinite(weights(i)) || weights(i) < 0)
+      throw std::invalid_argument("geometric median: weight " + std::to_string(i) + " is " + std::to_string(weights(i)));
+    if (weights(i) == 0) continue;
+    if (!points.col(i).allFinite()) throw std::invalid_argument("geometric median: point " + std::to_string(i) + " is not finite");
+    used.push_back(i);
+  }
+  if (used.empty()) throw std::invalid_argument("geometric median: no positive weight");
+  // Points closer than this are one point (a block's position proposed by several members).
+  constexpr double kSame = 1e-12;  // m
+  // A data point is the median when the pull of the others, |sum_i w_i (p_i - p_j) / |p_i - p_j||,
+  // is at most the weight at it; the objective is not differentiable there, so check these first.
+  for (const Eigen::Index j : used) {
+    Eigen::Vector3d pull = Eigen::Vector3d::Zero();
+    double at = 0;
+    for (const Eigen::Index i : used) {
+      const Eigen::Vector3d d = points.col(i) - points.col(j);
+      const double r = d.norm();
+      if (r <= kSame)
+        at += weights(i);
+      else
+        pull += weights(i) * d / r;
+    }
+    if (pull.norm() <= at) return points.col(j);
+  }
+  // Otherwise the median lies off every data point, where Weiszfeld's iteration converges.
+  double total = 0;
+  Eigen::Vector3d x = Eigen::Vector3d::Zero();
+  for (const Eigen::Index i : used) {
+    x += weights(i) * points.col(i);
+    total += weights(i);
+  }
+  x /= total;
+  constexpr int kMaxIterations = 10000;
+  constexpr double kTolerance = 1e-10;  // m
+  for (int it = 0; it < kMaxIterations; ++it) {
+    Eigen::Vector3d num = Eigen::Vector3d::Zero();
+    double den = 0;
+    for (const Eigen::Index i : used) {
+      const double w = weights(i) / std::max((points.col(i) - x).norm(), kSame);
+      num += w * points.col(i);
+      den += w;
+    }
+    const Eigen::Vector3d next = num / den;
+    const double step = (next - x).norm();
+    x = next;
+    if (step <= kTolerance) break;
+  }
+  return x;
+}
+
 const char* BlockFeatureSetName(BlockFeatureSet s) { return s == BlockFeatureSet::kBasic ? "basic" : "relational"; }
 
 BlockFeatureSet ParseBlockFeatureSet(const std::string& name) {
@@ -787,7 +849,74 @@ BaselinePredictor::BaselinePredictor(const BaselineModel& model, int threads, co
   word_gates_.colwise() += model.params.lstm.b.col(0);
 }
 
+BaselinePredictor::BaselinePredictor(const std::vector<const BaselineModel*>& members, EnsembleReadout readout, int threads)
+    : model_(members.empty() || members[0] == nullptr ? throw std::invalid_argument("an ensemble needs members") : *members[0]),
+      threads_(threads),
+      ensemble_readout_(readout) {
+  if (members.size() < 2) throw std::invalid_argument("an ensemble needs at least 2 members, " + std::to_string(members.size()) + " given");
+  for (size_t m = 0; m < members.size(); ++m) {
+    if (members[m] == nullptr) throw std::invalid_argument("ensemble member " + std::to_string(m + 1) + " is null");
+    const BaselineModel& b = *members[m];
+    const std::string who = "ensemble member " + std::to_string(m + 1) + " (" + b.name + " " + QuantityName(b.predicts) + ")";
+    if (b.predicts != model_.predicts)
+      throw std::invalid_argument(who + " predicts another quantity than member 1 (" + QuantityName(model_.predicts) + ")");
+    if (b.config.objective != HeadObjective::kReferenceMixture)
+      throw std::invalid_argument(who + " is a " + HeadObjectiveName(b.config.objective) +
+                                  " model; an ensemble pools reference mixtures");
+    if (b.advice != AdviceProtocol::kNone)
+      throw std::invalid_argument(who + " takes " + AdviceProtocolName(b.advice) + " advice; an ensemble's members take none");
+    if (b.config.source_feature) throw std::invalid_argument(who + " reads the moved block; an ensemble's members do not");
+    if (b.config.slots != model_.config.slots)
+      throw std::invalid_argument(who + " has " + std::to_string(b.config.slots) + " block slots, member 1 " +
+                                  std::to_string(model_.config.slots));
+    if (b.vocabulary.words() != model_.vocabulary.words())
+      throw std::invalid_argument(who + " has another vocabulary than member 1 (" + std::to_string(b.vocabulary.size()) + " and " +
+                                  std::to_string(model_.vocabulary.size()) + " words): train the members on the same data");
+    members_.push_back(std::make_unique<BaselinePredictor>(b, threads));
+  }
+}
+
 BaselinePredictor::~BaselinePredictor() = default;
+
+void BaselinePredictor::RunEnsemble(const std::vector<const Example*>& examples, const Decorator& decorate,
+                                    Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns) const {
+  if (decorate) throw std::invalid_argument("an ensemble's networks take no advice");
+  std::vector<std::vector<Breakdown>> parts;
+  for (const auto& m : members_) parts.push_back(m->PredictBreakdowns(examples));
+  const auto K = static_cast<Eigen::Index>(members_.size());
+  const double share = 1.0 / static_cast<double>(K);
+  out->resize(3, static_cast<Eigen::Index>(examples.size()));
+  for (size_t i = 0; i < examples.size(); ++i) {
+    const Eigen::Index S = parts[0][i].block_probs.size();
+    Eigen::Matrix3Xd points(3, K * S);
+    Eigen::VectorXd weights(K * S);
+    Breakdown d;
+    d.block_probs = Eigen::VectorXd::Zero(S);
+    Eigen::Matrix3Xd weighted = Eigen::Matrix3Xd::Zero(3, S), plain = Eigen::Matrix3Xd::Zero(3, S);
+    for (Eigen::Index m = 0; m < K; ++m) {
+      const Breakdown& b = parts[static_cast<size_t>(m)][i];
+      BLOCKS_CHECK(b.block_probs.size() == S && b.proposals.cols() == S, "ensemble members of one slot count");
+      points.middleCols(m * S, S) = b.proposals;
+      weights.segment(m * S, S) = share * b.block_probs;
+      d.block_probs += share * b.block_probs;
+      weighted += share * b.proposals * b.block_probs.asDiagonal();
+      plain += share * b.proposals;
+    }
+    d.proposals.resize(3, S);
+    for (Eigen::Index k = 0; k < S; ++k)
+      d.proposals.col(k) = d.block_probs(k) > 0 ? Eigen::Vector3d(weighted.col(k) / d.block_probs(k)) : Eigen::Vector3d(plain.col(k));
+    d.prediction = ensemble_readout_ == EnsembleReadout::kMedian ? GeometricMedian(points, weights) : Eigen::Vector3d(points * weights);
+    Eigen::Index best = 0;
+    d.block_probs.maxCoeff(&best);
+    d.likeliest = d.proposals.col(best);
+    const World& world = examples[i]->world;
+    Eigen::Vector3d reference = Eigen::Vector3d::Zero();
+    for (int k = 0; k < world.num_blocks && k < S; ++k) reference += d.block_probs(k) * world.xyz.col(k);
+    d.offset = d.prediction - reference;
+    out->col(static_cast<Eigen::Index>(i)) = d.prediction;
+    if (breakdowns != nullptr) breakdowns->push_back(std::move(d));
+  }
+}
 
 LstmEngine* BaselinePredictor::Engine() const {
   // Built on the first single instruction: batch-only users (eval, simulate) never pay for it.
@@ -811,6 +940,10 @@ std::vector<BaselinePredictor::Breakdown> BaselinePredictor::PredictBreakdowns(c
 
 void BaselinePredictor::Run(const std::vector<const Example*>& examples, const Decorator& decorate,
                             Eigen::Matrix3Xd* out, std::vector<Breakdown>* breakdowns) const {
+  if (!members_.empty()) {
+    RunEnsemble(examples, decorate, out, breakdowns);
+    return;
+  }
   if (model_.config.source_feature) {
     // The moved block is the one the source model would grasp, never the gold.
     const std::vector<Breakdown> moved = source_->PredictBreakdowns(examples);

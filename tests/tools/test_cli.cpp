@@ -299,6 +299,73 @@ TEST(Cli, TheNoPersonModelTrainsAndRunsInEveryCommand) {
   for (const auto& d : {models, ep, sim, images, script}) fs::remove_all(d);
 }
 
+// `blocks ensemble`: seeds of auto as one model folder that eval, episode and score-style runs take
+// as any other; a folder that exists, a member of another kind, a changed member and a hostile
+// ensemble.json are refused by name, and no partial folder is left.
+TEST(Cli, AnEnsembleOfSeedsIsOneModelFolderAndRefusesWhatCannotBeIt) {
+  const fs::path dir = Temp("ensemble");
+  fs::create_directories(dir);
+  const fs::path a = dir / "a", b = dir / "b", ens = dir / "ens", m2 = dir / "m2";
+  for (const auto& [out, seed] : {std::pair{a, "1"}, std::pair{b, "2"}})
+    ASSERT_EQ(Blocks("train auto --epochs 1 --seed " + std::string(seed) + " --out " + out.string() + DataFlag()).code, 0);
+  CliRun r = Blocks("ensemble --out " + ens.string() + " --members " + a.string() + " " + b.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("auto x2, 2 members"), std::string::npos) << r.output;
+  const auto spec = nlohmann::json::parse(std::ifstream(ens / "ensemble.json"));
+  EXPECT_EQ(spec["readout"], "median");
+  ASSERT_EQ(spec["members"].size(), 2u);
+  EXPECT_EQ(spec["members"][1]["dir"], "member-2");
+  EXPECT_TRUE(fs::exists(ens / "member-2" / "target.blkm"));
+  r = Blocks("eval --split dev --models " + ens.string() + " " + a.string() + " --json " + (dir / "e.json").string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("auto x2 (ens)"), std::string::npos) << r.output;
+  const auto rows = nlohmann::json::parse(std::ifstream(dir / "e.json"))["rows"];
+  ASSERT_EQ(rows.size(), 2u);
+  EXPECT_NE(rows[0]["source"]["errors"], rows[1]["source"]["errors"]) << "the ensemble is not its first member";
+  r = Blocks("episode --models " + ens.string() + " --split dev --index 3 --size 96 --out " + (dir / "ep").string() + DataFlag());
+  EXPECT_EQ(r.code, 0) << r.output;
+  // Refusals, each naming what is wrong; none leaves a folder behind.
+  r = Blocks("ensemble --out " + ens.string() + " --members " + a.string() + " " + b.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("exists"), std::string::npos) << r.output;
+  ASSERT_EQ(Blocks("train baseline --epochs 1 --out " + m2.string() + DataFlag()).code, 0);
+  r = Blocks("ensemble --out " + (dir / "mixed").string() + " --members " + a.string() + " " + m2.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("pools reference mixtures"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "mixed"));
+  r = Blocks("ensemble --out " + (dir / "one").string() + " --members " + a.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  r = Blocks("ensemble --out " + (dir / "twice").string() + " --members " + a.string() + " " + b.string() + " " + a.string() + "/");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("given twice as a member (members 1 and 3)"), std::string::npos) << r.output;
+  for (const auto& e : fs::directory_iterator(dir)) EXPECT_EQ(e.path().filename().string().find(".tmp-"), std::string::npos) << e.path();
+  // A member replaced after the folder was written.
+  fs::copy_file(b / "source.blkm", ens / "member-1" / "source.blkm", fs::copy_options::overwrite_existing);
+  r = Blocks("eval --split dev --models " + ens.string() + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("member-1/source.blkm: fingerprint"), std::string::npos) << r.output;
+  fs::copy_file(a / "source.blkm", ens / "member-1" / "source.blkm", fs::copy_options::overwrite_existing);
+  // Hostile or damaged ensemble.json: a member outside the folder, a duplicate key, another version.
+  const std::string good = nlohmann::json(spec).dump(2);
+  auto with = [&](const std::string& text, const char* says) {
+    std::ofstream(ens / "ensemble.json") << text;
+    const CliRun bad = Blocks("eval --split dev --models " + ens.string() + DataFlag());
+    EXPECT_EQ(bad.code, 2) << says;
+    EXPECT_NE(bad.output.find(says), std::string::npos) << bad.output;
+  };
+  nlohmann::json outside = spec;
+  outside["members"][0]["dir"] = "../a";
+  with(outside.dump(), "is not a folder name inside");
+  with(good.substr(0, good.size() - 2) + ", \"readout\": \"mean\"}", "is given twice");
+  nlohmann::json v2 = spec;
+  v2["version"] = 2;
+  with(v2.dump(), "\"version\" 2");
+  with(good.substr(0, good.size() / 2), "ensemble.json");
+  std::ofstream(ens / "ensemble.json") << good;
+  EXPECT_EQ(Blocks("eval --split dev --models " + ens.string() + DataFlag()).code, 0);
+  fs::remove_all(dir);
+}
+
 // `eval` prints and writes each figure with its 95% interval over moves and the per-instruction
 // errors `compare` pairs; `compare` finds nothing between a model and itself, refuses files of
 // other instructions or edited figures; every test read goes on the ledger beside the models.

@@ -133,4 +133,38 @@ TEST(Cv, SmokeRunPoolsEveryInstructionResumesAsCachedAndRefusesAnotherDeal) {
   EXPECT_NE(r.output.find("dealt from other data"), std::string::npos) << r.output;
 }
 
+// --ensemble: each fold's auto seeds also as one model, the row "auto x2" beside "auto", paired
+// against it; its out-of-fold errors are the ensemble's, not a seed's; refused without seeds to pool.
+TEST(Cv, TheEnsembleRowPoolsEachFoldsSeeds) {
+  const fs::path out = blocks::testing::FreshTemp("blocks_cv_", "ensemble");
+  const std::string base = "cv --folds 2 --rows auto --epochs 1 --out " + out.string() + " --data " + blocks::testing::DataDir().string();
+  CliRun r = Blocks(base + " --seeds 1 --ensemble");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("--ensemble pools a row's seeds: give --seeds 2 or more (1 given)"), std::string::npos) << r.output;
+  r = Blocks("cv --folds 2 --rows M2 --seeds 2 --ensemble --epochs 1 --out " + out.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("--rows has no auto"), std::string::npos) << r.output;
+  r = Blocks(base + " --seeds 2 --ensemble");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const json cv = json::parse(Slurp(out / "cv.json"));
+  ASSERT_EQ(cv["rows"].size(), 2u);
+  const json &single = cv["rows"][0], &ens = cv["rows"][1];
+  EXPECT_EQ(single["row"], "auto");
+  EXPECT_EQ(single["seeds"], 2);
+  EXPECT_EQ(ens["row"], "auto x2");
+  EXPECT_EQ(ens["seeds"], 1);
+  EXPECT_EQ(ens["ensemble_of_seeds"], 2);
+  EXPECT_EQ(ens["difference"]["against"], "auto");
+  for (const char* q : {"source", "target"}) {
+    const double e = ens["ours"][q]["mean"], s1 = single["ours"][q]["per_seed"][0]["mean"], s2 = single["ours"][q]["per_seed"][1]["mean"];
+    EXPECT_NE(e, s1) << q;
+    EXPECT_NE(e, s2) << q;
+    EXPECT_GT(e, 0.3) << q;
+    EXPECT_LT(e, 10.0) << q;
+  }
+  EXPECT_NE(r.output.find("auto x2"), std::string::npos) << r.output;
+  EXPECT_NE(Slurp(out / "cv.md").find("| auto x2 | auto |"), std::string::npos) << Slurp(out / "cv.md");
+  fs::remove_all(out);
+}
+
 }  // namespace test_cv

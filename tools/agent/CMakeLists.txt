@@ -16,6 +16,7 @@ add_library(blocks_agent
   src/predictions.cpp
   src/environment.cpp
   src/corpus_stats.cpp
+  src/ensemble.cpp
 )
 target_include_directories(blocks_agent PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> PRIVATE src)
 target_link_libraries(blocks_agent

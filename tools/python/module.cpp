@@ -280,6 +280,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("takes_advice", &agent::ModelSet::TakesAdvice)
       .def_property_readonly("fingerprint", &agent::ModelSet::Fingerprint)
       .def_property_readonly("unfinished", &agent::ModelSet::unfinished)
+      .def_property_readonly("ensemble_size", &agent::ModelSet::ensemble_size)
       .def("plan", [](const agent::ModelSet& s, const Points& board, const std::string& instruction,
                       const std::vector<std::pair<std::string, std::string>>& advice, bool follow, bool allow_unknown_words) {
         const learn::World world = BoardFrom(board);

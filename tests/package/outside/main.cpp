@@ -12,6 +12,7 @@
 
 #include "blocks/agent/convert.h"
 #include "blocks/agent/scene.h"
+#include "blocks/learn/baseline.h"
 #include "blocks/learn/metric.h"
 #include "blocks/render/renderer.h"
 #include "blocks/sim/simulator.h"
@@ -50,6 +51,12 @@ int main() try {
   const learn::World world = agent::WorldFromState(state);
   Check(world.num_blocks == 3 && learn::BlockDistance(world.xyz.col(1), agent::FromSim(rest)) < 1e-9,
         "agent::WorldFromState");
+  // An example as the library builds it: its Eigen members laid out as this program sees them
+  // (the package's targets bring the build's -march; without it the string after them is garbage).
+  const learn::Example example = learn::ExampleFor(world, "move the block on the right");
+  Check(example.world.num_blocks == 3 && example.instruction == "move the block on the right" &&
+            example.task == "(interactive)" && example.world.xyz.col(2) == world.xyz.col(2),
+        "learn::ExampleFor");
   agent::SceneMarks marks;  // the predicted points at the origin, clear of the blocks
   marks.highlighted = move.moved_block;
   const render::Scene scene = agent::EpisodeScene(model, state, marks, nullptr, {"outside the project"});

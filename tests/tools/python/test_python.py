@@ -336,3 +336,26 @@ def test_a_corpus_file_that_does_not_match_its_sha256sums_is_refused(tmp_path):
         ab.Corpus(tmp_path).split("dev")
     assert len(ab.Corpus(tmp_path, verify=False).split("dev")) == 720
     assert len(ab.Corpus(tmp_path).split("test")) == 720
+
+
+def test_an_ensemble_folder_loads_as_one_model_and_predicts_what_eval_does(corpus, tmp_path):
+    members = []
+    for seed in (1, 2):
+        d = tmp_path / f"auto-seed{seed}"
+        blocks("train", "auto", "--epochs", "1", "--seed", str(seed), "--out", d, "--data", DATA)
+        members.append(d)
+    ens = tmp_path / "ens"
+    blocks("ensemble", "--out", ens, "--members", *members)
+    models = ab.Models.load(ens)
+    assert models.name == "auto x2" and models.ensemble_size == 2 and not models.takes_advice
+    assert ab.Models.load(members[0]).ensemble_size == 0
+    assert models.fingerprint.endswith(",ensemble=median") and "+" in models.fingerprint
+    preds = tmp_path / "p.jsonl"
+    blocks("eval", "--split", "dev", "--models", ens, "--predictions-out", preds, "--data", DATA)
+    lines = [json.loads(l) for l in preds.read_text().splitlines()]
+    src, tgt = models.predict_split("dev", corpus)
+    assert np.array_equal(src, np.array([l["source"] for l in lines]))
+    assert np.array_equal(tgt, np.array([l["target"] for l in lines]))
+    (ens / "ensemble.json").write_text('{"kind": "ensemble"')
+    with pytest.raises(RuntimeError, match="ensemble.json"):
+        ab.Models.load(ens)

@@ -4,6 +4,7 @@
 #include <cctype>
 #include <stdexcept>
 
+#include "blocks/agent/ensemble.h"
 #include "blocks/learn/tokenizer.h"
 
 #include "blocks/learn/model_dir.h"
@@ -33,6 +34,23 @@ void CheckFinished(const fs::path& dir, learn::TrainedPair which, const LoadOpti
 
 ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   if (!fs::is_directory(dir)) throw std::runtime_error(dir.string() + ": no such model directory");
+  if (IsEnsembleDir(dir)) {
+    const EnsembleSpec spec = ReadEnsembleSpec(dir);
+    std::vector<fs::path> members;
+    for (const EnsembleMember& e : spec.members) members.push_back(dir / e.dir);
+    ModelSet m = LoadEnsemble(dir, members, spec.readout, spec.name, options);
+    // A member's files replaced after the folder was written: refused, not silently another ensemble.
+    for (size_t k = 0; k < spec.members.size(); ++k)
+      for (const auto q : learn::kQuantities) {
+        const learn::BaselineModel& have = k == 0 ? m.model(q) : *m.members_[static_cast<int>(q)][k - 1];
+        const uint32_t want = q == Quantity::kSource ? spec.members[k].source_fingerprint : spec.members[k].target_fingerprint;
+        if (learn::ModelFingerprint(have) != want)
+          throw std::runtime_error(learn::ModelDir(members[k]).Model(q).string() + ": fingerprint " +
+                                   std::to_string(learn::ModelFingerprint(have)) + ", the ensemble recorded " + std::to_string(want) +
+                                   " (" + (dir / kEnsembleFile).string() + "): the member was replaced; rebuild the ensemble");
+      }
+    return m;
+  }
   const learn::ModelDir layout(dir);
   ModelSet m;
   m.dir_ = dir;
@@ -67,6 +85,57 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   if (kind != learn::AdviceProtocol::kNone)
     m.setup_ = std::make_unique<learn::AdviceSetup>(kind, kind == learn::AdviceProtocol::kM6 ? m.corrective_.get()
                                                                                              : m.restrictive_.get());
+  m.name_ = m.source_->name;
+  m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.source_, options.threads);
+  m.target_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.target_, options.threads, m.source_predictor_.get());
+  m.LoadAdvisers(options);
+  return m;
+}
+
+ModelSet ModelSet::LoadEnsemble(const fs::path& dir, const std::vector<fs::path>& member_dirs, learn::EnsembleReadout readout,
+                                const std::string& name, const LoadOptions& options) {
+  if (member_dirs.size() < 2)
+    throw std::runtime_error(dir.string() + ": an ensemble needs at least 2 member folders, " + std::to_string(member_dirs.size()) +
+                             " given");
+  ModelSet m;
+  m.dir_ = dir;
+  m.readout_ = readout;
+  std::vector<const learn::BaselineModel*> pointers[2];
+  for (size_t k = 0; k < member_dirs.size(); ++k) {
+    const fs::path& md = member_dirs[k];
+    if (!fs::is_directory(md)) throw std::runtime_error(md.string() + ": no such model directory (ensemble member " +
+                                                        std::to_string(k + 1) + " of " + dir.string() + ")");
+    CheckFinished(md, learn::TrainedPair::kModels, options, &m.unfinished_);
+    for (const auto q : learn::kQuantities) {
+      const fs::path file = learn::ModelDir(md).Model(q);
+      auto model = std::make_unique<learn::BaselineModel>(learn::LoadBaselineModel(file));
+      if (model->predicts != q) throw std::runtime_error(file.string() + ": predicts the " + learn::QuantityName(model->predicts));
+      if (model->advice != learn::AdviceProtocol::kNone)
+        throw std::runtime_error(file.string() + ": an ensemble's members take no advice; this model was trained for " +
+                                 learn::AdviceProtocolName(model->advice));
+      pointers[static_cast<int>(q)].push_back(model.get());
+      auto& first = q == Quantity::kSource ? m.source_ : m.target_;
+      if (!first)
+        first = std::move(model);
+      else
+        m.members_[static_cast<int>(q)].push_back(std::move(model));
+    }
+  }
+  m.name_ = !name.empty() ? name : m.source_->name + " x" + std::to_string(member_dirs.size());
+  try {
+    m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(pointers[0], readout, options.threads);
+    m.target_predictor_ = std::make_unique<learn::BaselinePredictor>(pointers[1], readout, options.threads);
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(dir.string() + ": " + e.what());
+  }
+  m.LoadAdvisers(options);
+  return m;
+}
+
+void ModelSet::LoadAdvisers(const LoadOptions& options) {
+  ModelSet& m = *this;
+  const fs::path& dir = dir_;
+  const learn::ModelDir layout(dir);
   // A corrective grounding model acts on a predicted coordinate, so any model pair can take it.
   const fs::path c = options.corrective_file.empty() ? layout.Grounding(learn::GroundingKind::kCorrective)
                                                      : fs::path(options.corrective_file);
@@ -93,8 +162,6 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   }
   if (m.restrictive_) m.restrictive_readings_ = std::make_unique<learn::GroundedAdviceCache>(*m.restrictive_);
   if (m.corrective_) m.corrective_readings_ = std::make_unique<learn::GroundedAdviceCache>(*m.corrective_);
-  m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.source_, options.threads);
-  m.target_predictor_ = std::make_unique<learn::BaselinePredictor>(*m.target_, options.threads, m.source_predictor_.get());
   if (!options.advisor_dir.empty()) {
     if (!fs::is_directory(options.advisor_dir)) throw std::runtime_error(options.advisor_dir + ": no such advisor model directory");
     const learn::ModelDir advisor(options.advisor_dir);
@@ -114,12 +181,15 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
     m.advisor_predictor_[1] =
         std::make_unique<learn::BaselinePredictor>(*m.advisor_[1], options.threads, m.advisor_predictor_[0].get());
   }
-  return m;
 }
 
 std::string ModelSet::Fingerprint() const {
-  std::string s = "source=" + std::to_string(learn::ModelFingerprint(*source_)) + ",target=" +
-                  std::to_string(learn::ModelFingerprint(*target_));
+  std::string s;
+  for (const auto q : learn::kQuantities) {
+    s += std::string(s.empty() ? "" : ",") + learn::QuantityName(q) + "=" + std::to_string(learn::ModelFingerprint(model(q)));
+    for (const auto& member : members_[static_cast<int>(q)]) s += "+" + std::to_string(learn::ModelFingerprint(*member));
+  }
+  if (ensemble_size() > 0) s += std::string(",ensemble=") + learn::EnsembleReadoutName(readout_);
   if (restrictive_) s += ",restrictive=" + std::to_string(learn::GroundingFingerprint(*restrictive_));
   if (corrective_) s += ",corrective=" + std::to_string(learn::GroundingFingerprint(*corrective_));
   for (const auto q : learn::kQuantities)

@@ -94,7 +94,8 @@ def _split_of(split, corpus):
 
 
 class Models:
-    """A trained model pair (a folder written by `blocks train`, `table` or `demo`)."""
+    """A trained model pair (a folder written by `blocks train`, `table` or `demo`), or an ensemble of
+    pairs (a folder written by `blocks ensemble`), which predicts as one model."""
 
     def __init__(self, core):
         self._core = core
@@ -121,6 +122,7 @@ class Models:
     takes_advice = property(lambda self: self._core.takes_advice)
     fingerprint = property(lambda self: self._core.fingerprint)
     unfinished = property(lambda self: self._core.unfinished)  # "" when every model's training finished
+    ensemble_size = property(lambda self: self._core.ensemble_size)  # members of an ensemble; 0 for one pair
 
     def predict(self, board, instruction, allow_unknown_words=False):
         """The plan for one instruction on a board ((n, 3) metres): .source, .target, .grasp, and

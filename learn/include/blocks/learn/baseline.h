@@ -48,6 +48,21 @@ enum class MixtureReadout { kMode, kMean };
 const char* MixtureReadoutName(MixtureReadout r);            // "mode", "mean"
 MixtureReadout ParseMixtureReadout(const std::string& name);  // throws std::invalid_argument
 const char* HeadObjectiveName(HeadObjective o);          // "regression", "reference_mixture"
+// How an ensemble (BaselinePredictor's second constructor) reads its members' pooled mixture:
+//   kMedian: the geometric median of every member's proposals, each weighted by its probability over
+//     the number of members -- the point of least expected distance under the pooled mixture (the
+//     metric is a distance: a median, not a mean); with most of the mass on one block it is that block.
+//   kMean: the pooled mixture's mean, i.e. the members' mean predictions averaged.
+enum class EnsembleReadout { kMedian, kMean };
+const char* EnsembleReadoutName(EnsembleReadout r);             // "median", "mean"
+EnsembleReadout ParseEnsembleReadout(const std::string& name);  // throws std::invalid_argument
+
+// The point x minimising sum_i weights(i) |points.col(i) - x| (m). A data point when it is optimal
+// (the weight at it is at least the pull of the others), otherwise Weiszfeld's iteration from the
+// weighted mean, to 1e-10 m. Points of zero weight are ignored. Throws std::invalid_argument on
+// sizes that differ, a negative or non-finite weight, a non-finite point of positive weight, or no
+// positive weight.
+Eigen::Vector3d GeometricMedian(const Eigen::Matrix3Xd& points, const Eigen::VectorXd& weights);
 HeadObjective ParseHeadObjective(const std::string& name);  // throws std::invalid_argument
 
 // Which board features describe each block (BlockFeatures).
@@ -286,6 +301,14 @@ class BaselinePredictor {
   // A model with BaselineConfig::source_feature needs `source`, the predictor of its source model
   // (not owned; it must outlive this one).
   explicit BaselinePredictor(const BaselineModel& model, int threads = 1, const BaselinePredictor* source = nullptr);
+  // An ensemble of `members` (not owned; they must outlive it): each predicts as its own predictor
+  // would, their mixtures are pooled with equal weights and read by `readout`. Its breakdown holds
+  // the members' averaged block_probs, each block's proposals averaged by their probabilities, the
+  // likeliest block's such proposal, and offset = prediction - sum_k block_probs(k) w_k. Members:
+  // at least 2 reference-mixture models of one quantity with one vocabulary, taking no advice and
+  // not reading the moved block; model() is the first. Throws std::invalid_argument naming the
+  // member that differs.
+  BaselinePredictor(const std::vector<const BaselineModel*>& members, EnsembleReadout readout, int threads = 1);
   ~BaselinePredictor();
   BaselinePredictor(const BaselinePredictor&) = delete;
   BaselinePredictor& operator=(const BaselinePredictor&) = delete;
@@ -314,8 +337,12 @@ class BaselinePredictor {
   std::vector<Breakdown> PredictBreakdowns(const std::vector<const Example*>& examples,
                                            const Decorator& decorate = nullptr) const;
   const BaselineModel& model() const { return model_; }
+  size_t ensemble_size() const { return members_.size(); }  // 0: one model
 
  private:
+  // An ensemble's Run: the members' breakdowns pooled (no advice enters an ensemble's networks).
+  void RunEnsemble(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
+                   std::vector<Breakdown>* breakdowns) const;
   LstmEngine* Engine() const;
   void Run(const std::vector<const Example*>& examples, const Decorator& decorate, Eigen::Matrix3Xd* out,
            std::vector<Breakdown>* breakdowns) const;
@@ -332,6 +359,8 @@ class BaselinePredictor {
   MatF word_gates_;  // (4H, V) wx * embedding.table + b
   mutable std::once_flag engine_once_;
   mutable std::unique_ptr<LstmEngine> engine_;
+  std::vector<std::unique_ptr<BaselinePredictor>> members_;  // an ensemble's; empty for one model
+  EnsembleReadout ensemble_readout_ = EnsembleReadout::kMedian;
 };
 
 // Forward pass with input gates taken from a per-word table (see BaselinePredictor); no dropout.

@@ -50,12 +50,22 @@ class ModelSet {
   // restrictive.blkm is not the grounding model it was trained with (fingerprint), a
   // corrective file of the wrong kind, an advisor pair that takes advice, or (unless
   // options.allow_unfinished) a pair, region classifiers or advisor whose training did not finish.
+  // A folder with ensemble.json (agent/ensemble.h) loads as LoadEnsemble of its member folders.
   static ModelSet Load(const std::filesystem::path& dir, const LoadOptions& options = {});
+  // An ensemble of the finished no-advice pairs in `member_dirs` (learn::BaselinePredictor's
+  // ensemble: at least 2, one vocabulary), read by `readout`; `dir` is what it is called in output
+  // and where a corrective model or region classifiers are looked for; `name` its row label ("":
+  // the first member's name and "xK"). Throws as Load, and naming a member that takes advice or
+  // differs from the first.
+  static ModelSet LoadEnsemble(const std::filesystem::path& dir, const std::vector<std::filesystem::path>& member_dirs,
+                               learn::EnsembleReadout readout, const std::string& name, const LoadOptions& options = {});
 
   const std::filesystem::path& dir() const { return dir_; }
-  const std::string& name() const { return source_->name; }  // the row label (M2, M5, M5-board, ...)
+  const std::string& name() const { return name_; }  // the row label (M2, M5, M5-board, ..., auto x5)
+  size_t ensemble_size() const { return source_predictor_->ensemble_size(); }  // 0: one pair
   learn::AdviceProtocol advice() const { return source_->advice; }
   bool TakesAdvice() const { return setup_ != nullptr; }
+  // An ensemble's: its first member's (the vocabulary and configuration every member shares).
   const learn::BaselineModel& model(learn::Quantity q) const { return q == learn::Quantity::kSource ? *source_ : *target_; }
   const learn::BaselinePredictor& predictor(learn::Quantity q) const {
     return q == learn::Quantity::kSource ? *source_predictor_ : *target_predictor_;
@@ -72,9 +82,16 @@ class ModelSet {
   const std::string& unfinished() const { return unfinished_; }
 
  private:
+  // What any pair may add after its networks: a corrective model, region classifiers, an advisor.
+  void LoadAdvisers(const LoadOptions& options);
+
   std::filesystem::path dir_;
+  std::string name_;
   std::string unfinished_;
   std::unique_ptr<learn::BaselineModel> source_, target_;
+  // An ensemble's members after the first (source_, target_), per quantity; and its readout.
+  std::vector<std::unique_ptr<learn::BaselineModel>> members_[2];
+  learn::EnsembleReadout readout_ = learn::EnsembleReadout::kMedian;
   std::unique_ptr<learn::GroundingModel> restrictive_, corrective_;
   std::unique_ptr<learn::GroundedAdviceCache> restrictive_readings_, corrective_readings_;
   std::unique_ptr<learn::AdviceSetup> setup_;
