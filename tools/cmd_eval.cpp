@@ -82,6 +82,10 @@ void RunEval(const EvalOptions& o) {
     WarnIfUnfinished(pair);
     ledger_models.push_back({m, pair.Fingerprint()});
     const std::string& model_name = pair.name();
+    // A protocol is how advice reaches an advice model; given for a pair that takes none, it would be ignored.
+    if (!pair.TakesAdvice() && !o.protocol.empty())
+      throw std::invalid_argument(m + ": --protocol " + o.protocol + " needs models trained for advice (" + model_name +
+                                  " takes none; to self-generate advice for an advice model, give this pair as --advisor)");
     if (pair.TakesAdvice()) {
       // Advice models: the protocol a person follows (advice only where the unadvised prediction is
       // in the wrong quadrant), and advice always given.

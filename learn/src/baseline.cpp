@@ -866,6 +866,9 @@ BaselinePredictor::BaselinePredictor(const std::vector<const BaselineModel*>& me
     if (b.advice != AdviceProtocol::kNone)
       throw std::invalid_argument(who + " takes " + AdviceProtocolName(b.advice) + " advice; an ensemble's members take none");
     if (b.config.source_feature) throw std::invalid_argument(who + " reads the moved block; an ensemble's members do not");
+    // Its two passes' averaged breakdown is not one mixture, so pooling it would not be the member's own prediction.
+    if (b.config.mirror_average)
+      throw std::invalid_argument(who + " averages itself with its mirror image; an ensemble pools single passes");
     if (b.config.slots != model_.config.slots)
       throw std::invalid_argument(who + " has " + std::to_string(b.config.slots) + " block slots, member 1 " +
                                   std::to_string(model_.config.slots));

@@ -207,6 +207,9 @@ TEST(Ensemble, MembersThatCannotBePooledAreRefusedByName) {
   BaselineModel reads_moved = TinyAuto(false, 4, MixtureReadout::kMean);
   reads_moved.config.source_feature = true;
   refused({&target, &reads_moved}, "reads the moved block");
+  BaselineModel mirrored = b;
+  mirrored.config.mirror_average = true;
+  refused({&a, &mirrored}, "averages itself with its mirror image");
   EXPECT_THROW(ParseEnsembleReadout("mode"), std::invalid_argument);
   EXPECT_EQ(ParseEnsembleReadout("median"), EnsembleReadout::kMedian);
 }

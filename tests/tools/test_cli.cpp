@@ -338,6 +338,40 @@ TEST(Cli, AnEnsembleOfSeedsIsOneModelFolderAndRefusesWhatCannotBeIt) {
   r = Blocks("ensemble --out " + (dir / "twice").string() + " --members " + a.string() + " " + b.string() + " " + a.string() + "/");
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("given twice as a member (members 1 and 3)"), std::string::npos) << r.output;
+  // One model under two folders (a copy) is one member, not two; an ensemble is no member, nor an advisor.
+  fs::copy(a, dir / "a_copy", fs::copy_options::recursive);
+  r = Blocks("ensemble --out " + (dir / "copy").string() + " --members " + a.string() + " " + (dir / "a_copy").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("the same models as ensemble member 1"), std::string::npos) << r.output;
+  r = Blocks("ensemble --out " + (dir / "nested").string() + " --members " + ens.string() + " " + b.string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("an ensemble folder cannot be a member"), std::string::npos) << r.output;
+  r = Blocks("eval --split dev --models " + m2.string() + " --protocol M9 --advisor " + ens.string() + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  r = Blocks("eval --split dev --models " + ens.string() + " --protocol M5" + DataFlag());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("needs models trained for advice (auto x2 takes none"), std::string::npos) << r.output;
+  // A member whose training did not finish (its log gone) is refused without a flag ensemble does not have.
+  fs::copy(b, dir / "b_unfinished", fs::copy_options::recursive);
+  fs::remove(dir / "b_unfinished" / "train_log.json");
+  r = Blocks("ensemble --out " + (dir / "unfinished").string() + " --members " + a.string() + " " + (dir / "b_unfinished").string());
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("finished trainings only"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("--allow-unfinished"), std::string::npos) << r.output;
+  // A trailing slash names the same folder; a killed run's temporary folder is never written into.
+  r = Blocks("ensemble --out " + (dir / "slash").string() + "/ --members " + a.string() + " " + b.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(dir / "slash" / "ensemble.json"));
+  r = blocks::testing::RunShell("cd " + dir.string() + " && sh -c 'mkdir -p .stale.tmp-$$/junk && exec " + std::string(BLOCKS_BINARY) +
+                                " ensemble --out stale --members " + a.string() + " " + b.string() + "'");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.output.find("a temporary folder left by an interrupted run"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "stale"));
+  std::vector<fs::path> stale;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().filename().string().rfind(".stale.tmp-", 0) == 0) stale.push_back(e.path());
+  EXPECT_EQ(stale.size(), 1u) << "the stale folder is left as it was";
+  for (const auto& p : stale) fs::remove_all(p);
   for (const auto& e : fs::directory_iterator(dir)) EXPECT_EQ(e.path().filename().string().find(".tmp-"), std::string::npos) << e.path();
   // A member replaced after the folder was written.
   fs::copy_file(b / "source.blkm", ens / "member-1" / "source.blkm", fs::copy_options::overwrite_existing);

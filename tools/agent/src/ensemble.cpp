@@ -11,18 +11,60 @@
 #include "blocks/learn/json_strict.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
+#include "blocks/learn/train.h"
 
 namespace blocks::agent {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-bool IsEnsembleDir(const fs::path& dir) { return fs::exists(dir / kEnsembleFile); }
+// A dangling link counts too: the folder is then refused as a damaged ensemble, not read as a pair.
+bool IsEnsembleDir(const fs::path& dir) {
+  std::error_code ec;
+  return fs::symlink_status(dir / kEnsembleFile, ec).type() != fs::file_type::not_found && !ec;
+}
+
+namespace {
+
+constexpr size_t kMaxNameChars = 80;
+constexpr uintmax_t kMaxSpecBytes = 1 << 20;  // 64 members take about 10 KB
+
+// A row label: printable, one line, short (it goes into tables and JSON rows).
+std::string CheckedName(const std::string& name, const std::string& where) {
+  if (name.size() > kMaxNameChars)
+    throw std::runtime_error(where + "the name has " + std::to_string(name.size()) + " characters (at most " +
+                             std::to_string(kMaxNameChars) + ")");
+  for (const char c : name)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f)
+      throw std::runtime_error(where + "the name has a control character (a row label is one line)");
+  return name;
+}
+
+// The same model twice would weigh it twice: members are refused by folder and by fingerprints.
+void CheckDistinct(const std::vector<EnsembleMember>& members, const std::string& where) {
+  for (size_t i = 0; i < members.size(); ++i)
+    for (size_t j = 0; j < i; ++j) {
+      if (members[i].dir == members[j].dir)
+        throw std::runtime_error(where + "members " + std::to_string(j + 1) + " and " + std::to_string(i + 1) + " are one folder, " +
+                                 members[i].dir.string());
+      if (members[i].source_fingerprint == members[j].source_fingerprint &&
+          members[i].target_fingerprint == members[j].target_fingerprint)
+        throw std::runtime_error(where + "members " + std::to_string(j + 1) + " and " + std::to_string(i + 1) +
+                                 " are the same models (fingerprints " + std::to_string(members[i].source_fingerprint) + ", " +
+                                 std::to_string(members[i].target_fingerprint) + ")");
+    }
+}
+
+}  // namespace
 
 EnsembleSpec ReadEnsembleSpec(const fs::path& dir) {
   const fs::path file = dir / kEnsembleFile;
-  const json j = learn::ReadJsonFileStrict(file.string());
   auto bad = [&](const std::string& what) { return std::runtime_error(file.string() + ": " + what); };
+  std::error_code ec;
+  const uintmax_t bytes = fs::file_size(file, ec);
+  if (ec) throw bad("cannot read it (" + ec.message() + ")");
+  if (bytes > kMaxSpecBytes) throw bad(std::to_string(bytes) + " bytes (at most " + std::to_string(kMaxSpecBytes) + ")");
+  const json j = learn::ReadJsonFileStrict(file.string());
   if (!j.is_object()) throw bad("not a JSON object");
   if (!j.contains("kind") || j["kind"] != "ensemble") throw bad("\"kind\" is not \"ensemble\"");
   if (!j.contains("version") || !j["version"].is_number_integer() || j["version"].get<int64_t>() != kEnsembleVersion)
@@ -30,7 +72,7 @@ EnsembleSpec ReadEnsembleSpec(const fs::path& dir) {
               std::to_string(kEnsembleVersion) + ")");
   EnsembleSpec spec;
   if (!j.contains("name") || !j["name"].is_string() || j["name"].get<std::string>().empty()) throw bad("\"name\" is not a non-empty string");
-  spec.name = j["name"].get<std::string>();
+  spec.name = CheckedName(j["name"].get<std::string>(), file.string() + ": ");
   if (!j.contains("readout") || !j["readout"].is_string()) throw bad("\"readout\" is not a string");
   try {
     spec.readout = learn::ParseEnsembleReadout(j["readout"].get<std::string>());
@@ -58,12 +100,19 @@ EnsembleSpec ReadEnsembleSpec(const fs::path& dir) {
     }
     spec.members.push_back(std::move(m));
   }
+  CheckDistinct(spec.members, file.string() + ": ");
   return spec;
 }
 
-EnsembleSpec WriteEnsemble(const fs::path& out, const std::vector<fs::path>& members, learn::EnsembleReadout readout,
+EnsembleSpec WriteEnsemble(const fs::path& given_out, const std::vector<fs::path>& members, learn::EnsembleReadout readout,
                            const std::string& name) {
-  if (fs::exists(out)) throw std::runtime_error(out.string() + ": exists; remove it or choose another --out");
+  // "runs/ens/" is "runs/ens": the temporary folder goes beside it, never inside it.
+  fs::path out = given_out.lexically_normal();
+  if (!out.empty() && out.filename().empty()) out = out.parent_path();
+  if (out.empty() || out.filename() == "." || out.filename() == "..")
+    throw std::runtime_error("--out '" + given_out.string() + "': not a folder name to create");
+  if (fs::exists(fs::symlink_status(out))) throw std::runtime_error(out.string() + ": exists; remove it or choose another --out");
+  CheckedName(name, "--name: ");
   if (members.size() > kMaxEnsembleMembers)
     throw std::runtime_error(std::to_string(members.size()) + " members (at most " + std::to_string(kMaxEnsembleMembers) + ")");
   // One run's folder given twice is a slip, not a weighting.
@@ -72,15 +121,30 @@ EnsembleSpec WriteEnsemble(const fs::path& out, const std::vector<fs::path>& mem
       if (fs::weakly_canonical(members[i]) == fs::weakly_canonical(members[j]))
         throw std::runtime_error(members[i].string() + ": given twice as a member (members " + std::to_string(j + 1) + " and " +
                                  std::to_string(i + 1) + ")");
-  // Load them as the ensemble they will be: every refusal (advice, vocabulary, unfinished) first.
+  // An unfinished member's copy would look finished (its checkpoints are not copied): refused here.
+  for (size_t k = 0; k < members.size(); ++k) {
+    if (IsEnsembleDir(members[k]))
+      throw std::runtime_error(members[k].string() + ": an ensemble folder cannot be a member; give its members' own folders");
+    if (!fs::exists(learn::ModelDir(members[k]).Model(learn::Quantity::kSource)) &&
+        !fs::exists(learn::ModelDir(members[k]).Checkpoint(learn::Quantity::kSource)))
+      throw std::runtime_error(members[k].string() + ": not a trained model folder (no source.blkm)");
+    const std::string unfinished = learn::UnfinishedTraining(members[k], learn::TrainedPair::kModels);
+    if (!unfinished.empty())
+      throw std::runtime_error(unfinished + ": an ensemble takes finished trainings only; finish it by running the same train "
+                               "command again");
+  }
+  // Load them as the ensemble they will be: every refusal (advice, vocabulary, mirror averaging) first.
   const ModelSet set = ModelSet::LoadEnsemble(out, members, readout, name);
   EnsembleSpec spec;
   spec.name = set.name();
   spec.readout = readout;
   const fs::path parent = out.has_parent_path() ? out.parent_path() : fs::path(".");
   const fs::path tmp = parent / ("." + out.filename().string() + ".tmp-" + std::to_string(::getpid()));
+  fs::create_directories(parent);
+  // A folder of this name is a killed run's (same pid, long ago): never written into.
+  if (!fs::create_directory(tmp))
+    throw std::runtime_error(tmp.string() + ": a temporary folder left by an interrupted run; remove it and run again");
   try {
-    fs::create_directories(tmp);
     json list = json::array();
     for (size_t k = 0; k < members.size(); ++k) {
       EnsembleMember m;
@@ -96,6 +160,7 @@ EnsembleSpec WriteEnsemble(const fs::path& out, const std::vector<fs::path>& mem
                       {"target_fingerprint", m.target_fingerprint}});
       spec.members.push_back(std::move(m));
     }
+    CheckDistinct(spec.members, "");
     const json j = {{"kind", "ensemble"}, {"version", kEnsembleVersion}, {"name", spec.name},
                     {"readout", learn::EnsembleReadoutName(readout)}, {"members", list}};
     learn::WriteFileAtomic(tmp / kEnsembleFile, j.dump(2) + "\n");

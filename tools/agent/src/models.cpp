@@ -105,6 +105,7 @@ ModelSet ModelSet::LoadEnsemble(const fs::path& dir, const std::vector<fs::path>
     const fs::path& md = member_dirs[k];
     if (!fs::is_directory(md)) throw std::runtime_error(md.string() + ": no such model directory (ensemble member " +
                                                         std::to_string(k + 1) + " of " + dir.string() + ")");
+    if (IsEnsembleDir(md)) throw std::runtime_error(md.string() + ": an ensemble folder cannot be a member of an ensemble");
     CheckFinished(md, learn::TrainedPair::kModels, options, &m.unfinished_);
     for (const auto q : learn::kQuantities) {
       const fs::path file = learn::ModelDir(md).Model(q);
@@ -121,6 +122,16 @@ ModelSet ModelSet::LoadEnsemble(const fs::path& dir, const std::vector<fs::path>
         m.members_[static_cast<int>(q)].push_back(std::move(model));
     }
   }
+  // The same models twice would count one member double.
+  for (size_t k = 1; k < member_dirs.size(); ++k)
+    for (size_t j = 0; j < k; ++j) {
+      auto fp = [&](size_t i, int q) {
+        return learn::ModelFingerprint(i == 0 ? (q == 0 ? *m.source_ : *m.target_) : *m.members_[q][i - 1]);
+      };
+      if (fp(k, 0) == fp(j, 0) && fp(k, 1) == fp(j, 1))
+        throw std::runtime_error(member_dirs[k].string() + ": the same models as ensemble member " + std::to_string(j + 1) + " (" +
+                                 member_dirs[j].string() + ")");
+    }
   m.name_ = !name.empty() ? name : m.source_->name + " x" + std::to_string(member_dirs.size());
   try {
     m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(pointers[0], readout, options.threads);
@@ -164,6 +175,8 @@ void ModelSet::LoadAdvisers(const LoadOptions& options) {
   if (m.corrective_) m.corrective_readings_ = std::make_unique<learn::GroundedAdviceCache>(*m.corrective_);
   if (!options.advisor_dir.empty()) {
     if (!fs::is_directory(options.advisor_dir)) throw std::runtime_error(options.advisor_dir + ": no such advisor model directory");
+    if (IsEnsembleDir(options.advisor_dir))
+      throw std::runtime_error(options.advisor_dir + ": an ensemble folder cannot advise (an advisor is one pair that takes no advice)");
     const learn::ModelDir advisor(options.advisor_dir);
     CheckFinished(options.advisor_dir, learn::TrainedPair::kModels, options, &m.unfinished_);
     for (const auto q : learn::kQuantities) {

@@ -305,8 +305,8 @@ class BaselinePredictor {
   // would, their mixtures are pooled with equal weights and read by `readout`. Its breakdown holds
   // the members' averaged block_probs, each block's proposals averaged by their probabilities, the
   // likeliest block's such proposal, and offset = prediction - sum_k block_probs(k) w_k. Members:
-  // at least 2 reference-mixture models of one quantity with one vocabulary, taking no advice and
-  // not reading the moved block; model() is the first. Throws std::invalid_argument naming the
+  // at least 2 reference-mixture models of one quantity with one vocabulary, taking no advice,
+  // not reading the moved block and not mirror-averaged; model() is the first. Throws std::invalid_argument naming the
   // member that differs.
   BaselinePredictor(const std::vector<const BaselineModel*>& members, EnsembleReadout readout, int threads = 1);
   ~BaselinePredictor();

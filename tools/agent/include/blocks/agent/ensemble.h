@@ -33,15 +33,19 @@ struct EnsembleSpec {
 };
 
 bool IsEnsembleDir(const std::filesystem::path& dir);  // holds ensemble.json
-// Throws std::runtime_error naming the file and the field: malformed JSON, duplicate keys, another
-// kind or version, an unknown readout, fewer than 2 or more than 64 members, a member folder that
-// is not a plain name inside the folder ("..", absolute), a fingerprint that is not a 32-bit count.
+// Throws std::runtime_error naming the file and the field: a file over 1 MB, malformed JSON,
+// duplicate keys, another kind or version, an unknown readout, a name over 80 characters or with a
+// control character, fewer than 2 or more than 64 members, a member folder that is not a plain name
+// inside the folder ("..", absolute), a fingerprint that is not a 32-bit count, two members of one
+// folder or of the same fingerprints.
 EnsembleSpec ReadEnsembleSpec(const std::filesystem::path& dir);
 
-// Writes the ensemble folder `out` of the model folders `members` (each a finished no-advice pair
-// of one vocabulary: checked by loading them as one ensemble first). Refuses an `out` that exists;
-// writes a temporary folder beside it and renames it, so an interrupted or concurrent run leaves no
-// partial ensemble (at most a .NAME.tmp-PID folder, removed on errors it can catch).
+// Writes the ensemble folder `out` ("out/" is the same) of the model folders `members`: each a
+// finished no-advice pair of one vocabulary, not an ensemble, and no two the same models (checked
+// by loading them as one ensemble first). Refuses an `out` that exists; writes a temporary folder
+// .NAME.tmp-PID beside it and renames it, so an interrupted or concurrent run leaves no partial
+// ensemble. Errors it can catch remove the temporary folder; one left by a killed run is never
+// written into (a run that meets it says so).
 EnsembleSpec WriteEnsemble(const std::filesystem::path& out, const std::vector<std::filesystem::path>& members,
                            learn::EnsembleReadout readout, const std::string& name);
 
