@@ -40,21 +40,6 @@ std::string CheckedName(const std::string& name, const std::string& where) {
   return name;
 }
 
-// The same model twice would weigh it twice: members are refused by folder and by fingerprints.
-void CheckDistinct(const std::vector<EnsembleMember>& members, const std::string& where) {
-  for (size_t i = 0; i < members.size(); ++i)
-    for (size_t j = 0; j < i; ++j) {
-      if (members[i].dir == members[j].dir)
-        throw std::runtime_error(where + "members " + std::to_string(j + 1) + " and " + std::to_string(i + 1) + " are one folder, " +
-                                 members[i].dir.string());
-      if (members[i].source_fingerprint == members[j].source_fingerprint &&
-          members[i].target_fingerprint == members[j].target_fingerprint)
-        throw std::runtime_error(where + "members " + std::to_string(j + 1) + " and " + std::to_string(i + 1) +
-                                 " are the same models (fingerprints " + std::to_string(members[i].source_fingerprint) + ", " +
-                                 std::to_string(members[i].target_fingerprint) + ")");
-    }
-}
-
 }  // namespace
 
 EnsembleSpec ReadEnsembleSpec(const fs::path& dir) {
@@ -100,7 +85,6 @@ EnsembleSpec ReadEnsembleSpec(const fs::path& dir) {
     }
     spec.members.push_back(std::move(m));
   }
-  CheckDistinct(spec.members, file.string() + ": ");
   return spec;
 }
 
@@ -123,8 +107,7 @@ EnsembleSpec WriteEnsemble(const fs::path& given_out, const std::vector<fs::path
                                  std::to_string(i + 1) + ")");
   // An unfinished member's copy would look finished (its checkpoints are not copied): refused here.
   for (size_t k = 0; k < members.size(); ++k) {
-    if (IsEnsembleDir(members[k]))
-      throw std::runtime_error(members[k].string() + ": an ensemble folder cannot be a member; give its members' own folders");
+    if (IsEnsembleDir(members[k])) continue;  // LoadEnsemble refuses it by name
     if (!fs::exists(learn::ModelDir(members[k]).Model(learn::Quantity::kSource)) &&
         !fs::exists(learn::ModelDir(members[k]).Checkpoint(learn::Quantity::kSource)))
       throw std::runtime_error(members[k].string() + ": not a trained model folder (no source.blkm)");
@@ -154,13 +137,13 @@ EnsembleSpec WriteEnsemble(const fs::path& given_out, const std::vector<fs::path
       fs::create_directories(to.path());
       for (const auto q : learn::kQuantities) fs::copy_file(from.Model(q), to.Model(q));
       fs::copy_file(from.TrainLog(), to.TrainLog());
-      m.source_fingerprint = learn::ModelFingerprint(learn::LoadBaselineModel(to.Model(learn::Quantity::kSource)));
-      m.target_fingerprint = learn::ModelFingerprint(learn::LoadBaselineModel(to.Model(learn::Quantity::kTarget)));
+      // Of the models loaded above; Load checks them against the copies every time.
+      m.source_fingerprint = set.member_fingerprints()[k][0];
+      m.target_fingerprint = set.member_fingerprints()[k][1];
       list.push_back({{"dir", m.dir.string()}, {"from", m.from}, {"source_fingerprint", m.source_fingerprint},
                       {"target_fingerprint", m.target_fingerprint}});
       spec.members.push_back(std::move(m));
     }
-    CheckDistinct(spec.members, "");
     const json j = {{"kind", "ensemble"}, {"version", kEnsembleVersion}, {"name", spec.name},
                     {"readout", learn::EnsembleReadoutName(readout)}, {"members", list}};
     learn::WriteFileAtomic(tmp / kEnsembleFile, j.dump(2) + "\n");

@@ -42,12 +42,12 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
     // A member's files replaced after the folder was written: refused, not silently another ensemble.
     for (size_t k = 0; k < spec.members.size(); ++k)
       for (const auto q : learn::kQuantities) {
-        const learn::BaselineModel& have = k == 0 ? m.model(q) : *m.members_[static_cast<int>(q)][k - 1];
+        const uint32_t have = m.member_fingerprints_[k][static_cast<int>(q)];
         const uint32_t want = q == Quantity::kSource ? spec.members[k].source_fingerprint : spec.members[k].target_fingerprint;
-        if (learn::ModelFingerprint(have) != want)
-          throw std::runtime_error(learn::ModelDir(members[k]).Model(q).string() + ": fingerprint " +
-                                   std::to_string(learn::ModelFingerprint(have)) + ", the ensemble recorded " + std::to_string(want) +
-                                   " (" + (dir / kEnsembleFile).string() + "): the member was replaced; rebuild the ensemble");
+        if (have != want)
+          throw std::runtime_error(learn::ModelDir(members[k]).Model(q).string() + ": fingerprint " + std::to_string(have) +
+                                   ", the ensemble recorded " + std::to_string(want) + " (" + (dir / kEnsembleFile).string() +
+                                   "): the member was replaced; rebuild the ensemble");
       }
     return m;
   }
@@ -107,6 +107,7 @@ ModelSet ModelSet::LoadEnsemble(const fs::path& dir, const std::vector<fs::path>
                                                         std::to_string(k + 1) + " of " + dir.string() + ")");
     if (IsEnsembleDir(md)) throw std::runtime_error(md.string() + ": an ensemble folder cannot be a member of an ensemble");
     CheckFinished(md, learn::TrainedPair::kModels, options, &m.unfinished_);
+    std::array<uint32_t, 2> fingerprints{};
     for (const auto q : learn::kQuantities) {
       const fs::path file = learn::ModelDir(md).Model(q);
       auto model = std::make_unique<learn::BaselineModel>(learn::LoadBaselineModel(file));
@@ -115,23 +116,20 @@ ModelSet ModelSet::LoadEnsemble(const fs::path& dir, const std::vector<fs::path>
         throw std::runtime_error(file.string() + ": an ensemble's members take no advice; this model was trained for " +
                                  learn::AdviceProtocolName(model->advice));
       pointers[static_cast<int>(q)].push_back(model.get());
+      fingerprints[static_cast<int>(q)] = learn::ModelFingerprint(*model);
       auto& first = q == Quantity::kSource ? m.source_ : m.target_;
       if (!first)
         first = std::move(model);
       else
         m.members_[static_cast<int>(q)].push_back(std::move(model));
     }
-  }
-  // The same models twice would count one member double.
-  for (size_t k = 1; k < member_dirs.size(); ++k)
-    for (size_t j = 0; j < k; ++j) {
-      auto fp = [&](size_t i, int q) {
-        return learn::ModelFingerprint(i == 0 ? (q == 0 ? *m.source_ : *m.target_) : *m.members_[q][i - 1]);
-      };
-      if (fp(k, 0) == fp(j, 0) && fp(k, 1) == fp(j, 1))
-        throw std::runtime_error(member_dirs[k].string() + ": the same models as ensemble member " + std::to_string(j + 1) + " (" +
+    // The same models twice would count one member double.
+    for (size_t j = 0; j < k; ++j)
+      if (m.member_fingerprints_[j] == fingerprints)
+        throw std::runtime_error(md.string() + ": the same models as ensemble member " + std::to_string(j + 1) + " (" +
                                  member_dirs[j].string() + ")");
-    }
+    m.member_fingerprints_.push_back(fingerprints);
+  }
   m.name_ = !name.empty() ? name : m.source_->name + " x" + std::to_string(member_dirs.size());
   try {
     m.source_predictor_ = std::make_unique<learn::BaselinePredictor>(pointers[0], readout, options.threads);
@@ -199,8 +197,10 @@ void ModelSet::LoadAdvisers(const LoadOptions& options) {
 std::string ModelSet::Fingerprint() const {
   std::string s;
   for (const auto q : learn::kQuantities) {
-    s += std::string(s.empty() ? "" : ",") + learn::QuantityName(q) + "=" + std::to_string(learn::ModelFingerprint(model(q)));
-    for (const auto& member : members_[static_cast<int>(q)]) s += "+" + std::to_string(learn::ModelFingerprint(*member));
+    const int i = static_cast<int>(q);
+    s += std::string(s.empty() ? "" : ",") + learn::QuantityName(q) + "=";
+    if (member_fingerprints_.empty()) s += std::to_string(learn::ModelFingerprint(model(q)));
+    for (size_t k = 0; k < member_fingerprints_.size(); ++k) s += (k ? "+" : "") + std::to_string(member_fingerprints_[k][i]);
   }
   if (ensemble_size() > 0) s += std::string(",ensemble=") + learn::EnsembleReadoutName(readout_);
   if (restrictive_) s += ",restrictive=" + std::to_string(learn::GroundingFingerprint(*restrictive_));

@@ -36,8 +36,8 @@ bool IsEnsembleDir(const std::filesystem::path& dir);  // holds ensemble.json
 // Throws std::runtime_error naming the file and the field: a file over 1 MB, malformed JSON,
 // duplicate keys, another kind or version, an unknown readout, a name over 80 characters or with a
 // control character, fewer than 2 or more than 64 members, a member folder that is not a plain name
-// inside the folder ("..", absolute), a fingerprint that is not a 32-bit count, two members of one
-// folder or of the same fingerprints.
+// inside the folder ("..", absolute), a fingerprint that is not a 32-bit count. (Two members of the
+// same models, however listed, are ModelSet::LoadEnsemble's refusal.)
 EnsembleSpec ReadEnsembleSpec(const std::filesystem::path& dir);
 
 // Writes the ensemble folder `out` ("out/" is the same) of the model folders `members`: each a

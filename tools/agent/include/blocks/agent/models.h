@@ -3,6 +3,7 @@
 // read advice sentences.
 #pragma once
 
+#include <array>
 #include <filesystem>
 #include <cstdint>
 #include <memory>
@@ -63,6 +64,9 @@ class ModelSet {
   const std::filesystem::path& dir() const { return dir_; }
   const std::string& name() const { return name_; }  // the row label (M2, M5, M5-board, ..., auto x5)
   size_t ensemble_size() const { return source_predictor_->ensemble_size(); }  // 0: one pair
+  // An ensemble's members' fingerprints (learn::ModelFingerprint of source and target), in order,
+  // computed once at loading; empty for one pair.
+  const std::vector<std::array<uint32_t, 2>>& member_fingerprints() const { return member_fingerprints_; }
   learn::AdviceProtocol advice() const { return source_->advice; }
   bool TakesAdvice() const { return setup_ != nullptr; }
   // An ensemble's: its first member's (the vocabulary and configuration every member shares).
@@ -92,6 +96,7 @@ class ModelSet {
   // An ensemble's members after the first (source_, target_), per quantity; and its readout.
   std::vector<std::unique_ptr<learn::BaselineModel>> members_[2];
   learn::EnsembleReadout readout_ = learn::EnsembleReadout::kMedian;
+  std::vector<std::array<uint32_t, 2>> member_fingerprints_;
   std::unique_ptr<learn::GroundingModel> restrictive_, corrective_;
   std::unique_ptr<learn::GroundedAdviceCache> restrictive_readings_, corrective_readings_;
   std::unique_ptr<learn::AdviceSetup> setup_;
