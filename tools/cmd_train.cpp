@@ -155,6 +155,12 @@ void RegisterTrain(CLI::App* app) {
   aut->add_option("--target-source-aux", m->config.target_source_aux,
                   "Weight of an auxiliary loss that trains the target model to choose the moved block too")
       ->check(FiniteRange(0.0, 100.0));
+  aut->add_option("--source-relation", m->config.source_relation,
+                  "Relation units of a second hop over the blocks for the source model (0: none): the instruction "
+                  "also chooses an anchor block and scores each block by where it lies from it")
+      ->check(CLI::Range(0, 256));
+  aut->add_option("--target-relation", m->config.target_relation, "The same for the target model")
+      ->check(CLI::Range(0, 256));
   AddTrueOrFalse(aut, "--target-landmarks", &m->config.target_landmarks,
                  "The target's references include 9 board points (centre, edges, corners)");
   AddTrueOrFalse(aut, "--attention", &m->config.model.attention, "Add an attention-weighted sum of the words' hidden states");

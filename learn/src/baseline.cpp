@@ -1,4 +1,5 @@
 #include "blocks/learn/baseline.h"
+#include "blocks/learn/model_io.h"
 
 #include <algorithm>
 #include <cmath>
@@ -31,6 +32,10 @@ void BaselineParams<T>::Resize(const BaselineConfig& c) {
   else
     direction_attention.resize(0, 0);
   aux_query.Resize(c.hidden, c.SourceAux() ? c.board_features : 0);
+  const bool rel = c.relation > 0 && c.board_features > 0;
+  anchor.Resize(c.hidden, rel ? c.board_features : 0);
+  relation.Resize(kRelationInputs, rel ? c.relation : 0);
+  relation_query.Resize(c.hidden, rel ? c.relation : 0);
 }
 
 template <typename T>
@@ -41,6 +46,9 @@ void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
     throw std::invalid_argument("direction attention with an advice input (the advice term is added to one summary only)");
   if (!(c.mixture_sigma > 0 && c.mixture_sigma <= 100))
     throw std::invalid_argument("mixture sigma " + std::to_string(c.mixture_sigma) + " block lengths (in (0, 100])");
+  if (c.relation < 0 || c.relation > kMaxModelWidth || (c.relation > 0 && c.board_features < 1))
+    throw std::invalid_argument("relation units " + std::to_string(c.relation) + " (0, or 1.." +
+                                std::to_string(kMaxModelWidth) + " with board features)");
   Resize(c);
   FillUniform(&embedding.table, -c.embed_init, c.embed_init, rng);
   lstm.InitUniform(rng);
@@ -61,6 +69,11 @@ void BaselineParams<T>::Init(const BaselineConfig& c, Rng* rng) {
   if (c.attention) FillUniform(&attention, -ka, ka, rng);
   if (c.direction_attention) FillUniform(&direction_attention, -ka, ka, rng);
   if (c.SourceAux()) aux_query.InitUniform(rng);
+  if (relation.w.size() > 0) {
+    anchor.InitUniform(rng);
+    relation.InitUniform(rng);
+    relation_query.InitUniform(rng);
+  }
 }
 
 template <typename T>
@@ -78,6 +91,11 @@ TensorList<T> BaselineParams<T>::List() {
   list.push_back({"attention", &attention});
   list.push_back({"direction_attention", &direction_attention});
   aux_query.Append("aux_query", &list);
+  if (relation.w.size() > 0) {  // only then, so the files of models without it keep their bytes
+    anchor.Append("anchor", &list);
+    relation.Append("relation", &list);
+    relation_query.Append("relation_query", &list);
+  }
   return list;
 }
 
@@ -249,6 +267,91 @@ T SourceAuxForward(const BaselineConfig& config, const BaselineParams<T>& params
   return static_cast<T>(config.source_aux) * loss / static_cast<T>(nb);
 }
 
+// The pairs' displacement features (kRelationInputs, S*S*B); see kRelationInputs.
+template <typename T>
+void RelationInputs(const BaselineBatch<T>& batch, int S, Mat<T>* in) {
+  const int nb = batch.size();
+  in->resize(kRelationInputs, static_cast<Eigen::Index>(S) * S * nb);
+  const T inv_side = T(1) / static_cast<T>(kBlockSide);
+  for (int b = 0; b < nb; ++b)
+    for (int k = 0; k < S; ++k)
+      for (int j = 0; j < S; ++j) {
+        const auto col = (static_cast<Eigen::Index>(b) * S + k) * S + j;
+        const Eigen::Matrix<T, 3, 1> d =
+            (batch.world.col(static_cast<Eigen::Index>(b) * S + k) - batch.world.col(static_cast<Eigen::Index>(b) * S + j)) * inv_side;
+        auto g = in->col(col);
+        g(0) = d(0) / T(5);
+        g(1) = d(2) / T(5);
+        g(2) = d(1) / T(2);
+        g(3) = std::abs(d(0)) / T(5);
+        g(4) = std::abs(d(2)) / T(5);
+        g(5) = std::exp(-(d(0) * d(0) + d(2) * d(2)) / T(2));
+        g(6) = k == j ? T(1) : T(0);
+      }
+}
+
+// The second hop (BaselineConfig::relation): adds rel_query(h) . sum_j a_j phi_kj to c.block_logits.
+template <typename T>
+void RelationForward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
+                     BaselineCache<T>* cache) {
+  BaselineCache<T>& c = *cache;
+  const int nb = batch.size(), S = config.slots;
+  RelationInputs(batch, S, &c.rel_in);
+  LinearForward(params.relation, c.rel_in, &c.rel_pre);
+  LeakyReluForward(c.rel_pre, kFeatureSlope, &c.rel_phi);
+  LinearForward(params.anchor, c.dropped, &c.anchor_query);
+  Mat<T> anchor_logits(S, nb);
+  for (int b = 0; b < nb; ++b)
+    anchor_logits.col(b).noalias() = c.feat.middleCols(static_cast<Eigen::Index>(b) * S, S).transpose() * c.anchor_query.col(b);
+  SoftmaxForward(anchor_logits, &batch.slot_mask, &c.anchor_probs);
+  LinearForward(params.relation_query, c.dropped, &c.rel_query);
+  c.rel_feat.resize(config.relation, static_cast<Eigen::Index>(S) * nb);
+  for (int b = 0; b < nb; ++b) {
+    for (int k = 0; k < S; ++k) {
+      const auto bk = static_cast<Eigen::Index>(b) * S + k;
+      c.rel_feat.col(bk).noalias() = c.rel_phi.middleCols(bk * S, S) * c.anchor_probs.col(b);
+    }
+    c.block_logits.col(b).noalias() += c.rel_feat.middleCols(static_cast<Eigen::Index>(b) * S, S).transpose() * c.rel_query.col(b);
+  }
+}
+
+// Its backward pass from the block logits' gradient: into the block embeddings (dfeat), the
+// dropped summary (ddropped) and the three layers.
+template <typename T>
+void RelationBackward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
+                      const BaselineCache<T>& c, const Mat<T>& dblock_logits, BaselineParams<T>* grads, Mat<T>* dfeat,
+                      Mat<T>* ddropped) {
+  const int nb = batch.size(), S = config.slots, Q = config.relation;
+  Mat<T> drel_query(Q, nb);
+  Mat<T> drel_feat(Q, static_cast<Eigen::Index>(S) * nb);
+  for (int b = 0; b < nb; ++b) {
+    const auto cols = static_cast<Eigen::Index>(b) * S;
+    drel_query.col(b).noalias() = c.rel_feat.middleCols(cols, S) * dblock_logits.col(b);
+    drel_feat.middleCols(cols, S).noalias() = c.rel_query.col(b) * dblock_logits.col(b).transpose();
+  }
+  LinearBackward(params.relation_query, c.dropped, drel_query, &grads->relation_query, ddropped);
+  Mat<T> dphi(Q, static_cast<Eigen::Index>(S) * S * nb);
+  Mat<T> danchor_probs = Mat<T>::Zero(S, nb);
+  for (int b = 0; b < nb; ++b)
+    for (int k = 0; k < S; ++k) {
+      const auto bk = static_cast<Eigen::Index>(b) * S + k;
+      dphi.middleCols(bk * S, S).noalias() = drel_feat.col(bk) * c.anchor_probs.col(b).transpose();
+      danchor_probs.col(b).noalias() += c.rel_phi.middleCols(bk * S, S).transpose() * drel_feat.col(bk);
+    }
+  Mat<T> drel_pre = Mat<T>::Zero(dphi.rows(), dphi.cols());
+  LeakyReluBackward(c.rel_pre, dphi, kFeatureSlope, &drel_pre);
+  LinearBackward(params.relation, c.rel_in, drel_pre, &grads->relation, static_cast<Mat<T>*>(nullptr));
+  Mat<T> danchor_logits = Mat<T>::Zero(S, nb);
+  SoftmaxBackward(c.anchor_probs, danchor_probs, &danchor_logits);
+  Mat<T> danchor_query(config.board_features, nb);
+  for (int b = 0; b < nb; ++b) {
+    const auto cols = static_cast<Eigen::Index>(b) * S;
+    danchor_query.col(b).noalias() = c.feat.middleCols(cols, S) * danchor_logits.col(b);
+    dfeat->middleCols(cols, S).noalias() += c.anchor_query.col(b) * danchor_logits.col(b).transpose();
+  }
+  LinearBackward(params.anchor, c.dropped, danchor_query, &grads->anchor, ddropped);
+}
+
 // Everything after the LSTM's last hidden state (c.last): advice, dropout, the two softmax heads, the loss.
 template <typename T>
 T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, const BaselineBatch<T>& batch,
@@ -278,6 +381,7 @@ T HeadsForward(const BaselineConfig& config, const BaselineParams<T>& params, co
     for (int b = 0; b < nb; ++b)
       c.block_logits.col(b).noalias() =
           c.feat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots).transpose() * c.query.col(b);
+    if (config.relation > 0) RelationForward(config, params, batch, &c);
   } else {
     LinearForward(params.block, c.dropped, &c.block_logits);
   }
@@ -421,6 +525,7 @@ void BaselineBackward(const BaselineConfig& config, const BaselineParams<T>& par
   if (config.board_features > 0) {
     Mat<T> dquery(config.board_features, nb);
     if (dfeat.size() == 0) dfeat.setZero(config.board_features, static_cast<Eigen::Index>(config.slots) * nb);
+    if (config.relation > 0) RelationBackward(config, params, batch, c, dblock_logits, grads, &dfeat, &ddropped);
     for (int b = 0; b < nb; ++b) {
       const auto f = c.feat.middleCols(static_cast<Eigen::Index>(b) * config.slots, config.slots);
       dquery.col(b).noalias() = f * dblock_logits.col(b);

@@ -214,6 +214,7 @@ void AddNewerConfigFields(const BaselineConfig& c, json* j) {
   if (c.source_feature) (*j)["source_feature"] = true;
   if (c.landmarks) (*j)["landmarks"] = true;
   if (c.source_aux > 0) (*j)["source_aux"] = c.source_aux;
+  if (c.relation > 0) (*j)["relation"] = c.relation;
 }
 
 namespace {
@@ -259,6 +260,8 @@ BaselineConfig ConfigFromJson(const json& j) {
   c.landmarks = j.value("landmarks", false);
   c.source_aux = j.value("source_aux", 0.0);
   if (!(c.source_aux >= 0 && c.source_aux <= 100)) throw std::runtime_error("source_aux out of range");
+  c.relation = CheckedDimension("relation", j.value("relation", 0), 0, kMaxModelWidth);
+  if (c.relation > 0 && c.board_features < 1) throw std::runtime_error("relation units without board features");
   if (c.landmarks && (c.board_features < 1 || c.objective != HeadObjective::kReferenceMixture))
     throw std::runtime_error("landmarks without a board-aware reference mixture");
   if (c.source_feature && c.board_features < 1) throw std::runtime_error("a source feature without board features");

@@ -95,6 +95,7 @@ struct Trainer {
       model.config.source_feature = p == Quantity::kTarget && c.target_source_feature;
       model.config.landmarks = p == Quantity::kTarget && c.target_landmarks;
       model.config.source_aux = p == Quantity::kTarget ? c.target_source_aux : 0.0;
+      model.config.relation = p == Quantity::kSource ? c.source_relation : c.target_relation;
     }
     model.config.vocab = vocab.size();
     model.config.advice_dim = c.advice != nullptr ? c.advice->advice_dim() : 0;

@@ -99,7 +99,8 @@ TEST(BaselineGradBiskPadding, WholeModelMatchesFiniteDifferences) {
 // 3 the target read out by the mixture's mean; 4 the target with word attention; 5, 6 the target and
 // the source with the readout loss on the mean readout; 7, 8 the direction head's own attention;
 // 9 the target reading the moved block (one more block feature); 10 with landmarks too; 11 the
-// target with the auxiliary loss of choosing the moved block (source_aux).
+// target with the auxiliary loss of choosing the moved block (source_aux); 12, 13 the target and the
+// source with a second hop over the blocks (relation).
 class AutoGrad : public ::testing::TestWithParam<std::tuple<bool, int>> {};
 
 TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
@@ -133,12 +134,25 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
     c.readout = MixtureReadout::kMean;
     c.readout_loss = 0.7;
   }
+  if (head >= 12) {
+    MakeAuto(&c, head == 13);
+    c.mixture_sigma = 2.0;
+    c.source_feature = false;
+    c.source_aux = 0.0;
+    c.direction_attention = false;
+    c.attention = true;
+    c.relation = 3;
+  }
   Rng rng(31 + head);
   BaselineParams<double> p, g;
   p.Init(c, &rng);
   p.lstm.wx *= 2.0;
   if (c.PerBlockOffset()) p.block_direction *= 3.0;
   if (c.direction_attention) p.direction_attention *= 3.0;  // weights far from uniform
+  if (c.relation > 0) {
+    p.anchor.w *= 3.0;
+    p.relation_query.w *= 3.0;
+  }
   g.Resize(c);
   auto batch = TinyBatch(c, &rng);
   batch.gold.col(0) = batch.world.col(1);  // one gold exactly on a block, as every source is
@@ -151,7 +165,10 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
   const MatD up = RandomMat(3, batch.size(), &rng);
   BaselineCache<double> cache;
   BaselineForward(c, p, batch, &mask, &cache);
-  EXPECT_EQ(c.PerBlockOffset(), head != 0 && head != 2 && head != 6);
+  EXPECT_EQ(c.PerBlockOffset(), head != 0 && head != 2 && head != 6 && head != 13);
+  if (c.relation > 0) {
+    EXPECT_EQ(cache.anchor_probs.rows(), c.slots);
+  }
   BaselineBackward(c, p, batch, cache, &g, random_upstream ? &up : nullptr);
   ExpectGradientsMatch(p.List(), g.List(), [&] {
     BaselineCache<double> cc;
@@ -159,7 +176,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
     return random_upstream ? (cc.prediction.array() * up.array()).sum() : loss;
   });
 }
-INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11)));
+INSTANTIATE_TEST_SUITE_P(LossAndRandomUpstream, AutoGrad, ::testing::Combine(::testing::Bool(), ::testing::Values(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13)));
 
 TEST(Auto, TheSourceAuxLossAddsTheMovedBlocksCrossEntropyAndLeavesThePredictionAlone) {
   BaselineConfig c = TinyConfig();

@@ -115,6 +115,53 @@ TEST_F(ModelFile, AutoModelsRoundTripUnderTheirOwnKind) {
   }
 }
 
+// The second hop over the blocks (BaselineConfig::relation): its three layers are in the files of
+// models that use it and nowhere else (so every earlier model keeps its bytes and fingerprint), and
+// a configuration that cannot hold it is refused by name.
+TEST_F(ModelFile, ASecondHopOverTheBlocksIsWrittenOnlyWhereItIsUsed) {
+  BaselineModel a = model_;
+  a.config.board_features = 5;
+  MakeAuto(&a.config, false);
+  a.config.relation = 6;
+  Rng rng(5);
+  a.params.Init(a.config, &rng);
+  const fs::path path = dir_ / "relation.blkm";
+  SaveBaselineModel(path, a);
+  const BaselineModel m = LoadBaselineModel(path);
+  EXPECT_EQ(m.config.relation, 6);
+  EXPECT_EQ(m.params.anchor.w, a.params.anchor.w);
+  EXPECT_EQ(m.params.relation.w.rows(), 6);
+  EXPECT_EQ(m.params.relation.w.cols(), kRelationInputs);
+  EXPECT_EQ(m.params.relation_query.b, a.params.relation_query.b);
+  const auto names = [](const TensorFile& f) {
+    std::string all;
+    for (const NamedTensor& t : f.tensors) all += t.name + " ";
+    return all;
+  };
+  EXPECT_NE(names(ReadTensorFile(path)).find("relation_query.w"), std::string::npos) << names(ReadTensorFile(path));
+  EXPECT_EQ(names(ReadTensorFile(path_)).find("relation"), std::string::npos) << names(ReadTensorFile(path_));
+  EXPECT_EQ(names(ReadTensorFile(path_)).find("anchor"), std::string::npos) << names(ReadTensorFile(path_));
+  // Edited headers: a negative width, and relation units without board features.
+  for (const auto& [from, to, says] : {std::tuple<std::string, std::string, std::string>{"\"relation\":6", "\"relation\":-1", "relation = -1"},
+                                       {"\"board_features\":5", "\"board_features\":0", "relation units without board features"}}) {
+    TensorFile f = ReadTensorFile(path);
+    const auto at = f.metadata.find(from);
+    ASSERT_NE(at, std::string::npos) << f.metadata;
+    f.metadata.replace(at, from.size(), to);
+    try {
+      BaselineModelFromFile(f, path);
+      ADD_FAILURE() << "no error for " << to;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("relation.blkm"), std::string::npos) << e.what();
+    }
+  }
+  BaselineConfig bad = a.config;
+  bad.board_features = 0;
+  BaselineParams<float> p;
+  EXPECT_THROW(p.Init(bad, &rng), std::invalid_argument);
+}
+
 TEST_F(ModelFile, ACheckpointWrittenBeforeTheNewerEmptyTensorsResumes) {
   // A baseline checkpoint from before block_direction, attention and direction_attention existed
   // holds neither them nor their Adam moments; for a configuration where they are empty it must still resume.

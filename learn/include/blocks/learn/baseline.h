@@ -81,6 +81,10 @@ inline int BlockFeatureDim(BlockFeatureSet s) { return s == BlockFeatureSet::kBa
 
 // BaselineConfig::landmarks: a 3 x 3 grid of board points (m) at the table's level.
 inline constexpr int kNumLandmarks = 9;
+// The displacement features of a block pair (k, j), g (kRelationInputs) from d = (w_k - w_j) / side
+// (block lengths): dx/5, dz/5, dy/2, |dx|/5, |dz|/5, exp(-(dx^2 + dz^2)/2) (about 0.6 for touching
+// neighbours) and 1 when k = j (the anchor itself).
+inline constexpr int kRelationInputs = 7;
 inline constexpr double kLandmarkSpan = 0.75;  // m: |x|, |z| of the edge landmarks (the corpus's blocks: |x|, |z| <= 0.8 m)
 
 struct BaselineConfig {
@@ -140,6 +144,12 @@ struct BaselineConfig {
   // block with a second query on the same block embeddings (aux_query), so the target model's
   // encoder also learns to pick out the block an instruction describes. Prediction does not use it.
   double source_aux = 0.0;
+  // > 0 (board-aware models): a second hop over the blocks, of this many relation units Q. The
+  // instruction also chooses an anchor block j (a softmax over the blocks with its own query) and
+  // each block k's logit adds rel_query(h) . sum_j a_j phi(w_k - w_j), phi = LeakyReLU(R g + c) of
+  // the pair's displacement g (RelationInputs), so "the block right of the tower" or "the block to
+  // its right" can be scored through another block rather than only through k's own features.
+  int relation = 0;
   // (Not for a liftable-only head: a prediction's placeholder source may be a covered block.)
   bool SourceAux() const { return source_aux > 0 && board_features > 0 && !liftable_only; }
   int SourceFeatureRow() const { return BlockFeatureDim(features); }
@@ -192,6 +202,10 @@ struct BaselineParams {
   Mat<T> attention;              // (1, H) word attention scores, no bias (attention only)
   Mat<T> direction_attention;    // (1, H) the direction head's own (direction_attention only)
   LinearParams<T> aux_query;     // (P, H) the moved block's query (SourceAux only; 0 rows otherwise)
+  // relation > 0 only (0 rows otherwise; listed, so written to files, only then):
+  LinearParams<T> anchor;          // (P, H) the anchor block's query
+  LinearParams<T> relation;        // (Q, kRelationInputs) phi's layer
+  LinearParams<T> relation_query;  // (Q, H)
   void Resize(const BaselineConfig& config);
   void Init(const BaselineConfig& config, Rng* rng);
   TensorList<T> List();  // every tensor, named
@@ -242,6 +256,14 @@ struct BaselineCache {
   // SourceAux with the batch's source_slot: the moved block's query and softmax over the blocks.
   Mat<T> aux_query;          // (P, B)
   Mat<T> aux_probs;          // (slots, B)
+  // relation > 0: pair (k, j) of example b is column (b*slots + k)*slots + j.
+  Mat<T> rel_in;             // (kRelationInputs, slots*slots*B) displacement features
+  Mat<T> rel_pre;            // (Q, slots*slots*B) phi before/after
+  Mat<T> rel_phi;            // (Q, slots*slots*B)   the leaky ReLU
+  Mat<T> anchor_query;       // (P, B)
+  Mat<T> anchor_probs;       // (slots, B)
+  Mat<T> rel_feat;           // (Q, slots*B) sum_j a_j phi_kj
+  Mat<T> rel_query;          // (Q, B)
 };
 
 // Forward pass. `dropout_mask` (H, B) of {0, 1/(1-p)} or nullptr for no dropout (test time).

@@ -45,6 +45,8 @@ struct TrainConfig {
   bool target_source_feature = false;
   bool target_landmarks = false;  // the auto target's BaselineConfig::landmarks
   double target_source_aux = 0.0;  // the auto target's BaselineConfig::source_aux
+  int source_relation = 0;  // the auto heads' BaselineConfig::relation (a second hop over the blocks)
+  int target_relation = 0;
   // > 0: the decay d of an exponential moving average of the parameters (Polyak averaging), taken
   // after every step as avg = d' avg + (1 - d') params with d' = min(d, (1 + t) / (10 + t)) at Adam
   // step t; the average is what dev evaluates and what the model files hold.
