@@ -1,5 +1,7 @@
 #include "cli_util.h"
 
+#include <cstdarg>
+
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/file.h>
@@ -38,6 +40,19 @@ void WarnIfUnfinished(const agent::ModelSet& models) {
 }
 
 int InteractiveThreads() { return std::thread::hardware_concurrency() >= 2 ? 2 : 1; }
+
+std::string StrPrintf(const char* format, ...) {
+  va_list args;
+  va_start(args, format);
+  va_list again;
+  va_copy(again, args);
+  const int n = std::vsnprintf(nullptr, 0, format, args);
+  va_end(args);
+  std::string out(n > 0 ? static_cast<size_t>(n) : 0, '\0');
+  if (n > 0) std::vsnprintf(out.data(), out.size() + 1, format, again);
+  va_end(again);
+  return out;
+}
 
 std::string FormatDuration(double seconds) {
   if (!std::isfinite(seconds) || seconds < 0) return "?";

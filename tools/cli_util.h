@@ -26,6 +26,8 @@ void WarnIfUnfinished(const agent::ModelSet& models);
 std::filesystem::path ResolveData(const std::string& flag);
 
 std::string FormatDuration(double seconds);  // "1m05s"
+// printf into a string: output held back until the test ledger has its line (test_ledger.h).
+std::string StrPrintf(const char* format, ...) __attribute__((format(printf, 1, 2)));
 // Threads for single-instruction prediction (see learn::LstmEngine): 2 where the machine has them;
 // the result does not depend on it.
 int InteractiveThreads();

@@ -135,10 +135,11 @@ void RunDemo(const DemoOptions& o) {
   const agent::FollowSettings follow;
   const auto bs = agent::EvaluateCoordinate(base.Coordinate(learn::Quantity::kSource), test, nullptr, follow).error;
   const auto bt = agent::EvaluateCoordinate(base.Coordinate(learn::Quantity::kTarget), test, nullptr, follow).error;
-  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M2 ours (demo)", bs.median, bs.mean, bt.median, bt.mean);
+  // The figures are shown once the ledger has the demo's line (below).
+  std::string shown = StrPrintf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M2 ours (demo)", bs.median, bs.mean, bt.median, bt.mean);
   const auto as = agent::EvaluateCoordinate(no_person.Coordinate(learn::Quantity::kSource), test, nullptr, follow).error;
   const auto at = agent::EvaluateCoordinate(no_person.Coordinate(learn::Quantity::kTarget), test, nullptr, follow).error;
-  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "auto ours (demo), no person", as.median, as.mean, at.median, at.mean);
+  shown += StrPrintf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "auto ours (demo), no person", as.median, as.mean, at.median, at.mean);
   // One evaluation gives the network's advised predictions and the agent that follows its advice
   // (learn::FollowRestrictiveAdvice), as the episodes below run.
   agent::PairRun run;  // as `eval` and `table` run it (run seed 1)
@@ -147,19 +148,20 @@ void RunDemo(const DemoOptions& o) {
   const agent::PairEval m5_eval = agent::EvaluatePair(m5, test, run);
   const agent::CoordinateEval& rs = m5_eval.source;
   const agent::CoordinateEval& rt = m5_eval.target;
-  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M5 ours (demo), no advice", rs.without.median, rs.without.mean,
-              rt.without.median, rt.without.mean);
-  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (advised %d / %d)\n", "M5 ours (demo), advice when wrong",
-              rs.network.median, rs.network.mean, rt.network.median, rt.network.mean, rs.advised, rt.advised);
-  std::printf("%-36s %8.2f %8.2f   %8.2f %8.2f   (inside the advised quadrant %.0f%% / %.0f%%, network alone %.0f%% / %.0f%%)\n",
-              "M5+follow ours (demo), when wrong", rs.error.median, rs.error.mean, rt.error.median, rt.error.mean,
-              100 * rs.inside_rate(), 100 * rt.inside_rate(), 100 * rs.inside_network_rate(), 100 * rt.inside_network_rate());
+  shown += StrPrintf("%-36s %8.2f %8.2f   %8.2f %8.2f\n", "M5 ours (demo), no advice", rs.without.median, rs.without.mean,
+                     rt.without.median, rt.without.mean);
+  shown += StrPrintf("%-36s %8.2f %8.2f   %8.2f %8.2f   (advised %d / %d)\n", "M5 ours (demo), advice when wrong",
+                     rs.network.median, rs.network.mean, rt.network.median, rt.network.mean, rs.advised, rt.advised);
+  shown += StrPrintf("%-36s %8.2f %8.2f   %8.2f %8.2f   (inside the advised quadrant %.0f%% / %.0f%%, network alone %.0f%% / %.0f%%)\n",
+                     "M5+follow ours (demo), when wrong", rs.error.median, rs.error.mean, rt.error.median, rt.error.mean,
+                     100 * rs.inside_rate(), 100 * rt.inside_rate(), 100 * rs.inside_network_rate(), 100 * rt.inside_network_rate());
 
   // The demo read test: on record beside its models, as every evaluation of test is.
   AppendTestLedger({{base_dir, base.Fingerprint()}, {auto_dir, no_person.Fingerprint()}, {m5_dir, m5.Fingerprint()}},
                    nlohmann::json::array({LedgerRow("M2 (demo)", bs, bt), LedgerRow("auto (demo)", as, at),
                                           LedgerRow("M5 (demo), advice when wrong", rs.network, rt.network),
                                           LedgerRow("M5+follow (demo), when wrong", rs.error, rt.error)}));
+  std::fputs(shown.c_str(), stdout);
 
   // Episodes: the first instruction of the first few test moves, with and without advice.
   render::Renderer renderer;

@@ -63,6 +63,8 @@ void RunEval(const EvalOptions& o) {
   nlohmann::json rows = nlohmann::json::array();
   nlohmann::json ledger_rows = nlohmann::json::array();
   std::vector<LedgerModel> ledger_models;
+  std::string shown;                        // the rows, shown after the ledger's line
+  std::function<void()> write_predictions;  // --predictions-out, written after it too
   std::printf("%s split, %zu instructions in %zu moves; error in block lengths (0.1524 m); [95%% interval, resampling moves]\n",
               o.split.c_str(), split.examples.size(), clusters.size());
   std::printf("%s", ErrorTableHeader().c_str());
@@ -117,7 +119,7 @@ void RunEval(const EvalOptions& o) {
       if (!o.predictions_out.empty()) {
         // Advice when wrong, followed where the protocol follows.
         const agent::PairEval& e = runs.at({can_follow, agent::AdviceMode::kWhenWrong});
-        WritePredictions(o.predictions_out, o.split, e.source.plans, e.target.plans);
+        write_predictions = [&o, s = e.source.plans, t = e.target.plans] { WritePredictions(o.predictions_out, o.split, s, t); };
       }
       for (const bool with_follow : {false, true}) {
         if (with_follow && !can_follow) continue;
@@ -147,13 +149,13 @@ void RunEval(const EvalOptions& o) {
             std::snprintf(b, sizeof b, "%.1f%%", 100 * inside(r));
             return std::string(b);
           };
-          std::printf("%s   advised %d src / %d tgt / %d any; inside %s / %s\n", FormatErrorRow(row).c_str(), rs.advised,
-                      rt.advised, any, inside_text(rs).c_str(), inside_text(rt).c_str());
+          shown += StrPrintf("%s   advised %d src / %d tgt / %d any; inside %s / %s\n", FormatErrorRow(row).c_str(), rs.advised,
+                             rt.advised, any, inside_text(rs).c_str(), inside_text(rt).c_str());
           ledger_rows.push_back(LedgerRow(label, es, et));
           const ErrorRow before = MakeErrorRow("  (" + model_name + " before advice)", {rs.without_errors}, {rt.without_errors}, clusters);
           if (!always) {
             if (!with_follow) {
-              std::printf("%s\n", FormatErrorRow(before).c_str());
+              shown += FormatErrorRow(before) + "\n";
               ledger_rows.push_back(LedgerRow(before.label, rs.without, rt.without));
             }
             PairScore sc{es, et, errors_s, errors_t};
@@ -190,14 +192,15 @@ void RunEval(const EvalOptions& o) {
     const agent::CoordinateEval source = agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kSource), split, nullptr, follow);
     const agent::CoordinateEval target = agent::EvaluateCoordinate(pair.Coordinate(learn::Quantity::kTarget), split, nullptr, follow);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::printf("(%s: %zu instructions predicted, source and target, in %.3f s)\n", m.c_str(), split.examples.size(), seconds);
-    if (!o.predictions_out.empty()) WritePredictions(o.predictions_out, o.split, source.plans, target.plans);
+    shown += StrPrintf("(%s: %zu instructions predicted, source and target, in %.3f s)\n", m.c_str(), split.examples.size(), seconds);
+    if (!o.predictions_out.empty())
+      write_predictions = [&o, s = source.plans, t = target.plans] { WritePredictions(o.predictions_out, o.split, s, t); };
     const PairScore s{source.error, target.error, source.errors, target.errors};
     if (by_name[model_name].empty()) names.push_back(model_name);
     by_name[model_name].push_back(s);
     const std::string label = model_name + " (" + std::filesystem::path(m).filename().string() + ")";
     const ErrorRow row = MakeErrorRow(label, {s.source_errors}, {s.target_errors}, clusters);
-    std::printf("%s\n", FormatErrorRow(row).c_str());
+    shown += FormatErrorRow(row) + "\n";
     ledger_rows.push_back(LedgerRow(label, s.source, s.target));
     nlohmann::json side_s = ErrorSideJson(row.source), side_t = ErrorSideJson(row.target);
     side_s["epoch"] = pair.model(learn::Quantity::kSource).epoch;
@@ -228,7 +231,7 @@ void RunEval(const EvalOptions& o) {
     const std::string label = name + " (" + std::to_string(v.size()) + " seeds, mean+-sd)";
     const ErrorRow row = MakeErrorRow(label, source_by_seed, target_by_seed, clusters);
     const double sd[4] = {sm.second, sa.second, tm.second, ta.second};
-    std::printf("%s\n", FormatErrorRow(row, sd).c_str());
+    shown += FormatErrorRow(row, sd) + "\n";
     const ErrorRow& r = row;
     auto figure = [](const std::pair<double, double>& ms, const learn::Interval& ci) {
       return nlohmann::json{{"mean", ms.first}, {"sd", ms.second}, {"ci95", IntervalJson(ci)}};
@@ -237,8 +240,12 @@ void RunEval(const EvalOptions& o) {
                           {"source", {{"median", figure(sm, r.source.estimate.median_ci)}, {"mean", figure(sa, r.source.estimate.mean_ci)}}},
                           {"target", {{"median", figure(tm, r.target.estimate.median_ci)}, {"mean", figure(ta, r.target.estimate.mean_ci)}}}});
   }
-  // The figures are out: a test read goes on the ledger before anything else can fail.
+  // A test read goes on the ledger before any of its figures is shown or written, so that a run
+  // killed before has shown none the ledger does not count.
   if (o.split == "test") AppendTestLedger(ledger_models, ledger_rows);
+  std::fputs(shown.c_str(), stdout);
+  std::fflush(stdout);
+  if (write_predictions) write_predictions();
   if (!o.json_file.empty()) {
     nlohmann::json j = ErrorFileJson(split);
     j.update({{"split", o.split}, {"n", split.examples.size()}, {"rows", rows}, {"aggregates", aggregates}});

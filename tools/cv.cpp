@@ -295,6 +295,7 @@ class Cv {
     json rows = json::array();
     json ledger_rows = json::array();
     const fs::path ledger = models_ / kTestLedgerName;
+    std::string shown;  // the rows' figures (after the ledger's line)
     for (const ReportRow& rr : report) {
       json ours;
       learn::ErrorSummary summary[2];
@@ -343,14 +344,17 @@ class Cv {
             row["difference"] = d;
           }
       const int reads = CountTestReads(ledger, rr.fingerprints);
-      std::printf("%-9s source %.2f / %.2f  target %.2f / %.2f  (out of fold; its folds' test tasks read %d time%s before)\n",
-                  rr.name.c_str(), summary[0].median, summary[0].mean, summary[1].median, summary[1].mean, reads, reads == 1 ? "" : "s");
+      shown += StrPrintf("%-9s source %.2f / %.2f  target %.2f / %.2f  (out of fold; its folds' test tasks read %d time%s before)\n",
+                         rr.name.c_str(), summary[0].median, summary[0].mean, summary[1].median, summary[1].mean, reads,
+                         reads == 1 ? "" : "s");
       rows.push_back(row);
       ledger_rows.push_back(LedgerRow("cv " + rr.name, summary[0], summary[1]));
     }
-    std::fflush(stdout);
-    // The held-out folds hold the test split's tasks: this run read test.
+    // The held-out folds hold the test split's tasks: this run read test. Its figures are shown once
+    // the ledger has the line, so a run killed before has shown nothing the ledger lacks.
     AppendTestLedger(read, ledger_rows);
+    std::fputs(shown.c_str(), stdout);
+    std::fflush(stdout);
     json folds = json::array();
     for (size_t k = 0; k < folds_.size(); ++k)
       folds.push_back({{"fold", k + 1}, {"held_out", TaskNames(pooled_, folds_[k].held_out)}, {"dev", TaskNames(pooled_, folds_[k].dev)},

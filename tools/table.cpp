@@ -152,7 +152,7 @@ class Table {
       // Some rows only: their own files, so a whole table in the same folder is not overwritten.
       const json t1 = Rows().empty() ? json(nullptr) : Table1();
       const json t2 = Table2Selected() ? Table2() : json(nullptr);
-      AppendTestLedger(ledger_models_, ledger_rows_);
+      AppendLedgerAndShow();
       const std::string md = Markdown(t1, t2);
       std::string wrote;
       if (!t1.is_null()) {
@@ -170,7 +170,7 @@ class Table {
     }
     const json t1 = Table1();
     const json t2 = Table2();
-    AppendTestLedger(ledger_models_, ledger_rows_);
+    AppendLedgerAndShow();
     learn::WriteFileAtomic(o_.out / "table1.json", t1.dump(2) + "\n");
     learn::WriteFileAtomic(o_.out / "table2.json", t2.dump(2) + "\n");
     const std::string md = Markdown(t1, t2);
@@ -639,10 +639,10 @@ class Table {
       }
       rows.push_back(row);
       const int reads = CountTestReads(ledger, fingerprints);
-      std::printf("%-4s %-32s source %.2f / %.2f  target %.2f / %.2f  advised %.0f; test read %d time%s before\n", spec.row, spec.variant,
-                  ours["source"]["median"].get<double>(), ours["source"]["mean"].get<double>(),
-                  ours["target"]["median"].get<double>(), ours["target"]["mean"].get<double>(), Stat(advised).mean, reads,
-                  reads == 1 ? "" : "s");
+      shown_ += StrPrintf("%-4s %-32s source %.2f / %.2f  target %.2f / %.2f  advised %.0f; test read %d time%s before\n",
+                          spec.row, spec.variant, ours["source"]["median"].get<double>(), ours["source"]["mean"].get<double>(),
+                          ours["target"]["median"].get<double>(), ours["target"]["mean"].get<double>(), Stat(advised).mean,
+                          reads, reads == 1 ? "" : "s");
       ledger_rows_.push_back(LedgerRow(std::string(spec.row) + " " + spec.variant,
                                        {.mean = Stat(v["source.mean"]).mean, .median = Stat(v["source.median"]).mean},
                                        {.mean = Stat(v["target.mean"]).mean, .median = Stat(v["target.median"]).mean}));
@@ -851,6 +851,14 @@ class Table {
 
   TableOptions o_;
   fs::path models_;
+  // Table 1's figures, shown only once the test ledger has this run's line (AppendLedgerAndShow),
+  // so that a run killed while Table 2 is evaluated has shown nothing the ledger does not hold.
+  std::string shown_;
+  void AppendLedgerAndShow() {
+    AppendTestLedger(ledger_models_, ledger_rows_);
+    std::fputs(shown_.c_str(), stdout);
+    shown_.clear();
+  }
   // What this run read of the test split and showed, for its line in the test ledger.
   std::vector<LedgerModel> ledger_models_;
   json ledger_rows_ = json::array();

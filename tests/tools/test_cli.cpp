@@ -498,6 +498,17 @@ TEST(Cli, EvalIntervalsCompareAndTheTestLedger) {
   EXPECT_EQ(first["rows"][0]["target"]["mean"], nlohmann::json::parse(std::ifstream(t))["rows"][0]["target"]["mean"]);
   std::getline(in, line);
   EXPECT_EQ(nlohmann::json::parse(line)["models"][0]["dir"], s2.string());
+  // A test read whose ledger line cannot be written shows and writes no test figure: nothing the
+  // ledger does not count (the rows and the predictions come after the line).
+  in.close();
+  fs::remove(ledger);
+  fs::create_directory(ledger);  // a folder where the file should be: appending fails
+  const fs::path predictions = dir / "p.jsonl";
+  r = Blocks("eval --split test --models " + s1.string() + " --predictions-out " + predictions.string() + DataFlag());
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("cannot open the test ledger"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("M2 (s1)"), std::string::npos) << "a row shown without its ledger line:\n" << r.output;
+  EXPECT_FALSE(fs::exists(predictions));
   fs::remove_all(dir);
 }
 
@@ -594,6 +605,9 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   const fs::path ledger = out / "models" / "test_ledger.jsonl";
   EXPECT_EQ(CountLines(ledger), 1u);
   EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(M2   network .* test read 0 times before)"))) << r.output;
+  // Table 1's figures are shown only after Table 2 is evaluated and the ledger has the run's line:
+  // a run killed while Table 2 is evaluated has shown no figure the ledger lacks.
+  EXPECT_LT(r.output.find("Table 2, region classifier: test read"), r.output.find("M2   network ")) << r.output;
   EXPECT_EQ(t2["rows"][3]["variant"], "auto's quadrant mass");
   EXPECT_GE(t2["rows"][1]["ours"]["source"].get<double>(), t2["rows"][0]["ours"]["source"].get<double>()) << "top-2 holds top-1";
   std::ifstream md(out / "tables.md");
