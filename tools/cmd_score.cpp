@@ -55,6 +55,13 @@ void RunScore(const ScoreOpts& o) {
   }
   const std::string label = fs::path(o.predictions).filename().string();
   const ErrorRow row = MakeErrorRow(label, {score.source_errors}, {score.target_errors}, clusters);
+  // A test read goes on the ledger before any of its figures is shown or written.
+  if (o.split == "test") {
+    char crc[16];
+    std::snprintf(crc, sizeof crc, "%08x", set.checksum);
+    AppendTestLedger({{fs::absolute(o.predictions), std::string("predictions_crc32=") + crc}},
+                     json::array({LedgerRow(label + " score", score.source, score.target)}));
+  }
   std::printf("%s", ErrorTableHeader().c_str());
   for (const char* id : {"M1", "M2", "auto"}) std::printf("%s\n", FormatPaperErrorRow(*FindPaperRow(id)).c_str());
   std::printf("%s\n", FormatErrorRow(row).c_str());
@@ -76,12 +83,6 @@ void RunScore(const ScoreOpts& o) {
                  {"predictions_crc32", set.checksum},
                  {"rows", json::array({row_json})},
                  {"off_board", {{"source", score.source_off_board}, {"target", score.target_off_board}}}});
-  if (o.split == "test") {
-    char crc[16];
-    std::snprintf(crc, sizeof crc, "%08x", set.checksum);
-    AppendTestLedger({{fs::absolute(o.predictions), std::string("predictions_crc32=") + crc}},
-                     json::array({LedgerRow(label + " score", score.source, score.target)}));
-  }
   if (o.out.empty()) return;
   if (o.physics) {
     EpisodeBatch batch;

@@ -93,12 +93,16 @@ void RunSimulate(const SimulateOpts& o) {
   batch.images = o.images;
   batch.animate = o.animate;
   batch.jobs = o.jobs;
-  std::printf("simulate %s, %s, protocol %s, shard %s\n", o.models.c_str(), o.split.c_str(), o.protocol.c_str(), o.shard.c_str());
-  const agent::RunSummary sum = RunEpisodeBatch(batch);
+  // The episodes' records (and their errors) are written as they finish, so a test read goes on the
+  // ledger when its episodes start, with the folder that holds its figures: a run killed midway is counted.
   if (o.split == "test")
-    AppendTestLedger({{o.models, models.Fingerprint()}},
-                     json::array({LedgerRow(models.name() + " simulate --protocol " + o.protocol + " --shard " + o.shard,
-                                            sum.model_source, sum.model_target)}));
+    batch.before_running = [&] {
+      AppendTestLedger({{o.models, models.Fingerprint()}},
+                       json::array({{{"name", models.name() + " simulate --protocol " + o.protocol + " --shard " + o.shard},
+                                     {"figures", fs::absolute(o.out).lexically_normal().string()}}}));
+    };
+  std::printf("simulate %s, %s, protocol %s, shard %s\n", o.models.c_str(), o.split.c_str(), o.protocol.c_str(), o.shard.c_str());
+  RunEpisodeBatch(batch);
 }
 
 struct MergeOpts {

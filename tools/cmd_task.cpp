@@ -193,6 +193,13 @@ void SimulateWholeTasks(const WholeTaskOptions& o) {
     }
   summary["moves_ending_with_a_tilted_block"] = moves_tilted;
   summary["moves_ending_with_a_block_on_two_supports"] = moves_two;
+  // A test read goes on the ledger before any of its figures is written or shown.
+  if (o.split == "test")
+    AppendTestLedger({{o.models, models.Fingerprint()}},
+                     json::array({{{"name", models.name() + " simulate --whole-tasks --protocol " + o.protocol},
+                                   {"runs", s.runs},
+                                   {"runs_within_0_25", s.runs_within_0_25},
+                                   {"blocks_fallen", summary["blocks_fallen"]}}}));
   learn::WriteFileAtomic(fs::path(o.out) / "tasks.json", json{{"summary", summary}, {"runs", per_run}}.dump(1) + "\n");
   learn::WriteFileAtomic(fs::path(o.out) / "summary.json", summary.dump(2) + "\n");
   std::printf("%d runs: every block within 0.25 block lengths of the recorded final state in %d; %d block(s) fell\n", s.runs,
@@ -200,12 +207,6 @@ void SimulateWholeTasks(const WholeTaskOptions& o) {
   std::printf("moves after which a block is tilted more than 10 degrees: %d; after which a block rests on two supports: %d\n",
               moves_tilted, moves_two);
   PrintPerMove(s, false);
-  if (o.split == "test")
-    AppendTestLedger({{o.models, models.Fingerprint()}},
-                     json::array({{{"name", models.name() + " simulate --whole-tasks --protocol " + o.protocol},
-                                   {"runs", s.runs},
-                                   {"runs_within_0_25", s.runs_within_0_25},
-                                   {"blocks_fallen", summary["blocks_fallen"]}}}));
   std::printf("wrote %s/summary.json and tasks.json\n", o.out.c_str());
 }
 

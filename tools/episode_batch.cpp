@@ -144,6 +144,7 @@ agent::RunSummary RunEpisodeBatch(const EpisodeBatch& b) {
   std::vector<int> todo;
   for (const int i : b.indices)
     if (!have.count(i)) todo.push_back(i);
+  if (b.before_running) b.before_running();
   const int total = static_cast<int>(b.indices.size());
   std::printf("%d episodes, %zu already done, %zu to run with %d job(s)\n", total, have.size(), todo.size(), b.jobs);
   const int fd = ::open(lines.c_str(), O_WRONLY | O_APPEND | O_CREAT, 0644);

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,9 @@ struct EpisodeBatch {
   agent::Protocol protocol = agent::Protocol::kNone;
   bool images = false, animate = false;
   int jobs = 1;
+  // Called once the folder is claimed and its log checked, before any episode runs (simulate: the
+  // test ledger's line, since each episode's record, with its errors, is written as it finishes).
+  std::function<void()> before_running;
 };
 
 // Two identities (run.json) of one run: equal, or equal but for the paths of the models, region

@@ -1,7 +1,8 @@
-// The test ledger: every evaluation that reads the test split (`eval --split test`, `simulate
-// --split test`, `table`; `score` to come) appends one line to test_ledger.jsonl, so how often a
-// recipe's test figures have been looked at is on record (choices made after reading them are no
-// longer a held-out measurement).
+// The test ledger: every evaluation that reads the test split (`eval`, `score`, `simulate` and
+// `simulate --whole-tasks` with `--split test`, `table`, `cv`, `demo`) appends one line to
+// test_ledger.jsonl, so how often a recipe's test figures have been looked at is on record
+// (choices made after reading them are no longer a held-out measurement). The line is appended
+// before any of the run's test figures is shown or written, so a run killed midway is counted.
 //
 // Where: in the parent folder of each model directory the run was given (DIR/models/ for a
 // table's models, so one table's models share one ledger; /runs/ for /runs/m2-seed1). A run with

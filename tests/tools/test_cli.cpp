@@ -498,6 +498,7 @@ TEST(Cli, EvalIntervalsCompareAndTheTestLedger) {
   EXPECT_EQ(first["rows"][0]["target"]["mean"], nlohmann::json::parse(std::ifstream(t))["rows"][0]["target"]["mean"]);
   std::getline(in, line);
   EXPECT_EQ(nlohmann::json::parse(line)["models"][0]["dir"], s2.string());
+  EXPECT_EQ(nlohmann::json::parse(line)["rows"][0]["figures"], fs::absolute(dir / "sim").lexically_normal().string()) << line;
   // A test read whose ledger line cannot be written shows and writes no test figure: nothing the
   // ledger does not count (the rows and the predictions come after the line).
   in.close();
@@ -509,6 +510,12 @@ TEST(Cli, EvalIntervalsCompareAndTheTestLedger) {
   EXPECT_NE(r.output.find("cannot open the test ledger"), std::string::npos) << r.output;
   EXPECT_EQ(r.output.find("M2 (s1)"), std::string::npos) << "a row shown without its ledger line:\n" << r.output;
   EXPECT_FALSE(fs::exists(predictions));
+  // simulate writes each episode's record as it finishes: its line goes on the ledger before the
+  // first episode, so with an unwritable ledger no episode runs.
+  r = Blocks("simulate --split test --shard 0/80 --models " + s2.string() + " --out " + (dir / "sim2").string() + DataFlag());
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("cannot open the test ledger"), std::string::npos) << r.output;
+  EXPECT_TRUE(!fs::exists(dir / "sim2" / "episodes.jsonl") || fs::file_size(dir / "sim2" / "episodes.jsonl") == 0) << r.output;
   fs::remove_all(dir);
 }
 

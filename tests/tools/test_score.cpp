@@ -166,7 +166,8 @@ TEST(Score, ATestScoreIsRecordedInTheLedgerBesideThePredictions) {
   fs::create_directories(dir);
   const fs::path preds = dir / "p.jsonl";
   ASSERT_EQ(Blocks("eval --split test --models " + models.string() + " --predictions-out " + preds.string() + DataFlag()).code, 0);
-  ASSERT_EQ(Blocks("score --split test --predictions " + preds.string() + DataFlag()).code, 0);
+  CliRun r = Blocks("score --split test --predictions " + preds.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
   ASSERT_EQ(Blocks("score --split test --predictions " + preds.string() + DataFlag()).code, 0);
   EXPECT_EQ(blocks::testing::CountLines(dir / "test_ledger.jsonl"), 2u);
   std::ifstream in(dir / "test_ledger.jsonl");
@@ -177,6 +178,15 @@ TEST(Score, ATestScoreIsRecordedInTheLedgerBesideThePredictions) {
   EXPECT_EQ(j["models"][0]["fingerprint"].get<std::string>().rfind("predictions_crc32=", 0), 0u) << line;
   ASSERT_EQ(Blocks("score --split dev --predictions " + preds.string() + " --allow-partial" + DataFlag()).code, 2);
   EXPECT_EQ(blocks::testing::CountLines(dir / "test_ledger.jsonl"), 2u) << "a refused run reads nothing";
+  // A ledger that cannot be written: the score fails naming it before showing or writing a figure.
+  fs::remove(dir / "test_ledger.jsonl");
+  fs::create_directory(dir / "test_ledger.jsonl");
+  const fs::path report = dir / "sc" / "score.json";
+  r = Blocks("score --split test --predictions " + preds.string() + " --out " + (dir / "sc").string() + DataFlag());
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("cannot open the test ledger"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("p.jsonl  "), std::string::npos) << "a row shown without its ledger line:\n" << r.output;
+  EXPECT_FALSE(fs::exists(report));
   fs::remove_all(dir);
 }
 
