@@ -81,11 +81,12 @@ inline int BlockFeatureDim(BlockFeatureSet s) { return s == BlockFeatureSet::kBa
 
 // BaselineConfig::landmarks: a 3 x 3 grid of board points (m) at the table's level.
 inline constexpr int kNumLandmarks = 9;
+inline constexpr double kLandmarkSpan = 0.75;  // m: |x|, |z| of the edge landmarks (the corpus's blocks: |x|, |z| <= 0.8 m)
+
 // The displacement features of a block pair (k, j), g (kRelationInputs) from d = (w_k - w_j) / side
 // (block lengths): dx/5, dz/5, dy/2, |dx|/5, |dz|/5, exp(-(dx^2 + dz^2)/2) (about 0.6 for touching
 // neighbours) and 1 when k = j (the anchor itself).
 inline constexpr int kRelationInputs = 7;
-inline constexpr double kLandmarkSpan = 0.75;  // m: |x|, |z| of the edge landmarks (the corpus's blocks: |x|, |z| <= 0.8 m)
 
 struct BaselineConfig {
   int vocab = 0;
@@ -147,7 +148,7 @@ struct BaselineConfig {
   // > 0 (board-aware models): a second hop over the blocks, of this many relation units Q. The
   // instruction also chooses an anchor block j (a softmax over the blocks with its own query) and
   // each block k's logit adds rel_query(h) . sum_j a_j phi(w_k - w_j), phi = LeakyReLU(R g + c) of
-  // the pair's displacement g (RelationInputs), so "the block right of the tower" or "the block to
+  // the pair's displacement g (kRelationInputs), so "the block right of the tower" or "the block to
   // its right" can be scored through another block rather than only through k's own features.
   int relation = 0;
   // (Not for a liftable-only head: a prediction's placeholder source may be a covered block.)
