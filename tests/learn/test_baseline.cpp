@@ -137,9 +137,7 @@ TEST_P(AutoGrad, ReferenceMixtureMatchesFiniteDifferences) {
   if (head >= 12) {
     MakeAuto(&c, head == 13);
     c.mixture_sigma = 2.0;
-    c.source_feature = false;
-    c.source_aux = 0.0;
-    c.direction_attention = false;
+    c.direction_attention = false;  // (the blocks above leave no source feature and no auxiliary loss for 12, 13)
     c.attention = true;
     c.relation = 3;
   }
