@@ -1,6 +1,12 @@
 // Every layer's backward pass against central finite differences (see gradcheck.h).
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <utility>
+#include <vector>
+
 #include "blocks/learn/layers.h"
 #include "blocks/learn/optim.h"
 #include "gradcheck.h"
@@ -191,6 +197,70 @@ TEST(ClipGlobalNorm, ScalesToTheLimitOnlyWhenAbove) {
   EXPECT_FLOAT_EQ(b(0, 0), 4.0f);
   EXPECT_NEAR(ClipGlobalNorm(grads, 1.0), 5.0, 1e-6);
   EXPECT_NEAR(std::sqrt(a.squaredNorm() + b.squaredNorm()), 1.0, 1e-5);
+}
+
+// The fast clip against the plain one, bit for bit: random gradient sets of the models' sizes
+// with limits far below and above their norm, at it, just under it, and where the scale's double
+// lands within a few ulps of halfway between two floats (the cases only the reference's own sum
+// can settle; there the fast path must fall back to it).
+TEST(ClipGlobalNorm, LeavesEveryBitAsTheReferenceDoes) {
+  Rng rng(7);
+  int fallbacks = 0, fast = 0, near_half = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    const std::vector<std::pair<int, int>> shapes = {{1, 1}, {7, 3}, {256, 512}, {1024, 257}, {13, 1}};
+    std::vector<MatF> base;
+    for (const auto& [r, c] : shapes) {
+      MatF m(r, c);
+      const float spread = std::pow(10.0f, static_cast<float>(rng.Uniform(-3, 1)));
+      for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = static_cast<float>(rng.Uniform(-1, 1)) * spread;
+      base.push_back(m);
+    }
+    std::vector<MatF> probe = base;
+    TensorList<float> probe_list;
+    for (size_t i = 0; i < probe.size(); ++i) probe_list.push_back({"g" + std::to_string(i), &probe[i]});
+    const double norm = ClipGlobalNormReference(probe_list, std::numeric_limits<double>::infinity());
+    // The limit that puts the scale max/(norm + 1e-12) at a float's halfway point, nudged by a few ulps.
+    const float below = static_cast<float>(rng.Uniform(0.05, 0.95));
+    const double half = 0.5 * (static_cast<double>(below) + static_cast<double>(std::nextafter(below, 1.0f)));
+    const double at_half = half * (norm + 1e-12) * (1.0 + static_cast<double>(trial % 7 - 3) * 0x1p-52);
+    for (const double limit : {norm * 1e-3, norm * 0.5, at_half, std::nextafter(norm, 0.0), norm, norm * 2.0, 1e30}) {
+      std::vector<MatF> a = base, b = base;
+      TensorList<float> la, lb;
+      for (size_t i = 0; i < a.size(); ++i) {
+        la.push_back({"g", &a[i]});
+        lb.push_back({"g", &b[i]});
+      }
+      bool exact = false;
+      const double got = ClipGlobalNorm(la, limit, &exact);
+      const double want = ClipGlobalNormReference(lb, limit);
+      (exact ? fallbacks : fast) += 1;
+      if (limit == at_half) near_half += exact;
+      EXPECT_NEAR(got, want, 1e-9 * want);
+      if (exact) {
+        EXPECT_EQ(got, want);
+      }
+      for (size_t i = 0; i < a.size(); ++i)
+        ASSERT_EQ(std::memcmp(a[i].data(), b[i].data(), sizeof(float) * static_cast<size_t>(a[i].size())), 0)
+            << "trial " << trial << ", limit " << limit << " (norm " << norm << "), tensor " << i << (exact ? ", exact sum" : ", fast sum");
+    }
+  }
+  // Both paths ran: the limits away from the norm settle fast, the ones at the norm and at a
+  // halfway point need the reference's sum.
+  EXPECT_GE(fast, 60 * 4);
+  EXPECT_GE(fallbacks, 60);
+  EXPECT_GE(near_half, 30);
+}
+
+TEST(ClipGlobalNorm, ANonFiniteGradientLeavesThemAsTheReferenceDoes) {
+  MatF a(2, 2), b(2, 2);
+  a << 1.0f, std::numeric_limits<float>::quiet_NaN(), 3.0f, 4.0f;
+  b = a;
+  TensorList<float> la = {{"a", &a}}, lb = {{"b", &b}};
+  bool exact = false;
+  EXPECT_TRUE(std::isnan(ClipGlobalNorm(la, 1.0, &exact)));
+  EXPECT_TRUE(exact);
+  EXPECT_TRUE(std::isnan(ClipGlobalNormReference(lb, 1.0)));
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), sizeof(float) * 4), 0);
 }
 
 }  // namespace test_layers_gradcheck
