@@ -3,7 +3,7 @@ add_subdirectory(agent)
 # What the program and the Python module share: drawing an episode's scene (the agent layer fills
 # it, the renderer draws it), output folders written whole, locks; and what the program and the tests
 # share: the work plan, progress lines, the test ledger, scene files (each compiled once).
-add_library(blocks_tool_support episode_images.cpp cli_util.cpp work_plan.cpp run_progress.cpp training_progress.cpp
+add_library(blocks_tool_support episode_images.cpp cli_util.cpp work_plan.cpp step_scheduler.cpp run_progress.cpp training_progress.cpp
             test_ledger.cpp scene_file.cpp)
 target_include_directories(blocks_tool_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(blocks_tool_support PUBLIC blocks_agent blocks_render nlohmann_json::nlohmann_json Threads::Threads

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <array>
+#include <atomic>
+#include <functional>
 #include <optional>
 #include <chrono>
 #include <cstdio>
@@ -20,6 +22,7 @@
 #include "recipes.h"
 #include "training_progress.h"
 #include "test_ledger.h"
+#include "step_scheduler.h"
 #include "work_plan.h"
 
 namespace blocks::tools {
@@ -106,24 +109,33 @@ class Cv {
     }
     if (!o_.step.empty()) FindStep(jobs_plan_, o_.step, "cross-validation");
     const auto run_start = std::chrono::steady_clock::now();
+    // Each step's job, run once a core is free (tools/step_scheduler.h); under --step only that one.
+    jobs_plan_.assemble = Command({"--no-train"});
+    std::vector<std::function<void(learn::CoreShare*)>> step_jobs(jobs.size());
     for (const Job& j : jobs) {
       const fs::path dir = Dir(static_cast<size_t>(j.fold), *j.row, j.seed);
       if (!o_.step.empty() && dir.filename().string() != o_.step) continue;  // another process's step
-      const std::string counter = "[" + std::to_string(j.index + 1) + "/" + std::to_string(jobs.size()) + "] ";
-      const std::string what = dir.filename().string();
-      const PairRecipe recipe = Recipe(*j.row, j.seed);
-      if (Finished(recipe, data[static_cast<size_t>(j.fold)].splits, dir)) {
-        progress.Say(counter + what + ": cached");
+      step_jobs[j.index] = [&, j, dir](learn::CoreShare* cores) {
+        const std::string counter = "[" + std::to_string(j.index + 1) + "/" + std::to_string(jobs.size()) + "] ";
+        const std::string what = dir.filename().string();
+        PairRecipe recipe = Recipe(*j.row, j.seed);
+        if (Finished(recipe, data[static_cast<size_t>(j.fold)].splits, dir)) {
+          progress.Say(counter + what + ": cached");
+          progress.Finish(j.index);
+          return;
+        }
+        if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
+        RunProgress& run = progress.run();
+        progress.Say(counter + what + ": training (" + std::to_string(run.finished_steps()) + "/" + std::to_string(run.steps()) +
+                     " steps done, training ETA " + FormatDuration(run.EtaSeconds(Since(run_start))) + ")");
+        recipe.config.cores = cores;
+        TrainPair(recipe, data[static_cast<size_t>(j.fold)].splits, dir, &progress, j.index);
         progress.Finish(j.index);
-        continue;
-      }
-      if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
-      RunProgress& run = progress.run();
-      progress.Say(counter + what + ": training (" + std::to_string(run.finished_steps()) + "/" + std::to_string(run.steps()) +
-                   " steps done, training ETA " + FormatDuration(run.EtaSeconds(Since(run_start))) + ")");
-      TrainPair(recipe, data[static_cast<size_t>(j.fold)].splits, dir, &progress, j.index);
-      progress.Finish(j.index);
+      };
     }
+    std::atomic<bool> cancel{false};
+    progress.StopWhen(&cancel);
+    RunPlanSteps(jobs_plan_, step_jobs, o_.threads, &cancel);
     progress.End();
     const double trained = Since(t0);
     if (!o_.step.empty()) {
@@ -169,7 +181,7 @@ class Cv {
 
   // --plan: the steps as DIR/plan/ (tools/work_plan.h), nothing trained.
   void WritePlan(WorkPlan plan) const {
-    plan.assemble = Command({"--no-train"});
+    plan.assemble = Command({"--no-train"});  // (set here too: --plan returns before the run sets it)
     WritePlanAndSay(plan, o_.out / "plan");
   }
 

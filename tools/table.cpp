@@ -27,6 +27,7 @@
 #include "error_rows.h"
 #include "recipes.h"
 #include "run_progress.h"
+#include "step_scheduler.h"
 #include "test_ledger.h"
 #include "work_plan.h"
 
@@ -76,38 +77,6 @@ MeanSd Stat(const std::vector<double>& v) {
   return s;
 }
 
-// A job on its own thread. Join waits and rethrows its exception; an owner that unwinds first
-// raises `cancel` (the job stops at its next progress report) and waits, so no thread outlives it.
-class BackgroundJob {
- public:
-  BackgroundJob(std::function<void()> job, std::atomic<bool>* cancel) : cancel_(cancel) {
-    if (!job) return;
-    thread_ = std::thread([this, job = std::move(job)] {
-      try {
-        job();
-      } catch (...) {
-        error_ = std::current_exception();
-      }
-    });
-  }
-  BackgroundJob(const BackgroundJob&) = delete;
-  BackgroundJob& operator=(const BackgroundJob&) = delete;
-  ~BackgroundJob() {
-    if (!thread_.joinable()) return;
-    cancel_->store(true);
-    thread_.join();
-  }
-  void Join() {
-    if (thread_.joinable()) thread_.join();
-    if (error_) std::rethrow_exception(std::exchange(error_, nullptr));
-  }
-
- private:
-  std::atomic<bool>* cancel_;
-  std::exception_ptr error_;
-  std::thread thread_;
-};
-
 // One row of Table 1: a model family, the protocol it is evaluated with, and whether the agent
 // follows its advice.
 struct RowSpec {
@@ -131,6 +100,7 @@ class Table {
     planning_ = true;
     TrainAll();
     planning_ = false;
+    plan_.assemble = PlanCommand({"--no-train"});
     if (o_.plan) {
       WritePlan();
       return;
@@ -140,7 +110,10 @@ class Table {
     data_.dev = learn::LoadSplit(data_dir, "dev");
     if (o_.step.empty()) test_ = learn::LoadSplit(data_dir, "test");
     run_start_ = std::chrono::steady_clock::now();
-    TrainAll();
+    jobs_.assign(plan_.steps.size(), {});
+    TrainAll();  // each step's job, run below once the steps it reads are done
+    progress_.StopWhen(&cancel_);
+    RunPlanSteps(plan_, jobs_, o_.threads, &cancel_);
     progress_.End();
     BLOCKS_CHECK(step_ == static_cast<int>(progress_.run().steps()), "table: planned and run steps differ");
     const double trained = Since(t0);
@@ -214,36 +187,42 @@ class Table {
 
   // --plan: the steps as DIR/plan/ (tools/work_plan.h), nothing trained.
   void WritePlan() {
-    plan_.assemble = PlanCommand({"--no-train"});
     WritePlanAndSay(plan_, o_.out / "plan");
   }
 
   // A step of the recipe: skipped when its output is there. While planning, only counted (with
-  // its cost, core-seconds); then run, with the whole run's progress. `train` gets the step's
-  // index in `progress_` to report its share done and its end (a grounding model's job may end on
-  // another thread after `train` returns).
-  // `id` names the step in the plan (--plan, --step), `depends` the steps it reads.
-  void Step(const std::string& what, const std::string& id, std::vector<std::string> depends, bool done, double cost,
-            const std::function<void(size_t)>& train) {
+  // its cost, core-seconds; `done` as its files say); then its job, which the scheduler runs once
+  // the steps it reads are done (tools/step_scheduler.h), with the whole run's progress: `done`
+  // (the cache's checks, which may read those steps' files) and then, unless cached, `train` with
+  // the step's index in `progress_` (to report its share done and its end) and its share of the
+  // cores. `id` names the step in the plan (--plan, --step), `depends` the steps it reads.
+  using TrainFn = std::function<void(size_t, learn::CoreShare*)>;
+  void Step(const std::string& what, const std::string& id, std::vector<std::string> depends, double cost,
+            std::function<bool()> done, TrainFn train) {
     if (planning_) {
-      progress_.Plan(what, cost, done);
-      plan_.steps.push_back({id, std::move(depends), cost, done, PlanCommand({"--step", id})});
+      const bool cached = done();
+      progress_.Plan(what, cost, cached);
+      plan_.steps.push_back({id, std::move(depends), cost, cached, PlanCommand({"--step", id})});
       return;
     }
     if (OtherStep(id)) return;
     const size_t index = static_cast<size_t>(step_++);
     RunProgress& run = progress_.run();
-    BLOCKS_CHECK(index < run.steps() && run.name(index) == what, "table step " + what + " was not planned there");
-    const std::string counter = "[" + std::to_string(step_) + "/" + std::to_string(run.steps()) + "] ";
-    if (done) {
-      progress_.Say(counter + what + ": cached");
-      progress_.Finish(index);
-      return;
-    }
-    if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
-    progress_.Say(counter + what + ": training (" + std::to_string(run.finished_steps()) + "/" + std::to_string(run.steps()) +
-                  " steps done, training ETA " + FormatDuration(run.EtaSeconds(Since(run_start_))) + ")");
-    train(index);
+    BLOCKS_CHECK(index < run.steps() && run.name(index) == what && plan_.steps[index].name == id,
+                 "table step " + what + " was not planned there");
+    const std::string counter = "[" + std::to_string(index + 1) + "/" + std::to_string(run.steps()) + "] ";
+    jobs_[index] = [this, what, counter, index, done = std::move(done), train = std::move(train)](learn::CoreShare* cores) {
+      if (done()) {
+        progress_.Say(counter + what + ": cached");
+        progress_.Finish(index);
+        return;
+      }
+      if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
+      RunProgress& whole = progress_.run();
+      progress_.Say(counter + what + ": training (" + std::to_string(whole.finished_steps()) + "/" + std::to_string(whole.steps()) +
+                    " steps done, training ETA " + FormatDuration(whole.EtaSeconds(Since(run_start_))) + ")");
+      train(index, cores);
+    };
   }
 
   // `epochs`: the family's own (0: the trainer's default); --epochs overrides every family's.
@@ -295,6 +274,7 @@ class Table {
     if (have != want)
       throw std::runtime_error(file.string() + ": trained by another recipe (" + have + "; this table's: " + want +
                                "); move it away, with the folders of the models that read it, to retrain them");
+    const std::lock_guard<std::mutex> lock(fingerprints_mu_);
     grounding_fingerprints_[file] = learn::GroundingFingerprint(m);
   }
 
@@ -302,21 +282,33 @@ class Table {
     if (!Needs(family)) return;
     const fs::path dir = Dir(family, seed);
     const std::string id = dir.filename().string();
-    bool trained = learn::ModelDir(dir).Trained();
+    std::vector<std::string> depends;
+    if (!r.grounding.empty()) depends.push_back(grounding_steps_.at(r.grounding));
+    if (!r.init_dir.empty()) depends.push_back(r.init_dir.filename().string());
     const double cost = r.config.epochs * PairEpochCoreSeconds(family);
-    if (planning_) {  // (the checks below run when the step does: a grounding model may not exist yet)
-      std::vector<std::string> depends;
-      if (!r.grounding.empty()) depends.push_back(grounding_steps_.at(r.grounding));
-      if (!r.init_dir.empty()) depends.push_back(r.init_dir.filename().string());
-      Step(id, id, std::move(depends), trained, cost, {});
-      return;
-    }
-    if (OtherStep(id)) return;  // --step: another process may be training this one
-    if (trained && !r.grounding.empty()) {
+    Step(id, id, std::move(depends), cost, [this, r, dir] { return PairCached(r, dir); },
+         [this, r, dir](size_t index, learn::CoreShare* cores) {
+           PairRecipe on_cores = r;
+           on_cores.config.cores = cores;
+           TrainPair(on_cores, data_, dir, &progress_, index);
+           progress_.Finish(index);
+         });
+  }
+
+  // Whether the pair in `dir` is there, trained by this recipe. While planning, as its files say
+  // (a grounding model it reads may not exist yet); when its step runs, with the checks below.
+  bool PairCached(const PairRecipe& r, const fs::path& dir) {
+    bool trained = learn::ModelDir(dir).Trained();
+    if (planning_ || !trained) return trained;
+    if (!r.grounding.empty()) {
       // An advice pair reads a frozen grounding model: it must be the table's current one.
-      auto [at, fresh] = grounding_fingerprints_.try_emplace(r.grounding, 0u);
-      if (fresh) at->second = learn::GroundingFingerprint(learn::LoadGroundingModel(r.grounding));
-      const uint32_t want = at->second;
+      uint32_t want = 0;
+      {
+        const std::lock_guard<std::mutex> lock(fingerprints_mu_);
+        auto [at, fresh] = grounding_fingerprints_.try_emplace(r.grounding, 0u);
+        if (fresh) at->second = learn::GroundingFingerprint(learn::LoadGroundingModel(r.grounding));
+        want = at->second;
+      }
       for (const auto q : learn::kQuantities) {
         const uint32_t have = learn::LoadBaselineModel(learn::ModelDir(dir).Model(q)).grounding_fingerprint;
         if (have != want)
@@ -330,9 +322,9 @@ class Table {
     // there now, and every epoch done); without them (models copied in), the checks around are
     // what there is.
     const learn::ModelDir layout(dir);
-    if (trained && (fs::exists(layout.Checkpoint(learn::Quantity::kSource)) || fs::exists(layout.Checkpoint(learn::Quantity::kTarget)))) {
+    if (fs::exists(layout.Checkpoint(learn::Quantity::kSource)) || fs::exists(layout.Checkpoint(learn::Quantity::kTarget))) {
       try {
-        trained = FinishedPair(r, data_, dir);  // false: epochs remain, resumed below
+        trained = FinishedPair(r, data_, dir);  // false: epochs remain, resumed by the step
       } catch (const std::runtime_error& e) {
         throw std::runtime_error(dir.string() + ": trained with another recipe; move it away to retrain it. " + e.what());
       }
@@ -351,16 +343,14 @@ class Table {
                                    std::to_string(want.loss_scale) + "); move it away to retrain it");
       }
     }
-    Step(id, id, {}, trained, cost, [&](size_t index) {
-      TrainPair(r, data_, dir, &progress_, index);
-      progress_.Finish(index);
-    });
+    return trained;
   }
 
   int Steps(int recipe) const { return o_.grounding_steps > 0 ? o_.grounding_steps : recipe; }
 
   void TrainAll() {
-    // The grounding models train on one thread each: two at a time.
+    // The grounding models train on one thread each, beside the pairs (the squares' model, the
+    // longest single job, is read only by M9).
     learn::GroundingTrainConfig rg = QuadrantGroundingRecipe(), sg = SquaresGroundingRecipe(), cg = CorrectiveGroundingRecipe();
     for (learn::GroundingTrainConfig* c : {&rg, &sg, &cg}) c->steps = Steps(c->steps);
     const std::vector<std::tuple<std::string, learn::GroundingKind, learn::GroundingTrainConfig, fs::path>> groundings = {
@@ -370,10 +360,6 @@ class Table {
     const char* grounding_ids[] = {"grounding-restrictive", "grounding-squares", "grounding-corrective"};  // in the plan
     // Which families read each grounding model (through their recipe's file).
     const std::vector<std::vector<std::string>> readers = {{"m5", "m5board"}, {"m9", "m9board"}, {"m6"}};
-    // The squares' model is the longest single job and only M9 reads it: with two threads or more it
-    // trains beside the other pairs (the cores stay busy either way; results do not depend on it).
-    std::vector<std::function<void()>> jobs;
-    std::function<void()> squares_job;
     for (size_t g = 0; g < groundings.size(); ++g) {
       const auto& [what, kind, config, file] = groundings[g];
       if (std::none_of(readers[g].begin(), readers[g].end(), [&](const std::string& f) { return Needs(f); })) continue;
@@ -383,19 +369,13 @@ class Table {
       const double per_step = file == SquaresFile()                      ? kSquaresStepCoreSeconds
                               : kind == learn::GroundingKind::kCorrective ? kCorrectiveStepCoreSeconds
                                                                           : kRestrictiveStepCoreSeconds;
-      Step(what, grounding_ids[g], {}, cached, config.steps * per_step, [&, kind = kind, config = config, file = file](size_t index) {
-        std::function<void()> job = [this, kind, config, file, index] {
-          TrainGroundingFile(kind, config, file, &cancel_, &progress_, index);
-          progress_.Finish(index);
-        };
-        if (file == SquaresFile() && o_.threads >= 2)
-          squares_job = std::move(job);
-        else
-          jobs.push_back(std::move(job));
-      });
+      Step(what, grounding_ids[g], {}, config.steps * per_step, [cached] { return cached; },
+           [this, kind = kind, config = config, file = file](size_t index, learn::CoreShare* cores) {
+             const learn::CoreTurn turn(cores, learn::Quantity::kSource);  // one thread
+             TrainGroundingFile(kind, config, file, &cancel_, &progress_, index);
+             progress_.Finish(index);
+           });
     }
-    BackgroundJob squares(squares_job, &cancel_);
-    RunParallel(jobs.size(), squares_job ? o_.threads - 1 : o_.threads, [&](size_t i) { jobs[i](); });
     for (int s = 1; s <= o_.seeds; ++s) {
       Pair("m2", s, NoAdviceRecipe(NoAdviceFamily::kM2, s, o_.threads, o_.epochs));
       if (o_.board) Pair("board", s, NoAdviceRecipe(NoAdviceFamily::kM2Board, s, o_.threads, o_.epochs));
@@ -418,13 +398,15 @@ class Table {
       rc.threads = o_.threads;
       if (o_.epochs > 0) rc.epochs = o_.epochs;
       if (Needs("regions"))
-        Step(rd.filename().string(), rd.filename().string(), {}, learn::ModelDir(rd).RegionsTrained(),
-             rc.epochs * PairEpochCoreSeconds("regions"), [&](size_t index) {
-          TrainRegions(rc, data_, rd, &progress_, index);
-          progress_.Finish(index);
-        });
+        Step(rd.filename().string(), rd.filename().string(), {}, rc.epochs * PairEpochCoreSeconds("regions"),
+             [rd] { return learn::ModelDir(rd).RegionsTrained(); },
+             [this, rc, rd](size_t index, learn::CoreShare* cores) {
+               learn::RegionTrainConfig on_cores = rc;
+               on_cores.cores = cores;
+               TrainRegions(on_cores, data_, rd, &progress_, index);
+               progress_.Finish(index);
+             });
     }
-    squares.Join();  // the M9 pairs read the squares' model
     for (int s = 1; s <= o_.seeds; ++s) {
       PairRecipe m9{Base(s, "M9"), learn::AdviceProtocol::kM5, SquaresFile(), {}};
       m9.config.centred_squares = true;
@@ -862,11 +844,13 @@ class Table {
   // What this run read of the test split and showed, for its line in the test ledger.
   std::vector<LedgerModel> ledger_models_;
   json ledger_rows_ = json::array();
+  std::mutex fingerprints_mu_;                           // the steps' jobs check them on their threads
   std::map<fs::path, uint32_t> grounding_fingerprints_;  // of the grounding files the pairs read
   std::map<fs::path, std::string> grounding_steps_;      // each grounding file's step in the plan
   WorkPlan plan_{"table", {}, {}};                        // the steps, as the planning pass found them
   std::vector<std::string> table_command_;                // TableCommand(o_), once
-  std::atomic<bool> cancel_{false};  // the background grounding job stops (TrainAll unwinding)
+  std::atomic<bool> cancel_{false};  // raised when a step fails: the others stop at their next report
+  std::vector<std::function<void(learn::CoreShare*)>> jobs_;  // the run pass's job for each plan step
   Splits data_;
   learn::Split test_;
   int step_ = 0;  // steps run so far

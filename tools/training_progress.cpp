@@ -1,6 +1,7 @@
 #include "training_progress.h"
 
 #include <cstdio>
+#include <stdexcept>
 
 namespace blocks::tools {
 
@@ -25,6 +26,11 @@ void TrainingProgress::Report() {
   line_.Update(run_.DoneShare(), run_.EtaSeconds(elapsed), text);
 }
 
+void TrainingProgress::ThrowIfStopped() const {
+  if (stop_ != nullptr && stop_->load())
+    throw std::runtime_error("stopped: another step failed (the checkpoints resume this one)");
+}
+
 learn::ProgressFn TrainingProgress::PairSink(size_t index, const std::string& label) {
   {
     std::lock_guard<std::mutex> lock(mu_);
@@ -32,6 +38,7 @@ learn::ProgressFn TrainingProgress::PairSink(size_t index, const std::string& la
     labels_[index] = label;
   }
   return [this, index, label](const learn::ProgressEvent& ev) {
+    ThrowIfStopped();
     std::lock_guard<std::mutex> lock(mu_);
     pairs_.at(index)->Report(static_cast<int>(ev.predicts), ev.record.epoch, ev.epochs);
     char text[128];
@@ -48,6 +55,7 @@ learn::RegionProgressFn TrainingProgress::RegionSink(size_t index, const std::st
     labels_[index] = label;
   }
   return [this, index, label](learn::Quantity q, const learn::RegionEpoch& e, int epochs, double) {
+    ThrowIfStopped();
     std::lock_guard<std::mutex> lock(mu_);
     pairs_.at(index)->Report(static_cast<int>(q), e.epoch, epochs);
     char text[128];

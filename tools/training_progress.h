@@ -7,6 +7,7 @@
 // turn them into reports. Thread-safe.
 #pragma once
 
+#include <atomic>
 #include <cstdio>
 #include <map>
 #include <memory>
@@ -34,6 +35,9 @@ class TrainingProgress {
   learn::RegionProgressFn RegionSink(size_t index, const std::string& label);
   // A grounding model's steps as step `index` (`done` and `before_run` shares of its steps).
   void GroundingStep(size_t index, const std::string& label, double done, double before_run, const std::string& status);
+  // Once `*stop` is raised (another step failed), every pair's and classifier pair's next report
+  // throws, so their training ends at an epoch's end (its checkpoint resumes it).
+  void StopWhen(const std::atomic<bool>* stop) { stop_ = stop; }
   // Step `index` is done: its jobs leave the line.
   void Finish(size_t index);
 
@@ -45,7 +49,9 @@ class TrainingProgress {
  private:
   void Status(const std::string& job, const std::string& text);  // (mu_ held) sets or clears a job's text, then reports
   void Report();                                                    // (mu_ held)
+  void ThrowIfStopped() const;
   std::mutex mu_;
+  const std::atomic<bool>* stop_ = nullptr;
   RunProgress run_;
   ProgressLine line_;
   std::chrono::steady_clock::time_point start_;

@@ -338,11 +338,13 @@ RegionTrainResult TrainRegionClassifiers(const RegionTrainConfig& config, const 
   std::exception_ptr errors[2];
   auto run = [&](int i) {
     try {
+      const CoreTurn turn(config.cores, kQuantities[i]);
       TrainOneRegion(config, kQuantities[i], vocab, train, dev, out_dir, progress, &mu, &r.history[i], &r.best_epoch[i]);
     } catch (...) {
       errors[i] = std::current_exception();
     }
   };
+  if (config.cores != nullptr) config.cores->Expect(2);
   if (config.threads >= 2) {
     std::thread t(run, 1);
     run(0);

@@ -393,6 +393,7 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
   const bool reads_moved_block = config.auto_model && config.target_source_feature;
   auto run = [&](int which) {
     try {
+      const CoreTurn turn(config.cores, kQuantities[which]);
       if (which == 0)
         TrainOne(config, Quantity::kSource, vocab, train, dev, out_dir, progress, &mu, &result.source_history,
                  &result.source_best_epoch);
@@ -406,6 +407,7 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
       errors[which] = std::current_exception();
     }
   };
+  if (config.cores != nullptr) config.cores->Expect(2);
   if (config.threads >= 2 && !reads_moved_block) {
     std::thread t(run, 1);
     run(0);

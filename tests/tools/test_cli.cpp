@@ -528,12 +528,30 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   CliRun r = Blocks("table --out " + out.string() + smoke + " --threads 2");
   ASSERT_EQ(r.code, 0) << r.output;
   // The whole run's progress: every step counted up front (3 grounding models, then M2, M4, M5,
-  // M6, auto, the region classifiers and M9), with an ETA once some work is done (the squares'
-  // model, beside the pairs, may not be).
-  EXPECT_NE(r.output.find("[1/10] restrictive grounding: training (0/10 steps done, training ETA ?)"), std::string::npos) << r.output;
-  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(\[4/10\] m2-seed1: training \([23]/10 steps done, training ETA [0-9][0-9hms]*\))")))
-      << r.output;
-  EXPECT_NE(r.output.find("[10/10] m9-seed1: training (9/10 steps done"), std::string::npos) << r.output;
+  // M6, auto, the region classifiers and M9) and each said once as it starts, in the scheduler's
+  // order (the longest chain first: the squares' model, which M9 reads, or M2, which M6 reads),
+  // with the steps done so far, never fewer than on the line before, and an ETA once some work is
+  // done.
+  {
+    const std::regex line(R"(\[([0-9]+)/10\] ([a-z0-9-]+( grounding)?): training \(([0-9]+)/10 steps done, training ETA ([^)]+)\))");
+    std::set<int> counters;
+    int done_before = 0, lines = 0, with_eta = 0;
+    for (auto it = std::sregex_iterator(r.output.begin(), r.output.end(), line); it != std::sregex_iterator(); ++it, ++lines) {
+      counters.insert(std::stoi((*it)[1]));
+      const int done = std::stoi((*it)[4]);
+      EXPECT_GE(done, done_before) << (*it)[0];
+      if (lines == 0) {
+        EXPECT_EQ(std::string((*it)[5]), "?") << (*it)[0];
+      }
+      with_eta += std::regex_match(std::string((*it)[5]), std::regex("[0-9][0-9hms]*"));
+      done_before = done;
+    }
+    EXPECT_EQ(lines, 10) << r.output;
+    EXPECT_EQ(counters.size(), 10u) << r.output;
+    EXPECT_GE(with_eta, 5) << r.output;
+    EXPECT_NE(r.output.find("[4/10] m2-seed1: training ("), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find("[2/10] input-specific-square grounding: training ("), std::string::npos) << r.output;
+  }
   const auto t1 = nlohmann::json::parse(std::ifstream(out / "table1.json"));
   const auto t2 = nlohmann::json::parse(std::ifstream(out / "table2.json"));
   EXPECT_EQ(t1["split"], "test");
@@ -676,22 +694,36 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   EXPECT_NE(r.output.find("m6-seed1: trained with another recipe"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("init_fingerprint"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(out / "tables_rows.md"));
-  // The squares' model trains beside the pairs: when a pair fails, the table stops it and writes
-  // none (uncancelled, its 20,000 steps would finish and write the file before the table ends).
+  // A cached pair of another recipe is refused before anything trains: the steps found done are
+  // checked first.
   fs::remove(squares);
-  const fs::path ckpt = out / "models" / "m2-seed1" / "source.ckpt";
+  const std::string m2_m9 = " --rows M2 M9 --seeds 1 --no-board --epochs 1 --grounding-steps 20000 --threads 2" + DataFlag();
+  const fs::path m2_dir = out / "models" / "m2-seed1";
+  const fs::path ckpt = m2_dir / "source.ckpt";
   blocks::learn::TensorFile c = blocks::learn::ReadTensorFile(ckpt);
   const auto seed_at = c.metadata.find("\"seed\":1");
   ASSERT_NE(seed_at, std::string::npos) << c.metadata;
   c.metadata.replace(seed_at, 8, "\"seed\":7");
   blocks::learn::WriteTensorFile(ckpt, c);
-  r = Blocks("table --out " + out.string() + " --rows M2 M9 --seeds 1 --no-board --epochs 1 --grounding-steps 20000 --threads 2" +
-             DataFlag());
+  r = Blocks("table --out " + out.string() + m2_m9);
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("m2-seed1: trained with another recipe"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find(": training ("), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(squares));
+  // The squares' model trains beside the pairs: when a pair fails while it trains (here M2, whose
+  // folder is a file), the table stops it and writes none (uncancelled, its 20,000 steps would
+  // finish and write the file before the table ends).
+  const fs::path m2_kept = out / "m2-seed1.kept";
+  fs::rename(m2_dir, m2_kept);
+  std::ofstream(m2_dir) << "not a folder\n";
+  r = Blocks("table --out " + out.string() + m2_m9);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(m2_dir.string()), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("input-specific-square grounding: training"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(squares)) << "the cancelled squares' model was written";
   EXPECT_EQ(r.output.find("wrote " + squares.string()), std::string::npos) << r.output;
+  fs::remove(m2_dir);
+  fs::rename(m2_kept, m2_dir);
   // (Last: its test reads go on the ledger counted above.)
   // Issue 32, item 12: `eval` on the table's own models gives the table's figures, network rows and
   // +follow rows alike (eval ran the network rows with following on, so M7's retry saw the

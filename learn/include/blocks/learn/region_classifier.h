@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "blocks/learn/advice.h"
+#include "blocks/learn/core_share.h"
 #include "blocks/learn/data.h"
 #include "blocks/learn/layers.h"
 #include "blocks/learn/optim.h"
@@ -107,6 +108,7 @@ struct RegionTrainConfig {
   int epochs = 60;
   uint64_t seed = 1;
   int threads = 1;  // the source and target classifiers train concurrently when >= 2
+  CoreShare* cores = nullptr;  // as TrainConfig::cores
   int min_word_count = 2;
   double clip_norm = 5.0;
   AdamConfig adam{1e-4, 0.9, 0.999, 1e-8};

@@ -9,6 +9,7 @@
 
 #include "blocks/learn/advice_model.h"
 #include "blocks/learn/baseline.h"
+#include "blocks/learn/core_share.h"
 #include "blocks/learn/metric.h"
 #include "blocks/learn/optim.h"
 
@@ -19,6 +20,9 @@ struct TrainConfig {
   int epochs = 60;
   uint64_t seed = 1;
   int threads = 1;           // source and target models train concurrently when >= 2
+  // Not part of the recipe (no model depends on it): with a share, each model trains only while it
+  // holds a turn of it (core_share.h).
+  CoreShare* cores = nullptr;
   int min_word_count = 2;    // train words seen fewer times map to <unk>
   double clip_norm = 5.0;
   bool shuffle = false;      // move order within an epoch
