@@ -103,31 +103,26 @@ class Cv {
           jobs_plan_.steps.push_back({dir.filename().string(), {}, cost, done, Command({"--step", dir.filename().string()})});
         }
     }
+    jobs_plan_.assemble = Command({"--no-train"});
     if (o_.plan) {
-      WritePlan(jobs_plan_);
+      WritePlanAndSay(jobs_plan_, o_.out / "plan");
       return;
     }
     if (!o_.step.empty()) FindStep(jobs_plan_, o_.step, "cross-validation");
     const auto run_start = std::chrono::steady_clock::now();
     // Each step's job, run once a core is free (tools/step_scheduler.h); under --step only that one.
-    jobs_plan_.assemble = Command({"--no-train"});
     std::vector<std::function<void(learn::CoreShare*)>> step_jobs(jobs.size());
     for (const Job& j : jobs) {
       const fs::path dir = Dir(static_cast<size_t>(j.fold), *j.row, j.seed);
       if (!o_.step.empty() && dir.filename().string() != o_.step) continue;  // another process's step
       step_jobs[j.index] = [&, j, dir](learn::CoreShare* cores) {
-        const std::string counter = "[" + std::to_string(j.index + 1) + "/" + std::to_string(jobs.size()) + "] ";
         const std::string what = dir.filename().string();
         PairRecipe recipe = Recipe(*j.row, j.seed);
-        if (Finished(recipe, data[static_cast<size_t>(j.fold)].splits, dir)) {
-          progress.Say(counter + what + ": cached");
-          progress.Finish(j.index);
-          return;
-        }
-        if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
-        RunProgress& run = progress.run();
-        progress.Say(counter + what + ": training (" + std::to_string(run.finished_steps()) + "/" + std::to_string(run.steps()) +
-                     " steps done, training ETA " + FormatDuration(run.EtaSeconds(Since(run_start))) + ")");
+        const bool cached = Finished(recipe, data[static_cast<size_t>(j.fold)].splits, dir);
+        if (!cached && !o_.train)
+          throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
+        progress.StepStarts(j.index, what, cached, Since(run_start));
+        if (cached) return;
         recipe.config.cores = cores;
         TrainPair(recipe, data[static_cast<size_t>(j.fold)].splits, dir, &progress, j.index);
         progress.Finish(j.index);
@@ -177,12 +172,6 @@ class Cv {
     if (o_.ensemble) argv.push_back("--ensemble");
     argv.insert(argv.end(), tail.begin(), tail.end());
     return argv;
-  }
-
-  // --plan: the steps as DIR/plan/ (tools/work_plan.h), nothing trained.
-  void WritePlan(WorkPlan plan) const {
-    plan.assemble = Command({"--no-train"});  // (set here too: --plan returns before the run sets it)
-    WritePlanAndSay(plan, o_.out / "plan");
   }
 
   // A finished run of this recipe (the table's rule: with its checkpoints, every epoch done).

@@ -191,8 +191,7 @@ void RunPlanSteps(const WorkPlan& plan, const std::vector<std::function<void(lea
   if (jobs.size() != plan.steps.size())
     throw std::invalid_argument("a job per step: " + std::to_string(jobs.size()) + " jobs for " +
                                 std::to_string(plan.steps.size()) + " steps");
-  CheckPlan(plan);
-  Scheduler(plan, jobs, cores, cancel).Run();
+  Scheduler(plan, jobs, cores, cancel).Run();  // (ChainCosts, in its constructor, checks the plan)
 }
 
 }  // namespace blocks::tools

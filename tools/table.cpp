@@ -210,18 +210,12 @@ class Table {
     RunProgress& run = progress_.run();
     BLOCKS_CHECK(index < run.steps() && run.name(index) == what && plan_.steps[index].name == id,
                  "table step " + what + " was not planned there");
-    const std::string counter = "[" + std::to_string(index + 1) + "/" + std::to_string(run.steps()) + "] ";
-    jobs_[index] = [this, what, counter, index, done = std::move(done), train = std::move(train)](learn::CoreShare* cores) {
-      if (done()) {
-        progress_.Say(counter + what + ": cached");
-        progress_.Finish(index);
-        return;
-      }
-      if (!o_.train) throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
-      RunProgress& whole = progress_.run();
-      progress_.Say(counter + what + ": training (" + std::to_string(whole.finished_steps()) + "/" + std::to_string(whole.steps()) +
-                    " steps done, training ETA " + FormatDuration(whole.EtaSeconds(Since(run_start_))) + ")");
-      train(index, cores);
+    jobs_[index] = [this, what, index, done = std::move(done), train = std::move(train)](learn::CoreShare* cores) {
+      const bool cached = done();
+      if (!cached && !o_.train)
+        throw std::runtime_error(what + " is not trained yet in " + models_.string() + " (run without --no-train)");
+      progress_.StepStarts(index, what, cached, Since(run_start_));
+      if (!cached) train(index, cores);
     };
   }
 

@@ -87,6 +87,17 @@ void TrainingProgress::Finish(size_t index) {
   Report();
 }
 
+void TrainingProgress::StepStarts(size_t index, const std::string& what, bool cached, double elapsed_seconds) {
+  const std::string counter = "[" + std::to_string(index + 1) + "/" + std::to_string(run_.steps()) + "] " + what;
+  if (cached) {
+    Say(counter + ": cached");
+    Finish(index);
+    return;
+  }
+  Say(counter + ": training (" + std::to_string(run_.finished_steps()) + "/" + std::to_string(run_.steps()) +
+      " steps done, training ETA " + FormatDuration(run_.EtaSeconds(elapsed_seconds)) + ")");
+}
+
 void TrainingProgress::Say(const std::string& line) {
   std::lock_guard<std::mutex> lock(mu_);
   line_.Say(line);

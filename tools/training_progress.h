@@ -41,6 +41,9 @@ class TrainingProgress {
   // Step `index` is done: its jobs leave the line.
   void Finish(size_t index);
 
+  // Step `index` (`what`) starts: "[k/N] what: cached" (and it is finished), or "[k/N] what:
+  // training (D/N steps done, training ETA T)" with T from the run's rate over `elapsed_seconds`.
+  void StepStarts(size_t index, const std::string& what, bool cached, double elapsed_seconds);
   // A whole line of its own between reports (a step starting, a file written).
   void Say(const std::string& line);
   // Ends the redrawn line before other output (a table of results).
