@@ -99,8 +99,10 @@ class Cv {
           const double cost = recipe.config.epochs * PairEpochCoreSeconds(r->family) *
                               static_cast<double>(data[k].splits.train.examples.size()) / 2493.0;  // the cost's train size
           const bool done = Finished(recipe, data[k].splits, dir);
-          jobs.push_back({static_cast<int>(k), s, r, progress.Plan(dir.filename().string(), cost, done)});
-          jobs_plan_.steps.push_back({dir.filename().string(), {}, cost, done, Command({"--step", dir.filename().string()})});
+          const std::string name = dir.filename().string();
+          const StepOwner owner = o_.step.empty() || name == o_.step ? StepOwner::kThisRun : StepOwner::kElsewhere;
+          jobs.push_back({static_cast<int>(k), s, r, progress.Plan(name, cost, done, owner)});
+          jobs_plan_.steps.push_back({name, {}, cost, done, Command({"--step", name})});
         }
     }
     jobs_plan_.assemble = Command({"--no-train"});

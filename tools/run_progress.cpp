@@ -11,11 +11,11 @@ void RunProgress::CheckPlanned(size_t i) const {
     throw std::invalid_argument("progress: step " + std::to_string(i) + " of " + std::to_string(steps_.size()));
 }
 
-size_t RunProgress::Plan(std::string name, double cost_core_seconds, bool cached) {
+size_t RunProgress::Plan(std::string name, double cost_core_seconds, bool cached, StepOwner owner) {
   if (!std::isfinite(cost_core_seconds) || cost_core_seconds < 0)
     throw std::invalid_argument("progress: step " + name + " has cost " + std::to_string(cost_core_seconds));
   std::lock_guard<std::mutex> lock(mu_);
-  steps_.push_back({std::move(name), cost_core_seconds, cached, cached ? 1.0 : 0.0});
+  steps_.push_back({std::move(name), cost_core_seconds, cached, cached ? 1.0 : 0.0, 0.0, owner == StepOwner::kElsewhere});
   return steps_.size() - 1;
 }
 
@@ -62,21 +62,23 @@ size_t RunProgress::finished_steps() const {
 
 double RunProgress::DoneShare() const {
   std::lock_guard<std::mutex> lock(mu_);
-  double done = 0, total = 0, steps_done = 0;
+  double done = 0, total = 0, steps_done = 0, counted = 0;
   for (const Step& s : steps_) {
+    if (s.elsewhere) continue;
+    ++counted;
     done += s.cost * s.done;
     total += s.cost;
     steps_done += s.done;
   }
   if (total > 0) return std::clamp(done / total, 0.0, 1.0);
-  return steps_.empty() ? 1.0 : steps_done / static_cast<double>(steps_.size());
+  return counted == 0 ? 1.0 : steps_done / counted;
 }
 
 double RunProgress::EtaSeconds(double elapsed_seconds) const {
   std::lock_guard<std::mutex> lock(mu_);
   double done = 0, left = 0;
   for (const Step& s : steps_) {
-    if (s.cached) continue;
+    if (s.cached || s.elsewhere) continue;
     done += s.cost * (s.done - s.before);
     left += s.cost * (1.0 - s.done);
   }

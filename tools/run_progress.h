@@ -14,10 +14,15 @@
 
 namespace blocks::tools {
 
+// Whose work a planned step is: this run's, or another process's (`table --step NAME` runs one
+// step of the plan; the others count among the plan's steps, and as done if they are, but not in
+// this run's share done or its ETA, which would otherwise cover work this process never does).
+enum class StepOwner { kThisRun, kElsewhere };
+
 class RunProgress {
  public:
   // Adds a step to the plan and returns its index. A cached step costs nothing and counts as done.
-  size_t Plan(std::string name, double cost_core_seconds, bool cached);
+  size_t Plan(std::string name, double cost_core_seconds, bool cached, StepOwner owner = StepOwner::kThisRun);
 
   // Share of step `i` done, in [0, 1], of which `before_run` was done before this run (a resumed
   // step: that share is not this run's work, so it does not count towards the rate). A share
@@ -30,12 +35,13 @@ class RunProgress {
   void Finish(size_t i, double before_run = 0);
 
   // The share of the whole run's cost done, cached steps included, in [0, 1] (1 for a run without
-  // cost: all its steps are then weighed alike).
+  // cost: all its steps are then weighed alike). Steps planned as kElsewhere are left out.
   double DoneShare() const;
   std::string name(size_t i) const;  // step `i`'s (throws std::invalid_argument if not planned)
   size_t steps() const;           // planned, cached ones included
-  size_t finished_steps() const;  // done, cached ones included
-  // Seconds left at this run's rate: cost left / (cost done since the start / elapsed). Negative
+  size_t finished_steps() const;  // done, cached ones included (and kElsewhere ones cached)
+  // Seconds left at this run's rate: cost left / (cost done since the start / elapsed), of the
+  // steps this run does (kThisRun). Negative
   // (unknown) until some cost is done or when `elapsed_seconds` is not positive.
   double EtaSeconds(double elapsed_seconds) const;
 
@@ -46,6 +52,7 @@ class RunProgress {
     bool cached = false;  // done before this run: excluded from the rate
     double done = 0;      // share done
     double before = 0;    // share done before this run (resumed)
+    bool elsewhere = false;  // StepOwner::kElsewhere
   };
   void CheckPlanned(size_t i) const;  // (mu_ held) throws std::invalid_argument naming the index
   mutable std::mutex mu_;

@@ -201,7 +201,7 @@ class Table {
             std::function<bool()> done, TrainFn train) {
     if (planning_) {
       const bool cached = done();
-      progress_.Plan(what, cost, cached);
+      progress_.Plan(what, cost, cached, o_.step.empty() || id == o_.step ? StepOwner::kThisRun : StepOwner::kElsewhere);
       plan_.steps.push_back({id, std::move(depends), cost, cached, PlanCommand({"--step", id})});
       return;
     }

@@ -7,8 +7,8 @@ namespace blocks::tools {
 
 TrainingProgress::TrainingProgress(std::FILE* out) : line_(out, "", 0), start_(std::chrono::steady_clock::now()) {}
 
-size_t TrainingProgress::Plan(std::string name, double cost_core_seconds, bool cached) {
-  return run_.Plan(std::move(name), cost_core_seconds, cached);
+size_t TrainingProgress::Plan(std::string name, double cost_core_seconds, bool cached, StepOwner owner) {
+  return run_.Plan(std::move(name), cost_core_seconds, cached, owner);
 }
 
 void TrainingProgress::Status(const std::string& job, const std::string& text) {

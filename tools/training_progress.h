@@ -26,7 +26,7 @@ class TrainingProgress {
   explicit TrainingProgress(std::FILE* out = stdout);
 
   // The run's steps, planned before any runs (their costs only matter relative to each other).
-  size_t Plan(std::string name, double cost_core_seconds, bool cached);
+  size_t Plan(std::string name, double cost_core_seconds, bool cached, StepOwner owner = StepOwner::kThisRun);
   RunProgress& run() { return run_; }
 
   // A pair's epochs (TrainBaseline's callback) as step `index`: `label` names it on the line.

@@ -193,6 +193,11 @@ TEST(TablePlan, GnuParallelReproducesTheSingleMachineTableByteForByte) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("run_plan.sh: level-01: 3 step(s)"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("step m9-seed1 done"), std::string::npos) << r.output;
+  // Each step's share done and ETA are its own, not the whole plan's (which no one step's process
+  // finishes): every one of the 8 ends at 100%.
+  size_t whole = 0;
+  for (size_t at = r.output.find("100% done"); at != std::string::npos; at = r.output.find("100% done", at + 1)) ++whole;
+  EXPECT_GE(whole, 8u) << r.output;
   for (const char* file : {"tables_rows.md", "table1_rows.json"}) {
     const std::string a = ReadAll(one / file), b = ReadAll(spread / file);
     EXPECT_FALSE(a.empty()) << file;

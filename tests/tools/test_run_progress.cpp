@@ -14,6 +14,7 @@ namespace test_run_progress {
 
 using blocks::tools::PairProgress;
 using blocks::tools::RunProgress;
+using blocks::tools::StepOwner;
 
 TEST(RunProgress, TheEtaIsTheCostLeftAtTheRateSoFar) {
   RunProgress p;
@@ -48,6 +49,27 @@ TEST(RunProgress, CachedAndResumedWorkDoesNotCountTowardsTheRate) {
   EXPECT_DOUBLE_EQ(p.EtaSeconds(20), 20);
   p.Finish(f);
   EXPECT_EQ(p.EtaSeconds(30), 0);
+}
+
+// `table --step NAME`: the plan's other steps are another process's work; this run's share and
+// ETA are its own step's (before, a 2-minute step showed "7% done, ETA 1h18m": the whole table's).
+TEST(RunProgress, AnotherProcesssStepsStayOutOfThisRunsShareAndEta) {
+  RunProgress p;
+  p.Plan("done elsewhere", 1000, true, StepOwner::kElsewhere);
+  p.Plan("running elsewhere", 500, false, StepOwner::kElsewhere);
+  const size_t mine = p.Plan("mine", 100, false);
+  EXPECT_EQ(p.steps(), 3u) << "the plan's steps are all counted";
+  EXPECT_EQ(p.finished_steps(), 1u) << "and the one done elsewhere is done";
+  EXPECT_DOUBLE_EQ(p.DoneShare(), 0);
+  p.Report(mine, 0.5);  // 50 core-seconds in 10 s; 50 left
+  EXPECT_DOUBLE_EQ(p.DoneShare(), 0.5);
+  EXPECT_DOUBLE_EQ(p.EtaSeconds(10), 10);
+  p.Finish(mine);
+  EXPECT_DOUBLE_EQ(p.DoneShare(), 1);
+  EXPECT_EQ(p.EtaSeconds(20), 0);
+  RunProgress none;
+  none.Plan("elsewhere", 0, false, StepOwner::kElsewhere);
+  EXPECT_DOUBLE_EQ(none.DoneShare(), 1) << "nothing of this run's: all of it done";
 }
 
 TEST(RunProgress, BadReportsAreRefusedByName) {
