@@ -20,7 +20,8 @@ void RegisterCv(CLI::App* app) {
   cmd->add_flag("--ensemble", o->ensemble,
                 "With --seeds 2 or more: also each fold's auto seeds as one ensemble (the row 'auto xS', geometric-median readout)");
   cmd->add_flag("--plan", o->plan, "Write the training steps to DIR/plan/ (for tools/parallel/, tools/slurm/); train nothing");
-  cmd->add_option("--step", o->step, "Train only this step of the plan (a fold's pair), assemble nothing");
+  cmd->add_option("--step", o->step, "Train only this step of the plan (a fold's pair), assemble nothing")
+      ->check(NonEmptyName());
   cmd->callback([o] { RunCv(*o); });
 }
 

@@ -25,7 +25,8 @@ void RegisterTable(CLI::App* app) {
       ->check(NumberAtLeast(1, false, "at least 1 (leave --grounding-steps out for each recipe's own steps)"));
   cmd->add_flag("--plan", o->plan,
                  "Write the training steps with their dependencies to DIR/plan/ (for tools/parallel/, tools/slurm/); train nothing");
-  cmd->add_option("--step", o->step, "Train only this step of the plan (its dependencies trained), evaluate nothing");
+  cmd->add_option("--step", o->step, "Train only this step of the plan (its dependencies trained), evaluate nothing")
+      ->check(NonEmptyName());
   cmd->callback([o] { RunTable(*o); });
 }
 

@@ -33,6 +33,11 @@ inline CLI::Validator NumberAtLeast(double lowest, bool strictly, const char* wh
       },
       what);
 }
+// A name that may not be empty (`--step NAME`: an empty one, from a driver's unset variable, must not
+// read as no --step at all, which would train the whole job on one machine).
+inline CLI::Validator NonEmptyName() {
+  return CLI::Validator([](std::string& text) -> std::string { return text.empty() ? "an empty name" : ""; }, "NAME");
+}
 inline CLI::Validator PositiveNumber() { return NumberAtLeast(0, true, "a positive number"); }
 inline CLI::Validator NonNegativeNumber() { return NumberAtLeast(0, false, "a number >= 0"); }
 // A finite number in [lowest, highest], or (lowest, highest] when low_open; for floating-point options

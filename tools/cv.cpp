@@ -110,7 +110,10 @@ class Cv {
       WritePlanAndSay(jobs_plan_, o_.out / "plan");
       return;
     }
-    if (!o_.step.empty()) FindStep(jobs_plan_, o_.step, "cross-validation");
+    if (!o_.step.empty()) {
+      FindStep(jobs_plan_, o_.step, "cross-validation");
+      CheckStepAgainstPlanFolder(jobs_plan_, o_.step, o_.out / "plan");
+    }
     const auto run_start = std::chrono::steady_clock::now();
     // Each step's job, run once a core is free (tools/step_scheduler.h); under --step only that one.
     std::vector<std::function<void(learn::CoreShare*)>> step_jobs(jobs.size());
@@ -179,10 +182,11 @@ class Cv {
   // A finished run of this recipe (the table's rule: with its checkpoints, every epoch done).
   static bool Finished(const PairRecipe& recipe, const Splits& data, const fs::path& dir) {
     if (!learn::ModelDir(dir).Trained()) return false;
+    LoadTrainedPair(recipe, dir);  // every file the assembling reads, or an error naming it
     try {
       return FinishedPair(recipe, data, dir);
     } catch (const std::runtime_error& e) {
-      throw std::runtime_error(dir.string() + ": trained with another recipe; move it away to retrain it. " + e.what());
+      throw std::runtime_error(dir.string() + ": not a finished run of this recipe (another recipe, or a checkpoint or log cut or overwritten); move it away to retrain it. " + e.what());
     }
   }
 

@@ -203,6 +203,28 @@ learn::RegionTrainResult TrainRegions(const learn::RegionTrainConfig& config, co
   return result;
 }
 
+std::array<learn::BaselineModel, 2> LoadTrainedPair(const PairRecipe& r, const fs::path& out) {
+  const learn::ModelDir layout(out);
+  const std::string remedy = " (a file of the trained pair in " + out.string() + ": move that folder away to retrain it)";
+  std::array<learn::BaselineModel, 2> models;
+  try {
+    for (const auto q : learn::kQuantities) models[static_cast<size_t>(q)] = learn::LoadBaselineModel(layout.Model(q));
+    if (r.protocol == learn::AdviceProtocol::kM5 || r.protocol == learn::AdviceProtocol::kM6) {
+      const fs::path file = layout.Grounding(r.protocol == learn::AdviceProtocol::kM5 ? learn::GroundingKind::kRestrictive
+                                                                                       : learn::GroundingKind::kCorrective);
+      const uint32_t have = learn::GroundingFingerprint(learn::LoadGroundingModel(file));
+      for (const auto q : learn::kQuantities)
+        if (models[static_cast<size_t>(q)].grounding_fingerprint != have)
+          throw std::runtime_error(file.string() + ": not the grounding model " + layout.Model(q).filename().string() +
+                                   " was trained with (fingerprint " + std::to_string(have) + ", the model's " +
+                                   std::to_string(models[static_cast<size_t>(q)].grounding_fingerprint) + ")");
+    }
+  } catch (const std::exception& e) {
+    throw std::runtime_error(e.what() + remedy);
+  }
+  return models;
+}
+
 bool FinishedPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
   return learn::FinishedRun(PreparePair(r)->config, data.train, out);
 }

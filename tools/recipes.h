@@ -3,6 +3,7 @@
 // its checkpoints.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <filesystem>
 #include <functional>
@@ -88,6 +89,14 @@ std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& recipe);
 // Whether `out` holds a finished run of this very recipe (its checkpoints' identity: every option,
 // the seed, the grounding model's and M6's first iteration's fingerprints, every epoch done).
 bool FinishedPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out);
+
+// The files a trained pair's evaluation reads from `out`, each loaded and so checked (magic,
+// version, checksum): both models (by learn::Quantity) and, for M5 and M6, the frozen grounding
+// model beside them, which must be the one they were trained with (its fingerprint as they record
+// it). A cached step is judged by them: a file deleted, cut or overwritten after training throws,
+// naming the file and saying to move `out` away, where it would otherwise pass as done and fail
+// only when the tables are assembled, at every rerun.
+std::array<learn::BaselineModel, 2> LoadTrainedPair(const PairRecipe& recipe, const std::filesystem::path& out);
 
 // A grounding model written to `file` (atomically). An interrupted run resumes from `file` with
 // the extension .ckpt (written every 10,000 steps, removed once the model is written). Reports

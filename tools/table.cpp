@@ -105,7 +105,10 @@ class Table {
       WritePlan();
       return;
     }
-    if (!o_.step.empty()) CheckStep();
+    if (!o_.step.empty()) {
+      CheckStep();
+      CheckStepAgainstPlanFolder(plan_, o_.step, o_.out / "plan");
+    }
     data_.train = learn::LoadSplit(data_dir, "train");
     data_.dev = learn::LoadSplit(data_dir, "dev");
     if (o_.step.empty()) test_ = learn::LoadSplit(data_dir, "test");
@@ -294,6 +297,7 @@ class Table {
   bool PairCached(const PairRecipe& r, const fs::path& dir) {
     bool trained = learn::ModelDir(dir).Trained();
     if (planning_ || !trained) return trained;
+    const std::array<learn::BaselineModel, 2> models = LoadTrainedPair(r, dir);
     if (!r.grounding.empty()) {
       // An advice pair reads a frozen grounding model: it must be the table's current one.
       uint32_t want = 0;
@@ -304,7 +308,7 @@ class Table {
         want = at->second;
       }
       for (const auto q : learn::kQuantities) {
-        const uint32_t have = learn::LoadBaselineModel(learn::ModelDir(dir).Model(q)).grounding_fingerprint;
+        const uint32_t have = models[static_cast<size_t>(q)].grounding_fingerprint;
         if (have != want)
           throw std::runtime_error(dir.string() + ": trained with another grounding model than " + r.grounding.string() +
                                    " (fingerprint " + std::to_string(have) + ", the file's " + std::to_string(want) +
@@ -320,13 +324,13 @@ class Table {
       try {
         trained = FinishedPair(r, data_, dir);  // false: epochs remain, resumed by the step
       } catch (const std::runtime_error& e) {
-        throw std::runtime_error(dir.string() + ": trained with another recipe; move it away to retrain it. " + e.what());
+        throw std::runtime_error(dir.string() + ": not a finished run of this recipe (another recipe, or a checkpoint or log cut or overwritten); move it away to retrain it. " + e.what());
       }
     }
     if (trained && r.protocol == learn::AdviceProtocol::kNone) {
       // A pair trained by another recipe (an earlier version's masked M2) is not silently reused.
       for (const auto q : learn::kQuantities) {
-        const learn::BaselineConfig have = learn::LoadBaselineModel(learn::ModelDir(dir).Model(q)).config;
+        const learn::BaselineConfig& have = models[static_cast<size_t>(q)].config;
         const learn::BaselineConfig& want = r.config.model;
         const auto objective = r.config.auto_model ? learn::HeadObjective::kReferenceMixture : learn::HeadObjective::kRegression;
         if (have.absent_slots != want.absent_slots || have.loss_scale != want.loss_scale ||

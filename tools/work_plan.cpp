@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <fstream>
 #include <map>
 #include <numeric>
 #include <stdexcept>
@@ -109,8 +110,24 @@ json PlanJson(const WorkPlan& plan) {
           {"critical_path_core_seconds", critical}, {"total_core_seconds", total}};
 }
 
+namespace {
+
+// The plan's files hold a command a line and steps.tsv's fields are split at tabs (GNU parallel, the
+// Slurm script): a line break, tab or other control character in an argument (a --out path) would
+// cut a command in two.
+void CheckOneLine(const std::vector<std::string>& argv, const std::string& what) {
+  for (const std::string& a : argv)
+    if (std::any_of(a.begin(), a.end(), [](char c) { return static_cast<unsigned char>(c) < 0x20 || c == 0x7f; }))
+      throw std::invalid_argument(what + ": the argument '" + a + "' holds a line break, tab or other control character, "
+                                  "which a plan's files (a command a line) cannot carry; choose paths without one");
+}
+
+}  // namespace
+
 void WritePlanFolder(const WorkPlan& plan, const fs::path& dir) {
   const json j = PlanJson(plan);  // checks the plan
+  for (const PlanStep& s : plan.steps) CheckOneLine(s.command, "plan step '" + s.name + "'");
+  CheckOneLine(plan.assemble, "the plan's assembling command");
   const std::vector<int> level = PlanLevels(plan);
   const std::vector<double> chain = ChainCosts(plan);
   // By level, within one the longest chain first (GNU parallel starts jobs in input order).
@@ -176,6 +193,33 @@ void WritePlanAndSay(const WorkPlan& plan, const fs::path& dir) {
 void CheckPlanFlags(bool plan, const std::string& step, bool train) {
   if (plan && !step.empty()) throw std::invalid_argument("--plan and --step " + step + ": one or the other");
   if (!step.empty() && !train) throw std::invalid_argument("--step " + step + " with --no-train: a step trains");
+}
+
+void CheckStepAgainstPlanFolder(const WorkPlan& plan, const std::string& step, const fs::path& dir) {
+  const fs::path file = dir / "plan.json";
+  if (!fs::exists(file)) return;
+  const std::vector<std::string>& mine = FindStep(plan, step, plan.job).command;
+  std::vector<std::string> theirs;
+  bool listed = false;
+  try {
+    std::ifstream in(file);
+    const json j = json::parse(in);
+    if (j.at("format") != "blocks-plan/1") throw std::runtime_error("format " + j.at("format").dump());
+    for (const json& s : j.at("steps"))
+      if (s.at("name") == step) {
+        theirs = s.at("command").get<std::vector<std::string>>();
+        listed = true;
+      }
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(file.string() + ": not a plan this program reads (" + e.what() +
+                                "); write it again with --plan, or remove it");
+  }
+  const auto same = [&] { return theirs.size() == mine.size() && std::equal(mine.begin() + 1, mine.end(), theirs.begin() + 1); };
+  if (!listed || !same())
+    throw std::invalid_argument("--step " + step + ": " + file.string() + " was written for other options (" +
+                                (listed ? "its command: " + ShellCommand(theirs) : "no step of that name") +
+                                "; this one: " + ShellCommand(mine) +
+                                "); run the plan's own command, or write the plan again with --plan");
 }
 
 const PlanStep& FindStep(const WorkPlan& plan, const std::string& name, const std::string& what) {

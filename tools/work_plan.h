@@ -69,6 +69,13 @@ void CheckPlanFlags(bool plan, const std::string& step, bool train);
 // ("--step NAME: not a step of this WHAT (with these options its steps are: ...)").
 const PlanStep& FindStep(const WorkPlan& plan, const std::string& name, const std::string& what);
 
+// --step NAME of `plan` (this run's) beside the plan folder `dir` that --plan wrote (DIR/plan/): the
+// folder's command for the step must be this run's, the program's path aside, so that a step typed
+// with other options (another --epochs) does not retrain a finished step of the plan in place
+// under another recipe. Throws std::invalid_argument naming the file and both commands, or the
+// file when it is not a plan; no plan there: nothing to check.
+void CheckStepAgainstPlanFolder(const WorkPlan& plan, const std::string& step, const std::filesystem::path& dir);
+
 // This program's absolute path (/proc/self/exe), for the commands a plan holds.
 std::filesystem::path SelfExecutable();
 

@@ -691,7 +691,7 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   blocks::learn::WriteTensorFile(m2, m2_other);
   r = Blocks("table --out " + out.string() + " --rows M6 --no-train" + smoke);
   EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_NE(r.output.find("m6-seed1: trained with another recipe"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("m6-seed1: not a finished run of this recipe (another recipe"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("init_fingerprint"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(out / "tables_rows.md"));
   // A cached pair of another recipe is refused before anything trains: the steps found done are
@@ -707,7 +707,7 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   blocks::learn::WriteTensorFile(ckpt, c);
   r = Blocks("table --out " + out.string() + m2_m9);
   EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_NE(r.output.find("m2-seed1: trained with another recipe"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("m2-seed1: not a finished run of this recipe (another recipe"), std::string::npos) << r.output;
   EXPECT_EQ(r.output.find(": training ("), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(squares));
   // The squares' model trains beside the pairs: when a pair fails while it trains (here M2, whose

@@ -122,6 +122,18 @@ TEST(Cv, SmokeRunPoolsEveryInstructionResumesAsCachedAndRefusesAnotherDeal) {
                                 " --jobs 2");
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_EQ(Slurp(spread / "cv.json"), first);
+  // A model of a finished step cut after training: the step is refused by the file's name, not
+  // "cached" (which would leave the error to the assembling, at every rerun).
+  const fs::path cut = spread / "models" / "folds2-fold1-m2-seed1" / "source.blkm";
+  fs::resize_file(cut, fs::file_size(cut) / 2);
+  r = Blocks(spread_args + " --step folds2-fold1-m2-seed1");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(cut.string() + ": "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("move that folder away to retrain it"), std::string::npos) << r.output;
+  EXPECT_EQ(Slurp(spread / "cv.json"), first);
+  r = Blocks(spread_args + " --step ''");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--step: an empty name"), std::string::npos) << r.output;
   // A fold record that does not match this deal (other data, another rule) is refused by name.
   const fs::path record = out / "models" / "folds2-fold1.json";
   json f = json::parse(Slurp(record));

@@ -174,6 +174,27 @@ TEST(TablePlan, ListsTheStepsWithTheirDependencies) {
   r = Blocks("table --out " + out.string() + kSmoke + " --step m2-seed1 --plan" + DataFlag());
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("--plan and --step m2-seed1: one or the other"), std::string::npos) << r.output;
+  // A step typed with other options than the folder's plan (here --epochs 2) would retrain a
+  // finished step in place under another recipe: refused, with both commands.
+  std::string other = kSmoke;
+  other.replace(other.find("--epochs 1"), 10, "--epochs 2");
+  r = Blocks("table --out " + out.string() + other + " --step m2-seed1" + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("plan.json was written for other options (its command: "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("--epochs 2 --grounding-steps 300 --step m2-seed1); run the plan's own command"), std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(out / "models" / "m2-seed1"));
+  // An empty --step (a driver's unset variable) is not "no --step", which would train everything.
+  r = Blocks("table --out " + out.string() + kSmoke + " --step ''" + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("--step: an empty name"), std::string::npos) << r.output;
+  // A line break in a path would cut the plan's one-command lines in two.
+  const fs::path broken = out.string() + "\nx";
+  r = Blocks("table --out '" + out.string() + "\nx'" + kSmoke + " --plan" + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("holds a line break, tab or other control character"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(broken / "plan"));
+  fs::remove_all(broken);
   r = Blocks("table --out " + out.string() + kSmoke + " --step m2-seed1 --no-train" + DataFlag());
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_FALSE(fs::exists(out / "models" / "m2-seed1" / "train_log.jsonl"));
@@ -209,8 +230,52 @@ TEST(TablePlan, GnuParallelReproducesTheSingleMachineTableByteForByte) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_EQ(r.output.find(": training"), std::string::npos) << r.output;
   EXPECT_EQ(ReadAll(spread / "tables_rows.md"), before);
+  // A file the tables read from a finished pair, deleted or cut after training: its step is not
+  // "cached" (every level would pass and only the assembling fail, at every rerun) but refused,
+  // naming the file and the remedy.
+  const fs::path m5_copy = spread / "models" / "m5-seed1" / "restrictive.blkm";
+  fs::rename(m5_copy, spread / "away.blkm");
+  r = Blocks("table --out " + spread.string() + kSmoke + " --step m5-seed1" + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(m5_copy.string() + ": cannot open"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("move that folder away to retrain it"), std::string::npos) << r.output;
+  fs::rename(spread / "away.blkm", m5_copy);
+  const fs::path m6_copy = spread / "models" / "m6-seed1" / "corrective.blkm";
+  fs::resize_file(m6_copy, fs::file_size(m6_copy) / 2);
+  r = RunShell("bash " + Source() + "/tools/parallel/run_plan.sh " + (spread / "plan").string() + " --jobs 2");
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find(m6_copy.string() + ": "), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("run_plan.sh: assembling"), std::string::npos) << r.output;
+  EXPECT_EQ(ReadAll(spread / "tables_rows.md"), before);
   fs::remove_all(one);
   fs::remove_all(spread);
+}
+
+// The driver refuses what it cannot run whole, before any step runs: no plan folder given, a
+// folder whose level files were cut or edited, options GNU parallel does not take. --dry-run
+// prints the assembling command instead of running it.
+TEST(TablePlan, GnuParallelRefusesABrokenPlanOrOptionsBeforeAnyStep) {
+  const fs::path dir = Temp("driver");
+  WorkPlan p{"test", {S("a", {}, 1), S("b", {"a"}, 1)}, {"touch", (dir / "assembled").string()}};
+  p.steps[0].command = {"touch", (dir / "a_ran").string()};
+  p.steps[1].command = {"touch", (dir / "b_ran").string()};
+  blocks::tools::WritePlanFolder(p, dir / "plan");
+  const std::string driver = "bash " + Source() + "/tools/parallel/run_plan.sh ";
+  CliRun r = RunShell(driver);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("usage: run_plan.sh PLAN_DIR"), std::string::npos) << r.output;
+  r = RunShell(driver + (dir / "plan").string() + " --jobs abc");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("GNU parallel refuses the options '--jobs abc'"), std::string::npos) << r.output;
+  r = RunShell(driver + (dir / "plan").string() + " --jobs 2 --dry-run");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("touch " + (dir / "assembled").string()), std::string::npos) << r.output;
+  std::ofstream(dir / "plan" / "level-01.txt", std::ios::trunc) << "";  // cut at a line boundary
+  r = RunShell(driver + (dir / "plan").string() + " --jobs 2");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("not a whole plan"), std::string::npos) << r.output;
+  for (const char* f : {"a_ran", "b_ran", "assembled"}) EXPECT_FALSE(fs::exists(dir / f)) << f << " ran";
+  fs::remove_all(dir);
 }
 
 TEST(TablePlan, GnuParallelStopsAtAFailedStep) {
