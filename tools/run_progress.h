@@ -41,8 +41,8 @@ class RunProgress {
   size_t steps() const;           // planned, cached ones included
   size_t finished_steps() const;  // done, cached ones included (and kElsewhere ones cached)
   // Seconds left at this run's rate: cost left / (cost done since the start / elapsed), of the
-  // steps this run does (kThisRun). Negative
-  // (unknown) until some cost is done or when `elapsed_seconds` is not positive.
+  // steps this run does (kThisRun). Negative (unknown) until some cost is done or when
+  // `elapsed_seconds` is not positive.
   double EtaSeconds(double elapsed_seconds) const;
 
  private:

@@ -344,6 +344,21 @@ class Table {
     return trained;
   }
 
+  // Whether the region classifiers in `dir` are there: as their files say while planning; when the
+  // step runs, each loaded (checksums), so a file cut or overwritten after training is named here
+  // rather than taken as done and failing only when the tables are assembled.
+  bool RegionsCached(const fs::path& dir) const {
+    const learn::ModelDir layout(dir);
+    if (planning_ || !layout.RegionsTrained()) return layout.RegionsTrained();
+    try {
+      for (const auto q : learn::kQuantities) learn::LoadRegionClassifier(layout.RegionClassifier(q));
+    } catch (const std::exception& e) {
+      throw std::runtime_error(std::string(e.what()) + " (a file of the trained region classifiers in " + dir.string() +
+                               ": move that folder away to retrain them)");
+    }
+    return true;
+  }
+
   int Steps(int recipe) const { return o_.grounding_steps > 0 ? o_.grounding_steps : recipe; }
 
   void TrainAll() {
@@ -397,7 +412,7 @@ class Table {
       if (o_.epochs > 0) rc.epochs = o_.epochs;
       if (Needs("regions"))
         Step(rd.filename().string(), rd.filename().string(), {}, rc.epochs * PairEpochCoreSeconds("regions"),
-             [rd] { return learn::ModelDir(rd).RegionsTrained(); },
+             [this, rd] { return RegionsCached(rd); },
              [this, rc, rd](size_t index, learn::CoreShare* cores) {
                learn::RegionTrainConfig on_cores = rc;
                on_cores.cores = cores;

@@ -683,6 +683,16 @@ TEST(Cli, TheTableCommandWritesEveryRowAndReusesItsCache) {
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_NE(r.output.find("m9-seed1: trained with another grounding model"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(out / "tables_rows.md"));
+  // A region classifier cut after training: its step is refused by the file's name (and what to do),
+  // not taken as done, which would leave the failure to the tables at every rerun.
+  const fs::path regions = out / "models" / "regions-seed1" / "regions_source.blkm";
+  fs::copy_file(regions, out / "regions_kept.blkm");
+  fs::resize_file(regions, fs::file_size(regions) / 2);
+  r = Blocks("table --out " + out.string() + " --rows M7 --no-train" + smoke);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(regions.string() + ": "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("move that folder away to retrain them"), std::string::npos) << r.output;
+  fs::rename(out / "regions_kept.blkm", regions);
   // M6 continues M2: an M6 pair is not reused over another M2 pair (retrained, or copied in).
   blocks::learn::WriteTensorFile(squares, kept);
   const fs::path m2 = out / "models" / "m2-seed1" / "source.blkm";
