@@ -87,6 +87,7 @@ class Cv {
       int fold, seed;
       const CvRow* row;
       size_t index;
+      StepOwner owner;  // kElsewhere: under --step, another step's (not run here)
     };
     std::vector<Job> jobs;
     std::vector<FoldData> data(folds_.size());
@@ -101,7 +102,7 @@ class Cv {
           const bool done = Finished(recipe, data[k].splits, dir);
           const std::string name = dir.filename().string();
           const StepOwner owner = o_.step.empty() || name == o_.step ? StepOwner::kThisRun : StepOwner::kElsewhere;
-          jobs.push_back({static_cast<int>(k), s, r, progress.Plan(name, cost, done, owner)});
+          jobs.push_back({static_cast<int>(k), s, r, progress.Plan(name, cost, done, owner), owner});
           jobs_plan_.steps.push_back({name, {}, cost, done, Command({"--step", name})});
         }
     }
@@ -119,7 +120,7 @@ class Cv {
     std::vector<std::function<void(learn::CoreShare*)>> step_jobs(jobs.size());
     for (const Job& j : jobs) {
       const fs::path dir = Dir(static_cast<size_t>(j.fold), *j.row, j.seed);
-      if (!o_.step.empty() && dir.filename().string() != o_.step) continue;  // another process's step
+      if (j.owner == StepOwner::kElsewhere) continue;  // another process's step
       step_jobs[j.index] = [&, j, dir](learn::CoreShare* cores) {
         const std::string what = dir.filename().string();
         PairRecipe recipe = Recipe(*j.row, j.seed);
@@ -183,11 +184,7 @@ class Cv {
   static bool Finished(const PairRecipe& recipe, const Splits& data, const fs::path& dir) {
     if (!learn::ModelDir(dir).Trained()) return false;
     LoadTrainedPair(recipe, dir);  // every file the assembling reads, or an error naming it
-    try {
-      return FinishedPair(recipe, data, dir);
-    } catch (const std::runtime_error& e) {
-      throw std::runtime_error(dir.string() + ": not a finished run of this recipe (another recipe, or a checkpoint or log cut or overwritten); move it away to retrain it. " + e.what());
-    }
+    return FinishedPair(recipe, data, dir);
   }
 
   // The fold's splits, and its record (foldsF-foldK.json): a folder dealt otherwise is refused.

@@ -226,7 +226,11 @@ std::array<learn::BaselineModel, 2> LoadTrainedPair(const PairRecipe& r, const f
 }
 
 bool FinishedPair(const PairRecipe& r, const Splits& data, const fs::path& out) {
-  return learn::FinishedRun(PreparePair(r)->config, data.train, out);
+  try {
+    return learn::FinishedRun(PreparePair(r)->config, data.train, out);
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(out.string() + ": not a finished run of this recipe (another recipe, or a checkpoint or log cut or overwritten); move it away to retrain it. " + e.what());
+  }
 }
 
 learn::GroundingModel TrainGroundingFile(learn::GroundingKind kind, const learn::GroundingTrainConfig& config,

@@ -88,6 +88,8 @@ std::unique_ptr<PreparedPair> PreparePair(const PairRecipe& recipe);
 
 // Whether `out` holds a finished run of this very recipe (its checkpoints' identity: every option,
 // the seed, the grounding model's and M6's first iteration's fingerprints, every epoch done).
+// A run of another recipe, or a checkpoint or log that cannot be read, throws std::runtime_error
+// naming `out` ("not a finished run of this recipe ...; move it away to retrain it") and the cause.
 bool FinishedPair(const PairRecipe& recipe, const Splits& data, const std::filesystem::path& out);
 
 // The files a trained pair's evaluation reads from `out`, each loaded and so checked (magic,

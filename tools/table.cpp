@@ -163,13 +163,10 @@ class Table {
   fs::path GroundingFile(learn::GroundingKind k) const { return models_ / "grounding" / (std::string(learn::GroundingKindName(k)) + ".blkm"); }
   fs::path SquaresFile() const { return models_ / "squares" / "restrictive.blkm"; }
 
-  // --step NAME: whether step `id` is another one, which this run skips (counted, not checked: another
+  // --step NAME: whether step `id` is another one, another process's work: planned as such (outside
+  // this run's share and ETA), and skipped when the steps run (counted, not checked: another
   // process may be training it).
-  bool OtherStep(const std::string& id) {
-    if (planning_ || o_.step.empty() || id == o_.step) return false;
-    ++step_;
-    return true;
-  }
+  bool OtherStep(const std::string& id) const { return !o_.step.empty() && id != o_.step; }
 
   std::vector<std::string> PlanCommand(const std::vector<std::string>& tail) {
     if (table_command_.empty()) table_command_ = TableCommand(o_);
@@ -204,11 +201,14 @@ class Table {
             std::function<bool()> done, TrainFn train) {
     if (planning_) {
       const bool cached = done();
-      progress_.Plan(what, cost, cached, o_.step.empty() || id == o_.step ? StepOwner::kThisRun : StepOwner::kElsewhere);
+      progress_.Plan(what, cost, cached, OtherStep(id) ? StepOwner::kElsewhere : StepOwner::kThisRun);
       plan_.steps.push_back({id, std::move(depends), cost, cached, PlanCommand({"--step", id})});
       return;
     }
-    if (OtherStep(id)) return;
+    if (OtherStep(id)) {
+      ++step_;
+      return;
+    }
     const size_t index = static_cast<size_t>(step_++);
     RunProgress& run = progress_.run();
     BLOCKS_CHECK(index < run.steps() && run.name(index) == what && plan_.steps[index].name == id,
@@ -321,11 +321,7 @@ class Table {
     // what there is.
     const learn::ModelDir layout(dir);
     if (fs::exists(layout.Checkpoint(learn::Quantity::kSource)) || fs::exists(layout.Checkpoint(learn::Quantity::kTarget))) {
-      try {
-        trained = FinishedPair(r, data_, dir);  // false: epochs remain, resumed by the step
-      } catch (const std::runtime_error& e) {
-        throw std::runtime_error(dir.string() + ": not a finished run of this recipe (another recipe, or a checkpoint or log cut or overwritten); move it away to retrain it. " + e.what());
-      }
+      trained = FinishedPair(r, data_, dir);  // false: epochs remain, resumed by the step
     }
     if (trained && r.protocol == learn::AdviceProtocol::kNone) {
       // A pair trained by another recipe (an earlier version's masked M2) is not silently reused.
