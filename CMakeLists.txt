@@ -40,7 +40,7 @@ option(BLOCKS_PCH "Precompile the heavy third-party headers (Eigen, nlohmann/jso
 option(BLOCKS_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(BLOCKS_SANITIZE_THREAD "Build with ThreadSanitizer (the LSTM engine, simulate --jobs)" OFF)
 option(BLOCKS_WERROR "Treat warnings as errors (on in CI)" OFF)
-option(BLOCKS_FUZZ "Build the libFuzzer targets (clang; tools/fuzz.sh)" OFF)
+option(BLOCKS_FUZZ "Build the libFuzzer targets (clang; tools/scripts/fuzz.sh)" OFF)
 # The training kernels are Eigen GEMMs; AVX2/FMA roughly doubles their speed. Off for portable
 # binaries. Results stay deterministic for a given build.
 option(BLOCKS_NATIVE "Compile for the build machine's CPU (-march=native)" ON)

@@ -1,7 +1,7 @@
 # Writes OUT, a C++ source defining each NAME of PAIRS ("NAME=FILE,NAME=FILE") in namespace
-# blocks::tools as the text of FILE: the results viewer's page (tools/view/) compiled into the
+# blocks::tools as the text of FILE: the results viewer's page (tools/media/view/) compiled into the
 # program, so that `blocks view` needs no files beside the binary.
-set(body "// Generated from tools/view/ by cmake/embed_text.cmake: edit those files, not this one.\n#include \"view_assets.h\"\n\nnamespace blocks::tools {\n")
+set(body "// Generated from tools/media/view/ by cmake/embed_text.cmake: edit those files, not this one.\n#include \"media/view_assets.h\"\n\nnamespace blocks::tools {\n")
 string(REPLACE "," ";" pairs "${PAIRS}")
 foreach(pair IN LISTS pairs)
   string(REPLACE "=" ";" parts "${pair}")

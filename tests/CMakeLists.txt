@@ -10,6 +10,8 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   target_compile_options(blocks_test_common INTERFACE -Wno-uninitialized)
 endif()
 target_compile_definitions(blocks_test_common INTERFACE EIGEN_DONT_PARALLELIZE BLOCKS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Tests name the shared helpers by their file ("cli_run.h") and the rooms' headers by their room.
+target_include_directories(blocks_test_common INTERFACE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/tools)
 if(BLOCKS_PCH)
   add_executable(blocks_test_pch test_pch.cpp)
   target_link_libraries(blocks_test_pch PRIVATE blocks_test_common)
@@ -47,12 +49,14 @@ blocks_test(test_render render/test_renderer.cpp render/test_gif.cpp)
 # The program's tests: most run the `blocks` binary itself, which a whole build (`cmake --build
 # build`) makes too. Not a target dependency: that would hold these files' compilation back until
 # the program is linked, the build's longest chain (a build of --target test_tools alone needs
-# --target blocks beside it; tools/sanitize.sh names both).
-set(BLOCKS_TEST_LIBS blocks_tool_support blocks_agent blocks_render blocks_learn util Threads::Threads nlohmann_json::nlohmann_json)
-blocks_test(test_tools tools/test_cli.cpp tools/test_scenes.cpp tools/test_run_progress.cpp tools/test_progress_log.cpp
-            tools/agent/test_agent.cpp tools/agent/test_predictions.cpp tools/test_ledger.cpp tools/test_plan.cpp
-            tools/test_fetch_data.cpp tools/test_view.cpp tools/test_score.cpp tools/test_cv.cpp tools/test_reliability.cpp
-            tools/test_step_scheduler.cpp)
+# --target blocks beside it; tools/scripts/sanitize.sh names both).
+set(BLOCKS_TEST_LIBS blocks_experiments blocks_media blocks_common blocks_agent blocks_render blocks_learn util Threads::Threads
+    nlohmann_json::nlohmann_json)
+blocks_test(test_tools tools/cli/test_cli.cpp tools/media/test_scenes.cpp tools/experiments/test_run_progress.cpp
+            tools/common/test_progress_log.cpp tools/agent/test_agent.cpp tools/agent/test_predictions.cpp
+            tools/experiments/test_ledger.cpp tools/experiments/test_plan.cpp tools/scripts/test_fetch_data.cpp
+            tools/media/test_view.cpp tools/cli/test_score.cpp tools/experiments/test_cv.cpp tools/cli/test_reliability.cpp
+            tools/experiments/test_step_scheduler.cpp tools/cli/test_errors.cpp)
 target_compile_definitions(test_tools PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
 # `blocks serve`: HTTP through a real client (test_serve), and from Python (Debian's interpreter) the
@@ -64,6 +68,7 @@ target_compile_definitions(test_serve PRIVATE BLOCKS_BINARY="$<TARGET_FILE:block
 add_executable(make_test_models tools/serve/make_test_models.cpp)
 target_link_libraries(make_test_models PRIVATE blocks_learn GTest::gtest blocks_warnings)
 target_compile_definitions(make_test_models PRIVATE BLOCKS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_include_directories(make_test_models PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 find_program(BLOCKS_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
 option(BLOCKS_REQUIRE_BROWSER "Fail (not skip) the browser tests (serve, view) where Chromium, its driver or Selenium is missing" OFF)
 if(BLOCKS_SYSTEM_PYTHON)
@@ -104,7 +109,7 @@ if(NOT blocks_browser_python)
 endif()
 if(blocks_browser_python)
   add_test(NAME View.Browser
-           COMMAND ${blocks_browser_python} ${CMAKE_CURRENT_SOURCE_DIR}/tools/view_browser_test.py $<TARGET_FILE:blocks>)
+           COMMAND ${blocks_browser_python} ${CMAKE_CURRENT_SOURCE_DIR}/tools/media/view_browser_test.py $<TARGET_FILE:blocks>)
   set_tests_properties(View.Browser PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600
     ENVIRONMENT "BLOCKS_SOURCE_DIR=${PROJECT_SOURCE_DIR};BLOCKS_REQUIRE_BROWSER=$<BOOL:${BLOCKS_REQUIRE_BROWSER}>")
 elseif(BLOCKS_REQUIRE_BROWSER)
@@ -129,3 +134,8 @@ add_test(NAME Package.OutsideProjectBuildsAgainstTheInstalledPackage
     -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run_outside.cmake)
 
 add_subdirectory(fuzz)
+
+# The house's rules over the source tree (layers, rooms, the command reference, no work notes).
+set(BLOCKS_TEST_LIBS "")
+blocks_test(test_house test_house.cpp)
+target_compile_definitions(test_house PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")

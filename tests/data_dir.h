@@ -23,7 +23,7 @@ inline std::filesystem::path DataDir() {
   const fs::path source(BLOCKS_SOURCE_DIR);
   if (has(source / "data")) return source / "data";
   if (has(source / ".." / "shared" / "data" / "bisk2016")) return source / ".." / "shared" / "data" / "bisk2016";
-  const std::string msg = "blocks-world data not found; tried" + tried + " (set BLOCKS_DATA or run tools/fetch_data.sh data)";
+  const std::string msg = "blocks-world data not found; tried" + tried + " (set BLOCKS_DATA or run tools/scripts/fetch_data.sh data)";
   ADD_FAILURE() << msg;
   throw std::runtime_error(msg);
 }

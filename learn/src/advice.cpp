@@ -240,4 +240,20 @@ std::vector<std::string> AllCorrectiveSentences(SentenceSet set) {
   return out;
 }
 
+std::vector<std::string> AdviceVocabularySentences() {
+  std::vector<std::string> out = AllRestrictiveSentences(SentenceSet::kTrain);
+  out.push_back(kAdviceSeparator);
+  out.push_back(kAdviceSeparator);
+  return out;
+}
+
+Vocabulary BuildVocabulary(const Split& train, int min_count, bool with_advice_words) {
+  std::vector<std::vector<std::string>> sentences;
+  sentences.reserve(train.examples.size());
+  for (const auto& ex : train.examples) sentences.push_back(Tokenize(ex.instruction));
+  if (with_advice_words)
+    for (const auto& s : AdviceVocabularySentences()) sentences.push_back(Tokenize(s));
+  return Vocabulary::Build(sentences, min_count);
+}
+
 }  // namespace blocks::learn

@@ -21,13 +21,6 @@ AdviceSetup::AdviceSetup(AdviceProtocol protocol, const GroundingModel* groundin
   }
 }
 
-std::vector<std::string> AdviceVocabularySentences() {
-  std::vector<std::string> out = AllRestrictiveSentences(SentenceSet::kTrain);
-  out.push_back(kAdviceSeparator);
-  out.push_back(kAdviceSeparator);
-  return out;
-}
-
 Eigen::VectorXf AdviceSetup::Normalised(const Eigen::VectorXf& f) {
   // Unit length: the grounding model's features are large (its coordinates enter scaled up), and
   // a fixed normalisation keeps the fresh FC layer of the end-to-end model in its usual range.

@@ -1,5 +1,5 @@
 #include "blocks/learn/baseline.h"
-#include "blocks/learn/model_io.h"
+#include "blocks/learn/tensor_file.h"
 
 #include <algorithm>
 #include <cmath>

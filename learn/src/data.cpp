@@ -231,7 +231,7 @@ Split LoadSplit(const fs::path& dir, const std::string& split, Verify verify) {
       if (actual != expected)
         throw std::runtime_error(file.string() + ": its SHA-256 (" + actual + ") is not the one " + (dir / "SHA256SUMS").string() +
                                  " lists (" + expected + "): the file is damaged or not the published one; fetch it again "
-                                 "(tools/fetch_data.sh), or pass --no-verify to use it as it is");
+                                 "(tools/scripts/fetch_data.sh), or pass --no-verify to use it as it is");
       checked = Checked::kVerified;
     }
   }
@@ -252,7 +252,7 @@ fs::path FindDataDir(const std::optional<fs::path>& flag) {
     // An explicit flag is never silently replaced by another directory.
     if (fs::exists(*flag / "trainset_blank.json.gz")) return *flag;
     throw std::runtime_error("--data " + flag->string() +
-                             ": no trainset_blank.json.gz there (run tools/fetch_data.sh DIR)");
+                             ": no trainset_blank.json.gz there (run tools/scripts/fetch_data.sh DIR)");
   }
   if (const char* env = std::getenv("BLOCKS_DATA"); env != nullptr && *env != '\0')
     tried.emplace_back("$BLOCKS_DATA", fs::path(env));
@@ -262,7 +262,7 @@ fs::path FindDataDir(const std::optional<fs::path>& flag) {
     if (fs::exists(dir / "trainset_blank.json.gz")) return dir;
   std::string msg = "blocks-world data not found; tried";
   for (const auto& [label, dir] : tried) msg += " " + dir.string() + " (" + label + ")";
-  msg += ". Pass --data DIR or run tools/fetch_data.sh data";
+  msg += ". Pass --data DIR or run tools/scripts/fetch_data.sh data";
   throw std::runtime_error(msg);
 }
 

@@ -12,7 +12,7 @@
 #include <stdexcept>
 #include <tuple>
 
-#include "blocks/learn/model_io.h"
+#include "blocks/learn/tensor_file.h"
 #include "blocks/learn/optim.h"
 
 namespace blocks::learn {

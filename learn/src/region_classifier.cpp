@@ -10,8 +10,7 @@
 #include <thread>
 
 #include "blocks/learn/model_dir.h"
-#include "blocks/learn/model_io.h"
-#include "blocks/learn/train.h"
+#include "blocks/learn/tensor_file.h"
 
 namespace blocks::learn {
 

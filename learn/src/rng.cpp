@@ -55,7 +55,7 @@ uint64_t MixSeed(std::initializer_list<uint64_t> parts) {
 void CheckFailed(const char* expr, const char* file, int line, const std::string& msg) {
   std::ostringstream os;
   os << "internal check failed: " << expr << " at " << file << ":" << line << ": " << msg;
-  throw std::logic_error(os.str());
+  throw InternalError(os.str());
 }
 
 }  // namespace blocks::learn

@@ -19,15 +19,6 @@ namespace blocks::learn {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-Vocabulary BuildVocabulary(const Split& train, int min_count, bool with_advice_words) {
-  std::vector<std::vector<std::string>> sentences;
-  sentences.reserve(train.examples.size());
-  for (const auto& ex : train.examples) sentences.push_back(Tokenize(ex.instruction));
-  if (with_advice_words)
-    for (const auto& s : AdviceVocabularySentences()) sentences.push_back(Tokenize(s));
-  return Vocabulary::Build(sentences, min_count);
-}
-
 Split TrainingMoves(const Split& train, const TrainConfig& config) {
   Split split = config.mirror ? WithMirroredMoves(train) : train;
   return config.flip ? WithFlippedMoves(split) : split;

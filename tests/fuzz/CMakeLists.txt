@@ -1,4 +1,4 @@
-# Fuzz targets. With BLOCKS_FUZZ=ON (clang) each is a libFuzzer executable (tools/fuzz.sh runs
+# Fuzz targets. With BLOCKS_FUZZ=ON (clang) each is a libFuzzer executable (tools/scripts/fuzz.sh runs
 # them); in every build each also has a replay executable that runs the committed regression
 # inputs (regressions/TARGET/) as a test.
 set(BLOCKS_FUZZ_TARGETS corpus scene model_file advice predictions)
@@ -7,7 +7,7 @@ foreach(t ${BLOCKS_FUZZ_TARGETS})
   set(extra "")
   if(t STREQUAL "scene")
     set(libs blocks_learn blocks_sim nlohmann_json::nlohmann_json)
-    set(extra ${PROJECT_SOURCE_DIR}/tools/scene_file.cpp)
+    set(extra ${PROJECT_SOURCE_DIR}/tools/media/scene_file.cpp)
   endif()
   if(t STREQUAL "model_file")
     list(APPEND libs ZLIB::ZLIB)
@@ -17,11 +17,13 @@ foreach(t ${BLOCKS_FUZZ_TARGETS})
   endif()
   add_executable(fuzz_replay_${t} fuzz_${t}.cpp replay_main.cpp ${extra})
   target_link_libraries(fuzz_replay_${t} PRIVATE ${libs} blocks_warnings)
+  target_include_directories(fuzz_replay_${t} PRIVATE ${PROJECT_SOURCE_DIR}/tools)
   add_test(NAME FuzzRegressions.${t}
            COMMAND fuzz_replay_${t} ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${t})
   if(BLOCKS_FUZZ)
     add_executable(fuzz_${t} fuzz_${t}.cpp ${extra})
     target_link_libraries(fuzz_${t} PRIVATE ${libs})
+    target_include_directories(fuzz_${t} PRIVATE ${PROJECT_SOURCE_DIR}/tools)
     target_link_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
   endif()
 endforeach()

@@ -4,7 +4,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "../../tools/scene_file.h"
+#include "media/scene_file.h"
 #include "blocks/sim/simulator.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -7,13 +7,13 @@
 #include <filesystem>
 #include <set>
 
-#include "../data_dir.h"
+#include "data_dir.h"
 #include "blocks/learn/advice_model.h"
 #include "blocks/learn/grounding.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/train.h"
 #include "gradcheck.h"
-#include "../temp_dir.h"
+#include "temp_dir.h"
 
 namespace blocks::learn {
 namespace test_advice {

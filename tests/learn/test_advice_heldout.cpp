@@ -13,7 +13,7 @@
 #include <map>
 #include <sstream>
 
-#include "../fixture_dir.h"
+#include "fixture_dir.h"
 #include "blocks/learn/advice.h"
 #include "blocks/learn/advice_reader.h"
 #include "blocks/learn/grounding.h"

@@ -7,7 +7,7 @@
 #include "blocks/learn/data.h"
 #include "blocks/learn/model_io.h"
 #include "gradcheck.h"
-#include "../temp_dir.h"
+#include "temp_dir.h"
 
 namespace blocks::learn {
 namespace test_baseline {

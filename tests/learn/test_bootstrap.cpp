@@ -7,7 +7,7 @@
 #include <functional>
 #include <string>
 
-#include "../data_dir.h"
+#include "data_dir.h"
 #include "blocks/learn/bootstrap.h"
 #include "blocks/learn/tensor.h"
 

@@ -3,12 +3,12 @@
 
 #include <fstream>
 
-#include "../data_dir.h"
+#include "data_dir.h"
 #include "blocks/learn/data.h"
 #include "blocks/learn/json_strict.h"
 #include "blocks/learn/metric.h"
 #include "blocks/learn/tokenizer.h"
-#include "../temp_dir.h"
+#include "temp_dir.h"
 
 namespace blocks::learn {
 namespace test_data {
@@ -165,7 +165,7 @@ TEST(Data, ATruncatedGzipSplitIsAnErrorNamingTheFile) {
   fs::remove(cut);
 }
 
-// Issue 32, item 10: a key given twice is an error naming its line, in any text.
+// A key given twice is an error naming its line, in any text.
 TEST(JsonStrict, AKeyGivenTwiceIsNamedWithItsLineAndTheFirstOnes) {
   EXPECT_NO_THROW(ParseJsonStrict(R"({"a": {"x": 1}, "b": {"x": 2}, "c": [{"x": 1}, {"x": 2}]})"));
   const auto reason = [](const std::string& text, const std::string& where = "", int first = 1) -> std::string {
@@ -190,7 +190,7 @@ TEST(JsonStrict, AKeyGivenTwiceIsNamedWithItsLineAndTheFirstOnes) {
   EXPECT_EQ(reason("[1e999]", "h.json").rfind("h.json:1: malformed JSON", 0), 0u) << reason("[1e999]", "h.json");
 }
 
-// Issue 32, item 9: SHA256SUMS beside the corpus is checked at load; a file it does not match is an
+// SHA256SUMS beside the corpus is checked at load; a file it does not match is an
 // error naming it, unless verification is skipped.
 TEST(Data, TheCorpusIsCheckedAgainstItsSha256Sums) {
   const fs::path dir = blocks::testing::FreshTemp("blocks_sums_", "dir");

@@ -7,7 +7,7 @@
 
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/optim.h"
-#include "../temp_dir.h"
+#include "temp_dir.h"
 
 namespace blocks::learn {
 namespace test_model_io {

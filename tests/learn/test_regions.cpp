@@ -1,11 +1,11 @@
 // The region classifier: gradient check of the whole model, encoding, and a tiny training run.
 #include <gtest/gtest.h>
 
-#include "../data_dir.h"
+#include "data_dir.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/region_classifier.h"
 #include "gradcheck.h"
-#include "../temp_dir.h"
+#include "temp_dir.h"
 
 namespace blocks::learn {
 namespace test_regions {

@@ -6,10 +6,10 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "../data_dir.h"
+#include "data_dir.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/train.h"
-#include "../temp_dir.h"
+#include "temp_dir.h"
 
 namespace blocks::learn {
 namespace test_train_golden {
@@ -162,7 +162,7 @@ TEST(TrainGolden, AFinishedRunIsRecognisedOnlyForItsOwnConfiguration) {
   fs::remove_all(dir);
 }
 
-// Issue 32, item 3: from a folder's files alone, whether its training finished, and if not which
+// From a folder's files alone, whether its training finished, and if not which
 // model has how many epochs of how many (every command that loads models asks this).
 TEST(TrainGolden, AnUnfinishedTrainingIsToldFromTheFolderAlone) {
   const Split train = LoadSplit(DataDir(), "train");

@@ -9,7 +9,7 @@
 #include <unistd.h>
 
 #include "blocks/render/gif.h"
-#include "../temp_dir.h"
+#include "temp_dir.h"
 
 namespace blocks::render {
 namespace test_gif {

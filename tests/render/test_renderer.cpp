@@ -10,7 +10,7 @@
 #include <sstream>
 
 #include "blocks/render/renderer.h"
-#include "../temp_dir.h"
+#include "temp_dir.h"
 
 namespace blocks::render {
 namespace test_renderer {

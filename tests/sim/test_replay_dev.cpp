@@ -2,7 +2,7 @@
 // moved block comes to rest at its recorded target (regression bounds on placement error).
 #include <gtest/gtest.h>
 
-#include "../data_dir.h"
+#include "data_dir.h"
 #include "blocks/learn/data.h"
 #include "blocks/sim/simulator.h"
 

@@ -45,7 +45,7 @@ TEST(Simulator, BlockReleasedHalfOverTheEdgeOfAStackFallsOff) {
   EXPECT_LT(r.rest_position.y, At(0, 1, 0).y) << "it must fall below the stack's top";
 }
 
-// Issue 32, item 11: a block put down across two stacks, or leaning from a tall stack onto a short
+// A block put down across two stacks, or leaning from a tall stack onto a short
 // one, was reported as "0 fallen" and nothing else. The move's result says which blocks are
 // tilted (more than 10 degrees) or rest on two supports; a block flat on one stack is neither.
 TEST(Simulator, ABlockAcrossTwoStacksOrTiltedIsReportedAfterTheMove) {

@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <functional>
 
-#include "../data_dir.h"
+#include "data_dir.h"
 #include "blocks/learn/advice_model.h"
 #include "blocks/learn/grounding.h"
 #include "blocks/learn/model_dir.h"

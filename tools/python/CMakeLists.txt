@@ -36,7 +36,7 @@ set(BLOCKS_PYTHON_PACKAGE_DIR ${PROJECT_BINARY_DIR}/python/advice_blocks)
 # for a layer that only converts and calls.
 pybind11_add_module(advice_blocks_core MODULE NO_EXTRAS module.cpp)
 set_target_properties(advice_blocks_core PROPERTIES OUTPUT_NAME _core LIBRARY_OUTPUT_DIRECTORY ${BLOCKS_PYTHON_PACKAGE_DIR})
-target_link_libraries(advice_blocks_core PRIVATE blocks_tool_support blocks_agent blocks_render blocks_sim blocks_learn blocks_warnings)
+target_link_libraries(advice_blocks_core PRIVATE blocks_media blocks_common blocks_agent blocks_render blocks_sim blocks_learn blocks_warnings)
 # pybind11's own headers trip -Wshadow; they are not this project's code.
 target_compile_options(advice_blocks_core PRIVATE -Wno-shadow)
 

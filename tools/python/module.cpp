@@ -28,7 +28,7 @@
 #include "blocks/render/renderer.h"
 #include "blocks/sim/render_scene.h"
 #include "blocks/sim/simulator.h"
-#include "episode_images.h"
+#include "media/episode_images.h"
 
 namespace py = pybind11;
 
@@ -204,7 +204,7 @@ py::object BoardImage(Env& e, const sim::WorldModel& model, const sim::WorldStat
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "advice-blocks: the C++ core (use the advice_blocks package)";
-  // As the program does (tools/blocks_main.cpp): large Eigen buffers stay in the heap instead of
+  // As the program does (tools/cli/main.cpp): large Eigen buffers stay in the heap instead of
   // fresh mmap()s, whose page faults cost ~20% of prediction time. Process-wide (glibc's malloc).
   mallopt(M_MMAP_THRESHOLD, 256 << 20);
   mallopt(M_TRIM_THRESHOLD, 512 << 20);

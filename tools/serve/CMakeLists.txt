@@ -7,8 +7,7 @@ add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/page.cpp
   DEPENDS ${page_files} ${CMAKE_CURRENT_SOURCE_DIR}/embed_page.cmake
   COMMENT "Embedding the serve page" VERBATIM)
 add_library(blocks_serve STATIC server.cpp ${CMAKE_CURRENT_BINARY_DIR}/page.cpp)
-target_include_directories(blocks_serve PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 # One file at a time: in a batch its anonymous-namespace types would be "in another file" to GCC
 # (-Wsubobject-linkage).
 set_target_properties(blocks_serve PROPERTIES UNITY_BUILD OFF)
-target_link_libraries(blocks_serve PUBLIC blocks_tool_support blocks_agent PRIVATE PkgConfig::HTTPLIB Threads::Threads blocks_warnings)
+target_link_libraries(blocks_serve PUBLIC blocks_media blocks_common blocks_agent PRIVATE PkgConfig::HTTPLIB Threads::Threads blocks_warnings)

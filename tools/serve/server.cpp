@@ -1,4 +1,4 @@
-#include "server.h"
+#include "serve/server.h"
 
 #include <arpa/inet.h>
 #include <sys/socket.h>
@@ -30,9 +30,10 @@
 #include "blocks/agent/scene.h"
 #include "blocks/agent/study.h"
 #include "blocks/learn/data.h"
-#include "cli_util.h"
-#include "episode_images.h"
-#include "page.h"
+#include "common/files.h"
+#include "common/util.h"
+#include "media/episode_images.h"
+#include "serve/page.h"
 
 // Last: it brings <resolv.h>, whose macro _res breaks Eigen headers included after it.
 #include <httplib.h>
@@ -545,11 +546,7 @@ struct Server::Impl {
       const auto s = Find(req.matches[1]);
       std::unique_lock<std::mutex> busy(s->busy, std::try_to_lock);
       if (!busy.owns_lock()) throw HttpError(409, "the session is still working on the previous request");
-      std::optional<Eigen::Vector3d> current;
-      const agent::Session& session = s->study->session();
-      const learn::Quantity about = learn::ReadAdviceSubject(text).about;
-      if (session.has_instruction()) current = session.plan().of(about).point();
-      Reply(res, 200, agent::ToJson(agent::ReadTypedAdvice(*models, text, current)));
+      Reply(res, 200, agent::ToJson(s->study->Preview(text)));
     });
     http.Post("/api/sessions/([A-Za-z0-9-]+)/advice", [this](const httplib::Request& req, httplib::Response& res) {
       const std::string text = TextField(Body(req), "text", true);

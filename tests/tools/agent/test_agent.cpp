@@ -8,9 +8,9 @@
 #include <filesystem>
 #include <set>
 
-#include "../../data_dir.h"
-#include "../../fixture_dir.h"
-#include "../tiny_m5.h"
+#include "data_dir.h"
+#include "fixture_dir.h"
+#include "tools/tiny_m5.h"
 #include "blocks/agent/convert.h"
 #include "blocks/agent/episode.h"
 #include "blocks/agent/evaluate.h"
@@ -671,23 +671,43 @@ TEST(StudySession, EveryStepIsAnEventNumberedInOrderWithWhatWasShown) {
 }
 
 TEST(StudySession, TheReaderOfTypedAdviceSaysWhyItRefuses) {
-  const AdviceReading none = ReadTypedAdvice(TinyM5(), "   ");
+  const AdviceReading none = ReadTypedAdvice(TinyM5(), "   ").reading;
   EXPECT_FALSE(none.understood);
   EXPECT_EQ(none.refusal, "empty advice");
-  const AdviceReading unknown = ReadTypedAdvice(TinyM5(), "glorp the blarg");
+  const AdviceReading unknown = ReadTypedAdvice(TinyM5(), "glorp the blarg").reading;
   EXPECT_FALSE(unknown.understood);
   EXPECT_NE(unknown.refusal.find("no region or direction word"), std::string::npos) << unknown.refusal;
   EXPECT_EQ(unknown.ignored_words, (std::vector<std::string>{"glorp", "blarg"}));
-  const AdviceReading source = ReadTypedAdvice(TinyM5(), "the block you should move is in the upper right");
+  const AdviceReading source = ReadTypedAdvice(TinyM5(), "the block you should move is in the upper right").reading;
   EXPECT_TRUE(source.understood);
   EXPECT_EQ(source.about, Quantity::kSource);
   EXPECT_TRUE(source.about_named);
   for (const learn::Region& c : source.cells) EXPECT_GT(c.x_max, -0.3) << "upper right cells";
   LoadOptions lo;
   lo.allow_unfinished = true;  // (a hand-made folder, as above)
-  const AdviceReading m2 = ReadTypedAdvice(ModelSet::Load(TinyM5Dir(), lo), "move it up");
+  const AdviceReading m2 = ReadTypedAdvice(ModelSet::Load(TinyM5Dir(), lo), "move it up").reading;
   EXPECT_TRUE(m2.understood);
   EXPECT_FALSE(m2.corrected_to) << "no current point given";
+}
+
+// The advice a person previews is the advice the session uses: read once, its grounded reading
+// applied as it is (the same object, not a second reading of the text).
+TEST(StudySession, TypedAdviceIsReadOnceAndAppliedAsRead) {
+  Session s(TinyM5(), HandMadeBoard(), FollowSettings{});
+  s.SetInstruction("Move the block in the upper left to the lower right.");
+  TypedAdviceRead read = ReadTypedAdvice(TinyM5(), "the target is in the lower right", &s.plan());
+  ASSERT_TRUE(read.advice.has_value()) << read.reading.refusal;
+  ASSERT_NE(read.advice->grounded, nullptr);
+  const learn::GroundedAdvice* grounded = read.advice->grounded.get();
+  const Advice& applied = s.Apply(std::move(*read.advice));
+  EXPECT_EQ(applied.grounded.get(), grounded) << "the session read the text again";
+  ASSERT_NE(s.plan().target.restrictive(), nullptr);
+  // A refused reading carries no advice to apply, and applying without an instruction is refused.
+  EXPECT_FALSE(ReadTypedAdvice(TinyM5(), "glorp the blarg", &s.plan()).advice.has_value());
+  Session fresh(TinyM5(), HandMadeBoard(), FollowSettings{});
+  TypedAdviceRead again = ReadTypedAdvice(TinyM5(), "the target is in the lower right");
+  ASSERT_TRUE(again.advice.has_value());
+  EXPECT_THROW(fresh.Apply(std::move(*again.advice)), std::invalid_argument);
 }
 
 TEST(Agent, AGoldReplayLandsOnTheRecordedTarget) {

@@ -6,13 +6,13 @@
 #include <filesystem>
 #include <fstream>
 
-#include "../../data_dir.h"
+#include "data_dir.h"
 #include "blocks/agent/convert.h"
 #include "blocks/agent/environment.h"
 #include "blocks/learn/json_strict.h"
 #include "blocks/agent/predictions.h"
 #include "blocks/agent/task.h"
-#include "../../temp_dir.h"
+#include "temp_dir.h"
 
 namespace blocks::agent {
 namespace test_predictions {

@@ -182,11 +182,11 @@ def test_advice_and_grounding_through_an_m5_pair(m5_dir, corpus):
         models.ground("florp wibble", [[0, 0.0762, 0]])
     with pytest.raises(ValueError, match="outside the table's box"):
         models.ground("the target is in the lower left", [[1e308, 0, 0]])
-    # Issue 32, item 5: far off the board the grounding models extrapolate ("move it left" at
+    # Far off the board the grounding models extrapolate ("move it left" at
     # (5, 0, 5) moved the point right): refused.
     with pytest.raises(ValueError, match=r"point \(5, 0, 5\) m is outside the table's box"):
         models.ground("the target is in the lower left", [[5, 0, 5]])
-    # Issue 32, item 7: what the reader made of the words, in the plan and in ground's answer.
+    # What the reader made of the words, in the plan and in ground's answer.
     plan = models.advise(ex["board"], ex["instruction"], "It should wind up in the lower left.")
     step = plan.coordinate("target")["advice"][0]
     assert step["read_as"] == "the lower left" and step["ignored"] == ["should", "wind", "up"]
@@ -194,12 +194,12 @@ def test_advice_and_grounding_through_an_m5_pair(m5_dir, corpus):
     assert models.ground("over on the right", [[0.5, 0.0762, 0]])["read_as"] == "the right half"
     with pytest.raises(ValueError, match="contradicts itself"):
         models.advise(ex["board"], ex["instruction"], "the lower upper left")
-    # Issue 32, item 12: a protocol's points, as `eval --predictions-out` writes them (one way to run a pair).
+    # A protocol's points, as `eval --predictions-out` writes them (one way to run a pair).
     src, tgt = models.predict_split("test", corpus, protocol="M5")
     assert src.shape == tgt.shape == (720, 3)
 
 
-# Issue 32, item 6: an instruction with no word the models know got the all-unknown guess, silently.
+# An instruction with no word the models know got the all-unknown guess, silently.
 def test_an_instruction_with_no_known_word_is_refused_unless_allowed(baseline_dir, corpus):
     models = ab.Models.load(baseline_dir)
     ex = corpus.example("test", 3)
@@ -312,7 +312,7 @@ def test_registers_with_gymnasium_where_it_is_importable(tmp_path):
 
 
 def test_models_of_an_unfinished_training_are_refused_unless_allowed(baseline_dir, tmp_path):
-    """Issue 32, item 3: a folder whose training was killed before its end (here: its log removed, as
+    """A folder whose training was killed before its end (here: its log removed, as
     a kill before the last epoch leaves it) is refused by name, or loaded with a warning when asked."""
     killed = tmp_path / "killed"
     shutil.copytree(baseline_dir, killed)
@@ -328,7 +328,7 @@ def test_models_of_an_unfinished_training_are_refused_unless_allowed(baseline_di
 
 
 def test_a_corpus_file_that_does_not_match_its_sha256sums_is_refused(tmp_path):
-    """Issue 32, item 9: SHA256SUMS beside the data is checked when a split is loaded."""
+    """SHA256SUMS beside the data is checked when a split is loaded."""
     for f in ("trainset_blank.json.gz", "testset_blank.json.gz", "SHA256SUMS"):
         shutil.copyfile(f"{DATA}/{f}", tmp_path / f)
     shutil.copyfile(f"{DATA}/testset_blank.json.gz", tmp_path / "devset_blank.json.gz")  # another split under dev's name

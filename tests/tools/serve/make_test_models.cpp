@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <system_error>
 
-#include "../tiny_m5.h"
+#include "tools/tiny_m5.h"
 
 int main(int argc, char** argv) {
   namespace fs = std::filesystem;

@@ -21,11 +21,11 @@
 
 #include <nlohmann/json.hpp>
 
-#include "../../cli_run.h"
-#include "../../data_dir.h"
-#include "../../fixture_dir.h"
-#include "../tiny_m5.h"
-#include "server.h"
+#include "cli_run.h"
+#include "data_dir.h"
+#include "fixture_dir.h"
+#include "tools/tiny_m5.h"
+#include "serve/server.h"
 
 // Last: it brings <resolv.h>, whose macro _res breaks Eigen headers included after it.
 #include <httplib.h>

@@ -34,7 +34,7 @@ AdviceKind KindOfText(const std::string& text) {
 
 GroundedPoints GroundAt(const ModelSet& models, const std::string& text, const std::vector<Eigen::Vector3d>& points) {
   GroundedPoints out;
-  // The grounding models know the board: far off it they extrapolate (issue 32, item 5).
+  // The grounding models know the board: far off it they extrapolate.
   for (const Eigen::Vector3d& p : points)
     if (!learn::InTableBox(p, 0.0)) throw std::invalid_argument("point " + learn::OutsideTableBoxMessage(p, 0.0));
   const learn::TypedAdvice t = learn::GroundTypedAdvice(text, models.restrictive(), models.corrective());
@@ -104,12 +104,9 @@ Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity
     if (model.setup == nullptr || model.setup->protocol() == learn::AdviceProtocol::kM6)
       throw std::invalid_argument(quoted + ": these models take no advice (train advice --protocol M5)");
     if (model.restrictive != nullptr) {
-      auto g = Read(*model.restrictive, model.restrictive_readings, text.text);
-      // Typed advice the model does not understand is refused; a generated sentence is what it
-      // is (the network reads it all the same; a weak grounding model then cannot follow it).
-      if (!g->understood() && text.origin == AdviceOrigin::kTyped)
-        throw std::invalid_argument(quoted + " not understood: " + g->reason());
-      a.grounded = std::move(g);
+      // A generated sentence is what it is, understood or not (the network reads it all the same;
+      // a weak grounding model then cannot follow it). Typed advice was read by ReadTyped above.
+      a.grounded = Read(*model.restrictive, model.restrictive_readings, text.text);
     } else if (text.text.find_first_not_of(" \t\r\n") == std::string::npos) {
       throw std::invalid_argument("empty advice");
     }
@@ -117,10 +114,7 @@ Advice ReadAdvice(const CoordinateModel& model, AdviceText text, learn::Quantity
     if (model.corrective == nullptr)
       throw std::invalid_argument(quoted + ": corrective advice needs a corrective grounding model (blocks train "
                                   "grounding --kind corrective, then --corrective FILE or DIR/corrective.blkm)");
-    auto g = Read(*model.corrective, model.corrective_readings, text.text);
-    if (!g->understood() && text.origin == AdviceOrigin::kTyped)
-      throw std::invalid_argument(quoted + " not understood: " + g->reason());
-    a.grounded = std::move(g);
+    a.grounded = Read(*model.corrective, model.corrective_readings, text.text);
   }
   a.given = std::move(text);
   return a;

@@ -117,10 +117,15 @@ const Advice& Session::Advise(const std::string& text) {
   t.text = Trim(text);
   t.kind = KindOfText(t.text);
   t.origin = AdviceOrigin::kTyped;
-  const AdviceKind kind = t.kind;
-  CoordinateAdvice& held = about == Quantity::kSource ? source_advice_ : target_advice_;
+  return Apply(ReadAdvice(models_.Coordinate(about), std::move(t), about));
+}
+
+const Advice& Session::Apply(Advice advice) {
+  if (!has_instruction()) throw std::invalid_argument("advice needs an instruction first");
+  const AdviceKind kind = advice.kind();
+  CoordinateAdvice& held = advice.about == Quantity::kSource ? source_advice_ : target_advice_;
   const CoordinateAdvice before = held;
-  held.Add(ReadAdvice(models_.Coordinate(about), std::move(t), about));
+  held.Add(std::move(advice));
   try {
     Replan();
   } catch (...) {

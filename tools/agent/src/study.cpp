@@ -78,7 +78,7 @@ AdviceReading ReadingOf(const Advice& advice) {
   return r;
 }
 
-AdviceReading ReadTypedAdvice(const ModelSet& models, const std::string& text, const std::optional<Eigen::Vector3d>& current) {
+TypedAdviceRead ReadTypedAdvice(const ModelSet& models, const std::string& text, const MovePlan* plan) {
   const std::string t = Trim(text);
   const learn::AdviceReading words = learn::ReadAdviceText(t);
   const learn::Quantity about = words.subject.about;
@@ -90,23 +90,25 @@ AdviceReading ReadTypedAdvice(const ModelSet& models, const std::string& text, c
   r.ignored_words = words.ignored;
   if (t.empty()) {
     r.refusal = "empty advice";
-    return r;
+    return {r, std::nullopt};
   }
   // Exactly as the session will use it (ReadAdvice, its refusals included): a preview never
   // promises what "go" would refuse.
   try {
     AdviceText typed;
     typed.text = t;  // (typed: the reader gives its kind)
-    const Advice advice = ReadAdvice(models.Coordinate(about), typed, about);
+    Advice advice = ReadAdvice(models.Coordinate(about), typed, about);
     r = ReadingOf(advice);
-    if (r.kind == AdviceKind::kCorrective && current && advice.grounded != nullptr) {
-      r.corrected_from = *current;
-      r.corrected_to = advice.grounded->Corrected({*current}).front();
+    if (r.kind == AdviceKind::kCorrective && plan != nullptr && advice.grounded != nullptr) {
+      const Eigen::Vector3d current = plan->of(about).point();
+      r.corrected_from = current;
+      r.corrected_to = advice.grounded->Corrected({current}).front();
     }
+    return {r, std::move(advice)};
   } catch (const std::invalid_argument& e) {
     r.refusal = e.what();
   }
-  return r;
+  return {r, std::nullopt};
 }
 
 StudySession::StudySession(const ModelSet& models, const learn::Split& split, int index, const FollowSettings& follow,
@@ -215,23 +217,29 @@ json StudySession::Advise(const std::string& text) {
     e["after"] = PredictionJson();
     return e;
   }
-  const Quantity about = learn::ReadAdviceSubject(t).about;
-  AdviceReading reading = ReadTypedAdvice(models_, t, session_.plan().of(about).point());
+  TypedAdviceRead read = ReadTypedAdvice(models_, t, &session_.plan());
   json e = {{"event", "advice"}, {"move", session_.moves()}, {"text", t}, {"before", before}};
   bool used = false;
-  if (reading.refusal.empty()) {
+  if (read.advice) {
     try {
-      session_.Advise(t);
+      session_.Apply(std::move(*read.advice));
       used = true;
     } catch (const std::invalid_argument& err) {
-      reading.refusal = err.what();
-      reading.understood = false;
+      read.reading.refusal = err.what();
+      read.reading.understood = false;
     }
   }
-  e["reading"] = ToJson(reading);
+  e["reading"] = ToJson(read.reading);
   e["used"] = used;
   e["after"] = PredictionJson();
   return e;
+}
+
+AdviceReading StudySession::Preview(const std::string& text) const {
+  if (text.size() > kMaxAdviceTextChars)
+    throw std::invalid_argument("the advice is " + std::to_string(text.size()) + " characters long; at most " +
+                                std::to_string(kMaxAdviceTextChars) + " are taken");
+  return ReadTypedAdvice(models_, text, session_.has_instruction() ? &session_.plan() : nullptr).reading;
 }
 
 json StudySession::Go(Frames frames, Session::Executed* executed) {

@@ -11,6 +11,7 @@
 
 #include "blocks/learn/data.h"
 #include "blocks/learn/tensor.h"
+#include "blocks/learn/tokenizer.h"
 
 namespace blocks::learn {
 
@@ -109,5 +110,15 @@ std::vector<std::string> AllRestrictiveSentences(SentenceSet set);
 // vocabulary built from them covers every square.
 std::vector<std::string> CentredVocabularySentences(SentenceSet set, int step_cm = 1);
 std::vector<std::string> AllCorrectiveSentences(SentenceSet set);
+
+// Between an instruction and its advice in the token stream of a model that reads advice as words (M4).
+inline constexpr const char* kAdviceSeparator = "|";
+
+// Sentences whose words M4's vocabulary must hold.
+std::vector<std::string> AdviceVocabularySentences();
+
+// The words of a split's instructions seen at least `min_count` times (the others read as <unk>);
+// with the advice language's words too, for models that read advice as tokens (M4).
+Vocabulary BuildVocabulary(const Split& train, int min_count, bool with_advice_words = false);
 
 }  // namespace blocks::learn

@@ -18,7 +18,6 @@
 
 namespace blocks::learn {
 
-inline constexpr const char* kAdviceSeparator = "|";
 
 // Immutable after construction, so the source and target trainers can share it across threads.
 class AdviceSetup {
@@ -52,8 +51,6 @@ class AdviceSetup {
   std::map<std::string, Eigen::VectorXf> features_;  // M5: sentence -> frozen features
 };
 
-// Sentences whose words M4's vocabulary must hold.
-std::vector<std::string> AdviceVocabularySentences();
 
 // A network's own region belief: the probability mass its reference-block softmax puts on each
 // quadrant (index QuadrantIndex) where block k's vote lands, its proposal (kReferenceMixture) or

@@ -163,7 +163,7 @@ struct BaselineConfig {
   int FeatureDim() const { return BlockFeatureDim(features) + (source_feature ? 1 : 0) + (landmarks ? 1 : 0); }
 };
 
-// The no-person model "auto" (issue 15) of this configuration: board-aware with the relational
+// The no-person model "auto" of this configuration: board-aware with the relational
 // features, a reference mixture per head; the source has no offset (it is a block).
 inline void MakeAuto(BaselineConfig* c, bool source) {
   c->objective = HeadObjective::kReferenceMixture;

@@ -1,5 +1,5 @@
 // Cores shared with other training that runs at the same time (the table's and the
-// cross-validation's steps on one machine, tools/step_scheduler.h). Each model of a pair trains
+// cross-validation's steps on one machine, tools/experiments/step_scheduler.h). Each model of a pair trains
 // while it holds a turn, so several pairs overlap without oversubscribing the cores, and a core
 // that one model frees (a source that trains faster than its target) goes to the next waiting
 // model. The results never depend on it: each model trains on one thread.

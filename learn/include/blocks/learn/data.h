@@ -99,7 +99,7 @@ struct PublishedCounts {
 };
 std::optional<PublishedCounts> PublishedSplitCounts(const std::string& split);
 
-// Checking the data against `<dir>/SHA256SUMS` (sha256sum's format; tools/fetch_data.sh writes the
+// Checking the data against `<dir>/SHA256SUMS` (sha256sum's format; tools/scripts/fetch_data.sh writes the
 // published checksums there). kChecksums: a listed file whose SHA-256 differs is an error naming it.
 enum class Verify { kChecksums, kSkip };
 // The process's default for LoadSplit: kChecksums unless the program was given --no-verify (set

@@ -6,6 +6,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -60,7 +61,16 @@ void ZeroAll(const TensorList<T>& list) {
   for (const auto& t : list) t.tensor->setZero();
 }
 
-// Always-on internal invariant check (not for user input, which throws with its values).
+// A broken invariant of the software itself, never a user's mistake (which throws
+// std::runtime_error or std::invalid_argument naming the value): the program exits 3 on it, 2 on
+// a user's mistake.
+class InternalError : public std::logic_error {
+ public:
+  using std::logic_error::logic_error;
+};
+
+// Always-on internal invariant check (not for user input, which throws with its values). Throws
+// InternalError.
 [[noreturn]] void CheckFailed(const char* expr, const char* file, int line, const std::string& msg);
 #define BLOCKS_CHECK(cond, msg)                                                   \
   do {                                                                            \

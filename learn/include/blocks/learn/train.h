@@ -146,7 +146,5 @@ std::string UnfinishedTraining(const std::filesystem::path& dir, TrainedPair whi
 std::vector<double> TrainBaselineInMemory(const TrainConfig& config, Quantity predicts,
                                           const Split& train, BaselineModel* model);
 
-// Train instructions' words seen >= min_count times, plus (for M4) the advice templates' words.
-Vocabulary BuildVocabulary(const Split& train, int min_count, bool with_advice_words = false);
 
 }  // namespace blocks::learn

@@ -55,6 +55,9 @@ class Session {
   // coordinate's advice and replans. Throws std::invalid_argument (nothing changes) when there is
   // no instruction, the models cannot take it, or it is not understood.
   const Advice& Advise(const std::string& text);
+  // Adds advice already read for these models (ReadAdvice, ReadTypedAdvice) to its coordinate's
+  // advice and replans; the same refusals as Advise, and nothing changes when it throws.
+  const Advice& Apply(Advice advice);
   // The person says the target's region is wrong: advice for the next most likely quadrant not
   // tried yet -- the advisor's or else the region classifier's when the models have one, else the network's own
   // (RetrySource::NextQuadrant). nullopt when every quadrant was tried.

@@ -45,10 +45,17 @@ nlohmann::json ToJson(const AdviceReading& r);
 // grounding model's region) becomes what a page shows.
 AdviceReading ReadingOf(const Advice& advice);
 
+// Typed advice read once: how it was read, for the person, and the advice itself when it is
+// accepted, which a session then applies as it is (Session::Apply) without reading the text again.
+struct TypedAdviceRead {
+  AdviceReading reading;
+  std::optional<Advice> advice;  // set when the reading has no refusal
+};
+
 // Reads `text` as the models would use it (ReadAdvice's refusals included), changing nothing.
-// `current`: the coordinate's current point, which corrective advice moves.
-AdviceReading ReadTypedAdvice(const ModelSet& models, const std::string& text,
-                              const std::optional<Eigen::Vector3d>& current = std::nullopt);
+// `plan`: the session's current plan, whose point of the advice's coordinate corrective advice
+// moves (shown as corrected_from / corrected_to); null without one.
+TypedAdviceRead ReadTypedAdvice(const ModelSet& models, const std::string& text, const MovePlan* plan = nullptr);
 
 // The limits of what a person may type, in bytes of UTF-8 (characters, for English); the server
 // answers longer text with 413. Advice over learn::GroundedAdvice::kMaxAdviceChars (200) is taken
@@ -78,6 +85,9 @@ class StudySession {
   // its reading, and changes nothing. Throws std::invalid_argument without an instruction or for
   // advice over kMaxAdviceTextChars.
   nlohmann::json Advise(const std::string& text);
+  // How `text` would be read now, changing nothing: what Advise would use or refuse (the page's
+  // preview while the person types).
+  AdviceReading Preview(const std::string& text) const;
   // Executes the move (Session::Execute); `executed` receives what drawing it needs.
   nlohmann::json Go(Frames frames, Session::Executed* executed);
   nlohmann::json End(const std::string& reason);

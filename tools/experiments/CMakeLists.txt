@@ -1,0 +1,8 @@
+# The experiment machinery: the training recipes, the tables and cross-validation as work plans,
+# the scheduler that runs a plan's steps, their progress, the test ledger, and the rows of figures
+# with their seed statistics and intervals, beside the published rows they are compared with.
+add_library(blocks_experiments recipes.cpp table.cpp table_plan.cpp cv.cpp work_plan.cpp step_scheduler.cpp
+            run_progress.cpp training_progress.cpp test_ledger.cpp error_rows.cpp paper_rows.cpp quick_models.cpp
+            table_assembly.cpp)
+target_link_libraries(blocks_experiments PUBLIC blocks_media blocks_agent blocks_common nlohmann_json::nlohmann_json
+                      Threads::Threads PRIVATE blocks_warnings)

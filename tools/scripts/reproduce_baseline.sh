@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Reproduces docs/RESULTS.md's baseline tables: the faithful baseline (M2) and the
+# board-aware variant (M2-board), 3 seeds each, epochs chosen on dev, reported on test.
+# Usage: tools/scripts/reproduce_baseline.sh [RUNS_DIR]   (default: runs). Resumes interrupted runs.
+set -euo pipefail
+RUNS="${1:-runs}"
+B=./build/tools/blocks
+for seed in 1 2 3; do
+  $B train baseline --out "$RUNS/m2-seed$seed" --seed "$seed" --threads 2
+  $B train baseline --out "$RUNS/board-seed$seed" --seed "$seed" --threads 2 --board-features 32 --name M2-board
+done
+models=("$RUNS"/m2-seed{1,2,3} "$RUNS"/board-seed{1,2,3})
+$B eval --models "${models[@]}" --split dev --json "$RUNS/eval_dev.json"
+$B eval --models "${models[@]}" --split test --json "$RUNS/eval_test.json"
