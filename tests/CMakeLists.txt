@@ -56,7 +56,7 @@ blocks_test(test_tools tools/cli/test_cli.cpp tools/media/test_scenes.cpp tools/
             tools/common/test_progress_log.cpp tools/agent/test_agent.cpp tools/agent/test_predictions.cpp
             tools/experiments/test_ledger.cpp tools/experiments/test_plan.cpp tools/scripts/test_fetch_data.cpp
             tools/media/test_view.cpp tools/cli/test_score.cpp tools/experiments/test_cv.cpp tools/cli/test_reliability.cpp
-            tools/experiments/test_step_scheduler.cpp tools/cli/test_errors.cpp)
+            tools/experiments/test_step_scheduler.cpp tools/cli/test_errors.cpp tools/experiments/test_recipes.cpp)
 target_compile_definitions(test_tools PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
 # `blocks serve`: HTTP through a real client (test_serve), and from Python (Debian's interpreter) the
