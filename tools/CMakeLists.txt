@@ -4,7 +4,7 @@ add_subdirectory(agent)
 # it, the renderer draws it), output folders written whole, locks; and what the program and the tests
 # share: the work plan, progress lines, the test ledger, scene files (each compiled once).
 add_library(blocks_tool_support episode_images.cpp cli_util.cpp work_plan.cpp step_scheduler.cpp run_progress.cpp training_progress.cpp
-            test_ledger.cpp scene_file.cpp)
+            test_ledger.cpp scene_file.cpp error_rows.cpp gate.cpp)
 target_include_directories(blocks_tool_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(blocks_tool_support PUBLIC blocks_agent blocks_render nlohmann_json::nlohmann_json Threads::Threads
                       PRIVATE blocks_warnings)
@@ -27,7 +27,6 @@ add_executable(blocks
   cmd_train.cpp
   cmd_eval.cpp
   cmd_compare.cpp
-  error_rows.cpp
   cmd_bench.cpp
   cmd_demo.cpp
   cmd_replay.cpp
@@ -49,6 +48,7 @@ add_executable(blocks
   cmd_score.cpp
   episode_batch.cpp
   episode_log.cpp
+  physics_rows.cpp
   cmd_serve.cpp
   cmd_ensemble.cpp
 )

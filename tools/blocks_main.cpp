@@ -6,6 +6,7 @@
 
 #include "blocks/learn/data.h"
 #include "commands.h"
+#include "gate.h"
 #include "test_ledger.h"
 
 int main(int argc, char** argv) {
@@ -61,6 +62,8 @@ int main(int argc, char** argv) {
     // --help and --version are not errors; every bad command line exits 2, as other user errors do.
     const int code = app.exit(e);
     return code == 0 ? 0 : 2;
+  } catch (const blocks::tools::ExitStatus& e) {
+    return e.code;  // a command that ran to its answer (compare --fail-if-worse: worse)
   } catch (const std::exception& e) {
     std::fprintf(stderr, "blocks: error: %s\n", e.what());
     return 2;

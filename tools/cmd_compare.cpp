@@ -1,105 +1,57 @@
 // `blocks compare A.json B.json`: the paired bootstrap difference A - B of two models' errors on
-// the same instructions (files of `eval --json`, or of anything writing error_rows.h's rows).
+// the same instructions (files of `eval --json`, or of anything writing error_rows.h's rows), and
+// with --fail-if-worse the regression gate (gate.h holds both).
 #include <cstdio>
 #include <nlohmann/json.hpp>
-#include <set>
 #include <stdexcept>
 
 #include "blocks/learn/bootstrap.h"
 #include "blocks/learn/model_io.h"
 #include "commands.h"
-#include "error_rows.h"
+#include "gate.h"
 
 namespace blocks::tools {
 
 namespace {
 
 struct CompareOptions {
-  std::string a, b;              // files
+  std::string a, b;              // files or folders
   std::string model_a, model_b;  // "" = the file's first row
-  std::string json_file;
+  std::string json_file, figures;
+  bool fail_if_worse = false;
+  double margin = kDefaultMarginBlocks, success_margin = kDefaultSuccessMarginPoints;
+  bool margin_given = false, success_margin_given = false;
   int draws = 2000;
   uint64_t seed = 1;
 };
 
-// The rows compared on one side: the first row, or every row of that model (its seeds).
-struct Side {
-  std::string model;
-  std::vector<std::vector<double>> source, target;  // [seed][instruction]
-};
-
-Side Select(const ErrorFile& f, const std::string& model, const char* flag) {
-  Side s;
-  s.model = model.empty() ? f.rows.front().model : model;
-  for (const ErrorFile::Row& r : f.rows) {
-    if (r.model != s.model) continue;
-    s.source.push_back(r.source);
-    s.target.push_back(r.target);
-    if (model.empty()) break;  // the first row only
-  }
-  if (s.source.empty()) {
-    std::string have;
-    std::set<std::string> seen;
-    for (const ErrorFile::Row& r : f.rows)
-      if (seen.insert(r.model).second) have += (have.empty() ? "" : ", ") + r.model;
-    throw std::invalid_argument(std::string(flag) + " " + model + ": no such row in " + f.file.string() + " (its models: " + have + ")");
-  }
-  return s;
-}
-
 void RunCompare(const CompareOptions& o) {
   if (!o.json_file.empty())
     for (const std::string& input : {o.a, o.b})
-      if (std::filesystem::weakly_canonical(o.json_file) == std::filesystem::weakly_canonical(input))
+      if (std::filesystem::weakly_canonical(o.json_file) == std::filesystem::weakly_canonical(ResolveRowsFile(input)))
         throw std::invalid_argument("--json " + o.json_file + " is an input; give another file");
-  const ErrorFile fa = ReadErrorFile(o.a), fb = ReadErrorFile(o.b);
-  CheckSameInstructions(fa, fb);
-  const Side a = Select(fa, o.model_a, "--model-a"), b = Select(fb, o.model_b, "--model-b");
-  learn::BootstrapOptions bo;
-  bo.draws = o.draws;
-  bo.seed = o.seed;
-  auto seeds = [](const Side& s) { return std::to_string(s.source.size()) + (s.source.size() == 1 ? " row" : " rows, seeds averaged"); };
-  std::printf("A = %s (%s, %s)\nB = %s (%s, %s)\n%s split, %d instructions in %zu moves; paired bootstrap over moves, %d draws, seed %llu\n",
-              a.model.c_str(), o.a.c_str(), seeds(a).c_str(), b.model.c_str(), o.b.c_str(), seeds(b).c_str(), fa.split.c_str(), fa.n,
-              fa.clusters.size(), o.draws, static_cast<unsigned long long>(o.seed));
-  std::printf("%-14s %7s %7s   %-22s %7s\n", "", "A", "B", "A - B [95% CI]", "p");
-  nlohmann::json out = {{"a", {{"file", o.a}, {"model", a.model}, {"rows", a.source.size()}}},
-                        {"b", {{"file", o.b}, {"model", b.model}, {"rows", b.source.size()}}},
-                        {"split", fa.split},
-                        {"n", fa.n},
-                        {"moves", fa.clusters.size()},
-                        {"draws", o.draws},
-                        {"seed", o.seed},
-                        {"level", bo.level}};
-  int significant = 0;
-  for (const char* q : {"source", "target"}) {
-    const bool src = std::string(q) == "source";
-    const auto& av = src ? a.source : a.target;
-    const auto& bv = src ? b.source : b.target;
-    const learn::Difference d = learn::BootstrapDifference(av, bv, fa.clusters, bo);
-    const learn::ErrorEstimate ea = learn::BootstrapErrors(av, fa.clusters, bo), eb = learn::BootstrapErrors(bv, fa.clusters, bo);
-    for (const char* k : {"median", "mean"}) {
-      const bool med = std::string(k) == "median";
-      const double diff = med ? d.median : d.mean, p = med ? d.median_p : d.mean_p;
-      const learn::Interval ci = med ? d.median_ci : d.mean_ci;
-      const bool excludes = learn::ExcludesZero(ci);
-      significant += excludes;
-      char cell[64];
-      std::snprintf(cell, sizeof cell, "%+.2f [%+.2f, %+.2f]", diff, ci.lo, ci.hi);
-      std::printf("%-14s %7.2f %7.2f   %-22s %7.4f%s\n", (std::string(q) + " " + k).c_str(), med ? ea.point.median : ea.point.mean,
-                  med ? eb.point.median : eb.point.mean, cell, p, excludes ? " *" : "");
-      out[q][k] = {{"a", med ? ea.point.median : ea.point.mean},
-                   {"b", med ? eb.point.median : eb.point.mean},
-                   {"a_ci95", IntervalJson(med ? ea.median_ci : ea.mean_ci)},
-                   {"b_ci95", IntervalJson(med ? eb.median_ci : eb.mean_ci)},
-                   {"difference", diff},
-                   {"ci95", IntervalJson(ci)},
-                   {"p", p},
-                   {"excludes_zero", excludes}};
-    }
+  CompareRequest q;
+  q.base = o.a;
+  q.fresh = o.b;
+  q.model_base = o.model_a;
+  q.model_fresh = o.model_b;
+  q.draws = o.draws;
+  q.seed = o.seed;
+  q.fail_if_worse = o.fail_if_worse;
+  if (o.margin_given) q.margin_blocks = o.margin;
+  if (o.success_margin_given) q.success_margin_points = o.success_margin;
+  std::string rest = o.figures;
+  while (!rest.empty()) {
+    const size_t comma = rest.find(',');
+    q.figures.push_back(ParseFigure(rest.substr(0, comma)));
+    rest = comma == std::string::npos ? "" : rest.substr(comma + 1);
+    if (comma != std::string::npos && rest.empty()) throw std::invalid_argument("--figures '" + o.figures + "' ends in a comma");
   }
-  std::printf("* the 95%% interval of A - B excludes 0 (%d of 4); p: two-sided, from the draws' differences\n", significant);
-  if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, out.dump(2) + "\n");
+  const CompareResult r = CompareFiles(q);
+  std::fputs(r.text.c_str(), stdout);
+  if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, r.json.dump(2) + "\n");
+  std::fflush(stdout);
+  if (r.failed) throw ExitStatus{1};
 }
 
 }  // namespace
@@ -107,15 +59,38 @@ void RunCompare(const CompareOptions& o) {
 void RegisterCompare(CLI::App* app) {
   auto* cmd = app->add_subcommand("compare",
                                   "Paired bootstrap difference A - B of two models' errors on the same instructions "
-                                  "(two files of eval --json)");
+                                  "(two files of eval --json, score.json or simulate's summary.json); with --fail-if-worse, a "
+                                  "regression gate for CI: exit 1 when B is worse than A beyond doubt");
+  cmd->footer(
+      "The gate (--fail-if-worse): A is BASE, B is NEW. A figure is worse when the paired 95% interval of NEW - BASE lies wholly "
+      "above the margin (errors, block lengths) or wholly below minus the margin (success, points of percentage); a difference "
+      "below 1e-6 block lengths on every instruction is numerical noise and never worse, whatever the margin. One verdict line "
+      "per figure, the verdict in --json's \"gate\". Exit 1: worse on a figure; 0: not worse; 2: unusable input.\n"
+      "Figures: source-median, source-mean, target-median, target-mean, placement-median, placement-mean (where the block came "
+      "to rest vs the gold target), success (the gold block moved and at rest within 1 block length of the gold target). "
+      "Default: source-mean,target-mean, and placement-mean,success when both files hold per-instruction physics (score "
+      "--physics, simulate); asking for a placement figure of a file without it is an error.\n"
+      "In CI: blocks score --split dev --predictions new.jsonl --out new && blocks compare baseline.json new/score.json --fail-if-worse");
   auto o = std::make_shared<CompareOptions>();
-  cmd->add_option("a", o->a, "A: a JSON file of rows (eval --json)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("b", o->b, "B: the same instructions' rows of other models")->required()->check(CLI::ExistingFile);
+  cmd->add_option("a", o->a, "A (BASE): a file of rows (eval --json, score.json, summary.json) or a folder holding score.json or summary.json")
+      ->required()->check(CLI::ExistingPath);
+  cmd->add_option("b", o->b, "B (NEW): the same instructions' rows of other models")->required()->check(CLI::ExistingPath);
   cmd->add_option("--model-a", o->model_a, "A's rows of this model (several: its seeds, averaged in each draw); default: A's first row");
   cmd->add_option("--model-b", o->model_b, "B's rows of this model; default: B's first row");
-  cmd->add_option("--json", o->json_file, "Write the differences as JSON to this file");
+  cmd->add_option("--json", o->json_file, "Write the differences (and the gate's verdict) as JSON to this file");
   cmd->add_option("--draws", o->draws, "Bootstrap draws (each resamples the moves)")->check(CLI::Range(2000, 1000000));
   cmd->add_option("--seed", o->seed, "Seed of the moves' draws");
+  auto* gate = cmd->add_flag("--fail-if-worse", o->fail_if_worse, "Exit 1 when B is worse than A beyond doubt on a figure (see below)");
+  cmd->add_option("--figures", o->figures, "The figures judged, comma-separated (default below)")->needs(gate);
+  cmd->add_option_function<std::string>("--margin", [o](const std::string& v) {
+        o->margin_given = true;
+        if (!ParseFinite(v, &o->margin).empty()) throw CLI::ValidationError("--margin", "'" + v + "' is not a finite number of block lengths");
+      }, "Block lengths NEW's error may exceed BASE's (default 0.10; 0..10)")->needs(gate);
+  cmd->add_option_function<std::string>("--success-margin", [o](const std::string& v) {
+        o->success_margin_given = true;
+        if (!ParseFinite(v, &o->success_margin).empty())
+          throw CLI::ValidationError("--success-margin", "'" + v + "' is not a finite number of points");
+      }, "Points of percentage NEW's success rate may fall below BASE's (default 1.0; 0..100)")->needs(gate);
   cmd->callback([o] { RunCompare(*o); });
 }
 

@@ -9,6 +9,8 @@
 #include "cli_util.h"
 #include "commands.h"
 #include "episode_batch.h"
+#include "episode_log.h"
+#include "physics_rows.h"
 #include "error_rows.h"
 #include "test_ledger.h"
 
@@ -102,6 +104,10 @@ void RunScore(const ScoreOpts& o) {
     batch.animate = o.animate;
     batch.jobs = o.jobs;
     report["physics"] = agent::ToJson(RunEpisodeBatch(batch));
+    // Each instruction's placement and success beside its errors (the same instructions, in order).
+    std::vector<agent::MoveRecord> episodes = ReadEpisodeLog(batch.out / "episodes.jsonl", false);
+    std::sort(episodes.begin(), episodes.end(), [](const auto& a, const auto& b) { return a.index < b.index; });
+    report["rows"][0].update(PhysicsRowJson(episodes, clusters));
   }
   // Two scorings into one folder would race on score.json (a physics run also holds the folder's lock).
   const DirectoryLock lock(o.out, "score.json");

@@ -17,6 +17,7 @@
 #include "cli_util.h"
 #include "episode_images.h"
 #include "episode_log.h"
+#include "physics_rows.h"
 
 namespace blocks::tools {
 
@@ -91,6 +92,8 @@ agent::RunSummary WriteSummary(const fs::path& dir, std::vector<agent::MoveRecor
   const agent::RunSummary sum = agent::Summarize(eps);
   json s = meta;
   s.update(agent::ToJson(sum));
+  // Per instruction too, so that `compare` pairs two runs' placement and success.
+  s.update(EpisodeErrorFileJson(eps, SummaryModelLabel(meta)));
   learn::WriteFileAtomic(dir / "summary.json", s.dump(2) + "\n");
   std::vector<double> ms, mt, pg;
   for (const auto& e : eps) {
@@ -111,6 +114,7 @@ agent::RunSummary WriteSummary(const fs::path& dir, std::vector<agent::MoveRecor
   std::printf("after the moves: %d block(s) tilted more than 10 degrees, %d resting on two supports (%d episodes with either)%s\n",
               sum.blocks_tilted, sum.blocks_on_two_supports, sum.episodes_unsteady,
               sum.unsteady_not_recorded > 0 ? (" ; " + std::to_string(sum.unsteady_not_recorded) + " episodes recorded before these were").c_str() : "");
+  std::printf("%s\n", FormatSuccessLine(sum).c_str());
   if (sum.target_advice_given > 0)
     std::printf("target advice given in %d episodes (%s): the block came to rest inside the advised region in %d\n",
                 sum.target_advice_given, meta.value("follow", false) ? "followed" : "not followed", sum.rest_in_advised_region);

@@ -144,6 +144,22 @@ const json& Field(const fs::path& file, const json& object, const std::string& a
   return object[key];
 }
 
+// A rate's per-instruction booleans as 100 / 0 points, its stated count and rate checked against them.
+void ReadRate(const fs::path& file, const json& rate, const std::string& at, int n, std::vector<double>* points) {
+  const json& values = Field(file, rate, at, "per_instruction");
+  if (!values.is_array() || values.size() != static_cast<size_t>(n))
+    Bad(file, at + ".per_instruction", "is not an array of n = " + std::to_string(n) + " booleans");
+  int count = 0;
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (!values[i].is_boolean()) Bad(file, at + ".per_instruction[" + std::to_string(i) + "]", "is not a boolean: " + values[i].dump());
+    count += values[i].get<bool>();
+    points->push_back(values[i].get<bool>() ? 100.0 : 0.0);
+  }
+  const json& stated = Field(file, rate, at, "count");
+  if (!stated.is_number_integer() || stated.get<int64_t>() != count)
+    Bad(file, at + ".count", stated.dump() + " is not the count of its per_instruction values (" + std::to_string(count) + ")");
+}
+
 }  // namespace
 
 ErrorFile ReadErrorFile(const fs::path& file) {
@@ -196,14 +212,15 @@ ErrorFile ReadErrorFile(const fs::path& file) {
     const json& model = Field(file, rows[r], at, "model");
     if (!model.is_string()) Bad(file, at + ".model", "is not a string");
     row.model = model.get<std::string>();
-    for (const char* q : {"source", "target"}) {
+    for (const char* q : {"source", "target", "placement"}) {
+      if (std::string(q) == "placement" && !rows[r].contains(q)) continue;  // (no physics)
       const std::string side_at = at + "." + q;
       const json& side = Field(file, rows[r], at, q);
       const json& errors = Field(file, side, side_at, "errors");
       if (!errors.is_array() || errors.size() != static_cast<size_t>(f.n))
         Bad(file, side_at + ".errors", "is not an array of n = " + std::to_string(f.n) + " errors (" +
                                            (errors.is_array() ? std::to_string(errors.size()) + " given" : errors.type_name()) + ")");
-      std::vector<double>& v = std::string(q) == "source" ? row.source : row.target;
+      std::vector<double>& v = std::string(q) == "source" ? row.source : std::string(q) == "target" ? row.target : row.placement;
       for (size_t i = 0; i < errors.size(); ++i) {
         if (!errors[i].is_number() || !std::isfinite(errors[i].get<double>()) || errors[i].get<double>() < 0)
           Bad(file, side_at + ".errors[" + std::to_string(i) + "]", "is not a distance (finite, >= 0): " + errors[i].dump());
@@ -217,6 +234,8 @@ ErrorFile ReadErrorFile(const fs::path& file) {
           Bad(file, side_at + "." + key, stated.dump() + " is not the " + key + " of its errors (" + std::to_string(value) + ")");
       }
     }
+    for (const char* q : {"success", "right_block"})
+      if (rows[r].contains(q)) ReadRate(file, rows[r][q], at + "." + q, f.n, std::string(q) == "success" ? &row.success : &row.right_block);
     f.rows.push_back(std::move(row));
   }
   return f;

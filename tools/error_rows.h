@@ -75,9 +75,15 @@ struct ErrorFile {
   struct Row {
     std::string model;
     std::vector<double> source, target;  // per instruction
+    // Physics runs (score --physics, simulate): the placement error vs gold per instruction, and
+    // success (agent/success.h) and the right block per instruction as 100 or 0 points; empty when
+    // the file has none (eval, a score without --physics).
+    std::vector<double> placement, success, right_block;
   };
   std::vector<Row> rows;
 };
+// A row's "placement" is read as "source" is; its "success" and "right_block" are
+// {"per_instruction": [n booleans], "count", "rate_percent", ...} (PhysicsRowJson), checked alike.
 ErrorFile ReadErrorFile(const std::filesystem::path& file);
 // Throws std::runtime_error naming both files when they are not of the same split, size, data or
 // clusters (a paired comparison needs the same instructions).

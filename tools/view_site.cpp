@@ -11,6 +11,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "blocks/agent/success.h"
 #include "blocks/agent/episode.h"
 #include "blocks/learn/json_strict.h"
 #include "blocks/learn/bootstrap.h"
@@ -37,6 +38,8 @@ struct Entry {
   std::string models, protocol, instruction;
   json advice = json::array();  // [{"about": "target", "text": ...}]
   std::optional<double> source_error, target_error, placement_error, drift_max;  // block lengths
+  // agent/success.h, as 100 or 0 points (a record with gold): the folder's rates resample them as errors.
+  std::optional<double> success, right_block;
   int fallen = 0;
   std::optional<int> tilted;  // blocks left tilted, when the record says
   std::vector<std::string> images;  // links (relative to the viewed folder): the full sheet(s)
@@ -131,6 +134,8 @@ void FillFromRecord(Entry* e, const agent::MoveRecord& r, const json& raw) {
     e->source_error = r.ModelError(learn::Quantity::kSource);
     e->target_error = r.ModelError(learn::Quantity::kTarget);
     e->placement_error = r.PlacementErrorVsGold();
+    e->success = agent::Succeeded(r) ? 100.0 : 0.0;
+    e->right_block = agent::RightBlock(r) ? 100.0 : 0.0;
   }
   e->fallen = r.physics.fallen;
   e->tilted = Tilted(raw);
@@ -407,6 +412,8 @@ json EntryJson(const Entry& e, size_t record) {
   if (e.instruction_set >= 0) j["instruction_set"] = e.instruction_set;
   if (e.drift_max) j["drift_max"] = *e.drift_max;
   if (e.tilted) j["tilted"] = *e.tilted;
+  j["success"] = e.success ? json(*e.success > 0) : json(nullptr);
+  j["right_block"] = e.right_block ? json(*e.right_block > 0) : json(nullptr);
   return j;
 }
 
@@ -507,7 +514,10 @@ ViewResult WriteView(const fs::path& dir, const ViewOptions& options) {
                   {"unit", f.kind == "whole-tasks" ? "tasks (each with its instruction sets)" : "moves (each with its instructions)"},
                   {"source_error", ErrorFigures(f.entries, &Entry::source_error)},
                   {"target_error", ErrorFigures(f.entries, &Entry::target_error)},
-                  {"placement_error", ErrorFigures(f.entries, &Entry::placement_error)}};
+                  {"placement_error", ErrorFigures(f.entries, &Entry::placement_error)},
+                  // Rates in points of percentage: the "mean" and "mean_ci95" of 100 / 0 per row.
+                  {"success", ErrorFigures(f.entries, &Entry::success)},
+                  {"right_block", ErrorFigures(f.entries, &Entry::right_block)}};
   std::string folder_name = fs::weakly_canonical(dir).filename().string();
   const json data = {{"folder", folder_name}, {"kind", f.kind},    {"meta", f.meta},
                      {"notes", result.notes}, {"summary", summary}, {"entries", entries}};

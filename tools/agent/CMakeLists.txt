@@ -9,6 +9,7 @@ add_library(blocks_agent
   src/evaluate.cpp
   src/episode.cpp
   src/record.cpp
+  src/success.cpp
   src/session.cpp
   src/study.cpp
   src/scene.cpp

@@ -29,6 +29,7 @@
 #include "blocks/sim/render_scene.h"
 #include "blocks/sim/simulator.h"
 #include "episode_images.h"
+#include "gate.h"
 
 namespace py = pybind11;
 
@@ -396,6 +397,28 @@ PYBIND11_MODULE(_core, m) {
         if (e.renderer) d["image"] = BoardImage(e, s.world_model, s.after);
         return d;
       }, py::arg("plan"));
+
+  // blocks compare and its gate (tools/gate.h): the result's JSON, as --json writes it.
+  m.def("compare", [](const std::string& base, const std::string& fresh, bool fail_if_worse, const std::vector<std::string>& figures,
+                      std::optional<double> margin, std::optional<double> success_margin, const std::string& model_base,
+                      const std::string& model_fresh, int draws, uint64_t seed) {
+    tools::CompareRequest q;
+    q.base = base;
+    q.fresh = fresh;
+    q.fail_if_worse = fail_if_worse;
+    for (const std::string& f : figures) q.figures.push_back(tools::ParseFigure(f));
+    q.margin_blocks = margin;
+    q.success_margin_points = success_margin;
+    q.model_base = model_base;
+    q.model_fresh = model_fresh;
+    if (draws < 2000 || draws > 1000000) throw std::invalid_argument("draws " + std::to_string(draws) + ": 2000..1000000");
+    q.draws = draws;
+    q.seed = seed;
+    py::gil_scoped_release release;
+    return tools::CompareFiles(q).json.dump();
+  }, py::arg("base"), py::arg("new"), py::arg("fail_if_worse") = false, py::arg("figures") = std::vector<std::string>{},
+     py::arg("margin") = std::nullopt, py::arg("success_margin") = std::nullopt, py::arg("model_base") = "",
+     py::arg("model_new") = "", py::arg("draws") = 2000, py::arg("seed") = 1);
 
   m.def("render_board", [](const Points& board, const std::string& view, int size) {
     const learn::World w = BoardFrom(board);

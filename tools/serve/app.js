@@ -208,6 +208,9 @@ function showResult(ev) {
     rows.push(["source error", fmtErr(r.model_error.source) + " block lengths"]);
     rows.push(["target error", fmtErr(r.model_error.target) + " block lengths"]);
     rows.push(["placement vs gold", fmtErr(r.physics.placement_error_vs_gold) + " block lengths"]);
+    if (r.physics.success !== undefined)
+      rows.push(["success", (r.physics.success ? "yes" : "no") + " (the gold block " + (r.physics.right_block ? "was" : "was not") +
+        " moved; success: at rest within 1 block length of the gold target)"]);
   }
   rows.push(["blocks fallen", String(r.physics.fallen)]);
   const t = el("table", {class: "result", id: "result-table"});
@@ -272,6 +275,12 @@ function wire() {
   }));
 }
 
+// A rate of the session's gold moves with its 95% interval: "50% [0, 100] of 2".
+function fmtRate(r) {
+  if (!r) return "-";
+  return r.rate_percent.toFixed(0) + "% [" + r.ci95[0].toFixed(0) + ", " + r.ci95[1].toFixed(0) + "] of " + r.n;
+}
+
 // ---- the sessions page ------------------------------------------------------------------
 async function showSessions() {
   $("start-view").hidden = true;
@@ -289,6 +298,7 @@ async function showSessions() {
       el("td", {class: "num", text: s.instructions}), el("td", {class: "num", text: s.advice_used + " / " + s.advice_refused}),
       el("td", {class: "num", text: s.retries}), el("td", {class: "num", text: fmtErr(s.source_error_mean)}),
       el("td", {class: "num", text: fmtErr(s.target_error_mean)}), el("td", {class: "num", text: fmtErr(s.placement_error_mean)}),
+      el("td", {class: "num", text: fmtRate(s.success)}), el("td", {class: "num", text: fmtRate(s.right_block)}),
       el("td", {class: "num", text: s.fallen}), el("td", {text: s.live ? "live" : (s.ended || "unfinished")}));
     tr.addEventListener("click", () => showDetail(s));
     body.append(tr);

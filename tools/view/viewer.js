@@ -14,6 +14,7 @@
   var summary = data.summary;
   var ERRORS = [['source_error', 'source'], ['target_error', 'target'], ['placement_error', 'placement vs gold']];
   var hasTilted = summary.tilted !== null;
+  var hasSuccess = entries.some(function (e) { return e.success !== null && e.success !== undefined; });
   var hasDrift = entries.some(function (e) { return e.drift_max !== undefined; });
   var hasImages = entries.some(function (e) { return e.thumb || e.images.length; });
   var hasInstructions = entries.some(function (e) { return e.instruction; });
@@ -61,6 +62,16 @@
       '<span class="k">mean</span><span><span class="big">' + fmt(f.mean) + '</span> <span class="ci">[' +
       fmt(f.mean_ci95[0]) + ', ' + fmt(f.mean_ci95[1]) + ']</span></span></div></div>');
   });
+  if (summary.success) {
+    var rate = function (f) {
+      return '<span class="big">' + f.mean.toFixed(1) + '%</span> <span class="ci">[' + f.mean_ci95[0].toFixed(1) + ', ' +
+        f.mean_ci95[1].toFixed(1) + ']</span>';
+    };
+    cards.push('<div class="card" id="card-success"><h3>success</h3><div class="figs">' +
+      '<span class="k" title="the gold block moved and at rest within 1 block length of the gold target">success</span><span>' +
+      rate(summary.success) + '</span>' +
+      '<span class="k" title="the gold block grasped">right block</span><span>' + rate(summary.right_block) + '</span></div></div>');
+  }
   var counts = '<div class="card counts" id="card-counts"><h3>counts</h3><div class="figs">' +
     '<span class="k">advised</span><span class="big" id="count-advised">' + summary.advised + '</span>' +
     '<span class="k">fallen</span><span class="big" id="count-fallen">' + summary.fallen +
@@ -99,6 +110,7 @@
     });
   }
   if (!entries.some(function (e) { return e.advised; })) $('advised').parentNode.classList.add('hidden');
+  if (!hasSuccess) $('success').parentNode.classList.add('hidden');
   if (!hasInstructions) $('search').placeholder = 'words of the row title';
 
   var state = { page: 0, sort: 'order', up: true };
@@ -110,7 +122,7 @@
     var words = $('search').value.toLowerCase().split(/\s+/).filter(Boolean);
     var min = parseFloat($('min-error').value);
     var which = $('error-of').value, adv = $('advised').value, phys = $('physics').value;
-    var proto = $('protocol').value, models = $('models').value, task = $('task').value;
+    var proto = $('protocol').value, models = $('models').value, task = $('task').value, won = $('success').value;
     var out = entries.filter(function (e) {
       for (var i = 0; i < words.length; ++i) if (e.search.indexOf(words[i]) < 0) return false;
       if (!isNaN(min) && min > 0) {
@@ -127,6 +139,9 @@
       if (proto && e.protocol !== proto) return false;
       if (models && e.models !== models) return false;
       if (task && e.task !== task) return false;
+      if (won === 'yes' && e.success !== true) return false;
+      if (won === 'no' && e.success !== false) return false;
+      if (won === 'wrong-block' && e.right_block !== false) return false;
       return true;
     });
     var key = state.sort, sign = state.up ? 1 : -1;
@@ -146,6 +161,7 @@
   columns.push({ key: 'order', label: entries[0] && entries[0].kind === 'move' ? 'move' : 'episode' });
   ERRORS.forEach(function (q) { columns.push({ key: q[0], label: q[1], num: true }); });
   if (hasDrift) columns.push({ key: 'drift_max', label: 'worst drift', num: true });
+  if (hasSuccess) columns.push({ key: 'success', label: 'success', num: true });
   columns.push({ key: 'fallen', label: 'fallen', num: true });
   if (hasTilted) columns.push({ key: 'tilted', label: 'tilted', num: true });
   $('head').innerHTML = columns.map(function (c, i) {
@@ -207,6 +223,9 @@
            adviceHtml(e, words) + '<div>' + tags(e) + '</div></td>';
       ERRORS.forEach(function (q) { h += '<td class="num">' + fmt(e[q[0]]) + '</td>'; });
       if (hasDrift) h += '<td class="num">' + fmt(e.drift_max) + '</td>';
+      if (hasSuccess)
+        h += '<td class="num success">' + (e.success === null || e.success === undefined ? '–' : e.success ? 'yes' :
+             e.right_block ? 'no' : 'no (wrong block)') + '</td>';
       h += '<td class="num">' + e.fallen + '</td>';
       if (hasTilted) h += '<td class="num">' + (e.tilted === undefined ? '–' : e.tilted) + '</td>';
       return h + '</tr>';
@@ -226,13 +245,13 @@
   }
   function refilter() { state.page = 0; render(); }
   ['search', 'min-error'].forEach(function (id) { $(id).addEventListener('input', refilter); });
-  ['error-of', 'advised', 'physics', 'protocol', 'models', 'task'].forEach(function (id) {
+  ['error-of', 'advised', 'physics', 'success', 'protocol', 'models', 'task'].forEach(function (id) {
     $(id).addEventListener('change', refilter);
   });
   $('reset').addEventListener('click', function () {
     $('search').value = '';
     $('min-error').value = '';
-    ['error-of', 'advised', 'physics', 'protocol', 'models', 'task'].forEach(function (id) { $(id).selectedIndex = 0; });
+    ['error-of', 'advised', 'physics', 'success', 'protocol', 'models', 'task'].forEach(function (id) { $(id).selectedIndex = 0; });
     state.sort = 'order';
     state.up = true;
     refilter();

@@ -1,4 +1,5 @@
 // The one place a move record's JSON is written and read.
+#include <algorithm>
 #include <stdexcept>
 
 #include "blocks/agent/episode.h"
@@ -157,7 +158,12 @@ json ToJson(const MoveRecord& r) {
     j["physics"]["on_two_supports"] = p.on_two_supports.value_or(0);
     j["physics"]["unsteady_blocks"] = p.unsteady_blocks;
   }
-  if (r.gold) j["physics"]["placement_error_vs_gold"] = r.PlacementErrorVsGold();
+  if (r.gold) {
+    j["physics"]["placement_error_vs_gold"] = r.PlacementErrorVsGold();
+    // success.h's definitions, derived (not read back): the view, Env's info and a study read them.
+    j["physics"]["right_block"] = RightBlock(r);
+    j["physics"]["success"] = Succeeded(r);
+  }
   if (const auto in = r.RestInAdvisedRegion()) j["physics"]["rest_in_advised_region"] = *in;
   j["images"] = r.images;
   return j;
@@ -236,6 +242,12 @@ RunSummary Summarize(const std::vector<MoveRecord>& records) {
   s.placement_vs_gold = learn::Summarize(pg);
   s.placement_vs_prediction = learn::Summarize(pp);
   s.max_other_displacement = learn::Summarize(other);
+  // The rates' intervals resample moves, which are consecutive records in index order.
+  std::vector<MoveRecord> ordered = records;
+  std::stable_sort(ordered.begin(), ordered.end(), [](const MoveRecord& a, const MoveRecord& b) { return a.index < b.index; });
+  const learn::Clusters clusters = MoveClustersOf(ordered);
+  s.success = EstimateRate(SuccessPoints(ordered), clusters);
+  s.right_block = EstimateRate(RightBlockPoints(ordered), clusters);
   return s;
 }
 
@@ -254,7 +266,13 @@ json ToJson(const RunSummary& s) {
           {"grasped_gold_block", s.grasped_gold_block},
           {"targets_clamped", s.targets_clamped},
           {"target_advice_given", s.target_advice_given},
-          {"rest_in_advised_region", s.rest_in_advised_region}};
+          {"rest_in_advised_region", s.rest_in_advised_region},
+          {"success", RateJson(s.success)},
+          {"right_block", RateJson(s.right_block)}};
+}
+
+json RateJson(const RateEstimate& r) {
+  return {{"count", r.count}, {"n", r.n}, {"rate_percent", r.percent}, {"ci95", json::array({r.ci95.lo, r.ci95.hi})}};
 }
 
 }  // namespace blocks::agent

@@ -7,6 +7,8 @@
 #include <stdexcept>
 
 #include "blocks/agent/convert.h"
+#include "blocks/agent/episode.h"
+#include "blocks/agent/success.h"
 #include "blocks/agent/task.h"
 #include "blocks/learn/grounding.h"
 #include "text.h"
@@ -257,6 +259,7 @@ json SummarizeStudyLog(const std::vector<json>& lines) {
               {"retries", 0}, {"gold_moves", 0}, {"fallen", 0}, {"other_lines", 0}};
   double source = 0, target = 0, placement = 0;
   int gold = 0;
+  std::vector<MoveRecord> gold_records;  // for the success rate (success.h)
   for (const json& l : lines) {
     if (!l.is_object() || !l.contains("event") || !l["event"].is_string()) {
       out["other_lines"] = out["other_lines"].get<int>() + 1;
@@ -288,6 +291,11 @@ json SummarizeStudyLog(const std::vector<json>& lines) {
         source += r["model_error"].value("source", 0.0);
         target += r["model_error"].value("target", 0.0);
         placement += r["physics"].value("placement_error_vs_gold", 0.0);
+        try {
+          gold_records.push_back(MoveRecordFromJson(r));
+        } catch (const std::exception&) {
+          // (a record the reader refuses counts in the means, as before, but not in the rate)
+        }
       }
     } else if (ev == "end") {
       out["ended"] = l.value("reason", "");
@@ -297,6 +305,14 @@ json SummarizeStudyLog(const std::vector<json>& lines) {
   out["source_error_mean"] = gold > 0 ? json(source / gold) : json(nullptr);
   out["target_error_mean"] = gold > 0 ? json(target / gold) : json(nullptr);
   out["placement_error_mean"] = gold > 0 ? json(placement / gold) : json(nullptr);
+  // Each move of a session is one instruction: its own cluster.
+  out["success"] = nullptr;
+  out["right_block"] = nullptr;
+  if (!gold_records.empty()) {
+    const learn::Clusters singles = learn::SingletonClusters(static_cast<int>(gold_records.size()));
+    out["success"] = RateJson(EstimateRate(SuccessPoints(gold_records), singles));
+    out["right_block"] = RateJson(EstimateRate(RightBlockPoints(gold_records), singles));
+  }
   return out;
 }
 

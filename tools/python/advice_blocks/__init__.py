@@ -20,7 +20,7 @@ from . import _core
 from ._core import Plan
 from .env import Env
 
-__all__ = ["Corpus", "Models", "Env", "Plan", "render", "write_png", "read_png", "BLOCK_SIDE"]
+__all__ = ["Corpus", "Models", "Env", "Plan", "render", "write_png", "read_png", "compare", "BLOCK_SIDE"]
 
 BLOCK_SIDE = 0.1524  # m: errors are distances divided by this
 MAX_IMAGE_SIDE = 8192  # px, as the renderer allows
@@ -176,6 +176,25 @@ def write_png(image, path):
 
 def read_png(path):
     return _core.read_png(str(path))
+
+
+def compare(base, new, fail_if_worse=False, figures=None, margin=None, success_margin=None, model_base="", model_new="",
+            draws=2000, seed=1):
+    """`blocks compare BASE NEW [--fail-if-worse]`: two files of rows (eval --json, score.json,
+    simulate's summary.json, or a folder holding one) paired on the same instructions. Returns what
+    --json writes: each figure's A - B (A = base) with its 95% interval, and with fail_if_worse the
+    verdict in ["gate"] (["gate"]["worse"]: True when new is worse than base beyond doubt on a figure;
+    each figure's new - base interval in ["gate"]["figures"]). figures, margin (block lengths) and
+    success_margin (points) as the program's --figures, --margin, --success-margin (defaults in
+    `blocks compare --help`). ValueError / RuntimeError with the program's messages."""
+    if figures is None:
+        figures = []
+    elif isinstance(figures, str):
+        figures = [f for f in figures.split(",")]
+    return _json.loads(_core.compare(str(base), str(new), bool(fail_if_worse), [_text(f, "a figure") for f in figures],
+                                     None if margin is None else float(margin),
+                                     None if success_margin is None else float(success_margin),
+                                     _text(model_base, "model_base"), _text(model_new, "model_new"), int(draws), int(seed)))
 
 
 def _register_with_gymnasium():

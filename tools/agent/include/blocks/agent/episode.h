@@ -13,6 +13,7 @@
 #include "blocks/agent/models.h"
 #include "blocks/agent/plan.h"
 #include "blocks/agent/protocol.h"
+#include "blocks/agent/success.h"
 #include "blocks/learn/data.h"
 #include "blocks/sim/simulator.h"
 #include "blocks/sim/types.h"
@@ -180,9 +181,14 @@ struct RunSummary {
   int targets_clamped = 0;
   int target_advice_given = 0;      // episodes whose target got advice naming a region
   int rest_in_advised_region = 0;   // ... and whose block came to rest inside it
+  // success.h: the right block within 1 block length of the gold target, and the right block alone,
+  // each with its interval over the moves.
+  RateEstimate success, right_block;
 };
 // Throws std::invalid_argument for no records or a record without gold.
 RunSummary Summarize(const std::vector<MoveRecord>& records);
 nlohmann::json ToJson(const RunSummary& s);
+// {"count", "n", "rate_percent", "ci95": [lo, hi]}
+nlohmann::json RateJson(const RateEstimate& r);
 
 }  // namespace blocks::agent
