@@ -55,6 +55,12 @@ blocks_test(test_tools tools/test_cli.cpp tools/test_scenes.cpp tools/test_run_p
             tools/test_step_scheduler.cpp tools/test_gate.cpp)
 target_compile_definitions(test_tools PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
+# The project's own regression gate (tests/regression/README.md): a quick model against a committed baseline.
+set(BLOCKS_TEST_LIBS nlohmann_json::nlohmann_json)
+blocks_test(test_regression regression/test_regression.cpp)
+target_compile_definitions(test_regression PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>"
+                           BLOCKS_REGRESSION_DIR="${CMAKE_CURRENT_SOURCE_DIR}/regression")
+
 # `blocks serve`: HTTP through a real client (test_serve), and from Python (Debian's interpreter) the
 # browser test (headless Chromium through Selenium) and SIGKILL mid-load (bench/serve_load.py), on
 # tiny models that the fixture Serve.Models writes once.
