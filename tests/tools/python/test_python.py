@@ -109,6 +109,11 @@ def test_env_takes_points_and_refuses_bad_actions_with_clear_messages(corpus):
     gold = corpus.example("dev", 12)
     _, reward, terminated, _, record = env.step({"source": gold["source"], "target": gold["target"]})
     assert terminated and reward > -0.5 and record["physics"]["grasped_block"] == gold["moved_block"]
+    # The success the program defines (agent/success.h): the right block, at rest within 1 block length.
+    assert record["physics"]["right_block"] and record["physics"]["success"]
+    env.reset(options={"index": 12})
+    _, reward, _, _, record = env.step({"source": gold["source"], "target": np.array(gold["target"]) + [2 * ab.BLOCK_SIDE, 0, 0]})
+    assert record["physics"]["right_block"] and not record["physics"]["success"] and reward < -1
 
 
 def test_whole_task_mode_carries_the_board_over_ten_moves(corpus, tmp_path):
@@ -359,3 +364,35 @@ def test_an_ensemble_folder_loads_as_one_model_and_predicts_what_eval_does(corpu
     (ens / "ensemble.json").write_text('{"kind": "ensemble"')
     with pytest.raises(RuntimeError, match="ensemble.json"):
         ab.Models.load(ens)
+
+
+def test_compare_returns_the_programs_verdict_and_intervals(corpus, baseline_dir, tmp_path):
+    base, preds = tmp_path / "base.json", tmp_path / "p.jsonl"
+    blocks("eval", "--split", "dev", "--models", baseline_dir, "--json", base, "--predictions-out", preds, "--data", DATA)
+    # Every target moved a block length further from its gold: worse beyond doubt, as `blocks compare
+    # --fail-if-worse` says (exit 1).
+    with open(preds) as f, open(tmp_path / "worse.jsonl", "w") as o:
+        for line in f:
+            p = json.loads(line)
+            t, gold = np.array(p["target"]), np.array(corpus.example("dev", p["index"])["target"])
+            p["target"] = list(t + ab.BLOCK_SIDE * (t - gold) / np.linalg.norm(t - gold))
+            o.write(json.dumps(p) + "\n")
+    blocks("score", "--split", "dev", "--predictions", tmp_path / "worse.jsonl", "--out", tmp_path / "worse", "--data", DATA)
+    new = tmp_path / "worse" / "score.json"
+    program = blocks("compare", base, new, "--fail-if-worse", "--figures", "target-mean", "--json", tmp_path / "v.json", check=False)
+    assert program.returncode == 1, program.stdout
+    r = ab.compare(base, new, fail_if_worse=True, figures=["target-mean"])
+    assert r == read_json(tmp_path / "v.json")
+    assert r["gate"]["worse"] and r["gate"]["figures"][0]["verdict"] == "fail"
+    assert r["gate"]["figures"][0]["ci95"][0] > 0.1
+    same = ab.compare(base, base, fail_if_worse=True)
+    assert not same["gate"]["worse"] and all(f["noise"] for f in same["gate"]["figures"])
+    assert "gate" not in ab.compare(base, new)
+    with pytest.raises(ValueError, match="--margin nan: not a finite number"):
+        ab.compare(base, new, fail_if_worse=True, margin=float("nan"))
+    with pytest.raises(ValueError, match="no such figure"):
+        ab.compare(base, new, fail_if_worse=True, figures="target-max")
+    with pytest.raises(ValueError, match="has no per-instruction placement"):
+        ab.compare(base, new, fail_if_worse=True, figures="placement-mean")
+    with pytest.raises(ValueError, match="need --fail-if-worse"):
+        ab.compare(base, new, margin=0.2)

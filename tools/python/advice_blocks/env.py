@@ -8,8 +8,8 @@ An action is a Plan (from Models.predict / advise) or a dict {"source": xyz, "ta
 (metres; optional "grasp": where to grasp when not at the source point); None asks the Env's own
 models. The move runs in the physics simulation; the reward is minus the placement error (block
 lengths, where the block came to rest vs the gold target); info is the move's record, the fields
-of `blocks episode`'s episode.json, with info["success"] (the gold block moved and at rest within
-1 block length of the gold target) and info["right_block"] (the gold block grasped) on top. whole_task=True carries the board over a corpus task's ten
+of `blocks episode`'s episode.json: info["physics"]["success"] (the gold block moved and at rest
+within 1 block length of the gold target) and info["physics"]["right_block"] (the gold block grasped). whole_task=True carries the board over a corpus task's ten
 moves (options {"index": task}); each step's observation is the board as the physics left it.
 """
 
@@ -122,8 +122,6 @@ class Env:
         d = self._open().step(action)
         self._terminated = bool(d["terminated"])
         info = _json.loads(d["record"])
-        if "success" in info.get("physics", {}):
-            info["success"], info["right_block"] = info["physics"]["success"], info["physics"]["right_block"]
         if self.whole_task:
             info["drift"] = d["drift"]
         return self._observation(d), float(d["reward"]), bool(d["terminated"]), False, info
