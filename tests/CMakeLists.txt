@@ -52,7 +52,7 @@ set(BLOCKS_TEST_LIBS blocks_tool_support blocks_agent blocks_render blocks_learn
 blocks_test(test_tools tools/test_cli.cpp tools/test_scenes.cpp tools/test_run_progress.cpp tools/test_progress_log.cpp
             tools/agent/test_agent.cpp tools/agent/test_predictions.cpp tools/test_ledger.cpp tools/test_plan.cpp
             tools/test_fetch_data.cpp tools/test_view.cpp tools/test_score.cpp tools/test_cv.cpp tools/test_reliability.cpp
-            tools/test_step_scheduler.cpp tools/test_gate.cpp)
+            tools/test_step_scheduler.cpp tools/test_gate.cpp tools/agent/test_success.cpp)
 target_compile_definitions(test_tools PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 
 # The project's own regression gate (tests/regression/README.md): a quick model against a committed baseline.

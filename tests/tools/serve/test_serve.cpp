@@ -245,6 +245,12 @@ TEST(ServeHttp, AWholeSessionThroughEveryEndpointIsLoggedLineByLine) {
       EXPECT_EQ(row["advice_refused"], 1);
       EXPECT_EQ(row["gold_moves"], 1);
       EXPECT_EQ(row["ended"], "ended by the participant");
+      // The session's success rate over its gold moves (agent/success.h), as its record says.
+      const bool succeeded = go["event"]["record"]["physics"]["success"].get<bool>();
+      EXPECT_EQ(row["success"]["n"], 1);
+      EXPECT_EQ(row["success"]["count"], succeeded ? 1 : 0);
+      EXPECT_EQ(row["success"]["rate_percent"], succeeded ? 100.0 : 0.0);
+      EXPECT_EQ(row["right_block"]["count"], go["event"]["record"]["physics"]["right_block"].get<bool>() ? 1 : 0);
     }
   EXPECT_TRUE(found);
   const auto raw = c.Get(("/files/p01/" + id + ".jsonl").c_str());
