@@ -119,6 +119,15 @@ TEST(View, ASimulateFolderHasARowPerEpisodeWithThumbnailsAndItsOwnFigures) {
     for (std::string line; std::getline(in, line);) tilted += json::parse(line)["physics"]["tilted"].get<int>();
   }
   EXPECT_EQ(s["tilted"], tilted);
+  // The success rate (agent/success.h) beside the right-block rate: the summary.json's counts, per
+  // row a boolean for the column and the filter.
+  const json run = json::parse(std::ifstream(out / "summary.json"));
+  ASSERT_TRUE(s["success"].is_object() && s["right_block"].is_object());
+  EXPECT_NEAR(s["success"]["mean"].get<double>(), run["success"]["rate_percent"].get<double>(), 1e-9);
+  EXPECT_NEAR(s["right_block"]["mean"].get<double>(), 100.0 * run["grasped_gold_block"].get<int>() / 12, 1e-9);
+  int succeeded = 0;
+  for (const auto& e : data["entries"]) succeeded += e["success"].get<bool>();
+  EXPECT_EQ(succeeded, run["success"]["count"]);
   // A second view makes no thumbnail again.
   CliRun again = Blocks("view " + out.string());
   EXPECT_NE(again.output.find("0 thumbnails made, 12 kept"), std::string::npos) << again.output;

@@ -144,7 +144,8 @@ def expected_rows(folder):
         out.append({"index": r["index"], "instruction": r["instruction"], "advice": advice,
                     "search": " ".join([r["name"], r["instruction"], *advice]).lower(),
                     "source": r["model_error"]["source"], "target": r["model_error"]["target"],
-                    "placement": r["physics"]["placement_error_vs_gold"], "fallen": r["physics"]["fallen"]})
+                    "placement": r["physics"]["placement_error_vs_gold"], "fallen": r["physics"]["fallen"],
+                    "success": r["physics"]["success"], "right_block": r["physics"]["right_block"]})
     return out
 
 
@@ -203,6 +204,13 @@ def test(binary, data):
             want = sum(1 for r in rows if r["fallen"] > 0)
             check(p.shown() == want, f"fallen: {p.shown()} shown, {want} expected")
             p.reset()
+            # Success (the gold block at rest within 1 block length of the gold target), failure, the wrong block.
+            for value, want in (("yes", sum(1 for r in rows if r["success"])), ("no", sum(1 for r in rows if not r["success"])),
+                                ("wrong-block", sum(1 for r in rows if not r["right_block"]))):
+                p.select("success", value)
+                check(p.shown() == want, f"success {value}: {p.shown()} shown, {want} expected")
+            check(d.find_element(p.By.ID, "card-success").is_displayed(), "the success card is shown")
+            p.reset()
             # Search: a word of an instruction, one of the advice, two words at once.
             word = max(rows[3]["instruction"].lower().split(), key=len).strip(".,")
             p.type("search", word)
@@ -257,7 +265,7 @@ def test(binary, data):
             check(not d.find_elements(p.By.ID, "injected"), "nor in the detail")
         finally:
             d.quit()
-        print(f"viewer in Chromium: {n} episodes, paging, advice / error / fallen filters, search, sorting, a row's "
+        print(f"viewer in Chromium: {n} episodes, paging, advice / error / fallen / success filters, search, sorting, a row's "
               "record, escaping and an episode's animation checked")
     finally:
         shutil.rmtree(work, ignore_errors=True)
