@@ -67,11 +67,17 @@ TEST(Score, OurOwnPredictionsReproduceEvalExactlyAndSimulateInPhysics) {
     ASSERT_EQ(r.code, 0) << r.output;
     json a = ReadJson(sim / "summary.json"), b = s["physics"];
     for (const char* key : {"placement_error_vs_gold", "placement_error_vs_prediction", "model_error",
-                            "max_other_displacement", "blocks_fallen", "grasped_gold_block", "targets_clamped", "episodes"}) {
+                            "max_other_displacement", "blocks_fallen", "grasped_gold_block", "targets_clamped", "episodes",
+                            "success", "right_block"}) {
       ASSERT_TRUE(a.contains(key) && b.contains(key)) << key;
       EXPECT_EQ(a[key], b[key]) << kind << " " << key;
     }
     EXPECT_GT(b["grasped_gold_block"].get<int>(), 0);
+    // Per instruction too: compare pairs the simulate folder with the score, no difference at all.
+    EXPECT_EQ(a["rows"][0]["placement"]["errors"], s["rows"][0]["placement"]["errors"]);
+    r = Blocks("compare " + (out / "score.json").string() + " " + sim.string() + " --fail-if-worse --figures placement-mean,success");
+    EXPECT_EQ(r.code, 0) << r.output;
+    EXPECT_NE(r.output.find("excludes 0 (0 of 7)"), std::string::npos) << r.output;
     for (const auto& d : {preds, eval_json, out, sim}) fs::remove_all(d);
   }
 }
