@@ -17,7 +17,8 @@ namespace {
 struct CompareOptions {
   std::string a, b;              // files or folders
   std::string model_a, model_b;  // "" = the file's first row
-  std::string json_file, figures;
+  std::string json_file;
+  std::vector<std::string> figures;
   bool fail_if_worse = false;
   double margin = kDefaultMarginBlocks, success_margin = kDefaultSuccessMarginPoints;
   bool margin_given = false, success_margin_given = false;
@@ -40,13 +41,7 @@ void RunCompare(const CompareOptions& o) {
   q.fail_if_worse = o.fail_if_worse;
   if (o.margin_given) q.margin_blocks = o.margin;
   if (o.success_margin_given) q.success_margin_points = o.success_margin;
-  std::string rest = o.figures;
-  while (!rest.empty()) {
-    const size_t comma = rest.find(',');
-    q.figures.push_back(ParseFigure(rest.substr(0, comma)));
-    rest = comma == std::string::npos ? "" : rest.substr(comma + 1);
-    if (comma != std::string::npos && rest.empty()) throw std::invalid_argument("--figures '" + o.figures + "' ends in a comma");
-  }
+  for (const std::string& f : o.figures) q.figures.push_back(ParseFigure(f));
   const CompareResult r = CompareFiles(q);
   std::fputs(r.text.c_str(), stdout);
   if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, r.json.dump(2) + "\n");
@@ -81,7 +76,7 @@ void RegisterCompare(CLI::App* app) {
   cmd->add_option("--draws", o->draws, "Bootstrap draws (each resamples the moves)")->check(CLI::Range(2000, 1000000));
   cmd->add_option("--seed", o->seed, "Seed of the moves' draws");
   auto* gate = cmd->add_flag("--fail-if-worse", o->fail_if_worse, "Exit 1 when B is worse than A beyond doubt on a figure (see below)");
-  cmd->add_option("--figures", o->figures, "The figures judged, comma-separated (default below)")->needs(gate);
+  cmd->add_option("--figures", o->figures, "The figures judged, comma-separated (default below)")->delimiter(',')->needs(gate);
   cmd->add_option_function<std::string>("--margin", [o](const std::string& v) {
         o->margin_given = true;
         if (!ParseFinite(v, &o->margin).empty()) throw CLI::ValidationError("--margin", "'" + v + "' is not a finite number of block lengths");

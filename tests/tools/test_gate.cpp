@@ -205,7 +205,7 @@ TEST(Gate, BadInputIsRefusedNamingItWithNothingWritten) {
       {" --fail-if-worse --margin 1e9", "--margin 1e+09: must lie in 0..10 block lengths (a larger margin would pass any model)"},
       {" --fail-if-worse --success-margin 101", "--success-margin 101: must lie in 0..100"},
       {" --fail-if-worse --figures target-max", "--figures 'target-max': no such figure (the figures: source-median"},
-      {" --fail-if-worse --figures target-mean,", "ends in a comma"},
+      {" --fail-if-worse --figures ''", "--figures '': no such figure"},
       {" --fail-if-worse --figures placement-mean", "--figures placement-mean: " + base.string() + " has no per-instruction placement"},
       {" --margin 0.2", "--margin requires --fail-if-worse"},
   };
