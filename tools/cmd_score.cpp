@@ -128,8 +128,9 @@ void RegisterScore(CLI::App* app) {
   cmd->add_option("--out", o->out, "Write DIR/score.json (with --physics also the episodes, as simulate writes them)");
   cmd->add_option("--data", o->data, "Data directory");
   auto* physics = cmd->add_flag("--physics", o->physics,
-                                "Execute every predicted move in physics: placement error, grasped block, fallen blocks "
-                                "(DIR/episodes.jsonl, summary.json; resumable)");
+                                "Execute every predicted move in physics: placement error, grasped block, fallen blocks, "
+                                "success (the gold block at rest within 1 block length of the gold target), each per "
+                                "instruction in score.json for blocks compare (DIR/episodes.jsonl, summary.json; resumable)");
   auto* images = cmd->add_flag("--images", o->images, "With --physics: also DIR/images/episode_N.png")->needs(physics);
   cmd->add_flag("--animate", o->animate, "With --images: also DIR/images/episode_N.gif")->needs(images);
   cmd->add_option("--jobs", o->jobs, "Parallel episodes (--physics)")->check(CLI::Range(1, 64));

@@ -280,6 +280,8 @@ void RunMerge(const MergeOpts& o) {
 
 void RegisterSimulate(CLI::App* app) {
   auto* cmd = app->add_subcommand("simulate", "Every episode of a split through prediction and physics, headless");
+  cmd->footer("summary.json holds each instruction's errors, placement error and success (the gold block at rest within 1 "
+              "block length of the gold target), so that blocks compare pairs two runs (blocks compare --help).");
   auto o = std::make_shared<SimulateOpts>();
   cmd->add_option("--models", o->models, "Model directory")->required();
   cmd->add_option("--split", o->split, "dev or test")->check(CLI::IsMember({"train", "dev", "test"}));
