@@ -10,8 +10,14 @@
 
 namespace blocks::tools {
 
+inline constexpr int kExitCheckFailed = 1;  // a command that ran to its answer, and the answer is "no" (a gate)
 inline constexpr int kExitUserError = 2;
 inline constexpr int kExitInternalError = 3;
+
+// Thrown by a command that ran and must exit with `code` (compare --fail-if-worse: 1); main returns it.
+struct ExitStatus {
+  int code;
+};
 
 // Prints the exception for a person and returns the exit code of its tier.
 inline int ReportError(const std::exception& e, std::FILE* err) {

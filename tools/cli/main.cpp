@@ -96,6 +96,8 @@ int main(int argc, char** argv) {
     // --help and --version are not errors; every bad command line exits 2, as other user errors do.
     const int code = app.exit(e);
     return code == 0 ? 0 : 2;
+  } catch (const blocks::tools::ExitStatus& e) {
+    return e.code;  // a command that ran to its answer (compare --fail-if-worse: worse)
   } catch (const std::exception& e) {
     return blocks::tools::ReportError(e, stderr);
   }

@@ -10,7 +10,9 @@
 #include "common/util.h"
 #include "experiments/paper_rows.h"
 #include "cli/commands.h"
-#include "media/episode_batch.h"
+#include "experiments/episode_batch.h"
+#include "experiments/episode_log.h"
+#include "experiments/physics_rows.h"
 #include "experiments/error_rows.h"
 #include "experiments/test_ledger.h"
 
@@ -104,6 +106,10 @@ void RunScore(const ScoreOpts& o) {
     batch.animate = o.animate;
     batch.jobs = o.jobs;
     report["physics"] = agent::ToJson(RunEpisodeBatch(batch));
+    // Each instruction's placement and success beside its errors (the same instructions, in order).
+    std::vector<agent::MoveRecord> episodes = ReadEpisodeLog(batch.out / "episodes.jsonl", false);
+    std::sort(episodes.begin(), episodes.end(), [](const auto& a, const auto& b) { return a.index < b.index; });
+    report["rows"][0].update(PhysicsRowJson(episodes, clusters));
   }
   // Two scorings into one folder would race on score.json (a physics run also holds the folder's lock).
   const DirectoryLock lock(o.out, "score.json");
@@ -124,8 +130,9 @@ void RegisterScore(CLI::App* app) {
   cmd->add_option("--out", o->out, "Write DIR/score.json (with --physics also the episodes, as simulate writes them)");
   cmd->add_option("--data", o->data, "Data directory");
   auto* physics = cmd->add_flag("--physics", o->physics,
-                                "Execute every predicted move in physics: placement error, grasped block, fallen blocks "
-                                "(DIR/episodes.jsonl, summary.json; resumable)");
+                                "Execute every predicted move in physics: placement error, grasped block, fallen blocks, "
+                                "success (the gold block at rest within 1 block length of the gold target), each per "
+                                "instruction in score.json for blocks compare (DIR/episodes.jsonl, summary.json; resumable)");
   auto* images = cmd->add_flag("--images", o->images, "With --physics: also DIR/images/episode_N.png")->needs(physics);
   cmd->add_flag("--animate", o->animate, "With --images: also DIR/images/episode_N.gif")->needs(images);
   cmd->add_option("--jobs", o->jobs, "Parallel episodes (--physics)")->check(CLI::Range(1, 64));

@@ -10,11 +10,11 @@
 #include "common/files.h"
 #include "common/progress.h"
 #include "common/util.h"
-#include "media/episode_batch.h"
+#include "experiments/episode_batch.h"
 #include "experiments/test_ledger.h"
 #include "cli/commands.h"
 #include "media/episode_images.h"
-#include "media/task_batch.h"
+#include "experiments/task_batch.h"
 
 namespace blocks::tools {
 

@@ -8,7 +8,8 @@ An action is a Plan (from Models.predict / advise) or a dict {"source": xyz, "ta
 (metres; optional "grasp": where to grasp when not at the source point); None asks the Env's own
 models. The move runs in the physics simulation; the reward is minus the placement error (block
 lengths, where the block came to rest vs the gold target); info is the move's record, the fields
-of `blocks episode`'s episode.json. whole_task=True carries the board over a corpus task's ten
+of `blocks episode`'s episode.json: info["physics"]["success"] (the gold block moved and at rest
+within 1 block length of the gold target) and info["physics"]["right_block"] (the gold block grasped). whole_task=True carries the board over a corpus task's ten
 moves (options {"index": task}); each step's observation is the board as the physics left it.
 """
 

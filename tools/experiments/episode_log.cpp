@@ -1,4 +1,4 @@
-#include "media/episode_log.h"
+#include "experiments/episode_log.h"
 
 #include <fstream>
 #include <sstream>
