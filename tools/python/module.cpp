@@ -201,15 +201,8 @@ py::object BoardImage(Env& e, const sim::WorldModel& model, const sim::WorldStat
   return ImageArray(im);
 }
 
-}  // namespace
-
-PYBIND11_MODULE(_core, m) {
-  m.doc() = "advice-blocks: the C++ core (use the advice_blocks package)";
-  // As the program does (tools/cli/main.cpp): large Eigen buffers stay in the heap instead of
-  // fresh mmap()s, whose page faults cost ~20% of prediction time. Process-wide (glibc's malloc).
-  mallopt(M_MMAP_THRESHOLD, 256 << 20);
-  mallopt(M_TRIM_THRESHOLD, 512 << 20);
-
+// The corpus: its folder, splits and statistics.
+void BindCorpus(py::module_& m) {
   m.def("find_data_dir", [](std::optional<std::string> flag) {
     return learn::FindDataDir(flag ? std::optional<std::filesystem::path>(*flag) : std::nullopt).string();
   }, py::arg("data_dir") = py::none());
@@ -244,7 +237,10 @@ PYBIND11_MODULE(_core, m) {
     }
     return text;
   });
+}
 
+// A planned move, and one made of given points.
+void BindPlans(py::module_& m) {
   py::class_<Plan>(m, "Plan", "A planned move: where to grasp and where to put the block (metres), with the advice applied")
       .def_property_readonly("source", [](const Plan& p) { return ToArray(p.plan.source.point()); })
       .def_property_readonly("target", [](const Plan& p) { return ToArray(p.plan.target.point()); })
@@ -260,7 +256,10 @@ PYBIND11_MODULE(_core, m) {
                                  grasp ? std::optional<Eigen::Vector3d>(PointFrom(*grasp, "grasp")) : std::nullopt),
                 "", {}};
   }, py::arg("source"), py::arg("target"), py::arg("grasp") = py::none());
+}
 
+// Model folders: loading, predicting and advising.
+void BindModels(py::module_& m) {
   py::class_<agent::ModelSet, std::shared_ptr<agent::ModelSet>>(m, "ModelSet")
       .def_static("load", [](const std::string& dir, const std::string& regions, const std::string& advisor,
                              const std::string& corrective, int threads, bool allow_unfinished) {
@@ -336,7 +335,10 @@ PYBIND11_MODULE(_core, m) {
           d["corrected"] = ToArray(g.corrected);
         return d;
       }, py::arg("advice"), py::arg("points"));
+}
 
+// The environment of recorded moves and whole tasks.
+void BindEnvironment(py::module_& m) {
   py::class_<Env>(m, "Environment")
       .def(py::init([](std::shared_ptr<const learn::Split> split, bool whole_task, int instruction_set, bool images,
                        const std::string& view, int size) {
@@ -399,6 +401,10 @@ PYBIND11_MODULE(_core, m) {
       }, py::arg("plan"));
 
   // blocks compare and its gate (tools/gate.h): the result's JSON, as --json writes it.
+}
+
+// The regression gate of `blocks compare`.
+void BindCompare(py::module_& m) {
   m.def("compare", [](const std::string& base, const std::string& fresh, bool fail_if_worse, const std::vector<std::string>& figures,
                       std::optional<double> margin, std::optional<double> success_margin, const std::string& model_base,
                       const std::string& model_fresh, int draws, uint64_t seed) {
@@ -419,7 +425,10 @@ PYBIND11_MODULE(_core, m) {
   }, py::arg("base"), py::arg("new"), py::arg("fail_if_worse") = false, py::arg("figures") = std::vector<std::string>{},
      py::arg("margin") = std::nullopt, py::arg("success_margin") = std::nullopt, py::arg("model_base") = "",
      py::arg("model_new") = "", py::arg("draws") = 2000, py::arg("seed") = 1);
+}
 
+// Drawing boards and reading and writing PNG files.
+void BindImages(py::module_& m) {
   m.def("render_board", [](const Points& board, const std::string& view, int size) {
     const learn::World w = BoardFrom(board);
     const render::RenderOptions o = ImageOptions(view, size);
@@ -453,6 +462,23 @@ PYBIND11_MODULE(_core, m) {
     }
     return ImageArray(im);
   }, py::arg("file"));
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "advice-blocks: the C++ core (use the advice_blocks package)";
+  // As the program does (tools/cli/main.cpp): large Eigen buffers stay in the heap instead of
+  // fresh mmap()s, whose page faults cost ~20% of prediction time. Process-wide (glibc's malloc).
+  mallopt(M_MMAP_THRESHOLD, 256 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
+
+  BindCorpus(m);
+  BindPlans(m);
+  BindModels(m);
+  BindEnvironment(m);
+  BindCompare(m);
+  BindImages(m);
 }
 
 }  // namespace blocks::python
