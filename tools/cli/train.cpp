@@ -1,5 +1,7 @@
 // `blocks train baseline`: trains the source and target models with dev-set epoch selection.
 #include <cstdio>
+#include <string>
+#include <vector>
 
 #include "blocks/agent/evaluate.h"
 #include "blocks/learn/grounding.h"
@@ -80,6 +82,32 @@ void AddCommonOptions(CLI::App* base, TrainOptions* o) {
   base->add_option("--weight-average", o->config.weight_average,
                    "Decay of a moving average of the parameters, which dev evaluates and the model files hold (0: off)")
       ->check(FiniteRange(0.0, 0.99999));
+}
+
+struct RecipeOptions {
+  std::string family, scale = "paper", out, data, grounding, init;
+  RecipeInputs inputs;
+};
+
+Scale ScaleNamed(const std::string& name) {
+  return name == "quick" ? Scale::kQuick : name == "smoke" ? Scale::kSmoke : Scale::kPaper;
+}
+
+// `train recipe`: a family's pair exactly as `table` (paper), `demo` (quick) or the tests (smoke) train it.
+void RunTrainRecipe(const RecipeOptions& o) {
+  const auto dir = ResolveData(o.data);
+  const Splits data{learn::LoadSplit(dir, "train"), learn::LoadSplit(dir, "dev")};
+  RecipeInputs in = o.inputs;
+  in.grounding = o.grounding;
+  in.init_dir = o.init;
+  const PairRecipe recipe = Recipe(*ParseFamily(o.family), ScaleNamed(o.scale), in);
+  if (recipe.grounding.empty() && !o.grounding.empty())
+    throw std::invalid_argument("--grounding: family " + o.family + " reads no grounding model");
+  if (recipe.init_dir.empty() && !o.init.empty())
+    throw std::invalid_argument("--init: family " + o.family + " continues no trained pair (only m6 does)");
+  const auto result = TrainPair(recipe, data, o.out);
+  std::printf("selected on dev: source epoch %d, target epoch %d; wrote %s/source.blkm, %s/target.blkm, %s/train_log.json\n",
+              result.source_best_epoch, result.target_best_epoch, o.out.c_str(), o.out.c_str(), o.out.c_str());
 }
 
 struct RegionOptions {
@@ -206,6 +234,24 @@ void RegisterTrain(CLI::App* app) {
   adv->add_option("--follow-margin", a->config.follow_margin,
                   "With --select-with-follow: how far inside the advised region (m) a followed prediction must lie")
       ->check(FiniteRange(0.0, learn::kBoardHalf));
+  auto* rec = train->add_subcommand("recipe", "A model pair of the recipe registry, as table (paper), demo (quick) or the "
+                                               "tests (smoke) train it");
+  auto ro = std::make_shared<RecipeOptions>();
+  std::vector<std::string> families;
+  for (const Family f : kFamilies) families.push_back(FamilyPrefix(f));
+  rec->add_option("--family", ro->family, "The family, by the table's folder prefix")->required()->check(CLI::IsMember(families));
+  rec->add_option("--scale", ro->scale, "paper, quick or smoke")->check(CLI::IsMember({"paper", "quick", "smoke"}));
+  rec->add_option("--out", ro->out, "Output directory (resumes from its checkpoints)")->required();
+  rec->add_option("--data", ro->data, "Data directory");
+  rec->add_option("--seed", ro->inputs.seed, "Random seed")->check(CLI::Range(1, 1000000));
+  rec->add_option("--threads", ro->inputs.threads, "Threads (2: source and target models train concurrently)")->check(CLI::Range(1, 64));
+  rec->add_option("--epochs", ro->inputs.epochs, "Epochs instead of the recipe's")->check(PositiveNumber());
+  rec->add_option("--grounding", ro->grounding,
+                  "m5, m5board, m9, m9board: the restrictive grounding model (train grounding --recipe quadrants, or squares "
+                  "for m9); m6: the corrective one");
+  rec->add_option("--init", ro->init, "m6: the trained M2 pair it continues");
+  rec->callback([ro] { RunTrainRecipe(*ro); });
+
   auto* reg = train->add_subcommand("regions", "The region classifiers that self-generate advice (paper's A1-A3, M7-M8)");
   auto r = std::make_shared<RegionOptions>();
   reg->add_option("--out", r->out, "Output directory (resumes from its checkpoints)")->required();

@@ -99,6 +99,12 @@ const char* FamilyPrefix(Family f) {
   return "?";
 }
 
+std::optional<Family> ParseFamily(const std::string& prefix) {
+  for (const Family f : kFamilies)
+    if (prefix == FamilyPrefix(f)) return f;
+  return std::nullopt;
+}
+
 PairRecipe Recipe(Family family, Scale scale, const RecipeInputs& in) {
   PairRecipe r;
   learn::TrainConfig& c = r.config;

@@ -28,8 +28,12 @@ enum class Family { kM2, kM2Board, kAuto, kM4, kM5, kM5Board, kM6, kM9, kM9Board
 // paper's recipe with fewer epochs, the quadrants' grounding model with fewer steps). kSmoke: the
 // tests' (one epoch, 500 grounding steps: seconds).
 enum class Scale { kPaper, kQuick, kSmoke };
-// The table's model directory prefix of a family: m2, board, auto, m4, m5, m5board, m6, m9, m9board.
+// The table's model directory prefix of a family: m2, board, auto, m4, m5, m5board, m6, m9, m9board
+// (`train recipe --family`), and back (nullopt: no such family).
 const char* FamilyPrefix(Family family);
+std::optional<Family> ParseFamily(const std::string& prefix);
+inline constexpr Family kFamilies[] = {Family::kM2, Family::kM2Board, Family::kAuto, Family::kM4, Family::kM5,
+                                       Family::kM5Board, Family::kM6, Family::kM9, Family::kM9Board};
 
 // What a family's recipe is trained from besides its scale.
 struct RecipeInputs {

@@ -6,8 +6,8 @@ set -euo pipefail
 RUNS="${1:-runs}"
 B=./build/tools/blocks
 for seed in 1 2 3; do
-  $B train baseline --out "$RUNS/m2-seed$seed" --seed "$seed" --threads 2
-  $B train baseline --out "$RUNS/board-seed$seed" --seed "$seed" --threads 2 --board-features 32 --name M2-board
+  $B train recipe --family m2 --out "$RUNS/m2-seed$seed" --seed "$seed"  # the table's recipes (experiments/recipes.h)
+  $B train recipe --family board --out "$RUNS/board-seed$seed" --seed "$seed"
 done
 models=("$RUNS"/m2-seed{1,2,3} "$RUNS"/board-seed{1,2,3})
 $B eval --models "${models[@]}" --split dev --json "$RUNS/eval_dev.json"

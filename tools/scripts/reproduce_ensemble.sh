@@ -11,7 +11,7 @@ JOBS="${2:-2}"
 B=./build/tools/blocks
 mkdir -p "$RUNS"
 # Two trainings at once fill two cores (each model's source finishes before its target).
-seq 1 25 | xargs -P "$JOBS" -I{} sh -c "$B train auto --epochs 30 --seed {} --threads 2 --out '$RUNS/auto-seed{}' > '$RUNS/auto-seed{}.log' 2>&1 || { echo 'train auto --seed {} failed: $RUNS/auto-seed{}.log' >&2; exit 255; }"
+seq 1 25 | xargs -P "$JOBS" -I{} sh -c "$B train recipe --family auto --seed {} --out '$RUNS/auto-seed{}' > '$RUNS/auto-seed{}.log' 2>&1 || { echo 'train auto --seed {} failed: $RUNS/auto-seed{}.log' >&2; exit 255; }"
 ensembles=()
 for s in 1 2 3 4 5; do
   out="$RUNS/auto-x5-seed$s"

@@ -79,4 +79,26 @@ TEST(Recipes, TheCommandLinesRecipeIsTheOptionsItStandsFor) {
   fs::remove_all(dir);
 }
 
+// `train recipe` trains a family's pair as the registry has it: the same bytes as `train baseline`
+// with the options the recipe stands for; a family's missing or foreign input is refused naming it.
+TEST(Recipes, TrainRecipeIsTheRegistrysPair) {
+  const fs::path dir = blocks::testing::FreshTemp("blocks_recipes_", "pair");
+  const auto a = blocks::testing::Blocks("train recipe --family m2 --scale smoke --out " + (dir / "recipe").string());
+  ASSERT_EQ(a.code, 0) << a.output;
+  const auto b = blocks::testing::Blocks("train baseline --epochs 1 --threads 2 --out " + (dir / "flags").string());
+  ASSERT_EQ(b.code, 0) << b.output;
+  for (const char* f : {"source.blkm", "target.blkm"})
+    EXPECT_EQ(blocks::testing::RunShell("cmp " + (dir / "recipe" / f).string() + " " + (dir / "flags" / f).string()).code, 0) << f;
+  const auto no_grounding = blocks::testing::Blocks("train recipe --family m5 --scale smoke --out " + (dir / "m5").string());
+  EXPECT_EQ(no_grounding.code, 2) << no_grounding.output;
+  EXPECT_NE(no_grounding.output.find("M5 needs --grounding FILE"), std::string::npos) << no_grounding.output;
+  const auto foreign = blocks::testing::Blocks("train recipe --family m2 --grounding g.blkm --out " + (dir / "x").string());
+  EXPECT_EQ(foreign.code, 2) << foreign.output;
+  EXPECT_NE(foreign.output.find("--grounding: family m2 reads no grounding model"), std::string::npos) << foreign.output;
+  const auto unknown = blocks::testing::Blocks("train recipe --family m3 --out " + (dir / "x").string());
+  EXPECT_EQ(unknown.code, 2) << unknown.output;
+  EXPECT_FALSE(fs::exists(dir / "x"));
+  fs::remove_all(dir);
+}
+
 }  // namespace test_recipes
