@@ -57,13 +57,11 @@ blocks_test(test_tools tools/cli/test_cli.cpp tools/media/test_scenes.cpp tools/
             tools/experiments/test_ledger.cpp tools/experiments/test_plan.cpp tools/scripts/test_fetch_data.cpp
             tools/media/test_view.cpp tools/cli/test_score.cpp tools/experiments/test_cv.cpp tools/cli/test_reliability.cpp
             tools/experiments/test_step_scheduler.cpp tools/cli/test_errors.cpp tools/experiments/test_recipes.cpp
-            tools/experiments/test_gate.cpp tools/agent/test_success.cpp)
-target_compile_definitions(test_tools PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
-
-# The project's own regression gate (tests/regression/README.md): a quick model against a committed baseline.
-set(BLOCKS_TEST_LIBS nlohmann_json::nlohmann_json)
-blocks_test(test_regression regression/test_regression.cpp)
-target_compile_definitions(test_regression PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>"
+            tools/experiments/test_gate.cpp tools/agent/test_success.cpp test_house.cpp regression/test_regression.cpp)
+# The house's rules over the source tree (test_house.cpp: layers, rooms, the command reference, no
+# work notes) and the project's own regression gate (regression/README.md: a quick model against a
+# committed baseline) run here too, sparing two executables' builds.
+target_compile_definitions(test_tools PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>"
                            BLOCKS_REGRESSION_DIR="${CMAKE_CURRENT_SOURCE_DIR}/regression")
 
 # `blocks serve`: HTTP through a real client (test_serve), and from Python (Debian's interpreter) the
@@ -142,7 +140,3 @@ add_test(NAME Package.OutsideProjectBuildsAgainstTheInstalledPackage
 
 add_subdirectory(fuzz)
 
-# The house's rules over the source tree (layers, rooms, the command reference, no work notes).
-set(BLOCKS_TEST_LIBS "")
-blocks_test(test_house test_house.cpp)
-target_compile_definitions(test_house PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")

@@ -19,25 +19,25 @@ constexpr Figure kFigures[] = {Figure::kSourceMedian,    Figure::kSourceMean,   
                                Figure::kPlacementMedian, Figure::kPlacementMean, Figure::kSuccess};
 
 // The per-instruction values a figure is computed from.
-enum class Quantity { kSource, kTarget, kPlacement, kSuccess };
-Quantity QuantityOf(Figure f) {
+enum class GatedQuantity { kSource, kTarget, kPlacement, kSuccess };
+GatedQuantity GatedQuantityOf(Figure f) {
   switch (f) {
     case Figure::kSourceMedian:
-    case Figure::kSourceMean: return Quantity::kSource;
+    case Figure::kSourceMean: return GatedQuantity::kSource;
     case Figure::kTargetMedian:
-    case Figure::kTargetMean: return Quantity::kTarget;
+    case Figure::kTargetMean: return GatedQuantity::kTarget;
     case Figure::kPlacementMedian:
-    case Figure::kPlacementMean: return Quantity::kPlacement;
+    case Figure::kPlacementMean: return GatedQuantity::kPlacement;
     case Figure::kSuccess: break;
   }
-  return Quantity::kSuccess;
+  return GatedQuantity::kSuccess;
 }
-const char* QuantityKey(Quantity q) {
+const char* GatedQuantityKey(GatedQuantity q) {
   switch (q) {
-    case Quantity::kSource: return "source";
-    case Quantity::kTarget: return "target";
-    case Quantity::kPlacement: return "placement";
-    case Quantity::kSuccess: break;
+    case GatedQuantity::kSource: return "source";
+    case GatedQuantity::kTarget: return "target";
+    case GatedQuantity::kPlacement: return "placement";
+    case GatedQuantity::kSuccess: break;
   }
   return "success";
 }
@@ -48,10 +48,10 @@ struct Side {
   std::string model;
   std::vector<const ErrorFile::Row*> rows;
   bool has_physics = true;  // every row holds placement and success
-  std::vector<std::vector<double>> Values(Quantity q) const {
+  std::vector<std::vector<double>> Values(GatedQuantity q) const {
     std::vector<std::vector<double>> v;
     for (const ErrorFile::Row* r : rows)
-      v.push_back(q == Quantity::kSource ? r->source : q == Quantity::kTarget ? r->target : q == Quantity::kPlacement ? r->placement : r->success);
+      v.push_back(q == GatedQuantity::kSource ? r->source : q == GatedQuantity::kTarget ? r->target : q == GatedQuantity::kPlacement ? r->placement : r->success);
     return v;
   }
 };
@@ -138,7 +138,7 @@ Figure ParseFigure(const std::string& name) {
   throw std::invalid_argument("--figures '" + name + "': no such figure (the figures: " + all + ")");
 }
 
-bool IsPlacementFigure(Figure f) { return QuantityOf(f) == Quantity::kPlacement || f == Figure::kSuccess; }
+bool IsPlacementFigure(Figure f) { return GatedQuantityOf(f) == GatedQuantity::kPlacement || f == Figure::kSuccess; }
 
 fs::path ResolveRowsFile(const fs::path& path) {
   if (!fs::is_directory(path)) return path;
@@ -197,15 +197,15 @@ CompareResult CompareFiles(const CompareRequest& q) {
        {"seed", q.seed},
        {"level", bo.level}};
   int significant = 0;
-  for (const Quantity quantity : {Quantity::kSource, Quantity::kTarget, Quantity::kPlacement, Quantity::kSuccess}) {
-    if ((quantity == Quantity::kPlacement || quantity == Quantity::kSuccess) && !physics) continue;
+  for (const GatedQuantity quantity : {GatedQuantity::kSource, GatedQuantity::kTarget, GatedQuantity::kPlacement, GatedQuantity::kSuccess}) {
+    if ((quantity == GatedQuantity::kPlacement || quantity == GatedQuantity::kSuccess) && !physics) continue;
     const auto av = a.Values(quantity), bv = b.Values(quantity);
     // One draw per quantity, as before: the source and target cells are those compare always printed.
     const learn::Difference d = learn::BootstrapDifference(av, bv, fa.clusters, bo);
     const learn::ErrorEstimate ea = learn::BootstrapErrors(av, fa.clusters, bo), eb = learn::BootstrapErrors(bv, fa.clusters, bo);
     const bool noise = WithinNoise(av, bv);
     for (const Figure f : kFigures) {
-      if (QuantityOf(f) != quantity) continue;
+      if (GatedQuantityOf(f) != quantity) continue;
       const bool med = IsMedian(f);
       FigureResult r;
       r.figure = f;
@@ -246,7 +246,7 @@ CompareResult CompareFiles(const CompareRequest& q) {
       if (f == Figure::kSuccess)
         j["success"] = cell_json;
       else
-        j[QuantityKey(quantity)][med ? "median" : "mean"] = cell_json;
+        j[GatedQuantityKey(quantity)][med ? "median" : "mean"] = cell_json;
       out.figures.push_back(r);
     }
   }

@@ -12,3 +12,7 @@ add_custom_command(OUTPUT ${view_assets}
 add_library(blocks_media episode_images.cpp scene_file.cpp view_site.cpp ${view_assets})
 target_link_libraries(blocks_media PUBLIC blocks_common blocks_agent blocks_render nlohmann_json::nlohmann_json
                       PRIVATE blocks_warnings)
+# The heavy headers (Eigen, nlohmann/json) precompiled once, as learn's (the same flags).
+if(BLOCKS_PCH)
+  target_precompile_headers(blocks_media REUSE_FROM blocks_learn)
+endif()
