@@ -29,3 +29,5 @@ target_link_libraries(blocks PRIVATE blocks_serve blocks_experiments blocks_medi
 # No precompiled header here: the unity batches already parse CLI11, nlohmann/json and Eigen once
 # each, and one did not pay (docs/RESULTS.md, "Building from nothing"); nor -O2, which moved a
 # figure's last bit (a seeds' standard deviation in table1.json).
+# Two unity batches of ten subcommands (each batch parses CLI11, nlohmann/json and Eigen once).
+set_target_properties(blocks PROPERTIES UNITY_BUILD_BATCH_SIZE 10)
