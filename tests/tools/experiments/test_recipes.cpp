@@ -7,6 +7,7 @@
 
 #include "blocks/learn/train.h"
 #include "cli_run.h"
+#include "data_dir.h"
 #include "experiments/recipes.h"
 
 namespace test_recipes {
@@ -83,16 +84,17 @@ TEST(Recipes, TheCommandLinesRecipeIsTheOptionsItStandsFor) {
 // with the options the recipe stands for; a family's missing or foreign input is refused naming it.
 TEST(Recipes, TrainRecipeIsTheRegistrysPair) {
   const fs::path dir = blocks::testing::FreshTemp("blocks_recipes_", "pair");
-  const auto a = blocks::testing::Blocks("train recipe --family m2 --scale smoke --out " + (dir / "recipe").string());
+  const std::string data = " --data " + blocks::testing::DataDir().string();
+  const auto a = blocks::testing::Blocks("train recipe --family m2 --scale smoke --out " + (dir / "recipe").string() + data);
   ASSERT_EQ(a.code, 0) << a.output;
-  const auto b = blocks::testing::Blocks("train baseline --epochs 1 --threads 2 --out " + (dir / "flags").string());
+  const auto b = blocks::testing::Blocks("train baseline --epochs 1 --threads 2 --out " + (dir / "flags").string() + data);
   ASSERT_EQ(b.code, 0) << b.output;
   for (const char* f : {"source.blkm", "target.blkm"})
     EXPECT_EQ(blocks::testing::RunShell("cmp " + (dir / "recipe" / f).string() + " " + (dir / "flags" / f).string()).code, 0) << f;
-  const auto no_grounding = blocks::testing::Blocks("train recipe --family m5 --scale smoke --out " + (dir / "m5").string());
+  const auto no_grounding = blocks::testing::Blocks("train recipe --family m5 --scale smoke --out " + (dir / "m5").string() + data);
   EXPECT_EQ(no_grounding.code, 2) << no_grounding.output;
   EXPECT_NE(no_grounding.output.find("M5 needs --grounding FILE"), std::string::npos) << no_grounding.output;
-  const auto foreign = blocks::testing::Blocks("train recipe --family m2 --grounding g.blkm --out " + (dir / "x").string());
+  const auto foreign = blocks::testing::Blocks("train recipe --family m2 --grounding g.blkm --out " + (dir / "x").string() + data);
   EXPECT_EQ(foreign.code, 2) << foreign.output;
   EXPECT_NE(foreign.output.find("--grounding: family m2 reads no grounding model"), std::string::npos) << foreign.output;
   const auto unknown = blocks::testing::Blocks("train recipe --family m3 --out " + (dir / "x").string());
