@@ -106,3 +106,12 @@ row "train grounding, square sampling without squares" "$B" train grounding --ki
 row "train grounding, square word dropout out of range" "$B" train grounding --kind restrictive --centred-squares --square-sampling symmetric --square-word-dropout 1.5 --steps 10 --out "$W/x"
 row "train advice, NaN advice fraction" "$B" train advice --protocol M5 --advice-fraction nan --grounding "$W/g/restrictive.blkm" --out "$W/x" --data "$D"
 row "train grounding, absurd coordinate scale" "$B" train grounding --kind restrictive --coordinate-scale 1e308 --steps 10 --out "$W/x"
+# The regression gate and the registry's recipes.
+[ -f "$W/e_dev.json" ] || "$B" eval --models "$W/m2" --split dev --json "$W/e_dev.json" --data "$D" > /dev/null
+[ -f "$W/e_test.json" ] || "$B" eval --models "$W/m2" --split test --json "$W/e_test.json" --data "$D" > /dev/null
+row "compare --fail-if-worse, NaN margin" "$B" compare "$W/e_dev.json" "$W/e_dev.json" --fail-if-worse --margin nan
+row "compare --fail-if-worse, an unknown figure" "$B" compare "$W/e_dev.json" "$W/e_dev.json" --fail-if-worse --figures colour-mean
+row "compare --fail-if-worse, a figure the files lack" "$B" compare "$W/e_dev.json" "$W/e_dev.json" --fail-if-worse --figures placement-mean
+row "compare, files of different splits" "$B" compare "$W/e_dev.json" "$W/e_test.json" --fail-if-worse
+row "train recipe, an M5 without its grounding model" "$B" train recipe --family m5 --scale smoke --out "$W/x" --data "$D"
+row "train grounding --recipe beside one of the recipe's options" "$B" train grounding --recipe squares --embed 32 --out "$W/x"
