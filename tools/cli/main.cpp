@@ -22,6 +22,13 @@ void AppendMarkdownHelp(const CLI::App& app, const std::string& path, std::strin
   }
 }
 
+// A required option has no default to show: its help says REQUIRED alone.
+void HideRequiredDefaults(CLI::App* app) {
+  for (CLI::Option* opt : app->get_options())
+    if (opt->get_required()) opt->default_str("");
+  for (CLI::App* sub : app->get_subcommands({})) HideRequiredDefaults(sub);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -63,6 +70,7 @@ int main(int argc, char** argv) {
   blocks::tools::RegisterView(&app);
   blocks::tools::RegisterScore(&app);
   blocks::tools::RegisterServe(&app);
+  HideRequiredDefaults(&app);
   app.set_version_flag("--version", "advice-blocks " BLOCKS_VERSION);
   bool markdown_help = false;  // (answered before parsing, below)
   app.add_flag("--markdown-help", markdown_help,
