@@ -161,8 +161,7 @@ void RegisterAdvice(CLI::App* app) {
   tg->callback([o, tg] {
     if (!o->recipe.empty()) {
       const GroundingFamily family = *ParseGroundingFamily(o->recipe);
-      const Scale scale = o->scale == "quick" ? Scale::kQuick : o->scale == "smoke" ? Scale::kSmoke : Scale::kPaper;
-      o->config = GroundingRecipe(family, scale, tg->count("--steps") > 0 ? o->config.steps : 0);
+      o->config = GroundingRecipe(family, *ParseScale(o->scale), tg->count("--steps") > 0 ? o->config.steps : 0);
       o->kind = learn::GroundingKindName(GroundingKindOf(family));
     }
     RunTrainGrounding(*o);

@@ -48,7 +48,7 @@ void RunCompare(const CompareOptions& o) {
   std::fputs(r.text.c_str(), stdout);
   if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, r.json.dump(2) + "\n");
   std::fflush(stdout);
-  if (r.failed) throw ExitStatus{1};
+  if (r.failed) throw ExitStatus{kExitCheckFailed};
 }
 
 }  // namespace

@@ -89,10 +89,6 @@ struct RecipeOptions {
   RecipeInputs inputs;
 };
 
-Scale ScaleNamed(const std::string& name) {
-  return name == "quick" ? Scale::kQuick : name == "smoke" ? Scale::kSmoke : Scale::kPaper;
-}
-
 // `train recipe`: a family's pair exactly as `table` (paper), `demo` (quick) or the tests (smoke) train it.
 void RunTrainRecipe(const RecipeOptions& o) {
   const auto dir = ResolveData(o.data);
@@ -100,7 +96,7 @@ void RunTrainRecipe(const RecipeOptions& o) {
   RecipeInputs in = o.inputs;
   in.grounding = o.grounding;
   in.init_dir = o.init;
-  const PairRecipe recipe = Recipe(*ParseFamily(o.family), ScaleNamed(o.scale), in);
+  const PairRecipe recipe = Recipe(*ParseFamily(o.family), *ParseScale(o.scale), in);
   if (recipe.grounding.empty() && !o.grounding.empty())
     throw std::invalid_argument("--grounding: family " + o.family + " reads no grounding model");
   if (recipe.init_dir.empty() && !o.init.empty())

@@ -99,6 +99,21 @@ const char* FamilyPrefix(Family f) {
   return "?";
 }
 
+const char* ScaleName(Scale scale) {
+  switch (scale) {
+    case Scale::kPaper: return "paper";
+    case Scale::kQuick: return "quick";
+    case Scale::kSmoke: return "smoke";
+  }
+  return "?";
+}
+
+std::optional<Scale> ParseScale(const std::string& name) {
+  for (const Scale s : {Scale::kPaper, Scale::kQuick, Scale::kSmoke})
+    if (name == ScaleName(s)) return s;
+  return std::nullopt;
+}
+
 std::optional<Family> ParseFamily(const std::string& prefix) {
   for (const Family f : kFamilies)
     if (prefix == FamilyPrefix(f)) return f;

@@ -28,6 +28,10 @@ enum class Family { kM2, kM2Board, kAuto, kM4, kM5, kM5Board, kM6, kM9, kM9Board
 // paper's recipe with fewer epochs, the quadrants' grounding model with fewer steps). kSmoke: the
 // tests' (one epoch, 500 grounding steps: seconds).
 enum class Scale { kPaper, kQuick, kSmoke };
+// "paper", "quick", "smoke" (`train recipe --scale`, `train grounding --scale`), and back.
+const char* ScaleName(Scale scale);
+std::optional<Scale> ParseScale(const std::string& name);
+
 // The table's model directory prefix of a family: m2, board, auto, m4, m5, m5board, m6, m9, m9board
 // (`train recipe --family`), and back (nullopt: no such family).
 const char* FamilyPrefix(Family family);

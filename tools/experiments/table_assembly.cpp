@@ -65,7 +65,6 @@ class TableAssembly {
 
   // Writes the tables (a whole table's files, or the selected rows' own) and prints them.
   void Write(double trained, std::chrono::steady_clock::time_point start) {
-    const auto total = [start] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
     if (!o_.rows.empty()) {
       // Some rows only: their own files, so a whole table in the same folder is not overwritten.
       const json t1 = Rows().empty() ? json(nullptr) : Table1();
@@ -83,7 +82,7 @@ class TableAssembly {
       }
       learn::WriteFileAtomic(o_.out / "tables_rows.md", md);
       std::printf("\n%s\nwrote %s/%stables_rows.md (%s training, %s in all)\n", md.c_str(), o_.out.c_str(), wrote.c_str(),
-                  FormatDuration(trained).c_str(), FormatDuration(total()).c_str());
+                  FormatDuration(trained).c_str(), FormatDuration(Since(start)).c_str());
       return;
     }
     const json t1 = Table1();
@@ -94,7 +93,7 @@ class TableAssembly {
     const std::string md = Markdown(t1, t2);
     learn::WriteFileAtomic(o_.out / "tables.md", md);
     std::printf("\n%s\nwrote %s/table1.json, table2.json, tables.md (%s training, %s in all)\n", md.c_str(), o_.out.c_str(),
-                FormatDuration(trained).c_str(), FormatDuration(total()).c_str());
+                FormatDuration(trained).c_str(), FormatDuration(Since(start)).c_str());
   }
 
   // The model families the selected rows evaluate, with what they are trained from (M6 continues M2).
