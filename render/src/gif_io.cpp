@@ -189,26 +189,25 @@ std::string ErrorText(int code) {
   return s != nullptr ? s : "giflib error " + std::to_string(code);
 }
 
-void Check(int status, const fs::path& path, const char* what) {
-  if (status != GIF_OK) throw std::runtime_error(path.string() + ": GIF encoding failed (" + what + ")");
+void Check(int status, const std::string& path, const char* what) {
+  if (status != GIF_OK) throw std::runtime_error(path + ": GIF encoding failed (" + what + ")");
 }
 
-}  // namespace
-
-void WriteGif(const fs::path& path, const Animation& a) {
-  if (a.frames.empty()) throw std::invalid_argument(path.string() + ": an animation needs at least one frame");
+// The GIF's bytes; `path` names the animation in messages.
+std::vector<uint8_t> EncodeGifNamed(const std::string& path, const Animation& a) {
+  if (a.frames.empty()) throw std::invalid_argument(path + ": an animation needs at least one frame");
   if (a.delays_cs.size() != a.frames.size())
-    throw std::invalid_argument(path.string() + ": " + std::to_string(a.frames.size()) + " frames but " +
+    throw std::invalid_argument(path + ": " + std::to_string(a.frames.size()) + " frames but " +
                                 std::to_string(a.delays_cs.size()) + " delays");
   const int w = a.frames[0].width, h = a.frames[0].height;
   for (size_t i = 0; i < a.frames.size(); ++i) {
     const Image& f = a.frames[i];
     if (f.width != w || f.height != h || w < 1 || h < 1 || w > 65535 || h > 65535 ||
         f.rgba.size() != static_cast<size_t>(w) * static_cast<size_t>(h) * 4)
-      throw std::invalid_argument(path.string() + ": frame " + std::to_string(i) + " is " + std::to_string(f.width) + "x" +
+      throw std::invalid_argument(path + ": frame " + std::to_string(i) + " is " + std::to_string(f.width) + "x" +
                                   std::to_string(f.height) + ", the first " + std::to_string(w) + "x" + std::to_string(h));
     if (a.delays_cs[i] < 1 || a.delays_cs[i] > 65535)
-      throw std::invalid_argument(path.string() + ": frame " + std::to_string(i) + " delay " + std::to_string(a.delays_cs[i]) +
+      throw std::invalid_argument(path + ": frame " + std::to_string(i) + " delay " + std::to_string(a.delays_cs[i]) +
                                   " cs outside 1..65535");
   }
   // What changed from frame to frame: only those pixels are counted, indexed and stored.
@@ -259,7 +258,7 @@ void WriteGif(const fs::path& path, const Animation& a) {
     GifWriter gw;
     int err = 0;
     gw.gif = EGifOpen(&bytes, AppendBytes, &err);
-    if (gw.gif == nullptr) throw std::runtime_error(path.string() + ": " + ErrorText(err));
+    if (gw.gif == nullptr) throw std::runtime_error(path + ": " + ErrorText(err));
     EGifSetGifVersion(gw.gif, true);  // GIF89a: delays and looping
     ColorMapObject* map = GifMakeMapObject(256, nullptr);
     if (map == nullptr) throw std::runtime_error("giflib: out of memory");
@@ -293,9 +292,17 @@ void WriteGif(const fs::path& path, const Animation& a) {
     }
     const int closed = EGifCloseFile(gw.gif, &err);
     gw.gif = nullptr;
-    if (closed != GIF_OK) throw std::runtime_error(path.string() + ": GIF encoding failed (" + ErrorText(err) + ")");
+    if (closed != GIF_OK) throw std::runtime_error(path + ": GIF encoding failed (" + ErrorText(err) + ")");
   }
-  WriteFileAtomically(path, bytes);
+  return bytes;
+}
+
+}  // namespace
+
+std::vector<uint8_t> EncodeGif(const Animation& animation) { return EncodeGifNamed("animation", animation); }
+
+void WriteGif(const fs::path& path, const Animation& animation) {
+  WriteFileAtomically(path, EncodeGifNamed(path.string(), animation));
 }
 
 Animation ReadGif(const fs::path& path) {

@@ -22,10 +22,9 @@ struct FileCloser {
 
 }  // namespace
 
-void WritePng(const fs::path& path, const Image& image, const std::map<std::string, std::string>& text) {
+std::vector<uint8_t> EncodePng(const Image& image, const std::map<std::string, std::string>& text) {
   if (image.width < 1 || image.height < 1 || image.rgba.size() != static_cast<size_t>(image.width) * image.height * 4)
-    throw std::invalid_argument(path.string() + ": image has inconsistent size");
-  // Encoded in memory, then written whole (WriteFileAtomically).
+    throw std::invalid_argument("image has inconsistent size");
   std::vector<uint8_t> bytes;
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
   png_infop info = png != nullptr ? png_create_info_struct(png) : nullptr;
@@ -35,7 +34,7 @@ void WritePng(const fs::path& path, const Image& image, const std::map<std::stri
   }
   if (setjmp(png_jmpbuf(png))) {
     png_destroy_write_struct(&png, &info);
-    throw std::runtime_error(path.string() + ": PNG encoding failed");
+    throw std::runtime_error("PNG encoding failed");
   }
   png_set_write_fn(
       png, &bytes,
@@ -62,6 +61,18 @@ void WritePng(const fs::path& path, const Image& image, const std::map<std::stri
     png_write_row(png, const_cast<png_bytep>(image.rgba.data() + static_cast<size_t>(y) * image.width * 4));
   png_write_end(png, info);
   png_destroy_write_struct(&png, &info);
+  return bytes;
+}
+
+void WritePng(const fs::path& path, const Image& image, const std::map<std::string, std::string>& text) {
+  std::vector<uint8_t> bytes;
+  try {
+    bytes = EncodePng(image, text);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(path.string() + ": " + e.what());
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(path.string() + ": " + e.what());
+  }
   WriteFileAtomically(path, bytes);
 }
 

@@ -54,6 +54,10 @@ void RegisterServe(CLI::App* app) {
   cmd->add_option("--bind", o->bind, "Address to listen on; other than loopback only with --token");
   cmd->add_option("--sessions", o->sessions, "Folder of the session logs: SESSIONS/<participant>/<session>.jsonl");
   cmd->add_option("--token", o->token, "Every request must carry it (link ?token=T, then a cookie; or Authorization: Bearer T)");
+  cmd->add_option("--allow-host", o->allow_hosts,
+                  "A name requests may address the server by (HOST or HOST:PORT; repeat for more): a reverse proxy's. "
+                  "Without it a loopback server answers only localhost, 127.0.0.1 and [::1] at its port")
+      ->take_all();
   cmd->add_option("--data", o->data, "Data directory");
   cmd->add_option("--corrective", o->corrective, "Corrective grounding model for \"move it down\" (default DIR/corrective.blkm)");
   cmd->add_option("--advisor", o->advisor, "A pair that takes no advice (e.g. `train auto`) ranking the quadrants \"retry\" tries");
@@ -62,6 +66,7 @@ void RegisterServe(CLI::App* app) {
   cmd->add_option("--workers", o->workers, "Threads that run moves and draw")->check(CLI::Range(1, 64));
   cmd->add_option("--queue", o->queue, "Requests that may wait for a worker; more are answered 503 with Retry-After")->check(CLI::Range(1, 100000));
   cmd->add_option("--max-sessions", o->max_sessions, "Live sessions at most; more are answered 503")->check(CLI::Range(1, 10000));
+  cmd->add_option("--max-connections", o->max_connections, "Connections open at once; more are answered 503")->check(CLI::Range(1, 100000));
   cmd->add_option("--image-size", o->image_size, "Pixels of each view of a board image")->check(CLI::Range(64, 2048));
   cmd->add_option("--gif-size", o->gif_size, "Pixels of the move's animation")->check(CLI::Range(64, 2048));
   cmd->add_option("--idle-minutes", o->idle_minutes, "A live session idle this long is ended")->check(FiniteRange(0.1, 100000));

@@ -42,6 +42,9 @@ class DirectoryLock {
 class LineLog {
  public:
   LineLog(const std::filesystem::path& file, bool sync);
+  // A log on a descriptor already opened for appending (Folder::OpenAppend), which it then owns;
+  // `file` names it in messages.
+  LineLog(int fd, const std::filesystem::path& file, bool sync) : file_(file), sync_(sync), fd_(fd) {}
   ~LineLog();
   LineLog(const LineLog&) = delete;
   LineLog& operator=(const LineLog&) = delete;

@@ -6,7 +6,7 @@ add_custom_command(OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/page.cpp
   COMMAND ${CMAKE_COMMAND} -DDIR=${CMAKE_CURRENT_SOURCE_DIR} -DNAMES=index.html,app.js,style.css -DOUT=${CMAKE_CURRENT_BINARY_DIR}/page.cpp -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_page.cmake
   DEPENDS ${page_files} ${CMAKE_CURRENT_SOURCE_DIR}/embed_page.cmake
   COMMENT "Embedding the serve page" VERBATIM)
-add_library(blocks_serve STATIC server.cpp ${CMAKE_CURRENT_BINARY_DIR}/page.cpp)
+add_library(blocks_serve STATIC server.cpp http_front.cpp request_reader.cpp ${CMAKE_CURRENT_BINARY_DIR}/page.cpp)
 # One file at a time: in a batch its anonymous-namespace types would be "in another file" to GCC
 # (-Wsubobject-linkage).
 set_target_properties(blocks_serve PROPERTIES UNITY_BUILD OFF)

@@ -1,6 +1,7 @@
 #include "serve/server.h"
 
 #include <arpa/inet.h>
+#include <sys/random.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 
@@ -9,6 +10,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
+#include <cstring>
 #include <deque>
 #include <fstream>
 #include <functional>
@@ -20,6 +22,7 @@
 #include <shared_mutex>
 #include <sstream>
 #include <stdexcept>
+#include <string_view>
 #include <thread>
 #include <vector>
 
@@ -31,8 +34,10 @@
 #include "blocks/agent/study.h"
 #include "blocks/learn/data.h"
 #include "common/files.h"
+#include "common/folder.h"
 #include "common/util.h"
 #include "media/episode_images.h"
+#include "serve/http_front.h"
 #include "serve/page.h"
 
 // Last: it brings <resolv.h>, whose macro _res breaks Eigen headers included after it.
@@ -59,19 +64,10 @@ int HexDigit(char c) {
   return -1;
 }
 
-// Whether `inner` (canonical) lies in `root` (canonical), component by component.
-bool Within(const fs::path& root, const fs::path& inner) {
-  auto r = root.begin(), i = inner.begin();
-  for (; r != root.end(); ++r, ++i)
-    if (i == inner.end() || *i != *r) return false;
-  return true;
-}
-
 }  // namespace
 
-std::optional<fs::path> ResolveServedPath(const fs::path& root, const std::string& raw_target, const std::string& prefix,
-                                          std::string* why) {
-  auto refuse = [&](const std::string& w) -> std::optional<fs::path> {
+std::optional<std::string> ServedRelativePath(const std::string& raw_target, const std::string& prefix, std::string* why) {
+  auto refuse = [&](const std::string& w) -> std::optional<std::string> {
     if (why != nullptr) *why = w;
     return std::nullopt;
   };
@@ -98,23 +94,21 @@ std::optional<fs::path> ResolveServedPath(const fs::path& root, const std::strin
     if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) return refuse("a control character");
     segments.back() += c;
   }
-  fs::path rel;
-  for (const std::string& s : segments) {
-    if (s.empty()) continue;
-    if (s == "." || s == "..") return refuse("a '.' or '..' segment");
-    if (s[0] == '.') return refuse("a hidden name");
-    rel /= s;
+  std::string rel;
+  for (const std::string& seg : segments) {
+    if (seg.empty()) continue;
+    if (seg == "." || seg == "..") return refuse("a '.' or '..' segment");
+    if (seg[0] == '.') return refuse("a hidden name");
+    rel += (rel.empty() ? "" : "/") + seg;
   }
-  std::error_code ec;
-  const fs::path real_root = fs::canonical(root, ec);
-  if (ec) return refuse("the served folder is gone");
-  fs::path candidate = real_root / rel;
-  if (rel.empty() || fs::is_directory(candidate, ec)) candidate /= "index.html";
-  const fs::path real = fs::canonical(candidate, ec);
-  if (ec) return refuse("no such file");
-  if (!Within(real_root, real)) return refuse("outside the served folder");
-  if (!fs::is_regular_file(real, ec)) return refuse("not a file");
-  return real;
+  return rel;
+}
+
+std::optional<std::string> ReadServedFile(const Folder& root, const std::string& raw_target, const std::string& prefix,
+                                          std::string* why, std::string* name) {
+  const std::optional<std::string> rel = ServedRelativePath(raw_target, prefix, why);
+  if (!rel) return std::nullopt;
+  return root.ReadFile(*rel, kMaxServedFileBytes, why, name);
 }
 
 namespace {
@@ -202,70 +196,59 @@ class WorkPool {
   bool stopping_ = false;
 };
 
-constexpr int kRejectThreads = 2;      // threads that answer connections over the bound with a 503
 constexpr int kListenBacklog = 1024;  // connections the kernel holds before accept (capped by net.core.somaxconn)
 
-// Set on the threads that answer connections over the bound: such a connection gets a 503 at once.
-thread_local bool t_over_connection_bound = false;
-
-// httplib's connection queue with a bound: `threads` serve connections and at most `capacity` wait
-// for them. A connection past that is answered by one of `reject_threads` threads with a 503 and
-// Retry-After (the pre-routing handler reads t_over_connection_bound), so a client of a full server
-// hears why; only when `reject_capacity` of those wait too does accepting pause (the kernel's
-// backlog holds the rest) instead of queueing without end.
-class ConnectionQueue : public httplib::TaskQueue {
+// The HTTP library's request processing without its sockets: the front (HttpFront) reads each
+// request whole and hands it here.
+class RequestProcessor : public httplib::Server {
  public:
-  ConnectionQueue(int threads, int capacity, int reject_threads, int reject_capacity)
-      : capacity_(static_cast<size_t>(capacity)), reject_capacity_(static_cast<size_t>(reject_capacity)) {
-    for (int i = 0; i < threads; ++i) threads_.emplace_back([this] { Work(&jobs_, false); });
-    for (int i = 0; i < reject_threads; ++i) threads_.emplace_back([this] { Work(&rejects_, true); });
+  bool Process(httplib::Stream& stream, bool close_connection, bool* connection_closed) {
+    return process_request(stream, close_connection, *connection_closed, nullptr);
   }
-  void enqueue(std::function<void()> fn) override {
-    {
-      std::unique_lock<std::mutex> lock(mu_);
-      space_.wait(lock, [&] { return jobs_.size() < capacity_ || rejects_.size() < reject_capacity_ || stopping_; });
-      (jobs_.size() < capacity_ ? jobs_ : rejects_).push_back(std::move(fn));
-    }
-    ready_.notify_all();  // (the two kinds of thread wait on one variable)
+};
+
+// A request already read, as the library's stream: reads come from its bytes, writes are kept for
+// the front to deliver.
+class BufferStream : public httplib::Stream {
+ public:
+  BufferStream(const std::string& request, const Peer& peer) : in_(request), peer_(peer) {}
+  bool is_readable() const override { return at_ < in_.size(); }
+  bool is_writable() const override { return true; }
+  ssize_t read(char* ptr, size_t size) override {
+    const size_t n = std::min(size, in_.size() - at_);
+    std::memcpy(ptr, in_.data() + at_, n);
+    at_ += n;
+    return static_cast<ssize_t>(n);
   }
-  void shutdown() override {
-    {
-      const std::lock_guard<std::mutex> lock(mu_);
-      stopping_ = true;
-    }
-    ready_.notify_all();
-    space_.notify_all();
-    for (auto& t : threads_) t.join();
+  ssize_t write(const char* ptr, size_t size) override {
+    // The front has said "100 Continue" already, when the body was awaited.
+    if (out_.empty() && std::string_view(ptr, size).rfind("HTTP/1.1 100 ", 0) == 0) return static_cast<ssize_t>(size);
+    out_.append(ptr, size);
+    return static_cast<ssize_t>(size);
   }
+  void get_remote_ip_and_port(std::string& ip, int& port) const override {
+    ip = peer_.remote_ip;
+    port = peer_.remote_port;
+  }
+  void get_local_ip_and_port(std::string& ip, int& port) const override {
+    ip = peer_.local_ip;
+    port = peer_.local_port;
+  }
+  socket_t socket() const override { return peer_.fd; }
+  std::string TakeOutput() { return std::move(out_); }
 
  private:
-  void Work(std::deque<std::function<void()>>* queue, bool over_bound) {
-    t_over_connection_bound = over_bound;
-    for (;;) {
-      std::function<void()> fn;
-      {
-        std::unique_lock<std::mutex> lock(mu_);
-        ready_.wait(lock, [&] { return stopping_ || !queue->empty(); });
-        if (queue->empty()) return;
-        fn = std::move(queue->front());
-        queue->pop_front();
-      }
-      space_.notify_one();
-      fn();
-    }
-  }
-  size_t capacity_, reject_capacity_;
-  std::mutex mu_;
-  std::condition_variable ready_, space_;
-  std::deque<std::function<void()>> jobs_, rejects_;
-  std::vector<std::thread> threads_;
-  bool stopping_ = false;
+  const std::string& in_;
+  const Peer& peer_;
+  size_t at_ = 0;
+  std::string out_;
 };
 
 // A session being run: its study session, its log, its images.
 struct LiveSession {
   std::string id, participant, split;
-  fs::path folder;  // SESSIONS/<participant>/<id>/: the images
+  std::string key;  // the capability to act on the session: given to its creator only
+  std::optional<Folder> folder;  // SESSIONS/<participant>/<id>/: the images
   std::unique_ptr<LineLog> log;
   std::unique_ptr<agent::StudySession> study;
   std::mutex busy;  // one request at a time
@@ -281,14 +264,56 @@ bool ValidParticipant(const std::string& p) {
   return std::all_of(p.begin(), p.end(), [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-'; });
 }
 
-std::string NewSessionId(std::mt19937_64& rng) {
+// `bytes` from the OS's random source, as hex.
+std::string RandomHex(size_t bytes) {
+  std::vector<unsigned char> r(bytes);
+  size_t got = 0;
+  while (got < bytes) {
+    const ssize_t n = ::getrandom(r.data() + got, bytes - got, 0);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throw std::runtime_error(std::string("getrandom: ") + std::strerror(errno));
+    got += static_cast<size_t>(n);
+  }
+  std::string hex;
+  char two[3];
+  for (const unsigned char c : r) {
+    std::snprintf(two, sizeof two, "%02x", c);
+    hex += two;
+  }
+  return hex;
+}
+
+// "20261217-223129-" and 64 random bits: sortable by time, never the same in two servers.
+std::string NewSessionId() {
   const std::string t = agent::UtcTimestamp();  // 2026-12-17T22:31:29.123Z
   std::string stamp;
   for (char c : t.substr(0, 19))
     if (std::isdigit(static_cast<unsigned char>(c))) stamp += c;
-  char suffix[16];
-  std::snprintf(suffix, sizeof suffix, "%08llx", static_cast<unsigned long long>(rng() & 0xffffffffULL));
-  return stamp.substr(0, 8) + "-" + stamp.substr(8) + "-" + suffix;
+  return stamp.substr(0, 8) + "-" + stamp.substr(8) + "-" + RandomHex(8);
+}
+
+// Whether two secrets are equal, in time independent of where they differ.
+bool SameSecret(const std::string& given, const std::string& secret);
+
+// Where the token link sends the browser: its own path on this server, never "//other.host/".
+std::string SafeRedirect(const std::string& path) {
+  const size_t at = path.find_first_not_of('/');
+  const std::string rest = at == std::string::npos ? "" : path.substr(at);
+  for (const char c : rest)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '/' && c != '.' && c != '_' && c != '-') return "/";
+  return "/" + rest;
+}
+
+bool SameSecret(const std::string& given, const std::string& secret) {
+  if (given.size() != secret.size() || secret.empty()) return false;
+  unsigned char diff = 0;
+  for (size_t i = 0; i < given.size(); ++i) diff |= static_cast<unsigned char>(given[i] ^ secret[i]);
+  return diff == 0;
+}
+
+std::string LowerAscii(std::string text) {
+  for (char& c : text) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return text;
 }
 
 json PointJson(const Eigen::Vector3d& p) { return json::array({p.x(), p.y(), p.z()}); }
@@ -297,16 +322,18 @@ json PointJson(const Eigen::Vector3d& p) { return json::array({p.x(), p.y(), p.z
 
 struct Server::Impl {
   ServeOptions o;
-  fs::path sessions_root;
+  std::optional<Folder> sessions_root, results_root;
   std::optional<agent::ModelSet> models;
   std::map<std::string, learn::Split> splits;
   std::unique_ptr<WorkPool> pool;
-  httplib::Server http;
+  RequestProcessor http;
   int listen_fd = -1;  // the listening socket, as httplib's socket options see it
+  int port = 0;
+  std::unique_ptr<HttpFront> front;
   std::shared_mutex sessions_mu;
   std::map<std::string, std::shared_ptr<LiveSession>> sessions;
   std::mutex rng_mu;
-  std::mt19937_64 rng;
+  std::mt19937_64 rng;  // the random boards (seeded: a study can be repeated)
   std::atomic<bool> stopping{false};
 
   explicit Impl(ServeOptions options) : o(std::move(options)), rng(o.seed) {}
@@ -361,23 +388,42 @@ struct Server::Impl {
     }
     const auto& sim = session.simulator();
     const std::string name = ImageName(s, ".png");
-    render::WritePng(s.folder / name, Sheet(r, sim.model(), sim.State(), marks, plan, caption), {{"Instruction", session.instruction()}});
+    s.folder->WriteFile(name, render::EncodePng(Sheet(r, sim.model(), sim.State(), marks, plan, caption), {{"Instruction", session.instruction()}}));
     return name;
   }
 
-  // Commits the event with its images; returns what the page reads.
-  json CommitWithImages(LiveSession& s, json event, const json& images) {
-    json urls = json::object();
+  // A step's event has changed the session already: it is committed whatever happens to its
+  // images. `draw` writes them and returns their names; when it fails (a full disk) the line says
+  // so ("images_error") and the answer too. When the line itself cannot be written, the session
+  // ends there (a state no line records must not be acted on) and the answer is 500 saying so.
+  json CommitStep(LiveSession& s, json event, const std::function<json()>& draw) {
+    json images = json::object(), urls = json::object();
+    try {
+      images = draw();
+    } catch (const std::exception& e) {
+      event["images_error"] = e.what();
+    }
     if (images.contains("board")) s.last_board = images["board"];
     for (const auto& [k, v] : images.items()) {
       event["images"][k] = s.participant + "/" + s.id + "/" + v.get<std::string>();
       urls[k] = ImageUrl(s, v.get<std::string>());
     }
-    s.study->Commit(event);
+    try {
+      s.study->Commit(event);
+    } catch (const std::exception& e) {
+      s.ended = true;
+      {
+        std::unique_lock<std::shared_mutex> lock(sessions_mu);
+        sessions.erase(s.id);
+      }
+      throw HttpError(500, std::string("the session's log cannot be written (") + e.what() +
+                               "): the session has ended here; start a new one");
+    }
     s.last_event = event;
     json out = StateJson(s);
     out["event"] = event;
     out["images"] = urls;
+    if (event.contains("images_error")) out["images_error"] = event["images_error"];
     return out;
   }
 
@@ -429,18 +475,29 @@ struct Server::Impl {
                                std::to_string(limit) + " are taken");
   }
 
-  std::shared_ptr<LiveSession> Find(const std::string& id) {
-    std::shared_lock<std::shared_mutex> lock(sessions_mu);
-    const auto it = sessions.find(id);
-    if (it == sessions.end()) throw HttpError(404, "no live session \"" + id + "\" (ended, or never started)");
-    return it->second;
+  // The live session a request names, if the request holds its key (X-Session-Key: only its
+  // creator was given it, so knowing a session's id from the list is not enough to act on it).
+  std::shared_ptr<LiveSession> Find(const httplib::Request& req) {
+    const std::string id = req.matches[1];
+    std::shared_ptr<LiveSession> s;
+    {
+      std::shared_lock<std::shared_mutex> lock(sessions_mu);
+      const auto it = sessions.find(id);
+      if (it == sessions.end()) throw HttpError(404, "no live session \"" + id.substr(0, 80) + "\" (ended, or never started)");
+      s = it->second;
+    }
+    if (!req.has_header("X-Session-Key"))
+      throw HttpError(403, "session \"" + id + "\": the request has no X-Session-Key (the key its start gave)");
+    if (!SameSecret(req.get_header_value("X-Session-Key"), s->key))
+      throw HttpError(403, "session \"" + id + "\": the X-Session-Key is not this session's");
+    return s;
   }
 
   // Runs `step` for session `id` on a worker: one request per session at a time (409 when busy),
   // 503 when the work queue is full.
   void OnSession(const httplib::Request& req, httplib::Response& res,
                  const std::function<json(LiveSession&, render::Renderer&)>& step) {
-    const std::shared_ptr<LiveSession> s = Find(req.matches[1]);
+    const std::shared_ptr<LiveSession> s = Find(req);
     std::unique_lock<std::mutex> busy(s->busy, std::try_to_lock);
     if (!busy.owns_lock()) throw HttpError(409, "the session is still working on the previous request");
     if (s->ended) throw HttpError(404, "session \"" + s->id + "\" has ended");
@@ -465,17 +522,10 @@ struct Server::Impl {
   }
 
   void Route() {
-    http.set_payload_max_length(64 * 1024);
-    http.set_keep_alive_timeout(2);
-    http.set_keep_alive_max_count(1000);
-    http.set_read_timeout(10);
-    http.set_write_timeout(10);
-    http.set_socket_options([this](socket_t sock) {
-      httplib::default_socket_options(sock);
-      listen_fd = sock;
-    });
-    const int threads = o.http_threads, backlog = o.http_threads * 4;
-    http.new_task_queue = [threads, backlog] { return new ConnectionQueue(threads, backlog, kRejectThreads, backlog); };
+    http.set_payload_max_length(64 * 1024);  // (the front refuses larger bodies before they are read)
+    // What the answers' Keep-Alive header says; the front keeps to it.
+    http.set_keep_alive_max_count(static_cast<size_t>(FrontOptions().keep_alive_requests));
+    http.set_keep_alive_timeout(static_cast<time_t>(FrontOptions().idle_seconds));
     http.set_default_headers({{"X-Content-Type-Options", "nosniff"}, {"Referrer-Policy", "no-referrer"}});
     http.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr ep) {
       try {
@@ -496,17 +546,12 @@ struct Server::Impl {
       if (res.status == 404) return Error(res, 404, "no such page: " + req.path);
       Error(res, res.status, "request refused (HTTP " + std::to_string(res.status) + ")");
     });
-    http.set_pre_routing_handler([this, bound = threads + backlog](const httplib::Request& req, httplib::Response& res) {
-      if (t_over_connection_bound) {
-        res.set_header("Retry-After", "1");
-        res.set_header("Connection", "close");  // (its thread is for refusals: the client should not keep it)
-        Error(res, 503, "the server is busy (" + std::to_string(bound) + " connections open already); try again in a second");
-        return httplib::Server::HandlerResponse::Handled;
-      }
-      return Authorize(req, res) ? httplib::Server::HandlerResponse::Unhandled : httplib::Server::HandlerResponse::Handled;
+    http.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+      return Admit(req, res) && Authorize(req, res) ? httplib::Server::HandlerResponse::Unhandled
+                                                     : httplib::Server::HandlerResponse::Handled;
     });
     if (!o.results.empty()) {
-      auto serve = [this](const httplib::Request& req, httplib::Response& res) { ServeFile(o.results, req.target, "/", res); };
+      auto serve = [this](const httplib::Request& req, httplib::Response& res) { ServeFile(*results_root, req.target, "/", res); };
       http.Get(".*", serve);
       auto read_only = [](const httplib::Request&, httplib::Response& res) { Error(res, 405, "a results folder is served read-only"); };
       http.Post(".*", read_only);
@@ -518,13 +563,13 @@ struct Server::Impl {
     http.Get("/sessions", [](const httplib::Request&, httplib::Response& res) { ServePage(res, "index.html"); });
     http.Get("/(app\\.js|style\\.css)", [](const httplib::Request& req, httplib::Response& res) { ServePage(res, req.matches[1]); });
     http.Get("/files/.*", [this](const httplib::Request& req, httplib::Response& res) {
-      ServeFile(sessions_root, req.target, "/files/", res);
+      ServeFile(*sessions_root, req.target, "/files/", res);
     });
     http.Get("/api/info", [this](const httplib::Request&, httplib::Response& res) { Reply(res, 200, Info()); });
     http.Get("/api/sessions", [this](const httplib::Request&, httplib::Response& res) { Reply(res, 200, ListSessions()); });
     http.Post("/api/sessions", [this](const httplib::Request& req, httplib::Response& res) { Start(req, res); });
     http.Get("/api/sessions/([A-Za-z0-9-]+)", [this](const httplib::Request& req, httplib::Response& res) {
-      const auto s = Find(req.matches[1]);
+      const auto s = Find(req);
       std::lock_guard<std::mutex> busy(s->busy);
       Reply(res, 200, StateJson(*s));
     });
@@ -536,14 +581,14 @@ struct Server::Impl {
       CheckLength(text, agent::kMaxInstructionChars, "instruction");
       OnSession(req, res, [&](LiveSession& s, render::Renderer& r) {
         json e = s.study->Instruct(text, corpus);
-        return CommitWithImages(s, e, {{"board", DrawPrediction(r, s, "prediction")}});
+        return CommitStep(s, e, [&] { return json{{"board", DrawPrediction(r, s, "prediction")}}; });
       });
     });
     http.Post("/api/sessions/([A-Za-z0-9-]+)/read", [this](const httplib::Request& req, httplib::Response& res) {
       const json body = Body(req);
       const std::string text = TextField(body, "text", true);
       CheckLength(text, agent::kMaxAdviceTextChars, "advice");
-      const auto s = Find(req.matches[1]);
+      const auto s = Find(req);
       std::unique_lock<std::mutex> busy(s->busy, std::try_to_lock);
       if (!busy.owns_lock()) throw HttpError(409, "the session is still working on the previous request");
       Reply(res, 200, agent::ToJson(s->study->Preview(text)));
@@ -553,27 +598,29 @@ struct Server::Impl {
       CheckLength(text, agent::kMaxAdviceTextChars, "advice");
       OnSession(req, res, [&](LiveSession& s, render::Renderer& r) {
         json e = s.study->Advise(text);
-        json images = json::object();
-        if (e["used"].get<bool>()) images["board"] = DrawPrediction(r, s, "advised");
-        return CommitWithImages(s, e, images);
+        const bool used = e["used"].get<bool>();
+        return CommitStep(s, e, [&] { return used ? json{{"board", DrawPrediction(r, s, "advised")}} : json::object(); });
       });
     });
     http.Post("/api/sessions/([A-Za-z0-9-]+)/go", [this](const httplib::Request& req, httplib::Response& res) {
       OnSession(req, res, [&](LiveSession& s, render::Renderer& r) {
         agent::Session::Executed x;
         json e = s.study->Go(agent::Frames::kAnimate, &x);
-        const sim::WorldModel& wm = s.study->session().simulator().model();
-        const agent::SceneMarks marks = agent::MarksOf(x.record);
-        const std::vector<std::string> caption = EpisodeCaption(x.record, "after");
-        const std::string png = ImageName(s, ".png"), gif = ImageName(s, ".gif");
-        render::WritePng(s.folder / png, Sheet(r, wm, x.after, marks, &x.plan, caption),
-                         {{"Instruction", x.record.instruction}, {"Episode", agent::ToJson(x.record).dump()}});
-        render::WriteGif(s.folder / gif, AnimateMove(r, wm, x.frames, x.record, &x.plan, "move " + std::to_string(x.record.index + 1), o.gif_size));
-        return CommitWithImages(s, e, {{"board", png}, {"animation", gif}});
+        return CommitStep(s, e, [&] {
+          const sim::WorldModel& wm = s.study->session().simulator().model();
+          const agent::SceneMarks marks = agent::MarksOf(x.record);
+          const std::vector<std::string> caption = EpisodeCaption(x.record, "after");
+          const std::string png = ImageName(s, ".png"), gif = ImageName(s, ".gif");
+          s.folder->WriteFile(png, render::EncodePng(Sheet(r, wm, x.after, marks, &x.plan, caption),
+                                                     {{"Instruction", x.record.instruction}, {"Episode", agent::ToJson(x.record).dump()}}));
+          s.folder->WriteFile(gif, render::EncodeGif(AnimateMove(r, wm, x.frames, x.record, &x.plan,
+                                                                 "move " + std::to_string(x.record.index + 1), o.gif_size)));
+          return json{{"board", png}, {"animation", gif}};
+        });
       });
     });
     http.Post("/api/sessions/([A-Za-z0-9-]+)/end", [this](const httplib::Request& req, httplib::Response& res) {
-      const auto s = Find(req.matches[1]);
+      const auto s = Find(req);
       std::lock_guard<std::mutex> busy(s->busy);
       EndSession(*s, "ended by the participant");
       Reply(res, 200, StateJson(*s));
@@ -587,29 +634,87 @@ struct Server::Impl {
     res.set_content(reinterpret_cast<const char*>(f->data), f->size, ContentType(name));
   }
 
-  static void ServeFile(const fs::path& root, const std::string& target, const std::string& prefix, httplib::Response& res) {
+  static void ServeFile(const Folder& root, const std::string& target, const std::string& prefix, httplib::Response& res) {
     std::string why;
-    const auto file = ResolveServedPath(root, target, prefix, &why);
-    if (!file) {
+    std::string name;
+    const auto bytes = ReadServedFile(root, target, prefix, &why, &name);
+    if (!bytes) {
       const bool missing = why == "no such file" || why == "not a file";
       return Error(res, missing ? 404 : 400, (missing ? "not found: " : "refused: ") + why);
     }
-    std::ifstream in(*file, std::ios::binary);
-    std::ostringstream text;
-    text << in.rdbuf();
-    if (!in) return Error(res, 404, "not found: cannot read the file");
     res.set_header("Cache-Control", "no-cache");
-    res.set_content(text.str(), ContentType(*file));
+    res.set_content(*bytes, ContentType(fs::path(name)));
+  }
+
+  // Whether a request may be served at all, before its token: its Host names this server (so a
+  // page that rebinds its own name to this address gets nothing), a browser's Origin and
+  // Sec-Fetch-Site say it comes from this server's own page, and a body is JSON (a cross-site form
+  // can send text/plain without asking first). Refused 403 or 415, naming the check.
+  bool Admit(const httplib::Request& req, httplib::Response& res) const {
+    const std::string host = LowerAscii(req.get_header_value("Host"));
+    if (!HostAllowed(host)) {
+      Error(res, 403, "refused: the Host \"" + host.substr(0, 100) + "\" is not an address of this server (" + AllowedHostsText() +
+                          "); a reverse proxy's name can be allowed with --allow-host");
+      return false;
+    }
+    if (req.has_header("Origin")) {
+      const std::string origin = LowerAscii(req.get_header_value("Origin"));
+      const size_t scheme = origin.find("://");
+      const std::string authority = scheme == std::string::npos ? "" : origin.substr(scheme + 3);
+      if (authority.empty() || (authority != host && !ListedHost(authority))) {
+        Error(res, 403, "refused: a cross-site request (Origin \"" + origin.substr(0, 100) + "\", not this server's page at " + host.substr(0, 100) +
+                            "); a reverse proxy's name can be allowed with --allow-host");
+        return false;
+      }
+    }
+    if (LowerAscii(req.get_header_value("Sec-Fetch-Site")) == "cross-site" && LowerAscii(req.get_header_value("Sec-Fetch-Mode")) != "navigate") {
+      Error(res, 403, "refused: a cross-site request (Sec-Fetch-Site: cross-site); only this server's own page may call it");
+      return false;
+    }
+    // (Before routing the body is not read yet: whether there is one is in the headers.)
+    const std::string length = req.get_header_value("Content-Length");
+    const bool has_body = (!length.empty() && length.find_first_not_of('0') != std::string::npos) || req.has_header("Transfer-Encoding");
+    if (o.results.empty() && req.method == "POST" && has_body && LowerAscii(req.get_header_value("Content-Type")).rfind("application/json", 0) != 0) {
+      Error(res, 415, "the request body must be sent as Content-Type: application/json (it was \"" +
+                          req.get_header_value("Content-Type").substr(0, 60) + "\")");
+      return false;
+    }
+    return true;
+  }
+
+  // HOST:PORT as a request names this server. With --allow-host only those; else, on a loopback
+  // bind, the loopback names with this port; on another address any (the token guards it).
+  bool HostAllowed(const std::string& host) const {
+    if (!o.allow_hosts.empty()) return ListedHost(host);
+    if (!IsLoopback(o.bind)) return true;
+    const std::string suffix = ":" + std::to_string(port);
+    for (const std::string& name : {std::string("localhost"), std::string("127.0.0.1"), std::string("[::1]"), BindHost()})
+      if (host == name + suffix || (port == 80 && host == name)) return true;
+    return false;
+  }
+  bool ListedHost(const std::string& host) const {
+    for (const std::string& allowed : o.allow_hosts) {
+      const std::string a = LowerAscii(allowed);
+      if (host == a) return true;
+      // An entry without a port allows the name at any port.
+      const bool has_port = a.rfind(':') != std::string::npos && a.back() != ']';
+      if (!has_port && host.rfind(a + ":", 0) == 0) return true;
+    }
+    return false;
+  }
+  std::string BindHost() const { return o.bind.find(':') != std::string::npos && o.bind[0] != '[' ? "[" + o.bind + "]" : o.bind; }
+  std::string AllowedHostsText() const {
+    if (!o.allow_hosts.empty()) {
+      std::string t;
+      for (const std::string& h : o.allow_hosts) t += (t.empty() ? "" : ", ") + h;
+      return t;
+    }
+    return "localhost:" + std::to_string(port) + ", 127.0.0.1:" + std::to_string(port) + ", [::1]:" + std::to_string(port);
   }
 
   bool Authorize(const httplib::Request& req, httplib::Response& res) {
     if (o.token.empty()) return true;
-    auto same = [&](const std::string& given) {  // constant time in the token's length
-      if (given.size() != o.token.size()) return false;
-      unsigned char diff = 0;
-      for (size_t i = 0; i < given.size(); ++i) diff |= static_cast<unsigned char>(given[i] ^ o.token[i]);
-      return diff == 0;
-    };
+    auto same = [&](const std::string& given) { return SameSecret(given, o.token); };
     const std::string auth = req.get_header_value("Authorization");
     if (auth.rfind("Bearer ", 0) == 0 && same(auth.substr(7))) return true;
     const std::string cookies = req.get_header_value("Cookie");
@@ -621,7 +726,7 @@ struct Server::Impl {
     if (req.method == "GET" && req.has_param("token") && same(req.get_param_value("token"))) {
       // The link a participant is given: the token becomes a cookie, and the address loses it.
       res.set_header("Set-Cookie", "blocks_token=" + o.token + "; HttpOnly; SameSite=Strict; Path=/");
-      res.set_redirect(req.path, 303);
+      res.set_redirect(SafeRedirect(req.path), 303);
       return false;
     }
     Error(res, 401, "this server needs its token: open the address you were given (…/?token=…) or send "
@@ -666,10 +771,8 @@ struct Server::Impl {
     auto s = std::make_shared<LiveSession>();
     s->participant = participant;
     s->split = split;
-    {
-      const std::lock_guard<std::mutex> lock(rng_mu);
-      s->id = NewSessionId(rng);
-    }
+    s->id = NewSessionId();
+    s->key = RandomHex(16);
     {
       std::unique_lock<std::shared_mutex> lock(sessions_mu);
       if (stopping) throw HttpError(503, "the server is stopping");
@@ -681,10 +784,12 @@ struct Server::Impl {
     }
     std::lock_guard<std::mutex> busy(s->busy);
     try {
-      const fs::path dir = sessions_root / participant;
-      fs::create_directories(dir / s->id);
-      s->folder = dir / s->id;
-      s->log = std::make_unique<LineLog>(dir / (s->id + ".jsonl"), o.sync);
+      // Each folder and the log opened from the one before, never through a symlink, and the
+      // session's own created afresh: a name planted or taken already is refused, not shared.
+      const Folder dir = sessions_root->Sub(participant, true);
+      const int log_fd = dir.OpenAppend(s->id + ".jsonl", true);
+      s->log = std::make_unique<LineLog>(log_fd, dir.path() / (s->id + ".jsonl"), o.sync);
+      s->folder.emplace(dir.Sub(s->id, true, true));
       LineLog* log = s->log.get();
       agent::FollowSettings follow;
       follow.enabled = !o.no_follow;
@@ -697,12 +802,17 @@ struct Server::Impl {
       throw;
     }
     json out = StateJson(*s);
+    out["key"] = s->key;  // (only here: the page sends it back as X-Session-Key)
     std::future<void> done;
     std::string board;
     if (pool->Submit([&](render::Renderer& r) { board = DrawPrediction(r, *s, "the board"); }, &done)) {
-      done.get();
-      s->last_board = board;
-      out["images"] = {{"board", ImageUrl(*s, board)}};
+      try {
+        done.get();
+        s->last_board = board;
+        out["images"] = {{"board", ImageUrl(*s, board)}};
+      } catch (const std::exception& e) {
+        out["images_error"] = e.what();  // (the session has started; only its picture is missing)
+      }
     }
     Reply(res, 200, out);
   }
@@ -734,10 +844,10 @@ struct Server::Impl {
   json ListSessions() const {
     json rows = json::array();
     std::error_code ec;
-    for (const auto& p : fs::directory_iterator(sessions_root, ec)) {
-      if (!p.is_directory() || !ValidParticipant(p.path().filename().string())) continue;
+    for (const auto& p : fs::directory_iterator(sessions_root->path(), ec)) {
+      if (p.is_symlink() || !p.is_directory() || !ValidParticipant(p.path().filename().string())) continue;
       for (const auto& f : fs::directory_iterator(p.path(), ec)) {
-        if (f.path().extension() != ".jsonl") continue;
+        if (f.is_symlink() || !f.is_regular_file() || f.path().extension() != ".jsonl") continue;
         std::ifstream in(f.path());
         std::vector<json> lines;
         int torn = 0;
@@ -767,8 +877,15 @@ Server::Server(ServeOptions options) : impl_(std::make_unique<Impl>(std::move(op
   Impl& m = *impl_;
   const ServeOptions& o = m.o;
   if (!o.token.empty() && o.token.size() < 8) throw std::invalid_argument("--token: at least 8 characters");
-  if (!o.token.empty() && o.token.find_first_of(" ;,\"\\\r\n\t") != std::string::npos)
-    throw std::invalid_argument("--token: no spaces, quotes, ';', ',' or backslashes");
+  if (!o.token.empty() && !std::all_of(o.token.begin(), o.token.end(), [](char c) {
+        return std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.' || c == '~';
+      }))
+    throw std::invalid_argument("--token: only letters, digits, '-', '_', '.' and '~' (it goes into a link as it is)");
+  for (const std::string& h : o.allow_hosts)
+    if (h.empty() || h.size() > 253 || !std::all_of(h.begin(), h.end(), [](char c) {
+          return std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '.' || c == ':' || c == '[' || c == ']';
+        }))
+      throw std::invalid_argument("--allow-host \"" + h.substr(0, 80) + "\": a host name or address, optionally with :PORT");
   if (o.token.empty() && !IsLoopback(o.bind))
     throw std::invalid_argument("--bind " + o.bind + " is not a loopback address: serving it to other machines needs --token");
   if (o.models.empty() == o.results.empty()) throw std::invalid_argument("give --models DIR (sessions) or --results DIR (a viewer)");
@@ -776,6 +893,7 @@ Server::Server(ServeOptions options) : impl_(std::make_unique<Impl>(std::move(op
     if (!fs::is_directory(o.results)) throw std::runtime_error(o.results + ": not a folder");
     if (!fs::exists(fs::path(o.results) / "index.html"))
       throw std::runtime_error(o.results + ": no index.html (write the viewer first: blocks view " + o.results + ")");
+    m.results_root.emplace(Folder::Open(o.results));
   } else {
     agent::LoadOptions lo;
     lo.threads = 1;  // many sessions share the cores; a prediction takes a core's turn
@@ -786,7 +904,7 @@ Server::Server(ServeOptions options) : impl_(std::make_unique<Impl>(std::move(op
     const fs::path data = ResolveData(o.data);
     for (const char* s : {"train", "dev", "test"}) m.splits.emplace(s, learn::LoadSplit(data, s));
     MakeOutputDirectory(o.sessions);
-    m.sessions_root = fs::canonical(o.sessions);
+    m.sessions_root.emplace(Folder::Open(fs::canonical(o.sessions)));
     m.pool = std::make_unique<WorkPool>(o.workers, o.queue);
   }
   m.Route();
@@ -796,6 +914,13 @@ Server::~Server() = default;
 
 int Server::Bind() {
   Impl& m = *impl_;
+  // SO_REUSEADDR only: the library's default adds SO_REUSEPORT, with which a second server on the
+  // same port starts without a word and takes half of the first one's connections.
+  m.http.set_socket_options([&m](socket_t sock) {
+    const int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+    m.listen_fd = sock;
+  });
   const int port = m.o.port == 0 ? m.http.bind_to_any_port(m.o.bind) : (m.http.bind_to_port(m.o.bind, m.o.port) ? m.o.port : -1);
   if (port < 0) throw std::runtime_error("cannot listen on " + m.o.bind + ":" + std::to_string(m.o.port) + " (in use, or not an address of this machine)");
   // httplib listens with a backlog of 5: 20 clients connecting at once overflowed it, and the
@@ -803,13 +928,27 @@ int Server::Bind() {
   if (m.listen_fd < 0 || ::listen(m.listen_fd, kListenBacklog) != 0)
     throw std::runtime_error("cannot enlarge the listen backlog of " + m.o.bind + ":" + std::to_string(port) + " to " +
                              std::to_string(kListenBacklog));
+  m.port = port;
+  FrontOptions fo;
+  fo.workers = m.o.http_threads;
+  fo.queue = m.o.http_threads * 4;
+  fo.max_connections = m.o.max_connections;
+  fo.request_seconds = m.o.request_seconds;
+  m.front = std::make_unique<HttpFront>(m.listen_fd, fo, [&m](const std::string& request, const Peer& peer, bool last, bool* close) {
+    BufferStream stream(request, peer);
+    bool closed = false;
+    const bool ok = m.http.Process(stream, last, &closed);
+    *close = closed || last || !ok;
+    return stream.TakeOutput();
+  });
   return port;
 }
 
 void Server::Run() {
   Impl& m = *impl_;
-  m.http.listen_after_bind();
-  // Stopped: the connections in flight are done (httplib joins its threads), so no step runs now.
+  if (!m.front) throw std::logic_error("Server::Run before Bind");
+  if (!m.stopping) m.front->Run();
+  // Stopped: every answer in progress is done, so no step runs now.
   if (m.pool) m.pool->Shutdown();
   std::vector<std::shared_ptr<LiveSession>> live;
   {
@@ -820,11 +959,13 @@ void Server::Run() {
     std::lock_guard<std::mutex> busy(s->busy);
     m.EndSession(*s, "server stopped");
   }
+  ::close(m.listen_fd);
+  m.listen_fd = -1;
 }
 
 void Server::Stop() {
   impl_->stopping = true;
-  impl_->http.stop();
+  if (impl_->front) impl_->front->Stop();
 }
 
 }  // namespace blocks::tools::serve

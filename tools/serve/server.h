@@ -9,6 +9,9 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
+
+#include "common/folder.h"
 
 namespace blocks::tools::serve {
 
@@ -19,6 +22,9 @@ struct ServeOptions {
   int port = 8080;       // 0: any free port (printed)
   std::string sessions = "sessions";  // SESSIONS/<participant>/<session>.jsonl and its images
   std::string token;     // required by every request when set; needed to bind a non-loopback address
+  // Host names (HOST or HOST:PORT) requests may address besides the loopback names of a loopback
+  // bind: a reverse proxy's. A request whose Host or Origin is none of them is refused 403.
+  std::vector<std::string> allow_hosts;
   std::string data;      // the corpus (--data), "" to find it
   std::string corrective, advisor;  // as `blocks interactive`
   bool no_follow = false;
@@ -26,7 +32,9 @@ struct ServeOptions {
   int workers = 2;         // threads that run moves and draw, each with its own renderer
   int queue = 64;          // jobs waiting for a worker at most; past that 503 with Retry-After
   int max_sessions = 64;   // live sessions at most; past that 503
-  int http_threads = 48;   // connections served at once (more wait in the kernel's backlog)
+  int http_threads = 48;   // requests served at once (each read whole first, by the front)
+  int max_connections = 512;  // open at once; more are answered 503
+  double request_seconds = 10;  // a request's bytes must all arrive within this, else 408
   int image_size = 384;    // px, each view of a board image
   int gif_size = 320;      // px, the animation
   bool sync = true;        // fdatasync every session line before answering
@@ -37,12 +45,19 @@ struct ServeOptions {
 // Whether `address` is a loopback address (127.0.0.0/8, ::1, localhost).
 bool IsLoopback(const std::string& address);
 
-// The file under `root` that a request's raw target (the path as sent, still percent-encoded;
-// any query is ignored) names after `prefix`, or nullopt with `why`: encoded slashes, backslashes
-// or NUL, a "." or ".." segment or a hidden name, malformed percent-encoding, no such regular
-// file, or a file whose real path (symlinks resolved) lies outside `root`.
-std::optional<std::filesystem::path> ResolveServedPath(const std::filesystem::path& root, const std::string& raw_target,
-                                                       const std::string& prefix, std::string* why);
+// The path under the served folder that a request's raw target (the path as sent, still
+// percent-encoded; any query is ignored) names after `prefix`, decoded, or nullopt with `why`:
+// encoded slashes, backslashes or NUL, control characters, a "." or ".." segment or a hidden name,
+// malformed percent-encoding.
+std::optional<std::string> ServedRelativePath(const std::string& raw_target, const std::string& prefix, std::string* why);
+
+// The bytes of the regular file a raw target names under `root` (ServedRelativePath, then
+// Folder::ReadFile: opened from the folder's descriptor, never outside it whatever is swapped in
+// meanwhile), or nullopt with `why`.
+inline constexpr size_t kMaxServedFileBytes = 256u << 20;
+// `name`, when given, receives the served file's name (index.html for a folder).
+std::optional<std::string> ReadServedFile(const Folder& root, const std::string& raw_target, const std::string& prefix,
+                                          std::string* why, std::string* name = nullptr);
 
 class Server {
  public:

@@ -7,15 +7,19 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <signal.h>
+#include <sys/resource.h>
+#include <sys/time.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <csignal>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <mutex>
 #include <set>
 #include <thread>
 
@@ -93,8 +97,34 @@ json Parse(const httplib::Result& r) {
   }
 }
 
+// Each session's key, as its start gave it: the helpers below send it with every request for the
+// session, as the page does.
+std::mutex keys_mu;
+std::map<std::string, std::string> keys;
+
+httplib::Headers KeyFor(const std::string& path) {
+  const std::string prefix = "/api/sessions/";
+  if (path.rfind(prefix, 0) != 0) return {};
+  const std::string id = path.substr(prefix.size(), path.find('/', prefix.size()) - prefix.size());
+  const std::lock_guard<std::mutex> lock(keys_mu);
+  const auto it = keys.find(id);
+  return it == keys.end() ? httplib::Headers{} : httplib::Headers{{"X-Session-Key", it->second}};
+}
+
+httplib::Result KeyedPost(httplib::Client& c, const std::string& path, const std::string& body, const char* type = "application/json") {
+  auto r = c.Post(path.c_str(), KeyFor(path), body, type);
+  if (r && r->status == 200 && path == "/api/sessions") {
+    const json j = json::parse(r->body, nullptr, false);
+    if (j.is_object() && j.contains("key")) {
+      const std::lock_guard<std::mutex> lock(keys_mu);
+      keys[j["session"].get<std::string>()] = j["key"].get<std::string>();
+    }
+  }
+  return r;
+}
+
 json Post(httplib::Client& c, const std::string& path, const json& body, int want = 200) {
-  const auto r = c.Post(path.c_str(), body.dump(), "application/json");
+  const auto r = KeyedPost(c, path, body.dump());
   EXPECT_TRUE(r);
   if (!r) return json();
   EXPECT_EQ(r->status, want) << path << ": " << r->body.substr(0, 400);
@@ -123,19 +153,52 @@ TEST(ServePaths, ServedFilesStayInsideTheirFolder) {
   std::ofstream(outside / "secret.txt") << "secret";
   fs::create_symlink(outside / "secret.txt", root / "a" / "link.txt");
   fs::create_symlink(root / "a" / "x.png", root / "a" / "inside.png");
+  const Folder folder = Folder::Open(root);
   std::string why;
-  EXPECT_EQ(ResolveServedPath(root, "/files/a/x.png", "/files/", &why), fs::canonical(root / "a" / "x.png"));
-  EXPECT_EQ(ResolveServedPath(root, "/files/a/x.png?t=1", "/files/", &why), fs::canonical(root / "a" / "x.png"));
-  EXPECT_EQ(ResolveServedPath(root, "/files/", "/files/", &why), fs::canonical(root / "index.html"));
-  EXPECT_EQ(ResolveServedPath(root, "/files/a/inside.png", "/files/", &why), fs::canonical(root / "a" / "x.png"));
+  auto read = [&](const std::string& target) { return ReadServedFile(folder, target, "/files/", &why); };
+  EXPECT_EQ(read("/files/a/x.png"), "png");
+  EXPECT_EQ(read("/files/a/x.png?t=1"), "png");
+  EXPECT_EQ(read("/files/"), "index");
+  fs::create_symlink("x.png", root / "a" / "relative.png");
+  EXPECT_EQ(read("/files/a/relative.png"), "png");  // a relative symlink that stays inside
   for (const std::string bad :
        {"/files/../outside/secret.txt", "/files/a/../../x", "/files/%2e%2e/x", "/files/a%2f..%2f..%2fsecret.txt",
         "/files/a%2Fx.png", "/files/a%5cx.png", "/files/a\\x.png", "/files/a/x.png%00.txt", "/files/a/link.txt",
-        "/files/.lock", "/files/a/./x.png", "/files/a/%zz", "/files/a/%2", "/other/a/x.png", "/files/a/missing.png"}) {
-    EXPECT_FALSE(ResolveServedPath(root, bad, "/files/", &why).has_value()) << bad;
+        "/files/.lock", "/files/a/./x.png", "/files/a/inside.png" /* absolute, though inside */, "/files/a/%zz", "/files/a/%2", "/other/a/x.png", "/files/a/missing.png"}) {
+    EXPECT_FALSE(read(bad).has_value()) << bad;
     EXPECT_FALSE(why.empty()) << bad;
   }
-  EXPECT_FALSE(ResolveServedPath(root, std::string("/files/a/x.png\0.txt", 20), "/files/", &why).has_value());
+  EXPECT_FALSE(read(std::string("/files/a/x.png\0.txt", 20)).has_value());
+}
+
+// A folder swapped for a symlink to /etc while files are served from it: never a byte from outside
+// (the file is opened from the served folder's descriptor, in one step).
+TEST(ServePaths, AFolderSwappedForASymlinkMidRequestServesNothingOutside) {
+  const fs::path root = Fresh("swap");
+  fs::create_directories(root / "real");
+  std::ofstream(root / "real" / "passwd") << "ours";
+  const Folder folder = Folder::Open(root);
+  std::atomic<bool> done{false};
+  std::thread swapper([&] {
+    std::error_code ec;
+    while (!done) {
+      fs::rename(root / "real", root / "aside", ec);
+      fs::create_directory_symlink("/etc", root / "real", ec);
+      fs::remove(root / "real", ec);
+      fs::rename(root / "aside", root / "real", ec);
+    }
+  });
+  int outside = 0, ours = 0;
+  for (int i = 0; i < 4000; ++i) {
+    std::string why;
+    const auto bytes = ReadServedFile(folder, "/files/real/passwd", "/files/", &why);
+    if (bytes && *bytes == "ours") ++ours;
+    else if (bytes) ++outside;
+  }
+  done = true;
+  swapper.join();
+  EXPECT_EQ(outside, 0);
+  EXPECT_GT(ours, 0);
 }
 
 TEST(ServePaths, OnlyLoopbackAddressesAreLoopback) {
@@ -279,7 +342,7 @@ TEST(ServeHttp, HostileRequestsAreRefusedWithAMessage) {
   const std::string id = StartSession(c, "p02");
   const std::string base = "/api/sessions/" + id;
   // Bodies: oversize, malformed, duplicate keys, wrong types, text over the limits.
-  const auto big = c.Post((base + "/advice").c_str(), std::string(70 * 1024, 'a'), "application/json");
+  const auto big = KeyedPost(c, base + "/advice", std::string(70 * 1024, 'a'));
   ASSERT_TRUE(big);
   EXPECT_EQ(big->status, 413);
   Post(c, base + "/instruction", {{"text", std::string(2001, 'x')}}, 413);
@@ -291,12 +354,12 @@ TEST(ServeHttp, HostileRequestsAreRefusedWithAMessage) {
   const json long_advice = Post(c, base + "/advice", {{"text", std::string(300, 'a')}}, 200);  // taken, then refused by the reader
   EXPECT_EQ(long_advice["event"]["used"], false);
   for (const std::string bad : {"{", "[1, 2]", "{\"text\": \"a\", \"text\": \"b\"}", "\"text\"", "{\"text\": 5}", "{\"text\": \"\\ud800\"}"}) {
-    const auto r = c.Post((base + "/advice").c_str(), bad, "application/json");
+    const auto r = KeyedPost(c, base + "/advice", bad);
     ASSERT_TRUE(r);
     EXPECT_EQ(r->status, 400) << bad << ": " << r->body;
     EXPECT_TRUE(json::parse(r->body).contains("error")) << bad;
   }
-  const auto bad_utf8 = c.Post((base + "/instruction").c_str(), std::string("{\"text\": \"\xff\xfe\"}"), "application/json");
+  const auto bad_utf8 = KeyedPost(c, base + "/instruction", std::string("{\"text\": \"\xff\xfe\"}"));
   ASSERT_TRUE(bad_utf8);
   EXPECT_EQ(bad_utf8->status, 400);
   Post(c, base + "/instruction", {{"text", "   "}}, 400);  // empty instruction
@@ -353,7 +416,7 @@ TEST(ServeHttp, AFullQueueAnswers503WithRetryAfter) {
       // Starting also draws on the one worker: retry the start until it gets through.
       json s;
       for (int t = 0; t < 50; ++t) {
-        const auto r = c.Post("/api/sessions", json{{"participant", "q"}, {"split", "dev"}, {"index", i}}.dump(), "application/json");
+        const auto r = KeyedPost(c, "/api/sessions", json{{"participant", "q"}, {"split", "dev"}, {"index", i}}.dump());
         ASSERT_TRUE(r);
         if (r->status == 200) {
           s = json::parse(r->body);
@@ -369,7 +432,7 @@ TEST(ServeHttp, AFullQueueAnswers503WithRetryAfter) {
   for (const std::string& id : ids)
     threads.emplace_back([&, id] {
       auto c = srv.Client();
-      const auto r = c.Post(("/api/sessions/" + id + "/go").c_str(), "{}", "application/json");
+      const auto r = KeyedPost(c, "/api/sessions/" + id + "/go", "{}");
       if (r && r->status == 200) {
         ++ok;
       } else if (r && r->status == 503) {
@@ -386,8 +449,8 @@ TEST(ServeHttp, AFullQueueAnswers503WithRetryAfter) {
   EXPECT_GE(busy, 1);  // 8 moves at once on one worker with one place in its queue
 }
 
-// A connected socket that sends nothing: it holds a connection thread (or a place in the queue)
-// until the server's keep-alive wait (2 s) gives up on it.
+// A connected socket that sends nothing: it holds one of the server's connections until the
+// front's idle wait (5 s) gives up on it.
 int SilentConnection(int port) {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in a{};
@@ -398,15 +461,35 @@ int SilentConnection(int port) {
   return fd;
 }
 
+// Sends `bytes` on a fresh connection and returns what comes back until the server closes it (or
+// `wait_s` passes).
+std::string Exchange(int port, const std::string& bytes, double wait_s = 5) {
+  const int fd = SilentConnection(port);
+  timeval tv{static_cast<time_t>(wait_s), static_cast<suseconds_t>((wait_s - static_cast<int>(wait_s)) * 1e6)};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  EXPECT_EQ(::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL), static_cast<ssize_t>(bytes.size()));
+  std::string got;
+  char buf[4096];
+  for (;;) {
+    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+    if (n <= 0) break;
+    got.append(buf, static_cast<size_t>(n));
+  }
+  ::close(fd);
+  return got;
+}
+
+double SecondsSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
+
 TEST(ServeHttp, AConnectionOverTheBoundIsAnswered503NotDropped) {
   ServeOptions o;
-  o.http_threads = 1;  // 1 connection served, 4 waiting; the rest are refused with a 503
+  o.max_connections = 5;
   Running srv(o);
   std::vector<int> silent;
-  for (int i = 0; i < 5; ++i) {
-    silent.push_back(SilentConnection(srv.port));
-    std::this_thread::sleep_for(std::chrono::milliseconds(60));  // (accepted, and the first taken by its thread)
-  }
+  for (int i = 0; i < 5; ++i) silent.push_back(SilentConnection(srv.port));
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // (accepted)
   {
     auto c = srv.Client();
     const auto r = c.Get("/api/info");
@@ -428,6 +511,279 @@ TEST(ServeHttp, AConnectionOverTheBoundIsAnswered503NotDropped) {
   EXPECT_EQ(status, 200);
 }
 
+// Slowloris: 50 connections each sending a header line every second hold no thread, so another
+// client is answered at once; each slow one is answered 408 when its request's 10 s are up.
+TEST(ServeHttp, FiftySlowClientsDoNotDelayAnother) {
+  ServeOptions o;
+  o.request_seconds = 4;
+  Running srv(o);
+  std::vector<int> slow;
+  for (int i = 0; i < 50; ++i) {
+    slow.push_back(SilentConnection(srv.port));
+    const std::string start = "GET /api/info HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(srv.port) + "\r\n";
+    ::send(slow.back(), start.data(), start.size(), MSG_NOSIGNAL);
+  }
+  std::atomic<bool> done{false};
+  std::thread drip([&] {
+    while (!done) {
+      for (const int fd : slow) ::send(fd, "X-Slow: 1\r\n", 11, MSG_NOSIGNAL);
+      std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    }
+  });
+  for (int k = 0; k < 3; ++k) {
+    auto c = srv.Client();
+    const auto t = std::chrono::steady_clock::now();
+    const auto r = c.Get("/api/info");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 200);
+    EXPECT_LT(SecondsSince(t), 1.0) << "a normal request waited behind 50 slow ones";
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  }
+  // The slow ones: 408 once their time is up, naming it.
+  timeval tv{8, 0};
+  ::setsockopt(slow[0], SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  char buf[2048] = {};
+  const ssize_t n = ::recv(slow[0], buf, sizeof buf - 1, 0);
+  done = true;
+  drip.join();
+  ASSERT_GT(n, 0);
+  EXPECT_NE(std::string(buf).find("408"), std::string::npos) << buf;
+  EXPECT_NE(std::string(buf).find("to arrive"), std::string::npos) << buf;
+  for (const int fd : slow) ::close(fd);
+}
+
+// Bodies are bounded however they are framed, and refused as soon as the head says so: a
+// Content-Length or a chunk size over 64 KB is answered 413 before any of the body is sent.
+TEST(ServeHttp, EveryBodyIsBoundedHoweverItIsSentAndRefusedBeforeItIsRead) {
+  Running& srv = Shared();
+  const std::string host = "Host: 127.0.0.1:" + std::to_string(srv.port) + "\r\n";
+  const auto t = std::chrono::steady_clock::now();
+  const std::string big = Exchange(srv.port, "POST /api/sessions HTTP/1.1\r\n" + host +
+                                                 "Content-Type: application/json\r\nContent-Length: 400000000\r\n\r\n{");
+  EXPECT_NE(big.find("413"), std::string::npos) << big;
+  EXPECT_NE(big.find("at most 64 KB"), std::string::npos) << big;
+  const std::string chunk = Exchange(srv.port, "POST /api/sessions HTTP/1.1\r\n" + host +
+                                                   "Content-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n10000000\r\n{");
+  EXPECT_NE(chunk.find("413"), std::string::npos) << chunk;
+  EXPECT_LT(SecondsSince(t), 3.0) << "a refused body was waited for";
+  // Many small chunks add up past the limit too.
+  std::string chunks;
+  for (int i = 0; i < 80; ++i) chunks += "400\r\n" + std::string(1024, ' ') + "\r\n";
+  const std::string many = Exchange(srv.port, "POST /api/sessions HTTP/1.1\r\n" + host +
+                                                  "Content-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n" + chunks);
+  EXPECT_NE(many.find("413"), std::string::npos) << many.substr(0, 300);
+  // Ambiguous framing, folded headers, unknown codings, huge heads.
+  for (const auto& [head, status] : std::vector<std::pair<std::string, std::string>>{
+           {"Content-Length: 5\r\nTransfer-Encoding: chunked\r\n", "400"},
+           {"Content-Length: 5\r\nContent-Length: 6\r\n", "400"},
+           {"Content-Length: -1\r\n", "400"},
+           {"Transfer-Encoding: gzip\r\n", "501"},
+           {"X-A: b\r\n folded\r\n", "400"},
+           {"X-Big: " + std::string(20000, 'a') + "\r\n", "431"}}) {
+    const std::string r = Exchange(srv.port, "POST /api/sessions HTTP/1.1\r\n" + host + head + "\r\n");
+    EXPECT_EQ(r.substr(9, 3), status) << head.substr(0, 60) << ": " << r.substr(0, 200);
+    EXPECT_NE(r.find("\"error\""), std::string::npos) << r.substr(0, 200);
+  }
+  // A chunked body within the limit is read; a client that waits for "100 Continue" gets it once.
+  const std::string body = json{{"participant", "chunky"}, {"split", "dev"}, {"index", 1}}.dump();
+  char size[16];
+  std::snprintf(size, sizeof size, "%zx", body.size());
+  const int fd = SilentConnection(srv.port);
+  timeval tv{5, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  const std::string head = "POST /api/sessions HTTP/1.1\r\n" + host +
+                           "Content-Type: application/json\r\nExpect: 100-continue\r\nConnection: close\r\n"
+                           "Transfer-Encoding: chunked\r\n\r\n";
+  ::send(fd, head.data(), head.size(), MSG_NOSIGNAL);
+  char buf[8192] = {};
+  ssize_t n = ::recv(fd, buf, sizeof buf - 1, 0);
+  ASSERT_GT(n, 0);
+  EXPECT_EQ(std::string(buf, static_cast<size_t>(n)), "HTTP/1.1 100 Continue\r\n\r\n");
+  const std::string chunked = std::string(size) + "\r\n" + body + "\r\n0\r\n\r\n";
+  ::send(fd, chunked.data(), chunked.size(), MSG_NOSIGNAL);
+  std::string answer;
+  while ((n = ::recv(fd, buf, sizeof buf, 0)) > 0) answer.append(buf, static_cast<size_t>(n));
+  ::close(fd);
+  EXPECT_EQ(answer.rfind("HTTP/1.1 200 OK", 0), 0u) << answer.substr(0, 200);
+  EXPECT_EQ(answer.find("100 Continue"), std::string::npos) << "a second 100 Continue";
+  // Two requests in one write (pipelined) get two answers, in order.
+  const std::string get = "GET /api/info HTTP/1.1\r\n" + host + "\r\n";
+  const std::string two = Exchange(srv.port, get + "GET /nosuch HTTP/1.1\r\n" + host + "Connection: close\r\n\r\n");
+  EXPECT_EQ(two.find("HTTP/1.1 200"), 0u) << two.substr(0, 200);
+  EXPECT_NE(two.find("HTTP/1.1 404"), std::string::npos) << two.substr(0, 400);
+}
+
+// A page on another site (or one that rebinds its own name to this address) gets nothing: the
+// Host must name this server, an Origin must be this server's, a body must be JSON.
+TEST(ServeHttp, CrossSiteRequestsAreRefusedNamingTheCheck) {
+  Running& srv = Shared();
+  auto c = srv.Client();
+  const auto evil_host = c.Get("/api/info", {{"Host", "evil.example"}});
+  ASSERT_TRUE(evil_host);
+  EXPECT_EQ(evil_host->status, 403);
+  EXPECT_NE(evil_host->body.find("Host"), std::string::npos) << evil_host->body;
+  EXPECT_NE(evil_host->body.find("--allow-host"), std::string::npos) << evil_host->body;
+  const std::string start = json{{"participant", "x1"}, {"split", "dev"}, {"index", 2}}.dump();
+  const auto evil_origin = c.Post("/api/sessions", {{"Origin", "http://evil.example"}}, start, "application/json");
+  ASSERT_TRUE(evil_origin);
+  EXPECT_EQ(evil_origin->status, 403);
+  EXPECT_NE(evil_origin->body.find("cross-site"), std::string::npos) << evil_origin->body;
+  const auto null_origin = c.Post("/api/sessions", {{"Origin", "null"}}, start, "application/json");
+  EXPECT_EQ(null_origin->status, 403);
+  const auto fetch_site = c.Post("/api/sessions", {{"Sec-Fetch-Site", "cross-site"}, {"Sec-Fetch-Mode", "cors"}}, start, "application/json");
+  EXPECT_EQ(fetch_site->status, 403);
+  const auto plain = c.Post("/api/sessions", start, "text/plain");
+  ASSERT_TRUE(plain);
+  EXPECT_EQ(plain->status, 415);
+  EXPECT_NE(plain->body.find("application/json"), std::string::npos) << plain->body;
+  // The server's own page: its Origin is the Host it was loaded from.
+  const std::string self = "http://127.0.0.1:" + std::to_string(srv.port);
+  const auto own = c.Post("/api/sessions", {{"Origin", self}, {"Sec-Fetch-Site", "same-origin"}}, start, "application/json");
+  ASSERT_TRUE(own);
+  EXPECT_EQ(own->status, 200) << own->body;
+  // A link followed from another site (navigation) still opens the page.
+  EXPECT_EQ(c.Get("/", {{"Sec-Fetch-Site", "cross-site"}, {"Sec-Fetch-Mode", "navigate"}})->status, 200);
+}
+
+TEST(ServeHttp, AReverseProxysHostIsAllowedWithAllowHost) {
+  ServeOptions o;
+  o.allow_hosts = {"study.example.org"};
+  Running srv(o);
+  auto c = srv.Client();
+  EXPECT_EQ(c.Get("/api/info", {{"Host", "study.example.org"}})->status, 200);
+  EXPECT_EQ(c.Get("/api/info", {{"Host", "study.example.org:8443"}})->status, 200);
+  EXPECT_EQ(c.Post("/api/sessions", {{"Host", "study.example.org"}, {"Origin", "https://study.example.org"}},
+                   json{{"participant", "px"}, {"split", "dev"}, {"index", 1}}.dump(), "application/json")->status, 200);
+  EXPECT_EQ(c.Get("/api/info", {{"Host", "other.example.org"}})->status, 403);
+  EXPECT_EQ(c.Get("/api/info")->status, 403);  // (only the listed names)
+  ServeOptions bad;
+  bad.allow_hosts = {"evil.example/x"};
+  EXPECT_THROW(Running{bad}, std::invalid_argument);
+}
+
+// A session is acted on only with the key its start returned: its id, listed on the sessions
+// page, is not enough; ids and keys come from the OS's random source.
+TEST(ServeHttp, ASessionNeedsItsKeyAndTheListHoldsNoKey) {
+  Running& srv = Shared();
+  auto c = srv.Client();
+  const auto r = c.Post("/api/sessions", json{{"participant", "k1"}, {"split", "dev"}, {"index", 4}}.dump(), "application/json");
+  ASSERT_TRUE(r);
+  ASSERT_EQ(r->status, 200);
+  const json s = json::parse(r->body);
+  const std::string id = s["session"], key = s["key"];
+  EXPECT_EQ(key.size(), 32u);
+  EXPECT_EQ(id.size(), 32u);  // 20261225-150000-0123456789abcdef
+  const std::string go = "/api/sessions/" + id + "/go";
+  const auto none = c.Post(go.c_str(), "{}", "application/json");
+  EXPECT_EQ(none->status, 403);
+  EXPECT_NE(none->body.find("X-Session-Key"), std::string::npos);
+  const auto wrong = c.Post(go.c_str(), {{"X-Session-Key", std::string(32, '0')}}, "{}", "application/json");
+  EXPECT_EQ(wrong->status, 403);
+  EXPECT_EQ(c.Get(("/api/sessions/" + id).c_str())->status, 403);
+  EXPECT_EQ(c.Get(("/api/sessions/" + id).c_str(), {{"X-Session-Key", key}})->status, 200);
+  const std::string list = c.Get("/api/sessions")->body;
+  EXPECT_NE(list.find(id), std::string::npos);
+  EXPECT_EQ(list.find(key), std::string::npos) << "the list gives a session's key away";
+}
+
+// Two servers sharing one sessions folder never give two sessions one id: each has its own log.
+TEST(ServeHttp, TwoServersSharingASessionsFolderKeepTheirSessionsApart) {
+  const fs::path shared = Fresh("two_servers");
+  ServeOptions o;
+  o.sessions = shared.string();
+  Running a(o), b(o);
+  auto ca = a.Client(), cb = b.Client();
+  std::vector<std::string> ids;
+  for (int i = 0; i < 3; ++i) {
+    ids.push_back(Post(ca, "/api/sessions", {{"participant", "same"}, {"split", "dev"}, {"index", 1}})["session"]);
+    ids.push_back(Post(cb, "/api/sessions", {{"participant", "same"}, {"split", "dev"}, {"index", 1}})["session"]);
+  }
+  EXPECT_EQ(std::set<std::string>(ids.begin(), ids.end()).size(), ids.size());
+  for (const std::string& id : ids) {
+    const auto lines = ReadLog(shared / "same" / (id + ".jsonl"));
+    ASSERT_EQ(lines.size(), 1u) << id;
+    EXPECT_EQ(lines[0]["seq"], 0);
+  }
+  // (And a second server cannot take the first one's port.)
+  ServeOptions same_port = o;
+  same_port.models = Models().string();
+  same_port.allow_unfinished = true;
+  same_port.data = testing::DataDir().string();
+  same_port.port = a.port;
+  Server third(same_port);
+  EXPECT_THROW(third.Bind(), std::runtime_error);
+}
+
+// A participant folder planted as a symlink is refused, and nothing is written where it points.
+TEST(ServeHttp, APlantedSymlinkInTheSessionsFolderIsNeverWrittenThrough) {
+  const fs::path sessions = Fresh("planted"), elsewhere = Fresh("planted_elsewhere");
+  fs::create_directory_symlink(elsewhere, sessions / "victim");
+  ServeOptions o;
+  o.sessions = sessions.string();
+  Running srv(o);
+  auto c = srv.Client();
+  const auto r = c.Post("/api/sessions", json{{"participant", "victim"}, {"split", "dev"}, {"index", 1}}.dump(), "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 500);
+  EXPECT_NE(r->body.find("symbolic link"), std::string::npos) << r->body;
+  EXPECT_TRUE(fs::is_empty(elsewhere));
+  EXPECT_EQ(Parse(c.Get("/api/info"))["live_sessions"], 0);
+}
+
+// The token link's redirect stays on this server.
+TEST(ServeHttp, TheTokenLinkNeverRedirectsElsewhere) {
+  ServeOptions o;
+  o.token = "t0ken-abc.123_~";
+  Running srv(o);
+  auto c = srv.Client();
+  for (const std::string path : {"//evil.example/", "///evil.example/x", "/\\evil.example/", "/%2f%2fevil.example/"}) {
+    const auto r = c.Get((path + "?token=" + o.token).c_str());
+    ASSERT_TRUE(r) << path;
+    EXPECT_EQ(r->status, 303) << path;
+    const std::string to = r->get_header_value("Location");
+    EXPECT_EQ(to.rfind("/", 0), 0u) << to;
+    EXPECT_NE(to.rfind("//", 0), 0u) << path << " -> " << to;
+    EXPECT_EQ(to.find('\\'), std::string::npos) << to;
+  }
+  for (const std::string bad : {"with#hash1", "plus+sign1", "amp&ersand", "per%cent12", "spa ce1234"}) {
+    ServeOptions b = o;
+    b.token = bad;
+    b.models = Models().string();
+    b.data = testing::DataDir().string();
+    EXPECT_THROW(Server s(b), std::invalid_argument) << bad;
+  }
+}
+
+// A step whose images cannot be written (a full disk, here a file-size limit) is still recorded
+// with what went wrong; a step whose line cannot be written ends the session, so no later step
+// acts on a state its log does not hold.
+TEST(ServeHttp, AStepIsNeverAppliedWithoutItsLine) {
+  ServeOptions o;
+  Running srv(o);
+  auto c = srv.Client();
+  const std::string id = StartSession(c, "full", 7);
+  const fs::path log = fs::path(srv.options.sessions) / "full" / (id + ".jsonl");
+  const auto ignore = std::signal(SIGXFSZ, SIG_IGN);
+  rlimit old{};
+  ::getrlimit(RLIMIT_FSIZE, &old);
+  rlimit small = old;
+  small.rlim_cur = fs::file_size(log) + 12000;  // room for a line or two; no room for an image
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &small), 0);
+  const json ins = Post(c, "/api/sessions/" + id + "/instruction", {{"corpus", true}});
+  EXPECT_TRUE(ins.contains("images_error")) << ins.dump().substr(0, 300);
+  small.rlim_cur = fs::file_size(log);  // no room for another line
+  ASSERT_EQ(::setrlimit(RLIMIT_FSIZE, &small), 0);
+  const json adv = Post(c, "/api/sessions/" + id + "/advice", {{"text", "the target is in the upper left"}}, 500);
+  ::setrlimit(RLIMIT_FSIZE, &old);
+  std::signal(SIGXFSZ, ignore);
+  EXPECT_NE(adv.value("error", "").find("has ended"), std::string::npos) << adv.dump();
+  Post(c, "/api/sessions/" + id + "/go", json::object(), 404);  // the advised state is never executed
+  const auto lines = ReadLog(log);
+  ASSERT_EQ(lines.size(), 2u);
+  EXPECT_EQ(lines[1]["event"], "instruction");
+  EXPECT_TRUE(lines[1].contains("images_error"));
+}
+
 TEST(ServeHttp, TwentySessionsAtOnceLoseAndDuplicateNoLine) {
   Running& srv = Shared();
   constexpr int kSessions = 20, kMoves = 2;
@@ -441,7 +797,7 @@ TEST(ServeHttp, TwentySessionsAtOnceLoseAndDuplicateNoLine) {
       // client of a bounded server does; anything else not 200, or no answer, is a failure.
       auto post = [&](const std::string& path, const json& body) {
         for (int attempt = 0; attempt < 600; ++attempt) {
-          const auto r = c.Post(path.c_str(), body.dump(), "application/json");
+          const auto r = KeyedPost(c, path, body.dump());
           if (!r) {
             ++failures;
             return json::object();
@@ -541,9 +897,18 @@ TEST(ServeProgram, SigtermStopsItWithEveryLineOnDisk) {
   Post(c, "/api/sessions/" + a + "/instruction", {{"corpus", true}});
   Post(c, "/api/sessions/" + a + "/go", json::object());
   Post(c, "/api/sessions/" + b + "/instruction", {{"text", "Move the red block left."}});
+  // A slow client mid-request, and one idle between requests: neither holds the server up.
+  const int slow = SilentConnection(port), idle = SilentConnection(port);
+  const std::string part = "POST /api/sessions HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(port) + "\r\nX-Slow: 1\r\n";
+  ::send(slow, part.data(), part.size(), MSG_NOSIGNAL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const auto t = std::chrono::steady_clock::now();
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   testing::WaitGone(pid);
   EXPECT_NE(kill(pid, 0), 0) << "still running after SIGTERM";
+  EXPECT_LT(SecondsSince(t), 2.0) << "SIGTERM took this long with a slow client connected";
+  ::close(slow);
+  ::close(idle);
   std::ifstream in(out);
   const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   EXPECT_NE(text.find("stopped (SIGTERM)"), std::string::npos) << text;

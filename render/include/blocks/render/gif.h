@@ -21,6 +21,8 @@ struct Animation {
 // frames, frames of different sizes or a delay outside 1..65535; std::runtime_error naming the
 // path when it cannot be written.
 void WriteGif(const std::filesystem::path& path, const Animation& animation);
+// The same GIF's bytes, for a caller that writes them itself (through a folder it holds open).
+std::vector<uint8_t> EncodeGif(const Animation& animation);
 
 // Reads a GIF into full frames (each sub-image composited over the frame before, as a viewer
 // shows it). Throws std::runtime_error naming the path for a missing or corrupt file.

@@ -56,6 +56,9 @@ Image Downscale(const Image& image, int width);
 // directory, then rename. Throws std::runtime_error naming the path when it cannot be written.
 void WritePng(const std::filesystem::path& path, const Image& image,
               const std::map<std::string, std::string>& text = {});
+// The same PNG's bytes, for a caller that writes them itself (through a folder it holds open).
+// Throws std::invalid_argument for an inconsistent image.
+std::vector<uint8_t> EncodePng(const Image& image, const std::map<std::string, std::string>& text = {});
 
 // The image's RGB bytes, row-major, top row first, 3 per pixel, into `rgb` (width * height * 3
 // bytes): how an image is handed to a caller that keeps no alpha (the Python package's arrays).
