@@ -11,9 +11,12 @@ let busy = false;
 let readTimer = null;
 
 async function api(method, path, body) {
+  const headers = body === undefined ? {} : {"Content-Type": "application/json"};
+  // A session is acted on with the key its start gave (kept for this tab only).
+  if (state && state.key && path.startsWith("/api/sessions/")) headers["X-Session-Key"] = state.key;
   const res = await fetch(path, {
     method,
-    headers: body === undefined ? {} : {"Content-Type": "application/json"},
+    headers,
     body: body === undefined ? undefined : JSON.stringify(body),
     credentials: "same-origin",
   });
@@ -114,7 +117,8 @@ function showReading(r, used) {
     (r.corrected_to ? " · moves it to " + fmtPoint(r.corrected_to) : "");
   const ign = $("reading-ignored");
   ign.replaceChildren();
-  if (r.ignored_words && r.ignored_words.length) {
+  // (Words read past matter only when the advice is used; a refusal says why on its own.)
+  if (r.understood && !r.refusal && r.ignored_words && r.ignored_words.length) {
     ign.append("ignored words: ");
     for (const w of r.ignored_words) ign.append(el("span", {class: "chip", text: w}), " ");
   }
@@ -130,6 +134,13 @@ function render() {
   $("move-label").textContent = "moves done: " + state.moves;
   const corpus = state.corpus;
   $("corpus-instruction").textContent = corpus ? corpus.instruction : "(the task has no recorded move left: type an instruction)";
+  const note = $("goal-note");
+  const drift = corpus && corpus.board && !corpus.board.as_recorded ? corpus.board : null;
+  note.hidden = !drift;
+  if (drift)
+    note.textContent = "This instruction was written for the recorded board, not the one here: block " + drift.drifted_block +
+      " is " + drift.drift_block_lengths.toFixed(1) + " block lengths from where it was recorded (an earlier move did not go as recorded).";
+  $("goal-box").hidden = !corpus || !(state.images && state.images.goal);
   $("use-corpus").disabled = busy || !corpus || state.ended;
   $("current-instruction").textContent = state.instruction ? "now: " + state.instruction : "no instruction yet";
   const has = !!state.instruction;
@@ -143,6 +154,10 @@ function render() {
 function showImages(images) {
   if (!images) return;
   if (images.board) $("board-img").src = images.board;
+  if (images.goal) {
+    $("goal-img").src = images.goal;
+    state.images = Object.assign(state.images || {}, {goal: images.goal});
+  }
   if (images.animation) {
     $("animation").src = images.animation + "?t=" + Date.now();
     $("animation-box").hidden = false;
@@ -179,6 +194,7 @@ async function startSession(random) {
     const out = await api("POST", "/api/sessions", body);
     state = out;
     sessionStorage.setItem("participant", participant);
+    sessionStorage.setItem("key:" + out.session, out.key);
     history.replaceState(null, "", "/?session=" + out.session);
     showSession();
     showImages(out.images);
@@ -349,11 +365,13 @@ async function main() {
   const sid = new URLSearchParams(location.search).get("session");
   if (sid) {
     try {
-      state = await api("GET", "/api/sessions/" + encodeURIComponent(sid));
+      state = {key: sessionStorage.getItem("key:" + sid)};
+      state = Object.assign(await api("GET", "/api/sessions/" + encodeURIComponent(sid)), {key: state.key});
       showSession();
+      showImages(state.images);
       render();
       return;
-    } catch (e) { /* ended or unknown: start anew */ }
+    } catch (e) { state = null; /* ended, unknown, or opened in another tab (no key): start anew */ }
   }
   $("start-view").hidden = false;
 }

@@ -196,7 +196,10 @@ class WorkPool {
   bool stopping_ = false;
 };
 
-constexpr int kListenBacklog = 1024;  // connections the kernel holds before accept (capped by net.core.somaxconn)
+constexpr int kListenBacklog = 1024;
+// A board within this of the recorded one (every block, block lengths) is the board the corpus's
+// instruction was written for (replay's own tolerance for a gold move at rest as recorded).
+constexpr double kAsRecordedBlockLengths = 0.25;  // connections the kernel holds before accept (capped by net.core.somaxconn)
 
 // The HTTP library's request processing without its sockets: the front (HttpFront) reads each
 // request whole and hands it here.
@@ -255,6 +258,7 @@ struct LiveSession {
   std::chrono::steady_clock::time_point last_used = std::chrono::steady_clock::now();
   int images = 0;
   std::string last_board;  // the latest board image's name
+  std::string last_goal;   // the recorded goal of the move now ("" past the task's end)
   bool ended = false;
   json last_event;
 };
@@ -384,11 +388,34 @@ struct Server::Impl {
         for (const auto& st : plan->of(q).steps)
           caption.push_back(std::string(learn::QuantityName(q)) + " " + agent::AdviceKindName(st.advice.kind()) + " advice: " + st.advice.text());
     } else {
+      marks.predicted = false;  // (nothing predicted yet: no marks at the board's centre)
       caption.push_back(label);
     }
     const auto& sim = session.simulator();
     const std::string name = ImageName(s, ".png");
     s.folder->WriteFile(name, render::EncodePng(Sheet(r, sim.model(), sim.State(), marks, plan, caption), {{"Instruction", session.instruction()}}));
+    return name;
+  }
+
+  // The corpus's goal for the move now, as its instruction's writer saw it: the recorded board
+  // after the move, top view, the moved block highlighted. "" past the task's last move.
+  std::string DrawGoal(render::Renderer& r, LiveSession& s) {
+    const auto rec = s.study->Recorded();
+    if (!rec) return "";
+    const auto& sim = s.study->session().simulator();
+    sim::WorldState goal = sim.State();
+    for (size_t k = 0; k < goal.blocks.size() && static_cast<int>(k) < rec->after.num_blocks; ++k) {
+      goal.blocks[k].position = agent::ToSim(rec->after.xyz.col(static_cast<int>(k)));
+      goal.blocks[k].orientation = sim::Quat{};
+    }
+    agent::SceneMarks marks;
+    marks.predicted = false;
+    marks.highlighted = rec->moved_block;
+    render::Scene scene = agent::EpisodeScene(sim.model(), goal, marks, nullptr,
+                                              {"the goal: the recorded board after move " + std::to_string(s.study->task_move() + 1)});
+    const std::string name = ImageName(s, ".png");
+    s.folder->WriteFile(name, render::EncodePng(r.Render(scene, ViewOptions(render::View::kTop))));
+    s.last_goal = name;
     return name;
   }
 
@@ -433,7 +460,16 @@ struct Server::Impl {
     json corpus = nullptr, blocks = json::array();
     const learn::World w = agent::WorldFromState(st.session().simulator().State());
     for (int k = 0; k < w.num_blocks; ++k) blocks.push_back(PointJson(w.xyz.col(k)));
-    if (const auto move = st.CorpusMove()) corpus = {{"instruction", move->instruction}, {"task_move", move->move}};
+    if (const auto move = st.CorpusMove()) {
+      corpus = {{"instruction", move->instruction}, {"task_move", move->move}};
+      if (const auto rec = st.Recorded())
+        corpus["board"] = {{"drift_block_lengths", rec->drift_block_lengths},
+                           {"drifted_block", rec->drifted_block},
+                           {"as_recorded", rec->drift_block_lengths <= kAsRecordedBlockLengths}};
+    }
+    json images = json::object();
+    if (!s.last_board.empty()) images["board"] = ImageUrl(s, s.last_board);
+    if (!s.last_goal.empty()) images["goal"] = ImageUrl(s, s.last_goal);
     return {{"session", s.id},
             {"participant", s.participant},
             {"board", {{"split", s.split}, {"index", st.index()}, {"task", ex.task}, {"move", st.task_move()}}},
@@ -443,7 +479,7 @@ struct Server::Impl {
             {"prediction", st.PredictionJson()},
             {"ended", s.ended},
             {"blocks", blocks},
-            {"images", s.last_board.empty() ? json::object() : json{{"board", ImageUrl(s, s.last_board)}}},
+            {"images", images},
             {"log", "/files/" + s.participant + "/" + s.id + ".jsonl"}};
   }
 
@@ -615,7 +651,11 @@ struct Server::Impl {
                                                      {{"Instruction", x.record.instruction}, {"Episode", agent::ToJson(x.record).dump()}}));
           s.folder->WriteFile(gif, render::EncodeGif(AnimateMove(r, wm, x.frames, x.record, &x.plan,
                                                                  "move " + std::to_string(x.record.index + 1), o.gif_size)));
-          return json{{"board", png}, {"animation", gif}};
+          s.last_goal.clear();
+          const std::string goal = DrawGoal(r, s);
+          json images{{"board", png}, {"animation", gif}};
+          if (!goal.empty()) images["goal"] = goal;
+          return images;
         });
       });
     });
@@ -805,11 +845,15 @@ struct Server::Impl {
     out["key"] = s->key;  // (only here: the page sends it back as X-Session-Key)
     std::future<void> done;
     std::string board;
-    if (pool->Submit([&](render::Renderer& r) { board = DrawPrediction(r, *s, "the board"); }, &done)) {
+    if (pool->Submit([&](render::Renderer& r) {
+          board = DrawPrediction(r, *s, "the board");
+          DrawGoal(r, *s);
+        }, &done)) {
       try {
         done.get();
         s->last_board = board;
-        out["images"] = {{"board", ImageUrl(*s, board)}};
+        out = StateJson(*s);
+        out["key"] = s->key;
       } catch (const std::exception& e) {
         out["images_error"] = e.what();  // (the session has started; only its picture is missing)
       }

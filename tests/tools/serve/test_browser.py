@@ -73,6 +73,7 @@ opts.binary_location = chromium
 for a in ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1440,1100",
           "--user-data-dir=" + os.path.join(args.work, "chrome-profile")]:
     opts.add_argument(a)
+opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})  # the page's console, read at the end
 driver = webdriver.Chrome(service=Service(driver_bin), options=opts)
 wait = WebDriverWait(driver, 120)
 failures = []
@@ -103,6 +104,12 @@ def idle():
 try:
     driver.get(base + "/")
     wait.until(lambda d: d.find_element(By.ID, "start-view").is_displayed())
+    # The participant field's pattern is one the browser compiles (an invalid one is ignored, with a
+    # console error, and then "../x" would pass).
+    validity = driver.execute_script(
+        "const i = document.getElementById('participant'); i.value = '../x'; const bad = i.validity.valid;"
+        "i.value = 'browser01'; const good = i.validity.valid; i.value = ''; return [bad, good];")
+    check(validity == [False, True], "the participant field refuses ../x and takes browser01 (got %s)" % validity)
     driver.find_element(By.ID, "participant").send_keys("browser01")
     driver.find_element(By.ID, "split").send_keys(args.split)
     driver.find_element(By.ID, "index").send_keys(str(args.index))
@@ -111,6 +118,14 @@ try:
     session_id = re.search(r"session=([A-Za-z0-9-]+)", driver.current_url).group(1)
     corpus_shown = text("corpus-instruction")
     check(corpus_shown and "no recorded move" not in corpus_shown, "the corpus's instruction is shown")
+    # The goal as the instruction's writer saw it, beside the board, and the board's sides named.
+    wait.until(lambda d: d.find_element(By.ID, "goal-box").is_displayed() and image_loaded("goal-img"))
+    check("north" in text("compass") and "west" in text("compass"), "the board's sides are labelled")
+    check(not driver.find_element(By.ID, "goal-note").is_displayed(), "the first move's board is as recorded: no note")
+    # Reloading the page keeps the session (its key is kept for the tab).
+    driver.refresh()
+    wait.until(lambda d: d.find_element(By.ID, "session-view").is_displayed() and image_loaded("board-img"))
+    check(text("corpus-instruction") == corpus_shown, "a reload resumes the session")
 
     shown = {"instructions": [], "advice": [], "errors": []}
     for move in range(2):
@@ -158,6 +173,8 @@ try:
             driver.find_element(By.ID, "give-advice").click()
             wait.until(lambda d: text("reading-verdict").startswith("not used: "))
             idle()
+            chips = [c.text for c in driver.find_elements(By.CSS_SELECTOR, "#reading-ignored .chip")]
+            check(chips == [], "a refused negation lists no ignored words (got %s)" % chips)
             shown["advice"].append({"text": "not in the upper right", "verdict": text("reading-verdict"), "ignored": []})
         driver.find_element(By.ID, "go").click()
         wait.until(lambda d: d.find_element(By.ID, "animation-box").is_displayed() and image_loaded("animation")
@@ -208,6 +225,9 @@ try:
                and len(d.find_elements(By.CSS_SELECTOR, "#detail-events li")) == len(log))
     if args.sessions_screenshot:
         driver.save_screenshot(args.sessions_screenshot)
+    # Nothing went wrong in the page's console (a pattern the browser cannot compile shows here).
+    severe = [e["message"] for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+    check(severe == [], "the page's console has no errors: %s" % severe)
 except Exception as e:  # a timeout or a missing element: what the page showed
     import traceback
     failures.append("%s: %s at %s" % (type(e).__name__, e, traceback.format_exc().splitlines()[-3].strip()))

@@ -38,10 +38,12 @@ render::Scene EpisodeScene(const sim::WorldModel& world_model, const sim::WorldS
   render::Scene sc;
   sim::FillRenderScene(world_model, state, marks.highlighted, &sc);
   using render::MarkerShape;
-  sc.markers.push_back({MarkerShape::kCross, Arr(marks.source), kMarkColour, 0.12});
-  sc.markers.push_back({MarkerShape::kCircle, Arr(marks.target), kMarkColour, 0.14});
-  sc.legend.push_back({MarkerShape::kCross, false, kMarkColour, "predicted source"});
-  sc.legend.push_back({MarkerShape::kCircle, false, kMarkColour, "predicted target"});
+  if (marks.predicted) {
+    sc.markers.push_back({MarkerShape::kCross, Arr(marks.source), kMarkColour, 0.12});
+    sc.markers.push_back({MarkerShape::kCircle, Arr(marks.target), kMarkColour, 0.14});
+    sc.legend.push_back({MarkerShape::kCross, false, kMarkColour, "predicted source"});
+    sc.legend.push_back({MarkerShape::kCircle, false, kMarkColour, "predicted target"});
+  }
   if (marks.gold_source) {
     sc.markers.push_back({MarkerShape::kSquare, Arr(*marks.gold_source), kGoldSourceColour, 0.17});
     sc.legend.push_back({MarkerShape::kSquare, false, kGoldSourceColour, "gold source"});

@@ -152,6 +152,24 @@ std::optional<learn::Example> StudySession::CorpusMove() const {
   return TaskMoveOn(*split_, *task_, task_move_, WorldFromState(session_.simulator().State()), set);
 }
 
+std::optional<StudySession::RecordedMove> StudySession::Recorded() const {
+  if (task_ == nullptr || task_move_ >= task_->moves.size()) return std::nullopt;
+  const learn::Task::Move& tm = task_->moves[task_move_];
+  RecordedMove r;
+  r.before = task_->states[static_cast<size_t>(tm.start)];
+  r.after = task_->states[static_cast<size_t>(tm.finish)];
+  r.moved_block = tm.moved_block;
+  const learn::World now = WorldFromState(session_.simulator().State());
+  for (int k = 0; k < std::min(now.num_blocks, r.before.num_blocks); ++k) {
+    const double d = (now.xyz.col(k) - r.before.xyz.col(k)).norm() / learn::kBlockSide;
+    if (d > r.drift_block_lengths) {
+      r.drift_block_lengths = d;
+      r.drifted_block = k;
+    }
+  }
+  return r;
+}
+
 json StudySession::PredictionJson() const {
   if (!session_.has_instruction()) return nullptr;
   const MovePlan& p = session_.plan();

@@ -18,6 +18,7 @@ struct SceneMarks {
   Eigen::Vector3d source = Eigen::Vector3d::Zero(), target = Eigen::Vector3d::Zero();  // predicted, m
   std::optional<Eigen::Vector3d> gold_source, gold_target;                             // m
   int highlighted = -1;                                                                // the grasped block
+  bool predicted = true;  // false before anything is predicted: no prediction marks, no legend for them
 };
 
 // Restrictive advice of either coordinate is drawn as the cells its grounding model puts inside

@@ -76,6 +76,18 @@ class StudySession {
   // chosen instruction's set, with its gold on the board as it is (TaskMoveOn); nullopt past the
   // task's last move.
   std::optional<learn::Example> CorpusMove() const;
+  // The corpus's recorded boards of the move now, before and after it (the after board is the goal
+  // as the instruction's writer saw it), and how far the board here has drifted from the recorded
+  // before board: the block furthest from its recorded place and by how much (block lengths). After
+  // a move that did not go as recorded, the corpus's next instruction describes the recorded board,
+  // not this one. nullopt past the task's last move.
+  struct RecordedMove {
+    learn::World before, after;
+    int moved_block = -1;
+    int drifted_block = -1;
+    double drift_block_lengths = 0;
+  };
+  std::optional<RecordedMove> Recorded() const;
 
   // Each returns its event (not yet committed). Instruct: `corpus` uses CorpusMove's instruction
   // and gold (refused past the task's end), else `text` is typed (no gold). Throws
