@@ -68,7 +68,7 @@ target_compile_definitions(test_tools PRIVATE BLOCKS_BINARY="$<TARGET_FILE:block
 # browser test (headless Chromium through Selenium) and SIGKILL mid-load (bench/serve_load.py), on
 # tiny models that the fixture Serve.Models writes once.
 set(BLOCKS_TEST_LIBS blocks_serve blocks_agent PkgConfig::HTTPLIB nlohmann_json::nlohmann_json Threads::Threads)
-blocks_test(test_serve tools/serve/test_serve.cpp)
+blocks_test(test_serve tools/serve/test_serve.cpp tools/serve/test_request_reader.cpp)
 target_compile_definitions(test_serve PRIVATE BLOCKS_BINARY="$<TARGET_FILE:blocks>")
 add_executable(make_test_models tools/serve/make_test_models.cpp)
 target_link_libraries(make_test_models PRIVATE blocks_learn GTest::gtest blocks_warnings)

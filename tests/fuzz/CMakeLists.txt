@@ -1,7 +1,7 @@
 # Fuzz targets. With BLOCKS_FUZZ=ON (clang) each is a libFuzzer executable (tools/scripts/fuzz.sh runs
 # them); in every build each also has a replay executable that runs the committed regression
 # inputs (regressions/TARGET/) as a test.
-set(BLOCKS_FUZZ_TARGETS corpus scene model_file advice predictions)
+set(BLOCKS_FUZZ_TARGETS corpus scene model_file advice predictions request)
 foreach(t ${BLOCKS_FUZZ_TARGETS})
   set(libs blocks_learn)
   set(extra "")
@@ -14,6 +14,10 @@ foreach(t ${BLOCKS_FUZZ_TARGETS})
   endif()
   if(t STREQUAL "predictions")
     set(libs blocks_agent)
+  endif()
+  if(t STREQUAL "request")
+    set(libs "")
+    set(extra ${PROJECT_SOURCE_DIR}/tools/serve/request_reader.cpp)
   endif()
   add_executable(fuzz_replay_${t} fuzz_${t}.cpp replay_main.cpp ${extra})
   target_link_libraries(fuzz_replay_${t} PRIVATE ${libs} blocks_warnings)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Fuzzes the loaders and the advice language with libFuzzer (clang, ASan + UBSan).
 # Usage: tools/scripts/fuzz.sh [SECONDS_PER_TARGET [TARGET...]]   (default 600; targets: corpus scene
-#        model_file advice predictions)
+#        model_file advice predictions request)
 # Builds build-fuzz/, makes seed corpora from the real files (corpus lines, scenes/*.json, small
 # model files, the advice templates), runs each target for SECONDS and writes
 # build-fuzz/fuzz-report.txt: target, seconds, executions, findings. A crashing input lands in
@@ -11,7 +11,7 @@ set -euo pipefail
 SECS="${1:-600}"
 shift || true
 TARGETS=("$@")
-[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(corpus scene model_file advice predictions)
+[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(corpus scene model_file advice predictions request)
 cd "$(dirname "$0")/../.."
 ROOT="$PWD"
 if ! command -v clang++ >/dev/null; then
@@ -21,7 +21,7 @@ fi
 B=build-fuzz
 cmake -S . -B "$B" -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DBLOCKS_FUZZ=ON \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBLOCKS_BUILD_TESTS=ON > /dev/null
-cmake --build "$B" -j"$(nproc)" --target fuzz_corpus fuzz_scene fuzz_model_file fuzz_advice fuzz_predictions fuzz_make_seeds
+cmake --build "$B" -j"$(nproc)" --target fuzz_corpus fuzz_scene fuzz_model_file fuzz_advice fuzz_predictions fuzz_request fuzz_make_seeds
 DATA="${BLOCKS_DATA:-}"
 for d in "$DATA" data ../shared/data/bisk2016; do
   if [ -n "$d" ] && [ -f "$d/devset_blank.json.gz" ]; then DATA="$d"; break; fi

@@ -180,7 +180,9 @@ function addEvent(ev) {
 }
 
 function afterStep(out) {
-  state = Object.assign(state || {}, out);
+  // A step's answer names only the images it drew; the others (the goal) stay as they were.
+  const images = Object.assign({}, (state && state.images) || {}, out.images || {});
+  state = Object.assign(state || {}, out, {images});
   showImages(out.images);
   if (out.event) addEvent(out.event);
 }

@@ -72,11 +72,14 @@ RequestReader::State RequestReader::Examine() {
 RequestReader::State RequestReader::ExamineHead() {
   const size_t from = scanned_ >= 3 ? scanned_ - 3 : 0;
   const size_t blank = buffer_.find("\r\n\r\n", from);
+  // Each byte looked at once, up to the blank line or the limit, whichever comes first, so that
+  // how the bytes were cut into packets never changes the verdict.
+  const size_t end = std::min(blank == std::string::npos ? buffer_.size() : blank + 4, limits_.head_bytes + 1);
+  for (size_t i = scanned_; i < end; ++i)
+    if (buffer_[i] == '\n' && (i == 0 || buffer_[i - 1] != '\r')) return Refuse(400, "the request's lines end in a bare LF; HTTP needs CR LF");
+  scanned_ = std::max(scanned_, end);
   if (blank == std::string::npos || blank + 4 > limits_.head_bytes) {
-    scanned_ = buffer_.size();
-    if (blank == std::string::npos && buffer_.find("\n\n", from) != std::string::npos)
-      return Refuse(400, "the request's lines end in a bare LF; HTTP needs CR LF");
-    if (buffer_.size() > limits_.head_bytes || (blank != std::string::npos))
+    if (buffer_.size() > limits_.head_bytes || blank != std::string::npos)
       return Refuse(431, "the request's header is over " + std::to_string(limits_.head_bytes / 1024) + " KB");
     return State::kNeedMore;
   }

@@ -411,6 +411,7 @@ struct Server::Impl {
     agent::SceneMarks marks;
     marks.predicted = false;
     marks.highlighted = rec->moved_block;
+    marks.highlight_label = "the block this move moves";
     render::Scene scene = agent::EpisodeScene(sim.model(), goal, marks, nullptr,
                                               {"the goal: the recorded board after move " + std::to_string(s.study->task_move() + 1)});
     const std::string name = ImageName(s, ".png");

@@ -185,6 +185,12 @@ try:
                 for r in driver.find_elements(By.CSS_SELECTOR, "#result-table tr")}
         shown["errors"].append(rows)
         check(text("move-label") == "moves done: %d" % (move + 1), "the page counts the moves")
+        # The goal of the next move, and a note when the board here is not the recorded one.
+        as_recorded = driver.execute_script("return state.corpus && state.corpus.board ? state.corpus.board.as_recorded : null")
+        if as_recorded is not None:
+            check(driver.find_element(By.ID, "goal-box").is_displayed(), "move %d: the next move's goal is shown" % (move + 1))
+            check(driver.find_element(By.ID, "goal-note").is_displayed() == (not as_recorded),
+                  "move %d: the note says whether the board is the recorded one (as recorded: %s)" % (move + 1, as_recorded))
     # The log against what the page showed.
     participant_dir = os.path.join(sessions, "browser01")
     log = [json.loads(l) for l in open(os.path.join(participant_dir, session_id + ".jsonl"))]

@@ -52,7 +52,7 @@ render::Scene EpisodeScene(const sim::WorldModel& world_model, const sim::WorldS
     sc.markers.push_back({MarkerShape::kSquare, Arr(*marks.gold_target), kGoldTargetColour, 0.17});
     sc.legend.push_back({MarkerShape::kSquare, false, kGoldTargetColour, "gold target"});
   }
-  if (marks.highlighted >= 0) sc.legend.push_back({MarkerShape::kSquare, false, kGraspedColour, "grasped block"});
+  if (marks.highlighted >= 0) sc.legend.push_back({MarkerShape::kSquare, false, kGraspedColour, marks.highlight_label});
   if (plan != nullptr) {
     if (AddRegion(plan->target, kTargetRegionColour, &sc))
       sc.legend.push_back({MarkerShape::kSquare, true, render::OnTable(kTargetRegionColour), "target advice region"});

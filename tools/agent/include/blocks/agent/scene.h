@@ -19,6 +19,7 @@ struct SceneMarks {
   std::optional<Eigen::Vector3d> gold_source, gold_target;                             // m
   int highlighted = -1;                                                                // the grasped block
   bool predicted = true;  // false before anything is predicted: no prediction marks, no legend for them
+  std::string highlight_label = "grasped block";  // the legend's word for the highlighted block
 };
 
 // Restrictive advice of either coordinate is drawn as the cells its grounding model puts inside
