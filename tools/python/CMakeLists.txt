@@ -40,15 +40,17 @@ target_link_libraries(advice_blocks_core PRIVATE blocks_experiments blocks_media
 # pybind11's own headers trip -Wshadow; they are not this project's code.
 target_compile_options(advice_blocks_core PRIVATE -Wno-shadow)
 
-set(BLOCKS_PYTHON_SOURCES advice_blocks/__init__.py advice_blocks/env.py)
+set(BLOCKS_PYTHON_SOURCES advice_blocks/__init__.py advice_blocks/env.py advice_blocks/spaces.py advice_blocks/vector.py)
 foreach(f IN LISTS BLOCKS_PYTHON_SOURCES)
   configure_file(${f} ${PROJECT_BINARY_DIR}/python/${f} COPYONLY)
 endforeach()
+configure_file(advice_blocks/_version.py.in ${PROJECT_BINARY_DIR}/python/advice_blocks/_version.py @ONLY)
 
 # Where `cmake --install` puts the package: Debian's layout under the prefix (PREFIX/lib/python3/dist-packages).
 set(BLOCKS_PYTHON_INSTALL_DIR "${CMAKE_INSTALL_LIBDIR}/python3/dist-packages" CACHE STRING
     "Install directory of the advice_blocks package, relative to the prefix")
 install(TARGETS advice_blocks_core LIBRARY DESTINATION ${BLOCKS_PYTHON_INSTALL_DIR}/advice_blocks)
-install(FILES ${BLOCKS_PYTHON_SOURCES} DESTINATION ${BLOCKS_PYTHON_INSTALL_DIR}/advice_blocks)
+install(FILES ${BLOCKS_PYTHON_SOURCES} ${PROJECT_BINARY_DIR}/python/advice_blocks/_version.py
+        DESTINATION ${BLOCKS_PYTHON_INSTALL_DIR}/advice_blocks)
 # For the tests (tests/CMakeLists.txt): which interpreter runs pytest on the package.
 set_property(GLOBAL PROPERTY BLOCKS_PYTHON_EXECUTABLE ${Python_EXECUTABLE})

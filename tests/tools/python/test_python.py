@@ -75,12 +75,12 @@ def test_env_step_with_our_plan_records_what_blocks_episode_records(corpus, base
     obs, info = env.reset(options={"split": "test", "index": index})
     assert obs["instruction"] == corpus.example("test", index)["instruction"]
     assert info["index"] == index
-    obs2, reward, terminated, truncated, record = env.step(models.predict(obs["board"], obs["instruction"]))
+    obs2, reward, terminated, truncated, record = env.step(models.predict(obs))
     assert _without_volatile(record) == _without_volatile(expected)
     assert terminated and not truncated
     assert reward == -record["physics"]["placement_error_vs_gold"]
     assert reward == pytest.approx(-np.linalg.norm(np.array(record["physics"]["rest_position"]) - np.array(record["gold"]["target"])) / ab.BLOCK_SIDE)
-    assert obs2["board"].shape == (10, 3)
+    assert obs2["board"].shape == (20, 3) and obs2["mask"].sum() == 10 and not obs2["board"][10:].any()
     with pytest.raises(RuntimeError, match="the episode is over"):
         env.step(None)
 
@@ -92,7 +92,7 @@ def test_env_takes_points_and_refuses_bad_actions_with_clear_messages(corpus):
     obs, info = env.reset(seed=3)
     obs_again, info_again = ab.Env(corpus=corpus, split="dev").reset(seed=3)
     assert info["index"] == info_again["index"]  # seeded draws repeat
-    with pytest.raises(ValueError, match="not a point on the table"):
+    with pytest.raises(ValueError, match="not finite"):
         env.step({"source": [float("nan"), 0.0762, 0], "target": [0, 0.0762, 0]})
     with pytest.raises(ValueError, match="not keys"):
         env.step({"source": [0, 0.0762, 0]})

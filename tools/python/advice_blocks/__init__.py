@@ -18,9 +18,12 @@ import numpy as _np
 
 from . import _core
 from ._core import Plan
+from ._version import __version__
 from .env import Env
+from .vector import VectorEnv
 
-__all__ = ["Corpus", "Models", "Env", "Plan", "render", "write_png", "read_png", "compare", "BLOCK_SIDE"]
+__all__ = ["Corpus", "Models", "Env", "VectorEnv", "Plan", "render", "write_png", "read_png", "compare", "BLOCK_SIDE",
+           "__version__"]
 
 BLOCK_SIDE = 0.1524  # m: errors are distances divided by this
 MAX_IMAGE_SIDE = 8192  # px, as the renderer allows
@@ -87,6 +90,19 @@ def _index(value, what):
     return int(value)
 
 
+def _board_and_instruction(board, instruction):
+    """A board ((n, 3) metres) and its instruction, or an Env's observation (its mask's rows, its
+    instruction unless one is given)."""
+    if isinstance(board, dict):
+        if "board" not in board or "mask" not in board:
+            raise ValueError("an observation is a dict with 'board' and 'mask' (as Env gives it)")
+        rows = _np.asarray(board["mask"]).astype(bool)
+        if instruction is None:
+            instruction = board.get("instruction")
+        board = _np.asarray(board["board"], dtype=float)[rows]
+    return _np.asarray(board, dtype=float), instruction
+
+
 def _split_of(split, corpus):
     if isinstance(split, str):
         return (corpus or Corpus()).split(split)
@@ -124,12 +140,13 @@ class Models:
     unfinished = property(lambda self: self._core.unfinished)  # "" when every model's training finished
     ensemble_size = property(lambda self: self._core.ensemble_size)  # members of an ensemble; 0 for one pair
 
-    def predict(self, board, instruction, allow_unknown_words=False):
-        """The plan for one instruction on a board ((n, 3) metres): .source, .target, .grasp, and
-        .known_words, (known, words) of the instruction. An instruction none of whose words the
+    def predict(self, board, instruction=None, allow_unknown_words=False):
+        """The plan for one instruction on a board ((n, 3) metres), or for an Env's observation
+        (`predict(obs)`: its board's present rows and its instruction): .source, .target, .grasp,
+        and .known_words, (known, words) of the instruction. An instruction none of whose words the
         models know is a ValueError (every such text gets the same guess) unless allow_unknown_words."""
-        return self._core.plan(_np.asarray(board, dtype=float), _text(instruction, "the instruction"), [], True,
-                               bool(allow_unknown_words))
+        board, instruction = _board_and_instruction(board, instruction)
+        return self._core.plan(board, _text(instruction, "the instruction"), [], True, bool(allow_unknown_words))
 
     def advise(self, board, instruction, advice, about=None, follow=True, allow_unknown_words=False):
         """The plan with advice: a sentence or a list of sentences ("the target is in the lower
@@ -143,8 +160,8 @@ class Models:
         if about not in (None, "auto", "source", "target"):
             raise ValueError(f"about {about!r}: source, target or None (from the advice's words)")
         given = [(_text(a, "each piece of advice"), about or "auto") for a in advice]
-        return self._core.plan(_np.asarray(board, dtype=float), _text(instruction, "the instruction"), given, bool(follow),
-                               bool(allow_unknown_words))
+        board, instruction = _board_and_instruction(board, instruction)
+        return self._core.plan(board, _text(instruction, "the instruction"), given, bool(follow), bool(allow_unknown_words))
 
     def predict_split(self, split="test", corpus=None, protocol="none", follow=True, seed=1):
         """Every instruction of a split (batched): (source, target), each (N, 3). protocol "none": the

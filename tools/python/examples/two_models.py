@@ -20,7 +20,7 @@ centre = np.array([0.0, ab.BLOCK_SIDE / 2, 0.0])  # a block resting at the table
 
 out = pathlib.Path("out/python_example")
 out.mkdir(parents=True, exist_ok=True)
-for name, policy in {"ours": lambda obs: models.predict(obs["board"], obs["instruction"]),
+for name, policy in {"ours": lambda obs: models.predict(obs),
                      "centre": lambda obs: {"source": centre, "target": centre}}.items():
     lines, rewards = [], []
     for i in range(len(corpus.split(split))):
