@@ -39,7 +39,7 @@ Outcome Run(const std::string& bytes, size_t piece) {
     if (reader.state() == RequestReader::State::kRefused) {
       out.refused = reader.status();
       out.reason = reader.reason();
-      if (out.reason.empty() || (out.refused != 400 && out.refused != 413 && out.refused != 431 && out.refused != 501)) std::abort();
+      if (out.reason.empty() || (out.refused != 400 && out.refused != 413 && out.refused != 414 && out.refused != 431 && out.refused != 501)) std::abort();
     }
   }
   if (taken > bytes.size()) std::abort();

@@ -32,6 +32,7 @@ const char* ReasonPhrase(int status) {
     case 403: return "Forbidden";
     case 408: return "Request Timeout";
     case 413: return "Payload Too Large";
+    case 414: return "URI Too Long";
     case 500: return "Internal Server Error";
     case 431: return "Request Header Fields Too Large";
     case 501: return "Not Implemented";

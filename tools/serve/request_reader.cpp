@@ -9,6 +9,7 @@ namespace blocks::tools::serve {
 namespace {
 
 constexpr size_t kMaxChunkLine = 1024;
+constexpr size_t kMaxHeadLine = 8192;  // the HTTP library's own limit on one line
 
 std::string Lower(std::string_view s) {
   std::string out(s);
@@ -85,10 +86,13 @@ RequestReader::State RequestReader::ExamineHead() {
   }
   head_end_ = blank + 4;
   const std::string_view head(buffer_.data(), blank);
-  bool has_length = false, has_coding = false;
+  bool has_length = false, has_coding = false, has_host = false;
   size_t line_start = head.find("\r\n");
+  const std::string_view request_line = head.substr(0, line_start);
+  if (request_line.size() > kMaxHeadLine) return Refuse(414, "the request line is over 8 KB");
+  if (request_line.find('\0') != std::string_view::npos || request_line.find('\r') != std::string_view::npos)
+    return Refuse(400, "the request line holds a NUL or a CR");
   if (line_start == std::string_view::npos) return State::kComplete;  // a request line alone
-  if (head.substr(0, line_start).find('\0') != std::string_view::npos) return Refuse(400, "the request line holds a NUL");
   for (int number = 2; line_start < head.size(); ++number) {
     const size_t begin = line_start + 2;
     size_t stop = head.find("\r\n", begin);
@@ -96,6 +100,7 @@ RequestReader::State RequestReader::ExamineHead() {
     const std::string_view line = head.substr(begin, stop - begin);
     line_start = stop;
     if (line.empty()) continue;
+    if (line.size() > kMaxHeadLine) return Refuse(431, "header line " + std::to_string(number) + " is over 8 KB");
     if (line.front() == ' ' || line.front() == '\t')
       return Refuse(400, "header line " + std::to_string(number) + " is folded onto the one before (obsolete, refused)");
     const size_t colon = line.find(':');
@@ -121,6 +126,9 @@ RequestReader::State RequestReader::ExamineHead() {
       if (has_coding) return Refuse(400, "two Transfer-Encoding headers");
       if (Lower(value) != "chunked") return Refuse(501, "the transfer coding " + Quote(value) + " is not supported (only chunked)");
       has_coding = chunked_ = true;
+    } else if (name == "host") {
+      if (has_host) return Refuse(400, "two Host headers");
+      has_host = true;
     } else if (name == "expect") {
       expect_continue_ = Lower(value) == "100-continue";
     }

@@ -31,7 +31,7 @@ class RequestReader {
   // it (a pipelined request).
   std::string Take();
 
-  // Refused: the status to answer (400, 413, 431, 501) and why, in words for the client.
+  // Refused: the status to answer (400, 413, 414, 431, 501) and why, in words for the client.
   int status() const { return status_; }
   const std::string& reason() const { return reason_; }
 
