@@ -278,6 +278,30 @@ TEST(TablePlan, GnuParallelRefusesABrokenPlanOrOptionsBeforeAnyStep) {
   fs::remove_all(dir);
 }
 
+// GNU parallel takes a dry run under several spellings (--dry-run, --dryrun, --dr, abbreviations
+// such as --dry, and from $PARALLEL): each is a dry run of the whole plan, the assembling included.
+TEST(TablePlan, EverySpellingOfADryRunRunsNoStepAndNoAssembling) {
+  const fs::path dir = Temp("dry");
+  WorkPlan p{"test", {S("a", {}, 1)}, {"touch", (dir / "assembled").string()}};
+  p.steps[0].command = {"touch", (dir / "a_ran").string()};
+  blocks::tools::WritePlanFolder(p, dir / "plan");
+  const std::string driver = "bash " + Source() + "/tools/drivers/parallel/run_plan.sh " + (dir / "plan").string();
+  for (const std::string& run : {driver + " --dryrun", driver + " --dr", driver + " --jobs 2 --dry", driver + " --dry-run",
+                                "PARALLEL=--dry-run " + driver}) {
+    const CliRun r = RunShell(run);
+    EXPECT_EQ(r.code, 0) << run << "\n" << r.output;
+    EXPECT_NE(r.output.find("touch " + (dir / "assembled").string()), std::string::npos) << run << "\n" << r.output;
+    for (const char* f : {"a_ran", "assembled"}) EXPECT_FALSE(fs::exists(dir / f)) << run << ": " << f << " ran";
+    fs::remove(dir / "a_ran");
+    fs::remove(dir / "assembled");
+  }
+  // Not a dry run (-v prints each command too): every step and the assembling run.
+  const CliRun r = RunShell(driver + " -v");
+  EXPECT_EQ(r.code, 0) << r.output;
+  for (const char* f : {"a_ran", "assembled"}) EXPECT_TRUE(fs::exists(dir / f)) << f << " did not run";
+  fs::remove_all(dir);
+}
+
 TEST(TablePlan, GnuParallelStopsAtAFailedStep) {
   const fs::path dir = Temp("fail");
   WorkPlan p{"test", {S("a", {}, 1), S("b", {"a"}, 1)}, {"touch", (dir / "assembled").string()}};
