@@ -224,7 +224,7 @@ Split LoadSplit(const fs::path& dir, const std::string& split, Verify verify) {
     // A damaged or replaced file is found before anything is computed from it.
     const auto sums = ReadSha256Sums(dir);
     checked = fs::exists(dir / "SHA256SUMS") ? Checked::kNotListed : Checked::kNoSums;
-    for (const auto& [listed, expected] : sums) {
+    for (const auto& [listed, expected, sums_line] : sums) {
       if (listed != name) continue;
       if (!fs::exists(file)) break;  // (the loader names the missing file)
       const std::string actual = Sha256OfFile(file);

@@ -1,7 +1,7 @@
 # Fuzz targets. With BLOCKS_FUZZ=ON (clang) each is a libFuzzer executable (tools/scripts/fuzz.sh runs
 # them); in every build each also has a replay executable that runs the committed regression
 # inputs (regressions/TARGET/) as a test.
-set(BLOCKS_FUZZ_TARGETS corpus scene model_file advice predictions)
+set(BLOCKS_FUZZ_TARGETS corpus scene model_file advice predictions sha256sums)
 foreach(t ${BLOCKS_FUZZ_TARGETS})
   set(libs blocks_learn)
   set(extra "")

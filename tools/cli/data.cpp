@@ -67,12 +67,18 @@ void RunVerify(const std::string& data) {
     problems.push_back("no SHA256SUMS in " + dir.string() + " (tools/scripts/fetch_data.sh DIR writes the published checksums there)");
   } else {
     std::printf("%s: %zu files\n", (dir / "SHA256SUMS").c_str(), sums.size());
-    for (const auto& [name, expected] : sums) {
+    for (const auto& [name, expected, line] : sums) {
       std::string state = "ok";
-      if (!std::filesystem::exists(dir / name)) {
+      std::error_code ec;
+      if (std::filesystem::symlink_status(dir / name, ec).type() == std::filesystem::file_type::not_found) {
         state = "MISSING";
-      } else if (const std::string actual = learn::Sha256OfFile(dir / name); actual != expected) {
-        state = "MISMATCH (SHA-256 " + actual + ", listed " + expected + ")";
+      } else {
+        try {
+          if (const std::string actual = learn::Sha256OfFile(dir / name); actual != expected)
+            state = "MISMATCH (SHA-256 " + actual + ", listed " + expected + ")";
+        } catch (const std::runtime_error& e) {  // a FIFO, a device, a link: named, never read
+          state = "REFUSED (SHA256SUMS:" + std::to_string(line) + ": " + e.what() + ")";
+        }
       }
       std::printf("  %-24s %s\n", name.c_str(), state.c_str());
       if (state != "ok") problems.push_back(name + ": " + state);

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Fuzzes the loaders and the advice language with libFuzzer (clang, ASan + UBSan).
 # Usage: tools/scripts/fuzz.sh [SECONDS_PER_TARGET [TARGET...]]   (default 600; targets: corpus scene
-#        model_file advice predictions)
+#        model_file advice predictions sha256sums)
 # Builds build-fuzz/, makes seed corpora from the real files (corpus lines, scenes/*.json, small
 # model files, the advice templates), runs each target for SECONDS and writes
 # build-fuzz/fuzz-report.txt: target, seconds, executions, findings. A crashing input lands in
@@ -11,7 +11,7 @@ set -euo pipefail
 SECS="${1:-600}"
 shift || true
 TARGETS=("$@")
-[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(corpus scene model_file advice predictions)
+[ ${#TARGETS[@]} -gt 0 ] || TARGETS=(corpus scene model_file advice predictions sha256sums)
 cd "$(dirname "$0")/../.."
 ROOT="$PWD"
 if ! command -v clang++ >/dev/null; then
@@ -21,19 +21,22 @@ fi
 B=build-fuzz
 cmake -S . -B "$B" -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DBLOCKS_FUZZ=ON \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBLOCKS_BUILD_TESTS=ON > /dev/null
-cmake --build "$B" -j"$(nproc)" --target fuzz_corpus fuzz_scene fuzz_model_file fuzz_advice fuzz_predictions fuzz_make_seeds
+cmake --build "$B" -j"$(nproc)" --target fuzz_corpus fuzz_scene fuzz_model_file fuzz_advice fuzz_predictions fuzz_sha256sums fuzz_make_seeds
 DATA="${BLOCKS_DATA:-}"
 for d in "$DATA" data ../shared/data/bisk2016; do
   if [ -n "$d" ] && [ -f "$d/devset_blank.json.gz" ]; then DATA="$d"; break; fi
 done
 SEEDS="$B/seeds"
-rm -rf "$SEEDS" && mkdir -p "$SEEDS"/{corpus,scene}
+rm -rf "$SEEDS" && mkdir -p "$SEEDS"/{corpus,scene,sha256sums}
 "$B/tests/fuzz/fuzz_make_seeds" "$SEEDS"
 if [ -n "$DATA" ] && [ -f "$DATA/devset_blank.json.gz" ]; then
   i=0
   for f in devset_blank testset_blank; do
     zcat "$DATA/$f.json.gz" | head -n 20 | while IFS= read -r line; do printf '%s\n' "$line" > "$SEEDS/corpus/$f-$((i++))"; done
   done
+  # Two tasks in one text, so that the duplicate checks are reached.
+  zcat "$DATA/devset_blank.json.gz" | head -n 2 > "$SEEDS/corpus/two-tasks"
+  [ -f "$DATA/SHA256SUMS" ] && cp "$DATA/SHA256SUMS" "$SEEDS/sha256sums/published"
 fi
 cp scenes/*.json "$SEEDS/scene/"
 REPORT="$B/fuzz-report.txt"

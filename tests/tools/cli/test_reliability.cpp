@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -604,6 +605,42 @@ TEST(Reliability, AShortOrDamagedCorpusIsRefusedOrAtLeastCounted) {
   EXPECT_EQ(r.output.find("warning"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("720 instructions in 80 moves (published: 720 in 80), verified against SHA256SUMS"), std::string::npos)
       << r.output;
+  fs::remove_all(d);
+}
+
+// SHA256SUMS naming a FIFO or /dev/zero made `data verify` read forever; "../" and absolute names
+// were hashed and printed.
+TEST(Reliability, DataVerifyReadsOnlyRegularFilesNamedPlainlyInsideTheDataFolder) {
+  const fs::path d = CorpusCopy("sums_corpus", true);
+  const std::string sums = ReadAll(d / "SHA256SUMS");
+  const std::string zeros(64, '0');
+  ASSERT_EQ(mkfifo((d / "fifo").c_str(), 0644), 0);
+  fs::create_symlink("/dev/zero", d / "zero");
+  std::ofstream(d / "SHA256SUMS", std::ios::trunc) << sums << zeros << "  fifo\n" << zeros << "  zero\n";
+  const std::string verify = "timeout 60 " + std::string(BLOCKS_BINARY) + " data verify --data " + d.string();
+  CliRun r = blocks::testing::RunShell(verify);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("SHA256SUMS:7: " + (d / "fifo").string() + ": not a regular file (a FIFO)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("SHA256SUMS:8: " + (d / "zero").string() + ": a symbolic link, not a regular file"), std::string::npos)
+      << r.output;
+  for (const std::string& name : {std::string("../../../../etc/passwd"), std::string("/etc/passwd"), std::string("sub/x"),
+                                  std::string(".."), std::string("a\tb")}) {
+    std::ofstream(d / "SHA256SUMS", std::ios::trunc) << sums << zeros << "  " << name << "\n";
+    r = blocks::testing::RunShell(verify);
+    EXPECT_EQ(r.code, 2) << name << ": " << r.output;
+    EXPECT_NE(r.output.find("SHA256SUMS:7: '"), std::string::npos) << name << ": " << r.output;
+    EXPECT_NE(r.output.find("is not a plain file name inside the data folder"), std::string::npos) << name << ": " << r.output;
+    EXPECT_EQ(r.output.find("root:"), std::string::npos) << r.output;
+  }
+  // A name listed twice, and a malformed line: named by line, for every command that verifies.
+  std::ofstream(d / "SHA256SUMS", std::ios::trunc) << sums << sums.substr(0, sums.find('\n') + 1);
+  r = blocks::testing::RunShell(verify);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("SHA256SUMS:7: devset.json.gz is listed twice (first on line 1)"), std::string::npos) << r.output;
+  std::ofstream(d / "SHA256SUMS", std::ios::trunc) << sums << zeros << " devset.json.gz\n";
+  r = Blocks("data stats --data " + d.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("SHA256SUMS:7: not a checksum line"), std::string::npos) << r.output;
   fs::remove_all(d);
 }
 

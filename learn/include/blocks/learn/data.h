@@ -107,10 +107,20 @@ enum class Verify { kChecksums, kSkip };
 void SetDefaultVerify(Verify verify);
 Verify DefaultVerify();
 // The SHA-256 of a file's bytes in lowercase hex; throws naming the file when it cannot be read.
+// A regular file only (opened without following a symbolic link; a FIFO, a device, a folder or a
+// link is refused naming the file, never read).
 std::string Sha256OfFile(const std::filesystem::path& file);
-// `<dir>/SHA256SUMS` as file name -> lowercase hex (empty when there is none); throws naming
-// SHA256SUMS:LINE for a line that is not "HEX  NAME".
-std::vector<std::pair<std::string, std::string>> ReadSha256Sums(const std::filesystem::path& dir);
+// One line of SHA256SUMS: the file's name (a plain name in the data folder), its lowercase hex digest.
+struct Sha256Entry {
+  std::string name, digest;
+  int line = 0;
+};
+// `<dir>/SHA256SUMS` (empty when there is none); throws naming SHA256SUMS:LINE for a line that is
+// not "HEX  NAME", a name that is not a plain file name inside the folder (a '/', "..", a control
+// character), or a name listed twice.
+std::vector<Sha256Entry> ReadSha256Sums(const std::filesystem::path& dir);
+// The same from the text (`file` names it in errors).
+std::vector<Sha256Entry> ParseSha256Sums(const std::string& text, const std::filesystem::path& file);
 
 // Reads `<dir>/<split>set_blank.json.gz` (split = train|dev|test). Throws std::runtime_error naming
 // the file and line on malformed input (bad JSON, a key given twice, missing fields, NaN
