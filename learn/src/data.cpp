@@ -9,6 +9,7 @@
 #include <cctype>
 #include <cmath>
 #include <initializer_list>
+#include <map>
 #include <optional>
 #include <set>
 #include <cstdio>
@@ -85,6 +86,23 @@ Eigen::Vector3d ReadBlock(const json& b, const fs::path& file, int line, int sta
   }
   if (!InTableBox(p)) Fail(file, line, "state " + std::to_string(state) + " block " + std::to_string(index) + " at " + OutsideTableBoxMessage(p));
   return p;
+}
+
+// A task's identity beside its name: its recorded boards, byte for byte (no two tasks of the
+// corpus share them; a copied line does).
+std::string BoardsKey(const Task& t) {
+  std::string key;
+  for (const World& w : t.states) {
+    key.append(reinterpret_cast<const char*>(&w.num_blocks), sizeof w.num_blocks);
+    key.append(reinterpret_cast<const char*>(w.xyz.data()), sizeof(double) * 3 * static_cast<size_t>(w.num_blocks));
+  }
+  return key;
+}
+
+size_t TaskAt(const Split& split, int line) {
+  for (size_t k = 0; k < split.tasks.size(); ++k)
+    if (split.tasks[k].line == line) return k;
+  return 0;
 }
 
 void ParseTask(const json& task, const fs::path& file, int line, Split* split) {
@@ -192,6 +210,9 @@ Split ParseSplitText(const std::string& text, const fs::path& file, const std::s
                                                static_cast<uInt>(text.size())));
   size_t pos = 0;
   int line = 0;
+  // A task given twice (a line copied, or one task replaced by a copy of another) would count
+  // double in training and in every figure: refused, naming both lines.
+  std::map<std::string, int> line_of_name, line_of_boards;
   while (pos < text.size()) {
     size_t end = text.find('\n', pos);
     if (end == std::string::npos) end = text.size();
@@ -207,6 +228,14 @@ Split ParseSplitText(const std::string& text, const fs::path& file, const std::s
     } catch (const json::exception& e) {  // a field of a type the checks above did not foresee
       Fail(file, line, std::string("unexpected JSON: ") + e.what());
     }
+    const Task& added = split.tasks.back();
+    if (const auto [it, fresh] = line_of_name.emplace(added.name, line); !fresh)
+      Fail(file, line, "task '" + added.name + "' is given twice in the split (first at line " + std::to_string(it->second) +
+                           "): each task is one line; remove one, or fetch the corpus again");
+    if (const auto [it, fresh] = line_of_boards.emplace(BoardsKey(added), line); !fresh)
+      Fail(file, line, "task '" + added.name + "' has the very boards of task '" + split.tasks[TaskAt(split, it->second)].name +
+                           "' at line " + std::to_string(it->second) + " (a copy of it): each task is one line; remove one, or "
+                           "fetch the corpus again");
   }
   if (split.examples.empty()) throw std::runtime_error(file.string() + ": holds no instructions");
   return split;
@@ -244,6 +273,26 @@ Split LoadSplit(const fs::path& dir, const std::string& split, Verify verify) {
                  file.c_str(), s.examples.size(), s.moves.size(), split.c_str(), published->instructions, published->moves,
                  CheckedName(checked));
   return s;
+}
+
+void CheckSplitsShareNoTask(const std::vector<const Split*>& splits) {
+  struct Place {
+    const Split* split;
+    const Task* task;
+  };
+  std::map<std::string, Place> by_name, by_boards;
+  for (const Split* s : splits)
+    for (const Task& t : s->tasks) {
+      for (const bool boards : {false, true}) {
+        auto& seen = boards ? by_boards : by_name;
+        const auto [it, fresh] = seen.emplace(boards ? BoardsKey(t) : t.name, Place{s, &t});
+        if (fresh || it->second.split == s) continue;  // (within a split: ParseSplitText's refusal)
+        throw std::runtime_error(s->file.string() + ":" + std::to_string(t.line) + ": task '" + t.name + "' is also in the " +
+                                 it->second.split->name + " split (" + it->second.split->file.string() + ":" +
+                                 std::to_string(it->second.task->line) + (boards ? ", the very same boards" : ", the same name") +
+                                 "): a task belongs to one split, or it is trained on and scored at once; fetch the corpus again");
+      }
+    }
 }
 
 fs::path FindDataDir(const std::optional<fs::path>& flag) {

@@ -315,6 +315,75 @@ TEST(Flip, ABoardFlipsInZAndOnlyFlippableInstructionsJoin) {
   EXPECT_EQ(n + found, both.examples.size());
 }
 
+// A split holding a task twice loaded it double behind a count warning that never said so; a task
+// copied into another split was trained on and scored at once without a word.
+TEST(Data, ATaskGivenTwiceInASplitOrInTwoSplitsIsRefusedNamingBothPlaces) {
+  const Split dev = LoadSplit(DataDir(), "dev"), test = LoadSplit(DataDir(), "test");
+  const auto lines = [](const fs::path& gz) {
+    std::vector<std::string> out;
+    const std::string cmd = "zcat " + gz.string();
+    FILE* p = popen(cmd.c_str(), "r");
+    std::string line;
+    for (int c; (c = fgetc(p)) != EOF;) {
+      if (c == '\n') {
+        out.push_back(line);
+        line.clear();
+      } else {
+        line += static_cast<char>(c);
+      }
+    }
+    pclose(p);
+    return out;
+  };
+  const std::vector<std::string> d = lines(DataDir() / "devset_blank.json.gz");
+  ASSERT_EQ(d.size(), 4u);
+  auto reason = [](const std::string& t) {
+    try {
+      ParseSplitText(t, "dev.jsonl", "dev");
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("loaded");
+  };
+  // A line copied: the same name.
+  EXPECT_EQ(reason(d[0] + "\n" + d[1] + "\n" + d[0] + "\n"),
+            "dev.jsonl:3: task 'final_2' is given twice in the split (first at line 1): each task is one line; remove one, or fetch "
+            "the corpus again");
+  // One task replaced by a copy of another under its own name: the same boards.
+  std::string renamed = d[0];
+  renamed.replace(renamed.find("\"final_2\""), 9, "\"final_x\"");
+  EXPECT_EQ(reason(d[0] + "\n" + renamed + "\n"),
+            "dev.jsonl:2: task 'final_x' has the very boards of task 'final_2' at line 1 (a copy of it): each task is one line; "
+            "remove one, or fetch the corpus again");
+  EXPECT_EQ(reason(d[0] + "\n" + d[1] + "\n"), "loaded");
+  // A test task copied into dev: refused wherever the two are loaded together, naming both places.
+  const std::vector<std::string> t = lines(DataDir() / "testset_blank.json.gz");
+  const Split copied = ParseSplitText(d[0] + "\n" + t[2] + "\n", "dev.jsonl", "dev");
+  try {
+    CheckSplitsShareNoTask({&copied, &test});
+    ADD_FAILURE() << "a task in two splits passed";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()), (DataDir() / "testset_blank.json.gz").string() +
+                                         ":3: task 'final_6' is also in the dev split (dev.jsonl:2, the same name): a task belongs "
+                                         "to one split, or it is trained on and scored at once; fetch the corpus again");
+  }
+  std::string boards_only = t[2];
+  boards_only.replace(boards_only.find("\"final_6\""), 9, "\"final_y\"");
+  const Split renamed_copy = ParseSplitText(boards_only + "\n", "dev.jsonl", "dev");
+  try {
+    CheckSplitsShareNoTask({&test, &renamed_copy});
+    ADD_FAILURE() << "a renamed copy of a task in another split passed";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("dev.jsonl:1: task 'final_y' is also in the test split (" +
+                                         (DataDir() / "testset_blank.json.gz").string() + ":3, the very same boards)"),
+              std::string::npos)
+        << e.what();
+  }
+  // The published splits share no task.
+  const Split train = LoadSplit(DataDir(), "train");
+  EXPECT_NO_THROW(CheckSplitsShareNoTask({&train, &dev, &test}));
+}
+
 TEST(DataDir, MissingDirectoryGivesAClearError) {
   try {
     FindDataDir(fs::path("/nonexistent/blocks"));

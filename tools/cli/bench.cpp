@@ -104,6 +104,7 @@ void RunBench(const BenchOptions& o) {
   const auto dir = ResolveData(o.data);
   const learn::Split train = learn::LoadSplit(dir, "train");
   const learn::Split dev = learn::LoadSplit(dir, "dev");
+  learn::CheckSplitsShareNoTask({&train, &dev});
   const long tokens = CountTokens(train);
   learn::TrainConfig cfg;
   cfg.epochs = o.epochs;

@@ -26,6 +26,7 @@ void RunStats(const StatsOptions& o) {
   const learn::Split train = learn::LoadSplit(dir, "train");
   const learn::Split dev = learn::LoadSplit(dir, "dev");
   const learn::Split test = learn::LoadSplit(dir, "test");
+  learn::CheckSplitsShareNoTask({&train, &dev, &test});
   nlohmann::json j = agent::CorpusStats(train, dev, test, o.min_count);
   j["data"] = dir.string();
   const int vocab = j["vocabulary"].get<int>(), full = j["vocabulary_all_train_words"].get<int>();
@@ -85,11 +86,13 @@ void RunVerify(const std::string& data) {
     }
   }
   std::printf("%-6s %22s %16s\n", "split", "instructions (pub.)", "moves (pub.)");
+  std::vector<learn::Split> loaded;
+  loaded.reserve(3);
   for (const char* name : {"train", "dev", "test"}) {
     const auto p = learn::PublishedSplitCounts(name);
     const std::filesystem::path file = dir / (std::string(name) + "set_blank.json.gz");
     try {
-      const learn::Split s = learn::LoadSplitFile(file, name);
+      const learn::Split& s = loaded.emplace_back(learn::LoadSplitFile(file, name));
       std::printf("%-6s %14zu (%5d) %9zu (%4d)\n", name, s.examples.size(), p->instructions, s.moves.size(), p->moves);
       if (static_cast<int>(s.examples.size()) != p->instructions || static_cast<int>(s.moves.size()) != p->moves)
         problems.push_back(file.filename().string() + ": " + std::to_string(s.examples.size()) + " instructions in " +
@@ -99,6 +102,13 @@ void RunVerify(const std::string& data) {
       std::printf("%-6s unreadable: %s\n", name, e.what());
       problems.push_back(e.what());
     }
+  }
+  try {
+    std::vector<const learn::Split*> splits;
+    for (const learn::Split& s : loaded) splits.push_back(&s);
+    learn::CheckSplitsShareNoTask(splits);
+  } catch (const std::runtime_error& e) {
+    problems.push_back(e.what());
   }
   if (!problems.empty()) {
     std::string msg = std::to_string(problems.size()) + " problem(s) in " + dir.string() + ":";

@@ -46,6 +46,7 @@ void RunDemo(const DemoOptions& o) {
   std::printf("data: %s\n", dir.c_str());
   const Splits data{learn::LoadSplit(dir, "train"), learn::LoadSplit(dir, "dev")};
   const learn::Split test = learn::LoadSplit(dir, "test");
+  learn::CheckSplitsShareNoTask({&data.train, &data.dev, &test});
   QuickModelOptions q;
   q.cache = o.cache;
   q.baseline_epochs = o.baseline_epochs;

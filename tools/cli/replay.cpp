@@ -91,6 +91,9 @@ std::vector<learn::Split> LoadSplits(const ReplayOptions& o) {
   std::vector<learn::Split> splits;
   for (const char* s : {"train", "dev", "test"})
     if (o.split == "all" || o.split == s) splits.push_back(learn::LoadSplit(dir, s));
+  std::vector<const learn::Split*> loaded;
+  for (const learn::Split& s : splits) loaded.push_back(&s);
+  learn::CheckSplitsShareNoTask(loaded);
   return splits;
 }
 

@@ -33,6 +33,7 @@ struct TrainOptions {
 void RunTrainBaseline(const TrainOptions& o) {
   const auto dir = ResolveData(o.data);
   const Splits data{learn::LoadSplit(dir, "train"), learn::LoadSplit(dir, "dev")};
+  learn::CheckSplitsShareNoTask({&data.train, &data.dev});
   PairRecipe recipe;
   recipe.config = o.config;
   if (o.config.auto_model) {
@@ -93,6 +94,7 @@ struct RecipeOptions {
 void RunTrainRecipe(const RecipeOptions& o) {
   const auto dir = ResolveData(o.data);
   const Splits data{learn::LoadSplit(dir, "train"), learn::LoadSplit(dir, "dev")};
+  learn::CheckSplitsShareNoTask({&data.train, &data.dev});
   RecipeInputs in = o.inputs;
   in.grounding = o.grounding;
   in.init_dir = o.init;
@@ -114,6 +116,7 @@ struct RegionOptions {
 void RunTrainRegions(const RegionOptions& o) {
   const auto dir = ResolveData(o.data);
   const Splits data{learn::LoadSplit(dir, "train"), learn::LoadSplit(dir, "dev")};
+  learn::CheckSplitsShareNoTask({&data.train, &data.dev});
   std::printf("training the region classifiers (source and target): %zu train / %zu dev instructions, %d epochs, "
               "lr %g, seed %llu -> %s\n",
               data.train.examples.size(), data.dev.examples.size(), o.config.epochs, o.config.adam.learning_rate,

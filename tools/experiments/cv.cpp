@@ -68,6 +68,8 @@ class Cv {
     const fs::path data_dir = ResolveData(o_.data);
     const learn::Split train = learn::LoadSplit(data_dir, "train"), dev = learn::LoadSplit(data_dir, "dev"),
                        test = learn::LoadSplit(data_dir, "test");
+    // A task in two splits would be pooled twice: held out by one fold while trained on by it.
+    learn::CheckSplitsShareNoTask({&train, &dev, &test});
     // One pooled split of every task (train's, dev's, test's in file order): the folds index it.
     std::vector<learn::TaskRef> all;
     const std::vector<const learn::Split*> parts = {&train, &dev, &test};

@@ -70,6 +70,8 @@ class Table {
     data_.train = learn::LoadSplit(data_dir, "train");
     data_.dev = learn::LoadSplit(data_dir, "dev");
     if (o_.step.empty()) test_ = learn::LoadSplit(data_dir, "test");
+    learn::CheckSplitsShareNoTask(o_.step.empty() ? std::vector<const learn::Split*>{&data_.train, &data_.dev, &test_}
+                                                  : std::vector<const learn::Split*>{&data_.train, &data_.dev});
     run_start_ = std::chrono::steady_clock::now();
     // Each step's job, run once the steps it reads are done; another process's steps (--step) have none.
     std::vector<std::function<void(learn::CoreShare*)>> jobs(steps_.size());

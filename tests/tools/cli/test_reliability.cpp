@@ -644,6 +644,29 @@ TEST(Reliability, DataVerifyReadsOnlyRegularFilesNamedPlainlyInsideTheDataFolder
   fs::remove_all(d);
 }
 
+// A split holding a task twice, or a test task copied into dev, was loaded as it was (at most a
+// count warning that never said "twice"); cv pooled the copy into both a fold's held-out and training sets.
+TEST(Reliability, ATaskTwiceInTheCorpusIsRefusedNamingBothPlaces) {
+  const fs::path d = CorpusCopy("twice_corpus", false);
+  const std::string dev = (d / "devset_blank.json.gz").string(), test = (d / "testset_blank.json.gz").string();
+  const std::string data = blocks::testing::DataDir().string();
+  ASSERT_EQ(blocks::testing::RunShell("(zcat " + data + "/devset_blank.json.gz; zcat " + data + "/devset_blank.json.gz | head -n 1) | gzip > " + dev).code, 0);
+  CliRun r = Blocks("--no-verify data stats --data " + d.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(dev + ":5: task 'final_2' is given twice in the split (first at line 1)"), std::string::npos) << r.output;
+  // A test task copied into dev (the counts then are not the published ones either way).
+  ASSERT_EQ(blocks::testing::RunShell("(zcat " + data + "/devset_blank.json.gz; zcat " + data + "/testset_blank.json.gz | sed -n 3p) | gzip > " + dev).code, 0);
+  const std::string both = test + ":3: task 'final_6' is also in the dev split (" + dev + ":5, the same name)";
+  for (const std::string& args : {std::string("data stats"), std::string("data verify"),
+                                  "cv --folds 2 --epochs 1 --out " + (d / "cv").string()}) {
+    r = Blocks("--no-verify " + args + " --data " + d.string());
+    EXPECT_EQ(r.code, 2) << args << ": " << r.output;
+    EXPECT_NE(r.output.find(both), std::string::npos) << args << ": " << r.output;
+  }
+  EXPECT_FALSE(fs::exists(d / "cv" / "models"));
+  fs::remove_all(d);
+}
+
 // A key given twice took the last value without a word, in every JSON file read.
 TEST(Reliability, AKeyGivenTwiceIsRefusedWithFileAndLineInEveryJsonFile) {
   const fs::path root = Temp("dup_keys");

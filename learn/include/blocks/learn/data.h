@@ -126,10 +126,16 @@ std::vector<Sha256Entry> ParseSha256Sums(const std::string& text, const std::fil
 // the file and line on malformed input (bad JSON, a key given twice, missing fields, NaN
 // coordinates or ones outside the box above, empty or overlong instructions, a move whose states
 // do not differ), on a truncated or corrupt gzip stream, and (verify = kChecksums) when the file's
-// SHA-256 is not the one SHA256SUMS lists. A split whose counts are not the published ones (a
+// SHA-256 is not the one SHA256SUMS lists, and on a task given twice (the same `filename`, or the
+// very same boards under another name: a copied line), naming both lines. A split whose counts are not the published ones (a
 // short or edited file) is loaded with a warning on stderr naming the file and both counts.
 Split LoadSplit(const std::filesystem::path& dir, const std::string& split);
 Split LoadSplit(const std::filesystem::path& dir, const std::string& split, Verify verify);
+
+// Splits loaded together (train and dev for training; all three for the table, cv, data stats):
+// throws std::runtime_error naming FILE:LINE of a task that is also in another of them (the same
+// `filename`, or the very same boards under another name), and that other place.
+void CheckSplitsShareNoTask(const std::vector<const Split*>& splits);
 
 // Training augmentation: the board mirrored left to right (x -> -x; the board is symmetric) with
 // the instruction's left and right words swapped ("left" <-> "right", "northeast" <-> "northwest",
