@@ -1,6 +1,7 @@
 #include "experiments/error_rows.h"
 
 #include "common/files.h"
+#include "blocks/learn/tensor.h"
 
 #include <cmath>
 #include <cstdio>
@@ -41,11 +42,18 @@ ErrorRow MakeErrorRow(std::string label, std::vector<std::vector<double>> source
   return r;
 }
 
-json IntervalJson(const learn::Interval& ci) { return json::array({ci.lo, ci.hi}); }
+// nlohmann writes a NaN or an infinity as null: a number that is not finite here is a bug, never
+// written.
+double FiniteFigure(double v) {
+  BLOCKS_CHECK(std::isfinite(v), "a figure to be written is not finite");
+  return v;
+}
+
+json IntervalJson(const learn::Interval& ci) { return json::array({FiniteFigure(ci.lo), FiniteFigure(ci.hi)}); }
 
 json DifferenceJson(const learn::Difference& d) {
   auto figure = [](double diff, const learn::Interval& ci, double p) {
-    return json{{"difference", diff}, {"ci95", IntervalJson(ci)}, {"p", p}, {"excludes_zero", learn::ExcludesZero(ci)}};
+    return json{{"difference", FiniteFigure(diff)}, {"ci95", IntervalJson(ci)}, {"p", FiniteFigure(p)}, {"excludes_zero", learn::ExcludesZero(ci)}};
   };
   return {{"median", figure(d.median, d.median_ci, d.median_p)}, {"mean", figure(d.mean, d.mean_ci, d.mean_p)}};
 }
@@ -64,9 +72,9 @@ std::string DifferenceCells(const json& difference) {
 }
 
 json ErrorSideJson(const ErrorSide& side) {
-  json j = {{"median", side.estimate.point.median},
+  json j = {{"median", FiniteFigure(side.estimate.point.median)},
             {"median_ci95", IntervalJson(side.estimate.median_ci)},
-            {"mean", side.estimate.point.mean},
+            {"mean", FiniteFigure(side.estimate.point.mean)},
             {"mean_ci95", IntervalJson(side.estimate.mean_ci)}};
   if (side.errors_by_seed.size() == 1)
     j["errors"] = side.errors_by_seed[0];
@@ -186,7 +194,7 @@ ErrorFile ReadErrorFile(const fs::path& file) {
   for (size_t k = 0; k < clusters.size(); ++k) {
     const json& c = clusters[k];
     if (!c.is_array() || c.size() != 2 || !c[0].is_number_integer() || !c[1].is_number_integer() ||
-        c[0].get<int64_t>() < 0 || c[1].get<int64_t>() > f.n)
+        c[0].get<int64_t>() < 0 || c[0].get<int64_t>() > f.n || c[1].get<int64_t>() < 0 || c[1].get<int64_t>() > f.n)
       Bad(file, "clusters[" + std::to_string(k) + "]", "is not [begin, end] within 0.." + std::to_string(f.n) + ": " + c.dump());
     f.clusters.emplace_back(c[0].get<int>(), c[1].get<int>());
   }
@@ -214,6 +222,10 @@ ErrorFile ReadErrorFile(const fs::path& file) {
     const json& model = Field(file, rows[r], at, "model");
     if (!model.is_string()) Bad(file, at + ".model", "is not a string");
     row.model = model.get<std::string>();
+    if (rows[r].contains("dir")) {
+      if (!rows[r]["dir"].is_string()) Bad(file, at + ".dir", "is not a string");
+      row.dir = rows[r]["dir"].get<std::string>();
+    }
     for (const char* q : {"source", "target", "placement"}) {
       if (std::string(q) == "placement" && !rows[r].contains(q)) continue;  // (no physics)
       const std::string side_at = at + "." + q;
@@ -224,8 +236,10 @@ ErrorFile ReadErrorFile(const fs::path& file) {
                                            (errors.is_array() ? std::to_string(errors.size()) + " given" : errors.type_name()) + ")");
       std::vector<double>& v = std::string(q) == "source" ? row.source : std::string(q) == "target" ? row.target : row.placement;
       for (size_t i = 0; i < errors.size(); ++i) {
-        if (!errors[i].is_number() || !std::isfinite(errors[i].get<double>()) || errors[i].get<double>() < 0)
-          Bad(file, side_at + ".errors[" + std::to_string(i) + "]", "is not a distance (finite, >= 0): " + errors[i].dump());
+        if (!errors[i].is_number() || !std::isfinite(errors[i].get<double>()) || errors[i].get<double>() < 0 ||
+            errors[i].get<double>() > kMaxErrorBlocks)
+          Bad(file, side_at + ".errors[" + std::to_string(i) + "]",
+              "is not a distance (finite, 0 to 1e6 block lengths): " + errors[i].dump());
         v.push_back(errors[i].get<double>());
       }
       // The stated figures must be those of the errors (a file edited by hand, or mixed up).

@@ -56,6 +56,10 @@ nlohmann::json ErrorFileJson(const learn::Split& split);
 // target mean, each "2.13 [1.86, 2.42]" (with `sd`, the 4 seeds' sds: "2.13+-0.05 [1.86, 2.42]").
 // No newline; a caller appends its own columns (advised counts).
 inline constexpr int kErrorLabelWidth = 34;
+// The largest per-instruction error a rows file may hold, in block lengths: the table is about 13
+// block lengths wide, and a prediction file's points lie within 100 m (656 block lengths) of it.
+// Beyond it a value is a broken file, and its sums would overflow the intervals.
+inline constexpr double kMaxErrorBlocks = 1e6;
 std::string FormatErrorRow(const ErrorRow& row, const double* sd = nullptr);
 std::string FormatEstimate(double point, const learn::Interval& ci);  // "2.13 [1.86, 2.42]"
 std::string ErrorTableHeader();                                        // two lines, each ending in '\n'
@@ -74,6 +78,7 @@ struct ErrorFile {
   std::vector<int64_t> indices;  // the split's instructions the rows are of (0..n-1 unless a partial score says otherwise)
   struct Row {
     std::string model;
+    std::string dir;  // the model folder the row is of, when the file names it (eval's "dir")
     std::vector<double> source, target;  // per instruction
     // Physics runs (score --physics, simulate): the placement error vs gold per instruction, and
     // success (agent/success.h) and the right block per instruction as 100 or 0 points; empty when

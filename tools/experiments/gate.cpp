@@ -56,6 +56,8 @@ struct Side {
   }
 };
 
+size_t RowIndex(const ErrorFile& f, const ErrorFile::Row& r) { return static_cast<size_t>(&r - f.rows.data()); }
+
 Side Select(const ErrorFile& f, const std::string& model, const char* flag) {
   Side s;
   s.model = model.empty() ? f.rows.front().model : model;
@@ -72,6 +74,19 @@ Side Select(const ErrorFile& f, const std::string& model, const char* flag) {
       if (seen.insert(r.model).second) have += (have.empty() ? "" : ", ") + r.model;
     throw std::invalid_argument(std::string(flag) + " " + model + ": no such row in " + f.file.string() + " (its models: " + have + ")");
   }
+  // Seeds are averaged: one model's row twice (one folder given twice to eval, or a copy of it)
+  // would weigh it double and shrink the spread.
+  for (size_t i = 0; i < s.rows.size(); ++i)
+    for (size_t j = 0; j < i; ++j) {
+      const ErrorFile::Row &a = *s.rows[j], &b = *s.rows[i];
+      const bool same_dir = !a.dir.empty() && fs::path(a.dir).lexically_normal() == fs::path(b.dir).lexically_normal();
+      if (same_dir || (a.source == b.source && a.target == b.target))
+        throw std::invalid_argument(std::string(flag) + " " + s.model + ": " + f.file.string() + " holds one model twice (rows " +
+                                    std::to_string(RowIndex(f, a)) + " and " + std::to_string(RowIndex(f, b)) +
+                                    (same_dir ? ", both of " + a.dir : ", every per-instruction error equal" +
+                                                    (a.dir.empty() ? std::string() : ": " + a.dir + " and " + b.dir)) +
+                                    "): a model's seeds are averaged, so each must be another model");
+    }
   return s;
 }
 

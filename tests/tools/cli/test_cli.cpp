@@ -397,6 +397,20 @@ TEST(Cli, AnEnsembleOfSeedsIsOneModelFolderAndRefusesWhatCannotBeIt) {
   with(good.substr(0, good.size() / 2), "ensemble.json");
   std::ofstream(ens / "ensemble.json") << good;
   EXPECT_EQ(Blocks("eval --split dev --models " + ens.string() + DataFlag()).code, 0);
+  // A member folder ensemble.json does not list is not ignored without a word: refused by name.
+  fs::copy(a, ens / "member-3", fs::copy_options::recursive);
+  r = Blocks("eval --split dev --models " + ens.string() + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find((ens / "member-3").string() + ": a folder in the ensemble that " + (ens / "ensemble.json").string() +
+                          " does not list as a member"),
+            std::string::npos)
+      << r.output;
+  fs::remove_all(ens / "member-3");
+  // One ensemble given twice to eval (or a copy of it) is one model, not two seeds of it.
+  fs::copy(ens, dir / "ens_copy", fs::copy_options::recursive);
+  r = Blocks("eval --split dev --models " + ens.string() + " " + (dir / "ens_copy").string() + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("hold the same models (byte-identical model files)"), std::string::npos) << r.output;
   fs::remove_all(dir);
 }
 

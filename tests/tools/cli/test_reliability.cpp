@@ -667,6 +667,70 @@ TEST(Reliability, ATaskTwiceInTheCorpusIsRefusedNamingBothPlaces) {
   fs::remove_all(d);
 }
 
+// `eval --models D D` (or D and a copy of D) reported one model as "2 seeds, +- 0.00"; `compare
+// --model-a` averaged a file's duplicated rows as seeds.
+TEST(Reliability, OneModelGivenTwiceIsRefusedByEvalAndCompare) {
+  const fs::path dir = Temp("twice_models");
+  fs::create_directories(dir);
+  const fs::path m2 = Models() / "m2", copy = dir / "m2_copy", rows = dir / "rows.json";
+  fs::copy(m2, copy, fs::copy_options::recursive);
+  for (const std::string& second : {m2.string() + "/", m2.string() + "/../m2", copy.string()}) {
+    const CliRun r = Blocks("eval --split dev --models " + m2.string() + " " + second + DataFlag());
+    EXPECT_EQ(r.code, 2) << second << ": " << r.output;
+    EXPECT_NE(r.output.find("--models: " + m2.string() + " and " + second), std::string::npos) << r.output;
+    EXPECT_EQ(r.output.find("2 seeds"), std::string::npos) << r.output;
+  }
+  EXPECT_NE(Blocks("eval --split dev --models " + m2.string() + " " + copy.string() + DataFlag()).output.find("hold the same models"),
+            std::string::npos);
+  CliRun r = Blocks("eval --split dev --models " + m2.string() + " --json " + rows.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  nlohmann::json j = nlohmann::json::parse(std::ifstream(rows));
+  // The same row twice (as an eval of D D wrote it), then under another folder's name (a copy).
+  j["rows"].push_back(j["rows"][0]);
+  std::ofstream(dir / "twice.json") << j.dump();
+  j["rows"][1]["dir"] = copy.string();
+  std::ofstream(dir / "copy.json") << j.dump();
+  for (const char* f : {"twice.json", "copy.json"}) {
+    r = Blocks("compare " + rows.string() + " " + (dir / f).string() + " --model-b M2");
+    EXPECT_EQ(r.code, 2) << f << ": " << r.output;
+    EXPECT_NE(r.output.find("--model-b M2: " + (dir / f).string() + " holds one model twice (rows 0 and 1"), std::string::npos)
+        << r.output;
+  }
+  fs::remove_all(dir);
+}
+
+// `compare` took per-instruction errors of 1e308: its intervals overflowed and --json wrote
+// "ci95": [-1.0, null].
+TEST(Reliability, CompareRefusesAbsurdPerInstructionErrorsNamingTheIndex) {
+  const fs::path dir = Temp("absurd_errors");
+  fs::create_directories(dir);
+  const fs::path rows = dir / "rows.json", out = dir / "diff.json";
+  CliRun r = Blocks("eval --split dev --models " + (Models() / "m2").string() + " --json " + rows.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  for (const double absurd : {1e308, 1e7}) {
+    nlohmann::json j = nlohmann::json::parse(std::ifstream(rows));
+    j["rows"][0]["target"]["errors"][7] = absurd;
+    // Its stated figures made to agree, as a careful forger would.
+    std::vector<double> v = j["rows"][0]["target"]["errors"].get<std::vector<double>>();
+    double sum = 0;
+    for (const double e : v) sum += e;
+    j["rows"][0]["target"]["mean"] = sum / static_cast<double>(v.size());
+    std::ofstream(dir / "absurd.json", std::ios::trunc) << j.dump();
+    r = Blocks("compare " + rows.string() + " " + (dir / "absurd.json").string() + " --json " + out.string());
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find((dir / "absurd.json").string() + ": rows[0].target.errors[7] is not a distance (finite, 0 to 1e6 block "
+                                                           "lengths)"),
+              std::string::npos)
+        << r.output;
+    EXPECT_FALSE(fs::exists(out));
+  }
+  // Within the bound: compared, and no figure is written as null.
+  r = Blocks("compare " + rows.string() + " " + rows.string() + " --json " + out.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(ReadAll(out).find("null"), std::string::npos) << ReadAll(out);
+  fs::remove_all(dir);
+}
+
 // A key given twice took the last value without a word, in every JSON file read.
 TEST(Reliability, AKeyGivenTwiceIsRefusedWithFileAndLineInEveryJsonFile) {
   const fs::path root = Temp("dup_keys");

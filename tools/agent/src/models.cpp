@@ -7,6 +7,7 @@
 #include "blocks/agent/ensemble.h"
 #include "blocks/learn/tokenizer.h"
 
+#include "blocks/learn/data.h"
 #include "blocks/learn/model_dir.h"
 #include "blocks/learn/model_io.h"
 #include "blocks/learn/region_classifier.h"
@@ -30,7 +31,50 @@ void CheckFinished(const fs::path& dir, learn::TrainedPair which, const LoadOpti
   *unfinished += (unfinished->empty() ? "" : "; ") + reason;
 }
 
+// The SHA-256 of every model file a folder predicts with, in order (an ensemble: its members'); ""
+// when one is missing (loading the folder names it).
+std::string ModelFilesDigest(const fs::path& dir) {
+  std::vector<fs::path> folders{dir};
+  if (IsEnsembleDir(dir)) {
+    folders.clear();
+    for (const EnsembleMember& e : ReadEnsembleSpec(dir).members) folders.push_back(dir / e.dir);
+  }
+  std::string digest;
+  for (const fs::path& f : folders) {
+    const learn::ModelDir layout(f);
+    for (const fs::path& file : {layout.Model(Quantity::kSource), layout.Model(Quantity::kTarget),
+                                 layout.Grounding(learn::GroundingKind::kRestrictive), layout.Grounding(learn::GroundingKind::kCorrective)}) {
+      std::error_code ec;
+      const fs::path real = fs::canonical(file, ec);  // (a model file may be a link; what it holds counts)
+      if (ec) {
+        if (file.filename() == "source.blkm" || file.filename() == "target.blkm") return "";
+        continue;
+      }
+      digest += file.filename().string() + "=" + learn::Sha256OfFile(real) + ";";
+    }
+  }
+  return digest;
+}
+
 }  // namespace
+
+void RefuseRepeatedModelFolders(const std::vector<std::string>& dirs, const std::string& flag) {
+  std::vector<fs::path> real(dirs.size());
+  std::vector<std::string> digest(dirs.size());
+  for (size_t i = 0; i < dirs.size(); ++i) {
+    std::error_code ec;
+    real[i] = fs::weakly_canonical(dirs[i], ec);
+    if (ec) real[i] = fs::absolute(dirs[i]).lexically_normal();
+    if (fs::is_directory(real[i])) digest[i] = ModelFilesDigest(real[i]);
+    for (size_t j = 0; j < i; ++j) {
+      if (real[i] == real[j])
+        throw std::invalid_argument(flag + ": " + dirs[j] + " and " + dirs[i] + " are one model folder (given twice): give each model once");
+      if (!digest[i].empty() && digest[i] == digest[j])
+        throw std::invalid_argument(flag + ": " + dirs[j] + " and " + dirs[i] + " hold the same models (byte-identical model files): "
+                                    "a copy would count as another seed; give each model once");
+    }
+  }
+}
 
 ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
   if (!fs::is_directory(dir)) throw std::runtime_error(dir.string() + ": no such model directory");
@@ -38,6 +82,18 @@ ModelSet ModelSet::Load(const fs::path& dir, const LoadOptions& options) {
     const EnsembleSpec spec = ReadEnsembleSpec(dir);
     std::vector<fs::path> members;
     for (const EnsembleMember& e : spec.members) members.push_back(dir / e.dir);
+    // A member folder the spec does not list (one copied in, or left by an edited ensemble.json)
+    // would be ignored without a word: the folder is not what it says it is.
+    for (const auto& entry : fs::directory_iterator(dir)) {
+      std::error_code ec;
+      if (!entry.is_directory(ec)) continue;  // files: a lock, region classifiers, a corrective model
+      const std::string name = entry.path().filename().string();
+      bool listed = false;
+      for (const EnsembleMember& e : spec.members) listed = listed || e.dir == name;
+      if (!listed)
+        throw std::runtime_error(entry.path().string() + ": a folder in the ensemble that " + (dir / kEnsembleFile).string() +
+                                 " does not list as a member; move it out, or build the ensemble again with it as a member");
+    }
     ModelSet m = LoadEnsemble(dir, members, spec.readout, spec.name, options);
     // A member's files replaced after the folder was written: refused, not silently another ensemble.
     for (size_t k = 0; k < spec.members.size(); ++k)

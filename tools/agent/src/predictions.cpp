@@ -113,10 +113,12 @@ PredictionSet ParsePredictionsText(const std::string& text, const std::filesyste
                                std::to_string(split.examples.size() - 1) + ")");
     if (!j["index"].is_number_integer())
       throw std::runtime_error(where + ": \"index\" is " + Describe(j["index"]) + ", not a whole number (write it without a decimal point)");
-    const int64_t index = j["index"].get<int64_t>();
-    if (index < 0 || index >= static_cast<int64_t>(split.examples.size()))
-      throw std::runtime_error(where + ": index " + std::to_string(index) + " outside the " + split.name + " split (0.." +
+    // (An unsigned value past int64's range read as int64 would wrap to -1: compared unsigned.)
+    const bool negative = j["index"].is_number_integer() && !j["index"].is_number_unsigned() && j["index"].get<int64_t>() < 0;
+    if (negative || j["index"].get<uint64_t>() >= split.examples.size())
+      throw std::runtime_error(where + ": index " + Describe(j["index"]) + " outside the " + split.name + " split (0.." +
                                std::to_string(split.examples.size() - 1) + ")");
+    const int64_t index = j["index"].get<int64_t>();
     auto& slot = set.by_index[static_cast<size_t>(index)];
     if (slot)
       throw std::runtime_error(where + ": index " + std::to_string(index) + " is predicted twice (first on line " +

@@ -34,6 +34,12 @@ struct CoordinateModel {
   learn::Quantity about() const { return predictor->model().predicts; }
 };
 
+// A list of model folders of one run (`eval --models`): throws std::invalid_argument naming both
+// folders when two are one folder (however spelled: "D", "D/", "./D", a symbolic link) or hold the
+// same models (byte-identical model files, SHA-256; an ensemble by its members' files): a model
+// given twice would count as two seeds of itself. `flag` names the option in the message.
+void RefuseRepeatedModelFolders(const std::vector<std::string>& dirs, const std::string& flag);
+
 struct LoadOptions {
   int threads = 1;              // single-instruction prediction threads (learn::LstmEngine); never changes a result
   std::string corrective_file;  // a corrective grounding model; "" = DIR/corrective.blkm when present
