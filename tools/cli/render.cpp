@@ -3,10 +3,13 @@
 #include <chrono>
 #include <cstdio>
 #include <vector>
+#include <nlohmann/json.hpp>
 
 #include "blocks/render/renderer.h"
 #include "blocks/sim/render_scene.h"
 #include "blocks/sim/simulator.h"
+#include "common/files.h"
+#include "blocks/learn/model_io.h"
 #include "common/util.h"
 #include "cli/commands.h"
 #include "media/scene_file.h"
@@ -73,24 +76,34 @@ struct RenderOpts {
   int width = 512, height = 512;
 };
 
+// A render's folder holds one render's files: render.json (what was drawn) and its views' PNGs.
+// It is written whole and replaces an earlier render's folder (WriteFolderAtomically), so a view
+// of another board never stays beside this one; a folder of anything else is refused, not emptied.
 void RunRender(const RenderOpts& o) {
   const SceneFile sf = LoadSource(o.source);
-  fs::create_directories(o.out);
-  if (!fs::is_directory(o.out)) throw std::runtime_error(o.out + ": cannot create output directory");
   render::Renderer renderer;
   const render::Scene scene = MakeScene(sf);
   std::vector<std::string> views = o.view == "both" ? std::vector<std::string>{"top", "perspective"} : std::vector<std::string>{o.view};
   std::map<std::string, std::string> text = {{"Title", sf.name}};
   if (!sf.instructions.empty()) text["Instruction"] = sf.instructions.front().text;
-  for (const auto& v : views) {
-    render::RenderOptions ro;
-    ro.width = o.width;
-    ro.height = o.height;
-    ro.view = v == "top" ? render::View::kTop : render::View::kPerspective;
-    const fs::path p = fs::path(o.out) / (v + ".png");
-    render::WritePng(p, renderer.Render(scene, ro), text);
-    std::printf("wrote %s\n", p.c_str());
-  }
+  nlohmann::json record = {{"kind", "render"}, {"views", views}, {"width", o.width}, {"height", o.height}};
+  if (!o.source.scene_file.empty())
+    record["scene"] = o.source.scene_file;
+  else
+    record.update({{"split", o.source.split}, {"index", o.source.index}});
+  std::vector<std::string> wrote;
+  WriteFolderAtomically(o.out, "render.json", [&](const fs::path& tmp) {
+    for (const auto& v : views) {
+      render::RenderOptions ro;
+      ro.width = o.width;
+      ro.height = o.height;
+      ro.view = v == "top" ? render::View::kTop : render::View::kPerspective;
+      render::WritePng(tmp / (v + ".png"), renderer.Render(scene, ro), text);
+      wrote.push_back((fs::path(o.out) / (v + ".png")).string());
+    }
+    learn::WriteFileAtomic(tmp / "render.json", record.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
+  });
+  for (const std::string& p : wrote) std::printf("wrote %s\n", p.c_str());
 }
 
 struct ExportOpts {
@@ -151,7 +164,9 @@ void RegisterRender(CLI::App* app) {
   auto o = std::make_shared<RenderOpts>();
   AddSourceOptions(cmd, &o->source);
   cmd->add_option("--view", o->view, "top, perspective or both")->check(CLI::IsMember({"top", "perspective", "both"}));
-  cmd->add_option("--out", o->out, "Output directory")->required();
+  cmd->add_option("--out", o->out,
+                  "Output folder: new, empty or an earlier render's (replaced whole: render.json and this render's views only)")
+      ->required();
   cmd->add_option("--width", o->width, "Width in px");
   cmd->add_option("--height", o->height, "Height in px (the caption strip is added below)");
   cmd->callback([o] { RunRender(*o); });

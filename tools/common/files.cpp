@@ -64,7 +64,12 @@ void RemoveStaleSiblings(const fs::path& dir) {
 
 }  // namespace
 
-void WriteFolderAtomically(const fs::path& dir, const std::string& marker, const std::function<void(const fs::path&)>& write) {
+void WriteFolderAtomically(const fs::path& given, const std::string& marker, const std::function<void(const fs::path&)>& write) {
+  // "out/" is "out": the temporary and old folders go beside it, never inside it.
+  fs::path dir = given.lexically_normal();
+  if (!dir.empty() && dir.filename().empty()) dir = dir.parent_path();
+  if (dir.empty() || dir.filename() == "." || dir.filename() == ".." || dir == dir.root_path())
+    throw std::runtime_error("'" + given.string() + "': not a folder that can be written as a whole; give a folder name");
   RemoveStaleSiblings(dir);
   std::error_code ec;
   if (fs::exists(dir) && (!fs::is_directory(dir) || (!fs::is_empty(dir, ec) && !fs::exists(dir / marker))))

@@ -59,7 +59,8 @@ class LineLog {
 // replaces DIR (an existing DIR is moved aside to DIR.old.PID and removed), so an interrupted run
 // leaves the old folder or the new one, never a mix. An existing DIR must hold `marker` (it is a
 // folder of ours) or be empty; otherwise it is refused, naming it. Leftovers of killed runs
-// (siblings DIR.tmp.P / DIR.old.P of processes no longer running) are removed first.
+// (siblings DIR.tmp.P / DIR.old.P of processes no longer running) are removed first. "DIR/" is DIR;
+// ".", ".." and "/" are refused.
 void WriteFolderAtomically(const std::filesystem::path& dir, const std::string& marker,
                            const std::function<void(const std::filesystem::path& tmp)>& write);
 

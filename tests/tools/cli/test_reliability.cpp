@@ -731,6 +731,40 @@ TEST(Reliability, CompareRefusesAbsurdPerInstructionErrorsNamingTheIndex) {
   fs::remove_all(dir);
 }
 
+// `render --view both --out D`, then a render of another board `--view top --out D`, left the
+// first board's perspective.png beside the second's top.png.
+TEST(Reliability, ARenderFolderHoldsOneRendersFilesOnly) {
+  const fs::path dir = Temp("render_folder");
+  fs::create_directories(dir);
+  const fs::path out = dir / "r";
+  CliRun r = Blocks("render --split dev --index 1 --view both --width 64 --height 64 --out " + out.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(out / "perspective.png"));
+  r = Blocks("render --split dev --index 5 --view top --width 64 --height 64 --out " + out.string() + "/" + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::set<std::string> files;
+  for (const auto& e : fs::directory_iterator(out)) files.insert(e.path().filename().string());
+  EXPECT_EQ(files, (std::set<std::string>{"render.json", "top.png"}));
+  const auto record = nlohmann::json::parse(std::ifstream(out / "render.json"));
+  EXPECT_EQ(record["index"], 5);
+  EXPECT_EQ(record["views"], nlohmann::json::array({"top"}));
+  for (const auto& e : fs::directory_iterator(dir)) EXPECT_EQ(e.path().filename(), "r") << "left beside it: " << e.path();
+  // A folder of anything else is refused, never emptied; a failed render leaves the earlier one.
+  const fs::path mine = dir / "mine";
+  fs::create_directories(mine);
+  std::ofstream(mine / "notes.txt") << "mine";
+  r = Blocks("render --split dev --index 5 --out " + mine.string() + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(mine.string() + " exists and is not an output folder of this command (no render.json)"), std::string::npos)
+      << r.output;
+  EXPECT_EQ(ReadAll(mine / "notes.txt"), "mine");
+  r = Blocks("render --split dev --index 5 --width 0 --out " + out.string() + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_TRUE(fs::exists(out / "top.png"));
+  EXPECT_EQ(Blocks("render --split dev --index 5 --out ." + DataFlag()).code, 2);
+  fs::remove_all(dir);
+}
+
 // A key given twice took the last value without a word, in every JSON file read.
 TEST(Reliability, AKeyGivenTwiceIsRefusedWithFileAndLineInEveryJsonFile) {
   const fs::path root = Temp("dup_keys");
