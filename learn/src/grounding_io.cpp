@@ -41,7 +41,7 @@ void SaveGroundingModel(const std::filesystem::path& path, const GroundingModel&
     meta["square_sampling"] = SquareSamplingName(m.square_sampling);
     meta["square_word_dropout"] = m.square_word_dropout;
   }
-  f.metadata = meta.dump();
+  f.metadata = meta.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   f.words = m.vocabulary.words();
   auto p = m.params;
   for (const auto& t : p.List())

@@ -300,7 +300,7 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
   double loss_sum = 0, acc_sum = 0;
   int window = 0;
   int first = 1;
-  const std::string identity = GroundingRunIdentity(kind, tc, m.config).dump();
+  const std::string identity = GroundingRunIdentity(kind, tc, m.config).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   if (!checkpoint.empty()) {
     CheckpointProgress at;
     if (ReadCheckpoint(checkpoint, "grounding-checkpoint", identity, m.vocabulary.words(), params, &adam, &at)) {
@@ -344,7 +344,7 @@ GroundingModel TrainGrounding(GroundingKind kind, const GroundingTrainConfig& tc
       json h = {{"step", step}, {"rng", json::array()}};
       for (const uint64_t v : rng.State()) h["rng"].push_back(std::to_string(v));  // (JSON numbers are doubles)
       CheckpointProgress at;
-      at.history = h.dump();
+      at.history = h.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
       WriteCheckpoint(checkpoint, "grounding-checkpoint", identity, at, m.vocabulary.words(), params, adam);
     }
   }

@@ -331,7 +331,7 @@ void WriteCheckpoint(const fs::path& path, const std::string& kind, const std::s
                {"best_dev", progress.best_dev},  // +inf is written as null
                {"adam_step", adam.step}};
   if (progress.epochs > 0) meta["epochs"] = progress.epochs;
-  f.metadata = meta.dump();
+  f.metadata = meta.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   f.words = words;
   AppendWithAdam(params, adam, &f);
   for (const auto& t : extra) f.tensors.push_back({t.name, *t.tensor});
@@ -347,7 +347,7 @@ bool ReadCheckpoint(const fs::path& path, const std::string& kind, const std::st
   try {
     const json meta = ParseJsonStrict(f.metadata);  // a key given twice is an error
     if (meta.at("identity") != json::parse(identity) || f.words != words)
-      throw std::runtime_error(path.string() + ": checkpoint of a different configuration (" + meta.at("identity").dump() +
+      throw std::runtime_error(path.string() + ": checkpoint of a different configuration (" + meta.at("identity").dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) +
                                " vs " + identity + "); use a fresh --out directory");
     ReadWithAdam(f, path, params, adam);
     CopyTensors(f, extra, path);
@@ -355,7 +355,7 @@ bool ReadCheckpoint(const fs::path& path, const std::string& kind, const std::st
     progress->best_epoch = meta.at("best_epoch").get<int>();
     progress->best_dev =
         meta.at("best_dev").is_null() ? std::numeric_limits<double>::infinity() : meta.at("best_dev").get<double>();
-    progress->history = meta.at("history").dump();
+    progress->history = meta.at("history").dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
     progress->epochs = meta.value("epochs", 0);
   } catch (const json::exception& e) {
     throw std::runtime_error(path.string() + ": malformed checkpoint metadata: " + e.what());
@@ -378,7 +378,7 @@ uint32_t TensorsFingerprint(const TensorList<float>& tensors, uint32_t seed) {
 
 uint32_t ModelFingerprint(const BaselineModel& model) {
   uLong crc = crc32(0L, Z_NULL, 0);
-  const std::string config = ConfigJson(model.config).dump();
+  const std::string config = ConfigJson(model.config).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   crc = crc32(crc, reinterpret_cast<const Bytef*>(config.data()), static_cast<uInt>(config.size()));
   auto p = model.params;
   return TensorsFingerprint(p.List(), static_cast<uint32_t>(crc));
@@ -398,7 +398,7 @@ void SaveBaselineModel(const fs::path& path, const BaselineModel& model) {
                     {"dev_mean", model.dev_mean},
                     {"advice", AdviceProtocolName(model.advice)},
                     {"grounding_fingerprint", model.grounding_fingerprint}}
-                   .dump();
+                   .dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   f.words = model.vocabulary.words();
   auto params = model.params;  // List() needs non-const access
   for (const auto& t : params.List()) f.tensors.push_back({t.name, *t.tensor});

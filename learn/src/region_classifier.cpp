@@ -255,13 +255,13 @@ struct RegionTrainer {
   }
 
   void SaveCheckpoint(const fs::path& path) {
-    WriteCheckpoint(path, "region-checkpoint", Identity().dump(), {HistoryJson(history).dump(), best_epoch, best_dev, config.epochs},
+    WriteCheckpoint(path, "region-checkpoint", Identity().dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), {HistoryJson(history).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), best_epoch, best_dev, config.epochs},
                     model.vocabulary.words(), model.params.List(), adam);
   }
 
   bool LoadCheckpoint(const fs::path& path) {
     CheckpointProgress p;
-    if (!ReadCheckpoint(path, "region-checkpoint", Identity().dump(), model.vocabulary.words(), model.params.List(), &adam, &p))
+    if (!ReadCheckpoint(path, "region-checkpoint", Identity().dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), model.vocabulary.words(), model.params.List(), &adam, &p))
       return false;
     best_epoch = p.best_epoch;
     best_dev = p.best_dev;
@@ -357,7 +357,7 @@ RegionTrainResult TrainRegionClassifiers(const RegionTrainConfig& config, const 
   json log = {{"seed", config.seed}, {"epochs", config.epochs}, {"vocab", vocab.size()}};
   for (int i = 0; i < 2; ++i)
     log[QuantityName(kQuantities[i])] = {{"best_epoch", r.best_epoch[i]}, {"history", RegionTrainer::HistoryJson(r.history[i])}};
-  WriteFileAtomic(ModelDir(out_dir).RegionLog(), log.dump(2) + "\n");
+  WriteFileAtomic(ModelDir(out_dir).RegionLog(), log.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   return r;
 }
 
@@ -378,7 +378,7 @@ void SaveRegionClassifier(const fs::path& path, const RegionClassifierModel& m) 
                     {"hidden", c.hidden},                   {"slots", c.slots},       {"board", c.board},
                     {"dropout", c.dropout},                 {"leaky_slope", c.leaky_slope}, {"epoch", m.epoch},
                     {"dev_accuracy", m.dev_accuracy}}
-                   .dump();
+                   .dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   f.words = m.vocabulary.words();
   auto p = m.params;
   for (const auto& t : p.List()) f.tensors.push_back({t.name, *t.tensor});

@@ -296,14 +296,14 @@ struct Trainer {
   }
 
   void SaveCheckpoint(const fs::path& path) {
-    WriteCheckpoint(path, "baseline-checkpoint", Identity().dump(), {HistoryJson(history).dump(), best_epoch, best_dev, config.epochs},
+    WriteCheckpoint(path, "baseline-checkpoint", Identity().dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), {HistoryJson(history).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), best_epoch, best_dev, config.epochs},
                     model.vocabulary.words(), model.params.List(), adam, AverageTensors());
   }
 
   // Returns false when there is no checkpoint; throws when it belongs to another configuration.
   bool LoadCheckpoint(const fs::path& path) {
     CheckpointProgress p;
-    if (!ReadCheckpoint(path, "baseline-checkpoint", Identity().dump(), model.vocabulary.words(), model.params.List(), &adam, &p,
+    if (!ReadCheckpoint(path, "baseline-checkpoint", Identity().dump(-1, ' ', false, nlohmann::json::error_handler_t::replace), model.vocabulary.words(), model.params.List(), &adam, &p,
                         AverageTensors()))
       return false;
     best_epoch = p.best_epoch;
@@ -416,7 +416,7 @@ TrainResult TrainBaseline(const TrainConfig& config, const Split& train, const S
               {"vocab", vocab.size()},
               {"source", {{"best_epoch", result.source_best_epoch}, {"history", Trainer::HistoryJson(result.source_history)}}},
               {"target", {{"best_epoch", result.target_best_epoch}, {"history", Trainer::HistoryJson(result.target_history)}}}};
-  WriteFileAtomic(ModelDir(out_dir).TrainLog(), log.dump(2) + "\n");
+  WriteFileAtomic(ModelDir(out_dir).TrainLog(), log.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   return result;
 }
 
@@ -464,7 +464,7 @@ std::string UnfinishedTraining(const fs::path& dir, TrainedPair which) {
     log_note = "no " + log_file.filename().string();
   else
     log_note = log_file.filename().string() + " is of an earlier run of " +
-               (log->contains("epochs") ? (*log)["epochs"].dump() : std::string("?")) + " epochs";
+               (log->contains("epochs") ? (*log)["epochs"].dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) : std::string("?")) + " epochs";
   return dir.string() + ": the training of its " + (regions ? "region classifiers" : "models") + " did not finish (" + reasons +
          "; " + log_note + ")";
 }

@@ -226,7 +226,7 @@ void RunBench(const BenchOptions& o) {
                                         {"squares_grounding_1000_steps", grounding_share},
                                         {"squares_grounding_sentences", work.sentences},
                                         {"squares_grounding_tokens", work.tokens}}}};
-  if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+  if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
 }
 
 }  // namespace

@@ -46,7 +46,7 @@ void RunCompare(const CompareOptions& o) {
   for (const std::string& f : o.figures) q.figures.push_back(ParseFigure(f));
   const CompareResult r = CompareFiles(q);
   std::fputs(r.text.c_str(), stdout);
-  if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, r.json.dump(2) + "\n");
+  if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, r.json.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   std::fflush(stdout);
   if (r.failed) throw ExitStatus{kExitCheckFailed};
 }

@@ -30,7 +30,7 @@ void RunStats(const StatsOptions& o) {
   nlohmann::json j = agent::CorpusStats(train, dev, test, o.min_count);
   j["data"] = dir.string();
   const int vocab = j["vocabulary"].get<int>(), full = j["vocabulary_all_train_words"].get<int>();
-  const std::string text = j.dump(2) + "\n";
+  const std::string text = j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
   if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, text);
   if (o.json_stdout) {
     std::fputs(text.c_str(), stdout);

@@ -77,7 +77,7 @@ void RunEpisodeCommand(const EpisodeOpts& o) {
   std::printf("instruction: %s\n", words.Describe().c_str());
   for (const auto q : learn::kQuantities)
     for (const auto& s : e.plan.of(q).steps) std::printf("%s\n", agent::DescribeAdviceStep(s).c_str());
-  std::printf("%s\n", j.dump(2).c_str());
+  std::printf("%s\n", j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace).c_str());
 }
 
 }  // namespace

@@ -249,7 +249,7 @@ void RunEval(const EvalOptions& o) {
   if (!o.json_file.empty()) {
     nlohmann::json j = ErrorFileJson(split);
     j.update({{"split", o.split}, {"n", split.examples.size()}, {"rows", rows}, {"aggregates", aggregates}});
-    learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+    learn::WriteFileAtomic(o.json_file, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   }
 }
 

@@ -115,7 +115,7 @@ void RunInteractive(const InteractiveOpts& o) {
           const fs::path img = fs::path(o.out) / ("step" + std::to_string(session.moves() - 1) + "_" + std::to_string(image++) + "_after.png");
           render::WritePng(img, RenderState(renderer, session.simulator().model(), session.simulator().State(), marks, &plan,
                                             EpisodeCaption(r, "after"), ro),
-                           {{"Instruction", r.instruction}, {"Episode", agent::ToJson(r).dump()}});
+                           {{"Instruction", r.instruction}, {"Episode", agent::ToJson(r).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace)}});
           std::printf("executed: block %d came to rest at (%.3f, %.3f, %.3f), %.2f block lengths from the predicted target%s; "
                       "%d block(s) fell; image %s\n",
                       r.physics.grasped_block, r.physics.rest.x(), r.physics.rest.y(), r.physics.rest.z(),

@@ -158,7 +158,7 @@ void RunWholeTasks(const ReplayOptions& o) {
     j["failures"] = failures;
     j["per_task"] = tasks;
     j["split"] = o.split;
-    learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+    learn::WriteFileAtomic(o.json_file, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   }
 }
 
@@ -209,7 +209,7 @@ void RunReplay(const ReplayOptions& o) {
                               {"initial_settle_ok", settle_ok}, {"episodes_per_s", n / wall},
                               {"episodes_per_core_s", n / sim_wall}, {"jobs", o.jobs},
                               {"failures", failures}};
-    learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+    learn::WriteFileAtomic(o.json_file, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   }
 }
 

@@ -113,7 +113,7 @@ void RunScore(const ScoreOpts& o) {
   }
   // Two scorings into one folder would race on score.json (a physics run also holds the folder's lock).
   const DirectoryLock lock(o.out, "score.json");
-  learn::WriteFileAtomic(fs::path(o.out) / "score.json", report.dump(2) + "\n");
+  learn::WriteFileAtomic(fs::path(o.out) / "score.json", report.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   std::printf("wrote %s/score.json\n", o.out.c_str());
 }
 

@@ -36,12 +36,20 @@ struct SimulateOpts {
 };
 
 
+// "i/n" in digits only, without leading zeros or signs: one run has one spelling, so that "01/2"
+// or "+1/2" cannot claim a folder as another run than "1/2" (the run's identity records it).
 std::pair<int, int> ParseShard(const std::string& s) {
+  const size_t slash = s.find('/');
+  auto number = [&](const std::string& digits, int* v) {
+    if (digits.empty() || digits.size() > 6 || digits.find_first_not_of("0123456789") != std::string::npos ||
+        (digits.size() > 1 && digits[0] == '0'))
+      return false;
+    *v = std::stoi(digits);
+    return true;
+  };
   int i = -1, n = -1;
-  char slash = 0;
-  std::stringstream ss(s);
-  if (!(ss >> i >> slash >> n) || slash != '/' || !ss.eof() || n < 1 || i < 0 || i >= n)
-    throw std::invalid_argument("--shard '" + s + "': expected i/n with 0 <= i < n");
+  if (slash == std::string::npos || !number(s.substr(0, slash), &i) || !number(s.substr(slash + 1), &n) || n < 1 || i >= n)
+    throw std::invalid_argument("--shard '" + s + "': expected i/n with 0 <= i < n, written in digits without leading zeros (e.g. 1/2)");
   return {i, n};
 }
 
@@ -263,7 +271,7 @@ void RunMerge(const MergeOpts& o) {
     std::string all;
     std::vector<agent::MoveRecord> eps;
     for (auto& [i, e] : by_index) {
-      all += agent::ToJson(e).dump() + "\n";
+      all += agent::ToJson(e).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
       eps.push_back(e);
     }
     learn::WriteFileAtomic(tmp / "episodes.jsonl", all);
@@ -271,7 +279,7 @@ void RunMerge(const MergeOpts& o) {
     summary_meta.erase("merged_from_canonical");
     summary_meta["merged_from"] = o.shards;
     WriteSummary(tmp, eps, summary_meta, o.out);
-    learn::WriteFileAtomic(tmp / "run.json", meta.dump(2) + "\n");
+    learn::WriteFileAtomic(tmp / "run.json", meta.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   });
   std::printf("merged %zu episodes from %zu shard(s) into %s (%zu image file(s))\n", by_index.size(), dirs.size(), o.out.c_str(),
               pictures);

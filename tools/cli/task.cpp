@@ -107,7 +107,7 @@ void RunTaskCommand(const TaskOpts& o) {
       j["images"] = images;
       if (o.animate) j["animations"] = animations;
     }
-    learn::WriteFileAtomic(tmp / "task.json", j.dump(2) + "\n");
+    learn::WriteFileAtomic(tmp / "task.json", j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   });
   const agent::TaskSummary s = agent::SummarizeTasks({run});
   std::printf("%s %s, %s: %zu moves, %d block(s) fell, every block within %.2f block lengths of the recorded final state\n",
@@ -202,8 +202,8 @@ void SimulateWholeTasks(const WholeTaskOptions& o) {
                                    {"runs", s.runs},
                                    {"runs_within_0_25", s.runs_within_0_25},
                                    {"blocks_fallen", summary["blocks_fallen"]}}}));
-  learn::WriteFileAtomic(fs::path(o.out) / "tasks.json", json{{"summary", summary}, {"runs", per_run}}.dump(1) + "\n");
-  learn::WriteFileAtomic(fs::path(o.out) / "summary.json", summary.dump(2) + "\n");
+  learn::WriteFileAtomic(fs::path(o.out) / "tasks.json", json{{"summary", summary}, {"runs", per_run}}.dump(1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
+  learn::WriteFileAtomic(fs::path(o.out) / "summary.json", summary.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   std::printf("%d runs: every block within 0.25 block lengths of the recorded final state in %d; %d block(s) fell\n", s.runs,
               s.runs_within_0_25, summary["blocks_fallen"].get<int>());
   std::printf("moves after which a block is tilted more than 10 degrees: %d; after which a block rests on two supports: %d\n",

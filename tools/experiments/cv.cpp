@@ -148,7 +148,7 @@ class Cv {
       return;
     }
     const json report = Assemble(data);
-    learn::WriteFileAtomic(o_.out / "cv.json", report.dump(2) + "\n");
+    learn::WriteFileAtomic(o_.out / "cv.json", report.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
     const std::string md = Markdown(report);
     learn::WriteFileAtomic(o_.out / "cv.md", md);
     std::printf("\n%s\nwrote %s/cv.json, cv.md (%s training, %s in all)\n", md.c_str(), o_.out.c_str(), FormatDuration(trained).c_str(),
@@ -219,7 +219,7 @@ class Cv {
                                  std::to_string(d.held_out.examples.size()) + " held-out instructions, CRC-32 " +
                                  std::to_string(d.held_out.checksum) + "); use another --out");
     } else {
-      learn::WriteFileAtomic(file, record.dump(2) + "\n");
+      learn::WriteFileAtomic(file, record.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
     }
     return d;
   }

@@ -70,7 +70,7 @@ json ClaimRunFolder(const fs::path& out, const json& identity, const std::string
     for (const auto& [key, value] : old.items())
       if (!identity.contains(key)) differs += (differs.empty() ? "" : ", ") + key;
     throw std::runtime_error(out.string() + " holds another run: " + DescribeRun(old) + "; this one is " + DescribeRun(identity) +
-                             " (run.json differs in " + differs + ": " + old.dump() + " vs " + identity.dump() +
+                             " (run.json differs in " + differs + ": " + old.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + " vs " + identity.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) +
                              "); use a fresh --out directory");
   }
   // No run.json: files of another run (an older version's, another command's) are not mixed with ours.
@@ -84,7 +84,7 @@ json ClaimRunFolder(const fs::path& out, const json& identity, const std::string
   if (!foreign.empty())
     throw std::runtime_error(out.string() + " holds another run's files (" + foreign + ") and no run.json saying whose; " + command +
                              " writes into a folder of its own: use a fresh --out directory");
-  learn::WriteFileAtomic(meta_file, identity.dump(2) + "\n");
+  learn::WriteFileAtomic(meta_file, identity.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   return identity;
 }
 
@@ -95,7 +95,7 @@ agent::RunSummary WriteSummary(const fs::path& dir, std::vector<agent::MoveRecor
   s.update(agent::ToJson(sum));
   // Per instruction too, so that `compare` pairs two runs' placement and success.
   s.update(EpisodeErrorFileJson(eps, SummaryModelLabel(meta)));
-  learn::WriteFileAtomic(dir / "summary.json", s.dump(2) + "\n");
+  learn::WriteFileAtomic(dir / "summary.json", s.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   std::vector<double> ms, mt, pg;
   for (const auto& e : eps) {
     ms.push_back(e.ModelError(learn::Quantity::kSource));
@@ -195,7 +195,7 @@ agent::RunSummary RunEpisodeBatch(const EpisodeBatch& b) {
         g_interrupted = true;
         break;
       }
-      const std::string line = agent::ToJson(rec).dump() + "\n";
+      const std::string line = agent::ToJson(rec).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
       std::lock_guard<std::mutex> lock(mu);
       // One write() per line: a crash leaves at most one torn line, which resume cuts off.
       if (::write(fd, line.data(), line.size()) != static_cast<ssize_t>(line.size())) {

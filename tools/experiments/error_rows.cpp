@@ -161,13 +161,13 @@ void ReadRate(const fs::path& file, const json& rate, const std::string& at, int
     Bad(file, at + ".per_instruction", "is not an array of n = " + std::to_string(n) + " booleans");
   int count = 0;
   for (size_t i = 0; i < values.size(); ++i) {
-    if (!values[i].is_boolean()) Bad(file, at + ".per_instruction[" + std::to_string(i) + "]", "is not a boolean: " + values[i].dump());
+    if (!values[i].is_boolean()) Bad(file, at + ".per_instruction[" + std::to_string(i) + "]", "is not a boolean: " + values[i].dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
     count += values[i].get<bool>();
     points->push_back(values[i].get<bool>() ? 100.0 : 0.0);
   }
   const json& stated = Field(file, rate, at, "count");
   if (!stated.is_number_integer() || stated.get<int64_t>() != count)
-    Bad(file, at + ".count", stated.dump() + " is not the count of its per_instruction values (" + std::to_string(count) + ")");
+    Bad(file, at + ".count", stated.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + " is not the count of its per_instruction values (" + std::to_string(count) + ")");
 }
 
 }  // namespace
@@ -181,12 +181,12 @@ ErrorFile ReadErrorFile(const fs::path& file) {
   f.split = split.get<std::string>();
   const json& n = Field(file, j, "", "n");
   if (!n.is_number_integer() || n.get<int64_t>() < 1 || n.get<int64_t>() > 100000000)
-    Bad(file, "n", "is not a number of instructions (1..10^8): " + n.dump());
+    Bad(file, "n", "is not a number of instructions (1..10^8): " + n.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
   f.n = n.get<int>();
   {
     // Without it, two files of different corpora could be paired.
     const json& crc = Field(file, j, "", "data_crc32");
-    if (!crc.is_number_unsigned()) Bad(file, "data_crc32", "is not a checksum: " + crc.dump());
+    if (!crc.is_number_unsigned()) Bad(file, "data_crc32", "is not a checksum: " + crc.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
     f.data_crc32 = crc.get<int64_t>();
   }
   const json& clusters = Field(file, j, "", "clusters");
@@ -195,7 +195,7 @@ ErrorFile ReadErrorFile(const fs::path& file) {
     const json& c = clusters[k];
     if (!c.is_array() || c.size() != 2 || !c[0].is_number_integer() || !c[1].is_number_integer() ||
         c[0].get<int64_t>() < 0 || c[0].get<int64_t>() > f.n || c[1].get<int64_t>() < 0 || c[1].get<int64_t>() > f.n)
-      Bad(file, "clusters[" + std::to_string(k) + "]", "is not [begin, end] within 0.." + std::to_string(f.n) + ": " + c.dump());
+      Bad(file, "clusters[" + std::to_string(k) + "]", "is not [begin, end] within 0.." + std::to_string(f.n) + ": " + c.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
     f.clusters.emplace_back(c[0].get<int>(), c[1].get<int>());
   }
   try {
@@ -208,7 +208,7 @@ ErrorFile ReadErrorFile(const fs::path& file) {
     const json& ix = j["indices"];
     if (!ix.is_array() || ix.size() != static_cast<size_t>(f.n)) Bad(file, "indices", "is not an array of n = " + std::to_string(f.n) + " indices");
     for (const auto& i : ix) {
-      if (!i.is_number_integer() || i.get<int64_t>() < 0) Bad(file, "indices", "holds " + i.dump() + ", not an index");
+      if (!i.is_number_integer() || i.get<int64_t>() < 0) Bad(file, "indices", "holds " + i.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + ", not an index");
       f.indices.push_back(i.get<int64_t>());
     }
   } else {
@@ -239,7 +239,7 @@ ErrorFile ReadErrorFile(const fs::path& file) {
         if (!errors[i].is_number() || !std::isfinite(errors[i].get<double>()) || errors[i].get<double>() < 0 ||
             errors[i].get<double>() > kMaxErrorBlocks)
           Bad(file, side_at + ".errors[" + std::to_string(i) + "]",
-              "is not a distance (finite, 0 to 1e6 block lengths): " + errors[i].dump());
+              "is not a distance (finite, 0 to 1e6 block lengths): " + errors[i].dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
         v.push_back(errors[i].get<double>());
       }
       // The stated figures must be those of the errors (a file edited by hand, or mixed up).
@@ -247,7 +247,7 @@ ErrorFile ReadErrorFile(const fs::path& file) {
       for (const auto& [key, value] : {std::pair<const char*, double>{"median", s.median}, {"mean", s.mean}}) {
         const json& stated = Field(file, side, side_at, key);
         if (!stated.is_number() || std::abs(stated.get<double>() - value) > 1e-9 * std::max(1.0, std::abs(value)))
-          Bad(file, side_at + "." + key, stated.dump() + " is not the " + key + " of its errors (" + std::to_string(value) + ")");
+          Bad(file, side_at + "." + key, stated.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + " is not the " + key + " of its errors (" + std::to_string(value) + ")");
       }
     }
     for (const char* q : {"success", "right_block"})

@@ -73,11 +73,11 @@ class TableAssembly {
       const std::string md = Markdown(t1, t2);
       std::string wrote;
       if (!t1.is_null()) {
-        learn::WriteFileAtomic(o_.out / "table1_rows.json", t1.dump(2) + "\n");
+        learn::WriteFileAtomic(o_.out / "table1_rows.json", t1.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
         wrote += "table1_rows.json, ";
       }
       if (!t2.is_null()) {
-        learn::WriteFileAtomic(o_.out / "table2_rows.json", t2.dump(2) + "\n");
+        learn::WriteFileAtomic(o_.out / "table2_rows.json", t2.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
         wrote += "table2_rows.json, ";
       }
       learn::WriteFileAtomic(o_.out / "tables_rows.md", md);
@@ -88,8 +88,8 @@ class TableAssembly {
     const json t1 = Table1();
     const json t2 = Table2();
     AppendLedgerAndShow();
-    learn::WriteFileAtomic(o_.out / "table1.json", t1.dump(2) + "\n");
-    learn::WriteFileAtomic(o_.out / "table2.json", t2.dump(2) + "\n");
+    learn::WriteFileAtomic(o_.out / "table1.json", t1.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
+    learn::WriteFileAtomic(o_.out / "table2.json", t2.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
     const std::string md = Markdown(t1, t2);
     learn::WriteFileAtomic(o_.out / "tables.md", md);
     std::printf("\n%s\nwrote %s/table1.json, table2.json, tables.md (%s training, %s in all)\n", md.c_str(), o_.out.c_str(),
@@ -449,7 +449,7 @@ class TableAssembly {
     // so that is all the comparison there can be.
     auto outside = [](double paper, const json& ci) { return paper < ci[0].get<double>() || paper > ci[1].get<double>(); };
     const json& any = t1.is_null() ? t2 : t1;
-    const std::string moves = any.contains("moves") ? any["moves"].dump() : "its";
+    const std::string moves = any.contains("moves") ? any["moves"].dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) : "its";
     md << "Intervals: [95% percentile bootstrap over the test split's " << moves << " moves, "
        << learn::BootstrapOptions{}.draws << " draws]: a move's 9 instructions are resampled together (they share a board and a gold answer); "
           "with several seeds each draw resamples the moves once and averages the statistic over the seeds. An interval "

@@ -75,7 +75,7 @@ void AppendTestLedger(const std::vector<LedgerModel>& models, const json& rows) 
     ledgers.insert(TestLedgerFile(m.dir));
   }
   const json line = {{"time", UtcNow()}, {"command", CommandLine()}, {"models", list}, {"rows", rows}};
-  const std::string text = line.dump() + "\n";
+  const std::string text = line.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
   for (const fs::path& ledger : ledgers) {
     const int fd = ::open(ledger.c_str(), O_WRONLY | O_APPEND | O_CREAT | O_CLOEXEC, 0644);
     if (fd < 0)

@@ -155,7 +155,7 @@ void WritePlanFolder(const WorkPlan& plan, const fs::path& dir) {
            ShellCommand(s.command) + "\n";
   }
   WriteFolderAtomically(dir, "plan.json", [&](const fs::path& tmp) {
-    learn::WriteFileAtomic(tmp / "plan.json", j.dump(2) + "\n");
+    learn::WriteFileAtomic(tmp / "plan.json", j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
     learn::WriteFileAtomic(tmp / "steps.txt", all);
     learn::WriteFileAtomic(tmp / "steps.tsv", tsv);
     learn::WriteFileAtomic(tmp / "assemble.txt", ShellCommand(plan.assemble) + "\n");
@@ -205,7 +205,7 @@ void CheckStepAgainstPlanFolder(const WorkPlan& plan, const std::string& step, c
   try {
     std::ifstream in(file);
     const json j = json::parse(in);
-    if (j.at("format") != "blocks-plan/1") throw std::runtime_error("format " + j.at("format").dump());
+    if (j.at("format") != "blocks-plan/1") throw std::runtime_error("format " + j.at("format").dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
     for (const json& s : j.at("steps"))
       if (s.at("name") == step) {
         theirs = s.at("command").get<std::vector<std::string>>();

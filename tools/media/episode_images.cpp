@@ -60,7 +60,7 @@ EpisodeImages RenderEpisode(render::Renderer& renderer, const agent::EpisodeResu
   std::string advice;
   for (const auto q : learn::kQuantities)
     for (const auto& s : e.record.of(q).advice) advice += (advice.empty() ? "" : " / ") + s.text;
-  out.text = {{"Instruction", e.record.instruction}, {"Advice", advice}, {"Episode", agent::ToJson(e.record).dump()}};
+  out.text = {{"Instruction", e.record.instruction}, {"Advice", advice}, {"Episode", agent::ToJson(e.record).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace)}};
   return out;
 }
 
@@ -105,7 +105,7 @@ agent::MoveRecord WriteEpisodeFolder(render::Renderer& renderer, const agent::Ep
     render::WritePng(tmp / "before.png", im.before, im.text);
     render::WritePng(tmp / "after.png", im.after, im.text);
     render::WritePng(tmp / "episode.png", im.Sheet(), im.text);
-    learn::WriteFileAtomic(tmp / "episode.json", agent::ToJson(r).dump(2) + "\n");
+    learn::WriteFileAtomic(tmp / "episode.json", agent::ToJson(r).dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   });
   return r;
 }

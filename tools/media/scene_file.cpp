@@ -139,7 +139,7 @@ void SaveSceneFile(const fs::path& path, const SceneFile& s) {
     if (ins.target) o["target"] = *ins.target;
     j["instructions"].push_back(o);
   }
-  learn::WriteFileAtomic(path, j.dump(2) + "\n");
+  learn::WriteFileAtomic(path, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
 }
 
 SceneFile SceneFromExample(const learn::Example& ex) {

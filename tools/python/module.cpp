@@ -233,7 +233,7 @@ void BindCorpus(py::module_& m) {
     std::string text;
     {
       py::gil_scoped_release release;
-      text = agent::CorpusStats(train, dev, test, min_count).dump();
+      text = agent::CorpusStats(train, dev, test, min_count).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
     }
     return text;
   });
@@ -387,7 +387,7 @@ void BindEnvironment(py::module_& m) {
         {
           py::gil_scoped_release release;
           s = e.env->Step(plan.plan, plan.models);
-          record = agent::ToJson(s.record).dump();
+          record = agent::ToJson(s.record).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
         }
         py::dict d;
         d["board"] = BoardArray(s.observation.board);
@@ -421,7 +421,7 @@ void BindCompare(py::module_& m) {
     q.draws = draws;
     q.seed = seed;
     py::gil_scoped_release release;
-    return tools::CompareFiles(q).json.dump();
+    return tools::CompareFiles(q).json.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   }, py::arg("base"), py::arg("new"), py::arg("fail_if_worse") = false, py::arg("figures") = std::vector<std::string>{},
      py::arg("margin") = std::nullopt, py::arg("success_margin") = std::nullopt, py::arg("model_base") = "",
      py::arg("model_new") = "", py::arg("draws") = 2000, py::arg("seed") = 1);

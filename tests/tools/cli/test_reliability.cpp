@@ -765,6 +765,51 @@ TEST(Reliability, ARenderFolderHoldsOneRendersFilesOnly) {
   fs::remove_all(dir);
 }
 
+// A name that is not UTF-8 in JSON output gave nlohmann's raw "type_error.316"; an index past
+// int64 in a predictions file or a record was reported as -1 (or another number); "--shard 01/2"
+// claimed a folder as another run than "1/2".
+TEST(Reliability, NamesThatAreNotUtf8HugeIndicesAndShardSpellingsAreHandledAsGiven) {
+  const fs::path dir = Temp("as_given");
+  fs::create_directories(dir);
+  const fs::path odd = dir / "m2\xff";
+  fs::copy(Models() / "m2", odd, fs::copy_options::recursive);
+  CliRun r = Blocks("eval --split dev --models '" + odd.string() + "' --json " + (dir / "e.json").string() + DataFlag());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(r.output.find("type_error"), std::string::npos) << r.output;
+  const std::string written = ReadAll(dir / "e.json");
+  EXPECT_TRUE(nlohmann::json::accept(written));
+  EXPECT_NE(written.find("m2\xef\xbf\xbd"), std::string::npos) << "the byte is written as U+FFFD";
+  r = Blocks("episode --models " + (Models() / "m2").string() + " --split dev --index 3 --size 64 --instruction 'move the \xff block' --out " +
+             (dir / "ep").string() + DataFlag());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(nlohmann::json::accept(ReadAll(dir / "ep" / "episode.json")));
+  for (const char* index : {"18446744073709551615", "99999999999"}) {
+    std::ofstream(dir / "p.jsonl", std::ios::trunc) << "{\"split\": \"dev\", \"index\": " << index
+                                                    << ", \"source\": [0, 0.0762, 0], \"target\": [0, 0.0762, 0]}\n";
+    r = Blocks("score --split dev --predictions " + (dir / "p.jsonl").string() + " --out " + (dir / "s").string() + DataFlag());
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find("p.jsonl:1: index " + std::string(index) + " outside the dev split (0..359)"), std::string::npos) << r.output;
+  }
+  r = Blocks("simulate --models " + (Models() / "m2").string() + " --split dev --shard 0/90 --out " + (dir / "sim").string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  for (const char* shard : {"00/90", "+0/90", "0/090", " 0/90"}) {
+    r = Blocks("simulate --models " + (Models() / "m2").string() + " --split dev --shard '" + shard + "' --out " + (dir / "sim").string() + DataFlag());
+    EXPECT_EQ(r.code, 2) << shard << ": " << r.output;
+    EXPECT_NE(r.output.find("written in digits without leading zeros"), std::string::npos) << r.output;
+  }
+  // A record's index past int: named as written, by the line, never narrowed.
+  const std::string log = ReadAll(dir / "sim" / "episodes.jsonl");
+  nlohmann::json first = nlohmann::json::parse(log.substr(0, log.find('\n')));
+  first["index"] = 99999999999;
+  std::ofstream(dir / "sim" / "episodes.jsonl", std::ios::trunc) << first.dump() << log.substr(log.find('\n'));
+  r = Blocks("simulate --models " + (Models() / "m2").string() + " --split dev --shard 0/90 --out " + (dir / "sim").string() + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("episodes.jsonl:1: not an episode record: record: field 'index' = 99999999999 is not a whole number"),
+            std::string::npos)
+      << r.output;
+  fs::remove_all(dir);
+}
+
 // A key given twice took the last value without a word, in every JSON file read.
 TEST(Reliability, AKeyGivenTwiceIsRefusedWithFileAndLineInEveryJsonFile) {
   const fs::path root = Temp("dup_keys");

@@ -53,7 +53,7 @@ EnsembleSpec ReadEnsembleSpec(const fs::path& dir) {
   if (!j.is_object()) throw bad("not a JSON object");
   if (!j.contains("kind") || j["kind"] != "ensemble") throw bad("\"kind\" is not \"ensemble\"");
   if (!j.contains("version") || !j["version"].is_number_integer() || j["version"].get<int64_t>() != kEnsembleVersion)
-    throw bad("\"version\" " + (j.contains("version") ? j["version"].dump() : std::string("missing")) + " (this program reads " +
+    throw bad("\"version\" " + (j.contains("version") ? j["version"].dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) : std::string("missing")) + " (this program reads " +
               std::to_string(kEnsembleVersion) + ")");
   EnsembleSpec spec;
   if (!j.contains("name") || !j["name"].is_string() || j["name"].get<std::string>().empty()) throw bad("\"name\" is not a non-empty string");
@@ -146,7 +146,7 @@ EnsembleSpec WriteEnsemble(const fs::path& given_out, const std::vector<fs::path
     }
     const json j = {{"kind", "ensemble"}, {"version", kEnsembleVersion}, {"name", spec.name},
                     {"readout", learn::EnsembleReadoutName(readout)}, {"members", list}};
-    learn::WriteFileAtomic(tmp / kEnsembleFile, j.dump(2) + "\n");
+    learn::WriteFileAtomic(tmp / kEnsembleFile, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
     std::error_code ec;
     fs::rename(tmp, out, ec);
     if (ec) throw std::runtime_error(out.string() + ": cannot move the new ensemble there (" + ec.message() + ")");

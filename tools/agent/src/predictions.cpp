@@ -19,7 +19,7 @@ namespace {
 std::string Describe(const nlohmann::json& v) {
   if (v.is_array()) return "an array of " + std::to_string(v.size()) + " values";
   if (v.is_object()) return "an object of " + std::to_string(v.size()) + " fields";
-  const std::string s = v.dump();
+  const std::string s = v.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   return s.size() > 60 ? s.substr(0, 57) + "..." : s;
 }
 
@@ -42,7 +42,7 @@ Eigen::Vector3d ReadPoint(const nlohmann::json& j, const char* key, const std::s
   return p;
 }
 
-std::string Json3(const Eigen::Vector3d& p) { return nlohmann::json{p.x(), p.y(), p.z()}.dump(); }
+std::string Json3(const Eigen::Vector3d& p) { return nlohmann::json{p.x(), p.y(), p.z()}.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace); }
 
 }  // namespace
 
@@ -151,7 +151,7 @@ std::string PredictionLine(const std::string& split, int index, const Eigen::Vec
                            const Eigen::Vector3d& target, const std::optional<Eigen::Vector3d>& grasp) {
   // Written by hand to keep the documented field order; nlohmann prints doubles so that they read
   // back to the same bits.
-  std::string s = "{\"split\": " + nlohmann::json(split).dump() + ", \"index\": " + std::to_string(index) +
+  std::string s = "{\"split\": " + nlohmann::json(split).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + ", \"index\": " + std::to_string(index) +
                   ", \"source\": " + Json3(source) + ", \"target\": " + Json3(target);
   if (grasp) s += ", \"grasp\": " + Json3(*grasp);
   return s + "}\n";

@@ -1,5 +1,7 @@
 // The one place a move record's JSON is written and read.
 #include <algorithm>
+#include <limits>
+#include <type_traits>
 #include <stdexcept>
 
 #include "blocks/agent/episode.h"
@@ -28,10 +30,23 @@ struct Reader {
   Reader Sub(const char* key) const { return {At(key), path + key + "."}; }
   template <typename T>
   T Get(const char* key) const {
+    // nlohmann narrows a whole number that does not fit (99999999999 as int is 1215752191, and an
+    // unsigned past int64's range is -1): such a value is refused as written.
+    if constexpr (std::is_integral_v<T> && !std::is_same_v<T, bool>) {
+      const json& v = At(key);
+      const bool fits = v.is_number_unsigned() ? v.get<uint64_t>() <= static_cast<uint64_t>(std::numeric_limits<T>::max())
+                        : v.is_number_integer() ? v.get<int64_t>() >= static_cast<int64_t>(std::numeric_limits<T>::min()) &&
+                                                      v.get<int64_t>() <= static_cast<int64_t>(std::numeric_limits<T>::max())
+                                                : false;
+      if (!fits)
+        throw std::runtime_error("record: field '" + path + key + "' = " + v.dump(-1, ' ', false, json::error_handler_t::replace) +
+                                 " is not a whole number in " + std::to_string(std::numeric_limits<T>::min()) + ".." +
+                                 std::to_string(std::numeric_limits<T>::max()));
+    }
     try {
       return At(key).get<T>();
     } catch (const json::exception&) {
-      throw std::runtime_error("record: field '" + path + key + "' has the wrong type (" + At(key).dump() + ")");
+      throw std::runtime_error("record: field '" + path + key + "' has the wrong type (" + At(key).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + ")");
     }
   }
   Eigen::Vector3d Point(const char* key) const {
