@@ -19,7 +19,7 @@ done
 [ -f "$W/m5/train_log.json" ] || "$B" train advice --protocol M5 --epochs 1 --grounding "$W/g/restrictive.blkm" --out "$W/m5" --data "$D" > /dev/null
 
 # Outputs of an earlier run of this script would turn its rows into resumes.
-rm -rf "$W"/{r1,r2,r3,r4,r5,r6,r7,e1,e2,e3,e4,e5,e6,e7,e8,e9,s0,s1,s3,s4,s5,t2,merged,twice,i1,x,t,m5x,g2,m2t,foreign,mine}
+rm -rf "$W"/{r1,r2,r3,r4,r5,r6,r7,r8,e1,e2,e3,e4,e5,e6,e7,e8,e9,s0,s1,s3,s4,s5,s7,t2,merged,twice,i1,x,t,m5x,g2,m2t,m2c,foreign,mine,sc1}
 mkdir -p "$W/foreign"; echo '{}' > "$W/foreign/episodes.jsonl"
 mkdir -p "$W/mine"; echo mine > "$W/mine/notes.txt"
 echo "| # | input | command (W = work folder, D = corpus) | exit | message |"
@@ -115,3 +115,26 @@ row "compare --fail-if-worse, a figure the files lack" "$B" compare "$W/e_dev.js
 row "compare, files of different splits" "$B" compare "$W/e_dev.json" "$W/e_test.json" --fail-if-worse
 row "train recipe, an M5 without its grounding model" "$B" train recipe --family m5 --scale smoke --out "$W/x" --data "$D"
 row "train grounding --recipe beside one of the recipe's options" "$B" train grounding --recipe squares --embed 32 --out "$W/x"
+# Corpus folders with a checksum list naming what is no file of theirs, or a task twice.
+mkdir -p "$W/fifo" "$W/dotdot" "$W/twicetask" "$W/crosstask"
+for f in fifo dotdot twicetask crosstask; do cp "$D"/{trainset,devset,testset}_blank.json.gz "$W/$f/"; chmod u+w "$W/$f"/*; done
+[ -p "$W/fifo/pipe" ] || mkfifo "$W/fifo/pipe"
+{ cat "$D/SHA256SUMS"; printf '%064d  pipe\n' 0; } > "$W/fifo/SHA256SUMS"
+{ cat "$D/SHA256SUMS"; printf '%064d  ../../../../etc/passwd\n' 0; } > "$W/dotdot/SHA256SUMS"
+{ zcat "$D/devset_blank.json.gz"; zcat "$D/devset_blank.json.gz" | sed -n 1p; } | gzip > "$W/twicetask/devset_blank.json.gz"
+{ zcat "$D/devset_blank.json.gz"; zcat "$D/testset_blank.json.gz" | sed -n 3p; } | gzip > "$W/crosstask/devset_blank.json.gz"
+row "SHA256SUMS naming a FIFO (never read)" timeout 60 "$B" data verify --data "$W/fifo"
+row "SHA256SUMS naming ../../../../etc/passwd" "$B" data verify --data "$W/dotdot"
+row "a dev task given twice (--no-verify)" "$B" --no-verify data stats --data "$W/twicetask"
+row "a test task copied into dev (--no-verify)" "$B" --no-verify data stats --data "$W/crosstask"
+rm -rf "$W/m2c"; cp -r "$W/m2" "$W/m2c"
+row "eval of one model folder given twice" "$B" eval --models "$W/m2" "$W/m2/" --split dev --data "$D"
+row "eval of a model folder and its copy" "$B" eval --models "$W/m2" "$W/m2c" --split dev --data "$D"
+python3 -c "import json,sys; j=json.load(open(sys.argv[1])); j['rows'][0]['target']['errors'][7]=1e308; open(sys.argv[2],'w').write(json.dumps(j))" "$W/e_dev.json" "$W/e_absurd.json"
+python3 -c "import json,sys; j=json.load(open(sys.argv[1])); j['rows'].append(j['rows'][0]); open(sys.argv[2],'w').write(json.dumps(j))" "$W/e_dev.json" "$W/e_twice.json"
+row "compare, a per-instruction error of 1e308" "$B" compare "$W/e_dev.json" "$W/e_absurd.json"
+row "compare --model-b, one model's row twice" "$B" compare "$W/e_dev.json" "$W/e_twice.json" --model-b M2
+row "render into a folder of other files" "$B" render --split dev --index 0 --out "$W/mine" --data "$D"
+printf '{"split": "dev", "index": 18446744073709551615, "source": [0, 0.0762, 0], "target": [0, 0.0762, 0]}\n' > "$W/huge_index.jsonl"
+row "predictions index past int64" "$B" score --split dev --predictions "$W/huge_index.jsonl" --out "$W/sc1" --data "$D"
+row "shard with a leading zero" "$B" simulate --models "$W/m2" --split dev --shard 01/2 --out "$W/s7" --data "$D"

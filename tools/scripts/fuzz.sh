@@ -35,7 +35,7 @@ if [ -n "$DATA" ] && [ -f "$DATA/devset_blank.json.gz" ]; then
     zcat "$DATA/$f.json.gz" | head -n 20 | while IFS= read -r line; do printf '%s\n' "$line" > "$SEEDS/corpus/$f-$((i++))"; done
   done
   # Two tasks in one text, so that the duplicate checks are reached.
-  zcat "$DATA/devset_blank.json.gz" | head -n 2 > "$SEEDS/corpus/two-tasks"
+  zcat "$DATA/devset_blank.json.gz" | sed -n 1,2p > "$SEEDS/corpus/two-tasks"
   [ -f "$DATA/SHA256SUMS" ] && cp "$DATA/SHA256SUMS" "$SEEDS/sha256sums/published"
 fi
 cp scenes/*.json "$SEEDS/scene/"
