@@ -290,10 +290,10 @@ void RegisterEval(CLI::App* app) {
       throw std::invalid_argument("--predictions-out and --json name one file (" + o->json_file + "): give two");
     if (!o->predictions_out.empty() && fs::is_directory(o->predictions_out))
       throw std::invalid_argument("--predictions-out " + o->predictions_out + " is a directory; give a file name");
-    agent::RefuseRepeatedModelFolders(o->models, "--models");
     if (!o->predictions_out.empty() && o->models.size() != 1)
       throw std::invalid_argument("--predictions-out writes one pair's predictions: give one --models directory (" +
                                   std::to_string(o->models.size()) + " given)");
+    agent::RefuseRepeatedModelFolders(o->models, "--models");
     RunEval(*o);
   });
 }

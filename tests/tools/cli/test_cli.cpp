@@ -486,11 +486,11 @@ TEST(Cli, EvalIntervalsCompareAndTheTestLedger) {
   e["rows"][0]["target"]["errors"][5] = nullptr;
   std::ofstream(edited) << e.dump();
   r = Blocks("compare " + a.string() + " " + edited.string());
-  EXPECT_NE(r.output.find("rows[0].target.errors[5] is not a distance (finite, >= 0): null"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("rows[0].target.errors[5] is not a distance (finite, 0 to 1e6 block lengths): null"), std::string::npos) << r.output;
   e["rows"][0]["target"]["errors"][5] = -50.0;  // a negative distance (found by a hostile pass)
   std::ofstream(edited) << e.dump();
   r = Blocks("compare " + a.string() + " " + edited.string());
-  EXPECT_NE(r.output.find("rows[0].target.errors[5] is not a distance (finite, >= 0): -50.0"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("rows[0].target.errors[5] is not a distance (finite, 0 to 1e6 block lengths): -50.0"), std::string::npos) << r.output;
   e.erase("clusters");
   std::ofstream(edited) << e.dump();
   r = Blocks("compare " + edited.string() + " " + a.string());
