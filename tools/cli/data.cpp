@@ -26,10 +26,11 @@ void RunStats(const StatsOptions& o) {
   const learn::Split train = learn::LoadSplit(dir, "train");
   const learn::Split dev = learn::LoadSplit(dir, "dev");
   const learn::Split test = learn::LoadSplit(dir, "test");
+  learn::CheckSplitsShareNoTask({&train, &dev, &test});
   nlohmann::json j = agent::CorpusStats(train, dev, test, o.min_count);
   j["data"] = dir.string();
   const int vocab = j["vocabulary"].get<int>(), full = j["vocabulary_all_train_words"].get<int>();
-  const std::string text = j.dump(2) + "\n";
+  const std::string text = j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
   if (!o.json_file.empty()) learn::WriteFileAtomic(o.json_file, text);
   if (o.json_stdout) {
     std::fputs(text.c_str(), stdout);
@@ -67,23 +68,31 @@ void RunVerify(const std::string& data) {
     problems.push_back("no SHA256SUMS in " + dir.string() + " (tools/scripts/fetch_data.sh DIR writes the published checksums there)");
   } else {
     std::printf("%s: %zu files\n", (dir / "SHA256SUMS").c_str(), sums.size());
-    for (const auto& [name, expected] : sums) {
+    for (const auto& [name, expected, line] : sums) {
       std::string state = "ok";
-      if (!std::filesystem::exists(dir / name)) {
+      std::error_code ec;
+      if (std::filesystem::symlink_status(dir / name, ec).type() == std::filesystem::file_type::not_found) {
         state = "MISSING";
-      } else if (const std::string actual = learn::Sha256OfFile(dir / name); actual != expected) {
-        state = "MISMATCH (SHA-256 " + actual + ", listed " + expected + ")";
+      } else {
+        try {
+          if (const std::string actual = learn::Sha256OfFile(dir / name); actual != expected)
+            state = "MISMATCH (SHA-256 " + actual + ", listed " + expected + ")";
+        } catch (const std::runtime_error& e) {  // a FIFO, a device, a link: named, never read
+          state = "REFUSED (SHA256SUMS:" + std::to_string(line) + ": " + e.what() + ")";
+        }
       }
       std::printf("  %-24s %s\n", name.c_str(), state.c_str());
       if (state != "ok") problems.push_back(name + ": " + state);
     }
   }
   std::printf("%-6s %22s %16s\n", "split", "instructions (pub.)", "moves (pub.)");
+  std::vector<learn::Split> loaded;
+  loaded.reserve(3);
   for (const char* name : {"train", "dev", "test"}) {
     const auto p = learn::PublishedSplitCounts(name);
     const std::filesystem::path file = dir / (std::string(name) + "set_blank.json.gz");
     try {
-      const learn::Split s = learn::LoadSplitFile(file, name);
+      const learn::Split& s = loaded.emplace_back(learn::LoadSplitFile(file, name));
       std::printf("%-6s %14zu (%5d) %9zu (%4d)\n", name, s.examples.size(), p->instructions, s.moves.size(), p->moves);
       if (static_cast<int>(s.examples.size()) != p->instructions || static_cast<int>(s.moves.size()) != p->moves)
         problems.push_back(file.filename().string() + ": " + std::to_string(s.examples.size()) + " instructions in " +
@@ -93,6 +102,13 @@ void RunVerify(const std::string& data) {
       std::printf("%-6s unreadable: %s\n", name, e.what());
       problems.push_back(e.what());
     }
+  }
+  try {
+    std::vector<const learn::Split*> splits;
+    for (const learn::Split& s : loaded) splits.push_back(&s);
+    learn::CheckSplitsShareNoTask(splits);
+  } catch (const std::runtime_error& e) {
+    problems.push_back(e.what());
   }
   if (!problems.empty()) {
     std::string msg = std::to_string(problems.size()) + " problem(s) in " + dir.string() + ":";

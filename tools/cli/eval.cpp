@@ -249,7 +249,7 @@ void RunEval(const EvalOptions& o) {
   if (!o.json_file.empty()) {
     nlohmann::json j = ErrorFileJson(split);
     j.update({{"split", o.split}, {"n", split.examples.size()}, {"rows", rows}, {"aggregates", aggregates}});
-    learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+    learn::WriteFileAtomic(o.json_file, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   }
 }
 
@@ -293,6 +293,7 @@ void RegisterEval(CLI::App* app) {
     if (!o->predictions_out.empty() && o->models.size() != 1)
       throw std::invalid_argument("--predictions-out writes one pair's predictions: give one --models directory (" +
                                   std::to_string(o->models.size()) + " given)");
+    agent::RefuseRepeatedModelFolders(o->models, "--models");
     RunEval(*o);
   });
 }

@@ -91,6 +91,9 @@ std::vector<learn::Split> LoadSplits(const ReplayOptions& o) {
   std::vector<learn::Split> splits;
   for (const char* s : {"train", "dev", "test"})
     if (o.split == "all" || o.split == s) splits.push_back(learn::LoadSplit(dir, s));
+  std::vector<const learn::Split*> loaded;
+  for (const learn::Split& s : splits) loaded.push_back(&s);
+  learn::CheckSplitsShareNoTask(loaded);
   return splits;
 }
 
@@ -155,7 +158,7 @@ void RunWholeTasks(const ReplayOptions& o) {
     j["failures"] = failures;
     j["per_task"] = tasks;
     j["split"] = o.split;
-    learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+    learn::WriteFileAtomic(o.json_file, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   }
 }
 
@@ -206,7 +209,7 @@ void RunReplay(const ReplayOptions& o) {
                               {"initial_settle_ok", settle_ok}, {"episodes_per_s", n / wall},
                               {"episodes_per_core_s", n / sim_wall}, {"jobs", o.jobs},
                               {"failures", failures}};
-    learn::WriteFileAtomic(o.json_file, j.dump(2) + "\n");
+    learn::WriteFileAtomic(o.json_file, j.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n");
   }
 }
 

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -605,6 +606,208 @@ TEST(Reliability, AShortOrDamagedCorpusIsRefusedOrAtLeastCounted) {
   EXPECT_NE(r.output.find("720 instructions in 80 moves (published: 720 in 80), verified against SHA256SUMS"), std::string::npos)
       << r.output;
   fs::remove_all(d);
+}
+
+// SHA256SUMS naming a FIFO or /dev/zero made `data verify` read forever; "../" and absolute names
+// were hashed and printed.
+TEST(Reliability, DataVerifyReadsOnlyRegularFilesNamedPlainlyInsideTheDataFolder) {
+  const fs::path d = CorpusCopy("sums_corpus", true);
+  const std::string sums = ReadAll(d / "SHA256SUMS");
+  const std::string zeros(64, '0');
+  ASSERT_EQ(mkfifo((d / "fifo").c_str(), 0644), 0);
+  fs::create_symlink("/dev/zero", d / "zero");
+  std::ofstream(d / "SHA256SUMS", std::ios::trunc) << sums << zeros << "  fifo\n" << zeros << "  zero\n";
+  const std::string verify = "timeout 60 " + std::string(BLOCKS_BINARY) + " data verify --data " + d.string();
+  CliRun r = blocks::testing::RunShell(verify);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("SHA256SUMS:7: " + (d / "fifo").string() + ": not a regular file (a FIFO)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("SHA256SUMS:8: " + (d / "zero").string() + ": a symbolic link, not a regular file"), std::string::npos)
+      << r.output;
+  for (const std::string& name : {std::string("../../../../etc/passwd"), std::string("/etc/passwd"), std::string("sub/x"),
+                                  std::string(".."), std::string("a\tb")}) {
+    std::ofstream(d / "SHA256SUMS", std::ios::trunc) << sums << zeros << "  " << name << "\n";
+    r = blocks::testing::RunShell(verify);
+    EXPECT_EQ(r.code, 2) << name << ": " << r.output;
+    EXPECT_NE(r.output.find("SHA256SUMS:7: '"), std::string::npos) << name << ": " << r.output;
+    EXPECT_NE(r.output.find("is not a plain file name inside the data folder"), std::string::npos) << name << ": " << r.output;
+    EXPECT_EQ(r.output.find("root:"), std::string::npos) << r.output;
+  }
+  // A name listed twice, and a malformed line: named by line, for every command that verifies.
+  std::ofstream(d / "SHA256SUMS", std::ios::trunc) << sums << sums.substr(0, sums.find('\n') + 1);
+  r = blocks::testing::RunShell(verify);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("SHA256SUMS:7: devset.json.gz is listed twice (first on line 1)"), std::string::npos) << r.output;
+  std::ofstream(d / "SHA256SUMS", std::ios::trunc) << sums << zeros << " devset.json.gz\n";
+  r = Blocks("data stats --data " + d.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("SHA256SUMS:7: not a checksum line"), std::string::npos) << r.output;
+  fs::remove_all(d);
+}
+
+// A split holding a task twice, or a test task copied into dev, was loaded as it was (at most a
+// count warning that never said "twice"); cv pooled the copy into both a fold's held-out and training sets.
+TEST(Reliability, ATaskTwiceInTheCorpusIsRefusedNamingBothPlaces) {
+  const fs::path d = CorpusCopy("twice_corpus", false);
+  const std::string dev = (d / "devset_blank.json.gz").string(), test = (d / "testset_blank.json.gz").string();
+  const std::string data = blocks::testing::DataDir().string();
+  ASSERT_EQ(blocks::testing::RunShell("(zcat " + data + "/devset_blank.json.gz; zcat " + data + "/devset_blank.json.gz | head -n 1) | gzip > " + dev).code, 0);
+  CliRun r = Blocks("--no-verify data stats --data " + d.string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(dev + ":5: task 'final_2' is given twice in the split (first at line 1)"), std::string::npos) << r.output;
+  // A test task copied into dev (the counts then are not the published ones either way).
+  ASSERT_EQ(blocks::testing::RunShell("(zcat " + data + "/devset_blank.json.gz; zcat " + data + "/testset_blank.json.gz | sed -n 3p) | gzip > " + dev).code, 0);
+  const std::string both = test + ":3: task 'final_6' is also in the dev split (" + dev + ":5, the same name)";
+  for (const std::string& args : {std::string("data stats"), std::string("data verify"),
+                                  "cv --folds 2 --epochs 1 --out " + (d / "cv").string()}) {
+    r = Blocks("--no-verify " + args + " --data " + d.string());
+    EXPECT_EQ(r.code, 2) << args << ": " << r.output;
+    EXPECT_NE(r.output.find(both), std::string::npos) << args << ": " << r.output;
+  }
+  EXPECT_FALSE(fs::exists(d / "cv" / "models"));
+  fs::remove_all(d);
+}
+
+// `eval --models D D` (or D and a copy of D) reported one model as "2 seeds, +- 0.00"; `compare
+// --model-a` averaged a file's duplicated rows as seeds.
+TEST(Reliability, OneModelGivenTwiceIsRefusedByEvalAndCompare) {
+  const fs::path dir = Temp("twice_models");
+  fs::create_directories(dir);
+  const fs::path m2 = Models() / "m2", copy = dir / "m2_copy", rows = dir / "rows.json";
+  fs::copy(m2, copy, fs::copy_options::recursive);
+  for (const std::string& second : {m2.string() + "/", m2.string() + "/../m2", copy.string()}) {
+    const CliRun r = Blocks("eval --split dev --models " + m2.string() + " " + second + DataFlag());
+    EXPECT_EQ(r.code, 2) << second << ": " << r.output;
+    EXPECT_NE(r.output.find("--models: " + m2.string() + " and " + second), std::string::npos) << r.output;
+    EXPECT_EQ(r.output.find("2 seeds"), std::string::npos) << r.output;
+  }
+  EXPECT_NE(Blocks("eval --split dev --models " + m2.string() + " " + copy.string() + DataFlag()).output.find("hold the same models"),
+            std::string::npos);
+  CliRun r = Blocks("eval --split dev --models " + m2.string() + " --json " + rows.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  nlohmann::json j = nlohmann::json::parse(std::ifstream(rows));
+  // The same row twice (as an eval of D D wrote it), then under another folder's name (a copy).
+  j["rows"].push_back(j["rows"][0]);
+  std::ofstream(dir / "twice.json") << j.dump();
+  j["rows"][1]["dir"] = copy.string();
+  std::ofstream(dir / "copy.json") << j.dump();
+  for (const char* f : {"twice.json", "copy.json"}) {
+    r = Blocks("compare " + rows.string() + " " + (dir / f).string() + " --model-b M2");
+    EXPECT_EQ(r.code, 2) << f << ": " << r.output;
+    EXPECT_NE(r.output.find("--model-b M2: " + (dir / f).string() + " holds one model twice (rows 0 and 1"), std::string::npos)
+        << r.output;
+  }
+  fs::remove_all(dir);
+}
+
+// `compare` took per-instruction errors of 1e308: its intervals overflowed and --json wrote
+// "ci95": [-1.0, null].
+TEST(Reliability, CompareRefusesAbsurdPerInstructionErrorsNamingTheIndex) {
+  const fs::path dir = Temp("absurd_errors");
+  fs::create_directories(dir);
+  const fs::path rows = dir / "rows.json", out = dir / "diff.json";
+  CliRun r = Blocks("eval --split dev --models " + (Models() / "m2").string() + " --json " + rows.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  for (const double absurd : {1e308, 1e7}) {
+    nlohmann::json j = nlohmann::json::parse(std::ifstream(rows));
+    j["rows"][0]["target"]["errors"][7] = absurd;
+    // Its stated figures made to agree, as a careful forger would.
+    std::vector<double> v = j["rows"][0]["target"]["errors"].get<std::vector<double>>();
+    double sum = 0;
+    for (const double e : v) sum += e;
+    j["rows"][0]["target"]["mean"] = sum / static_cast<double>(v.size());
+    std::ofstream(dir / "absurd.json", std::ios::trunc) << j.dump();
+    r = Blocks("compare " + rows.string() + " " + (dir / "absurd.json").string() + " --json " + out.string());
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find((dir / "absurd.json").string() + ": rows[0].target.errors[7] is not a distance (finite, 0 to 1e6 block "
+                                                           "lengths)"),
+              std::string::npos)
+        << r.output;
+    EXPECT_FALSE(fs::exists(out));
+  }
+  // Within the bound: compared, and no figure is written as null.
+  r = Blocks("compare " + rows.string() + " " + rows.string() + " --json " + out.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(ReadAll(out).find("null"), std::string::npos) << ReadAll(out);
+  fs::remove_all(dir);
+}
+
+// `render --view both --out D`, then a render of another board `--view top --out D`, left the
+// first board's perspective.png beside the second's top.png.
+TEST(Reliability, ARenderFolderHoldsOneRendersFilesOnly) {
+  const fs::path dir = Temp("render_folder");
+  fs::create_directories(dir);
+  const fs::path out = dir / "r";
+  CliRun r = Blocks("render --split dev --index 1 --view both --width 64 --height 64 --out " + out.string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(out / "perspective.png"));
+  r = Blocks("render --split dev --index 5 --view top --width 64 --height 64 --out " + out.string() + "/" + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::set<std::string> files;
+  for (const auto& e : fs::directory_iterator(out)) files.insert(e.path().filename().string());
+  EXPECT_EQ(files, (std::set<std::string>{"render.json", "top.png"}));
+  const auto record = nlohmann::json::parse(std::ifstream(out / "render.json"));
+  EXPECT_EQ(record["index"], 5);
+  EXPECT_EQ(record["views"], nlohmann::json::array({"top"}));
+  for (const auto& e : fs::directory_iterator(dir)) EXPECT_EQ(e.path().filename(), "r") << "left beside it: " << e.path();
+  // A folder of anything else is refused, never emptied; a failed render leaves the earlier one.
+  const fs::path mine = dir / "mine";
+  fs::create_directories(mine);
+  std::ofstream(mine / "notes.txt") << "mine";
+  r = Blocks("render --split dev --index 5 --out " + mine.string() + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find(mine.string() + " exists and is not an output folder of this command (no render.json)"), std::string::npos)
+      << r.output;
+  EXPECT_EQ(ReadAll(mine / "notes.txt"), "mine");
+  r = Blocks("render --split dev --index 5 --width 0 --out " + out.string() + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_TRUE(fs::exists(out / "top.png"));
+  EXPECT_EQ(Blocks("render --split dev --index 5 --out ." + DataFlag()).code, 2);
+  fs::remove_all(dir);
+}
+
+// A name that is not UTF-8 in JSON output gave nlohmann's raw "type_error.316"; an index past
+// int64 in a predictions file or a record was reported as -1 (or another number); "--shard 01/2"
+// claimed a folder as another run than "1/2".
+TEST(Reliability, NamesThatAreNotUtf8HugeIndicesAndShardSpellingsAreHandledAsGiven) {
+  const fs::path dir = Temp("as_given");
+  fs::create_directories(dir);
+  const fs::path odd = dir / "m2\xff";
+  fs::copy(Models() / "m2", odd, fs::copy_options::recursive);
+  CliRun r = Blocks("eval --split dev --models '" + odd.string() + "' --json " + (dir / "e.json").string() + DataFlag());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_EQ(r.output.find("type_error"), std::string::npos) << r.output;
+  const std::string written = ReadAll(dir / "e.json");
+  EXPECT_TRUE(nlohmann::json::accept(written));
+  EXPECT_NE(written.find("m2\xef\xbf\xbd"), std::string::npos) << "the byte is written as U+FFFD";
+  r = Blocks("episode --models " + (Models() / "m2").string() + " --split dev --index 3 --size 64 --instruction 'move the \xff block' --out " +
+             (dir / "ep").string() + DataFlag());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(nlohmann::json::accept(ReadAll(dir / "ep" / "episode.json")));
+  for (const char* index : {"18446744073709551615", "99999999999"}) {
+    std::ofstream(dir / "p.jsonl", std::ios::trunc) << "{\"split\": \"dev\", \"index\": " << index
+                                                    << ", \"source\": [0, 0.0762, 0], \"target\": [0, 0.0762, 0]}\n";
+    r = Blocks("score --split dev --predictions " + (dir / "p.jsonl").string() + " --out " + (dir / "s").string() + DataFlag());
+    EXPECT_EQ(r.code, 2) << r.output;
+    EXPECT_NE(r.output.find("p.jsonl:1: index " + std::string(index) + " outside the dev split (0..359)"), std::string::npos) << r.output;
+  }
+  r = Blocks("simulate --models " + (Models() / "m2").string() + " --split dev --shard 0/90 --out " + (dir / "sim").string() + DataFlag());
+  ASSERT_EQ(r.code, 0) << r.output;
+  for (const char* shard : {"00/90", "+0/90", "0/090", " 0/90"}) {
+    r = Blocks("simulate --models " + (Models() / "m2").string() + " --split dev --shard '" + shard + "' --out " + (dir / "sim").string() + DataFlag());
+    EXPECT_EQ(r.code, 2) << shard << ": " << r.output;
+    EXPECT_NE(r.output.find("written in digits without leading zeros"), std::string::npos) << r.output;
+  }
+  // A record's index past int: named as written, by the line, never narrowed.
+  const std::string log = ReadAll(dir / "sim" / "episodes.jsonl");
+  nlohmann::json first = nlohmann::json::parse(log.substr(0, log.find('\n')));
+  first["index"] = 99999999999;
+  std::ofstream(dir / "sim" / "episodes.jsonl", std::ios::trunc) << first.dump() << log.substr(log.find('\n'));
+  r = Blocks("simulate --models " + (Models() / "m2").string() + " --split dev --shard 0/90 --out " + (dir / "sim").string() + DataFlag());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("episodes.jsonl:1: not an episode record: record: field 'index' = 99999999999 is not a whole number"),
+            std::string::npos)
+      << r.output;
+  fs::remove_all(dir);
 }
 
 // A key given twice took the last value without a word, in every JSON file read.

@@ -19,7 +19,7 @@ namespace {
 std::string Describe(const nlohmann::json& v) {
   if (v.is_array()) return "an array of " + std::to_string(v.size()) + " values";
   if (v.is_object()) return "an object of " + std::to_string(v.size()) + " fields";
-  const std::string s = v.dump();
+  const std::string s = v.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   return s.size() > 60 ? s.substr(0, 57) + "..." : s;
 }
 
@@ -42,7 +42,7 @@ Eigen::Vector3d ReadPoint(const nlohmann::json& j, const char* key, const std::s
   return p;
 }
 
-std::string Json3(const Eigen::Vector3d& p) { return nlohmann::json{p.x(), p.y(), p.z()}.dump(); }
+std::string Json3(const Eigen::Vector3d& p) { return nlohmann::json{p.x(), p.y(), p.z()}.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace); }
 
 }  // namespace
 
@@ -113,10 +113,12 @@ PredictionSet ParsePredictionsText(const std::string& text, const std::filesyste
                                std::to_string(split.examples.size() - 1) + ")");
     if (!j["index"].is_number_integer())
       throw std::runtime_error(where + ": \"index\" is " + Describe(j["index"]) + ", not a whole number (write it without a decimal point)");
-    const int64_t index = j["index"].get<int64_t>();
-    if (index < 0 || index >= static_cast<int64_t>(split.examples.size()))
-      throw std::runtime_error(where + ": index " + std::to_string(index) + " outside the " + split.name + " split (0.." +
+    // (An unsigned value past int64's range read as int64 would wrap to -1: compared unsigned.)
+    const bool negative = j["index"].is_number_integer() && !j["index"].is_number_unsigned() && j["index"].get<int64_t>() < 0;
+    if (negative || j["index"].get<uint64_t>() >= split.examples.size())
+      throw std::runtime_error(where + ": index " + Describe(j["index"]) + " outside the " + split.name + " split (0.." +
                                std::to_string(split.examples.size() - 1) + ")");
+    const int64_t index = j["index"].get<int64_t>();
     auto& slot = set.by_index[static_cast<size_t>(index)];
     if (slot)
       throw std::runtime_error(where + ": index " + std::to_string(index) + " is predicted twice (first on line " +
@@ -149,7 +151,7 @@ std::string PredictionLine(const std::string& split, int index, const Eigen::Vec
                            const Eigen::Vector3d& target, const std::optional<Eigen::Vector3d>& grasp) {
   // Written by hand to keep the documented field order; nlohmann prints doubles so that they read
   // back to the same bits.
-  std::string s = "{\"split\": " + nlohmann::json(split).dump() + ", \"index\": " + std::to_string(index) +
+  std::string s = "{\"split\": " + nlohmann::json(split).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + ", \"index\": " + std::to_string(index) +
                   ", \"source\": " + Json3(source) + ", \"target\": " + Json3(target);
   if (grasp) s += ", \"grasp\": " + Json3(*grasp);
   return s + "}\n";

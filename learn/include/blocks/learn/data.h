@@ -107,19 +107,35 @@ enum class Verify { kChecksums, kSkip };
 void SetDefaultVerify(Verify verify);
 Verify DefaultVerify();
 // The SHA-256 of a file's bytes in lowercase hex; throws naming the file when it cannot be read.
+// A regular file only (opened without following a symbolic link; a FIFO, a device, a folder or a
+// link is refused naming the file, never read).
 std::string Sha256OfFile(const std::filesystem::path& file);
-// `<dir>/SHA256SUMS` as file name -> lowercase hex (empty when there is none); throws naming
-// SHA256SUMS:LINE for a line that is not "HEX  NAME".
-std::vector<std::pair<std::string, std::string>> ReadSha256Sums(const std::filesystem::path& dir);
+// One line of SHA256SUMS: the file's name (a plain name in the data folder), its lowercase hex digest.
+struct Sha256Entry {
+  std::string name, digest;
+  int line = 0;
+};
+// `<dir>/SHA256SUMS` (empty when there is none); throws naming SHA256SUMS:LINE for a line that is
+// not "HEX  NAME", a name that is not a plain file name inside the folder (a '/', "..", a control
+// character), or a name listed twice.
+std::vector<Sha256Entry> ReadSha256Sums(const std::filesystem::path& dir);
+// The same from the text (`file` names it in errors).
+std::vector<Sha256Entry> ParseSha256Sums(const std::string& text, const std::filesystem::path& file);
 
 // Reads `<dir>/<split>set_blank.json.gz` (split = train|dev|test). Throws std::runtime_error naming
 // the file and line on malformed input (bad JSON, a key given twice, missing fields, NaN
 // coordinates or ones outside the box above, empty or overlong instructions, a move whose states
 // do not differ), on a truncated or corrupt gzip stream, and (verify = kChecksums) when the file's
-// SHA-256 is not the one SHA256SUMS lists. A split whose counts are not the published ones (a
+// SHA-256 is not the one SHA256SUMS lists, and on a task given twice (the same `filename`, or the
+// very same boards under another name: a copied line), naming both lines. A split whose counts are not the published ones (a
 // short or edited file) is loaded with a warning on stderr naming the file and both counts.
 Split LoadSplit(const std::filesystem::path& dir, const std::string& split);
 Split LoadSplit(const std::filesystem::path& dir, const std::string& split, Verify verify);
+
+// Splits loaded together (train and dev for training; all three for the table, cv, data stats):
+// throws std::runtime_error naming FILE:LINE of a task that is also in another of them (the same
+// `filename`, or the very same boards under another name), and that other place.
+void CheckSplitsShareNoTask(const std::vector<const Split*>& splits);
 
 // Training augmentation: the board mirrored left to right (x -> -x; the board is symmetric) with
 // the instruction's left and right words swapped ("left" <-> "right", "northeast" <-> "northwest",
