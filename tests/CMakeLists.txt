@@ -53,7 +53,7 @@ blocks_test(test_render render/test_renderer.cpp render/test_gif.cpp)
 set(BLOCKS_TEST_LIBS blocks_experiments blocks_media blocks_common blocks_agent blocks_render blocks_learn util Threads::Threads
     nlohmann_json::nlohmann_json)
 blocks_test(test_tools tools/cli/test_cli.cpp tools/media/test_scenes.cpp tools/experiments/test_run_progress.cpp
-            tools/common/test_progress_log.cpp tools/agent/test_agent.cpp tools/agent/test_predictions.cpp
+            tools/common/test_progress_log.cpp tools/common/test_folder.cpp tools/agent/test_agent.cpp tools/agent/test_predictions.cpp
             tools/experiments/test_ledger.cpp tools/experiments/test_plan.cpp tools/scripts/test_fetch_data.cpp
             tools/media/test_view.cpp tools/cli/test_score.cpp tools/experiments/test_cv.cpp tools/cli/test_reliability.cpp
             tools/experiments/test_step_scheduler.cpp tools/cli/test_errors.cpp tools/experiments/test_recipes.cpp

@@ -20,6 +20,7 @@ void RunServe(const serve::ServeOptions& o) {
   sigemptyset(&signals);
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGHUP);   // (a closed terminal: the sessions get their last line too)
   sigaddset(&signals, SIGUSR1);  // ends the waiting thread when the server stops by itself
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
   serve::Server server(o);
@@ -38,7 +39,7 @@ void RunServe(const serve::ServeOptions& o) {
   server.Run();
   if (got == 0) pthread_kill(waiter.native_handle(), SIGUSR1);
   waiter.join();
-  std::printf("stopped%s; every session line is on disk\n", got == SIGINT ? " (SIGINT)" : got == SIGTERM ? " (SIGTERM)" : "");
+  std::printf("stopped%s; every session line is on disk\n", got == SIGINT ? " (SIGINT)" : got == SIGTERM ? " (SIGTERM)" : got == SIGHUP ? " (SIGHUP)" : "");
   std::fflush(stdout);
 }
 

@@ -120,10 +120,15 @@ void LineLog::Append(std::string line) {
   if (line.empty() || line.back() != '\n') line += '\n';
   if (line.find('\n') != line.size() - 1) throw std::invalid_argument(file_.string() + ": a log line holds a newline");
   const std::lock_guard<std::mutex> lock(mu_);
-  // One write() per line: O_APPEND places it whole at the end.
+  // One write() per line: O_APPEND places it whole at the end. A short write (a full disk) is cut
+  // back off, so the log never holds a torn line.
+  const off_t before = ::lseek(fd_, 0, SEEK_END);
   const ssize_t wrote = ::write(fd_, line.data(), line.size());
-  if (wrote != static_cast<ssize_t>(line.size()))
-    throw std::runtime_error(file_.string() + ": cannot append (" + (wrote < 0 ? std::string(std::strerror(errno)) : "short write") + ")");
+  if (wrote != static_cast<ssize_t>(line.size())) {
+    const int err = wrote < 0 ? errno : 0;
+    if (wrote > 0 && before >= 0) [[maybe_unused]] const int cut = ::ftruncate(fd_, before);
+    throw std::runtime_error(file_.string() + ": cannot append (" + (wrote < 0 ? std::string(std::strerror(err)) : "short write") + ")");
+  }
   if (sync_ && ::fdatasync(fd_) != 0) throw std::runtime_error(file_.string() + ": cannot flush to disk (" + std::strerror(errno) + ")");
 }
 

@@ -607,7 +607,8 @@ struct Server::Impl {
     http.Post("/api/sessions", [this](const httplib::Request& req, httplib::Response& res) { Start(req, res); });
     http.Get("/api/sessions/([A-Za-z0-9-]+)", [this](const httplib::Request& req, httplib::Response& res) {
       const auto s = Find(req);
-      std::lock_guard<std::mutex> busy(s->busy);
+      std::unique_lock<std::mutex> busy(s->busy, std::try_to_lock);
+      if (!busy.owns_lock()) throw HttpError(409, "the session is still working on the previous request");
       Reply(res, 200, StateJson(*s));
     });
     http.Post("/api/sessions/([A-Za-z0-9-]+)/instruction", [this](const httplib::Request& req, httplib::Response& res) {
@@ -662,7 +663,8 @@ struct Server::Impl {
     });
     http.Post("/api/sessions/([A-Za-z0-9-]+)/end", [this](const httplib::Request& req, httplib::Response& res) {
       const auto s = Find(req);
-      std::lock_guard<std::mutex> busy(s->busy);
+      std::unique_lock<std::mutex> busy(s->busy, std::try_to_lock);
+      if (!busy.owns_lock()) throw HttpError(409, "the session is still working on the previous request; end it when that is answered");
       EndSession(*s, "ended by the participant");
       Reply(res, 200, StateJson(*s));
     });
@@ -708,6 +710,11 @@ struct Server::Impl {
         return false;
       }
     }
+    // One byte range at most: many ranges of one file would make an answer many times its size.
+    if (req.get_header_value("Range").find(',') != std::string::npos) {
+      Error(res, 416, "one byte range at most");
+      return false;
+    }
     if (LowerAscii(req.get_header_value("Sec-Fetch-Site")) == "cross-site" && LowerAscii(req.get_header_value("Sec-Fetch-Mode")) != "navigate") {
       Error(res, 403, "refused: a cross-site request (Sec-Fetch-Site: cross-site); only this server's own page may call it");
       return false;
@@ -715,7 +722,9 @@ struct Server::Impl {
     // (Before routing the body is not read yet: whether there is one is in the headers.)
     const std::string length = req.get_header_value("Content-Length");
     const bool has_body = (!length.empty() && length.find_first_not_of('0') != std::string::npos) || req.has_header("Transfer-Encoding");
-    if (o.results.empty() && req.method == "POST" && has_body && LowerAscii(req.get_header_value("Content-Type")).rfind("application/json", 0) != 0) {
+    const std::string type = LowerAscii(req.get_header_value("Content-Type"));
+    const std::string media = type.substr(0, std::min(type.find(';'), type.size()));
+    if (o.results.empty() && req.method == "POST" && has_body && media.substr(0, media.find_last_not_of(' ') + 1) != "application/json") {
       Error(res, 415, "the request body must be sent as Content-Type: application/json (it was \"" +
                           req.get_header_value("Content-Type").substr(0, 60) + "\")");
       return false;
@@ -801,6 +810,8 @@ struct Server::Impl {
     int index = -1;
     if (body.contains("index") && !body["index"].is_null()) {
       if (!body["index"].is_number_integer()) throw HttpError(400, "\"index\" is not a whole number");
+      if (body["index"].is_number_unsigned() && body["index"].get<uint64_t>() > static_cast<uint64_t>(n))
+        throw HttpError(400, "index " + body["index"].dump() + " outside the " + split + " split (0.." + std::to_string(n - 1) + ")");
       const auto i = body["index"].get<int64_t>();
       if (i < 0 || i >= n) throw HttpError(400, "index " + std::to_string(i) + " outside the " + split + " split (0.." + std::to_string(n - 1) + ")");
       index = static_cast<int>(i);
@@ -983,8 +994,11 @@ int Server::Bind() {
     BufferStream stream(request, peer);
     bool closed = false;
     const bool ok = m.http.Process(stream, last, &closed);
-    *close = closed || last || !ok;
-    return stream.TakeOutput();
+    std::string out = stream.TakeOutput();
+    // A request the library could not parse is never followed on the same connection: what comes
+    // after it may be a second request smuggled in its body.
+    *close = closed || last || !ok || out.rfind("HTTP/1.1 400 ", 0) == 0;
+    return out;
   });
   return port;
 }

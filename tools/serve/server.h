@@ -54,7 +54,7 @@ std::optional<std::string> ServedRelativePath(const std::string& raw_target, con
 // The bytes of the regular file a raw target names under `root` (ServedRelativePath, then
 // Folder::ReadFile: opened from the folder's descriptor, never outside it whatever is swapped in
 // meanwhile), or nullopt with `why`.
-inline constexpr size_t kMaxServedFileBytes = 256u << 20;
+inline constexpr size_t kMaxServedFileBytes = 64u << 20;  // (a served file is held in memory while it is sent)
 // `name`, when given, receives the served file's name (index.html for a folder).
 std::optional<std::string> ReadServedFile(const Folder& root, const std::string& raw_target, const std::string& prefix,
                                           std::string* why, std::string* name = nullptr);

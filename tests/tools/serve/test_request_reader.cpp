@@ -75,6 +75,11 @@ TEST(RequestReader, RefusesAmbiguousOrMalformedFraming) {
   Expect("POST / HTTP/1.1\r\nContent-Length : 3\r\n\r\nabc", 400, 0, "NAME: VALUE");
   Expect("GET / HTTP/1.1\r\nX-A: b\r\n c\r\n\r\n", 400, 0, "folded");
   Expect("GET / HTTP/1.1\nHost: a\n\n", 400, 0, "bare LF");
+  // A bare LF ending the request line hides the Content-Length after it: refused, not read past.
+  Expect("POST /api/sessions HTTP/1.1\nContent-Length: 37\r\nHost: a\r\n\r\nGET /api/info HTTP/1.1\r\nHost: a\r\n\r\n", 400, 0, "bare LF");
+  Expect("GET / HTTP/1.1\r\nHost: a\r\nHost: evil.example\r\n\r\n", 400, 0, "two Host");
+  Expect("GET / HTTP/1.1\r\nX: " + std::string(9000, 'a') + "\r\n\r\n", 431, 0, "over 8 KB");
+  Expect("GET /" + std::string(9000, 'a') + " HTTP/1.1\r\n\r\n", 414, 0, "request line");
   Expect("POST / HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\nzz\r\n", 400, 0, "hexadecimal");
   Expect("POST / HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\n3\r\nabcXY", 400, 0, "CRLF");
   Expect("POST / HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\n0\r\nX-Trailer: 1\r\n\r\n", 400, 0, "trailer");

@@ -584,6 +584,13 @@ TEST(ServeHttp, EveryBodyIsBoundedHoweverItIsSentAndRefusedBeforeItIsRead) {
     EXPECT_EQ(r.substr(9, 3), status) << head.substr(0, 60) << ": " << r.substr(0, 200);
     EXPECT_NE(r.find("\"error\""), std::string::npos) << r.substr(0, 200);
   }
+  // Many ranges of one file would make an answer many times its size: one range at most.
+  const std::string ranges = Exchange(srv.port, "GET /app.js HTTP/1.1\r\n" + host + "Range: bytes=0-,0-,0-\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(ranges.substr(9, 3), "416") << ranges.substr(0, 200);
+  // A media type that only begins like JSON is not JSON.
+  const std::string jsonx = Exchange(srv.port, "POST /api/sessions HTTP/1.1\r\n" + host +
+                                                   "Content-Type: application/jsonx\r\nContent-Length: 2\r\nConnection: close\r\n\r\n{}");
+  EXPECT_EQ(jsonx.substr(9, 3), "415") << jsonx.substr(0, 200);
   // A chunked body within the limit is read; a client that waits for "100 Continue" gets it once.
   const std::string body = json{{"participant", "chunky"}, {"split", "dev"}, {"index", 1}}.dump();
   char size[16];
@@ -874,22 +881,44 @@ TEST(ServeResults, AResultsFolderIsServedReadOnlyAndNothingOutsideIt) {
 #ifdef BLOCKS_BINARY
 // The program: SIGTERM stops it cleanly, each live session's last line ("end", "server stopped")
 // on disk and every line whole.
-TEST(ServeProgram, SigtermStopsItWithEveryLineOnDisk) {
-  const fs::path sessions = Fresh("sigterm"), out = Fresh("sigterm_out") / "stdout.txt";
+// `blocks serve` started in the background on a free port: returns the port (0 when it did not start).
+int StartProgram(const fs::path& sessions, const fs::path& out, int* pid) {
   const std::string cmd = std::string(BLOCKS_BINARY) + " serve --allow-unfinished --port 0 --models " + Models().string() + " --sessions " +
                           sessions.string() + " --data " + testing::DataDir().string() + " > " + out.string() + " 2>&1 & echo $!";
   FILE* p = popen(cmd.c_str(), "r");
-  int pid = 0;
-  ASSERT_EQ(fscanf(p, "%d", &pid), 1);
+  if (fscanf(p, "%d", pid) != 1) *pid = 0;
   pclose(p);
   int port = 0;
-  for (int i = 0; i < 3000 && port == 0 && kill(pid, 0) == 0; ++i) {
+  for (int i = 0; i < 3000 && port == 0 && *pid > 0 && kill(*pid, 0) == 0; ++i) {
     std::ifstream in(out);
     std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     const size_t at = text.find("http://127.0.0.1:");
     if (at != std::string::npos) port = std::atoi(text.c_str() + at + 17);
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
+  return port;
+}
+
+// A closed terminal (SIGHUP) stops it as SIGTERM does: each live session gets its last line.
+TEST(ServeProgram, SighupStopsItWithEveryLineOnDisk) {
+  const fs::path sessions = Fresh("sighup"), out = Fresh("sighup_out") / "stdout.txt";
+  int pid = 0;
+  const int port = StartProgram(sessions, out, &pid);
+  ASSERT_GT(port, 0) << "the server did not start";
+  httplib::Client c("127.0.0.1", port);
+  c.set_read_timeout(120);
+  const std::string a = StartSession(c, "h1");
+  ASSERT_EQ(kill(pid, SIGHUP), 0);
+  testing::WaitGone(pid);
+  const auto lines = ReadLog(sessions / "h1" / (a + ".jsonl"));
+  ASSERT_EQ(lines.size(), 2u);
+  EXPECT_EQ(lines.back()["reason"], "server stopped");
+}
+
+TEST(ServeProgram, SigtermStopsItWithEveryLineOnDisk) {
+  const fs::path sessions = Fresh("sigterm"), out = Fresh("sigterm_out") / "stdout.txt";
+  int pid = 0;
+  const int port = StartProgram(sessions, out, &pid);
   ASSERT_GT(port, 0) << "the server did not start";
   httplib::Client c("127.0.0.1", port);
   c.set_read_timeout(120);
