@@ -104,6 +104,11 @@ if(TARGET advice_blocks_core AND blocks_python)
   set_tests_properties(Python.Pytest PROPERTIES
     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;BLOCKS_BINARY=$<TARGET_FILE:blocks>;BLOCKS_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
     TIMEOUT 900)
+  # `pip install .` into a venv and from a wheel, taking the compiled module from this build.
+  add_test(NAME Python.PipInstall
+           COMMAND ${blocks_python} ${CMAKE_CURRENT_SOURCE_DIR}/tools/python/check_pip_install.py ${PROJECT_SOURCE_DIR}
+                   ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/pip_install)
+  set_tests_properties(Python.PipInstall PROPERTIES TIMEOUT 600)
 endif()
 
 # The results viewer in headless Chromium through Selenium (Debian's chromium, chromium-driver,

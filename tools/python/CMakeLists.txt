@@ -40,7 +40,8 @@ target_link_libraries(advice_blocks_core PRIVATE blocks_experiments blocks_media
 # pybind11's own headers trip -Wshadow; they are not this project's code.
 target_compile_options(advice_blocks_core PRIVATE -Wno-shadow)
 
-set(BLOCKS_PYTHON_SOURCES advice_blocks/__init__.py advice_blocks/env.py advice_blocks/spaces.py advice_blocks/vector.py)
+set(BLOCKS_PYTHON_SOURCES advice_blocks/__init__.py advice_blocks/env.py advice_blocks/spaces.py advice_blocks/vector.py
+    advice_blocks/_core.pyi advice_blocks/py.typed)
 foreach(f IN LISTS BLOCKS_PYTHON_SOURCES)
   configure_file(${f} ${PROJECT_BINARY_DIR}/python/${f} COPYONLY)
 endforeach()

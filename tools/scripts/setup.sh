@@ -20,6 +20,7 @@ PACKAGES=(build-essential cmake ninja-build pkg-config libbullet-dev libeigen3-d
           nlohmann-json3-dev libcli11-dev zlib1g-dev libssl-dev libfreetype-dev fonts-dejavu-core
           pybind11-dev python3-dev python3-numpy libcpp-httplib-dev curl ca-certificates)
 TEST_PACKAGES=(libgtest-dev python3-pytest chromium chromium-driver python3-selenium
+               python3-venv python3-pip python3-setuptools python3-wheel  # `pip install .` (its test)
                parallel slurm-wlm munge)  # the plan drivers' tests (tools/drivers/)
 [ "$tests" = 1 ] && PACKAGES+=("${TEST_PACKAGES[@]}")
 missing=()

@@ -58,6 +58,22 @@ def point_box():
 
 
 class Env(_Base):
+    """One move of the corpus (or, with whole_task=True, a task's ten moves) executed in physics.
+
+    Env(data_dir=None, models=None, images=False, whole_task=False, split="test", instruction_set=0,
+        view="top", image_size=256, corpus=None, render_mode=None)
+
+    observation_space, a Dict: "board" Box(-inf, inf, (20, 3), float64), block centres in metres
+    (rows past the board's blocks are 0); "mask" Box(0, 1, (20,), int8), 1 for the rows that hold a
+    block; "instruction" Text(0..2000); "image" Box(0, 255, (image_size, image_size, 3), uint8)
+    with images=True.
+    action_space, a Dict: "source" and "target", each Box of 3 metres in the table's box
+    (|x|, |z| <= 1, 0.06 <= y <= 3.1). step() also takes a Plan (Models.predict(obs)), the dict
+    with an optional "grasp" point, or None (the Env's own models).
+    reward: minus the placement error in block lengths; info: the move's record (episode.json).
+    reset(seed=, options={"split": ..., "index": ...}); render() with render_mode="rgb_array".
+    """
+
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
     def __init__(self, data_dir=None, models=None, images=False, whole_task=False, split="test",
