@@ -110,8 +110,14 @@ class Env(_Base):
         self.observation_space = _spaces.Dict(spaces)
         self.action_space = _spaces.Dict({"source": point_box(), "target": point_box()})
 
+    _np_random_seed = None  # the seed of the last reset(seed=)
+
     if _Base is object:  # what gymnasium.Env gives its subclasses
         spec = None
+
+        @property
+        def np_random_seed(self):
+            return self._np_random_seed
 
         @property
         def unwrapped(self):
@@ -183,6 +189,7 @@ class Env(_Base):
             raise ValueError(f"split {split_name!r}: one of train, dev, test")
         if seed is not None:
             self._np_random = _np.random.default_rng(seed)  # (as gymnasium.utils.seeding.np_random draws)
+            self._np_random_seed = int(seed)
         self._use_split(split_name)
         index = options.get("index")
         if index is None:
