@@ -83,12 +83,16 @@ ADVICE = ["the target is in the lower left", "the target is in the upper right",
           "the target is in the upper left"]
 
 
-def post(path, body):
-    """One request, sent again after Retry-After while the server answers 503; (status, json, seconds)."""
+def post(path, body, key=None):
+    """One request, sent again after Retry-After while the server answers 503; (status, json, seconds).
+    key: the session's key (its start's answer), sent as X-Session-Key."""
     data = json.dumps(body).encode()
+    headers = {"Content-Type": "application/json"}
+    if key:
+        headers["X-Session-Key"] = key
     t0 = time.perf_counter()
     while True:
-        req = urllib.request.Request(base + path, data=data, headers={"Content-Type": "application/json"})
+        req = urllib.request.Request(base + path, data=data, headers=headers)
         try:
             with urllib.request.urlopen(req, timeout=300) as r:
                 return r.status, json.loads(r.read()), time.perf_counter() - t0
@@ -107,7 +111,7 @@ def run_session(k):
         status, s, dt = post("/api/sessions", {"participant": "load%02d" % (k % 5), "split": args.split, "index": 7 * k})
         if status != 200:
             raise RuntimeError("start: %d %s" % (status, s))
-        sid = s["session"]
+        sid, key = s["session"], s["key"]
         with lock:
             times["start"].append(dt)
             answered[sid] = ["load%02d" % (k % 5), 1]
@@ -117,7 +121,7 @@ def run_session(k):
             for name, body in steps:
                 if args.think:
                     time.sleep(rng.uniform(0.5 * args.think, 1.5 * args.think))
-                status, s, dt = post("/api/sessions/%s/%s" % (sid, name), body)
+                status, s, dt = post("/api/sessions/%s/%s" % (sid, name), body, key)
                 if status != 200:
                     raise RuntimeError("%s: %d %s" % (name, status, s))
                 with lock:
@@ -127,7 +131,7 @@ def run_session(k):
                     if name == "go" and "timing" in s:
                         times["go_work"].append(s["timing"]["work_s"])
                         times["go_queue"].append(s["timing"]["queue_s"])
-        post("/api/sessions/%s/end" % sid, {})
+        post("/api/sessions/%s/end" % sid, {}, key)
         with lock:
             if not killed.is_set():
                 answered[sid][1] += 1
