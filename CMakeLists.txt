@@ -102,13 +102,11 @@ add_subdirectory(bench)
 # AdviceBlocks::learn, ::sim, ::render, ::render_scene, ::agent (tests/package/ checks it).
 foreach(lib learn sim render render_scene agent)
   set_target_properties(blocks_${lib} PROPERTIES EXPORT_NAME ${lib})
-  # Built for this CPU, the libraries' Eigen types have its alignment (64 bytes with AVX-512): code
-  # that includes their headers must be compiled for it too, or a learn::World passed across is
-  # laid out two ways (a crash, or wrong numbers). So the package asks its users for it.
-  if(BLOCKS_NATIVE)
-    target_compile_options(blocks_${lib} INTERFACE $<INSTALL_INTERFACE:-march=native>)
-  endif()
 endforeach()
+# The targets add no -march to their users' compile lines (their "native" would be the user's
+# machine): the Eigen alignment the libraries were built with is pinned and checked instead
+# (learn/CMakeLists.txt). The libraries themselves run only where their instruction set does:
+# -DBLOCKS_NATIVE=OFF for a package other machines use (docs/API.md, "Building against the package").
 install(TARGETS blocks_learn blocks_sim blocks_render blocks_render_scene blocks_agent
   EXPORT AdviceBlocksTargets INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(DIRECTORY learn/include/ sim/include/ render/include/ tools/agent/include/ TYPE INCLUDE)

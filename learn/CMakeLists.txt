@@ -25,3 +25,65 @@ target_compile_definitions(blocks_learn PUBLIC EIGEN_DONT_PARALLELIZE)
 if(BLOCKS_PCH)
   target_precompile_headers(blocks_learn PRIVATE <Eigen/Dense> <nlohmann/json.hpp> <algorithm> <filesystem> <string> <vector>)
 endif()
+
+# The Eigen alignment these files are compiled with, recorded for the package's users. Eigen derives
+# it from the instruction set, and the layout of learn::World and of Eigen's heap arrays follow it
+# (abi/eigen_abi.h.in says how), so a user compiled for another -march must get the same values, or
+# an error: the installed targets define them (below), and the generated header, which every public
+# header holding Eigen types includes, checks them at compile time. The libraries' own files include
+# it too, so a probe that read the wrong flags fails this build.
+get_directory_property(blocks_abi_options COMPILE_OPTIONS)
+separate_arguments(blocks_abi_flags NATIVE_COMMAND "${CMAKE_CXX_FLAGS}")
+list(APPEND blocks_abi_flags ${blocks_abi_options})
+set(BLOCKS_ARCH "")
+foreach(flag IN LISTS blocks_abi_flags)  # the last -march wins, as on the compiler's command line
+  if(flag MATCHES "^-march=(.+)$")
+    set(BLOCKS_ARCH ${CMAKE_MATCH_1})
+  endif()
+endforeach()
+# GCC names what -march=native (or no -march) means on this machine: "native (znver3)".
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND (BLOCKS_ARCH STREQUAL "" OR BLOCKS_ARCH STREQUAL "native"))
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} ${blocks_abi_flags} -Q --help=target
+                  OUTPUT_VARIABLE blocks_target_help ERROR_QUIET RESULT_VARIABLE blocks_target_rc)
+  if(blocks_target_rc EQUAL 0 AND blocks_target_help MATCHES "\n[ \t]*-march=[ \t]*([^ \t\n]+)")
+    if(BLOCKS_ARCH STREQUAL "")
+      set(BLOCKS_ARCH ${CMAKE_MATCH_1})
+    else()
+      set(BLOCKS_ARCH "${BLOCKS_ARCH} (${CMAKE_MATCH_1})")
+    endif()
+  endif()
+endif()
+if(BLOCKS_ARCH STREQUAL "")
+  set(BLOCKS_ARCH "the compiler's default")
+endif()
+set(blocks_probe_lib ${CMAKE_CURRENT_BINARY_DIR}/abi/eigen_abi_probe.a)
+set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)  # compiled only: a sanitizer's runtime need not link
+try_compile(blocks_probe_ok ${CMAKE_CURRENT_BINARY_DIR}/abi/probe SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/abi/eigen_abi_probe.cpp
+            COMPILE_DEFINITIONS ${blocks_abi_options} LINK_LIBRARIES Eigen3::Eigen
+            CXX_STANDARD 20 CXX_STANDARD_REQUIRED ON CXX_EXTENSIONS OFF
+            OUTPUT_VARIABLE blocks_probe_output COPY_FILE ${blocks_probe_lib})
+unset(CMAKE_TRY_COMPILE_TARGET_TYPE)
+if(blocks_probe_ok)
+  file(STRINGS ${blocks_probe_lib} blocks_probe REGEX "BLOCKS_EIGEN_ABI:")
+endif()
+if(NOT blocks_probe MATCHES "BLOCKS_EIGEN_ABI:([0-9]+):([0-9]+):([0-9]+):([01]):")
+  message(FATAL_ERROR "Could not read Eigen's alignment from learn/abi/eigen_abi_probe.cpp:\n${blocks_probe_output}")
+endif()
+set(BLOCKS_EIGEN_MAX_STATIC_ALIGN_BYTES ${CMAKE_MATCH_1})
+set(BLOCKS_EIGEN_MAX_ALIGN_BYTES ${CMAKE_MATCH_2})
+set(BLOCKS_EIGEN_DEFAULT_ALIGN_BYTES ${CMAKE_MATCH_3})
+set(BLOCKS_EIGEN_MALLOC_ALREADY_ALIGNED ${CMAKE_MATCH_4})
+# For the package's config file (AdviceBlocks_ARCH, ...).
+foreach(var BLOCKS_ARCH BLOCKS_EIGEN_MAX_STATIC_ALIGN_BYTES BLOCKS_EIGEN_MAX_ALIGN_BYTES BLOCKS_EIGEN_DEFAULT_ALIGN_BYTES)
+  set(${var} ${${var}} PARENT_SCOPE)
+endforeach()
+message(STATUS "Eigen alignment of the libraries (${BLOCKS_ARCH}): static ${BLOCKS_EIGEN_MAX_STATIC_ALIGN_BYTES}, "
+               "heap ${BLOCKS_EIGEN_DEFAULT_ALIGN_BYTES} bytes")
+configure_file(abi/eigen_abi.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/blocks/learn/eigen_abi.h @ONLY)
+target_include_directories(blocks_learn PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/include/blocks/learn/eigen_abi.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/blocks/learn)
+# Only the installed targets pin them: this build's own files all have the libraries' flags, and a
+# definition here would also change what their precompiled headers were built with.
+target_compile_definitions(blocks_learn INTERFACE
+  $<INSTALL_INTERFACE:EIGEN_MAX_STATIC_ALIGN_BYTES=${BLOCKS_EIGEN_MAX_STATIC_ALIGN_BYTES}>
+  $<INSTALL_INTERFACE:EIGEN_MAX_ALIGN_BYTES=${BLOCKS_EIGEN_MAX_ALIGN_BYTES}>)

@@ -11,6 +11,8 @@
 
 #include <Eigen/Core>
 
+#include "blocks/learn/eigen_abi.h"  // the alignment the libraries were built with, checked
+
 namespace blocks::learn {
 
 inline constexpr double kBlockSide = 0.1524;  // m, the cube's edge

@@ -5,6 +5,8 @@
 
 #include <Eigen/Core>
 
+#include "blocks/learn/eigen_abi.h"  // the alignment the libraries were built with, checked
+
 namespace blocks::learn {
 
 // ||a - b|| / 0.1524 m.

@@ -12,6 +12,8 @@
 
 #include <Eigen/Core>
 
+#include "blocks/learn/eigen_abi.h"  // the alignment the libraries were built with, checked
+
 namespace blocks::learn {
 
 template <typename T>
