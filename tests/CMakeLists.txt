@@ -76,10 +76,11 @@ target_compile_definitions(make_test_models PRIVATE BLOCKS_SOURCE_DIR="${PROJECT
 target_include_directories(make_test_models PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 find_program(BLOCKS_SYSTEM_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
 option(BLOCKS_REQUIRE_BROWSER "Fail (not skip) the browser tests (serve, view) where Chromium, its driver or Selenium is missing" OFF)
+# (also the models of the package's episode tests, below)
+set(serve_models ${CMAKE_CURRENT_BINARY_DIR}/serve_models)
+add_test(NAME Serve.Models COMMAND make_test_models ${serve_models})
+set_tests_properties(Serve.Models PROPERTIES FIXTURES_SETUP serve_models)
 if(BLOCKS_SYSTEM_PYTHON)
-  set(serve_models ${CMAKE_CURRENT_BINARY_DIR}/serve_models)
-  add_test(NAME Serve.Models COMMAND make_test_models ${serve_models})
-  set_tests_properties(Serve.Models PROPERTIES FIXTURES_SETUP serve_models)
   set(browser_args --blocks $<TARGET_FILE:blocks> --models ${serve_models} --work ${CMAKE_CURRENT_BINARY_DIR}/serve_browser)
   if(BLOCKS_REQUIRE_BROWSER)
     list(APPEND browser_args --require-browser)
@@ -123,20 +124,38 @@ endif()
 
 # The installed package used by a project outside this one (tests/package/). The outside build gets
 # the global compile and link options too (the sanitizers change the runtime the static libraries
-# need), but not -march=native: the package's targets must bring that themselves.
+# need), but not -march=native: the package's targets must work without it, and add none.
 get_directory_property(global_compile_options DIRECTORY ${PROJECT_SOURCE_DIR} COMPILE_OPTIONS)
 get_directory_property(global_link_options DIRECTORY ${PROJECT_SOURCE_DIR} LINK_OPTIONS)
 list(REMOVE_ITEM global_compile_options -march=native)
 list(JOIN global_compile_options " " global_compile_options)
 list(JOIN global_link_options " " global_link_options)
-add_test(NAME Package.OutsideProjectBuildsAgainstTheInstalledPackage
-  COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/package
-    -DOUTSIDE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/package/outside -DBUILD_TYPE=$<CONFIG> -DGENERATOR=${CMAKE_GENERATOR}
-    -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -DCXX_COMPILER_LAUNCHER=${CMAKE_CXX_COMPILER_LAUNCHER}
-    "-DCXX_FLAGS=${CMAKE_CXX_FLAGS} ${global_compile_options}"
-    "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS} ${global_link_options}"
-    "-DPYTHON=${blocks_python}" "-DPYTHON_DIR=${BLOCKS_PYTHON_INSTALL_DIR}"
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run_outside.cmake)
+# NAME OUTSIDE_DIR [USER_FLAGS flags] [EPISODE]: run_outside.cmake says what each does.
+function(blocks_package_test name outside)
+  cmake_parse_arguments(PARSE_ARGV 2 arg "EPISODE" "USER_FLAGS" "")
+  set(episode "")
+  if(arg_EPISODE)
+    set(episode -DBLOCKS=$<TARGET_FILE:blocks> -DMODELS=${serve_models} -DSOURCE_DIR=${PROJECT_SOURCE_DIR})
+  endif()
+  add_test(NAME ${name}
+    COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/${name}
+      -DOUTSIDE_DIR=${outside} -DBUILD_TYPE=$<CONFIG> -DGENERATOR=${CMAKE_GENERATOR}
+      -DCXX_COMPILER=${CMAKE_CXX_COMPILER} -DCXX_COMPILER_LAUNCHER=${CMAKE_CXX_COMPILER_LAUNCHER}
+      "-DCXX_FLAGS=${CMAKE_CXX_FLAGS} ${global_compile_options}" "-DUSER_FLAGS=${arg_USER_FLAGS}"
+      "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS} ${global_link_options}" ${episode} ${arg_UNPARSED_ARGUMENTS}
+      -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run_outside.cmake)
+  if(arg_EPISODE)
+    set_tests_properties(${name} PROPERTIES FIXTURES_REQUIRED serve_models)
+  endif()
+endfunction()
+blocks_package_test(Package.OutsideProjectBuildsAgainstTheInstalledPackage ${CMAKE_CURRENT_SOURCE_DIR}/package/outside EPISODE
+                    "-DPYTHON=${blocks_python}" "-DPYTHON_DIR=${BLOCKS_PYTHON_INSTALL_DIR}")
+# Built for another CPU than the package (x86-64-v2: SSE4.2, Eigen's 16 bytes where the package may
+# have AVX's 32 or AVX-512's 64), it runs the program's episode to the last bit.
+blocks_package_test(Package.AnOutsideProjectForX86-64-v2RunsTheProgramsEpisode ${CMAKE_CURRENT_SOURCE_DIR}/package/outside
+                    USER_FLAGS -march=x86-64-v2 EPISODE)
+# Flags that would lay the package's types out another way are a compile-time error naming them.
+blocks_package_test(Package.AnotherEigenLayoutIsACompileTimeError ${CMAKE_CURRENT_SOURCE_DIR}/package/layout)
 
 add_subdirectory(fuzz)
 

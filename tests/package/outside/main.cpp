@@ -52,7 +52,8 @@ int main() try {
   Check(world.num_blocks == 3 && learn::BlockDistance(world.xyz.col(1), agent::FromSim(rest)) < 1e-9,
         "agent::WorldFromState");
   // An example as the library builds it: its Eigen members laid out as this program sees them
-  // (the package's targets bring the build's -march; without it the string after them is garbage).
+  // (the package's targets pin the Eigen alignment the library was built with, whatever this
+  // program's -march; without that the string after them is garbage).
   const learn::Example example = learn::ExampleFor(world, "move the block on the right");
   Check(example.world.num_blocks == 3 && example.instruction == "move the block on the right" &&
             example.task == "(interactive)" && example.world.xyz.col(2) == world.xyz.col(2),
