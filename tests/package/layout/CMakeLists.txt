@@ -6,12 +6,13 @@ project(layout LANGUAGES CXX)
 find_package(AdviceBlocks REQUIRED)
 set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)  # compiled only
 
-# An -march whose Eigen alignment is not the package's.
+# An -march whose Eigen alignment is not the package's: SSE4.2's 16 bytes, or AVX2's 32 for a
+# package of 16.
 if(AdviceBlocks_EIGEN_MAX_STATIC_ALIGN_BYTES EQUAL 16)
   set(other_march -mavx2)
   set(other_static 32)
 else()
-  set(other_march -march=x86-64-v2)  # SSE4.2
+  set(other_march -march=x86-64-v2)
   set(other_static 16)
 endif()
 get_target_property(eigen_include Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
@@ -47,12 +48,14 @@ function(layout_case name expect)
 endfunction()
 
 set(package_static ${AdviceBlocks_EIGEN_MAX_STATIC_ALIGN_BYTES})
-# The targets pin the package's alignment whatever the user's -march...
-layout_case(targets_other_march compiles LINK AdviceBlocks::learn FLAGS ${other_march})
-# ... unless the user redefines it.
+# The targets pin the package's alignment whatever the user's -march up to the package's own
+# (x86-64-v2, SSE4.2, is wider only than plain x86-64, whose 16 bytes it shares)...
+layout_case(targets_other_march compiles LINK AdviceBlocks::learn FLAGS -march=x86-64-v2)
+# ... unless the user redefines it (0: no static alignment; Eigen caps a larger value at the pinned
+# EIGEN_MAX_ALIGN_BYTES).
 layout_case(targets_redefined
-  "compiled with EIGEN_MAX_STATIC_ALIGN_BYTES=${other_static} but the package's libraries with EIGEN_MAX_STATIC_ALIGN_BYTES=${package_static}"
-  LINK AdviceBlocks::learn FLAGS -DEIGEN_MAX_STATIC_ALIGN_BYTES=${other_static})
+  "compiled with EIGEN_MAX_STATIC_ALIGN_BYTES=0 but the package's libraries with EIGEN_MAX_STATIC_ALIGN_BYTES=${package_static}"
+  LINK AdviceBlocks::learn FLAGS -DEIGEN_MAX_STATIC_ALIGN_BYTES=0)
 # Without the targets, another -march is named with its value.
 layout_case(headers_other_march
   "compiled with EIGEN_MAX_STATIC_ALIGN_BYTES=${other_static} but the package's libraries with EIGEN_MAX_STATIC_ALIGN_BYTES=${package_static} \\(-march="
