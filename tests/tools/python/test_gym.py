@@ -200,3 +200,12 @@ def test_bad_input_from_python_is_a_value_error_and_changes_nothing(corpus):
 
 def test_the_package_has_a_version():
     assert ab.__version__.count(".") == 2
+
+
+def test_a_missing_corpus_is_named_in_python_words(tmp_path):
+    with pytest.raises(RuntimeError, match=r"data_dir .*: no trainset_blank.json.gz there"):
+        ab.Corpus(tmp_path)
+    code = "import advice_blocks as ab\ntry:\n    ab.Corpus()\nexcept RuntimeError as e:\n    print(e)\n"
+    env = {k: v for k, v in os.environ.items() if k != "BLOCKS_DATA"}
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert "Pass Corpus(data_dir=DIR)" in r.stdout and "--data" not in r.stdout, r.stdout

@@ -42,7 +42,11 @@ class Corpus:
     def __init__(self, data_dir=None, verify=True):
         if not isinstance(verify, bool):
             raise TypeError(f"verify must be True or False, not {type(verify).__name__}")
-        self.data_dir = _core.find_data_dir(None if data_dir is None else str(data_dir))
+        try:
+            self.data_dir = _core.find_data_dir(None if data_dir is None else str(data_dir))
+        except RuntimeError as e:  # the program's words for its flag, said for Python
+            raise RuntimeError(str(e).replace("Pass --data DIR", "Pass Corpus(data_dir=DIR)")
+                               .replace("--data ", "data_dir ", 1)) from None
         self._verify = verify
         self._splits = {}
 
