@@ -283,6 +283,12 @@ Image Renderer::Render(const Scene& scene, const RenderOptions& o) {
   im.buffer.assign(static_cast<size_t>(o.width) * static_cast<size_t>(o.height) * 4, 0);
   if (!OSMesaMakeCurrent(im.context, im.buffer.data(), GL_UNSIGNED_BYTE, o.width, o.height))
     throw std::runtime_error("OSMesa: cannot make the context current");
+  // Released on the way out: a context left current on this thread would still be bound to it when
+  // the next Render of this renderer runs on another thread (a pool's), and GL allows a context
+  // current on one thread at a time.
+  struct ReleaseContext {
+    ~ReleaseContext() { OSMesaMakeCurrent(nullptr, nullptr, 0, 0, 0); }
+  } release;
   OSMesaPixelStore(OSMESA_Y_UP, 0);  // row 0 is the top row, as in PNG
   glViewport(0, 0, o.width, o.height);
   glClearColor(1, 1, 1, 1);

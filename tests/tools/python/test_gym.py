@@ -209,3 +209,19 @@ def test_a_missing_corpus_is_named_in_python_words(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "BLOCKS_DATA"}
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert "Pass Corpus(data_dir=DIR)" in r.stdout and "--data" not in r.stdout, r.stdout
+
+
+def test_a_vector_environment_with_images_draws_what_separate_environments_draw(corpus):
+    """Each environment's renderer is used by whichever thread of the pool steps it."""
+    envs = ab.VectorEnv(2, corpus=corpus, split="dev", images=True, image_size=64)
+    obs, _ = envs.reset(seed=21)
+    for _ in range(6):  # moves and autoresets, on either thread
+        obs, *_ = envs.step(envs.action_space.sample())
+    assert obs["image"].shape == (2, 64, 64, 3) and obs["image"].dtype == np.uint8
+    envs.close()
+    one = ab.Env(corpus=corpus, split="dev", images=True, image_size=64)
+    o, _ = one.reset(seed=21)
+    again = ab.VectorEnv(2, corpus=corpus, split="dev", images=True, image_size=64)
+    first, _ = again.reset(seed=21)
+    assert np.array_equal(first["image"][0], o["image"])
+    again.close()

@@ -24,6 +24,8 @@ inline constexpr int kMaxImageSide = 8192;  // px
 inline constexpr size_t kMaxCaptionLineChars = 400;
 inline constexpr size_t kMaxCaptionLines = 12;
 
+// An offscreen GL context (OSMesa) that draws scenes. One thread at a time may use a renderer; it
+// may be a different thread each call (the context is current only during Render).
 class Renderer {
  public:
   // Throws std::runtime_error if no OSMesa context can be made or the font cannot be loaded.
