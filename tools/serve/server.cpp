@@ -637,7 +637,11 @@ struct Server::Impl {
       OnSession(req, res, [&](LiveSession& s, render::Renderer& r) {
         json e = s.study->Advise(text);
         const bool used = e["used"].get<bool>();
-        return CommitStep(s, e, [&] { return used ? json{{"board", DrawPrediction(r, s, "advised")}} : json::object(); });
+        return CommitStep(s, e, [&] {
+          json images = json::object();  // (a conditional of two braced lists outlived its array under ASan)
+          if (used) images["board"] = DrawPrediction(r, s, "advised");
+          return images;
+        });
       });
     });
     http.Post("/api/sessions/([A-Za-z0-9-]+)/go", [this](const httplib::Request& req, httplib::Response& res) {
