@@ -933,9 +933,18 @@ TEST(ServeProgram, SigtermStopsItWithEveryLineOnDisk) {
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   const auto t = std::chrono::steady_clock::now();
   ASSERT_EQ(kill(pid, SIGTERM), 0);
+  // The server's stop is done when it says so (every session's line on disk); what follows is the
+  // process freeing its corpus and models, which takes what the machine gives it.
+  auto stopped = [&] {
+    std::ifstream in(out);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>()).find("stopped (SIGTERM)") !=
+           std::string::npos;
+  };
+  while (!stopped() && kill(pid, 0) == 0 && SecondsSince(t) < testing::kWaitSeconds)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_LT(SecondsSince(t), 2.0) << "SIGTERM took this long to stop the server with a slow client connected";
   testing::WaitGone(pid);
   EXPECT_NE(kill(pid, 0), 0) << "still running after SIGTERM";
-  EXPECT_LT(SecondsSince(t), 2.0) << "SIGTERM took this long with a slow client connected";
   ::close(slow);
   ::close(idle);
   std::ifstream in(out);
