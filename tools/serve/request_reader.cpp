@@ -11,18 +11,6 @@ namespace {
 constexpr size_t kMaxChunkLine = 1024;
 constexpr size_t kMaxHeadLine = 8192;  // the HTTP library's own limit on one line
 
-std::string Lower(std::string_view s) {
-  std::string out(s);
-  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return out;
-}
-
-std::string_view Trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
-  return s;
-}
-
 // A header name's characters (RFC 9110's token).
 bool TokenChar(char c) {
   return std::isalnum(static_cast<unsigned char>(c)) || std::string_view("!#$%&'*+-.^_`|~").find(c) != std::string_view::npos;
@@ -35,6 +23,18 @@ std::string Quote(std::string_view s) {
 }
 
 }  // namespace
+
+std::string LowerAscii(std::string_view text) {
+  std::string out(text);
+  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return out;
+}
+
+std::string_view TrimSpace(std::string_view s) {
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
+  return s;
+}
 
 RequestReader::State RequestReader::Feed(const char* data, size_t n) {
   if (state_ == State::kRefused) return state_;
@@ -110,8 +110,8 @@ RequestReader::State RequestReader::ExamineHead() {
     if (line.find('\0') != std::string_view::npos || line.find('\r') != std::string_view::npos ||
         line.find('\n') != std::string_view::npos)
       return Refuse(400, "header line " + std::to_string(number) + " holds a NUL, CR or LF");
-    const std::string name = Lower(line.substr(0, colon));
-    const std::string_view value = Trim(line.substr(colon + 1));
+    const std::string name = LowerAscii(line.substr(0, colon));
+    const std::string_view value = TrimSpace(line.substr(colon + 1));
     if (name == "content-length") {
       if (value.empty() || value.size() > 18 || !std::all_of(value.begin(), value.end(), [](char c) { return c >= '0' && c <= '9'; }))
         return Refuse(400, "Content-Length " + Quote(value) + " is not a whole number of bytes");
@@ -124,13 +124,13 @@ RequestReader::State RequestReader::ExamineHead() {
       has_length = true;
     } else if (name == "transfer-encoding") {
       if (has_coding) return Refuse(400, "two Transfer-Encoding headers");
-      if (Lower(value) != "chunked") return Refuse(501, "the transfer coding " + Quote(value) + " is not supported (only chunked)");
+      if (LowerAscii(value) != "chunked") return Refuse(501, "the transfer coding " + Quote(value) + " is not supported (only chunked)");
       has_coding = chunked_ = true;
     } else if (name == "host") {
       if (has_host) return Refuse(400, "two Host headers");
       has_host = true;
     } else if (name == "expect") {
-      expect_continue_ = Lower(value) == "100-continue";
+      expect_continue_ = LowerAscii(value) == "100-continue";
     }
   }
   if (has_length && has_coding) return Refuse(400, "both Content-Length and Transfer-Encoding: the body's length is ambiguous");
@@ -148,7 +148,7 @@ RequestReader::State RequestReader::ExamineChunks() {
     }
     if (eol - chunk_at_ > kMaxChunkLine) return Refuse(400, "a chunk's size line is over 1 KB");
     std::string_view line(buffer_.data() + chunk_at_, eol - chunk_at_);
-    const std::string_view digits = Trim(line.substr(0, line.find(';')));
+    const std::string_view digits = TrimSpace(line.substr(0, line.find(';')));
     if (digits.empty() || digits.size() > 8 || !std::all_of(digits.begin(), digits.end(), [](char c) { return std::isxdigit(static_cast<unsigned char>(c)); }))
       return Refuse(400, "the chunk size " + Quote(digits) + " is not a hexadecimal number of bytes");
     const size_t size = std::stoul(std::string(digits), nullptr, 16);

@@ -6,6 +6,7 @@
 
 #include <cstddef>
 #include <string>
+#include <string_view>
 
 namespace blocks::tools::serve {
 
@@ -13,6 +14,11 @@ struct RequestLimits {
   size_t head_bytes = 16 * 1024;  // request line and headers
   size_t body_bytes = 64 * 1024;  // the body's content (chunked: the chunks' data)
 };
+
+// Header names and tokens compare without case (ASCII); values lose their optional whitespace
+// (spaces and tabs) at both ends. The front and the server's checks read headers alike.
+std::string LowerAscii(std::string_view text);
+std::string_view TrimSpace(std::string_view s);
 
 class RequestReader {
  public:

@@ -39,6 +39,7 @@
 #include "media/episode_images.h"
 #include "serve/http_front.h"
 #include "serve/page.h"
+#include "serve/request_reader.h"
 
 // Last: it brings <resolv.h>, whose macro _res breaks Eigen headers included after it.
 #include <httplib.h>
@@ -313,11 +314,6 @@ bool SameSecret(const std::string& given, const std::string& secret) {
   unsigned char diff = 0;
   for (size_t i = 0; i < given.size(); ++i) diff |= static_cast<unsigned char>(given[i] ^ secret[i]);
   return diff == 0;
-}
-
-std::string LowerAscii(std::string text) {
-  for (char& c : text) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return text;
 }
 
 json PointJson(const Eigen::Vector3d& p) { return json::array({p.x(), p.y(), p.z()}); }
@@ -727,8 +723,8 @@ struct Server::Impl {
     const std::string length = req.get_header_value("Content-Length");
     const bool has_body = (!length.empty() && length.find_first_not_of('0') != std::string::npos) || req.has_header("Transfer-Encoding");
     const std::string type = LowerAscii(req.get_header_value("Content-Type"));
-    const std::string media = type.substr(0, std::min(type.find(';'), type.size()));
-    if (o.results.empty() && req.method == "POST" && has_body && media.substr(0, media.find_last_not_of(' ') + 1) != "application/json") {
+    const std::string_view media = TrimSpace(std::string_view(type).substr(0, type.find(';')));
+    if (o.results.empty() && req.method == "POST" && has_body && media != "application/json") {
       Error(res, 415, "the request body must be sent as Content-Type: application/json (it was \"" +
                           req.get_header_value("Content-Type").substr(0, 60) + "\")");
       return false;
@@ -857,10 +853,8 @@ struct Server::Impl {
       sessions.erase(s->id);
       throw;
     }
-    json out = StateJson(*s);
-    out["key"] = s->key;  // (only here: the page sends it back as X-Session-Key)
     std::future<void> done;
-    std::string board;
+    std::string board, images_error;
     if (pool->Submit([&](render::Renderer& r) {
           board = DrawPrediction(r, *s, "the board");
           DrawGoal(r, *s);
@@ -868,12 +862,13 @@ struct Server::Impl {
       try {
         done.get();
         s->last_board = board;
-        out = StateJson(*s);
-        out["key"] = s->key;
       } catch (const std::exception& e) {
-        out["images_error"] = e.what();  // (the session has started; only its picture is missing)
+        images_error = e.what();  // (the session has started; only its picture is missing)
       }
     }
+    json out = StateJson(*s);
+    out["key"] = s->key;  // (only here: the page sends it back as X-Session-Key)
+    if (!images_error.empty()) out["images_error"] = images_error;
     Reply(res, 200, out);
   }
 
